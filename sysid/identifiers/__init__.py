@@ -1,0 +1,8 @@
+"""Identifiers: each in its own module behind the interface of :mod:`sysid.identifiers.base`."""
+
+from sysid.identifiers.base import (QUANTITIES, Identifier, Model, NotAvailable, Prediction, load_model,
+                                    model_types, register_model)
+from sysid.identifiers.exact import Exact, ExactModel
+
+__all__ = ["Identifier", "Model", "Prediction", "NotAvailable", "QUANTITIES", "load_model", "model_types",
+           "register_model", "Exact", "ExactModel"]

@@ -1,0 +1,62 @@
+"""The exact model: the robot's own Pinocchio dynamics behind the identifier interface.
+
+Not an identifier of anything: it is the reference the diagnostics compare against, and a model with
+every quantity, which makes it the natural test double for the diagnostics and the report.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sysid.identifiers.base import Identifier, Model, Prediction, register_model
+
+__all__ = ["ExactModel", "Exact"]
+
+
+@register_model
+class ExactModel(Model):
+    """The robot's exact dynamics (``H``, ``c``, ``g``, ``tau``, forward dynamics, energy)."""
+
+    type_name = "exact"
+    provides = frozenset({"tau", "mass_matrix", "coriolis", "gravity", "forward_dynamics", "energy"})
+
+    def predict(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> Prediction:
+        tau = self.robot.inverse_dynamics(q, qd, qdd)
+        B = self.robot.actuation
+        u = np.linalg.lstsq(B, tau.T, rcond=None)[0].T  # (B^T B)^-1 B^T tau
+        return Prediction(u=u, tau=tau)
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        return self.robot.mass_matrix(q)
+
+    def coriolis(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        return self.robot.coriolis(q, qd)
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        return self.robot.gravity(q)
+
+    def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return self.robot.forward_dynamics(q, qd, np.asarray(u) @ self.robot.actuation.T)
+
+    def energy(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        return self.robot.kinetic_energy(q, qd) + self.robot.potential_energy(q)
+
+    def _save(self, directory: Path) -> None:
+        pass
+
+    @classmethod
+    def _load(cls, robot: Any, config: dict[str, Any], directory: Path) -> ExactModel:
+        return cls(robot, config)
+
+
+class Exact(Identifier):
+    """'Fits' nothing: returns the robot's exact model."""
+
+    name = "exact"
+
+    def fit(self, dataset: Any, progress: bool = False) -> ExactModel:
+        dataset.check_robot(self.robot)
+        return ExactModel(self.robot, {"label": "exact", **self.config})

@@ -1,0 +1,271 @@
+"""The :class:`Robot`: a Pinocchio model with batched, exact rigid-body dynamics.
+
+Conventions (used everywhere in sysid):
+    * ``q`` has shape ``(..., nq)``, ``qd`` and ``qdd`` shape ``(..., nv)``: any number of leading batch
+      dimensions, the last one the robot's coordinates. Outputs keep the leading dimensions.
+    * Units are SI: rad or m for ``q``, rad/s or m/s for ``qd``, rad/s^2 or m/s^2 for ``qdd``,
+      N m or N for generalized forces ``tau``, J for energies.
+    * The equation of motion is ``H(q) qdd + C(q, qd) qd + g(q) = tau = B u``, with ``H`` the joint-space
+      inertia (mass) matrix, ``C`` Pinocchio's Coriolis matrix (``dH/dt - 2 C`` is skew-symmetric), ``g``
+      the gravity torque, ``B`` the actuation matrix (``nv x nu``) and ``u`` the actuator inputs.
+
+All maths is done by Pinocchio in float64. Inverse and forward dynamics use Pinocchio's OpenMP batched
+entry points (``rneaInParallel``, ``abaInParallel``); the other quantities loop in C-order over samples.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from sysid.errors import ShapeError
+
+__all__ = ["Robot"]
+
+_PARALLEL_MIN = 64  # below this batch size the thread pool costs more than it saves
+
+
+class Robot:
+    """A fixed-base robot model with exact, batched dynamics.
+
+    Build one with :func:`sysid.load_robot`; the constructor takes an already built Pinocchio model.
+
+    Args:
+        model: the Pinocchio model (fixed base, 1-DoF joints or continuous joints).
+        name: the robot's name.
+        urdf_path: the URDF it was built from.
+        urdf_text: that URDF's text (hashed into datasets so that data and robot can be matched).
+        actuated: names of the actuated joints, in the order of the columns of ``B``.
+
+    Attributes:
+        name: robot name.
+        nq, nv, nu: sizes of ``q``, of ``qd`` (and ``tau``), and of ``u``.
+        joint_names: names of the moving joints, in ``v`` order (one per velocity coordinate).
+        actuation: ``B``, shape ``(nv, nu)``: ``tau = B @ u``.
+        passive_joints: joints without an actuator.
+        position_limits: ``(lower, upper)``, each ``(nq,)`` [rad or m].
+        velocity_limits: ``(nv,)`` [rad/s or m/s].
+        effort_limits: ``(nv,)`` [N m or N]; 0 for passive joints.
+        parameters: standard inertial parameters, ``(10 * nbodies,)``; per body
+            ``[m, m cx, m cy, m cz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz]`` (kg, kg m, kg m^2, inertia about the
+            joint frame origin), so that ``regressor(q, qd, qdd) @ parameters == inverse_dynamics(q, qd, qdd)``.
+    """
+
+    def __init__(self, model: pin.Model, name: str, urdf_path: Path, urdf_text: str, actuated: Sequence[str]):
+        self.model = model
+        self.name = name
+        self.urdf_path = Path(urdf_path)
+        self.urdf_text = urdf_text
+        self._data = model.createData()
+        self.nq = int(model.nq)
+        self.nv = int(model.nv)
+        self.nbodies = int(model.njoints) - 1
+        names = list(model.names)[1:]
+        if any(model.joints[i].nv != 1 for i in range(1, model.njoints)):
+            raise ValueError("only joints with one velocity coordinate are supported")
+        self.joint_names: list[str] = names
+        actuated = list(actuated)
+        self.actuated_joints = [n for n in names if n in actuated]
+        self.passive_joints = [n for n in names if n not in actuated]
+        self.nu = len(self.actuated_joints)
+        self.actuation = np.zeros((self.nv, self.nu))
+        for k, joint in enumerate(self.actuated_joints):
+            self.actuation[model.joints[model.getJointId(joint)].idx_v, k] = 1.0
+        self.actuation.setflags(write=False)
+        self.position_limits = (np.array(model.lowerPositionLimit), np.array(model.upperPositionLimit))
+        self.velocity_limits = np.array(model.velocityLimit)
+        effort = np.array(model.effortLimit, dtype=float)
+        effort[self.actuation.sum(axis=1) == 0] = 0.0
+        self.effort_limits = effort
+        self.parameters = np.concatenate(
+            [model.inertias[i].toDynamicParameters() for i in range(1, model.njoints)])
+        self.parameters.setflags(write=False)
+        self.gravity_vector = np.array(model.gravity.linear)
+        self._pool: pin.ModelPool | None = None
+        self.num_threads = max(1, os.cpu_count() or 1)
+
+    def __repr__(self) -> str:
+        return f"Robot({self.name!r}, nq={self.nq}, nv={self.nv}, nu={self.nu}, joints={self.joint_names})"
+
+    # ------------------------------------------------------------------ helpers
+    def _check(self, x: np.ndarray, size: int, what: str) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        if x.ndim == 0 or x.shape[-1] != size:
+            raise ShapeError(f"{what} must have shape (..., {size}) for robot {self.name!r}, got {x.shape}")
+        if not np.all(np.isfinite(x)):
+            raise ShapeError(f"{what} contains NaN or infinite values")
+        return x
+
+    def _inputs(self, *args: tuple[np.ndarray, int, str]) -> tuple[tuple[int, ...], list[np.ndarray]]:
+        """Validate inputs, broadcast their leading dimensions, flatten them to ``(N, size)``."""
+        arrays = [self._check(x, n, w) for x, n, w in args]
+        try:
+            lead = np.broadcast_shapes(*(a.shape[:-1] for a in arrays))
+        except ValueError:
+            raise ShapeError("leading (batch) dimensions do not match: "
+                             + ", ".join(f"{w} {a.shape}" for a, (_, _, w) in zip(arrays, args))) from None
+        flat = [np.ascontiguousarray(np.broadcast_to(a, lead + a.shape[-1:]).reshape(-1, a.shape[-1]))
+                for a in arrays]
+        return lead, flat
+
+    def _loop(self, fn: Callable[..., np.ndarray], lead: tuple[int, ...], flat: list[np.ndarray],
+              out_shape: tuple[int, ...]) -> np.ndarray:
+        n = flat[0].shape[0] if flat else 1
+        out = np.empty((n,) + out_shape)
+        model, data = self.model, self._data
+        for k in range(n):
+            out[k] = fn(model, data, *(a[k] for a in flat))
+        return out.reshape(lead + out_shape)
+
+    def _pool_get(self) -> pin.ModelPool:
+        if self._pool is None:
+            self._pool = pin.ModelPool(self.model, self.num_threads)
+        return self._pool
+
+    def _parallel(self, which: str, lead: tuple[int, ...], flat: list[np.ndarray]) -> np.ndarray:
+        n = flat[0].shape[0]
+        if n < _PARALLEL_MIN:
+            fn = pin.rnea if which == "rnea" else pin.aba
+            return self._loop(lambda m, d, *a: fn(m, d, *a), lead, flat, (self.nv,))
+        cols = [np.asfortranarray(a.T) for a in flat]  # Pinocchio's batched calls take (size, N)
+        out = np.empty((self.nv, n), order="F")
+        fn = pin.rneaInParallel if which == "rnea" else pin.abaInParallel
+        fn(self.num_threads, self._pool_get(), *cols, out)
+        return out.T.reshape(lead + (self.nv,))
+
+    # ------------------------------------------------------------------ dynamics
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Joint-space inertia matrix ``H(q)`` (CRBA), symmetric positive definite.
+
+        Args:
+            q: positions, ``(..., nq)``.
+
+        Returns:
+            ``(..., nv, nv)`` [kg m^2, kg m or kg by entry].
+        """
+        lead, flat = self._inputs((q, self.nq, "q"))
+
+        def crba(model, data, qk):
+            H = pin.crba(model, data, qk)
+            return np.triu(H) + np.triu(H, 1).T
+
+        return self._loop(crba, lead, flat, (self.nv, self.nv))
+
+    def coriolis_matrix(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Pinocchio's Coriolis matrix ``C(q, qd)``, with ``dH/dt - 2 C`` skew-symmetric.
+
+        Args:
+            q: positions, ``(..., nq)``.
+            qd: velocities, ``(..., nv)``.
+
+        Returns:
+            ``(..., nv, nv)``, so that ``C @ qd`` is the Coriolis and centrifugal force [N m or N].
+        """
+        lead, flat = self._inputs((q, self.nq, "q"), (qd, self.nv, "qd"))
+        return self._loop(lambda m, d, qk, vk: pin.computeCoriolisMatrix(m, d, qk, vk).copy(), lead, flat,
+                          (self.nv, self.nv))
+
+    def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """Generalized forces ``tau = H(q) qdd + c(q, qd) + g(q)`` (RNEA).
+
+        Args:
+            q: positions, ``(..., nq)``.
+            qd: velocities, ``(..., nv)``.
+            qdd: accelerations, ``(..., nv)``.
+
+        Returns:
+            ``(..., nv)`` [N m or N].
+        """
+        lead, flat = self._inputs((q, self.nq, "q"), (qd, self.nv, "qd"), (qdd, self.nv, "qdd"))
+        return self._parallel("rnea", lead, flat)
+
+    def coriolis(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Coriolis and centrifugal forces ``c(q, qd) = C(q, qd) qd``, ``(..., nv)`` [N m or N]."""
+        lead, flat = self._inputs((q, self.nq, "q"), (qd, self.nv, "qd"))
+        zero = np.zeros_like(flat[1])
+        return self._parallel("rnea", lead, [flat[0], flat[1], zero]) - self._parallel("rnea", lead, [flat[0], zero, zero])
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """Gravity forces ``g(q) = dV/dq``, ``(..., nv)`` [N m or N]."""
+        lead, flat = self._inputs((q, self.nq, "q"))
+        zero = np.zeros((flat[0].shape[0], self.nv))
+        return self._parallel("rnea", lead, [flat[0], zero, zero])
+
+    def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Accelerations ``qdd = H(q)^-1 (tau - c(q, qd) - g(q))`` (ABA).
+
+        Args:
+            q: positions, ``(..., nq)``.
+            qd: velocities, ``(..., nv)``.
+            tau: generalized forces, ``(..., nv)`` [N m or N]; for actuator inputs use ``u @ B.T``.
+
+        Returns:
+            ``(..., nv)`` [rad/s^2 or m/s^2].
+        """
+        lead, flat = self._inputs((q, self.nq, "q"), (qd, self.nv, "qd"), (tau, self.nv, "tau"))
+        return self._parallel("aba", lead, flat)
+
+    def kinetic_energy(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Kinetic energy ``T = qd^T H(q) qd / 2``, ``(...)`` [J]."""
+        lead, flat = self._inputs((q, self.nq, "q"), (qd, self.nv, "qd"))
+        return self._loop(lambda m, d, qk, vk: pin.computeKineticEnergy(m, d, qk, vk), lead, flat, ())
+
+    def potential_energy(self, q: np.ndarray) -> np.ndarray:
+        """Gravitational potential energy ``V(q)`` (zero at the joint frames' origins), ``(...)`` [J]."""
+        lead, flat = self._inputs((q, self.nq, "q"))
+        return self._loop(lambda m, d, qk: pin.computePotentialEnergy(m, d, qk), lead, flat, ())
+
+    def regressor(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """Joint-torque regressor ``Y(q, qd, qdd)`` with ``Y @ parameters = inverse_dynamics(q, qd, qdd)``.
+
+        Args:
+            q: positions, ``(..., nq)``.
+            qd: velocities, ``(..., nv)``.
+            qdd: accelerations, ``(..., nv)``.
+
+        Returns:
+            ``(..., nv, 10 * nbodies)``; columns ordered as :attr:`parameters`.
+        """
+        lead, flat = self._inputs((q, self.nq, "q"), (qd, self.nv, "qd"), (qdd, self.nv, "qdd"))
+        return self._loop(lambda m, d, *a: pin.computeJointTorqueRegressor(m, d, *a).copy(), lead, flat,
+                          (self.nv, 10 * self.nbodies))
+
+    def frame_position(self, q: np.ndarray, frame: str) -> np.ndarray:
+        """World position of a frame (forward kinematics), ``(..., 3)`` [m].
+
+        Args:
+            q: positions, ``(..., nq)``.
+            frame: a frame name of the model (a link or joint of the URDF).
+        """
+        if not self.model.existFrame(frame):
+            raise ShapeError(f"robot {self.name!r} has no frame {frame!r}")
+        fid = self.model.getFrameId(frame)
+        lead, flat = self._inputs((q, self.nq, "q"))
+
+        def fk(model, data, qk):
+            pin.framesForwardKinematics(model, data, qk)
+            return data.oMf[fid].translation
+
+        return self._loop(fk, lead, flat, (3,))
+
+    def neutral(self) -> np.ndarray:
+        """The neutral configuration, ``(nq,)``."""
+        return np.array(pin.neutral(self.model))
+
+    def with_parameters(self, parameters: np.ndarray) -> Robot:
+        """A copy of this robot with other standard inertial parameters (same kinematics and actuation).
+
+        Args:
+            parameters: ``(10 * nbodies,)``, ordered as :attr:`parameters`.
+        """
+        parameters = np.asarray(parameters, dtype=float)
+        if parameters.shape != (10 * self.nbodies,):
+            raise ShapeError(f"parameters must have shape ({10 * self.nbodies},), got {parameters.shape}")
+        model = self.model.copy()
+        for i in range(1, model.njoints):
+            model.inertias[i] = pin.Inertia.FromDynamicParameters(parameters[10 * (i - 1): 10 * i])
+        return Robot(model, self.name, self.urdf_path, self.urdf_text, self.actuated_joints)
