@@ -1,0 +1,51 @@
+"""Shared fixtures. Numerical warnings from sysid are errors (pyproject's filterwarnings)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import sysid
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def reference_dir() -> Path | None:
+    """The reference data folder: ``$SYSID_REFERENCE_DATA`` or ``../shared/data`` beside the checkout."""
+    env = os.environ.get("SYSID_REFERENCE_DATA")
+    candidates = [Path(env)] if env else []
+    candidates.append(ROOT.parent / "shared" / "data")
+    for c in candidates:
+        if (c / "delan_characters.npz").is_file():
+            return c
+    return None
+
+
+@pytest.fixture(scope="session")
+def reference_data() -> Path:
+    """Path of the reference data; skips with a reason outside CI, fails under ``CI=true`` if absent."""
+    path = reference_dir()
+    if path is None:
+        msg = "reference data not found (set SYSID_REFERENCE_DATA or put it in ../shared/data)"
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(msg + " — required under CI=true")
+        pytest.skip(msg)
+    return path
+
+
+@pytest.fixture(scope="session")
+def reacher() -> sysid.Robot:
+    return sysid.load_robot("reacher")
+
+
+@pytest.fixture(scope="session")
+def cartpole() -> sysid.Robot:
+    return sysid.load_robot("cartpole")
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(0)
