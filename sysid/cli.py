@@ -1,0 +1,146 @@
+"""The ``sysid`` command: thin over the library.
+
+Every user error is a :class:`sysid.SysidError`; the command prints its one line (``error: ...``) on stderr
+and exits with status 1, without a traceback.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from sysid.errors import SysidError
+
+__all__ = ["app", "main"]
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="Identify robot rigid-body dynamics from data and report how physical the result is.")
+console = Console()
+
+
+def _fail(message: str) -> None:
+    Console(stderr=True).print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    raise typer.Exit(code=1)
+
+
+@app.command()
+def robots() -> None:
+    """List the robots sysid knows by name (any .urdf path works too)."""
+    from sysid.robot import BUNDLED, EXAMPLE_ROBOT_DATA
+
+    table = Table("name", "source", "description")
+    for entry in list(BUNDLED.values()) + list(EXAMPLE_ROBOT_DATA.values()):
+        table.add_row(entry.name, entry.source, entry.description)
+    console.print(table)
+
+
+@app.command()
+def inspect(
+    robot: Annotated[str, typer.Argument(help="robot name or .urdf path")],
+    passive: Annotated[Optional[list[str]], typer.Option(help="declare a joint passive (repeatable)")] = None,
+) -> None:
+    """Show a robot's DoF, joints, limits, actuation and inertial parameters."""
+    import numpy as np
+
+    from sysid.robot import load_robot
+
+    r = load_robot(robot, passive=passive)
+    console.print(f"[bold]{r.name}[/]  ({r.urdf_path})")
+    console.print(f"nq = {r.nq}, nv = {r.nv}, nu = {r.nu}   passive: {', '.join(r.passive_joints) or 'none'}")
+    joints = Table("joint", "type", "lower", "upper", "velocity", "effort", "actuated")
+    lo, hi = r.position_limits
+    for k, name in enumerate(r.joint_names):
+        jid = r.model.getJointId(name)
+        iq = r.model.joints[jid].idx_q
+        joints.add_row(name, r.model.joints[jid].shortname(), f"{lo[iq]:.4g}", f"{hi[iq]:.4g}",
+                       f"{r.velocity_limits[k]:.4g}", f"{r.effort_limits[k]:.4g}",
+                       "yes" if name in r.actuated_joints else "no")
+    console.print(joints)
+    console.print("actuation B (tau = B u):")
+    console.print(np.array2string(r.actuation, precision=3))
+    params = Table("body", "m [kg]", "m c [kg m]", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz  [kg m^2, at joint]")
+    for k, name in enumerate(r.joint_names):
+        p = r.parameters[10 * k: 10 * k + 10]
+        params.add_row(name, f"{p[0]:.5g}", np.array2string(p[1:4], precision=4), *(f"{x:.4g}" for x in p[4:]))
+    console.print(params)
+    q = r.neutral()
+    console.print(f"at q = neutral: H =\n{np.array2string(r.mass_matrix(q), precision=4)}\n"
+                  f"g = {np.array2string(r.gravity(q), precision=4)}")
+
+
+@app.command()
+def generate(
+    robot: Annotated[str, typer.Argument(help="robot name or .urdf path")],
+    out: Annotated[Path, typer.Option("--out", help="output Parquet file")],
+    kind: Annotated[Optional[list[str]], typer.Option("--kind", help="trajectory kind (repeatable)")] = None,
+    count: Annotated[int, typer.Option(help="trajectories per kind")] = 5,
+    rate: Annotated[Optional[float], typer.Option(help="sample rate [Hz]")] = None,
+    seed: Annotated[int, typer.Option(help="random seed")] = 0,
+    noise: Annotated[Optional[str], typer.Option(help="sensor noise 'q_std,tau_std', e.g. '1e-3,0.05'")] = None,
+    characters: Annotated[Optional[Path], typer.Option(help="character data file (reacher)")] = None,
+    overwrite: Annotated[bool, typer.Option(help="replace an existing --out file")] = False,
+) -> None:
+    """Generate a dataset: characters (reacher), MPC tasks (cartpole), Fourier excitation (other URDFs)."""
+    from sysid.experiments.defaults import default_dataset, parse_noise
+    from sysid.robot import load_robot
+
+    if out.exists() and not overwrite:
+        _fail(f"{out} exists; pass --overwrite to replace it")
+    r = load_robot(robot)
+    ds = default_dataset(r, kinds=kind, count=count, rate=rate, seed=seed, noise=parse_noise(noise),
+                         characters=characters, progress=True)
+    ds.save(out, overwrite=overwrite)
+    console.print(f"wrote {out}: {ds}")
+
+
+@app.command()
+def identify(
+    robot: Annotated[str, typer.Argument(help="robot name or .urdf path")],
+    data: Annotated[Optional[Path], typer.Option(help="dataset (Parquet from `sysid generate`)")] = None,
+    models: Annotated[str, typer.Option(help="comma-separated identifiers")] = "delan,ffnn,lr",
+    epochs: Annotated[Optional[int], typer.Option(help="training epochs of the networks")] = None,
+    seed: Annotated[int, typer.Option(help="random seed")] = 0,
+    out: Annotated[Optional[Path], typer.Option(help="run directory")] = None,
+    test_kind: Annotated[Optional[list[str]], typer.Option("--test-kind", help="held-out kind (repeatable)")] = None,
+    characters: Annotated[Optional[Path], typer.Option(help="character data file (reacher)")] = None,
+    overwrite: Annotated[bool, typer.Option(help="write into a non-empty --out directory")] = False,
+) -> None:
+    """Fit every identifier, run the diagnostics against the exact model, write the report."""
+    from sysid.experiments.identify import run_identify
+    from sysid.robot import load_robot
+
+    r = load_robot(robot)
+    out = out or Path("runs") / r.name
+    result = run_identify(r, data=data, models=[m.strip() for m in models.split(",") if m.strip()],
+                          epochs=epochs, seed=seed, out=out, test_kinds=test_kind, characters=characters,
+                          overwrite=overwrite, progress=True, console=console)
+    console.print(result.summary.to_string(index=False))
+    console.print(f"report: {result.report}")
+
+
+@app.command()
+def report(run_dir: Annotated[Path, typer.Argument(help="a run directory written by `sysid identify`")]) -> None:
+    """(Re)build report.html and the CSV tables of a run directory."""
+    from sysid.report import report_from_run_dir
+
+    console.print(f"report: {report_from_run_dir(run_dir)}")
+
+
+def main() -> None:
+    """Entry point: run the app, turning sysid errors into one line and exit status 1."""
+    try:
+        app()
+    except SysidError as exc:
+        Console(stderr=True).print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+        sys.exit(1)
+    except KeyboardInterrupt:
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,138 @@
+"""Exact dynamics of sysid.Robot: structure of H, C, g and consistency of the batched calls."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import sysid
+from sysid.errors import ShapeError
+
+ROBOTS = ["reacher", "cartpole", "ur5", "panda"]
+
+
+def random_state(robot: sysid.Robot, rng: np.random.Generator, n: int):
+    lo, hi = robot.position_limits
+    lo, hi = np.maximum(lo, -np.pi), np.minimum(hi, np.pi)
+    q = rng.uniform(lo, hi, size=(n, robot.nq))
+    return q, rng.normal(size=(n, robot.nv)), rng.normal(size=(n, robot.nv))
+
+
+@pytest.fixture(scope="module", params=ROBOTS)
+def robot(request) -> sysid.Robot:
+    return sysid.load_robot(request.param)
+
+
+def test_mass_matrix_symmetric_positive_definite(robot, rng):
+    q, _, _ = random_state(robot, rng, 50)
+    H = robot.mass_matrix(q)
+    assert H.shape == (50, robot.nv, robot.nv)
+    np.testing.assert_array_equal(H, np.swapaxes(H, -1, -2))
+    assert np.linalg.eigvalsh(H).min() > 0
+
+
+def test_hdot_minus_2c_is_skew(robot, rng):
+    q, qd, _ = random_state(robot, rng, 20)
+    eps = 1e-6
+    Hdot = (robot.mass_matrix(q + eps * qd) - robot.mass_matrix(q - eps * qd)) / (2 * eps)
+    N = Hdot - 2 * robot.coriolis_matrix(q, qd)
+    scale = np.abs(Hdot).max() + np.abs(robot.coriolis_matrix(q, qd)).max()
+    assert np.abs(N + np.swapaxes(N, -1, -2)).max() < 1e-6 * scale
+
+
+def test_inverse_dynamics_is_sum_of_terms(robot, rng):
+    q, qd, qdd = random_state(robot, rng, 100)  # 100 > the parallel threshold
+    tau = robot.inverse_dynamics(q, qd, qdd)
+    terms = np.einsum("nij,nj->ni", robot.mass_matrix(q), qdd) + robot.coriolis(q, qd) + robot.gravity(q)
+    np.testing.assert_allclose(tau, terms, atol=1e-9 * (1 + np.abs(tau).max()))
+    np.testing.assert_allclose(robot.coriolis(q, qd), np.einsum("nij,nj->ni", robot.coriolis_matrix(q, qd), qd),
+                               atol=1e-9 * (1 + np.abs(tau).max()))
+
+
+def test_forward_dynamics_inverts_inverse_dynamics(robot, rng):
+    for n in (5, 200):  # per-sample loop and Pinocchio's parallel path
+        q, qd, qdd = random_state(robot, rng, n)
+        tau = robot.inverse_dynamics(q, qd, qdd)
+        np.testing.assert_allclose(robot.forward_dynamics(q, qd, tau), qdd, atol=1e-7)
+
+
+def test_regressor_times_parameters_is_inverse_dynamics(robot, rng):
+    q, qd, qdd = random_state(robot, rng, 30)
+    Y = robot.regressor(q, qd, qdd)
+    assert Y.shape == (30, robot.nv, 10 * robot.nbodies)
+    np.testing.assert_allclose(Y @ robot.parameters, robot.inverse_dynamics(q, qd, qdd), atol=1e-9)
+
+
+def test_energy_balance_along_integrated_trajectory(robot, rng):
+    """d(T + V)/dt = qd^T tau along a trajectory integrated with forward_dynamics (RK4)."""
+    q, qd, _ = random_state(robot, rng, 1)
+    q, qd = q[0], 0.5 * qd[0]
+    dt, steps = 1e-3, 200
+
+    def tau_of(t):
+        return 2.0 * np.sin(3 * t + np.arange(robot.nv))
+
+    def f(t, x):
+        return np.concatenate([x[robot.nv:], robot.forward_dynamics(x[:robot.nv], x[robot.nv:], tau_of(t))])
+
+    x = np.concatenate([q, qd])
+    energy, power, t = [], [], 0.0
+    for _ in range(steps + 1):
+        energy.append(robot.kinetic_energy(x[:robot.nv], x[robot.nv:]) + robot.potential_energy(x[:robot.nv]))
+        power.append(x[robot.nv:] @ tau_of(t))
+        k1 = f(t, x); k2 = f(t + dt / 2, x + dt / 2 * k1); k3 = f(t + dt / 2, x + dt / 2 * k2); k4 = f(t + dt, x + dt * k3)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        t += dt
+    energy, power = np.array(energy), np.array(power)
+    work = np.concatenate([[0.0], np.cumsum((power[1:] + power[:-1]) / 2 * dt)])  # trapezoid
+    scale = 1 + np.abs(energy - energy[0]).max() + np.abs(work).max()
+    assert np.abs((energy - energy[0]) - work).max() < 1e-4 * scale
+
+
+def test_batching_keeps_leading_dimensions(reacher, rng):
+    q = rng.normal(size=(3, 4, 2))
+    assert reacher.mass_matrix(q).shape == (3, 4, 2, 2)
+    assert reacher.inverse_dynamics(q, q, q).shape == (3, 4, 2)
+    assert reacher.gravity(q[0, 0]).shape == (2,)
+    assert reacher.kinetic_energy(q, q).shape == (3, 4)
+    np.testing.assert_allclose(reacher.gravity(q).reshape(-1, 2), reacher.gravity(q.reshape(-1, 2)))
+
+
+@pytest.mark.parametrize("bad", [np.zeros(3), np.zeros((4, 3)), np.array([np.nan, 0.0])])
+def test_bad_shapes_and_nan_are_refused(reacher, bad):
+    with pytest.raises(ShapeError):
+        reacher.mass_matrix(bad)
+
+
+def test_mismatched_batch_dimensions_are_refused(reacher):
+    with pytest.raises(ShapeError, match="leading"):
+        reacher.inverse_dynamics(np.zeros((3, 2)), np.zeros((4, 2)), np.zeros((3, 2)))
+
+
+def test_reacher_reproduces_reference_data(reacher, reference_data):
+    data = np.load(reference_data / "delan_characters.npz", allow_pickle=False)
+    for c in data["labels"]:
+        q, qd, qdd = data[f"{c}/qp"], data[f"{c}/qv"], data[f"{c}/qa"]
+        assert np.abs(reacher.inverse_dynamics(q, qd, qdd) - data[f"{c}/tau"]).max() <= 1e-8
+        assert np.abs(reacher.mass_matrix(q) - data[f"{c}/mass_matrix"]).max() <= 1e-8
+        assert np.abs(reacher.coriolis(q, qd) - data[f"{c}/c"]).max() <= 1e-8
+        assert np.abs(reacher.gravity(q) - data[f"{c}/g"]).max() <= 1e-8
+
+
+def test_cartpole_matches_textbook_equations(cartpole, rng):
+    M, m, lc, L, g0 = 1.0, 0.2, 0.5, 1.0, 9.81
+    inertia = m * L**2 / 12
+    q = rng.uniform(-4, 4, size=(40, 2))
+    qd = rng.normal(size=(40, 2))
+    F = rng.normal(size=40) * 10
+    th, thd = q[:, 1], qd[:, 1]
+    H = np.empty((40, 2, 2))
+    H[:, 0, 0], H[:, 0, 1], H[:, 1, 0], H[:, 1, 1] = M + m, m * lc * np.cos(th), m * lc * np.cos(th), inertia + m * lc**2
+    rhs = np.stack([F + m * lc * np.sin(th) * thd**2, m * g0 * lc * np.sin(th)], axis=-1)
+    qdd_textbook = np.linalg.solve(H, rhs[..., None])[..., 0]
+    np.testing.assert_allclose(cartpole.mass_matrix(q), H, atol=1e-12)
+    np.testing.assert_allclose(cartpole.forward_dynamics(q, qd, F[:, None] @ cartpole.actuation.T), qdd_textbook,
+                               atol=1e-10)
+    # theta = 0 is upright: an unstable equilibrium, falling away from it (g pushes theta further)
+    assert cartpole.gravity(np.array([0.0, 0.1]))[1] < 0
+    np.testing.assert_allclose(cartpole.frame_position(np.array([0.3, 0.0]), "tip"), [0.3, 0.0, 1.0], atol=1e-12)
