@@ -25,7 +25,6 @@ with the derivative index last.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import torch
@@ -33,10 +32,6 @@ import torch.nn.functional as F
 from torch import nn
 
 __all__ = ["LagrangianNet", "ACTIVATIONS"]
-
-
-def _softplus_d(z: torch.Tensor) -> torch.Tensor:
-    return torch.sigmoid(z)
 
 
 def _tanh(z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -100,9 +95,6 @@ class LagrangianNet(nn.Module):
         self.register_buffer("q_mean", torch.zeros(n))
         self.register_buffer("q_std", torch.ones(n))
         n_in = int(n + rev.sum().item())
-        # input feature i -> coordinate, and its kind (0: linear, 1: cos, 2: sin)
-        self._features = [(i, 1) if r else (i, 0) for i, r in enumerate(rev.tolist())] + \
-                         [(i, 2) for i, r in enumerate(rev.tolist()) if r]
         widths = [n_in, *[int(h) for h in hidden]]
         self.layers = nn.ModuleList(nn.Linear(a, b) for a, b in zip(widths[:-1], widths[1:]))
         m = n * (n - 1) // 2
@@ -218,7 +210,3 @@ def cholesky_solve(L: torch.Tensor, rhs: torch.Tensor) -> torch.Tensor:
     """``(L L^T)^-1 rhs`` for lower-triangular ``L`` ``(N, n, n)`` and ``rhs`` ``(N, n)``."""
     y = torch.linalg.solve_triangular(L, rhs.unsqueeze(-1), upper=False)
     return torch.linalg.solve_triangular(L.transpose(1, 2), y, upper=True).squeeze(-1)
-
-
-def _unused() -> float:  # pragma: no cover - keeps math imported for docs tooling
-    return math.pi

@@ -1,0 +1,97 @@
+"""Each robot's default data: characters for the reacher, the MPC tasks for the cartpole, excitation else."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from sysid.errors import DatasetError
+
+__all__ = ["default_dataset", "parse_noise", "find_characters"]
+
+
+def parse_noise(text: str | None) -> dict[str, float] | None:
+    """Parse ``"q_std,tau_std"`` (e.g. ``"1e-3,0.05"``) into keyword arguments of ``add_noise``."""
+    if text is None or text == "":
+        return None
+    try:
+        parts = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise DatasetError(f"--noise takes 'q_std,tau_std' (two numbers), got {text!r}") from None
+    if len(parts) != 2 or min(parts) < 0:
+        raise DatasetError(f"--noise takes two non-negative numbers 'q_std,tau_std', got {text!r}")
+    return {"q_std": parts[0], "tau_std": parts[1]}
+
+
+def find_characters(path: Path | None = None) -> Path:
+    """The character data file: ``path``, else ``$SYSID_REFERENCE_DATA``'s, else the download cache.
+
+    Raises:
+        DatasetError: none is found.
+    """
+    from sysid.data.characters import default_cache_path
+
+    if path is not None:
+        if not Path(path).is_file():
+            raise DatasetError(f"character data file not found: {path}")
+        return Path(path)
+    env = os.environ.get("SYSID_REFERENCE_DATA")
+    candidates = []
+    if env:
+        candidates += [Path(env) / "uci_characters_labelled_half.npz", Path(env) / "delan_characters.npz"]
+    candidates.append(default_cache_path())
+    for c in candidates:
+        if c.is_file():
+            return c
+    raise DatasetError("the reacher's data are handwritten characters: pass --characters FILE "
+                       "(UCI mixoutALL_shifted.mat or a sysid .npz), or fetch the UCI file once with "
+                       "`python -c 'import sysid.data.characters as c; c.download_uci_characters()'`")
+
+
+def default_dataset(robot: Any, kinds: list[str] | None = None, count: int = 5, rate: float | None = None,
+                    seed: int = 0, noise: dict[str, float] | None = None, characters: Path | None = None,
+                    progress: bool = False) -> Any:
+    """Generate the default dataset of ``robot``.
+
+    Args:
+        robot: a :class:`sysid.Robot`.
+        kinds: kinds to generate (cartpole task names, character letters); all by default.
+        count: trajectories per kind (characters: samples per character).
+        rate: sample rate [Hz]; the generator's default if None.
+        seed: random seed.
+        noise: keyword arguments of :func:`sysid.data.noise.add_noise`, or None for clean data.
+        characters: the character data file, for the reacher.
+        progress: show a progress bar.
+
+    Returns:
+        A :class:`sysid.data.Dataset`.
+    """
+    if count < 1:
+        raise DatasetError(f"count must be at least 1, got {count}")
+    if robot.name == "reacher":
+        from sysid.data import characters as ch
+
+        path = find_characters(characters)
+        if path.suffix == ".npz" and ch.is_delan_file(path):
+            ds = ch.read_delan_characters(path, robot)
+            if kinds:
+                ds = ds.select(kinds=kinds)
+        else:
+            records = ch.read_uci_mat(path) if path.suffix == ".mat" else ch.read_uci_npz(path)
+            if kinds:
+                records = [r for r in records if r[0] in kinds]
+            ds = ch.characters_to_dataset(records, robot, rate=rate or 25.0, per_character=count, seed=seed)
+    elif robot.name == "cartpole" and robot.nu == 1 and robot.nv == 2:
+        from sysid.data.cartpole import generate_cartpole
+
+        ds = generate_cartpole(robot, kinds=kinds, count=count, rate=rate or 20.0, seed=seed, progress=progress)
+    else:
+        from sysid.data.excitation import generate_excitation
+
+        ds = generate_excitation(robot, count=count, rate=rate or 100.0, seed=seed, progress=progress)
+    if noise:
+        from sysid.data.noise import add_noise
+
+        ds = add_noise(ds, robot, seed=seed, **noise)
+    return ds

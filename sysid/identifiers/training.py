@@ -1,0 +1,209 @@
+"""The one training loop of the torch identifiers (DeLaN, feed-forward).
+
+Mini-batch Adam over a dict of equally long tensors, with an optional learning-rate schedule, weight decay,
+a validation set with early stopping, atomic checkpoints and a rich progress bar. Deterministic for a given
+seed: the caller seeds the initialization (:func:`seed_everything`), and the shuffling uses its own
+:class:`torch.Generator`.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from sysid.errors import ModelError
+
+__all__ = ["TrainConfig", "TrainResult", "train", "seed_everything", "resolve_device", "save_atomic"]
+
+#: ``loss_fn(module, batch) -> (total loss, {name: float-able part})``.
+LossFn = Callable[[nn.Module, Mapping[str, torch.Tensor]], tuple[torch.Tensor, Mapping[str, torch.Tensor]]]
+
+
+@dataclass
+class TrainConfig:
+    """Options of :func:`train`.
+
+    Attributes:
+        epochs: passes over the training data.
+        batch_size: samples per Adam step (the last, smaller batch of an epoch is kept).
+        lr: initial learning rate.
+        lr_schedule: ``None`` (constant), ``"cosine"`` (to ``lr * lr_final`` at the last epoch) or ``"exp"``
+            (geometric decay to ``lr * lr_final``); updated once per epoch.
+        lr_final: final learning rate as a fraction of ``lr``.
+        weight_decay: Adam's L2 term; equals a ridge ``lambda * theta^T theta`` with ``lambda = wd / 2``.
+        seed: seed of the shuffling generator.
+        patience: with validation data, stop after this many epochs without improvement (``None``: never)
+            and restore the best weights.
+        checkpoint: file written atomically every ``checkpoint_every`` epochs and at the end (``None``: off).
+        checkpoint_every: epochs between checkpoints.
+        progress: show a rich progress bar with the losses.
+        device: ``"cpu"``, ``"cuda"``, ``"cuda:1"`` ...
+    """
+
+    epochs: int = 200
+    batch_size: int = 512
+    lr: float = 1e-3
+    lr_schedule: str | None = None
+    lr_final: float = 0.01
+    weight_decay: float = 0.0
+    seed: int = 0
+    patience: int | None = None
+    checkpoint: str | None = None
+    checkpoint_every: int = 50
+    progress: bool = False
+    device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        if self.epochs < 0 or self.batch_size < 1 or not self.lr > 0:
+            raise ModelError(f"bad training options: epochs={self.epochs}, batch_size={self.batch_size}, "
+                             f"lr={self.lr}")
+        if self.lr_schedule not in (None, "cosine", "exp"):
+            raise ModelError(f"unknown lr_schedule {self.lr_schedule!r}; choose None, 'cosine' or 'exp'")
+
+
+@dataclass
+class TrainResult:
+    """What :func:`train` did: per-epoch mean training losses, validation losses, best epoch, wall time."""
+
+    history: list[dict[str, float]] = field(default_factory=list)
+    val_history: list[float] = field(default_factory=list)
+    best_epoch: int = -1
+    epochs_run: int = 0
+    seconds: float = 0.0
+
+
+def seed_everything(seed: int) -> None:
+    """Seed torch's global generator (weight initialization)."""
+    torch.manual_seed(int(seed))
+
+
+def resolve_device(device: str | None) -> torch.device:
+    """``torch.device`` for ``device``; :class:`ModelError` if CUDA is asked for but missing."""
+    dev = torch.device(device or "cpu")
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ModelError(f"device {device!r} asked for but CUDA is not available")
+    return dev
+
+
+def save_atomic(obj: Any, path: str | Path) -> Path:
+    """``torch.save(obj, path)`` via a temporary file and :func:`os.replace` (never a half-written file)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        torch.save(obj, tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def _lr_factor(cfg: TrainConfig, epoch: int) -> float:
+    if cfg.lr_schedule is None or cfg.epochs <= 1:
+        return 1.0
+    t = epoch / (cfg.epochs - 1)
+    if cfg.lr_schedule == "cosine":
+        return cfg.lr_final + (1.0 - cfg.lr_final) * 0.5 * (1.0 + math.cos(math.pi * t))
+    return cfg.lr_final ** t
+
+
+def train(module: nn.Module, loss_fn: LossFn, data: Mapping[str, torch.Tensor], cfg: TrainConfig,
+          val_data: Mapping[str, torch.Tensor] | None = None) -> TrainResult:
+    """Train ``module`` in place by mini-batch Adam on ``loss_fn``.
+
+    Args:
+        module: the network, already on ``cfg.device``.
+        loss_fn: ``(module, batch) -> (loss, parts)``; ``batch`` holds rows of every tensor in ``data``.
+        data: tensors with the same first dimension ``N`` (on ``cfg.device``).
+        cfg: the options.
+        val_data: optional validation tensors; their loss (no grad) is tracked each epoch.
+
+    Returns:
+        The :class:`TrainResult`. With validation data the best weights are restored at the end.
+
+    Raises:
+        ModelError: empty data, tensors of different lengths, or a non-finite loss.
+    """
+    lengths = {k: v.shape[0] for k, v in data.items()}
+    N = next(iter(lengths.values()), 0)
+    if N == 0 or any(n != N for n in lengths.values()):
+        raise ModelError(f"training data must be non-empty and of one length, got {lengths}")
+    device = next(module.parameters()).device
+    gen = torch.Generator(device="cpu").manual_seed(int(cfg.seed))
+    opt = torch.optim.Adam(module.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    result = TrainResult()
+    best_val, best_state, stale = math.inf, None, 0
+    start = time.perf_counter()
+
+    bar = None
+    if cfg.progress:
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+        bar = Progress(TextColumn("training"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                       TimeElapsedColumn(), TimeRemainingColumn(), TextColumn("{task.fields[losses]}"))
+        task = bar.add_task("train", total=cfg.epochs, losses="")
+        bar.start()
+    try:
+        for epoch in range(cfg.epochs):
+            for group in opt.param_groups:
+                group["lr"] = cfg.lr * _lr_factor(cfg, epoch)
+            module.train()
+            perm = torch.randperm(N, generator=gen).to(device)
+            sums: dict[str, float] = {}
+            steps = 0
+            for i in range(0, N, cfg.batch_size):
+                idx = perm[i:i + cfg.batch_size]
+                batch = {k: v[idx] for k, v in data.items()}
+                loss, parts = loss_fn(module, batch)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                steps += 1
+                sums["loss"] = sums.get("loss", 0.0) + loss.detach()
+                for k, v in parts.items():
+                    sums[k] = sums.get(k, 0.0) + v.detach()
+            record = {k: float(v) / steps for k, v in sums.items()}
+            if not math.isfinite(record["loss"]):
+                raise ModelError(f"training diverged at epoch {epoch} (loss {record['loss']}); lower the lr")
+            result.history.append(record)
+            result.epochs_run = epoch + 1
+            text = " ".join(f"{k}={v:.3g}" for k, v in record.items())
+            if val_data is not None:
+                module.eval()
+                with torch.no_grad():
+                    val = float(loss_fn(module, val_data)[0])
+                result.val_history.append(val)
+                text += f" val={val:.3g}"
+                if val < best_val:
+                    best_val, best_state, stale, result.best_epoch = val, copy.deepcopy(module.state_dict()), 0, epoch
+                else:
+                    stale += 1
+            if bar is not None:
+                bar.update(task, advance=1, losses=text)
+            if cfg.checkpoint and (epoch + 1) % cfg.checkpoint_every == 0:
+                save_atomic({"epoch": epoch + 1, "model": module.state_dict(), "optimizer": opt.state_dict()},
+                            cfg.checkpoint)
+            if cfg.patience is not None and val_data is not None and stale > cfg.patience:
+                break
+    finally:
+        if bar is not None:
+            bar.stop()
+    if best_state is not None:
+        module.load_state_dict(best_state)
+    if result.best_epoch < 0:
+        result.best_epoch = result.epochs_run - 1
+    if cfg.checkpoint:
+        save_atomic({"epoch": result.epochs_run, "model": module.state_dict(), "optimizer": opt.state_dict()},
+                    cfg.checkpoint)
+    module.eval()
+    result.seconds = time.perf_counter() - start
+    return result
