@@ -181,13 +181,14 @@ class Dataset:
         return int(self.frame["traj"].nunique())
 
     def trajectories(self) -> Iterator[Trajectory]:
-        """Iterate over the trajectories, in order."""
+        """Iterate over the trajectories, in order of first appearance."""
         info = self.meta.get("info", {})
-        for tid, part in self.frame.groupby("traj", sort=False):
-            sub = Dataset.__new__(Dataset)
-            sub.meta, sub.frame = self.meta, part
-            yield Trajectory(kind=str(part["kind"].iloc[0]), t=sub.t, q=sub.q, qd=sub.qd, qdd=sub.qdd,
-                             tau=sub.tau, u=sub.u, info=dict(info.get(str(tid), {})))
+        arrays = {name: self.array(name) for name in ("t", *FIELDS)}
+        traj, kinds = self.frame["traj"].to_numpy(), self.frame["kind"].to_numpy()
+        for tid in self.trajectory_ids:
+            rows = np.flatnonzero(traj == tid)
+            yield Trajectory(kind=str(kinds[rows[0]]), info=dict(info.get(str(tid), {})),
+                             **{name: a[rows] for name, a in arrays.items()})
 
     # ------------------------------------------------------------------ selection
     def _subset(self, mask: np.ndarray, what: str) -> Dataset:

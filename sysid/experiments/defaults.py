@@ -30,7 +30,7 @@ def find_characters(path: Path | None = None) -> Path:
     Raises:
         DatasetError: none is found.
     """
-    from sysid.data.characters import default_cache_path
+    from sysid.data.characters import uci_cache_path
 
     if path is not None:
         if not Path(path).is_file():
@@ -40,13 +40,24 @@ def find_characters(path: Path | None = None) -> Path:
     candidates = []
     if env:
         candidates += [Path(env) / "uci_characters_labelled_half.npz", Path(env) / "delan_characters.npz"]
-    candidates.append(default_cache_path())
+    candidates.append(uci_cache_path())
     for c in candidates:
         if c.is_file():
             return c
     raise DatasetError("the reacher's data are handwritten characters: pass --characters FILE "
                        "(UCI mixoutALL_shifted.mat or a sysid .npz), or fetch the UCI file once with "
                        "`python -c 'import sysid.data.characters as c; c.download_uci_characters()'`")
+
+
+def _is_joint_space(path: Path) -> bool:
+    """Whether an ``.npz`` holds joint-space character data (``delan_characters.npz``) or pen-tip records."""
+    import numpy as np
+
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return any(k.endswith("/qp") for k in data.files)
+    except (OSError, ValueError):
+        raise DatasetError(f"{path} is not a readable .npz file") from None
 
 
 def default_dataset(robot: Any, kinds: list[str] | None = None, count: int = 5, rate: float | None = None,
@@ -73,7 +84,7 @@ def default_dataset(robot: Any, kinds: list[str] | None = None, count: int = 5, 
         from sysid.data import characters as ch
 
         path = find_characters(characters)
-        if path.suffix == ".npz" and ch.is_delan_file(path):
+        if path.suffix == ".npz" and _is_joint_space(path):
             ds = ch.read_delan_characters(path, robot)
             if kinds:
                 ds = ds.select(kinds=kinds)
