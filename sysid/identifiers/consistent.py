@@ -17,7 +17,8 @@ physically consistent fit
 .. math::
 
     \min_{\theta, \phi}\ \tfrac1M \lVert W \theta_{\mathrm{all}} - b \rVert^2
-        + \lambda \lVert \theta_{\mathrm{all}} - \theta_{\mathrm{prior}} \rVert^2
+        + \lambda \lVert \theta_{\mathrm{all}} - \theta_{\mathrm{prior}} \rVert^2,
+    \qquad \lambda = w \lVert W \rVert_F^2 / (M p)
     \quad \text{s.t.}\quad J(\theta_i) \succeq \varepsilon 1_4\ (i = 1..n_b),\quad \phi \ge 0
 
 (``theta_all = [theta; phi]``, ``phi`` the friction coefficients, ``M`` the number of rows) is a convex
@@ -30,7 +31,8 @@ log-Cholesky form (``J = U U^T`` with ``U`` upper triangular, exponentiated diag
 non-convex in its coordinates, needs a starting point and only finds a local optimum; it cannot represent a
 singular ``J`` (``eps = 0``) either. The LMI is also fast here: the data enter only through the
 ``p x p`` triangular factor ``R`` of ``W = Q R`` (``||W x - b||^2 = ||R x - Q^T b||^2 + const``), so the
-conic problem has ``p`` rows whatever the number of samples (a few ms to a few hundred ms for 2 to 6 links).
+conic problem has ``p`` rows whatever the number of samples (measured, whole fit on a loaded 2-core machine:
+about 0.15 s for the reacher with 2000 samples, 0.4-0.8 s for the UR5 with 100-2000 samples).
 
 The regularization ``lambda`` picks one realization among the parameter vectors with the same fit (the
 standard parameters are not all identifiable); it is tiny by default and can pull toward a prior (e.g. the
@@ -45,7 +47,8 @@ import numpy as np
 
 from sysid.errors import ModelError
 
-__all__ = ["pseudo_inertia", "pseudo_inertia_eigenvalues", "ConsistentSolution", "solve_consistent"]
+__all__ = ["pseudo_inertia", "pseudo_inertia_eigenvalues", "ConsistentSolution", "solve_consistent",
+           "realizability_margin"]
 
 
 def pseudo_inertia(theta: np.ndarray) -> np.ndarray:
@@ -110,7 +113,7 @@ class ConsistentSolution:
 
 
 def solve_consistent(R: np.ndarray, z: np.ndarray, n_rows: int, nbodies: int, friction_nonneg: np.ndarray,
-                     prior: np.ndarray | None = None, weight: float = 1e-6, epsilon: float = 1e-8,
+                     prior: np.ndarray | None = None, weight: float = 1e-10, epsilon: float = 1e-8,
                      solver: str = "CLARABEL") -> ConsistentSolution:
     r"""Solve the LMI-constrained least squares of the module docstring.
 
@@ -122,7 +125,8 @@ def solve_consistent(R: np.ndarray, z: np.ndarray, n_rows: int, nbodies: int, fr
         nbodies: number of bodies.
         friction_nonneg: ``(p - 10 * nbodies,)`` bool: which friction coefficients must be ``>= 0``.
         prior: ``(p,)`` parameters the regularization pulls toward (default zeros).
-        weight: ``lambda`` [1/(parameter unit)^2 in (N m)^2] of the regularization.
+        weight: relative weight ``w`` of the regularization: ``lambda = w ||R||_F^2 / (M p)``, i.e. relative to
+            the mean squared column norm of ``W / sqrt(M)`` (so it is dimensionless and independent of ``N``).
         epsilon: margin ``eps`` [kg m^2] of ``J >= eps 1``.
         solver: cvxpy solver name (``"CLARABEL"`` or ``"SCS"``).
 
@@ -138,7 +142,8 @@ def solve_consistent(R: np.ndarray, z: np.ndarray, n_rows: int, nbodies: int, fr
     prior = np.zeros(p) if prior is None else np.asarray(prior, dtype=float)
     x = cp.Variable(p)
     scale = 1.0 / np.sqrt(max(n_rows, 1))
-    objective = cp.sum_squares(scale * R @ x - scale * z) + weight * cp.sum_squares(x - prior)
+    lam = weight * float(np.sum(R ** 2)) / (max(n_rows, 1) * p)  # relative to the mean column power
+    objective = cp.sum_squares(scale * R @ x - scale * z) + lam * cp.sum_squares(x - prior)
     cons = [_pseudo_inertia_expr(x[10 * i: 10 * i + 10]) >> epsilon * np.eye(4) for i in range(nbodies)]
     nonneg = np.flatnonzero(np.asarray(friction_nonneg, dtype=bool))
     if nonneg.size:
@@ -157,3 +162,39 @@ def solve_consistent(R: np.ndarray, z: np.ndarray, n_rows: int, nbodies: int, fr
             return ConsistentSolution(theta, str(prob.status), name, float(prob.value), float(eig.min()))
         tried.append(f"{name}: status {prob.status}")
     raise ModelError("physically consistent fit failed (" + "; ".join(tried) + ")")
+
+
+def realizability_margin(projection: np.ndarray, theta_base: np.ndarray, nbodies: int, cap: float = 1.0,
+                         solver: str = "CLARABEL") -> float:
+    r"""How physically realizable base parameters are: ``max t`` s.t. some full ``x`` has ``P x = theta_b``
+    and ``J(x_i) >= t 1_4`` for every body (``t <= cap``).
+
+    A negative margin means *no* physically consistent set of standard parameters reproduces these base
+    parameters (so no choice of the unidentifiable parameters can make them physical), which is stronger
+    than one realization having a non-positive-definite pseudo-inertia.
+
+    Args:
+        projection: ``(r, p)`` the map ``P`` from full to base parameters (``theta_b = P theta``).
+        theta_base: ``(r,)``.
+        nbodies: number of bodies (the first ``10 nbodies`` columns are inertial; friction is free).
+        cap: upper bound on ``t`` [kg m^2] (the margin is unbounded when a body is unconstrained).
+
+    Returns:
+        The margin ``t`` [kg m^2].
+
+    Raises:
+        ModelError: the solver fails.
+    """
+    import cvxpy as cp
+
+    x, t = cp.Variable(projection.shape[1]), cp.Variable()
+    cons = [projection @ x == theta_base, t <= cap]
+    cons += [_pseudo_inertia_expr(x[10 * i: 10 * i + 10]) >> t * np.eye(4) for i in range(nbodies)]
+    prob = cp.Problem(cp.Maximize(t), cons)
+    try:
+        prob.solve(solver=solver)
+    except cp.error.SolverError as exc:
+        raise ModelError(f"realizability check failed: {exc}") from None
+    if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+        raise ModelError(f"realizability check failed: solver status {prob.status}")
+    return float(t.value)
