@@ -13,8 +13,8 @@ import pinocchio as pin
 
 from sysid.identifiers.base import NotAvailable
 
-__all__ = ["OK", "NOT_AVAILABLE", "integrate", "difference", "call", "failure", "status_of", "subsample", "mass_matrix_dot",
-           "joint_names_u", "trajectory_slices", "ReferenceModel", "coriolis_matrix_fn"]
+__all__ = ["OK", "NOT_AVAILABLE", "integrate", "difference", "call", "failure", "subsample", "mass_matrix_dot",
+           "joint_names_u", "trajectory_slices", "reference_model", "coriolis_matrix_fn", "simulate"]
 
 OK = "ok"
 NOT_AVAILABLE = "not available"
@@ -76,11 +76,6 @@ def failure(exc: BaseException) -> str:
     return f"failed: {type(exc).__name__}: {text}"
 
 
-def status_of(model: Any, *quantities: str) -> str:
-    """``"ok"`` if ``model.has(q)`` for every quantity, else ``"not available"``."""
-    return OK if all(model.has(q) for q in quantities) else NOT_AVAILABLE
-
-
 def subsample(n: int, max_samples: int | None, seed: int) -> np.ndarray:
     """Sorted indices of at most ``max_samples`` of ``n`` samples (all of them if ``max_samples`` is None)."""
     if max_samples is None or n <= max_samples:
@@ -123,7 +118,7 @@ def trajectory_slices(dataset: Any) -> list[tuple[int, np.ndarray]]:
     return [(int(tid), np.flatnonzero(traj == tid)) for tid in dataset.trajectory_ids]
 
 
-def ReferenceModel(robot: Any, label: str = "reference (exact)") -> Any:
+def reference_model(robot: Any, label: str = "reference (exact)") -> Any:
     """The robot's exact dynamics as a model named ``label`` (rows of the reference in the tables)."""
     from sysid.identifiers.exact import ExactModel
 
@@ -141,3 +136,83 @@ def coriolis_matrix_fn(model: Any) -> Callable[[np.ndarray, np.ndarray], np.ndar
     if isinstance(model, ExactModel):
         return model.robot.coriolis_matrix
     return None
+
+
+def simulate(forward: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray], robot: Any, q0: np.ndarray,
+             qd0: np.ndarray, inputs: np.ndarray, intervals: np.ndarray, substeps: int = 10,
+             max_state: float = 1e6) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
+    """Integrate ``q̈ = forward(q, q̇, u)`` for a batch of ``B`` initial states with classical RK4.
+
+    The input is held constant (zero-order hold) over each interval: ``u = inputs[k]`` on
+    ``[t_k, t_k + intervals[k])``, each interval taken in ``substeps`` RK4 steps of ``h = intervals[k] / substeps``.
+    Positions advance with ``⊕`` (so continuous joints stay on their circle). A member whose state becomes
+    non-finite or exceeds ``max_state`` in absolute value (a runaway) is stopped: its later records are NaN and
+    its status is ``"diverged"``; the other members go on.
+
+    Args:
+        forward: batched forward dynamics ``(B, nq), (B, nv), (B, nu) -> (B, nv)``.
+        robot: gives the configuration space.
+        q0: ``(B, nq)`` initial positions; qd0: ``(B, nv)`` initial velocities.
+        inputs: ``(K, B, nu)`` inputs per interval.
+        intervals: ``(K,)`` interval lengths [s].
+        substeps: RK4 steps per interval.
+        max_state: runaway bound on ``|q|`` and ``|q̇|``.
+
+    Returns:
+        ``(q, qd, alive, status)``: ``q (K+1, B, nq)``, ``qd (K+1, B, nv)`` at the interval boundaries (NaN after
+        a member stopped), ``alive (K+1, B)`` bool, and per member ``"ok"``, ``"diverged"`` or
+        ``"failed: ..."`` (the model raised; all members then stop). :class:`NotAvailable` propagates.
+    """
+    q0 = np.array(q0, dtype=float)
+    qd0 = np.array(qd0, dtype=float)
+    K, B = len(intervals), q0.shape[0]
+    qs = np.full((K + 1, B, robot.nq), np.nan)
+    vs = np.full((K + 1, B, robot.nv), np.nan)
+    alive = np.zeros((K + 1, B), dtype=bool)
+    status = [OK] * B
+    qs[0], vs[0], alive[0] = q0, qd0, True
+    q, v = q0.copy(), qd0.copy()
+    live = np.ones(B, dtype=bool)
+
+    def bad_rows(a: np.ndarray) -> np.ndarray:
+        return ~np.all(np.isfinite(a), axis=-1) | np.any(np.abs(a) > max_state, axis=-1)
+
+    def f(qq: np.ndarray, vv: np.ndarray, uu: np.ndarray) -> np.ndarray:
+        bad = bad_rows(qq) | bad_rows(vv) | ~live
+        qq = np.where(bad[:, None], q0, qq)
+        vv = np.where(bad[:, None], qd0, vv)
+        a = np.asarray(forward(qq, vv, uu), dtype=float).reshape(B, robot.nv)
+        a[bad] = np.nan
+        return a
+
+    with np.errstate(all="ignore"):
+        for k in range(K):
+            h = float(intervals[k]) / substeps
+            u = inputs[k]
+            try:
+                for _ in range(substeps):
+                    a1 = f(q, v, u)
+                    q2, v2 = integrate(robot, q, 0.5 * h * v), v + 0.5 * h * a1
+                    a2 = f(q2, v2, u)
+                    q3, v3 = integrate(robot, q, 0.5 * h * v2), v + 0.5 * h * a2
+                    a3 = f(q3, v3, u)
+                    q4, v4 = integrate(robot, q, h * v3), v + h * a3
+                    a4 = f(q4, v4, u)
+                    q = integrate(robot, q, h / 6.0 * (v + 2 * v2 + 2 * v3 + v4))
+                    v = v + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+                    dead = live & (bad_rows(q) | bad_rows(v))
+                    for b in np.flatnonzero(dead):
+                        status[b] = "diverged"
+                    live &= ~dead
+                    q = np.where(live[:, None], q, q0)
+                    v = np.where(live[:, None], v, qd0)
+            except NotAvailable:
+                raise
+            except Exception as exc:  # the model broke: stop everyone still running
+                for b in np.flatnonzero(live):
+                    status[b] = failure(exc)
+                live[:] = False
+            qs[k + 1][live], vs[k + 1][live], alive[k + 1] = q[live], v[live], live
+            if not live.any():
+                break
+    return qs, vs, alive, status

@@ -1,0 +1,163 @@
+"""Physics-consistency diagnostics of identified models, against the robot's exact (Pinocchio) dynamics.
+
+Pure numerics: every function takes ``(model, dataset, robot, ...)`` — a fitted
+:class:`sysid.identifiers.Model`, a :class:`sysid.data.Dataset` and the exact :class:`sysid.Robot` — and
+returns a tidy :class:`pandas.DataFrame` with a ``model`` column (``model.name``) and a ``status`` column.
+A diagnostic that does not apply to a model (it lacks the quantity) gives rows with status
+``"not available"`` and NaN values; it never raises and never fakes a number. Nothing here plots or writes.
+
+Modules: :mod:`~sysid.diagnostics.torque` (prediction error), :mod:`~sysid.diagnostics.split`
+(``H q̈ / c / g`` and ``Ĥ`` errors), :mod:`~sysid.diagnostics.definiteness` (eigenvalues of ``Ĥ``),
+:mod:`~sysid.diagnostics.energy` (power balance, free-rollout drift), :mod:`~sysid.diagnostics.structure`
+(skew-symmetry of ``Ḣ − 2C``), :mod:`~sysid.diagnostics.rollout` (input-driven rollouts).
+:func:`run_all` runs them all; :func:`summary_table` ranks the models.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from sysid.diagnostics._common import NOT_AVAILABLE, OK, reference_model
+from sysid.diagnostics.definiteness import (definiteness, mass_matrix_eigenvalues, sample_positions,
+                                            summarize_definiteness)
+from sysid.diagnostics.energy import free_energy_drift, power_balance, power_residual_series, summarize_power
+from sysid.diagnostics.rollout import DEFAULT_THRESHOLD, rollout_error, rollouts, summarize_rollouts
+from sysid.diagnostics.split import SPLIT_TERMS, force_split_error, mass_matrix_error, split_terms
+from sysid.diagnostics.structure import skew_symmetry
+from sysid.diagnostics.torque import torque_error
+
+__all__ = ["torque_error", "force_split_error", "mass_matrix_error", "split_terms", "SPLIT_TERMS",
+           "mass_matrix_eigenvalues", "definiteness", "summarize_definiteness", "sample_positions",
+           "power_residual_series", "power_balance", "summarize_power", "free_energy_drift", "skew_symmetry",
+           "rollout_error", "summarize_rollouts", "rollouts", "DEFAULT_THRESHOLD", "run_all", "summary_table",
+           "TABLES", "NOT_AVAILABLE", "OK", "REFERENCE_LABEL"]
+
+#: label of the exact robot's rows (rollouts and structure) added by :func:`run_all` with ``reference=True``.
+REFERENCE_LABEL = "reference (exact)"
+
+#: the tables :func:`run_all` returns, and what they hold.
+TABLES = {
+    "torque": "MSE / nMSE of u and tau per joint and overall (torque_error)",
+    "split": "error of H qdd, c, g per joint (force_split_error)",
+    "mass_matrix": "relative Frobenius error of H (mass_matrix_error)",
+    "eigenvalues": "lambda_min, lambda_max, cond of H per position (mass_matrix_eigenvalues)",
+    "definiteness": "lambda_min, condition number, violations per model and set (summarize_definiteness)",
+    "power_series": "power-balance residual per sample (power_residual_series)",
+    "power": "RMS power-balance residual, normalized (summarize_power)",
+    "energy_drift": "energy drift of free (u = 0) rollouts (free_energy_drift)",
+    "structure": "skew-symmetry of Hdot - 2C and the energy identity (skew_symmetry)",
+    "rollout": "position error over time of input-driven rollouts (rollout_error)",
+    "rollout_summary": "time to threshold, final and max error per trajectory (summarize_rollouts)",
+}
+
+
+def run_all(models: Sequence[Any], dataset: Any, robot: Any, *, train: Any = None,
+            threshold: float = DEFAULT_THRESHOLD, reference: bool = True, n_limits: int = 1000,
+            max_samples: int | None = 5000, substeps: int = 10, max_trajectories: int | None = None,
+            drift_states: int = 3, drift_duration: float = 1.0, drift_dt: float = 1e-3,
+            seed: int = 0) -> dict[str, pd.DataFrame]:
+    """Run every diagnostic on every model.
+
+    Args:
+        models: fitted models (their names should be distinct).
+        dataset: the evaluation (test) dataset.
+        robot: the exact robot.
+        train: optionally the training dataset: adds ``split = "train"`` rows to the torque table.
+        threshold: rollout error threshold [rad or m].
+        reference: add the exact robot, labelled :data:`REFERENCE_LABEL`, to the rollout and structure tables.
+        n_limits: positions drawn across the joint limits for the eigenvalues.
+        max_samples: cap on the samples used by the split, eigenvalue and structure diagnostics.
+        substeps: RK4 steps per sample interval in the rollouts.
+        max_trajectories: roll out only the first this many test trajectories (None: all).
+        drift_states, drift_duration, drift_dt: starts, length [s] and RK4 step [s] of the free rollouts.
+        seed: seed of every random subset and draw.
+
+    Returns:
+        ``{name: DataFrame}`` for the names in :data:`TABLES`, each the concatenation over the models.
+    """
+    models = list(models)
+    ref = [reference_model(robot, REFERENCE_LABEL)] if reference else []
+    out: dict[str, list[pd.DataFrame]] = {k: [] for k in TABLES}
+    for m in models:
+        if train is not None:
+            out["torque"].append(torque_error(m, train, robot, split="train"))
+        out["torque"].append(torque_error(m, dataset, robot, split="test"))
+        out["split"].append(force_split_error(m, dataset, robot, max_samples, seed))
+        out["mass_matrix"].append(mass_matrix_error(m, dataset, robot, max_samples, seed))
+        out["eigenvalues"].append(mass_matrix_eigenvalues(m, dataset, robot, n_limits, max_samples, seed))
+        out["power_series"].append(power_residual_series(m, dataset, robot))
+        out["energy_drift"].append(free_energy_drift(m, dataset, robot, drift_states, drift_duration, drift_dt, seed))
+    for m in models + ref:
+        out["structure"].append(skew_symmetry(m, dataset, robot, max_samples, seed))
+        out["rollout"].append(rollout_error(m, dataset, robot, substeps, max_trajectories=max_trajectories))
+    tables = {k: pd.concat(v, ignore_index=True) for k, v in out.items() if v}
+    tables["definiteness"] = summarize_definiteness(tables["eigenvalues"])
+    tables["power"] = summarize_power(tables["power_series"])
+    tables["rollout_summary"] = summarize_rollouts(tables["rollout"], threshold)
+    return {k: tables[k] for k in TABLES if k in tables}
+
+
+def _value(frame: pd.DataFrame | None, model: str, column: str, how: str = "first",
+           statuses: tuple[str, ...] = (OK,), **where: Any) -> Any:
+    """One number for ``model`` from ``frame`` (rows filtered by ``where``), or ``"n/a"``."""
+    if frame is None or frame.empty:
+        return "n/a"
+    g = frame[frame["model"] == model]
+    for k, v in where.items():
+        g = g[g[k] == v]
+    g = g[g["status"].isin(statuses)]
+    vals = pd.to_numeric(g[column], errors="coerce").to_numpy(dtype=float)
+    vals = vals[~np.isnan(vals)]
+    if len(vals) == 0:
+        return "n/a"
+    return float({"first": vals[0], "min": vals.min(), "max": vals.max(), "sum": vals.sum(),
+                  "median": np.median(vals)}[how])
+
+
+def summary_table(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """One row per model, ranked by the overall test MSE of the actuator inputs ``u``.
+
+    Columns: ``rank, model, u_mse, u_nmse, tau_mse, H_frob_rel, lambda_min, pd_violations, power_residual,
+    energy_drift, skew_residual, energy_identity, rollout_time_to_threshold, rollout_final_error`` — the overall
+    test ``u`` MSE and nMSE and ``tau`` MSE; the mean relative Frobenius error of ``Ĥ``; the smallest ``λ_min``
+    and the total count of ``λ_min ≤ 0`` over the data and the limits; the normalized power residual; the median
+    free-rollout drift; the skew and energy-identity residuals; the median rollout time to threshold [s]
+    (``inf``: never exceeded) and final error. ``"n/a"`` where the diagnostic is not available for the model.
+    Models absent from the torque table (the exact reference rows) are left out.
+    """
+    torque = tables.get("torque")
+    if torque is None or torque.empty:
+        return pd.DataFrame(columns=["rank", "model"])
+    split = "test" if (torque["split"] == "test").any() else torque["split"].iloc[0]
+    names = list(dict.fromkeys(torque["model"]))
+    rows = []
+    for name in names:
+        t = dict(split=split, joint="all")
+        eig = tables.get("definiteness")
+        rows.append({
+            "model": name,
+            "u_mse": _value(torque, name, "mse", quantity="u", **t),
+            "u_nmse": _value(torque, name, "nmse", quantity="u", **t),
+            "tau_mse": _value(torque, name, "mse", quantity="tau", **t),
+            "H_frob_rel": _value(tables.get("mass_matrix"), name, "frob_rel_mean"),
+            "lambda_min": _value(eig, name, "lambda_min", "min"),
+            "pd_violations": _value(eig, name, "violations", "sum"),
+            "power_residual": _value(tables.get("power"), name, "normalized"),
+            "energy_drift": _value(tables.get("energy_drift"), name, "drift_rel", "median"),
+            "skew_residual": _value(tables.get("structure"), name, "residual", check="skew"),
+            "energy_identity": _value(tables.get("structure"), name, "residual", check="energy-identity"),
+            "rollout_time_to_threshold": _value(tables.get("rollout_summary"), name, "time_to_threshold", "median",
+                                                        statuses=(OK, "diverged")),
+            "rollout_final_error": _value(tables.get("rollout_summary"), name, "final_error", "median"),
+        })
+    frame = pd.DataFrame(rows)
+    key = pd.to_numeric(frame["u_mse"], errors="coerce")
+    frame = frame.iloc[np.argsort(key.fillna(np.inf).to_numpy(), kind="stable")].reset_index(drop=True)
+    frame.insert(0, "rank", np.arange(1, len(frame) + 1))
+    if "pd_violations" in frame:
+        frame["pd_violations"] = [int(v) if isinstance(v, float) else v for v in frame["pd_violations"]]
+    return frame

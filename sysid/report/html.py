@@ -1,0 +1,254 @@
+"""The self-contained HTML report and its CSV tables.
+
+:func:`write_report` writes ``RUN_DIR/report.html`` — one file, figures embedded as base64 PNG data URIs, tables
+as HTML, inline CSS and one tiny inline script, nothing fetched from a network or another file — and every
+table as ``RUN_DIR/tables/<name>.csv``. Each file is written atomically (a temporary file in the same folder,
+then :func:`os.replace`); no other file of the run directory is touched.
+
+The inline script sets ``document.body.dataset.imagesLoaded = "<loaded>/<total>"`` (images ``complete`` with a
+``naturalWidth > 0``) on the window's ``load`` event, so a headless browser can check that every figure
+decoded.
+
+:func:`report_from_run_dir` rebuilds the report from a run directory (what ``sysid report RUN_DIR`` calls).
+"""
+
+from __future__ import annotations
+
+import base64
+import datetime as _dt
+import html
+import io
+import json
+import os
+import tempfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from sysid.errors import ModelError, SysidError
+
+__all__ = ["write_report", "report_from_run_dir", "figure_to_png", "REPORT_NAME", "TABLES_DIR"]
+
+REPORT_NAME = "report.html"
+TABLES_DIR = "tables"
+_MAX_HTML_ROWS = 200  # longer tables show their first rows in the HTML; the CSV has them all
+
+_CSS = """
+body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,Helvetica,Arial,sans-serif;margin:2em auto;max-width:1200px;
+color:#222;line-height:1.4;padding:0 1em}
+h1{font-size:1.6em}h2{font-size:1.25em;border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:2em}
+table.df{border-collapse:collapse;font-size:.82em;margin:.5em 0}
+table.df th,table.df td{border:1px solid #ddd;padding:.2em .5em;text-align:right}
+table.df th{background:#f3f3f3}table.df tr:nth-child(even){background:#fafafa}
+figure{margin:1em 0}figure img{max-width:100%;height:auto;border:1px solid #eee}
+figcaption{font-size:.85em;color:#555}pre{background:#f6f6f6;padding:.6em;overflow-x:auto;font-size:.8em}
+.note{color:#666;font-size:.85em}details{margin:.4em 0}
+"""
+
+_SCRIPT = """
+window.addEventListener("load", function () {
+  var imgs = document.images, ok = 0;
+  for (var i = 0; i < imgs.length; i++) { if (imgs[i].complete && imgs[i].naturalWidth > 0) { ok++; } }
+  document.body.dataset.imagesLoaded = ok + "/" + imgs.length;
+});
+"""
+
+_CAPTIONS = {
+    "torques": "Predicted vs recorded actuator inputs on a test trajectory.",
+    "split": "Inertial H q̈, Coriolis/centrifugal c and gravity g terms of each model vs the exact ones.",
+    "eigenvalues": "Smallest eigenvalue of Ĥ on the test data and across the joint limits (≤ 0: not positive definite).",
+    "energy": "Power-balance residual dÊ/dt − q̇ᵀτ and free-rollout energy drift.",
+    "rollouts": "Position error of rollouts from the test trajectories' initial states, driven by the recorded inputs.",
+}
+
+
+def figure_to_png(fig: Any, dpi: int = 100) -> bytes:
+    """PNG bytes of a matplotlib figure."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    return buf.getvalue()
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _table_html(frame: pd.DataFrame) -> str:
+    shown = frame if len(frame) <= _MAX_HTML_ROWS else frame.head(20)
+    out = shown.to_html(index=False, classes="df", border=0, na_rep="NaN", float_format=lambda x: f"{x:.4g}",
+                        escape=True)
+    if len(frame) > _MAX_HTML_ROWS:
+        out += f'<p class="note">first 20 of {len(frame)} rows; all in the CSV file.</p>'
+    return out
+
+
+def _json(obj: Any) -> str:
+    return json.dumps(obj, indent=2, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
+
+
+def _provenance_html(provenance: Mapping[str, Any]) -> str:
+    parts = []
+    for key, meta in provenance.items():
+        if isinstance(meta, Mapping):
+            rows = []
+            for k, v in meta.items():
+                if k == "info" and isinstance(v, Mapping):
+                    v = f"{len(v)} trajectories (per-trajectory facts in the dataset file)"
+                elif isinstance(v, (Mapping, list, tuple)):
+                    v = json.dumps(v, default=str)
+                rows.append(f"<tr><th>{html.escape(str(k))}</th><td style='text-align:left'>{html.escape(str(v))}</td></tr>")
+            parts.append(f"<h3>{html.escape(str(key))}</h3><table class='df'>{''.join(rows)}</table>")
+        else:
+            parts.append(f"<p><b>{html.escape(str(key))}</b>: {html.escape(str(meta))}</p>")
+    return "".join(parts) or "<p class='note'>none recorded</p>"
+
+
+def _render(tables: Mapping[str, pd.DataFrame], images: list[tuple[str, str, bytes]], config: Mapping[str, Any],
+            provenance: Mapping[str, Any], title: str) -> str:
+    body = [f"<h1>{html.escape(title)}</h1>",
+            f"<p class='note'>generated {_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} by sysid; "
+            f"tables as CSV in <code>{TABLES_DIR}/</code></p>"]
+    if "summary" in tables:
+        body += ["<h2>Summary (ranked by test MSE of u)</h2>", _table_html(tables["summary"]),
+                 "<p class='note'>n/a: the model does not have the quantity this diagnostic needs. "
+                 "rollout_time_to_threshold = inf: the error never exceeded the threshold.</p>"]
+    body += ["<h2>Figures</h2>"]
+    for name, caption, png in images:
+        b64 = base64.b64encode(png).decode("ascii")
+        body.append(f"<figure id='fig-{html.escape(name)}'><img alt='{html.escape(name)}' "
+                    f"src='data:image/png;base64,{b64}'><figcaption>{html.escape(caption)}</figcaption></figure>")
+    body += ["<h2>Configuration</h2>", f"<pre>{html.escape(_json(dict(config)))}</pre>",
+             "<h2>Data provenance</h2>", _provenance_html(provenance), "<h2>Tables</h2>"]
+    for name, frame in tables.items():
+        if name == "summary":
+            continue
+        body.append(f"<details><summary><b>{html.escape(name)}</b> ({len(frame)} rows, "
+                    f"<code>{TABLES_DIR}/{html.escape(name)}.csv</code>)</summary>{_table_html(frame)}</details>")
+    return ("<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
+            "<meta name='viewport' content='width=device-width, initial-scale=1'>"
+            f"<title>{html.escape(title)}</title><style>{_CSS}</style></head>\n<body>\n"
+            + "\n".join(body) + f"\n<script>{_SCRIPT}</script>\n</body></html>\n")
+
+
+def write_report(run_dir: str | Path, tables: Mapping[str, pd.DataFrame], figures: Mapping[str, Any] | Sequence[Any],
+                 config: Mapping[str, Any], provenance: Mapping[str, Any]) -> Path:
+    """Write ``run_dir/report.html`` and ``run_dir/tables/<name>.csv``.
+
+    Args:
+        run_dir: the run directory (created if missing).
+        tables: ``{name: DataFrame}``, e.g. :func:`sysid.diagnostics.run_all`'s; a ``"summary"`` table is added
+            with :func:`sysid.diagnostics.summary_table` if absent (and a ``"torque"`` table is present).
+        figures: ``{name: matplotlib Figure}`` (or a sequence of figures), embedded as PNG in this order.
+        config: the run's configuration (shown as JSON).
+        provenance: the data's provenance, e.g. ``{"train": train.meta, "test": test.meta}``.
+
+    Returns:
+        The path of ``report.html``.
+    """
+    from sysid.diagnostics import summary_table
+
+    run_dir = Path(run_dir)
+    tables = dict(tables)
+    if "summary" not in tables and "torque" in tables:
+        tables = {"summary": summary_table(tables), **tables}
+    items = figures.items() if isinstance(figures, Mapping) else ((f"figure{i + 1}", f) for i, f in enumerate(figures))
+    images = [(str(name), _CAPTIONS.get(str(name), str(name)), figure_to_png(fig)) for name, fig in items]
+    robot_name = config.get("robot") or next((m.get("robot") for m in provenance.values()
+                                              if isinstance(m, Mapping) and m.get("robot")), "")
+    title = f"sysid report — {robot_name}" if robot_name else "sysid report"
+    text = _render(tables, images, config, provenance, title)
+    for name, frame in tables.items():
+        _atomic_write(run_dir / TABLES_DIR / f"{name}.csv", frame.to_csv(index=False).encode())
+    path = run_dir / REPORT_NAME
+    _atomic_write(path, text.encode("utf-8"))
+    return path
+
+
+def _load(load_model: Any, directory: Path) -> Any:
+    """``load_model(directory)``; if its type is not registered yet, import every identifier module listed in
+    :data:`sysid.identifiers.registry.IDENTIFIERS` (which registers their model types) and try once more."""
+    try:
+        return load_model(directory)
+    except ModelError as exc:
+        if "unknown or missing model type" not in str(exc):
+            raise
+    import importlib
+
+    from sysid.identifiers.registry import IDENTIFIERS
+
+    for module in sorted({entry[0] for entry in IDENTIFIERS.values()}):
+        try:
+            importlib.import_module(f"sysid.identifiers.{module}")
+        except ImportError:
+            continue
+    return load_model(directory)
+
+
+def report_from_run_dir(run_dir: str | Path, **options: Any) -> Path:
+    """Rebuild the report of a run directory: load its models and data, run the diagnostics, write the report.
+
+    Layout read: ``run_dir/config.json`` (the run's configuration; its optional ``"diagnostics"`` mapping gives
+    keyword arguments of :func:`sysid.diagnostics.run_all`), ``run_dir/models/<name>/`` (models saved with
+    :meth:`sysid.identifiers.Model.save`), ``run_dir/data/train.parquet`` (optional) and
+    ``run_dir/data/test.parquet``. The exact reference robot is the one saved with the first model (its URDF);
+    the test data must match it. Models come in the order of ``config["models"]`` (then by directory name);
+    models whose names collide are renamed after their directory.
+
+    Args:
+        run_dir: the run directory.
+        **options: override ``run_all`` keyword arguments (``threshold``, ``n_limits``, ...).
+
+    Returns:
+        The path of the written ``report.html``.
+
+    Raises:
+        SysidError: missing or malformed ``config.json``; ModelError: no or unloadable models;
+            DatasetError: missing, malformed or mismatched data.
+    """
+    from sysid.data import Dataset
+    from sysid.diagnostics import run_all
+    from sysid.identifiers import load_model
+    from sysid.report.figures import make_figures
+
+    run_dir = Path(run_dir)
+    cfg_path = run_dir / "config.json"
+    if not cfg_path.is_file():
+        raise SysidError(f"{run_dir} is not a run directory (config.json missing)")
+    try:
+        config = json.loads(cfg_path.read_text())
+    except json.JSONDecodeError:
+        raise SysidError(f"{cfg_path} is not valid JSON") from None
+    if not isinstance(config, dict):
+        raise SysidError(f"{cfg_path} must hold a JSON object")
+    model_dirs = sorted(p for p in (run_dir / "models").glob("*") if (p / "config.json").is_file()) \
+        if (run_dir / "models").is_dir() else []
+    if not model_dirs:
+        raise ModelError(f"no saved models under {run_dir / 'models'}")
+    order = [str(n) for n in config.get("models", []) or []]
+    model_dirs.sort(key=lambda p: (order.index(p.name) if p.name in order else len(order), p.name))
+    models = [_load(load_model, p) for p in model_dirs]
+    seen: dict[str, int] = {}
+    for m in models:
+        seen[m.name] = seen.get(m.name, 0) + 1
+    for m, p in zip(models, model_dirs):
+        if seen[m.name] > 1:
+            m.name = p.name
+    robot = models[0].robot
+    test = Dataset.load(run_dir / "data" / "test.parquet", robot=robot)
+    train_path = run_dir / "data" / "train.parquet"
+    train = Dataset.load(train_path, robot=robot) if train_path.is_file() else None
+    opts = {**dict(config.get("diagnostics", {}) or {}), **options}
+    tables = run_all(models, test, robot, train=train, **opts)
+    figures = make_figures(models, test, robot, tables, threshold=opts.get("threshold", 0.1))
+    provenance = {"test": test.meta, **({"train": train.meta} if train is not None else {})}
+    return write_report(run_dir, tables, figures, config, provenance)
