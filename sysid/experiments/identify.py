@@ -83,10 +83,9 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
         The :class:`IdentifyResult`.
     """
     from sysid.data import Dataset
-    from sysid.diagnostics import run_all, summary_table
     from sysid.experiments.defaults import default_dataset
     from sysid.identifiers.registry import make_identifier
-    from sysid.report import report_from_run_dir
+    from sysid.report import build_report
 
     models = models or ["delan", "ffnn", "lr"]
     identifiers = [make_identifier(name, robot, epochs=epochs, seed=seed, device=device) for name in models]
@@ -117,6 +116,6 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
               "test_kinds": test.kinds, "train_kinds": train.kinds, "data_file": str(data) if data else None,
               "dataset_meta": {k: v for k, v in dataset.meta.items() if k != "info"}, "fit_seconds": timing}
     (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
-    report = report_from_run_dir(out)
-    summary = summary_table(run_all(fitted, test, robot))
-    return IdentifyResult(out, summary, report)
+    say("running the diagnostics and writing the report ...")
+    report, tables = build_report(out, fitted, test, robot, config, train=train)
+    return IdentifyResult(out, tables["summary"], report)

@@ -5,7 +5,7 @@ Knows nothing of training: it draws fitted models and the tables of :mod:`sysid.
 
 from sysid.report.figures import (eigenvalue_figure, energy_figure, make_figures, rollout_figure, split_figure,
                                   torque_figure)
-from sysid.report.html import REPORT_NAME, TABLES_DIR, figure_to_png, report_from_run_dir, write_report
+from sysid.report.html import REPORT_NAME, TABLES_DIR, build_report, figure_to_png, report_from_run_dir, write_report
 
-__all__ = ["write_report", "report_from_run_dir", "make_figures", "torque_figure", "split_figure",
+__all__ = ["write_report", "build_report", "report_from_run_dir", "make_figures", "torque_figure", "split_figure",
            "eigenvalue_figure", "energy_figure", "rollout_figure", "figure_to_png", "REPORT_NAME", "TABLES_DIR"]

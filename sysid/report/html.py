@@ -216,9 +216,7 @@ def report_from_run_dir(run_dir: str | Path, **options: Any) -> Path:
             DatasetError: missing, malformed or mismatched data.
     """
     from sysid.data import Dataset
-    from sysid.diagnostics import run_all
     from sysid.identifiers import load_model
-    from sysid.report.figures import make_figures
 
     run_dir = Path(run_dir)
     cfg_path = run_dir / "config.json"
@@ -248,7 +246,29 @@ def report_from_run_dir(run_dir: str | Path, **options: Any) -> Path:
     train_path = run_dir / "data" / "train.parquet"
     train = Dataset.load(train_path, robot=robot) if train_path.is_file() else None
     opts = {**dict(config.get("diagnostics", {}) or {}), **options}
-    tables = run_all(models, test, robot, train=train, **opts)
-    figures = make_figures(models, test, robot, tables, threshold=opts.get("threshold", 0.1))
+    return build_report(run_dir, models, test, robot, config, train=train, **opts)[0]
+
+
+def build_report(run_dir: str | Path, models: Sequence[Any], test: Any, robot: Any, config: Mapping[str, Any],
+                 train: Any = None, **options: Any) -> tuple[Path, dict[str, pd.DataFrame]]:
+    """Run the diagnostics of fitted ``models`` on ``test`` and write the report into ``run_dir``.
+
+    Args:
+        run_dir: where ``report.html`` and ``tables/`` go.
+        models: fitted models.
+        test: the evaluation dataset; ``train`` (optional) adds training-set torque rows.
+        robot: the exact robot.
+        config: the run's configuration, shown in the report.
+        **options: keyword arguments of :func:`sysid.diagnostics.run_all`.
+
+    Returns:
+        ``(path of report.html, the tables including "summary")``.
+    """
+    from sysid.diagnostics import run_all, summary_table
+    from sysid.report.figures import make_figures
+
+    tables = run_all(models, test, robot, train=train, **options)
+    tables = {"summary": summary_table(tables), **tables}
+    figures = make_figures(models, test, robot, tables, threshold=options.get("threshold", 0.1))
     provenance = {"test": test.meta, **({"train": train.meta} if train is not None else {})}
-    return write_report(run_dir, tables, figures, config, provenance)
+    return write_report(run_dir, tables, figures, config, provenance), tables
