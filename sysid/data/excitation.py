@@ -1,0 +1,419 @@
+"""Excitation trajectories for any fully actuated robot: finite Fourier series (Swevers et al., 1997).
+
+Each velocity coordinate ``j`` follows a ``2 pi / omega_f``-periodic finite Fourier series of ``H`` harmonics::
+
+    q_j(t)   = q0_j + sum_{k=1..H} a_jk / (omega_f k) sin(omega_f k t) - b_jk / (omega_f k) cos(omega_f k t)
+    qd_j(t)  =        sum_k  a_jk cos(omega_f k t) + b_jk sin(omega_f k t)
+    qdd_j(t) =        sum_k -a_jk omega_f k sin(omega_f k t) + b_jk omega_f k cos(omega_f k t)
+
+with ``omega_f = 2 pi / duration`` (one period per trajectory), so ``q``, ``qd``, ``qdd`` are analytic
+and consistent. The coefficients are drawn with a seed (``a_jk, b_jk ~ N(0, 1) / k``) and scaled per joint
+so that the position stays inside the joint's range and the velocity below its limit; then all are shrunk
+together until ``|inverse_dynamics(q, qd, qdd)|`` is below the effort limits (a limit of 0 means unknown
+and is skipped). Optionally the coefficients are optimized (derivative-free, a bounded number of
+evaluations) for the condition number of the stacked regressor ``W = [Y(q_1, qd_1, qdd_1); ...]``
+restricted to its identifiable (base) columns, found by QR with column pivoting (:func:`base_columns`).
+
+Labels are exact: ``tau = inverse_dynamics(q, qd, qdd)`` and ``u`` solves ``B u = tau``. Continuous
+joints (``nq != nv``) are handled by mapping the angle coordinates with ``pinocchio.integrate``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from sysid.data.dataset import Dataset, Trajectory
+from sysid.errors import DatasetError
+
+__all__ = [
+    "FourierCoefficients",
+    "ExcitationResult",
+    "fourier_series",
+    "joint_ranges",
+    "draw_coefficients",
+    "scale_to_limits",
+    "base_columns",
+    "regressor_condition",
+    "optimize_coefficients",
+    "generate_excitation_trajectory",
+    "generate_excitation",
+]
+
+_MARGIN = 0.05   # fraction of each limit kept free
+_BIG = 1e6       # position limits beyond this are "unbounded"
+
+
+@dataclass
+class FourierCoefficients:
+    """Coefficients of a finite Fourier series trajectory.
+
+    Attributes:
+        q0: ``(nv,)`` offsets [rad or m] (in velocity coordinates).
+        a, b: ``(nv, H)`` coefficients [rad/s or m/s].
+        omega_f: fundamental angular frequency [rad/s].
+    """
+
+    q0: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    omega_f: float
+
+    @property
+    def harmonics(self) -> int:
+        return int(self.a.shape[1])
+
+    def scaled(self, s: np.ndarray | float) -> FourierCoefficients:
+        """The same series with the coefficients of joint ``j`` multiplied by ``s[j]``."""
+        s = np.broadcast_to(np.asarray(s, dtype=float), self.q0.shape)[:, None]
+        return FourierCoefficients(self.q0.copy(), self.a * s, self.b * s, self.omega_f)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"q0": self.q0.tolist(), "a": self.a.tolist(), "b": self.b.tolist(), "omega_f": self.omega_f}
+
+
+@dataclass
+class ExcitationResult:
+    """One excitation trajectory and how well it conditions the regressor.
+
+    Attributes:
+        trajectory: the :class:`Trajectory` (kind ``"fourier"``).
+        coefficients: the final (scaled, possibly optimized) coefficients.
+        condition_number: 2-norm condition number of the stacked regressor's base columns.
+        initial_condition_number: the same before optimization (equal when not optimized).
+        columns: indices of the base columns used.
+        evaluations: objective evaluations spent by the optimizer (0 when not optimized).
+    """
+
+    trajectory: Trajectory
+    coefficients: FourierCoefficients
+    condition_number: float
+    initial_condition_number: float
+    columns: np.ndarray
+    evaluations: int
+
+
+def fourier_series(c: FourierCoefficients, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Evaluate the series (module docstring) at times ``t``.
+
+    Args:
+        c: coefficients, ``H`` harmonics for ``nv`` coordinates.
+        t: ``(T,)`` times [s].
+
+    Returns:
+        ``(z, zd, zdd)``, each ``(T, nv)``: positions, velocities and accelerations in velocity coordinates.
+    """
+    t = np.asarray(t, dtype=float)
+    wk = c.omega_f * np.arange(1, c.harmonics + 1)              # (H,)
+    sin, cos = np.sin(np.outer(t, wk)), np.cos(np.outer(t, wk))  # (T, H)
+    z = c.q0 + sin @ (c.a / wk).T - cos @ (c.b / wk).T
+    zd = cos @ c.a.T + sin @ c.b.T
+    zdd = -sin @ (c.a * wk).T + cos @ (c.b * wk).T
+    return z, zd, zdd
+
+
+def _to_q(robot: Any, z: np.ndarray) -> np.ndarray:
+    """Velocity-coordinate positions ``(T, nv)`` -> configurations ``(T, nq)``."""
+    if robot.nq == robot.nv:
+        return z
+    import pinocchio as pin
+
+    q0 = pin.neutral(robot.model)
+    return np.array([pin.integrate(robot.model, q0, zk) for zk in z])
+
+
+def joint_ranges(robot: Any, max_amplitude: float = math.pi) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per velocity coordinate: centre and allowed amplitude of the position, velocity and effort limits.
+
+    Unbounded or continuous joints get a range of ``+-max_amplitude`` about 0; a range wider than
+    ``2 max_amplitude`` is narrowed about its centre. Velocity and effort limits of 0 (or infinite) are
+    unknown and returned as ``inf``.
+
+    Returns:
+        ``(centre (nv,), amplitude (nv,), velocity (nv,), effort (nv,))``.
+    """
+    model = robot.model
+    lo_all, hi_all = robot.position_limits
+    centre, amp = np.zeros(robot.nv), np.full(robot.nv, float(max_amplitude))
+    for i in range(1, model.njoints):
+        jm = model.joints[i]
+        if jm.nq != jm.nv:  # continuous joint: unbounded angle
+            continue
+        lo, hi = float(lo_all[jm.idx_q]), float(hi_all[jm.idx_q])
+        if np.isfinite(lo) and np.isfinite(hi) and abs(lo) < _BIG and abs(hi) < _BIG and hi > lo:
+            centre[jm.idx_v] = 0.5 * (lo + hi)
+            amp[jm.idx_v] = min(0.5 * (hi - lo), float(max_amplitude))
+    vel = np.asarray(robot.velocity_limits, dtype=float).copy()
+    vel[~(np.isfinite(vel) & (vel > 0))] = np.inf
+    eff = np.asarray(robot.effort_limits, dtype=float).copy()
+    eff[~(np.isfinite(eff) & (eff > 0))] = np.inf
+    return centre, amp, vel, eff
+
+
+def draw_coefficients(robot: Any, rng: np.random.Generator, duration: float, harmonics: int) -> FourierCoefficients:
+    """Random coefficients ``a_jk, b_jk ~ N(0, 1) / k``, ``q0`` at the centres of the joint ranges (unscaled)."""
+    centre, _, _, _ = joint_ranges(robot)
+    k = np.arange(1, harmonics + 1)
+    a = rng.standard_normal((robot.nv, harmonics)) / k
+    b = rng.standard_normal((robot.nv, harmonics)) / k
+    return FourierCoefficients(centre, a, b, 2 * math.pi / duration)
+
+
+def _kinematic_scale(robot: Any, c: FourierCoefficients, t: np.ndarray, margin: float) -> np.ndarray:
+    """Per-joint factors that bring the largest position excursion and velocity onto their limits."""
+    centre, amp, vel, _ = joint_ranges(robot)
+    z, zd, _ = fourier_series(c, t)
+    dz = np.max(np.abs(z - c.q0), axis=0)
+    v = np.max(np.abs(zd), axis=0)
+    with np.errstate(divide="ignore"):
+        s = np.minimum(np.where(dz > 0, (1 - margin) * (amp - np.abs(c.q0 - centre)) / dz, np.inf),
+                       np.where(v > 0, (1 - margin) * vel / v, np.inf))
+    s[~np.isfinite(s)] = 1.0
+    return s
+
+
+def scale_to_limits(robot: Any, c: FourierCoefficients, t: np.ndarray, margin: float = _MARGIN,
+                    shrink: float = 0.85, max_shrinks: int = 40) -> tuple[FourierCoefficients, float]:
+    """Scale the coefficients so that positions, velocities and efforts respect the robot's limits.
+
+    Each joint is first scaled so that ``max_t |q_j - q0_j|`` and ``max_t |qd_j|`` reach ``(1 - margin)`` of
+    their limits; then all coefficients are multiplied by ``shrink`` until
+    ``max_t |inverse_dynamics(q, qd, qdd)_j| <= (1 - margin) effort_j`` for every joint with a known limit.
+
+    Args:
+        robot: a :class:`sysid.Robot`.
+        c: coefficients.
+        t: ``(T,)`` times at which the limits are checked [s].
+        margin: fraction of each limit kept free.
+        shrink: factor of each effort-limit reduction step.
+        max_shrinks: number of reduction steps before giving up.
+
+    Returns:
+        ``(scaled coefficients, global shrink factor applied for the efforts)``.
+
+    Raises:
+        DatasetError: the efforts stay above the limits (e.g. gravity alone exceeds them).
+    """
+    c = c.scaled(_kinematic_scale(robot, c, t, margin))
+    _, _, _, eff = joint_ranges(robot)
+    known = np.isfinite(eff)
+    factor = 1.0
+    for _ in range(max_shrinks + 1):
+        if not known.any():
+            return c, factor
+        z, zd, zdd = fourier_series(c, t)
+        tau = robot.inverse_dynamics(_to_q(robot, z), zd, zdd)
+        if np.all(np.max(np.abs(tau[:, known]), axis=0) <= (1 - margin) * eff[known]):
+            return c, factor
+        c = c.scaled(shrink)
+        factor *= shrink
+    raise DatasetError(f"robot {robot.name!r}: cannot keep the excitation within the effort limits "
+                       f"(gravity near q0 may exceed them)")
+
+
+def base_columns(W: np.ndarray, rtol: float = 1e-8) -> np.ndarray:
+    """Identifiable (base) columns of a stacked regressor by QR with column pivoting.
+
+    With ``W P = Q R`` (``|R_11| >= |R_22| >= ...``), the rank is ``r = #{i : |R_ii| > rtol |R_11|}`` and the
+    base columns are the first ``r`` pivots (returned sorted).
+
+    Args:
+        W: ``(M, p)`` stacked regressor.
+        rtol: rank tolerance relative to the largest pivot.
+
+    Returns:
+        ``(r,)`` column indices.
+    """
+    from scipy.linalg import qr
+
+    W = np.asarray(W, dtype=float)
+    _, R, piv = qr(W, mode="economic", pivoting=True)
+    d = np.abs(np.diag(R))
+    if d.size == 0 or d[0] == 0:
+        return np.zeros(0, dtype=int)
+    return np.sort(piv[: int(np.sum(d > rtol * d[0]))])
+
+
+def regressor_condition(robot: Any, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+                        columns: np.ndarray | None = None, rtol: float = 1e-8) -> tuple[float, np.ndarray]:
+    """Condition number of the stacked regressor over a trajectory, on its base columns.
+
+    Args:
+        robot: a :class:`sysid.Robot`.
+        q: ``(T, nq)``; qd, qdd: ``(T, nv)``.
+        columns: base columns to use; ``None`` finds them with :func:`base_columns`.
+        rtol: rank tolerance for :func:`base_columns`.
+
+    Returns:
+        ``(cond_2(W[:, columns]), columns)``; ``inf`` if ``W[:, columns]`` is rank deficient.
+    """
+    W = robot.regressor(q, qd, qdd).reshape(-1, 10 * robot.nbodies)
+    if columns is None:
+        columns = base_columns(W, rtol)
+    sv = np.linalg.svd(W[:, columns], compute_uv=False)
+    cond = float(sv[0] / sv[-1]) if sv.size and sv[-1] > 0 else float("inf")
+    return cond, np.asarray(columns)
+
+
+def optimize_coefficients(robot: Any, c: FourierCoefficients, t_check: np.ndarray, t_fit: np.ndarray,
+                          columns: np.ndarray, max_evals: int = 200,
+                          margin: float = _MARGIN) -> tuple[FourierCoefficients, int]:
+    """Minimize ``log10 cond`` of the stacked regressor over the coefficients (Powell, ``max_evals``).
+
+    Every candidate is first rescaled to the position and velocity limits (:func:`scale_to_limits` without
+    the effort step, which the caller applies afterwards), so only the shape of the motion is optimized.
+
+    Args:
+        robot: a :class:`sysid.Robot`.
+        c: starting coefficients.
+        t_check: times where the limits are checked [s].
+        t_fit: times where the regressor is stacked [s] (a subsample of the trajectory).
+        columns: base columns of the regressor.
+        max_evals: objective evaluations allowed.
+
+    Returns:
+        ``(best coefficients (kinematically scaled), evaluations used)``.
+    """
+    from scipy.optimize import minimize
+
+    shape = c.a.shape
+    n_evals = 0
+
+    def unpack(x: np.ndarray) -> FourierCoefficients:
+        cc = FourierCoefficients(c.q0, x[: c.a.size].reshape(shape), x[c.a.size:].reshape(shape), c.omega_f)
+        return cc.scaled(_kinematic_scale(robot, cc, t_check, margin))
+
+    def objective(x: np.ndarray) -> float:
+        nonlocal n_evals
+        n_evals += 1
+        z, zd, zdd = fourier_series(unpack(x), t_fit)
+        cond, _ = regressor_condition(robot, _to_q(robot, z), zd, zdd, columns)
+        return math.log10(cond) if np.isfinite(cond) else 1e3
+
+    x0 = np.concatenate([c.a.ravel(), c.b.ravel()])
+    f0 = objective(x0)
+    res = minimize(objective, x0, method="Powell", options={"maxfev": int(max_evals), "xtol": 1e-3, "ftol": 1e-4})
+    best = res.x if res.fun < f0 else x0
+    return unpack(best), n_evals
+
+
+def _check_args(robot: Any, count: int, duration: float, rate: float, harmonics: int) -> None:
+    if robot.nu < robot.nv or np.linalg.matrix_rank(np.asarray(robot.actuation)) < robot.nv:
+        raise DatasetError(f"robot {robot.name!r} is underactuated (nu={robot.nu} < nv={robot.nv}); "
+                           "Fourier excitation needs every joint actuated")
+    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
+        raise DatasetError(f"count must be a positive integer, got {count!r}")
+    if not (np.isfinite(duration) and duration > 0):
+        raise DatasetError(f"duration must be a positive number of seconds, got {duration!r}")
+    if not (np.isfinite(rate) and rate > 0):
+        raise DatasetError(f"rate must be a positive number of Hz, got {rate!r}")
+    if isinstance(harmonics, bool) or not isinstance(harmonics, (int, np.integer)) or harmonics < 1:
+        raise DatasetError(f"harmonics must be a positive integer, got {harmonics!r}")
+    if int(round(duration * rate)) < 2:
+        raise DatasetError(f"duration {duration} s at {rate} Hz gives fewer than 2 samples")
+
+
+def generate_excitation_trajectory(robot: Any, seed: int | list[int] = 0, duration: float = 10.0,
+                                   rate: float = 100.0, harmonics: int = 5, optimize: bool = False,
+                                   max_evals: int = 200, fit_samples: int = 100) -> ExcitationResult:
+    """One Fourier excitation trajectory within the robot's limits.
+
+    Args:
+        robot: a fully actuated :class:`sysid.Robot`.
+        seed: seed (or seed entropy sequence) of the coefficient draw.
+        duration: length and period [s].
+        rate: sample rate [Hz]; samples at ``t_k = k / rate``, ``k < round(duration * rate)``.
+        harmonics: ``H``.
+        optimize: optimize the coefficients for the regressor's condition number.
+        max_evals: objective evaluations of the optimizer.
+        fit_samples: samples of the stacked regressor used while optimizing.
+
+    Returns:
+        :class:`ExcitationResult`; the trajectory's ``info`` holds the coefficients and condition numbers.
+
+    Raises:
+        DatasetError: bad arguments, an underactuated robot, or unreachable effort limits.
+    """
+    _check_args(robot, 1, duration, rate, harmonics)
+    rng = np.random.default_rng(seed)
+    T = int(round(duration * rate))
+    t = np.arange(T) / rate
+    t_check = t if T >= 50 * harmonics else np.linspace(0.0, duration, 50 * harmonics, endpoint=False)
+    n_fit = max(int(fit_samples), 2 * 10 * robot.nbodies // max(robot.nv, 1))
+    t_fit = np.linspace(0.0, duration, n_fit, endpoint=False)
+
+    c = draw_coefficients(robot, rng, duration, int(harmonics))
+    c, _ = scale_to_limits(robot, c, t_check)
+    z, zd, zdd = fourier_series(c, t)
+    cond0, columns = regressor_condition(robot, _to_q(robot, z), zd, zdd)
+    evals = 0
+    if optimize:
+        c_opt, evals = optimize_coefficients(robot, c, t_check, t_fit, columns, max_evals=max_evals)
+        c_opt, _ = scale_to_limits(robot, c_opt, t_check)
+        z2, zd2, zdd2 = fourier_series(c_opt, t)
+        cond2, _ = regressor_condition(robot, _to_q(robot, z2), zd2, zdd2, columns)
+        if cond2 < cond0:
+            c, z, zd, zdd = c_opt, z2, zd2, zdd2
+    q = _to_q(robot, z)
+    cond, columns = regressor_condition(robot, q, zd, zdd)
+    tau = robot.inverse_dynamics(q, zd, zdd)
+    B = np.asarray(robot.actuation, dtype=float)
+    u = np.linalg.lstsq(B, tau.T, rcond=None)[0].T
+    info = {"coefficients": c.to_dict(), "harmonics": int(harmonics), "duration": float(duration),
+            "condition_number": cond, "initial_condition_number": cond0, "base_columns": columns.tolist(),
+            "optimized": bool(optimize), "evaluations": int(evals),
+            "seed": [int(s) for s in np.atleast_1d(seed)]}
+    traj = Trajectory(kind="fourier", t=t, q=q, qd=zd, qdd=zdd, tau=tau, u=u, info=info)
+    return ExcitationResult(traj, c, cond, cond0, columns, int(evals))
+
+
+def generate_excitation(robot: Any, count: int = 5, duration: float = 10.0, rate: float = 100.0,
+                        harmonics: int = 5, seed: int = 0, optimize: bool = False, progress: bool = False,
+                        max_evals: int = 200, callback: Callable[[int, int], None] | None = None) -> Dataset:
+    """``count`` Fourier excitation trajectories (kind ``"fourier"``) of a fully actuated robot.
+
+    Trajectory ``i`` uses seed entropy ``(seed, i)``. ``meta["condition_numbers"]`` lists each trajectory's
+    regressor condition number (also in its ``info``).
+
+    Args:
+        robot: a fully actuated :class:`sysid.Robot`.
+        count: number of trajectories.
+        duration: length (= period) of each [s].
+        rate: sample rate [Hz].
+        harmonics: Fourier harmonics ``H``.
+        seed: base seed.
+        optimize: optimize each trajectory for the regressor's condition number.
+        progress: show a rich progress bar.
+        max_evals: objective evaluations per optimized trajectory.
+        callback: called as ``callback(done, total)`` after each trajectory.
+
+    Raises:
+        DatasetError: bad arguments, an underactuated robot, or unreachable effort limits.
+    """
+    _check_args(robot, count, duration, rate, harmonics)
+    results: list[ExcitationResult] = []
+
+    def run(advance: Callable[[], None]) -> None:
+        for i in range(int(count)):
+            results.append(generate_excitation_trajectory(robot, [int(seed), i], duration, rate, harmonics,
+                                                          optimize, max_evals))
+            advance()
+            if callback is not None:
+                callback(i + 1, int(count))
+
+    if progress:
+        from rich.progress import Progress
+
+        with Progress(transient=True) as bar:
+            tid = bar.add_task("Fourier excitation", total=int(count))
+            run(lambda: bar.advance(tid))
+    else:
+        run(lambda: None)
+    return Dataset.from_trajectories([r.trajectory for r in results], robot, generator="fourier_excitation",
+                                     rate=float(rate), seed=int(seed), count=int(count), duration=float(duration),
+                                     harmonics=int(harmonics), optimized=bool(optimize),
+                                     condition_numbers=[r.condition_number for r in results], noise=None)

@@ -1,0 +1,149 @@
+"""Corrupt a clean dataset like a real sensor: noisy positions and forces, estimated velocities.
+
+Per trajectory of ``T`` samples at rate ``f_s`` (from the time stamps):
+
+1. ``q~ = q + e_q``, ``e_q ~ N(0, q_std^2)`` (for continuous joints the noise is added in the tangent space
+   with ``pinocchio.integrate``);
+2. ``u~ = u + e_u``, ``e_u ~ N(0, tau_std^2)`` and ``tau~ = tau + B (u~ - u)``, so that ``tau~ = B u~`` still
+   holds and a passive joint's generalized force stays exactly 0;
+3. ``qd^``, ``qdd^`` are re-estimated from ``q~`` alone: the positions (unwrapped to velocity coordinates)
+   are padded at both ends by cubic extrapolation, low-pass filtered with a zero-phase Butterworth filter
+   (``scipy.signal.butter`` + ``filtfilt``, cutoff ``cutoff_hz``) and differentiated twice by second-order central differences (``numpy.gradient``).
+
+The stored ``q`` is the noisy measurement ``q~``; the clean ``qd``/``qdd`` are never read.
+``meta["noise"]`` records the settings.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from sysid.data.dataset import Dataset, Trajectory
+from sysid.errors import DatasetError
+
+__all__ = ["add_noise", "estimate_derivatives"]
+
+
+def estimate_derivatives(z: np.ndarray, rate: float, cutoff_hz: float, order: int = 4
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Zero-phase low-pass filter a position signal and differentiate it twice.
+
+    Args:
+        z: ``(T, n)`` positions sampled at ``rate`` [rad or m].
+        rate: sample rate ``f_s`` [Hz].
+        cutoff_hz: Butterworth cutoff, ``0 < cutoff_hz < f_s / 2`` [Hz].
+        order: Butterworth order (the zero-phase filter has twice this order).
+
+    Returns:
+        ``(z_filtered, zd, zdd)``, each ``(T, n)`` [units, units/s, units/s^2].
+
+    Raises:
+        DatasetError: cutoff at or above the Nyquist frequency, or too few samples to filter.
+    """
+    from scipy.signal import butter, filtfilt
+
+    z = np.asarray(z, dtype=float)
+    nyq = 0.5 * rate
+    if not (0 < cutoff_hz < nyq):
+        raise DatasetError(f"cutoff {cutoff_hz} Hz must lie in (0, {nyq:g}) Hz, the Nyquist range at {rate:g} Hz")
+    if z.shape[0] < 4:
+        raise DatasetError(f"a trajectory of {z.shape[0]} samples is too short to filter and differentiate")
+    b, a = butter(int(order), cutoff_hz / nyq)
+    # Pad each end by cubic extrapolation of its last 1/cutoff seconds (over 3/cutoff seconds): unlike odd
+    # (point-reflected) padding this keeps the curvature at the ends, so qdd is not biased there.
+    T = z.shape[0]
+    n_pad = int(math.ceil(3 * rate / cutoff_hz))
+    k = int(min(T, max(8, math.ceil(rate / cutoff_hz))))
+    deg = min(3, k - 1)
+    z2 = z.reshape(T, -1)
+    s = np.arange(k, dtype=float)
+    P = np.polynomial.polynomial
+    left, right = P.polyfit(s, z2[:k], deg), P.polyfit(s, z2[T - k:], deg)
+    ext = np.arange(1, n_pad + 1, dtype=float)
+    pad_l = P.polyval(-ext[::-1], left).T.reshape(n_pad, -1)       # samples -n_pad .. -1
+    pad_r = P.polyval(k - 1 + ext, right).T.reshape(n_pad, -1)      # samples T .. T + n_pad - 1
+    zp = np.concatenate([pad_l, z2, pad_r], axis=0)
+    zf = filtfilt(b, a, zp, axis=0, padlen=0)[n_pad:n_pad + T].reshape(z.shape)
+    dt = 1.0 / rate
+    zd = np.gradient(zf, dt, axis=0, edge_order=2)
+    zdd = np.gradient(zd, dt, axis=0, edge_order=2)
+    return zf, zd, zdd
+
+
+def _std(value: Any, n: int, what: str) -> np.ndarray:
+    s = np.broadcast_to(np.asarray(value, dtype=float), (n,)) if np.ndim(value) <= 1 else None
+    if s is None or s.shape != (n,) or not np.all(np.isfinite(s)) or np.any(s < 0):
+        raise DatasetError(f"{what} must be a non-negative number or {n} of them, got {value!r}")
+    return np.array(s)
+
+
+def add_noise(dataset: Dataset, robot: Any, q_std: float | np.ndarray = 1e-3, tau_std: float | np.ndarray = 0.05,
+              seed: int = 0, cutoff_hz: float | None = None, order: int = 4) -> Dataset:
+    """A noisy copy of ``dataset``: Gaussian noise on ``q`` and ``u`` (hence ``tau``), ``qd``/``qdd`` re-estimated.
+
+    Args:
+        dataset: a clean :class:`Dataset` of ``robot``.
+        robot: the :class:`sysid.Robot` it was made for.
+        q_std: position noise standard deviation, scalar or ``(nv,)`` [rad or m].
+        tau_std: actuator noise standard deviation, scalar or ``(nu,)`` [N m or N].
+        seed: seed of the noise.
+        cutoff_hz: low-pass cutoff [Hz]; ``None``: a fifth of each trajectory's sample rate (the rate is
+            ``meta["rate"]`` when it matches the time stamps, else ``1 / median(diff(t))``).
+        order: Butterworth order.
+
+    Returns:
+        A new :class:`Dataset` with the same time stamps, kinds and ``info``, and ``meta["noise"]`` =
+        ``{"q_std", "tau_std", "seed", "cutoff_hz", "filter", "order", "derivatives"}``.
+
+    Raises:
+        DatasetError: the dataset is for another robot, bad noise settings, or unfilterable trajectories.
+    """
+    import pinocchio as pin
+
+    dataset.check_robot(robot)
+    if dataset.meta.get("noise"):
+        raise DatasetError("dataset is already noisy (meta['noise'] is set); add noise to the clean data")
+    qs = _std(q_std, robot.nv, "q_std")
+    ts = _std(tau_std, robot.nu, "tau_std")
+    if cutoff_hz is not None and not (np.isfinite(cutoff_hz) and cutoff_hz > 0):
+        raise DatasetError(f"cutoff_hz must be a positive number of Hz, got {cutoff_hz!r}")
+    rng = np.random.default_rng(seed)
+    B = np.asarray(robot.actuation, dtype=float)
+    trajs: list[Trajectory] = []
+    cutoffs: list[float] = []
+    for tr in dataset.trajectories():
+        dts = np.diff(tr.t)
+        if len(dts) == 0 or np.any(dts <= 0):
+            raise DatasetError(f"trajectory of kind {tr.kind!r} has non-increasing or too few time stamps")
+        rate = 1.0 / float(np.median(dts))
+        meta_rate = dataset.meta.get("rate")
+        if isinstance(meta_rate, (int, float)) and meta_rate > 0 and abs(meta_rate - rate) <= 1e-6 * rate:
+            rate = float(meta_rate)
+        if not np.allclose(dts, 1.0 / rate, rtol=1e-6, atol=1e-9):
+            raise DatasetError(f"trajectory of kind {tr.kind!r} is not uniformly sampled; cannot filter it")
+        fc = rate / 5.0 if cutoff_hz is None else float(cutoff_hz)
+        cutoffs.append(fc)
+        eq = rng.standard_normal((len(tr), robot.nv)) * qs
+        eu = rng.standard_normal((len(tr), robot.nu)) * ts
+        if robot.nq == robot.nv:
+            q_noisy = tr.q + eq
+            z = q_noisy
+        else:  # tangent-space noise, then unwrap to velocity coordinates by accumulated differences
+            q_noisy = np.array([pin.integrate(robot.model, qk, ek) for qk, ek in zip(tr.q, eq)])
+            steps = [np.zeros(robot.nv)] + [pin.difference(robot.model, q_noisy[k - 1], q_noisy[k])
+                                            for k in range(1, len(tr))]
+            z = np.cumsum(steps, axis=0)
+        _, qd_hat, qdd_hat = estimate_derivatives(z, rate, fc, order)
+        u_noisy = tr.u + eu
+        tau_noisy = tr.tau + eu @ B.T
+        trajs.append(Trajectory(kind=tr.kind, t=tr.t, q=q_noisy, qd=qd_hat, qdd=qdd_hat, tau=tau_noisy,
+                                u=u_noisy, info=tr.info))
+    noise = {"q_std": qs.tolist(), "tau_std": ts.tolist(), "seed": int(seed),
+             "cutoff_hz": float(cutoffs[0]) if len(set(cutoffs)) == 1 else cutoffs,
+             "filter": "butterworth-filtfilt, cubic-extrapolation padding", "order": int(order), "derivatives": "central-difference"}
+    keep = {k: v for k, v in dataset.meta.items()
+            if k not in ("format", "robot", "urdf_hash", "joint_names", "nq", "nv", "nu", "info", "noise")}
+    return Dataset.from_trajectories(trajs, robot, **keep, noise=noise)
