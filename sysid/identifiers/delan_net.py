@@ -4,10 +4,14 @@ Structure (Lutter et al., ICLR 2019; paper sections 3.2-3.2.4)::
 
     x = phi(q)                     input features: (cos q_i, sin q_i) for revolute joints, (q_i - m_i) / s_i else
     h = sigma(W_k ... sigma(W_1 x))   shared trunk
-    l_d = softplus(W_d h + b_d) + offset      diagonal of L           (n,)
-    l_o = W_o h + b_o                         strictly lower part of L (n (n - 1) / 2,)
-    g   = W_g h + b_g          or   g = dV/dq with V = w_V h + b_V     (n,)
+    z = W_L h + b_L                           one head entry per element of L (row-major, n^2)
+    L_ii = softplus(z_ii) + offset            diagonal of L
+    L_ij = z_ij (i > j),  L_ij = 0 (i < j)    strictly lower part of L (the upper entries are masked)
+    g = W_g h + b_g            or   g = dV/dq with V = w_V h + b_V     (n,)
     H = L L^T                                 positive definite because diag(L) >= offset > 0
+
+(the diagonal, lower and g heads share one ``nn.Linear`` for speed; each part is initialized as a layer of
+its own).
 
 Every layer also propagates the Jacobian of its output with respect to ``q`` (``J_{k+1} = sigma'(z_k) W_k J_k``,
 batched), so ``dL/dq`` is known in closed form and the Euler-Lagrange terms follow without autograd::
@@ -19,8 +23,10 @@ batched), so ``dL/dq`` is known in closed form and the Euler-Lagrange terms foll
     dE/dt = qd^T (H qdd + 1/2 Hdot qd + g)            (= qd^T tau identically)
     qdd = H^-1 (B u - c - g)                           (forward model, via the Cholesky factor L)
 
-Shapes: ``q``, ``qd``, ``qdd`` are ``(N, n)``; ``L``, ``H`` are ``(N, n, n)``; ``dL/dq`` is ``(N, n, n, n)``
-with the derivative index last.
+Shapes: ``q``, ``qd``, ``qdd`` are ``(N, n)``; ``L``, ``H`` are ``(N, n, n)``; ``dL/dq`` is ``(n, N, n, n)``
+with the derivative index first (``dL[k] = dL/dq_k``), and hidden-layer Jacobians ``(n, N, width)``. The
+2nd-derivative terms reach the parameters' gradients by ordinary (first-order) backward through these
+analytic expressions; there is no double backward.
 """
 
 from __future__ import annotations
@@ -31,7 +37,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["LagrangianNet", "ACTIVATIONS"]
+__all__ = ["LagrangianNet", "ACTIVATIONS", "cholesky_solve"]
 
 
 def _tanh(z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -79,7 +85,7 @@ class LagrangianNet(nn.Module):
     """
 
     def __init__(self, n: int, revolute: Sequence[bool], hidden: Sequence[int] = (64, 64),
-                 activation: str = "softplus", diag_offset: float = 1e-3, potential: bool = False,
+                 activation: str = "tanh", diag_offset: float = 1e-3, potential: bool = False,
                  angle_features: bool = True, init: str = "xavier_normal", init_gain: float = 1.0,
                  diag_bias: float = 0.0):
         super().__init__()
@@ -92,23 +98,22 @@ class LagrangianNet(nn.Module):
         self.potential = bool(potential)
         rev = torch.tensor([bool(r) and angle_features for r in revolute], dtype=torch.bool)
         self.register_buffer("revolute", rev, persistent=False)
+        self.register_buffer("rev_index", torch.nonzero(rev).flatten(), persistent=False)
+        # feature_of[k, i] = 1 if input feature i depends on coordinate k (features: n firsts, then sines)
+        feature_of = torch.cat([torch.eye(n), torch.eye(n)[:, rev]], dim=1)
+        self.register_buffer("feature_of", feature_of, persistent=False)
         self.register_buffer("q_mean", torch.zeros(n))
         self.register_buffer("q_std", torch.ones(n))
         n_in = int(n + rev.sum().item())
         widths = [n_in, *[int(h) for h in hidden]]
         self.layers = nn.ModuleList(nn.Linear(a, b) for a, b in zip(widths[:-1], widths[1:]))
-        m = n * (n - 1) // 2
-        self.head_diag = nn.Linear(widths[-1], n)
-        self.head_lower = nn.Linear(widths[-1], m)
-        self.head_g = nn.Linear(widths[-1], 1 if potential else n)
-        # constant maps from (l_d, l_o) to row-major L
-        rows, cols = torch.tril_indices(n, n, offset=-1)
-        P_d = torch.zeros(n, n * n)
-        P_d[torch.arange(n), torch.arange(n) * (n + 1)] = 1.0
-        P_o = torch.zeros(m, n * n)
-        P_o[torch.arange(m), rows * n + cols] = 1.0
-        self.register_buffer("P_d", P_d, persistent=False)
-        self.register_buffer("P_o", P_o, persistent=False)
+        nn_ = n * n
+        # one linear head: [L in row-major order (n^2; the upper triangle is masked out) | g (n) or V (1)]
+        self.head = nn.Linear(widths[-1], nn_ + (1 if potential else n))
+        diag = torch.zeros(nn_, dtype=torch.bool)
+        diag[torch.arange(n) * (n + 1)] = True
+        self.register_buffer("diag_mask", diag, persistent=False)
+        self.register_buffer("lower_mask", torch.ones(n, n).tril(-1).flatten(), persistent=False)
         self._init(init, init_gain, diag_bias)
 
     def _init(self, init: str, gain: float, diag_bias: float) -> None:
@@ -118,91 +123,107 @@ class LagrangianNet(nn.Module):
                "kaiming": lambda w: nn.init.kaiming_normal_(w, nonlinearity="relu")}
         if init not in fns:
             raise ValueError(f"unknown init {init!r}; choose from {sorted(fns)}")
-        for lin in [*self.layers, self.head_diag, self.head_lower, self.head_g]:
-            fns[init](lin.weight)
-            nn.init.zeros_(lin.bias)
-        nn.init.constant_(self.head_diag.bias, diag_bias)
+        n, nn_ = self.n, self.n * self.n
+        diag, lower = self.diag_mask, self.lower_mask.bool()
+        with torch.no_grad():
+            for lin in self.layers:
+                fns[init](lin.weight)
+            W = self.head.weight
+            W.zero_()
+            # each part of the head (diagonal, lower triangle, g) initialized as a layer of its own
+            for rows in (diag.nonzero().flatten(), lower.nonzero().flatten(), torch.arange(nn_, W.shape[0])):
+                if rows.numel():
+                    W[rows] = fns[init](torch.empty(rows.numel(), W.shape[1]))
+            for lin in [*self.layers, self.head]:
+                lin.bias.zero_()
+            self.head.bias[:nn_][diag] = diag_bias
 
     # ------------------------------------------------------------------ pieces
     def features(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Input features ``x = phi(q)`` ``(N, d)`` and their Jacobian ``dx/dq`` ``(N, d, n)``."""
-        N = q.shape[0]
-        rev = self.revolute
-        lin = (q - self.q_mean) / self.q_std
+        """Input features ``x = phi(q)`` ``(N, d)`` and their Jacobian, derivative first: ``(n, N, d)``."""
+        rev, idx = self.revolute, self.rev_index
         cos, sin = torch.cos(q), torch.sin(q)
-        d_lin = torch.where(rev, -sin, 1.0 / self.q_std.expand_as(q))
-        first = torch.where(rev, cos, lin)
-        x = torch.cat([first, sin[:, rev]], dim=1)
-        dx = torch.zeros(N, x.shape[1], self.n, dtype=q.dtype, device=q.device)
-        idx = torch.arange(self.n, device=q.device)
-        dx[:, idx, idx] = d_lin
-        k = torch.nonzero(rev).flatten()
-        dx[:, self.n + torch.arange(k.numel(), device=q.device), k] = cos[:, rev]
-        return x, dx
+        x = torch.cat([torch.where(rev, cos, (q - self.q_mean) / self.q_std), sin.index_select(1, idx)], dim=1)
+        dfeat = torch.cat([torch.where(rev, -sin, 1.0 / self.q_std), cos.index_select(1, idx)], dim=1)
+        return x, self.feature_of.unsqueeze(1) * dfeat                  # feature_of: (n, d) 0/1 mask
 
     def trunk(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Last hidden layer ``h`` ``(N, w)`` and ``dh/dq`` ``(N, w, n)``."""
+        """Last hidden layer ``h`` ``(N, w)`` and ``dh/dq`` ``(n, N, w)`` (``J[k] = dh/dq_k``).
+
+        Each layer ``h' = sigma(W h + b)`` maps the Jacobian as ``J'[k] = sigma'(W h + b) * (J[k] W^T)``.
+        """
         h, J = self.features(q)
         for lin in self.layers:
-            z = lin(h)
-            h, dsig = self._act(z)
-            J = dsig.unsqueeze(-1) * torch.matmul(lin.weight, J)
+            h, dsig = self._act(lin(h))
+            J = dsig * torch.matmul(J, lin.weight.T)
         return h, J
 
     def lower(self, q: torch.Tensor, need_grad: bool = True) -> dict[str, torch.Tensor]:
-        """``L`` ``(N, n, n)``, ``dL/dq`` ``(N, n, n, n)`` (derivative index last) and ``g`` ``(N, n)``."""
-        N, n = q.shape[0], self.n
+        """``L`` ``(N, n, n)``, ``dL`` ``(n, N, n, n)`` with ``dL[k] = dL/dq_k``, and ``g`` ``(N, n)``.
+
+        From the head's outputs ``z``: ``L_ii = softplus(z_ii) + offset`` (so ``dL_ii/dq = sigmoid(z_ii)
+        dz_ii/dq``), ``L_ij = z_ij`` for ``i > j``, ``0`` above the diagonal. With ``potential`` also ``V``
+        ``(N,)`` and ``g = dV/dq``.
+        """
+        N, n, k = q.shape[0], self.n, self.n * self.n
         h, J = self.trunk(q)
-        zd = self.head_diag(h)
-        l_d = F.softplus(zd) + self.diag_offset
-        l_o = self.head_lower(h)
-        L = (l_d @ self.P_d + l_o @ self.P_o).view(N, n, n)
+        y = self.head(h)
+        zL = y[:, :k]
+        L = torch.where(self.diag_mask, F.softplus(zL) + self.diag_offset, zL * self.lower_mask).view(N, n, n)
         out = {"L": L}
-        if need_grad:
-            dl_d = torch.sigmoid(zd).unsqueeze(-1) * torch.matmul(self.head_diag.weight, J)   # (N, n, n)
-            dl_o = torch.matmul(self.head_lower.weight, J)                                   # (N, m, n)
-            dL = (torch.matmul(self.P_d.T, dl_d) + torch.matmul(self.P_o.T, dl_o)).view(N, n, n, n)
-            out["dL"] = dL
+        if need_grad or self.potential:
+            yJ = torch.matmul(J, self.head.weight.T)                           # (n, N, n^2 + .)
+            scale = torch.where(self.diag_mask, torch.sigmoid(zL), self.lower_mask)
+            out["dL"] = (yJ[..., :k] * scale).view(n, N, n, n)
         if self.potential:
-            out["V"] = self.head_g(h).squeeze(-1)
-            out["g"] = torch.matmul(self.head_g.weight, J).squeeze(1)
+            out["V"] = y[:, k]
+            out["g"] = yJ[..., k].T
         else:
-            out["g"] = self.head_g(h)
+            out["g"] = y[:, k:]
         return out
 
     # ------------------------------------------------------------------ dynamics
     def forward(self, q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor | None = None,
-                tau_in: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+                tau_in: torch.Tensor | None = None, power: bool = False) -> dict[str, torch.Tensor]:
         """The Euler-Lagrange terms at ``(q, qd)``.
+
+        With ``Ldot = sum_k (dL/dq_k) qd_k`` and ``a = L^T qd``::
+
+            1/2 d(qd^T H qd)/dq_k = qd^T (dL/dq_k) a
+            c = Hdot qd - 1/2 d(qd^T H qd)/dq = Ldot a + L Ldot^T qd - (qd^T (dL/dq_k) a)_k
+            tau = L (L^T qdd + Ldot^T qd) + Ldot a - (qd^T (dL/dq_k) a)_k + g
+            dE/dt = qd^T (H qdd + 1/2 Hdot qd + g) = a . (L^T qdd + Ldot^T qd) + qd . g
 
         Args:
             q: ``(N, n)`` positions [rad or m].
             qd: ``(N, n)`` velocities.
-            qdd: ``(N, n)`` accelerations; gives ``tau`` and ``power``.
+            qdd: ``(N, n)`` accelerations; gives ``tau`` [N m or N] (and ``power`` [W] if asked).
             tau_in: ``(N, n)`` applied generalized forces ``B u``; gives the forward model ``qdd_fwd``.
+            power: also return ``power = dE/dt`` ``(N,)`` (needs ``qdd``).
 
         Returns:
-            dict with ``L``, ``H`` ``(N, n, n)``, ``c``, ``g`` ``(N, n)``, ``kinetic`` ``(N,)``, and where
-            asked ``tau = H qdd + c + g``, ``power = dE/dt`` ``(N,)``, ``qdd_fwd = H^-1 (tau_in - c - g)``.
+            dict with ``L`` ``(N, n, n)``, ``dL`` ``(n, N, n, n)``, ``g`` ``(N, n)``, ``a = L^T qd``, and
+            ``c`` (when ``qdd`` is not given, or with ``tau_in``), ``tau``, ``power``, ``qdd_fwd`` as asked.
         """
         out = self.lower(q)
         L, dL, g = out["L"], out["dL"], out["g"]
-        Ldot = torch.einsum("bijk,bk->bij", dL, qd)                 # dL/dt
-        a = torch.einsum("bji,bj->bi", L, qd)                      # L^T qd
-        Ldot_t_qd = torch.einsum("bji,bj->bi", Ldot, qd)           # Ldot^T qd
-        dLt_qd = torch.einsum("bijk,bi->bjk", dL, qd)              # (dL/dq_k)^T qd, (N, n, n_k)
-        half_dquad = torch.einsum("bj,bjk->bk", a, dLt_qd)         # 1/2 d(qd^T H qd)/dq
-        Hdot_qd = torch.einsum("bij,bj->bi", Ldot, a) + torch.einsum("bij,bj->bi", L, Ldot_t_qd)
-        c = Hdot_qd - half_dquad
-        out.update(H=L @ L.transpose(1, 2), c=c, kinetic=0.5 * (a * a).sum(-1))
+        Ldot = (dL * qd.T[:, :, None, None]).sum(0)                      # dL/dt = sum_k dL/dq_k qd_k
+        Lt = L.transpose(1, 2)
+        a = torch.bmm(Lt, qd.unsqueeze(-1)).squeeze(-1)                   # L^T qd, (N, n)
+        Ldot_t_qd = torch.bmm(Ldot.transpose(1, 2), qd.unsqueeze(-1)).squeeze(-1)
+        half_dquad = (dL * (qd.unsqueeze(2) * a.unsqueeze(1))).sum((-1, -2)).T   # qd^T dL_k a = 1/2 d(qd^T H qd)/dq_k
+        base = torch.bmm(Ldot, a.unsqueeze(-1)).squeeze(-1) - half_dquad + g       # Ldot a - 1/2 d(..)/dq + g
+        out["a"] = a
+        if qdd is None or tau_in is not None:
+            cg = torch.bmm(L, Ldot_t_qd.unsqueeze(-1)).squeeze(-1) + base           # c + g
+            out["c"] = cg - g
+            if tau_in is not None:
+                out["qdd_fwd"] = cholesky_solve(L, tau_in - cg)
         if qdd is not None:
-            Lt_qdd = torch.einsum("bji,bj->bi", L, qdd)
-            Hqdd = torch.einsum("bij,bj->bi", L, Lt_qdd)
-            out["tau"] = Hqdd + c + g
-            # dE/dt = qd^T H qdd + 1/2 qd^T Hdot qd + qd^T g,  with qd^T Hdot qd = 2 a . Ldot^T qd
-            out["power"] = (a * Lt_qdd).sum(-1) + (a * Ldot_t_qd).sum(-1) + (qd * g).sum(-1)
-        if tau_in is not None:
-            out["qdd_fwd"] = cholesky_solve(L, tau_in - c - g)
+            r = torch.bmm(Lt, qdd.unsqueeze(-1)).squeeze(-1) + Ldot_t_qd           # L^T qdd + Ldot^T qd
+            out["tau"] = torch.bmm(L, r.unsqueeze(-1)).squeeze(-1) + base
+            if power:
+                out["power"] = (a * r).sum(-1) + (qd * g).sum(-1)
         return out
 
 

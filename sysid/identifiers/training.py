@@ -22,7 +22,7 @@ from torch import nn
 
 from sysid.errors import ModelError
 
-__all__ = ["TrainConfig", "TrainResult", "train", "seed_everything", "resolve_device", "save_atomic"]
+__all__ = ["TrainConfig", "TrainResult", "train", "seed_everything", "resolve_device", "save_atomic", "make_adam"]
 
 #: ``loss_fn(module, batch) -> (total loss, {name: float-able part})``.
 LossFn = Callable[[nn.Module, Mapping[str, torch.Tensor]], tuple[torch.Tensor, Mapping[str, torch.Tensor]]]
@@ -47,6 +47,9 @@ class TrainConfig:
         checkpoint_every: epochs between checkpoints.
         progress: show a rich progress bar with the losses.
         device: ``"cpu"``, ``"cuda"``, ``"cuda:1"`` ...
+        threads: CPU threads torch uses while training (restored afterwards); ``None`` leaves torch's
+            setting. Default 1: the nets are small, a second thread gains ~5 % on an idle 2-core machine and
+            loses many-fold when the cores are shared.
     """
 
     epochs: int = 200
@@ -61,6 +64,7 @@ class TrainConfig:
     checkpoint_every: int = 50
     progress: bool = False
     device: str = "cpu"
+    threads: int | None = 1
 
     def __post_init__(self) -> None:
         if self.epochs < 0 or self.batch_size < 1 or not self.lr > 0:
@@ -108,6 +112,14 @@ def save_atomic(obj: Any, path: str | Path) -> Path:
     return path
 
 
+def make_adam(module: nn.Module, lr: float, weight_decay: float = 0.0) -> torch.optim.Adam:
+    """Adam, with the fused kernel where this torch build has it for the parameters' device."""
+    try:
+        return torch.optim.Adam(module.parameters(), lr=lr, weight_decay=weight_decay, fused=True)
+    except (RuntimeError, TypeError):
+        return torch.optim.Adam(module.parameters(), lr=lr, weight_decay=weight_decay)
+
+
 def _lr_factor(cfg: TrainConfig, epoch: int) -> float:
     if cfg.lr_schedule is None or cfg.epochs <= 1:
         return 1.0
@@ -134,13 +146,24 @@ def train(module: nn.Module, loss_fn: LossFn, data: Mapping[str, torch.Tensor], 
     Raises:
         ModelError: empty data, tensors of different lengths, or a non-finite loss.
     """
+    previous_threads = torch.get_num_threads()
+    if cfg.threads is not None:
+        torch.set_num_threads(int(cfg.threads))
+    try:
+        return _train(module, loss_fn, data, cfg, val_data)
+    finally:
+        torch.set_num_threads(previous_threads)
+
+
+def _train(module: nn.Module, loss_fn: LossFn, data: Mapping[str, torch.Tensor], cfg: TrainConfig,
+           val_data: Mapping[str, torch.Tensor] | None) -> TrainResult:
     lengths = {k: v.shape[0] for k, v in data.items()}
     N = next(iter(lengths.values()), 0)
     if N == 0 or any(n != N for n in lengths.values()):
         raise ModelError(f"training data must be non-empty and of one length, got {lengths}")
     device = next(module.parameters()).device
     gen = torch.Generator(device="cpu").manual_seed(int(cfg.seed))
-    opt = torch.optim.Adam(module.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    opt = make_adam(module, cfg.lr, cfg.weight_decay)
     result = TrainResult()
     best_val, best_state, stale = math.inf, None, 0
     start = time.perf_counter()

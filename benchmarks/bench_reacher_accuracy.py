@@ -1,0 +1,78 @@
+"""Accuracy and time-to-accuracy of DeLaN and the feed-forward net on the reference character split.
+
+Train on 17 characters of ``delan_characters.npz``, test on ``e``, ``q``, ``v``; the test torque MSE is the
+per-sample squared error summed over the joints, averaged over samples [N^2 m^2].
+
+Usage::
+
+    python benchmarks/bench_reacher_accuracy.py [path/to/delan_characters.npz or its folder]
+
+The data path is the argument, else ``$SYSID_REFERENCE_DATA``, else ``../shared/data`` beside the repository.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import sysid
+from sysid.data.dataset import Dataset, Trajectory
+from sysid.identifiers.delan import DeLaN
+from sysid.identifiers.ffnn import FeedForward
+
+TEST = ("e", "q", "v")
+
+
+def data_path(arg: str | None) -> Path:
+    p = Path(arg or os.environ.get("SYSID_REFERENCE_DATA")
+             or Path(__file__).resolve().parents[1].parent / "shared" / "data")
+    return p / "delan_characters.npz" if p.is_dir() else p
+
+
+def load_split(path: Path, robot) -> tuple[Dataset, Dataset]:
+    """``(train, test)`` datasets of the reference split (``u = tau``: the reacher is fully actuated)."""
+    d = np.load(path, allow_pickle=False)
+    trajs = [Trajectory(kind=str(c), t=d[f"{c}/t"], q=d[f"{c}/qp"], qd=d[f"{c}/qv"], qdd=d[f"{c}/qa"],
+                        tau=d[f"{c}/tau"], u=d[f"{c}/tau"]) for c in d["labels"]]
+    ds = Dataset.from_trajectories(trajs, robot, generator="delan_characters", rate=25.0)
+    return ds.exclude(TEST), ds.select(kinds=TEST)
+
+
+def test_mse(model, test: Dataset) -> float:
+    pred = model.predict(test.q, test.qd, test.qdd)
+    return float(((pred.u - test.u) ** 2).sum(axis=1).mean())
+
+
+def run(name: str, identifier, train: Dataset, test: Dataset) -> float:
+    t0, c0 = time.perf_counter(), time.process_time()
+    model = identifier.fit(train)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    mse = test_mse(model, test)
+    ep = model.config["epochs"]
+    print(f"{name:<28s} epochs={ep:5d}  test MSE={mse:.3e}  wall={wall:6.2f} s  cpu={cpu:6.2f} s  "
+          f"({1e3 * wall / max(ep, 1):.1f} ms/epoch)", flush=True)
+    return mse
+
+
+def main(argv: list[str]) -> None:
+    path = data_path(argv[1] if len(argv) > 1 else None)
+    if not path.is_file():
+        sys.exit(f"reference data not found: {path} (pass a path or set SYSID_REFERENCE_DATA)")
+    robot = sysid.load_robot("reacher")
+    train, test = load_split(path, robot)
+    print(f"train {len(train)} samples ({len(train.kinds)} characters), test {len(test)} samples {TEST}; "
+          f"training threads: 1 (identifier default); wall includes data conversion, not the test prediction")
+    ff = run("FFNN (defaults, 200 ep)", FeedForward(robot), train, test)
+    de = run("DeLaN (defaults, 200 ep)", DeLaN(robot), train, test)
+    print(f"DeLaN beats FFNN at 200 epochs: {de < ff}")
+    long_epochs = int(os.environ.get("SYSID_LONG_EPOCHS", "600"))
+    mse = run(f"DeLaN (defaults, {long_epochs} ep)", DeLaN(robot, epochs=long_epochs), train, test)
+    print(f"DeLaN long run <= 1.6e-3: {mse <= 1.6e-3}")
+    run(f"FFNN (defaults, {long_epochs} ep)", FeedForward(robot, epochs=long_epochs), train, test)
+
+
+if __name__ == "__main__":
+    main(sys.argv)

@@ -1,0 +1,347 @@
+"""Deep Lagrangian Networks (DeLaN) behind the identifier interface, with four underactuated modes.
+
+The network (:class:`sysid.identifiers.delan_net.LagrangianNet`) learns the Cholesky factor ``L(q)`` of the
+inertia matrix ``H = L L^T`` and the gravity force ``g(q)`` (or a potential ``V`` with ``g = dV/dq``); the
+Euler-Lagrange equation gives the inverse model ``tau = H qdd + c(q, qd) + g`` with the derivatives computed
+analytically in the forward pass.
+
+Losses (each weighted; ``0`` switches one off), all MSEs normalized per component by the training targets'
+standard deviation when ``normalize`` is on:
+
+* inverse model: ``tau_hat`` against ``tau`` (or ``u_hat`` against ``u``, see the modes);
+* forward model: ``qdd_hat = H^-1 (B u - c - g)`` against ``qdd``;
+* energy balance: ``dE/dt = qd^T (H qdd + 1/2 Hdot qd + g)`` against the input power ``qd^T B u``;
+* ridge ``lambda (theta^T theta + phi^T phi)`` through Adam's ``weight_decay = 2 lambda``.
+
+Underactuated modes (``mode``; a fully actuated robot always trains the plain inverse model on ``tau``):
+
+* ``"free"``: targets ``tau`` with zeros for the passive joints; the net must learn to output zero there
+  (the paper's first method). ``predict`` returns the raw ``tau_hat``.
+* ``"passive_zero"``: the passive components of ``tau_hat`` are set to zero at the end of the forward pass,
+  trained on ``tau``.
+* ``"projected"``: ``u_hat = (B^T B)^-1 B^T tau_hat`` (the paper's eq. 16), trained on ``u``.
+* ``"principled"``: ``B`` known; trained on ``u`` through the forward model and the energy balance, plus the
+  actuated rows of the inverse model (Lutter et al., IROS 2019): the net is never asked for a passive force.
+
+In the last three modes ``predict`` returns ``tau = B u_hat`` (the generalized forces the actuators apply;
+zero on passive joints).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from sysid.errors import ModelError, ShapeError
+from sysid.identifiers.base import Identifier, Model, Prediction, register_model
+from sysid.identifiers.delan_net import LagrangianNet
+from sysid.identifiers.training import TrainConfig, resolve_device, seed_everything, train
+
+__all__ = ["DeLaN", "DeLaNModel", "DELAN_DEFAULTS", "MODES"]
+
+MODES = ("free", "passive_zero", "projected", "principled")
+CHUNK = 16384  #: samples per forward pass when predicting (bounds the (n, N, width) Jacobians' memory)
+
+#: default options of :class:`DeLaN` (see the class docstring).
+DELAN_DEFAULTS: dict[str, Any] = {
+    "hidden": [64, 64], "activation": "tanh", "diag_offset": 1e-3, "potential": False,
+    "angle_features": True, "init": "xavier_normal", "init_gain": 1.0, "diag_bias": 0.0,
+    "mode": "principled", "w_inverse": None, "w_forward": None, "w_energy": None, "normalize": True,
+    "epochs": 200, "batch_size": 512, "lr": 3e-3, "lr_schedule": "cosine", "lr_final": 0.01,
+    "weight_decay": 0.0, "seed": 0, "validation": 0.0, "patience": None, "checkpoint": None,
+    "checkpoint_every": 50, "device": "cpu", "threads": 1, "dtype": "float32", "label": None,
+}
+
+_DTYPES = {"float32": torch.float32, "float64": torch.float64}
+
+
+def revolute_flags(robot: Any) -> list[bool]:
+    """``(nv,)`` flags, ``True`` for revolute coordinates (Pinocchio ``JointModelR*``), in ``v`` order."""
+    flags = [False] * robot.nv
+    for i in range(1, robot.model.njoints):
+        j = robot.model.joints[i]
+        flags[j.idx_v] = j.shortname().startswith("JointModelR")
+    return flags
+
+
+class _DeLaNModule(nn.Module):
+    """The network plus the robot's actuation and the normalization statistics (all saved as buffers)."""
+
+    def __init__(self, net: LagrangianNet, B: np.ndarray, mode: str):
+        super().__init__()
+        self.net = net
+        self.mode = mode
+        nv, nu = B.shape
+        Bt = torch.tensor(np.array(B, dtype=np.float64))
+        self.register_buffer("B", Bt.clone())
+        self.register_buffer("B_pinv", torch.linalg.pinv(Bt))
+        self.register_buffer("actuated", (Bt.abs().sum(1) > 0).to(torch.float64))
+        for name, size in (("tau_scale", nv), ("u_scale", nu), ("qdd_scale", nv), ("power_scale", 1)):
+            self.register_buffer(name, torch.ones(size, dtype=torch.float64))
+
+    def outputs(self, tau_hat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(u_hat, tau)`` reported for the network's generalized forces ``tau_hat``, by mode."""
+        if self.mode == "passive_zero":
+            tau_hat = tau_hat * self.actuated
+        u = tau_hat @ self.B_pinv.T
+        if self.mode in ("projected", "principled"):
+            return u, u @ self.B.T
+        return u, tau_hat
+
+
+@register_model
+class DeLaNModel(Model):
+    """A trained DeLaN: ``tau``, ``H``, ``c``, ``g``, forward dynamics (and energy with ``potential=True``)."""
+
+    type_name = "delan"
+    provides = frozenset({"tau", "mass_matrix", "coriolis", "gravity", "forward_dynamics", "energy"})
+
+    def __init__(self, robot: Any, config: dict[str, Any], module: _DeLaNModule | None = None):
+        super().__init__(robot, config)
+        self.dtype = _DTYPES[self.config["dtype"]]
+        self.device = resolve_device(self.config.get("device"))
+        self.module = module if module is not None else _build_module(robot, self.config)
+        self.module.to(device=self.device, dtype=self.dtype).eval()
+        if not self.config["potential"]:  # without a potential there is no V: no energy, nothing faked
+            self.provides = frozenset(self.provides - {"energy"})
+        self.train_result = None
+
+    # ------------------------------------------------------------------ helpers
+    def _tensor(self, x: np.ndarray, size: int, what: str) -> torch.Tensor:
+        x = np.asarray(x, dtype=np.float64)
+        if x.ndim != 2 or x.shape[1] != size:
+            raise ShapeError(f"{what} must have shape (N, {size}), got {x.shape}")
+        if not np.all(np.isfinite(x)):
+            raise ShapeError(f"{what} contains NaN or infinite values")
+        return torch.tensor(x, dtype=self.dtype, device=self.device)
+
+    def _states(self, q, qd=None, qdd=None, u=None) -> list[torch.Tensor]:
+        r = self.robot
+        out = [self._tensor(q, r.nq, "q")]
+        for x, n, w in ((qd, r.nv, "qd"), (qdd, r.nv, "qdd"), (u, r.nu, "u")):
+            if x is not None:
+                out.append(self._tensor(x, n, w))
+                if out[-1].shape[0] != out[0].shape[0]:
+                    raise ShapeError(f"{w} has {out[-1].shape[0]} samples, q has {out[0].shape[0]}")
+        return out
+
+    @torch.no_grad()
+    def _eval(self, fn, *xs: torch.Tensor) -> list[np.ndarray]:
+        """``fn(*chunk) -> tuple of tensors`` over chunks of :data:`CHUNK` samples, as float64 arrays."""
+        parts = [fn(*(x[i:i + CHUNK] for x in xs)) for i in range(0, max(len(xs[0]), 1), CHUNK)]
+        return [torch.cat([p[k] for p in parts]).to("cpu", torch.float64).numpy() for k in range(len(parts[0]))]
+
+    # ------------------------------------------------------------------ quantities
+    def predict(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> Prediction:
+        """``u_hat`` ``(N, nu)`` and ``tau`` ``(N, nv)`` (by mode, see the module docstring)."""
+        m = self.module
+        u, tau = self._eval(lambda *x: m.outputs(m.net(*x)["tau"]), *self._states(q, qd, qdd))
+        return Prediction(u=u, tau=tau)
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """``H = L L^T`` ``(N, nv, nv)``, positive definite."""
+        def fn(q):
+            L = self.module.net.lower(q, need_grad=False)["L"]
+            return (L @ L.transpose(1, 2),)
+        return self._eval(fn, *self._states(q))[0]
+
+    def coriolis(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """``c = Hdot qd - 1/2 d(qd^T H qd)/dq`` ``(N, nv)``."""
+        return self._eval(lambda q, qd: (self.module.net(q, qd)["c"],), *self._states(q, qd))[0]
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """``g`` ``(N, nv)`` (``dV/dq`` with ``potential``)."""
+        return self._eval(lambda q: (self.module.net.lower(q, need_grad=False)["g"],), *self._states(q))[0]
+
+    def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """``qdd = H^-1 (B u - c - g)`` ``(N, nv)`` for actuator inputs ``u`` ``(N, nu)``."""
+        B = self.module.B
+        return self._eval(lambda q, qd, u: (self.module.net(q, qd, tau_in=u @ B.T)["qdd_fwd"],),
+                          *self._states(q, qd, None, u))[0]
+
+    def energy(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """``E = 1/2 qd^T H qd + V(q)`` ``(N,)`` [J], up to a constant (only with ``potential=True``)."""
+        if not self.has("energy"):
+            raise self._missing("energy (train with potential=True)")
+
+        def fn(q, qd):
+            out = self.module.net(q, qd)
+            return (0.5 * (out["a"] * out["a"]).sum(-1) + out["V"],)
+        return self._eval(fn, *self._states(q, qd))[0]
+
+    # ------------------------------------------------------------------ persistence
+    def _save(self, directory: Path) -> None:
+        torch.save(self.module.state_dict(), directory / "weights.pt")
+
+    @classmethod
+    def _load(cls, robot: Any, config: dict[str, Any], directory: Path) -> DeLaNModel:
+        path = directory / "weights.pt"
+        if not path.is_file():
+            raise ModelError(f"no weights.pt in {directory}")
+        model = cls(robot, config)
+        state = torch.load(path, map_location=model.device, weights_only=True)
+        model.module.load_state_dict(state)
+        return model
+
+
+def _build_module(robot: Any, cfg: dict[str, Any]) -> _DeLaNModule:
+    if robot.nq != robot.nv:
+        raise ModelError(f"DeLaN needs nq == nv (no continuous joints); robot {robot.name!r} has "
+                         f"nq={robot.nq}, nv={robot.nv}")
+    if cfg["mode"] not in MODES:
+        raise ModelError(f"unknown DeLaN mode {cfg['mode']!r}; choose from {MODES}")
+    if cfg["dtype"] not in _DTYPES:
+        raise ModelError(f"unknown dtype {cfg['dtype']!r}; choose float32 or float64")
+    try:
+        net = LagrangianNet(robot.nv, revolute_flags(robot), hidden=cfg["hidden"], activation=cfg["activation"],
+                            diag_offset=cfg["diag_offset"], potential=cfg["potential"],
+                            angle_features=cfg["angle_features"], init=cfg["init"], init_gain=cfg["init_gain"],
+                            diag_bias=cfg["diag_bias"])
+    except ValueError as exc:
+        raise ModelError(str(exc)) from None
+    B = np.asarray(robot.actuation, dtype=float)
+    fully = B.shape[0] == B.shape[1] and np.linalg.matrix_rank(B) == B.shape[0]
+    return _DeLaNModule(net, B, "free" if fully else cfg["mode"])
+
+
+def _weights(mode: str, cfg: dict[str, Any]) -> tuple[float, float, float]:
+    """``(w_inverse, w_forward, w_energy)``: the configured ones, else the mode's defaults."""
+    default = (1.0, 1.0, 1.0) if mode == "principled" else (1.0, 0.0, 0.0)
+    return tuple(float(d if cfg[k] is None else cfg[k])
+                 for k, d in zip(("w_inverse", "w_forward", "w_energy"), default))
+
+
+def _std(x: np.ndarray) -> np.ndarray:
+    s = np.atleast_1d(x.std(axis=0))
+    return np.where(s > 1e-8 * max(1.0, float(s.max(initial=0.0))), s, 1.0)
+
+
+def _loss_fn(w_inv: float, w_fwd: float, w_en: float):
+    """The training loss of a :class:`_DeLaNModule`: ``w_inv * inverse + w_fwd * forward + w_en * energy``."""
+    if not (w_inv or w_fwd or w_en):
+        raise ModelError("every DeLaN loss weight is zero; nothing to train")
+
+    def loss(module: _DeLaNModule, b: dict[str, torch.Tensor]):
+        Bu = b["u"] @ module.B.T if (w_fwd or w_en) else None
+        out = module.net(b["q"], b["qd"], b["qdd"], tau_in=Bu if w_fwd else None, power=bool(w_en))
+        tau_hat = out["tau"]
+        parts: dict[str, torch.Tensor] = {}
+        total = 0.0
+        if w_inv:
+            if module.mode in ("projected", "principled"):   # u_hat = (B^T B)^-1 B^T tau_hat against u
+                err = (tau_hat @ module.B_pinv.T - b["u"]) / module.u_scale
+            else:
+                if module.mode == "passive_zero":
+                    tau_hat = tau_hat * module.actuated
+                err = (tau_hat - b["tau"]) / module.tau_scale
+            parts["inverse"] = (err * err).mean()
+            total = total + w_inv * parts["inverse"]
+        if w_fwd:
+            err = (out["qdd_fwd"] - b["qdd"]) / module.qdd_scale
+            parts["forward"] = (err * err).mean()
+            total = total + w_fwd * parts["forward"]
+        if w_en:
+            err = (out["power"] - (b["qd"] * Bu).sum(-1)) / module.power_scale
+            parts["energy"] = (err * err).mean()
+            total = total + w_en * parts["energy"]
+        return total, parts
+
+    return loss
+
+
+def _needed(module: _DeLaNModule, w: tuple[float, float, float]) -> tuple[str, ...]:
+    """The dataset fields the loss reads."""
+    keys = ["q", "qd", "qdd"]
+    if w[0] and module.mode in ("free", "passive_zero"):
+        keys.append("tau")
+    if (w[0] and module.mode in ("projected", "principled")) or w[1] or w[2]:
+        keys.append("u")
+    return tuple(keys)
+
+
+class DeLaN(Identifier):
+    """Deep Lagrangian Network identifier.
+
+    Options (defaults in :data:`DELAN_DEFAULTS`):
+        hidden (list[int]): widths of the shared trunk, ``[64, 64]``.
+        activation (str): ``tanh`` (default), ``softplus``, ``elu``, ``sin`` or ``relu`` (zero second
+            derivative: ``dL/dq`` is piecewise constant in ``q``; not recommended). Measured on the reference
+            character split (200 epochs, lr 3e-3 cosine, batch 512): tanh 8.0e-4 vs softplus 5.1e-3 test MSE,
+            and tanh's ``sigma' = 1 - tanh^2`` is cheaper than softplus' separate sigmoid.
+        diag_offset (float): ``b`` in ``L_ii = softplus(.) + b``; ``H >= b^2 I``. Default ``1e-3``: small
+            enough not to bias the reacher's ``H`` (eigenvalues ~0.1-2 kg m^2), large enough that ``H^-1``
+            in the forward model stays well conditioned in float32 (``b^2 = 1e-6`` vs ``eps ~ 1e-7``).
+        potential (bool): learn ``V(q)`` and take ``g = dV/dq`` (then ``energy`` is available).
+        angle_features (bool): feed revolute angles as ``(cos q, sin q)``; prismatic coordinates standardized.
+        init, init_gain, diag_bias: weight initialization (see :class:`LagrangianNet`).
+        mode (str): underactuated handling, one of :data:`MODES` (module docstring); default ``principled``
+            (irrelevant for fully actuated robots, which always train the plain inverse model).
+        w_inverse, w_forward, w_energy (float | None): loss weights; ``None`` = the mode's default
+            (``1, 0, 0``; ``principled``: ``1, 1, 1``).
+        normalize (bool): divide each loss component by the training targets' standard deviation.
+        epochs, batch_size, lr, lr_schedule, lr_final, weight_decay, seed, patience, checkpoint,
+        checkpoint_every, device: see :class:`sysid.identifiers.training.TrainConfig`. Defaults: 200 epochs
+            of batch 512, Adam lr 3e-3 with a cosine decay to 3e-5 (the reference code's constant 5e-4 needs
+            ~3000 epochs for what this reaches in 200).
+        threads (int | None): CPU threads while training (see ``TrainConfig.threads``).
+        validation (float): fraction of trajectories held out for early stopping (``0``: none).
+        dtype (str): ``float32`` (fast) or ``float64``.
+    """
+
+    name = "delan"
+    #: the option names it takes (the registry drops others).
+    options = frozenset(DELAN_DEFAULTS)
+
+    def __init__(self, robot: Any, **config: Any):
+        unknown = sorted(set(config) - self.options)
+        if unknown:
+            raise ModelError(f"unknown DeLaN options {unknown}")
+        super().__init__(robot, **config)
+
+    def fit(self, dataset: Any, progress: bool = False) -> DeLaNModel:
+        dataset.check_robot(self.robot)
+        cfg = {**DELAN_DEFAULTS, **self.config}
+        cfg["hidden"] = [int(h) for h in cfg["hidden"]]
+        cfg["label"] = cfg["label"] or "delan"
+        seed_everything(cfg["seed"])
+        model = DeLaNModel(self.robot, cfg)
+        module = model.module
+        train_set, val_set = _split(dataset, cfg["validation"], cfg["seed"])
+        arrays = {k: getattr(train_set, k) for k in ("q", "qd", "qdd", "tau", "u")}
+        # normalization statistics, saved with the weights
+        net = module.net
+        rev = net.revolute.cpu().numpy()
+        q_mean, q_std = arrays["q"].mean(0), _std(arrays["q"])
+        net.q_mean.copy_(torch.as_tensor(np.where(rev, 0.0, q_mean)))
+        net.q_std.copy_(torch.as_tensor(np.where(rev, 1.0, q_std)))
+        if cfg["normalize"]:
+            module.tau_scale.copy_(torch.as_tensor(_std(arrays["tau"])))
+            module.u_scale.copy_(torch.as_tensor(_std(arrays["u"])))
+            module.qdd_scale.copy_(torch.as_tensor(_std(arrays["qdd"])))
+            power = (arrays["qd"] * (arrays["u"] @ self.robot.actuation.T)).sum(1)
+            module.power_scale.copy_(torch.as_tensor(_std(power)))
+        w = _weights(module.mode, cfg)
+        tcfg = TrainConfig(**{k: cfg[k] for k in ("epochs", "batch_size", "lr", "lr_schedule", "lr_final",
+                                                  "weight_decay", "seed", "patience", "checkpoint",
+                                                  "checkpoint_every", "device", "threads")}, progress=progress)
+
+        def tensors(ds):
+            return None if ds is None else {k: torch.tensor(getattr(ds, k), dtype=model.dtype,
+                                                            device=model.device) for k in _needed(module, w)}
+
+        model.train_result = train(module, _loss_fn(*w), tensors(train_set), tcfg, tensors(val_set))
+        module.eval()
+        return model
+
+
+def _split(dataset: Any, fraction: float, seed: int):
+    """``(train, validation or None)``, splitting whole trajectories."""
+    if not fraction:
+        return dataset, None
+    if dataset.n_trajectories < 2:
+        raise ModelError("validation needs a dataset of at least two trajectories")
+    return dataset.split(fraction, seed=seed)

@@ -1,0 +1,93 @@
+"""The feed-forward baseline: trains, predicts u (and tau when fully actuated), says what it lacks, I/O."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from sysid.data.dataset import Dataset, Trajectory
+from sysid.errors import ModelError, ShapeError
+from sysid.identifiers.base import NotAvailable, load_model
+from sysid.identifiers.ffnn import FFNN_DEFAULTS, FeedForward, FeedForwardModel
+
+
+def _data(robot, n, rng, underactuated=False):
+    """Two trajectories of random states; exact ``tau`` (reacher) or ``qdd`` from random ``u`` (cartpole)."""
+    lo, hi = np.maximum(robot.position_limits[0], -3.0), np.minimum(robot.position_limits[1], 3.0)
+    q, qd = rng.uniform(lo, hi, size=(n, robot.nq)), rng.normal(size=(n, robot.nv))
+    if underactuated:
+        u = rng.normal(scale=2.0, size=(n, robot.nu))
+        tau = u @ robot.actuation.T
+        qdd = robot.forward_dynamics(q, qd, tau)
+    else:
+        qdd = rng.normal(size=(n, robot.nv))
+        tau = u = robot.inverse_dynamics(q, qd, qdd)
+    parts = np.array_split(np.arange(n), 2)
+    return Dataset.from_trajectories([Trajectory("x", np.arange(len(i)) * 0.01, q[i], qd[i], qdd[i], tau[i], u[i])
+                                      for i in parts], robot)
+
+
+def reacher_data(robot, n, rng):
+    return _data(robot, n, rng)
+
+
+def cartpole_data(robot, n, rng):
+    return _data(robot, n, rng, underactuated=True)
+
+
+def test_learns_reacher_inverse_dynamics(reacher):
+    rng = np.random.default_rng(0)
+    train, test = reacher_data(reacher, 1000, rng), reacher_data(reacher, 300, rng)
+    model = FeedForward(reacher, epochs=60, batch_size=100).fit(train)
+    hist = model.train_result.history
+    assert hist[-1]["loss"] < 0.1 * hist[0]["loss"]
+    p = model.predict(test.q, test.qd, test.qdd)
+    assert p.u.shape == (300, 2) and np.array_equal(p.tau, p.u @ reacher.actuation.T)
+    err = ((p.u - test.u) ** 2).sum(1).mean()
+    assert err < 0.2 * ((test.u - test.u.mean(0)) ** 2).sum(1).mean()
+    assert model.has("tau") and not model.has("mass_matrix")
+    for call in (lambda: model.mass_matrix(test.q), lambda: model.gravity(test.q),
+                 lambda: model.coriolis(test.q, test.qd), lambda: model.energy(test.q, test.qd),
+                 lambda: model.forward_dynamics(test.q, test.qd, test.u)):
+        with pytest.raises(NotAvailable):
+            call()
+
+
+def test_underactuated_gives_only_u(cartpole):
+    rng = np.random.default_rng(1)
+    data = cartpole_data(cartpole, 300, rng)
+    model = FeedForward(cartpole, epochs=5, batch_size=64, angle_features=True).fit(data)
+    p = model.predict(data.q, data.qd, data.qdd)
+    assert p.u.shape == (300, 1) and p.tau is None
+    assert not model.has("tau")
+
+
+def test_same_seed_same_weights_and_save_load(tmp_path, reacher):
+    data = reacher_data(reacher, 300, np.random.default_rng(2))
+    a = FeedForward(reacher, epochs=3, batch_size=64, seed=5).fit(data)
+    b = FeedForward(reacher, epochs=3, batch_size=64, seed=5).fit(data)
+    sa, sb = a.module.state_dict(), b.module.state_dict()
+    assert all(torch.equal(sa[k], sb[k]) for k in sa)
+    a.save(tmp_path / "ff")
+    back = load_model(tmp_path / "ff")
+    assert isinstance(back, FeedForwardModel)
+    pa, pb = a.predict(data.q, data.qd, data.qdd), back.predict(data.q, data.qd, data.qdd)
+    assert np.array_equal(pa.u, pb.u) and np.array_equal(pa.tau, pb.tau)
+    for k in ("x_mean", "x_std", "u_mean", "u_std"):
+        assert torch.equal(sa[k], back.module.state_dict()[k])
+
+
+def test_bad_input(reacher):
+    model = FeedForwardModel(reacher, dict(FFNN_DEFAULTS))
+    q = np.zeros((4, 2))
+    with pytest.raises(ShapeError):
+        model.predict(q, q[:3], q)
+    with pytest.raises(ShapeError):
+        model.predict(q, q, np.full((4, 2), np.inf))
+    with pytest.raises(ModelError):
+        FeedForward(reacher, layers=3)
+    with pytest.raises(ModelError):
+        FeedForwardModel(reacher, {**FFNN_DEFAULTS, "activation": "gelu2"})
+    with pytest.raises(ModelError):
+        load_model(reacher.urdf_path.parent / "nowhere")
