@@ -51,12 +51,11 @@ def default_split(dataset: Any, test_kinds: list[str] | None = None, seed: int =
     return dataset.split(test_fraction=0.2, seed=seed)
 
 
-def _prepare_out(out: Path, overwrite: bool) -> None:
+def _check_out(out: Path, overwrite: bool) -> None:
     if out.exists() and not out.is_dir():
         raise SysidError(f"--out {out} exists and is not a directory")
     if out.is_dir() and any(out.iterdir()) and not overwrite:
         raise SysidError(f"run directory {out} is not empty; pass --overwrite to write into it")
-    out.mkdir(parents=True, exist_ok=True)
 
 
 def run_identify(robot: Any, data: Path | None = None, models: list[str] | None = None,
@@ -90,18 +89,17 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
     models = models or ["delan", "ffnn", "lr"]
     identifiers = [make_identifier(name, robot, epochs=epochs, seed=seed, device=device) for name in models]
     out = Path(out)
+    _check_out(out, overwrite)
+    say = console.print if console is not None else (lambda *a, **k: None)
     if data is not None:
         dataset = Dataset.load(data, robot)
     else:
-        dataset = None
-    _prepare_out(out, overwrite)
-    say = console.print if console is not None else (lambda *a, **k: None)
-    if dataset is None:
         say(f"generating the default data of {robot.name} ...")
         dataset = default_dataset(robot, seed=seed, characters=characters, progress=progress)
     train, test = default_split(dataset, test_kinds, seed)
     say(f"train: {train}\ntest:  {test}")
-    (out / "data").mkdir(exist_ok=True)
+    _check_out(out, overwrite)  # again: generating the data took a while
+    (out / "data").mkdir(parents=True, exist_ok=True)
     train.save(out / "data" / "train.parquet", overwrite=True)
     test.save(out / "data" / "test.parquet", overwrite=True)
     fitted, timing = [], {}
