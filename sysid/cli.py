@@ -119,8 +119,24 @@ def identify(
     result = run_identify(r, data=data, models=[m.strip() for m in models.split(",") if m.strip()],
                           epochs=epochs, seed=seed, out=out, test_kinds=test_kind, characters=characters,
                           overwrite=overwrite, progress=True, console=console)
-    console.print(result.summary.to_string(index=False))
+    _print_summary(result.summary)
     console.print(f"report: {result.report}")
+
+
+_SUMMARY_COLUMNS = {"rank": "rank", "model": "model", "u_mse": "u MSE", "tau_mse": "tau MSE",
+                    "H_frob_rel": "H rel. err", "lambda_min": "min eig H", "pd_violations": "PD viol.",
+                    "power_residual": "power resid.", "rollout_time_to_threshold": "rollout ok [s]"}
+
+
+def _print_summary(summary) -> None:
+    table = Table(*_SUMMARY_COLUMNS.values(), title="models ranked by test u MSE (n/a: the model has no such quantity)")
+    for _, row in summary.iterrows():
+        cells = []
+        for key in _SUMMARY_COLUMNS:
+            v = row.get(key, "n/a")
+            cells.append(f"{v:.3g}" if isinstance(v, float) else str(v))
+        table.add_row(*cells)
+    console.print(table)
 
 
 @app.command()

@@ -154,7 +154,3 @@ def fit_and_score(task: dict[str, Any]) -> dict[str, Any]:
             "train_mse_u": _mse(train_pred.u, train.u), "fit_s": fit_s, "min_eig_H": min_eig,
             "n_train": len(train), "n_test": len(test),
             "train": None, "test": None}  # the id lists stay in the task, not in every CSV row
-
-
-def task_paths(root: Path) -> dict[str, Path]:
-    return {"data": root / "data", "runs": root / "runs", "figures": root / "figures"}
