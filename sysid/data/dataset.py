@@ -13,8 +13,6 @@ generator, seed, noise. Saved as Parquet with ``meta`` as JSON in the file's sch
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +21,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from sysid._io import atomic_path, json_default
 from sysid.errors import DatasetError
 
 __all__ = ["Dataset", "Trajectory", "FIELDS"]
@@ -279,19 +278,12 @@ class Dataset:
         path = Path(path)
         if path.exists() and not overwrite:
             raise DatasetError(f"{path} exists; refusing to overwrite it")
-        path.parent.mkdir(parents=True, exist_ok=True)
         table = pa.Table.from_pandas(self.frame, preserve_index=False)
         meta = dict(table.schema.metadata or {})
-        meta[_META_KEY] = json.dumps(self.meta, default=_json_default).encode()
+        meta[_META_KEY] = json.dumps(self.meta, default=json_default).encode()
         table = table.replace_schema_metadata(meta)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        os.close(fd)
-        try:
+        with atomic_path(path) as tmp:
             pq.write_table(table, tmp)
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
         return path
 
     @classmethod
@@ -325,10 +317,3 @@ class Dataset:
             ds.check_robot(robot)
         return ds
 
-
-def _json_default(obj: Any) -> Any:
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    raise TypeError(f"cannot store {type(obj).__name__} in dataset metadata")

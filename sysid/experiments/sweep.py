@@ -90,6 +90,8 @@ from typing import Any
 
 import pandas as pd
 
+from sysid._io import json_default
+
 from sysid.errors import SysidError
 
 __all__ = ["run_sweep", "summarize", "task_key", "read_results", "results_paths", "SweepError",
@@ -187,17 +189,6 @@ def _limit_threads(n: int) -> None:
             os.environ[var] = str(n)
 
 
-def _json_default(obj: Any) -> Any:
-    """JSON fallback for numpy scalars and arrays, paths and datetimes."""
-    if isinstance(obj, (Path, os.PathLike)):
-        return os.fspath(obj)
-    if isinstance(obj, datetime):
-        return obj.isoformat()
-    if hasattr(obj, "tolist"):   # numpy arrays and scalars (scalars' tolist() is the Python scalar)
-        return obj.tolist()
-    raise TypeError(f"{type(obj).__name__} is not JSON-serializable")
-
-
 def _one_line(exc: BaseException) -> str:
     """``"ExceptionType: first line of the message"``."""
     msg = str(exc).strip().splitlines()
@@ -246,7 +237,7 @@ def _attempt(fn: Callable[[dict[str, Any]], Mapping[str, Any]], task: dict[str, 
                 raise TypeError(f"the task function returned {type(result).__name__}, not a dict")
             row = {**task, **result}
             row.update(_runner_fields(task["key"], "ok", None, time.perf_counter() - t0, attempts))
-            return json.loads(json.dumps(row, default=_json_default))
+            return json.loads(json.dumps(row, default=json_default))
         except Exception as exc:   # noqa: BLE001 - any failure of a fit becomes an error row
             elapsed = time.perf_counter() - t0
             if attempts > retries:
@@ -419,7 +410,7 @@ class _Log:
         self._f = open(path, "ab")
 
     def append(self, row: dict[str, Any]) -> None:
-        line = json.dumps(row, default=_json_default).encode("utf-8") + b"\n"
+        line = json.dumps(row, default=json_default).encode("utf-8") + b"\n"
         self._f.write(line)
         self._f.flush()
         os.fsync(self._f.fileno())

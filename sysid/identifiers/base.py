@@ -24,6 +24,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from sysid._io import json_default
 from sysid.errors import ModelError
 
 __all__ = ["Identifier", "Model", "Prediction", "NotAvailable", "QUANTITIES", "register_model", "load_model",
@@ -104,7 +105,7 @@ class Model(ABC):
         (directory / "robot.urdf").write_text(self.robot.urdf_text)
         meta = {"type": self.type_name, "robot": self.robot.name,
                 "passive": list(self.robot.passive_joints), "config": self.config}
-        (directory / "config.json").write_text(json.dumps(meta, indent=2, default=_json_default))
+        (directory / "config.json").write_text(json.dumps(meta, indent=2, default=json_default))
         self._save(directory)
         return directory
 
@@ -174,10 +175,3 @@ def load_model(directory: str | Path) -> Model:
     robot = load_robot(directory / "robot.urdf", passive=meta.get("passive", []), name=meta.get("robot"))
     return cls._load(robot, meta["config"], directory)
 
-
-def _json_default(obj: Any) -> Any:
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    raise TypeError(f"cannot store {type(obj).__name__} in a model config")

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import copy
 import math
-import os
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -20,6 +19,7 @@ from typing import Any
 import torch
 from torch import nn
 
+from sysid._io import atomic_path
 from sysid.errors import ModelError
 
 __all__ = ["TrainConfig", "TrainResult", "train", "seed_everything", "resolve_device", "save_atomic", "make_adam"]
@@ -100,16 +100,9 @@ def resolve_device(device: str | None) -> torch.device:
 
 def save_atomic(obj: Any, path: str | Path) -> Path:
     """``torch.save(obj, path)`` via a temporary file and :func:`os.replace` (never a half-written file)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
+    with atomic_path(path) as tmp:
         torch.save(obj, tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
+    return Path(path)
 
 
 def make_adam(module: nn.Module, lr: float, weight_decay: float = 0.0) -> torch.optim.Adam:

@@ -19,14 +19,13 @@ import datetime as _dt
 import html
 import io
 import json
-import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
+from sysid._io import atomic_write_bytes
 from sysid.errors import ModelError, SysidError
 
 __all__ = ["write_report", "report_from_run_dir", "figure_to_png", "REPORT_NAME", "TABLES_DIR"]
@@ -69,18 +68,6 @@ def figure_to_png(fig: Any, dpi: int = 100) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
     return buf.getvalue()
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def _table_html(frame: pd.DataFrame) -> str:
@@ -168,9 +155,9 @@ def write_report(run_dir: str | Path, tables: Mapping[str, pd.DataFrame], figure
     title = f"sysid report — {robot_name}" if robot_name else "sysid report"
     text = _render(tables, images, config, provenance, title)
     for name, frame in tables.items():
-        _atomic_write(run_dir / TABLES_DIR / f"{name}.csv", frame.to_csv(index=False).encode())
+        atomic_write_bytes(run_dir / TABLES_DIR / f"{name}.csv", frame.to_csv(index=False).encode())
     path = run_dir / REPORT_NAME
-    _atomic_write(path, text.encode("utf-8"))
+    atomic_write_bytes(path, text.encode("utf-8"))
     return path
 
 
