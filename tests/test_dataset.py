@@ -1,0 +1,110 @@
+"""The dataset format: round trip, validation, selection helpers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import sysid
+from sysid.data import Dataset, Trajectory
+from sysid.errors import DatasetError
+
+
+def make(robot, kinds=("a", "b", "c"), per_kind=3, T=7, seed=0) -> Dataset:
+    rng = np.random.default_rng(seed)
+    trajs = []
+    for kind in kinds:
+        for i in range(per_kind):
+            q, qd, qdd = (rng.normal(size=(T, robot.nv)) for _ in range(3))
+            u = rng.normal(size=(T, robot.nu))
+            trajs.append(Trajectory(kind, np.arange(T) * 0.05, q, qd, qdd, u @ robot.actuation.T, u,
+                                    {"target": float(i), "weights": [1.0, 2.0]}))
+    return Dataset.from_trajectories(trajs, robot, rate=20.0, generator="test", seed=seed, noise=None)
+
+
+def test_round_trip_keeps_every_value(cartpole, tmp_path):
+    ds = make(cartpole)
+    path = ds.save(tmp_path / "d.parquet")
+    back = Dataset.load(path, cartpole)
+    pd.testing.assert_frame_equal(back.frame, ds.frame)
+    assert back.meta == ds.meta
+    for name in ("t", "q", "qd", "qdd", "tau", "u"):
+        np.testing.assert_array_equal(back.array(name), ds.array(name))
+    trajs = list(back.trajectories())
+    assert len(trajs) == 9 and trajs[4].info == {"target": 1.0, "weights": [1.0, 2.0]}
+    np.testing.assert_array_equal(trajs[4].u, ds.u[ds.traj == 4])
+
+
+def test_save_refuses_to_overwrite(cartpole, tmp_path):
+    ds = make(cartpole)
+    path = ds.save(tmp_path / "d.parquet")
+    before = path.read_bytes()
+    with pytest.raises(DatasetError, match="refusing to overwrite"):
+        make(cartpole, seed=1).save(path)
+    assert path.read_bytes() == before
+    make(cartpole, seed=1).save(path, overwrite=True)
+    assert path.read_bytes() != before
+
+
+def test_corrupted_and_mismatched_files_are_refused(cartpole, reacher, tmp_path):
+    ds = make(cartpole)
+    path = ds.save(tmp_path / "d.parquet")
+    with pytest.raises(DatasetError, match="not for 'reacher'"):
+        Dataset.load(path, reacher)
+    other = sysid.load_robot("cartpole", passive=["slider"])  # same URDF, no actuator at all: nu = 0
+    assert other.nu == 0
+    with pytest.raises(DatasetError):
+        Dataset.load(path, other)
+    junk = tmp_path / "junk.parquet"
+    junk.write_bytes(path.read_bytes()[: len(path.read_bytes()) // 2])
+    with pytest.raises(DatasetError, match="not a readable Parquet"):
+        Dataset.load(junk)
+    with pytest.raises(DatasetError, match="not found"):
+        Dataset.load(tmp_path / "missing.parquet")
+    plain = tmp_path / "plain.parquet"
+    ds.frame.to_parquet(plain)
+    with pytest.raises(DatasetError, match="not a sysid dataset"):
+        Dataset.load(plain)
+    ds.frame.loc[2, "qd_1"] = np.inf
+    ds.save(tmp_path / "inf.parquet")
+    with pytest.raises(DatasetError, match="NaN or infinite values in columns \\['qd_1'\\]"):
+        Dataset.load(tmp_path / "inf.parquet")
+    with pytest.raises(DatasetError, match="lacks columns"):
+        Dataset(ds.frame.drop(columns=["u_0"]), ds.meta)
+
+
+def test_modified_urdf_is_detected(cartpole, tmp_path):
+    ds = make(cartpole)
+    path = ds.save(tmp_path / "d.parquet")
+    text = cartpole.urdf_path.read_text().replace('<mass value="0.2"/>', '<mass value="0.3"/>')
+    changed = tmp_path / "cartpole.urdf"
+    changed.write_text(text)
+    with pytest.raises(DatasetError, match="another URDF"):
+        Dataset.load(path, sysid.load_robot(changed, name="cartpole"))
+
+
+def test_wrong_shapes_are_refused(cartpole):
+    bad = Trajectory("a", np.arange(3.0), np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((3, 2)),
+                     np.zeros((3, 2)))
+    with pytest.raises(DatasetError, match="u has shape \\(3, 2\\), expected \\(3, 1\\)"):
+        Dataset.from_trajectories([bad], cartpole)
+
+
+def test_selection_helpers(cartpole):
+    ds = make(cartpole)
+    assert ds.kinds == ["a", "b", "c"] and ds.n_trajectories == 9
+    assert ds.select(kinds=["b"]).kinds == ["b"]
+    train, test = ds.leave_one_kind_out("c")
+    assert train.kinds == ["a", "b"] and test.kinds == ["c"]
+    s1, s2, s3 = ds.sample_per_kind(2, seed=3), ds.sample_per_kind(2, seed=3), ds.sample_per_kind(2, seed=4)
+    assert s1.trajectory_ids == s2.trajectory_ids and s1.n_trajectories == 6
+    assert s3.frame.groupby("kind")["traj"].nunique().tolist() == [2, 2, 2]
+    a, b = ds.split(0.3, seed=0)
+    assert set(a.trajectory_ids).isdisjoint(b.trajectory_ids) and a.n_trajectories + b.n_trajectories == 9
+    joined = Dataset.concat([ds.select(kinds=["a"]), ds.select(kinds=["c"])])
+    assert joined.n_trajectories == 6 and joined.trajectory_ids == list(range(6))
+    with pytest.raises(DatasetError, match="empty selection"):
+        ds.select(kinds=["z"])
+    with pytest.raises(DatasetError, match="fewer than the 4"):
+        ds.sample_per_kind(4)
