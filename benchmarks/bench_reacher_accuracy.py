@@ -1,4 +1,4 @@
-"""Accuracy and time-to-accuracy of DeLaN and the feed-forward net on the reference character split.
+"""Accuracy and time-to-accuracy of DeLaN, the feed-forward net and linear regression on the character split.
 
 Train on 17 characters of ``delan_characters.npz``, test on ``e``, ``q``, ``v``; the test torque MSE is the
 per-sample squared error summed over the joints, averaged over samples [N^2 m^2].
@@ -17,13 +17,9 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import sysid
-from sysid.data.dataset import Dataset, Trajectory
-from sysid.identifiers.delan import DeLaN
-from sysid.identifiers.ffnn import FeedForward
-
-TEST = ("e", "q", "v")
+from sysid.data import Dataset, read_delan_characters, reference_split
+from sysid.identifiers import DeLaN, FeedForward, LinearRegression
 
 
 def data_path(arg: str | None) -> Path:
@@ -33,12 +29,8 @@ def data_path(arg: str | None) -> Path:
 
 
 def load_split(path: Path, robot) -> tuple[Dataset, Dataset]:
-    """``(train, test)`` datasets of the reference split (``u = tau``: the reacher is fully actuated)."""
-    d = np.load(path, allow_pickle=False)
-    trajs = [Trajectory(kind=str(c), t=d[f"{c}/t"], q=d[f"{c}/qp"], qd=d[f"{c}/qv"], qdd=d[f"{c}/qa"],
-                        tau=d[f"{c}/tau"], u=d[f"{c}/tau"]) for c in d["labels"]]
-    ds = Dataset.from_trajectories(trajs, robot, generator="delan_characters", rate=25.0)
-    return ds.exclude(TEST), ds.select(kinds=TEST)
+    """``(train, test)`` of the reference split: 17 characters, and ``e``, ``q``, ``v``."""
+    return reference_split(read_delan_characters(path, robot))
 
 
 def test_mse(model, test: Dataset) -> float:
@@ -51,7 +43,7 @@ def run(name: str, identifier, train: Dataset, test: Dataset) -> float:
     model = identifier.fit(train)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     mse = test_mse(model, test)
-    ep = model.config["epochs"]
+    ep = model.config.get("epochs", 0)
     print(f"{name:<28s} epochs={ep:5d}  test MSE={mse:.3e}  wall={wall:6.2f} s  cpu={cpu:6.2f} s  "
           f"({1e3 * wall / max(ep, 1):.1f} ms/epoch)", flush=True)
     return mse
@@ -63,7 +55,7 @@ def main(argv: list[str]) -> None:
         sys.exit(f"reference data not found: {path} (pass a path or set SYSID_REFERENCE_DATA)")
     robot = sysid.load_robot("reacher")
     train, test = load_split(path, robot)
-    print(f"train {len(train)} samples ({len(train.kinds)} characters), test {len(test)} samples {TEST}; "
+    print(f"train {len(train)} samples ({len(train.kinds)} characters), test {len(test)} samples {test.kinds}; "
           f"training threads: 1 (identifier default); wall includes data conversion, not the test prediction")
     ff = run("FFNN (defaults, 200 ep)", FeedForward(robot), train, test)
     de = run("DeLaN (defaults, 200 ep)", DeLaN(robot), train, test)
@@ -72,6 +64,8 @@ def main(argv: list[str]) -> None:
     mse = run(f"DeLaN (defaults, {long_epochs} ep)", DeLaN(robot, epochs=long_epochs), train, test)
     print(f"DeLaN long run <= 1.6e-3: {mse <= 1.6e-3}")
     run(f"FFNN (defaults, {long_epochs} ep)", FeedForward(robot, epochs=long_epochs), train, test)
+    run("linear regression (OLS)", LinearRegression(robot), train, test)
+    run("linear regression (consistent)", LinearRegression(robot, method="consistent"), train, test)
 
 
 if __name__ == "__main__":

@@ -1,11 +1,14 @@
 """Training-step cost: a DeLaN step vs a feed-forward step, same width, batch 512, 1 and 2 threads.
 
-One step = forward, loss, backward and Adam update, through the same loss functions the identifiers train
-with (reacher, 2 DoF, float32). Prints ms/step and the ratio DeLaN / FFNN (target: <= 2.5).
+One step = forward, loss, backward and Adam update (``zero_grad``, ``backward``, ``step``), through the same
+loss functions and optimizer the identifiers train with (reacher, 2 DoF, float32, fused Adam where
+available). Both nets have the same hidden widths. Each is warmed up, then timed in runs of ``steps`` steps,
+DeLaN and FFNN runs interleaved (so a busy, shared machine slows both alike); the best run of each counts.
+Prints ms/step and the ratio DeLaN / FFNN, and whether the target (<= 2.5) is met.
 
 Usage::
 
-    python benchmarks/bench_training_speed.py [steps]
+    python benchmarks/bench_training_speed.py [steps] [runs]
 """
 
 from __future__ import annotations
@@ -21,10 +24,11 @@ from sysid.identifiers.ffnn import FFNN_DEFAULTS, FeedForwardModel, _loss
 from sysid.identifiers.training import make_adam
 
 BATCH = 512
+TARGET = 2.5   #: DeLaN step / FFNN step
 
 
-def time_steps(module: torch.nn.Module, loss_fn, batch: dict[str, torch.Tensor], steps: int) -> float:
-    """Wall time of one Adam step [ms]: the best of 7 runs of ``steps`` steps (robust to a busy machine)."""
+def make_step(module: torch.nn.Module, loss_fn, batch: dict[str, torch.Tensor]):
+    """One training step of ``module`` (forward, loss, backward, Adam update), as a closure."""
     opt = make_adam(module, 1e-4)
 
     def step():
@@ -33,19 +37,27 @@ def time_steps(module: torch.nn.Module, loss_fn, batch: dict[str, torch.Tensor],
         loss.backward()
         opt.step()
 
-    for _ in range(20):
-        step()
-    runs = []
-    for _ in range(7):
-        t0 = time.perf_counter()
-        for _ in range(steps):
+    return step
+
+
+def time_steps(steps_by_name: dict, steps: int, runs: int, warmup: int = 20) -> dict[str, float]:
+    """Best wall time of one step [ms] per name, over ``runs`` interleaved runs of ``steps`` steps."""
+    for step in steps_by_name.values():
+        for _ in range(warmup):
             step()
-        runs.append((time.perf_counter() - t0) / steps * 1e3)
-    return min(runs)
+    best = {name: float("inf") for name in steps_by_name}
+    for _ in range(runs):
+        for name, step in steps_by_name.items():
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                step()
+            best[name] = min(best[name], (time.perf_counter() - t0) / steps * 1e3)
+    return best
 
 
 def main(argv: list[str]) -> None:
     steps = int(argv[1]) if len(argv) > 1 else 200
+    runs = int(argv[2]) if len(argv) > 2 else 7
     robot = sysid.load_robot("reacher")
     g = torch.Generator().manual_seed(0)
     batch = {k: torch.randn(BATCH, 2, generator=g) for k in ("q", "qd", "qdd", "tau", "u")}
@@ -53,13 +65,24 @@ def main(argv: list[str]) -> None:
     delan = _build_module(robot, DELAN_DEFAULTS).float()
     delan_loss = _loss_fn(*_weights(delan.mode, DELAN_DEFAULTS))
     ff = FeedForwardModel(robot, FFNN_DEFAULTS).module
+    if list(DELAN_DEFAULTS["hidden"]) != list(FFNN_DEFAULTS["hidden"]):
+        raise SystemExit(f"unfair comparison: DeLaN hidden {DELAN_DEFAULTS['hidden']} vs FFNN "
+                         f"{FFNN_DEFAULTS['hidden']}")
     print(f"batch {BATCH}, hidden {DELAN_DEFAULTS['hidden']} (DeLaN {DELAN_DEFAULTS['activation']}, "
-          f"FFNN {FFNN_DEFAULTS['activation']}), float32, best of 7 x {steps} steps")
-    for threads in (1, 2):
-        torch.set_num_threads(threads)
-        t_de = time_steps(delan, delan_loss, batch, steps)
-        t_ff = time_steps(ff, _loss, batch, steps)
-        print(f"threads={threads}: DeLaN {t_de:.3f} ms/step   FFNN {t_ff:.3f} ms/step   ratio {t_de / t_ff:.2f}")
+          f"FFNN {FFNN_DEFAULTS['activation']}), float32, DeLaN mode {delan.mode!r}, "
+          f"best of {runs} interleaved runs x {steps} steps")
+    previous = torch.get_num_threads()
+    try:
+        for threads in (1, 2):
+            torch.set_num_threads(threads)
+            t = time_steps({"delan": make_step(delan, delan_loss, batch), "ffnn": make_step(ff, _loss, batch)},
+                           steps, runs)
+            ratio = t["delan"] / t["ffnn"]
+            verdict = "met" if ratio <= TARGET else "NOT met"
+            print(f"threads={threads}: DeLaN {t['delan']:.3f} ms/step   FFNN {t['ffnn']:.3f} ms/step   "
+                  f"ratio {ratio:.2f}   (target <= {TARGET}: {verdict})")
+    finally:
+        torch.set_num_threads(previous)
 
 
 if __name__ == "__main__":
