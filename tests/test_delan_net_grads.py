@@ -43,8 +43,8 @@ def test_parameter_gradients_match_autograd(activation, potential):
     q0, qd, qdd, w = (torch.randn(9, 3, generator=g, dtype=torch.float64) for _ in range(4))
     params = list(net.parameters())
     grads = []
-    for fn in (lambda q: net(q, qd, qdd)["tau"],                                  # fused inverse model
-               lambda q: net(q, qd, qdd, tau_in=w, power=True)["tau"],            # general path
+    for fn in (lambda q: net(q, qd, qdd)["tau"],                                  # inverse model only
+               lambda q: net(q, qd, qdd, tau_in=w, power=True)["tau"],            # with forward model and power
                lambda q: _reference_tau(net, q, qd, qdd)):                        # plain autograd
         q = q0.clone().requires_grad_(True)
         tau = fn(q)
