@@ -21,7 +21,8 @@ Underactuated modes (``mode``; a fully actuated robot always trains the plain in
   trained on ``tau``.
 * ``"projected"``: ``u_hat = (B^T B)^-1 B^T tau_hat`` (the paper's eq. 16), trained on ``u``.
 * ``"principled"``: ``B`` known; trained on ``u`` through the forward model and the energy balance, plus the
-  actuated rows of the inverse model (Lutter et al., IROS 2019): the net is never asked for a passive force.
+  actuated rows of the inverse model (Lutter et al., IROS 2019), and (``w_passive``) the passive rows of the
+  Euler-Lagrange equation, whose right-hand side ``N^T B u`` is exactly zero when ``B`` is known.
 
 In the last three modes ``predict`` returns ``tau = B u_hat`` (the generalized forces the actuators apply;
 zero on passive joints).
@@ -41,16 +42,17 @@ from sysid.identifiers.base import Identifier, Model, Prediction, register_model
 from sysid.identifiers.delan_net import LagrangianNet
 from sysid.identifiers.training import TrainConfig, resolve_device, seed_everything, train
 
-__all__ = ["DeLaN", "DeLaNModel", "DELAN_DEFAULTS", "MODES"]
+__all__ = ["DeLaN", "DeLaNModel", "DELAN_DEFAULTS", "MODES", "MODE_WEIGHTS"]
 
 MODES = ("free", "passive_zero", "projected", "principled")
 CHUNK = 16384  #: samples per forward pass when predicting (bounds the (n, N, width) Jacobians' memory)
 
 #: default options of :class:`DeLaN` (see the class docstring).
 DELAN_DEFAULTS: dict[str, Any] = {
-    "hidden": [64, 64], "activation": "tanh", "diag_offset": 1e-3, "potential": False,
+    "hidden": [64, 64], "activation": "tanh", "diag_offset": 1e-3, "potential": None,
     "angle_features": True, "init": "xavier_normal", "init_gain": 1.0, "diag_bias": 0.0,
-    "mode": "principled", "w_inverse": None, "w_forward": None, "w_energy": None, "normalize": True,
+    "mode": "principled", "w_inverse": None, "w_forward": None, "w_energy": None, "w_passive": None,
+    "passive_scale": 1.0, "normalize": True,
     "epochs": 200, "batch_size": 512, "lr": 3e-3, "lr_schedule": "cosine", "lr_final": 0.01,
     "weight_decay": 0.0, "seed": 0, "validation": 0.0, "patience": None, "checkpoint": None,
     "checkpoint_every": 50, "device": "cpu", "threads": 1, "dtype": "float32", "label": None,
@@ -80,6 +82,10 @@ class _DeLaNModule(nn.Module):
         self.register_buffer("B", Bt.clone())
         self.register_buffer("B_pinv", torch.linalg.pinv(Bt))
         self.register_buffer("actuated", (Bt.abs().sum(1) > 0).to(torch.float64))
+        # orthonormal basis N of null(B^T) (nv, nv - nu): N^T (H qdd + c + g) = N^T B u = 0, the passive rows
+        U = torch.linalg.svd(Bt, full_matrices=True)[0]
+        rank = int(torch.linalg.matrix_rank(Bt))
+        self.register_buffer("passive_basis", U[:, rank:].clone(), persistent=False)
         for name, size in (("tau_scale", nv), ("u_scale", nu), ("qdd_scale", nv), ("power_scale", 1)):
             self.register_buffer(name, torch.ones(size, dtype=torch.float64))
 
@@ -101,7 +107,7 @@ class DeLaNModel(Model):
     provides = frozenset({"tau", "mass_matrix", "coriolis", "gravity", "forward_dynamics", "energy"})
 
     def __init__(self, robot: Any, config: dict[str, Any], module: _DeLaNModule | None = None):
-        super().__init__(robot, config)
+        super().__init__(robot, resolve_config(robot, config))
         self.dtype = _DTYPES[self.config["dtype"]]
         self.device = resolve_device(self.config.get("device"))
         self.module = module if module is not None else _build_module(robot, self.config)
@@ -188,6 +194,20 @@ class DeLaNModel(Model):
         return model
 
 
+def _fully_actuated(robot: Any) -> bool:
+    B = np.asarray(robot.actuation, dtype=float)
+    return B.shape[0] == B.shape[1] and np.linalg.matrix_rank(B) == B.shape[0]
+
+
+def resolve_config(robot: Any, cfg: dict[str, Any]) -> dict[str, Any]:
+    """``cfg`` with the robot-dependent defaults filled in: ``potential=None`` becomes ``True`` for the
+    ``principled`` mode on an underactuated robot, else ``False`` (measured: see :class:`DeLaN`)."""
+    cfg = {**DELAN_DEFAULTS, **cfg}
+    if cfg.get("potential") is None:
+        cfg["potential"] = bool(cfg["mode"] == "principled" and not _fully_actuated(robot))
+    return cfg
+
+
 def _build_module(robot: Any, cfg: dict[str, Any]) -> _DeLaNModule:
     if robot.nq != robot.nv:
         raise ModelError(f"DeLaN needs nq == nv (no continuous joints); robot {robot.name!r} has "
@@ -204,15 +224,27 @@ def _build_module(robot: Any, cfg: dict[str, Any]) -> _DeLaNModule:
     except ValueError as exc:
         raise ModelError(str(exc)) from None
     B = np.asarray(robot.actuation, dtype=float)
-    fully = B.shape[0] == B.shape[1] and np.linalg.matrix_rank(B) == B.shape[0]
-    return _DeLaNModule(net, B, "free" if fully else cfg["mode"])
+    return _DeLaNModule(net, B, "free" if _fully_actuated(robot) else cfg["mode"])
 
 
-def _weights(mode: str, cfg: dict[str, Any]) -> tuple[float, float, float]:
-    """``(w_inverse, w_forward, w_energy)``: the configured ones, else the mode's defaults."""
-    default = (1.0, 1.0, 1.0) if mode == "principled" else (1.0, 0.0, 0.0)
-    return tuple(float(d if cfg[k] is None else cfg[k])
-                 for k, d in zip(("w_inverse", "w_forward", "w_energy"), default))
+#: per mode, the default ``(w_inverse, w_forward, w_energy, w_passive)`` (see :class:`DeLaN`).
+MODE_WEIGHTS: dict[str, tuple[float, float, float, float]] = {
+    "free": (1.0, 0.0, 0.0, 0.0), "passive_zero": (1.0, 0.0, 0.0, 0.0), "projected": (1.0, 0.0, 0.0, 0.0),
+    "principled": (1.0, 1.0, 1.0, 10.0),
+}
+
+
+def _weights(mode: str, cfg: dict[str, Any]) -> tuple[float, float, float, float]:
+    """``(w_inverse, w_forward, w_energy, w_passive)``: the configured ones, else the mode's defaults.
+
+    ``w_passive`` only acts in the ``principled`` mode (the other modes' inverse losses already decide what
+    the passive rows get)."""
+    default = MODE_WEIGHTS[mode]
+    w = [float(d if cfg.get(k) is None else cfg[k])
+         for k, d in zip(("w_inverse", "w_forward", "w_energy", "w_passive"), default)]
+    if mode != "principled":
+        w[3] = 0.0
+    return tuple(w)
 
 
 def _std(x: np.ndarray) -> np.ndarray:
@@ -220,10 +252,13 @@ def _std(x: np.ndarray) -> np.ndarray:
     return np.where(s > 1e-8 * max(1.0, float(s.max(initial=0.0))), s, 1.0)
 
 
-def _loss_fn(w_inv: float, w_fwd: float, w_en: float):
-    """The training loss of a :class:`_DeLaNModule`: ``w_inv * inverse + w_fwd * forward + w_en * energy``."""
-    if not (w_inv or w_fwd or w_en):
-        raise ModelError("every DeLaN loss weight is zero; nothing to train")
+def _loss_fn(w_inv: float, w_fwd: float, w_en: float, w_pas: float = 0.0, passive_scale: float = 1.0):
+    """The training loss of a :class:`_DeLaNModule`: ``w_inv * inverse + w_fwd * forward + w_en * energy
+    + w_pas * passive`` (``passive``: the mean square of ``N^T tau_hat / passive_scale``, ``N`` a basis of
+    ``null(B^T)``, whose true value is ``N^T B u = 0``)."""
+    if not (w_inv or w_fwd or w_en):   # the passive loss alone never sees a measured input
+        raise ModelError("every DeLaN loss weight on the measurements (w_inverse, w_forward, w_energy) is "
+                         "zero; nothing to train")
 
     def loss(module: _DeLaNModule, b: dict[str, torch.Tensor]):
         Bu = b["u"] @ module.B.T if (w_fwd or w_en) else None
@@ -248,12 +283,16 @@ def _loss_fn(w_inv: float, w_fwd: float, w_en: float):
             err = (out["power"] - (b["qd"] * Bu).sum(-1)) / module.power_scale
             parts["energy"] = (err * err).mean()
             total = total + w_en * parts["energy"]
+        if w_pas and module.passive_basis.shape[1]:
+            err = (tau_hat @ module.passive_basis) / passive_scale
+            parts["passive"] = (err * err).mean()
+            total = total + w_pas * parts["passive"]
         return total, parts
 
     return loss
 
 
-def _needed(module: _DeLaNModule, w: tuple[float, float, float]) -> tuple[str, ...]:
+def _needed(module: _DeLaNModule, w: tuple[float, ...]) -> tuple[str, ...]:
     """The dataset fields the loss reads."""
     keys = ["q", "qd", "qdd"]
     if w[0] and module.mode in ("free", "passive_zero"):
@@ -275,18 +314,37 @@ class DeLaN(Identifier):
         diag_offset (float): ``b`` in ``L_ii = softplus(.) + b``; ``H >= b^2 I``. Default ``1e-3``: small
             enough not to bias the reacher's ``H`` (eigenvalues ~0.1-2 kg m^2), large enough that ``H^-1``
             in the forward model stays well conditioned in float32 (``b^2 = 1e-6`` vs ``eps ~ 1e-7``).
-        potential (bool): learn ``V(q)`` and take ``g = dV/dq`` (then ``energy`` is available).
+        potential (bool | None): learn ``V(q)`` and take ``g = dV/dq`` (then ``energy`` is available).
+            ``None`` (default): ``True`` for the ``principled`` mode on an underactuated robot, else ``False``.
+            Measured (``benchmarks/results/underactuated_study.md``, 200 epochs, seeds 0-2): cartpole
+            principled with ``w_passive=10``, held-out revolution 0.23 vs 0.37 test u-MSE with vs without
+            (lr 1e-2: 0.11 vs 0.23), swing-up 0.055 vs 0.13; on the reacher character split it hurt (3.6e-3
+            vs 1.0e-3), so off for fully actuated robots.
         angle_features (bool): feed revolute angles as ``(cos q, sin q)``; prismatic coordinates standardized.
         init, init_gain, diag_bias: weight initialization (see :class:`LagrangianNet`).
         mode (str): underactuated handling, one of :data:`MODES` (module docstring); default ``principled``
             (irrelevant for fully actuated robots, which always train the plain inverse model).
         w_inverse, w_forward, w_energy (float | None): loss weights; ``None`` = the mode's default
-            (``1, 0, 0``; ``principled``: ``1, 1, 1``).
+            (:data:`MODE_WEIGHTS`: ``1, 0, 0``; ``principled``: ``1, 1, 1``). On the cartpole the forward
+            loss hurt extrapolation to the held-out revolution (study page), but with ``w_passive=10`` and
+            the potential ``w_forward=0.1`` was no better than ``1``, so the defaults stay.
+        w_passive (float | None): ``principled`` only: weight of the passive rows of the Euler-Lagrange
+            equation, ``N^T (H qdd + c + g) = N^T B u = 0`` with ``N`` an orthonormal basis of ``null(B^T)``
+            (for the cartpole: the pole's torque is zero). ``B`` known makes this an exact equation, not a
+            guess; the projection ``(B^T B)^-1 B^T`` of the actuated inverse loss throws it away.
+            ``None`` = the mode's default (:data:`MODE_WEIGHTS`: ``10`` for ``principled``; measured on the
+            cartpole held-out revolution, 200 epochs, 3 seeds: w_passive 0 / 1 / 10 gave 1.6 / 0.86 / 0.37
+            test u-MSE at lr 3e-3).
+        passive_scale (float): the passive residual is divided by this [N or N m] (it has no training
+            target to take a standard deviation of); ``1``.
         normalize (bool): divide each loss component by the training targets' standard deviation.
         epochs, batch_size, lr, lr_schedule, lr_final, weight_decay, seed, patience, checkpoint,
         checkpoint_every, device: see :class:`sysid.identifiers.training.TrainConfig`. Defaults: 200 epochs
             of batch 512, Adam lr 3e-3 with a cosine decay to 3e-5 (the reference code's constant 5e-4 needs
-            ~3000 epochs for what this reaches in 200).
+            ~3000 epochs for what this reaches in 200). lr 1e-2 was measured better on the reacher
+            character split (6.3e-4 vs 1.0e-3, seeds 0-2) and for the cartpole principled mode (held-out
+            revolution 0.11 vs 0.20, 5 seeds) but much worse for the cartpole free / passive_zero /
+            projected modes (held-out swing-up up to 31 vs 0.2), so it is not the default.
         threads (int | None): CPU threads while training (see ``TrainConfig.threads``).
         validation (float): fraction of trajectories held out for early stopping (``0``: none).
         dtype (str): ``float32`` (fast) or ``float64``.
@@ -304,7 +362,7 @@ class DeLaN(Identifier):
 
     def fit(self, dataset: Any, progress: bool = False) -> DeLaNModel:
         dataset.check_robot(self.robot)
-        cfg = {**DELAN_DEFAULTS, **self.config}
+        cfg = resolve_config(self.robot, self.config)
         cfg["hidden"] = [int(h) for h in cfg["hidden"]]
         cfg["label"] = cfg["label"] or "delan"
         seed_everything(cfg["seed"])
@@ -333,7 +391,8 @@ class DeLaN(Identifier):
             return None if ds is None else {k: torch.tensor(getattr(ds, k), dtype=model.dtype,
                                                             device=model.device) for k in _needed(module, w)}
 
-        model.train_result = train(module, _loss_fn(*w), tensors(train_set), tcfg, tensors(val_set))
+        loss = _loss_fn(*w, passive_scale=float(cfg["passive_scale"]))
+        model.train_result = train(module, loss, tensors(train_set), tcfg, tensors(val_set))
         module.eval()
         return model
 
