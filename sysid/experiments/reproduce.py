@@ -23,7 +23,8 @@ from sysid.experiments.paper import (PAPER_TABLE1, TYPE_NUMBER, cartpole_curve_t
 
 __all__ = ["Plan", "FULL", "QUICK", "reproduce"]
 
-TABLE_MODELS = ["delan-free", "delan-zero", "ffnn", "delan-projected", "delan-principled", "lr", "lr-consistent"]
+TABLE_MODELS = ["delan-free", "delan-zero", "ffnn", "ffnn-angles", "delan-projected", "delan-principled", "lr",
+                "lr-consistent"]
 
 
 @dataclass(frozen=True)
@@ -37,13 +38,13 @@ class Plan:
     cartpole_pool: int = 10                 # trajectories per type generated
     per_kind: int = 5                       # training samples per type
     table_models: tuple[str, ...] = tuple(TABLE_MODELS)
-    curve_models: tuple[str, ...] = ("delan-free", "ffnn", "delan-principled")
+    curve_models: tuple[str, ...] = ("delan-free", "ffnn", "ffnn-angles", "delan-principled")
     cartpole_levels: tuple[int, ...] = (1, 2, 3)
     hz200_seeds: int = 2
     hz200_held_out: tuple[str, ...] = ("swingup", "revolution")
-    hz200_models: tuple[str, ...] = ("delan-free", "ffnn", "delan-principled")
+    hz200_models: tuple[str, ...] = ("delan-free", "ffnn", "ffnn-angles", "delan-principled")
     noise_seeds: int = 5
-    noise_models: tuple[str, ...] = ("delan-free", "ffnn", "delan-principled", "lr", "lr-consistent")
+    noise_models: tuple[str, ...] = ("delan-free", "ffnn", "ffnn-angles", "delan-principled", "lr", "lr-consistent")
     noise: dict[str, float] = field(default_factory=lambda: {"q_std": 1e-3, "tau_std": 0.2})
 
 

@@ -128,8 +128,14 @@ class Identifier(ABC):
     """
 
     name: ClassVar[str] = ""
+    #: the option names the identifier takes (None: any); others raise ModelError, and the registry drops them.
+    options: ClassVar[frozenset[str] | None] = None
 
     def __init__(self, robot: Any, **config: Any):
+        if self.options is not None:
+            unknown = sorted(set(config) - self.options)
+            if unknown:
+                raise ModelError(f"unknown {self.name} option(s) {unknown}; options: {sorted(self.options)}")
         self.robot = robot
         self.config = config
 

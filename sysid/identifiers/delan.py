@@ -354,12 +354,6 @@ class DeLaN(Identifier):
     #: the option names it takes (the registry drops others).
     options = frozenset(DELAN_DEFAULTS)
 
-    def __init__(self, robot: Any, **config: Any):
-        unknown = sorted(set(config) - self.options)
-        if unknown:
-            raise ModelError(f"unknown DeLaN options {unknown}")
-        super().__init__(robot, **config)
-
     def fit(self, dataset: Any, progress: bool = False) -> DeLaNModel:
         dataset.check_robot(self.robot)
         cfg = resolve_config(self.robot, self.config)

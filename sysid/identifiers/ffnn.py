@@ -125,12 +125,6 @@ class FeedForward(Identifier):
     #: the option names it takes (the registry drops others).
     options = frozenset(FFNN_DEFAULTS)
 
-    def __init__(self, robot: Any, **config: Any):
-        unknown = sorted(set(config) - self.options)
-        if unknown:
-            raise ModelError(f"unknown ffnn options {unknown}")
-        super().__init__(robot, **config)
-
     def fit(self, dataset: Any, progress: bool = False) -> FeedForwardModel:
         dataset.check_robot(self.robot)
         cfg = {**FFNN_DEFAULTS, **self.config}

@@ -452,10 +452,7 @@ class LinearRegression(Identifier):
     options = frozenset(_DEFAULTS)
 
     def __init__(self, robot: Any, **config: Any):
-        unknown = sorted(set(config) - set(_DEFAULTS))
-        if unknown:
-            raise ModelError(f"unknown LinearRegression option(s) {unknown}; options: {sorted(_DEFAULTS)}")
-        cfg = {**_DEFAULTS, **config}
+        cfg = {**_DEFAULTS, **config}  # unknown options are refused by Identifier.__init__ at the end
         if cfg["method"] not in METHODS:
             raise ModelError(f"unknown method {cfg['method']!r}; choose one of {', '.join(METHODS)}")
         if cfg["friction"] not in FRICTION:
