@@ -16,5 +16,16 @@ from sysid.robot import Robot, load_robot, robot_names
 
 __version__ = "0.1.0"
 
-__all__ = ["Robot", "load_robot", "robot_names", "SysidError", "RobotError", "DatasetError", "ModelError",
-           "ShapeError", "__version__"]
+__all__ = ["Robot", "load_robot", "robot_names", "Dataset", "make_identifier", "load_model", "SysidError",
+           "RobotError", "DatasetError", "ModelError", "ShapeError", "__version__"]
+
+# Imported on first use: the identifiers bring torch, which a robot-only user need not pay for.
+_LAZY = {"Dataset": "sysid.data", "make_identifier": "sysid.identifiers", "load_model": "sysid.identifiers"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'sysid' has no attribute {name!r}")
