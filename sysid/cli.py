@@ -83,6 +83,7 @@ def generate(
     seed: Annotated[int, typer.Option(help="random seed")] = 0,
     noise: Annotated[Optional[str], typer.Option(help="sensor noise 'q_std,tau_std', e.g. '1e-3,0.05'")] = None,
     characters: Annotated[Optional[Path], typer.Option(help="character data file (reacher)")] = None,
+    passive: Annotated[Optional[list[str]], typer.Option(help="declare a joint passive (repeatable)")] = None,
     overwrite: Annotated[bool, typer.Option(help="replace an existing --out file")] = False,
 ) -> None:
     """Generate a dataset: characters (reacher), MPC tasks (cartpole), Fourier excitation (other URDFs)."""
@@ -91,7 +92,7 @@ def generate(
 
     if out.exists() and not overwrite:
         _fail(f"{out} exists; pass --overwrite to replace it")
-    r = load_robot(robot)
+    r = load_robot(robot, passive=passive)
     ds = default_dataset(r, kinds=kind, count=count, rate=rate, seed=seed, noise=parse_noise(noise),
                          characters=characters, progress=True)
     ds.save(out, overwrite=overwrite)
@@ -108,13 +109,14 @@ def identify(
     out: Annotated[Optional[Path], typer.Option(help="run directory")] = None,
     test_kind: Annotated[Optional[list[str]], typer.Option("--test-kind", help="held-out kind (repeatable)")] = None,
     characters: Annotated[Optional[Path], typer.Option(help="character data file (reacher)")] = None,
-    overwrite: Annotated[bool, typer.Option(help="write into a non-empty --out directory")] = False,
+    passive: Annotated[Optional[list[str]], typer.Option(help="declare a joint passive (repeatable)")] = None,
+    overwrite: Annotated[bool, typer.Option(help="replace an earlier run in a non-empty --out directory")] = False,
 ) -> None:
     """Fit every identifier, run the diagnostics against the exact model, write the report."""
     from sysid.experiments.identify import run_identify
     from sysid.robot import load_robot
 
-    r = load_robot(robot)
+    r = load_robot(robot, passive=passive)
     out = out or Path("runs") / r.name
     result = run_identify(r, data=data, models=[m.strip() for m in models.split(",") if m.strip()],
                           epochs=epochs, seed=seed, out=out, test_kinds=test_kind, characters=characters,

@@ -13,6 +13,18 @@ import sysid
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def under_ci() -> bool:
+    """Whether the suite runs under CI (``CI=true``): then missing prerequisites fail instead of skipping."""
+    return os.environ.get("CI", "").lower() == "true"
+
+
+def skip_or_fail(msg: str) -> None:
+    """Skip the calling test with ``msg`` outside CI; fail it under ``CI=true``."""
+    if under_ci():
+        pytest.fail(msg + " — required under CI=true")
+    pytest.skip(msg)
+
+
 def reference_dir() -> Path | None:
     """The reference data folder: ``$SYSID_REFERENCE_DATA`` or ``../shared/data`` beside the checkout."""
     env = os.environ.get("SYSID_REFERENCE_DATA")
@@ -29,10 +41,7 @@ def reference_data() -> Path:
     """Path of the reference data; skips with a reason outside CI, fails under ``CI=true`` if absent."""
     path = reference_dir()
     if path is None:
-        msg = "reference data not found (set SYSID_REFERENCE_DATA or put it in ../shared/data)"
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(msg + " — required under CI=true")
-        pytest.skip(msg)
+        skip_or_fail("reference data not found (set SYSID_REFERENCE_DATA or put it in ../shared/data)")
     return path
 
 

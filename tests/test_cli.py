@@ -80,6 +80,11 @@ def test_identify_writes_a_run_and_guards_it(cartpole_file, tmp_path):
     assert (out / "report.html").read_bytes() == report
     r = sysid_cli("report", str(out))
     assert r.returncode == 0 and (out / "report.html").is_file()
+    # --overwrite replaces the earlier run: no stale model is left to be reported
+    r = sysid_cli("identify", "cartpole", "--data", str(cartpole_file), "--models", "lr", "--out", str(out),
+                  "--test-kind", "revolution", "--overwrite")
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in (out / "models").iterdir()) == ["lr"]
 
 
 def test_identify_bad_inputs(cartpole_file, tmp_path):

@@ -108,3 +108,12 @@ def test_selection_helpers(cartpole):
         ds.select(kinds=["z"])
     with pytest.raises(DatasetError, match="fewer than the 4"):
         ds.sample_per_kind(4)
+
+
+def test_data_of_another_actuation_is_refused(tmp_path):
+    acrobot = sysid.load_robot("double_pendulum", passive=["joint1"])
+    pendubot = sysid.load_robot("double_pendulum", passive=["joint2"])
+    path = make(acrobot).save(tmp_path / "acrobot.parquet")
+    with pytest.raises(DatasetError, match="drive joints"):
+        Dataset.load(path, pendubot)
+    assert Dataset.load(path, acrobot).meta["actuated_joints"] == ["joint2"]

@@ -314,3 +314,31 @@ def test_registry_names_build_delan_and_ffnn(cartpole, cart_sets):
     assert IDENTIFIERS["ffnn"][1] == "FeedForward"
     ff = make_identifier("ffnn", cartpole, epochs=1, seed=0, device=None).fit(cart_sets[0])
     assert ff.name == "ffnn"
+
+
+def test_mass_matrix_dot_is_the_time_derivative_of_mass_matrix(reacher):
+    """The analytic dH/dt the diagnostics use equals central differences of H along qd (float64)."""
+    import numpy as np
+
+    from sysid.data import Dataset, Trajectory
+    from sysid.identifiers import make_identifier
+
+    rng = np.random.default_rng(3)
+    q, qd, qdd = rng.uniform(-1, 1, (40, 2)), rng.normal(size=(40, 2)), rng.normal(size=(40, 2))
+    tau = reacher.inverse_dynamics(q, qd, qdd)
+    ds = Dataset.from_trajectories([Trajectory("a", np.arange(40) * 0.04, q, qd, qdd, tau, tau)], reacher)
+    model = make_identifier("delan", reacher, epochs=2, dtype="float64").fit(ds)
+    eps = 1e-6
+    fd = (model.mass_matrix(q + eps * qd) - model.mass_matrix(q - eps * qd)) / (2 * eps)
+    np.testing.assert_allclose(model.mass_matrix_dot(q, qd), fd, atol=1e-7)
+
+
+def test_misspelt_option_is_an_error(reacher):
+    import pytest
+
+    from sysid.errors import ModelError
+    from sysid.identifiers import make_identifier
+
+    with pytest.raises(ModelError, match="epoch"):
+        make_identifier("delan", reacher, epoch=5)
+    assert "epochs" not in make_identifier("lr", reacher, epochs=5).config  # shared option, dropped for lr

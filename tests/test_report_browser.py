@@ -7,14 +7,13 @@ Without Chromium the test skips outside CI and fails under ``CI=true``.
 
 from __future__ import annotations
 
-import os
 import re
 import shutil
 import subprocess
 from pathlib import Path
 
 import numpy as np
-import pytest
+from conftest import skip_or_fail
 
 import sysid
 from sysid import diagnostics as D
@@ -33,10 +32,7 @@ def require_chromium() -> str:
     """The Chromium executable; skip (outside CI) or fail (``CI=true``) the calling test without one."""
     exe = _chromium()
     if exe is None:
-        msg = "chromium not found (/usr/bin/chromium or on PATH); install the Debian package `chromium`"
-        if os.environ.get("CI", "") == "true":
-            pytest.fail(msg + " — required under CI=true")
-        pytest.skip(msg)
+        skip_or_fail("chromium not found (/usr/bin/chromium or on PATH); install the Debian package `chromium`")
     return exe
 
 

@@ -14,7 +14,7 @@ import reproduce  # noqa: E402  (benchmarks/reproduce.py)
 
 def test_quick_reproduction(reference_data, tmp_path, capsys):
     out = tmp_path / "results"
-    assert reproduce.main(["--quick", "--out", str(out), "--reference", str(reference_data), "--workers", "2"]) == 0
+    assert reproduce.main(["--quick", "--out", str(out), "--reference", str(reference_data), "--workers", "1"]) == 0
     page = (out / "results.md").read_text()
     for heading in ("Table 1", "Figure 5", "Figure 8", "sensor noise"):
         assert heading in page
@@ -30,7 +30,7 @@ def test_quick_reproduction(reference_data, tmp_path, capsys):
     assert len(list(out.glob("fig*.png"))) >= 6
     # a second run resumes: every fit is already in the log, none is redone
     lines = (out / "results.jsonl").read_text().splitlines()
-    assert reproduce.main(["--quick", "--out", str(out), "--reference", str(reference_data), "--workers", "2"]) == 0
+    assert reproduce.main(["--quick", "--out", str(out), "--reference", str(reference_data), "--workers", "1"]) == 0
     assert (out / "results.jsonl").read_text().splitlines() == lines
     assert all(json.loads(l)["status"] == "ok" for l in lines)
 

@@ -136,3 +136,12 @@ def test_cartpole_matches_textbook_equations(cartpole, rng):
     # theta = 0 is upright: an unstable equilibrium, falling away from it (g pushes theta further)
     assert cartpole.gravity(np.array([0.0, 0.1]))[1] < 0
     np.testing.assert_allclose(cartpole.frame_position(np.array([0.3, 0.0]), "tip"), [0.3, 0.0, 1.0], atol=1e-12)
+
+
+def test_robot_pickles_after_parallel_calls(cartpole, rng):
+    import pickle
+
+    q, qd, qdd = random_state(cartpole, rng, 200)  # builds the thread pool, which cannot be pickled
+    tau = cartpole.inverse_dynamics(q, qd, qdd)
+    clone = pickle.loads(pickle.dumps(cartpole))
+    np.testing.assert_array_equal(clone.inverse_dynamics(q, qd, qdd), tau)

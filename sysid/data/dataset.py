@@ -104,7 +104,7 @@ class Dataset:
                 cols.update(dict(zip(_columns(name, sizes[size]), arr.T)))
             parts.append(pd.DataFrame(cols))
         full = {"format": _FORMAT, "robot": robot.name, "urdf_hash": urdf_hash(robot.urdf_text),
-                "joint_names": list(robot.joint_names), **sizes,
+                "joint_names": list(robot.joint_names), "actuated_joints": list(robot.actuated_joints), **sizes,
                 "info": {str(k): tr.info for k, tr in enumerate(trajectories)}, **meta}
         return cls(pd.concat(parts, ignore_index=True), full)
 
@@ -113,6 +113,9 @@ class Dataset:
         for key in ("robot", "nq", "nv", "nu"):
             if key not in self.meta:
                 raise DatasetError(f"dataset metadata lacks {key!r}")
+        for key in ("nq", "nv", "nu"):
+            if isinstance(self.meta[key], bool) or not isinstance(self.meta[key], int) or self.meta[key] < 0:
+                raise DatasetError(f"dataset metadata {key!r} must be a non-negative integer, got {self.meta[key]!r}")
         needed = ["traj", "kind", "t"] + [c for n, s in FIELDS.items() for c in _columns(n, self.meta[s])]
         missing = [c for c in needed if c not in self.frame.columns]
         if missing:
@@ -137,6 +140,10 @@ class Dataset:
         if mine != theirs:
             raise DatasetError(f"dataset is for robot {self.meta['robot']!r} (nq, nv, nu = {mine}), "
                                f"not for {robot.name!r} {theirs}")
+        actuated = self.meta.get("actuated_joints")
+        if actuated is not None and list(actuated) != list(robot.actuated_joints):
+            raise DatasetError(f"dataset's inputs u drive joints {actuated}, robot {robot.name!r} actuates "
+                               f"{robot.actuated_joints}")
         h = self.meta.get("urdf_hash")
         if h is not None and h != urdf_hash(robot.urdf_text):
             raise DatasetError(f"dataset was made with another URDF of {self.meta['robot']!r} "
@@ -276,6 +283,8 @@ class Dataset:
         import pyarrow.parquet as pq
 
         path = Path(path)
+        if path.is_dir():
+            raise DatasetError(f"{path} is a directory, not a dataset file")
         if path.exists() and not overwrite:
             raise DatasetError(f"{path} exists; refusing to overwrite it")
         table = pa.Table.from_pandas(self.frame, preserve_index=False)
@@ -309,6 +318,8 @@ class Dataset:
             meta = json.loads(raw)
         except json.JSONDecodeError:
             raise DatasetError(f"{path}: its sysid metadata is not valid JSON") from None
+        if not isinstance(meta, dict):
+            raise DatasetError(f"{path}: its sysid metadata is not a JSON object")
         try:
             ds = cls(table.to_pandas(), meta)
         except DatasetError as exc:

@@ -83,15 +83,16 @@ def subsample(n: int, max_samples: int | None, seed: int) -> np.ndarray:
     return np.sort(np.random.default_rng(seed).choice(n, size=max_samples, replace=False))
 
 
-def mass_matrix_dot(mass_matrix: Callable[[np.ndarray], np.ndarray], robot: Any, q: np.ndarray,
-                    qd: np.ndarray, step: float = FD_STEP) -> np.ndarray:
-    """``dH/dt = dH/dq · qd`` by central finite differences along ``qd``.
+def mass_matrix_dot(model: Any, robot: Any, q: np.ndarray, qd: np.ndarray, step: float = FD_STEP) -> np.ndarray:
+    """``dH/dt = dH/dq · qd``: the model's own ``mass_matrix_dot`` where it has one (analytic), else central
+    finite differences of ``model.mass_matrix`` along ``qd``.
 
     With ``d = qd / |qd|`` and ``δ = step``: ``Ḣ ≈ |qd| (H(q ⊕ δ d) − H(q ⊖ δ d)) / (2 δ)``, truncation error
-    ``O(δ²)`` independent of the speed. Samples with ``qd = 0`` give ``Ḣ = 0``.
+    ``O(δ²)`` independent of the speed. Samples with ``qd = 0`` give ``Ḣ = 0``. (For a float32 model the
+    rounding error ``eps / δ`` would dominate, hence the analytic route.)
 
     Args:
-        mass_matrix: ``q (N, nq) -> (N, nv, nv)``.
+        model: has ``mass_matrix(q (N, nq)) -> (N, nv, nv)`` and optionally ``mass_matrix_dot(q, qd)``.
         robot: gives the configuration space (for ``⊕``).
         q: ``(N, nq)``.
         qd: ``(N, nv)``.
@@ -100,10 +101,13 @@ def mass_matrix_dot(mass_matrix: Callable[[np.ndarray], np.ndarray], robot: Any,
     Returns:
         ``(N, nv, nv)``.
     """
+    analytic = getattr(model, "mass_matrix_dot", None)
+    if analytic is not None:
+        return np.asarray(analytic(q, qd), dtype=float)
     speed = np.linalg.norm(qd, axis=-1)
     d = np.divide(qd, speed[:, None], out=np.zeros_like(qd), where=speed[:, None] > 0)
-    Hp = np.asarray(mass_matrix(integrate(robot, q, step * d)), dtype=float)
-    Hm = np.asarray(mass_matrix(integrate(robot, q, -step * d)), dtype=float)
+    Hp = np.asarray(model.mass_matrix(integrate(robot, q, step * d)), dtype=float)
+    Hm = np.asarray(model.mass_matrix(integrate(robot, q, -step * d)), dtype=float)
     return (Hp - Hm) * (speed / (2.0 * step))[:, None, None]
 
 

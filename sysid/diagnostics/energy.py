@@ -5,9 +5,13 @@ along the data is ``r_k = dÊ/dt(t_k) − q̇_kᵀ τ_k`` [W], with ``τ`` the r
 computed by every method the model allows (the ``method`` column says which; the first is the headline):
 
 * ``"analytic"``: for models with ``mass_matrix`` and ``gravity``,
-  ``dÊ/dt = q̇ᵀ (Ĥ q̈ + ½ Ḣ q̇ + ĝ)`` at each sample, with ``Ḣ`` by central finite differences of
-  ``mass_matrix`` along ``q̇`` (this takes ``ĝ = ∂V̂/∂q``, which such models satisfy by construction). It has no
-  time-discretization error, so the exact model scores ~1e-9 even on coarsely sampled data;
+  ``dÊ/dt = q̇ᵀ (Ĥ q̈ + ½ Ḣ q̇ + ĝ)`` at each sample, with ``Ḣ`` from the model's ``mass_matrix_dot`` (DeLaN:
+  analytic) or by central finite differences of ``mass_matrix`` along ``q̇``. This is the rate of change of an
+  energy only where ``ĝ = ∂V̂/∂q`` (the exact and linear models, DeLaN with ``potential=True``); for a model
+  whose ``ĝ`` is a free function of ``q`` it equals ``q̇ᵀ τ̂`` (the identity ``q̇ᵀ ĉ = ½ q̇ᵀ Ḣ q̇`` holds for any
+  Lagrangian structure), so the residual is then the *power* of the torque error, ``q̇ᵀ (τ̂ − τ)``, and says
+  nothing of integrability. It has no time-discretization error: the exact model scores ~1e-9 even on
+  coarsely sampled data;
 * ``"energy-fd"``: for models with ``energy``, finite differences of ``model.energy`` along each trajectory in
   time (``numpy.gradient``, second order in the interior and at the ends; trajectories of fewer than 3 samples
   are skipped). The exact model then scores the finite-difference error, ``O(Δt²)`` for smooth data, larger
@@ -66,7 +70,7 @@ def power_residual_series(model: Any, dataset: Any, robot: Any) -> pd.DataFrame:
     if model.has("mass_matrix") and model.has("gravity"):
         H, s1 = call(model.mass_matrix, q)
         g, s2 = call(model.gravity, q)
-        Hd, s3 = call(lambda a, b: mass_matrix_dot(model.mass_matrix, robot, a, b), q, qd) if s1 == OK else (None, s1)
+        Hd, s3 = call(lambda a, b: mass_matrix_dot(model, robot, a, b), q, qd) if s1 == OK else (None, s1)
         status = next((s for s in (s1, s2, s3) if s != OK), OK)
         if status == OK:
             dEdt = np.einsum("ni,ni->n", qd, np.einsum("nij,nj->ni", H, qdd) + 0.5 * np.einsum("nij,nj->ni", Hd, qd) + g)

@@ -46,7 +46,7 @@ def skew_symmetry(model: Any, dataset: Any, robot: Any, max_samples: int | None 
     q, qd = dataset.q[idx], dataset.qd[idx]
     n = len(idx)
     rows = []
-    Hd, sH = (call(lambda a, b: mass_matrix_dot(model.mass_matrix, robot, a, b), q, qd) if model.has("mass_matrix")
+    Hd, sH = (call(lambda a, b: mass_matrix_dot(model, robot, a, b), q, qd) if model.has("mass_matrix")
               else (None, NOT_AVAILABLE))
 
     # skew-symmetry of N = Hdot - 2 C

@@ -49,6 +49,17 @@ def find_characters(path: Path | None = None) -> Path:
                        "`python -c 'import sysid.data.characters as c; c.download_uci_characters()'`")
 
 
+def _is_cartpole(robot: Any) -> bool:
+    """Whether ``robot`` has the cartpole's structure (a driven prismatic cart, a passive revolute pole)."""
+    from sysid.data.cartpole import cartpole_parameters
+
+    try:
+        cartpole_parameters(robot)
+    except DatasetError:
+        return False
+    return True
+
+
 def _is_joint_space(path: Path) -> bool:
     """Whether an ``.npz`` holds joint-space character data (``delan_characters.npz``) or pen-tip records."""
     import numpy as np
@@ -93,13 +104,15 @@ def default_dataset(robot: Any, kinds: list[str] | None = None, count: int = 5, 
             if kinds:
                 records = [r for r in records if r[0] in kinds]
             ds = ch.characters_to_dataset(records, robot, rate=rate or 25.0, per_character=count, seed=seed)
-    elif robot.name == "cartpole" and robot.nu == 1 and robot.nv == 2:
+    elif _is_cartpole(robot):
         from sysid.data.cartpole import generate_cartpole
 
         ds = generate_cartpole(robot, kinds=kinds, count=count, rate=rate or 20.0, seed=seed, progress=progress)
     else:
         from sysid.data.excitation import generate_excitation
 
+        if kinds:
+            raise DatasetError(f"robot {robot.name!r} gets Fourier excitation data, which has no kinds; drop --kind")
         ds = generate_excitation(robot, count=count, rate=rate or 100.0, seed=seed, progress=progress)
     if noise:
         from sysid.data.noise import add_noise

@@ -58,6 +58,18 @@ def _check_out(out: Path, overwrite: bool) -> None:
         raise SysidError(f"run directory {out} is not empty; pass --overwrite to write into it")
 
 
+def _clear_run(out: Path) -> None:
+    """Remove what an earlier run wrote into ``out`` (only sysid's own files), so no stale model is reported."""
+    import shutil
+
+    for name in ("models", "tables", "data"):
+        if (out / name).is_dir():
+            shutil.rmtree(out / name)
+    for name in ("config.json", "report.html"):
+        if (out / name).is_file():
+            (out / name).unlink()
+
+
 def run_identify(robot: Any, data: Path | None = None, models: list[str] | None = None,
                  epochs: int | None = None, seed: int = 0, out: Path = Path("runs/run"),
                  test_kinds: list[str] | None = None, characters: Path | None = None, overwrite: bool = False,
@@ -99,6 +111,7 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
     train, test = default_split(dataset, test_kinds, seed)
     say(f"train: {train}\ntest:  {test}")
     _check_out(out, overwrite)  # again: generating the data took a while
+    _clear_run(out)
     (out / "data").mkdir(parents=True, exist_ok=True)
     train.save(out / "data" / "train.parquet", overwrite=True)
     test.save(out / "data" / "test.parquet", overwrite=True)

@@ -46,10 +46,12 @@ def _ids_by_kind(dataset: Any) -> dict[str, list[int]]:
 
 
 def _sample(ids: dict[str, list[int]], kinds: list[str], per_kind: int, rng: np.random.Generator) -> list[int]:
+    from sysid.errors import DatasetError
+
     chosen = []
     for k in kinds:
         if len(ids[k]) < per_kind:
-            raise ValueError(f"kind {k!r} has {len(ids[k])} trajectories, fewer than {per_kind}")
+            raise DatasetError(f"kind {k!r} has {len(ids[k])} trajectories, fewer than the {per_kind} asked for")
         chosen += sorted(int(i) for i in rng.choice(ids[k], size=per_kind, replace=False))
     return chosen
 

@@ -65,8 +65,11 @@ def _prepare_data(out: Path, reference: Path, plan: Plan, progress: bool) -> dic
     paths: dict[str, Path] = {}
     reacher, cartpole = sysid.load_robot("reacher"), sysid.load_robot("cartpole")
 
-    def make(name: str, build) -> None:
+    def make(name: str, build, count: int | None = None) -> None:
+        """Build ``name`` unless a cached file holds data of the same plan (``count`` per kind)."""
         path = data / f"{name}.parquet"
+        if path.is_file() and count is not None and Dataset.load(path).meta.get("count") != count:
+            path.unlink()  # made for another plan: rebuild (the tasks' data hash then changes too)
         if not path.is_file():
             t0 = time.perf_counter()
             build().save(path)
@@ -78,13 +81,21 @@ def _prepare_data(out: Path, reference: Path, plan: Plan, progress: bool) -> dic
     if plan.reacher_pipeline:
         make("reacher_pipeline", lambda: characters_to_dataset(
             read_uci_npz(reference / "uci_characters_labelled_half.npz"), reacher, per_character=3, seed=0))
-    make("cartpole_20hz", lambda: generate_cartpole(cartpole, count=plan.cartpole_pool, seed=0, rate=20.0))
+    make("cartpole_20hz", lambda: generate_cartpole(cartpole, count=plan.cartpole_pool, seed=0, rate=20.0),
+         plan.cartpole_pool)
     if plan.hz200_seeds:
-        make("cartpole_200hz", lambda: generate_cartpole(cartpole, count=plan.per_kind + 1, seed=0, rate=200.0))
+        make("cartpole_200hz", lambda: generate_cartpole(cartpole, count=plan.per_kind + 1, seed=0, rate=200.0),
+             plan.per_kind + 1)
     if plan.noise_seeds:
         make("cartpole_20hz_noisy", lambda: add_noise(Dataset.load(paths["cartpole_20hz"], cartpole), cartpole,
-                                                       seed=0, **plan.noise))
+                                                       seed=0, **plan.noise), plan.cartpole_pool)
     return paths
+
+
+def _file_hash(path: str | Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
 
 
 def _tasks(paths: dict[str, Path], plan: Plan) -> list[dict[str, Any]]:
@@ -114,6 +125,11 @@ def _tasks(paths: dict[str, Path], plan: Plan) -> list[dict[str, Any]]:
                                       list(range(plan.noise_seeds)), list(plan.noise_models), plan.epochs,
                                       plan.per_kind, experiment="cartpole_table_noisy",
                                       test_data=str(paths["cartpole_20hz"]))
+    hashes = {str(p): _file_hash(p) for p in paths.values()}
+    for task in tasks:  # the data's content is part of a task's identity: new data, new fits on resume
+        task["data_sha"] = hashes[task["data"]]
+        if task.get("test_data"):
+            task["test_data_sha"] = hashes[task["test_data"]]
     return tasks
 
 

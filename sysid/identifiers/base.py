@@ -173,11 +173,13 @@ def load_model(directory: str | Path) -> Model:
         raise ModelError(f"no saved model in {directory} (config.json missing)")
     try:
         meta = json.loads(cfg_path.read_text())
-        cls = _MODEL_TYPES[meta["type"]]
     except json.JSONDecodeError:
         raise ModelError(f"{cfg_path} is not valid JSON") from None
-    except KeyError:
-        raise ModelError(f"{cfg_path}: unknown or missing model type (known: {model_types()})") from None
+    if not isinstance(meta, dict) or not isinstance(meta.get("config"), dict):
+        raise ModelError(f"{cfg_path} is not a saved sysid model (no 'config' object)")
+    cls = _MODEL_TYPES.get(meta.get("type"))
+    if cls is None:
+        raise ModelError(f"{cfg_path}: unknown or missing model type {meta.get('type')!r} (known: {model_types()})")
     robot = load_robot(directory / "robot.urdf", passive=meta.get("passive", []), name=meta.get("robot"))
     return cls._load(robot, meta["config"], directory)
 

@@ -155,6 +155,18 @@ class DeLaNModel(Model):
             return (L @ L.transpose(1, 2),)
         return self._eval(fn, *self._states(q))[0]
 
+    def mass_matrix_dot(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """``dH/dt = Ldot L^T + L Ldot^T`` with ``Ldot = sum_k dL/dq_k qd_k`` (analytic), ``(N, nv, nv)``.
+
+        The diagnostics use this instead of finite differences, which float32 rounding would swamp.
+        """
+        def fn(q, qd):
+            out = self.module.net.lower(q)
+            Ldot = (out["dL"] * qd.T[:, :, None, None]).sum(0)
+            LLd = out["L"] @ Ldot.transpose(1, 2)
+            return (LLd + LLd.transpose(1, 2),)
+        return self._eval(fn, *self._states(q, qd))[0]
+
     def coriolis(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``c = Hdot qd - 1/2 d(qd^T H qd)/dq`` ``(N, nv)``."""
         return self._eval(lambda q, qd: (self.module.net(q, qd)["c"],), *self._states(q, qd))[0]
@@ -311,9 +323,10 @@ class DeLaN(Identifier):
             derivative: ``dL/dq`` is piecewise constant in ``q``; not recommended). Measured on the reference
             character split (200 epochs, lr 3e-3 cosine, batch 512): tanh 8.0e-4 vs softplus 5.1e-3 test MSE,
             and tanh's ``sigma' = 1 - tanh^2`` is cheaper than softplus' separate sigmoid.
-        diag_offset (float): ``b`` in ``L_ii = softplus(.) + b``; ``H >= b^2 I``. Default ``1e-3``: small
-            enough not to bias the reacher's ``H`` (eigenvalues ~0.1-2 kg m^2), large enough that ``H^-1``
-            in the forward model stays well conditioned in float32 (``b^2 = 1e-6`` vs ``eps ~ 1e-7``).
+        diag_offset (float): ``b`` in ``L_ii = softplus(.) + b``: ``L`` is invertible, so ``H = L L^T`` is
+            positive definite with ``det H >= b^(2 n)`` (this does not bound ``lambda_min(H)`` from below: a large
+            off-diagonal ``L_ij`` can make it small). Default ``1e-3``; the underactuated study found results
+            insensitive to it from 1e-6 to 1e-2 (``benchmarks/results/underactuated_study.md``).
         potential (bool | None): learn ``V(q)`` and take ``g = dV/dq`` (then ``energy`` is available).
             ``None`` (default): ``True`` for the ``principled`` mode on an underactuated robot, else ``False``.
             Measured (``benchmarks/results/underactuated_study.md``, 200 epochs, seeds 0-2): cartpole

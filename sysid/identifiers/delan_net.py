@@ -75,7 +75,8 @@ class LagrangianNet(nn.Module):
         revolute: ``(n,)`` flags; revolute coordinates are fed as ``(cos q, sin q)`` when ``angle_features``.
         hidden: widths of the shared hidden layers, e.g. ``(64, 64)``.
         activation: a key of :data:`ACTIVATIONS`.
-        diag_offset: ``b > 0`` added to ``softplus`` on the diagonal of ``L``; ``H >= b^2 I``.
+        diag_offset: ``b > 0`` added to ``softplus`` on the diagonal of ``L``; ``L`` is invertible, so ``H = L L^T``
+            is positive definite (``det H >= b^(2n)``; ``lambda_min`` is not bounded by ``b^2``).
         potential: learn a potential ``V(q)`` and take ``g = dV/dq`` instead of a ``g`` head.
         angle_features: feed revolute coordinates as ``(cos, sin)``.
         init: ``"xavier_normal"``, ``"xavier_uniform"``, ``"orthogonal"`` or ``"kaiming"`` for the weights
@@ -123,7 +124,7 @@ class LagrangianNet(nn.Module):
                "kaiming": lambda w: nn.init.kaiming_normal_(w, nonlinearity="relu")}
         if init not in fns:
             raise ValueError(f"unknown init {init!r}; choose from {sorted(fns)}")
-        n, nn_ = self.n, self.n * self.n
+        nn_ = self.n * self.n
         diag, lower = self.diag_mask, self.lower_mask.bool()
         with torch.no_grad():
             for lin in self.layers:

@@ -9,7 +9,10 @@ from typing import Any
 
 from sysid.errors import ModelError
 
-__all__ = ["IDENTIFIERS", "make_identifier", "identifier_names"]
+__all__ = ["IDENTIFIERS", "SHARED_OPTIONS", "make_identifier", "identifier_names"]
+
+#: options a caller may pass to every identifier; dropped where one does not take them.
+SHARED_OPTIONS = frozenset({"epochs", "seed", "device", "threads", "batch_size", "lr", "progress", "dtype"})
 
 #: name -> (module, class, preset options, description)
 IDENTIFIERS: dict[str, tuple[str, str, dict[str, Any], str]] = {
@@ -36,10 +39,12 @@ def identifier_names() -> list[str]:
 def make_identifier(name: str, robot: Any, **options: Any) -> Any:
     """Build the identifier called ``name`` for ``robot`` with ``options`` over its preset.
 
-    Options an identifier does not take (``epochs`` for linear regression) are dropped.
+    The shared training options (:data:`SHARED_OPTIONS`: ``epochs``, ``seed``, ``device``, ...) are dropped for
+    an identifier that does not take them (linear regression has no epochs); any other unknown option is an
+    error, so a misspelt one is never silently ignored.
 
     Raises:
-        ModelError: unknown name.
+        ModelError: unknown name or option.
     """
     import importlib
 
@@ -50,6 +55,6 @@ def make_identifier(name: str, robot: Any, **options: Any) -> Any:
     config = {**preset, **{k: v for k, v in options.items() if v is not None}}
     accepted = getattr(cls, "options", None)
     if accepted is not None:
-        config = {k: v for k, v in config.items() if k in accepted}
+        config = {k: v for k, v in config.items() if k in accepted or k not in SHARED_OPTIONS}
     config.setdefault("label", name)
     return cls(robot, **config)

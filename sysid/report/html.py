@@ -220,6 +220,10 @@ def report_from_run_dir(run_dir: str | Path, **options: Any) -> Path:
     if not model_dirs:
         raise ModelError(f"no saved models under {run_dir / 'models'}")
     order = [str(n) for n in config.get("models", []) or []]
+    if order:  # the run's own models only, not whatever else lies in models/
+        model_dirs = [p for p in model_dirs if p.name in order]
+        if not model_dirs:
+            raise ModelError(f"none of the run's models {order} is saved under {run_dir / 'models'}")
     model_dirs.sort(key=lambda p: (order.index(p.name) if p.name in order else len(order), p.name))
     models = [_load(load_model, p) for p in model_dirs]
     seen: dict[str, int] = {}

@@ -88,6 +88,16 @@ class Robot:
         self._pool: pin.ModelPool | None = None
         self.num_threads = max(1, os.cpu_count() or 1)
 
+    def __getstate__(self) -> dict:
+        """Pickle without Pinocchio's Data and thread pool (rebuilt on demand), so robots cross processes."""
+        state = dict(self.__dict__)
+        state["_data"], state["_pool"] = None, None
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._data = self.model.createData()
+
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, nq={self.nq}, nv={self.nv}, nu={self.nu}, joints={self.joint_names})"
 
