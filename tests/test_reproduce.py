@@ -18,7 +18,7 @@ def test_quick_reproduction(reference_data, tmp_path, capsys):
     page = (out / "results.md").read_text()
     for heading in ("Table 1", "Figure 5", "Figure 8", "sensor noise"):
         assert heading in page
-    runs = pd.read_csv(out / "runs.csv")
+    runs = pd.read_csv(out / "results.csv")
     assert (runs["status"] == "ok").all()
     table = pd.read_csv(out / "summary_cartpole_table.csv")
     assert set(table["held_out"]) == {"move_pos", "swingup", "revolution", "move_neg"}

@@ -3,8 +3,8 @@
 ``benchmarks/reproduce.py`` is the command line over :func:`reproduce`. The protocol is in
 :mod:`sysid.experiments.paper`; this module plans it at two sizes (:data:`FULL`, :data:`QUICK`), prepares the
 data sets (cached in ``OUT/data``), runs every fit through :func:`sysid.experiments.sweep.run_sweep` (results
-appended to ``OUT/results.jsonl`` as each fit finishes, so an interrupted run resumes), and writes
-``OUT/summary_*.csv``, ``OUT/fig*.png`` and ``OUT/results.md``.
+appended to ``OUT/results.jsonl`` as each fit finishes, so an interrupted run resumes; ``OUT/results.csv`` is
+every run as a table), and writes ``OUT/summary_*.csv``, ``OUT/fig*.png`` and ``OUT/results.md``.
 """
 
 from __future__ import annotations
@@ -362,5 +362,4 @@ def reproduce(out: str | Path, reference: str | Path, quick: bool = False, worke
     ]
     page = out / "results.md"
     page.write_text("\n".join(lines))
-    df.to_csv(out / "runs.csv", index=False)
     return page
