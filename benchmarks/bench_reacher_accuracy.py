@@ -44,8 +44,9 @@ def run(name: str, identifier, train: Dataset, test: Dataset) -> float:
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     mse = test_mse(model, test)
     ep = model.config.get("epochs", 0)
-    print(f"{name:<28s} epochs={ep:5d}  test MSE={mse:.3e}  wall={wall:6.2f} s  cpu={cpu:6.2f} s  "
-          f"({1e3 * wall / max(ep, 1):.1f} ms/epoch)", flush=True)
+    per_epoch = f"  ({1e3 * wall / ep:.1f} ms/epoch)" if ep else ""
+    print(f"{name:<30s} epochs={ep:5d}  test MSE={mse:.3e}  wall={wall:6.2f} s  cpu={cpu:6.2f} s{per_epoch}",
+          flush=True)
     return mse
 
 
