@@ -56,22 +56,30 @@ def _sample(ids: dict[str, list[int]], kinds: list[str], per_kind: int, rng: np.
     return chosen
 
 
-def reacher_curve_tasks(dataset: Any, data_path: str, levels: list[int], seeds: list[int], models: list[str],
-                        epochs: int, experiment: str = "reacher_curve") -> list[dict[str, Any]]:
-    """Figure 5: one sample of ``n`` random characters to train, all trajectories of the others to test."""
+def _curve_tasks(dataset: Any, data_path: str, robot: str, kinds: list[str], levels: list[int], seeds: list[int],
+                 models: list[str], epochs: int, per_kind: int, experiment: str, rng_offset: int,
+                 sort_train: bool) -> list[dict[str, Any]]:
+    """A learning curve: ``per_kind`` samples of ``n`` random kinds to train on, every trajectory of the others to test."""
     ids = _ids_by_kind(dataset)
-    kinds = sorted(ids)
     tasks = []
     for n, seed in itertools.product(levels, seeds):
-        rng = np.random.default_rng([seed, n])
-        train_kinds = sorted(str(k) for k in rng.choice(kinds, size=n, replace=False))
-        train = _sample(ids, train_kinds, 1, rng)
+        rng = np.random.default_rng([seed, rng_offset + n])
+        train_kinds = [str(k) for k in rng.choice(kinds, size=n, replace=False)]
+        train_kinds = sorted(train_kinds) if sort_train else train_kinds
+        train = _sample(ids, train_kinds, per_kind, rng)
         test = [i for k in kinds if k not in train_kinds for i in ids[k]]
         for model in models:
-            tasks.append({"experiment": experiment, "robot": "reacher", "data": data_path, "model": model,
+            tasks.append({"experiment": experiment, "robot": robot, "data": data_path, "model": model,
                           "seed": seed, "epochs": epochs, "level": n, "train_kinds": train_kinds,
                           "train": train, "test": test})
     return tasks
+
+
+def reacher_curve_tasks(dataset: Any, data_path: str, levels: list[int], seeds: list[int], models: list[str],
+                        epochs: int, experiment: str = "reacher_curve") -> list[dict[str, Any]]:
+    """Figure 5: one sample of ``n`` random characters to train, all trajectories of the others to test."""
+    return _curve_tasks(dataset, data_path, "reacher", sorted(_ids_by_kind(dataset)), levels, seeds, models, epochs,
+                        per_kind=1, experiment=experiment, rng_offset=0, sort_train=True)
 
 
 def cartpole_table_tasks(dataset: Any, data_path: str, seeds: list[int], models: list[str], epochs: int,
@@ -99,19 +107,8 @@ def cartpole_table_tasks(dataset: Any, data_path: str, seeds: list[int], models:
 def cartpole_curve_tasks(dataset: Any, data_path: str, levels: list[int], seeds: list[int], models: list[str],
                          epochs: int, per_kind: int = 5, experiment: str = "cartpole_curve") -> list[dict[str, Any]]:
     """Figure 8: ``per_kind`` samples of ``n`` random types to train on, the other types to test."""
-    ids = _ids_by_kind(dataset)
-    kinds = list(ids)
-    tasks = []
-    for n, seed in itertools.product(levels, seeds):
-        rng = np.random.default_rng([seed, 100 + n])
-        train_kinds = [str(k) for k in rng.choice(kinds, size=n, replace=False)]
-        train = _sample(ids, train_kinds, per_kind, rng)
-        test = [i for k in kinds if k not in train_kinds for i in ids[k]]
-        for model in models:
-            tasks.append({"experiment": experiment, "robot": "cartpole", "data": data_path, "model": model,
-                          "seed": seed, "epochs": epochs, "level": n, "train_kinds": train_kinds,
-                          "train": train, "test": test})
-    return tasks
+    return _curve_tasks(dataset, data_path, "cartpole", list(_ids_by_kind(dataset)), levels, seeds, models, epochs,
+                        per_kind=per_kind, experiment=experiment, rng_offset=100, sort_train=False)
 
 
 def _mse(pred: np.ndarray | None, truth: np.ndarray) -> float:

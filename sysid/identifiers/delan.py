@@ -40,7 +40,8 @@ from torch import nn
 from sysid.errors import ModelError, ShapeError
 from sysid.identifiers.base import Identifier, Model, Prediction, register_model
 from sysid.identifiers.delan_net import LagrangianNet
-from sysid.identifiers.training import TrainConfig, resolve_device, seed_everything, train
+from sysid.identifiers.training import (TrainConfig, load_weights, resolve_device, save_atomic, seed_everything,
+                                       train)
 
 __all__ = ["DeLaN", "DeLaNModel", "DELAN_DEFAULTS", "MODES", "MODE_WEIGHTS"]
 
@@ -193,16 +194,12 @@ class DeLaNModel(Model):
 
     # ------------------------------------------------------------------ persistence
     def _save(self, directory: Path) -> None:
-        torch.save(self.module.state_dict(), directory / "weights.pt")
+        save_atomic(self.module.state_dict(), directory / "weights.pt")
 
     @classmethod
     def _load(cls, robot: Any, config: dict[str, Any], directory: Path) -> DeLaNModel:
-        path = directory / "weights.pt"
-        if not path.is_file():
-            raise ModelError(f"no weights.pt in {directory}")
         model = cls(robot, config)
-        state = torch.load(path, map_location=model.device, weights_only=True)
-        model.module.load_state_dict(state)
+        load_weights(model.module, directory, model.device)
         return model
 
 

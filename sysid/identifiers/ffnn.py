@@ -17,7 +17,8 @@ from torch import nn
 from sysid.errors import ModelError, ShapeError
 from sysid.identifiers.base import Identifier, Model, Prediction, register_model
 from sysid.identifiers.delan import revolute_flags
-from sysid.identifiers.training import TrainConfig, resolve_device, seed_everything, train
+from sysid.identifiers.training import (TrainConfig, load_weights, resolve_device, save_atomic, seed_everything,
+                                       train)
 
 __all__ = ["FeedForward", "FeedForwardModel", "FFNN_DEFAULTS"]
 
@@ -100,15 +101,12 @@ class FeedForwardModel(Model):
         return Prediction(u=u, tau=u @ r.actuation.T if self.fully_actuated else None)
 
     def _save(self, directory: Path) -> None:
-        torch.save(self.module.state_dict(), directory / "weights.pt")
+        save_atomic(self.module.state_dict(), directory / "weights.pt")
 
     @classmethod
     def _load(cls, robot: Any, config: dict[str, Any], directory: Path) -> FeedForwardModel:
-        path = directory / "weights.pt"
-        if not path.is_file():
-            raise ModelError(f"no weights.pt in {directory}")
         model = cls(robot, config)
-        model.module.load_state_dict(torch.load(path, map_location=model.device, weights_only=True))
+        load_weights(model.module, directory, model.device)
         return model
 
 

@@ -98,6 +98,18 @@ def resolve_device(device: str | None) -> torch.device:
     return dev
 
 
+def load_weights(module: nn.Module, directory: Path, device: torch.device) -> None:
+    """Load ``directory/weights.pt`` (a state dict, ``weights_only``) into ``module``.
+
+    Raises:
+        ModelError: the file is missing.
+    """
+    path = Path(directory) / "weights.pt"
+    if not path.is_file():
+        raise ModelError(f"no weights.pt in {directory}")
+    module.load_state_dict(torch.load(path, map_location=device, weights_only=True))
+
+
 def save_atomic(obj: Any, path: str | Path) -> Path:
     """``torch.save(obj, path)`` via a temporary file and :func:`os.replace` (never a half-written file)."""
     with atomic_path(path) as tmp:
