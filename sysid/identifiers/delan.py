@@ -62,15 +62,6 @@ DELAN_DEFAULTS: dict[str, Any] = {
 _DTYPES = {"float32": torch.float32, "float64": torch.float64}
 
 
-def revolute_flags(robot: Any) -> list[bool]:
-    """``(nv,)`` flags, ``True`` for revolute coordinates (Pinocchio ``JointModelR*``), in ``v`` order."""
-    flags = [False] * robot.nv
-    for i in range(1, robot.model.njoints):
-        j = robot.model.joints[i]
-        flags[j.idx_v] = j.shortname().startswith("JointModelR")
-    return flags
-
-
 class _DeLaNModule(nn.Module):
     """The network plus the robot's actuation and the normalization statistics (all saved as buffers)."""
 
@@ -226,7 +217,7 @@ def _build_module(robot: Any, cfg: dict[str, Any]) -> _DeLaNModule:
     if cfg["dtype"] not in _DTYPES:
         raise ModelError(f"unknown dtype {cfg['dtype']!r}; choose float32 or float64")
     try:
-        net = LagrangianNet(robot.nv, revolute_flags(robot), hidden=cfg["hidden"], activation=cfg["activation"],
+        net = LagrangianNet(robot.nv, robot.revolute, hidden=cfg["hidden"], activation=cfg["activation"],
                             diag_offset=cfg["diag_offset"], potential=cfg["potential"],
                             angle_features=cfg["angle_features"], init=cfg["init"], init_gain=cfg["init_gain"],
                             diag_bias=cfg["diag_bias"])

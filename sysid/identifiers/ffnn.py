@@ -16,7 +16,6 @@ from torch import nn
 
 from sysid.errors import ModelError, ShapeError
 from sysid.identifiers.base import Identifier, Model, Prediction, register_model
-from sysid.identifiers.delan import revolute_flags
 from sysid.identifiers.training import (TrainConfig, load_weights, resolve_device, save_atomic, seed_everything,
                                        train)
 
@@ -74,7 +73,7 @@ class FeedForwardModel(Model):
                              f"activation={config.get('activation')!r}")
         self.dtype = _DTYPES[self.config["dtype"]]
         self.device = resolve_device(self.config.get("device"))
-        flags = revolute_flags(robot) if self.config["angle_features"] and robot.nq == robot.nv \
+        flags = robot.revolute if self.config["angle_features"] and robot.nq == robot.nv \
             else [False] * robot.nq
         self.module = _MLP(flags, robot.nv, robot.nu, [int(h) for h in self.config["hidden"]],
                            self.config["activation"]).to(device=self.device, dtype=self.dtype).eval()

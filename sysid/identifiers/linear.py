@@ -362,6 +362,12 @@ class LinearModel(Model):
         qd = np.asarray(qd, dtype=float)
         return self._inertial_torque(q, qd, np.zeros_like(qd)) - self.gravity(q)
 
+    def coriolis_matrix(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """``(N, nv, nv)`` Pinocchio's Coriolis matrix of the identified bodies (consistent fits only)."""
+        if self._robot_hat is None:
+            raise self._missing("Coriolis matrix (only the physically consistent fit has bodies)")
+        return self._robot_hat.coriolis_matrix(q, qd)
+
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         self._need("mass_matrix", "mass matrix")
         if self._robot_hat is not None:

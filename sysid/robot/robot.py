@@ -47,6 +47,7 @@ class Robot:
         joint_names: names of the moving joints, in ``v`` order (one per velocity coordinate).
         actuation: ``B``, shape ``(nv, nu)``: ``tau = B @ u``.
         passive_joints: joints without an actuator.
+        revolute: ``(nv,)`` flags, True for revolute coordinates.
         position_limits: ``(lower, upper)``, each ``(nq,)`` [rad or m].
         velocity_limits: ``(nv,)`` [rad/s or m/s].
         effort_limits: ``(nv,)`` [N m or N]; 0 for passive joints.
@@ -85,6 +86,10 @@ class Robot:
             [model.inertias[i].toDynamicParameters() for i in range(1, model.njoints)])
         self.parameters.setflags(write=False)
         self.gravity_vector = np.array(model.gravity.linear)
+        #: ``(nv,)`` True for revolute coordinates (angles, fed to networks as cos/sin), False for prismatic ones.
+        self.revolute = [False] * self.nv
+        for i in range(1, model.njoints):
+            self.revolute[model.joints[i].idx_v] = model.joints[i].shortname().startswith("JointModelR")
         self._pool: pin.ModelPool | None = None
         self.num_threads = max(1, os.cpu_count() or 1)
 
