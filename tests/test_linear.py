@@ -265,3 +265,19 @@ def test_bad_input_raises_sysid_errors(reacher, cartpole):
         model.predict(np.full_like(q, np.nan), qd, qdd)
     with pytest.raises(ModelError, match="NaN"):
         build_problem(reacher, q, qd, qdd, bad)
+
+
+def test_consistent_model_exposes_a_skew_coriolis_matrix(reacher):
+    from sysid import diagnostics
+    from sysid.identifiers import make_identifier
+
+    rng = np.random.default_rng(5)
+    q, qd, qdd = rng.uniform(-1, 1, (200, 2)), rng.normal(size=(200, 2)), rng.normal(size=(200, 2))
+    tau = reacher.inverse_dynamics(q, qd, qdd)
+    ds = Dataset.from_trajectories([Trajectory("a", np.arange(200) * 0.04, q, qd, qdd, tau, tau)], reacher)
+    consistent, ols = make_identifier("lr-consistent", reacher).fit(ds), make_identifier("lr", reacher).fit(ds)
+    np.testing.assert_allclose(consistent.coriolis_matrix(q, qd), reacher.coriolis_matrix(q, qd), atol=1e-6)
+    skew = diagnostics.skew_symmetry(consistent, ds, reacher)
+    assert skew.loc[skew["check"] == "skew", "residual"].item() < 1e-6
+    with pytest.raises(NotAvailable):
+        ols.coriolis_matrix(q, qd)
