@@ -31,7 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # before torch is imported (by sysid)
+
+from sysid.data import TASK_NUMBERS  # noqa: E402
 
 HELD_OUT = ["swingup", "revolution", "move_pos", "move_neg"]
 
@@ -183,12 +185,11 @@ def table(rows: list[dict], variants: list[str], held_out: list[str]) -> str:
     return "\n".join(lines)
 
 
-TYPE = {"move_pos": 1, "swingup": 2, "revolution": 3, "move_neg": 4}
+TYPE = TASK_NUMBERS
 
 
 def coverage(data) -> str:
     """Range of the wrapped pole angle, |theta_d| and |u| per type (theta = 0 upright)."""
-    f = data.frame
     lines = ["| type | samples | theta range [rad] | frac. |wrap(theta)| > pi/2 (hanging half) | max |theta_d| | "
              "max |x_d| | max |u| |", "|---|---|---|---|---|---|---|"]
     for kind in HELD_OUT:

@@ -6,11 +6,12 @@ import os
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
+import json
 from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-__all__ = ["atomic_path", "atomic_write_bytes", "json_default"]
+__all__ = ["atomic_path", "atomic_write_bytes", "json_default", "read_json_object"]
 
 
 @contextmanager
@@ -35,6 +36,26 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     """Write ``data`` to ``path`` atomically (see :func:`atomic_path`)."""
     with atomic_path(path) as tmp:
         tmp.write_bytes(data)
+
+
+def read_json_object(path: str | Path, error: type[Exception], missing: str) -> dict[str, Any]:
+    """Read a JSON object from ``path``; raise ``error`` with a one-line message if it cannot.
+
+    Args:
+        path: the JSON file.
+        error: the exception class to raise (e.g. :class:`sysid.errors.ModelError`).
+        missing: the message when ``path`` is not a file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise error(missing)
+    try:
+        obj = json.loads(path.read_text())
+    except json.JSONDecodeError:
+        raise error(f"{path} is not valid JSON") from None
+    if not isinstance(obj, dict):
+        raise error(f"{path} must hold a JSON object")
+    return obj
 
 
 def json_default(obj: Any) -> Any:

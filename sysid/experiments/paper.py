@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from sysid.data.cartpole import TASK_NUMBERS
+
 __all__ = ["fit_and_score", "reacher_curve_tasks", "cartpole_table_tasks", "cartpole_curve_tasks",
            "fit_on", "PAPER_TABLE1", "TYPE_NUMBER"]
 
@@ -35,7 +37,7 @@ PAPER_TABLE1 = {
     3: {"delan-free": (299.0, 130.0), "delan-zero": (589.0, 458.0), "ffnn": (118.0, 6.5)},
     4: {"delan-free": (0.40, 0.18), "delan-zero": (0.23, 0.13), "ffnn": (6.2, 2.8)},
 }
-TYPE_NUMBER = {"move_pos": 1, "swingup": 2, "revolution": 3, "move_neg": 4}
+TYPE_NUMBER = TASK_NUMBERS  # task name -> the paper's type number
 
 
 def _ids_by_kind(dataset: Any) -> dict[str, list[int]]:

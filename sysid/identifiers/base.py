@@ -24,7 +24,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from sysid._io import json_default
+from sysid._io import json_default, read_json_object
 from sysid.errors import ModelError
 
 __all__ = ["Identifier", "Model", "Prediction", "NotAvailable", "QUANTITIES", "register_model", "load_model",
@@ -169,13 +169,8 @@ def load_model(directory: str | Path) -> Model:
 
     directory = Path(directory)
     cfg_path = directory / "config.json"
-    if not cfg_path.is_file():
-        raise ModelError(f"no saved model in {directory} (config.json missing)")
-    try:
-        meta = json.loads(cfg_path.read_text())
-    except json.JSONDecodeError:
-        raise ModelError(f"{cfg_path} is not valid JSON") from None
-    if not isinstance(meta, dict) or not isinstance(meta.get("config"), dict):
+    meta = read_json_object(cfg_path, ModelError, f"no saved model in {directory} (config.json missing)")
+    if not isinstance(meta.get("config"), dict):
         raise ModelError(f"{cfg_path} is not a saved sysid model (no 'config' object)")
     cls = _MODEL_TYPES.get(meta.get("type"))
     if cls is None:

@@ -30,7 +30,6 @@ zero on passive joints).
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -38,9 +37,9 @@ import torch
 from torch import nn
 
 from sysid.errors import ModelError, ShapeError
-from sysid.identifiers.base import Identifier, Model, Prediction, register_model
+from sysid.identifiers.base import Identifier, Prediction, register_model
 from sysid.identifiers.delan_net import LagrangianNet
-from sysid.identifiers.training import (TrainConfig, load_weights, resolve_device, save_atomic, seed_everything,
+from sysid.identifiers.training import (TorchModel, TrainConfig, resolve_device, seed_everything,
                                        train)
 
 __all__ = ["DeLaN", "DeLaNModel", "DELAN_DEFAULTS", "MODES", "MODE_WEIGHTS"]
@@ -92,7 +91,7 @@ class _DeLaNModule(nn.Module):
 
 
 @register_model
-class DeLaNModel(Model):
+class DeLaNModel(TorchModel):
     """A trained DeLaN: ``tau``, ``H``, ``c``, ``g``, forward dynamics (and energy with ``potential=True``)."""
 
     type_name = "delan"
@@ -182,16 +181,6 @@ class DeLaNModel(Model):
             out = self.module.net(q, qd)
             return (0.5 * (out["a"] * out["a"]).sum(-1) + out["V"],)
         return self._eval(fn, *self._states(q, qd))[0]
-
-    # ------------------------------------------------------------------ persistence
-    def _save(self, directory: Path) -> None:
-        save_atomic(self.module.state_dict(), directory / "weights.pt")
-
-    @classmethod
-    def _load(cls, robot: Any, config: dict[str, Any], directory: Path) -> DeLaNModel:
-        model = cls(robot, config)
-        load_weights(model.module, directory, model.device)
-        return model
 
 
 def _fully_actuated(robot: Any) -> bool:

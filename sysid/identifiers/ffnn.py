@@ -7,7 +7,6 @@ provides ``tau = B u`` only when the robot is fully actuated, and no ``H``, ``c`
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -15,8 +14,8 @@ import torch
 from torch import nn
 
 from sysid.errors import ModelError, ShapeError
-from sysid.identifiers.base import Identifier, Model, Prediction, register_model
-from sysid.identifiers.training import (TrainConfig, load_weights, resolve_device, save_atomic, seed_everything,
+from sysid.identifiers.base import Identifier, Prediction, register_model
+from sysid.identifiers.training import (TorchModel, TrainConfig, resolve_device, seed_everything,
                                        train)
 
 __all__ = ["FeedForward", "FeedForwardModel", "FFNN_DEFAULTS"]
@@ -60,7 +59,7 @@ class _MLP(nn.Module):
 
 
 @register_model
-class FeedForwardModel(Model):
+class FeedForwardModel(TorchModel):
     """A trained feed-forward net: predicts ``u`` (and ``tau = B u`` if fully actuated)."""
 
     type_name = "ffnn"
@@ -99,14 +98,6 @@ class FeedForwardModel(Model):
         u = self.module(q, qd, qdd).to("cpu", torch.float64).numpy()
         return Prediction(u=u, tau=u @ r.actuation.T if self.fully_actuated else None)
 
-    def _save(self, directory: Path) -> None:
-        save_atomic(self.module.state_dict(), directory / "weights.pt")
-
-    @classmethod
-    def _load(cls, robot: Any, config: dict[str, Any], directory: Path) -> FeedForwardModel:
-        model = cls(robot, config)
-        load_weights(model.module, directory, model.device)
-        return model
 
 
 def _loss(module: _MLP, b: dict[str, torch.Tensor]):

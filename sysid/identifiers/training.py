@@ -21,8 +21,9 @@ from torch import nn
 
 from sysid._io import atomic_path
 from sysid.errors import ModelError
+from sysid.identifiers.base import Model
 
-__all__ = ["TrainConfig", "TrainResult", "train", "seed_everything", "resolve_device", "save_atomic", "make_adam"]
+__all__ = ["TorchModel", "TrainConfig", "TrainResult", "train", "seed_everything", "resolve_device", "save_atomic", "make_adam"]
 
 #: ``loss_fn(module, batch) -> (total loss, {name: float-able part})``.
 LossFn = Callable[[nn.Module, Mapping[str, torch.Tensor]], tuple[torch.Tensor, Mapping[str, torch.Tensor]]]
@@ -98,16 +99,26 @@ def resolve_device(device: str | None) -> torch.device:
     return dev
 
 
-def load_weights(module: nn.Module, directory: Path, device: torch.device) -> None:
-    """Load ``directory/weights.pt`` (a state dict, ``weights_only``) into ``module``.
+class TorchModel(Model):
+    """A :class:`Model` whose state is a torch ``module`` on ``device``: saved as ``weights.pt``.
 
-    Raises:
-        ModelError: the file is missing.
+    Subclasses build ``self.module`` and ``self.device`` in ``__init__(robot, config)``.
     """
-    path = Path(directory) / "weights.pt"
-    if not path.is_file():
-        raise ModelError(f"no weights.pt in {directory}")
-    module.load_state_dict(torch.load(path, map_location=device, weights_only=True))
+
+    module: nn.Module
+    device: torch.device
+
+    def _save(self, directory: Path) -> None:
+        save_atomic(self.module.state_dict(), directory / "weights.pt")
+
+    @classmethod
+    def _load(cls, robot: Any, config: dict[str, Any], directory: Path) -> TorchModel:
+        path = Path(directory) / "weights.pt"
+        if not path.is_file():
+            raise ModelError(f"no weights.pt in {directory}")
+        model = cls(robot, config)
+        model.module.load_state_dict(torch.load(path, map_location=model.device, weights_only=True))
+        return model
 
 
 def save_atomic(obj: Any, path: str | Path) -> Path:

@@ -25,7 +25,7 @@ from typing import Any
 
 import pandas as pd
 
-from sysid._io import atomic_write_bytes
+from sysid._io import atomic_write_bytes, read_json_object
 from sysid.errors import ModelError, SysidError
 
 __all__ = ["write_report", "report_from_run_dir", "figure_to_png", "REPORT_NAME", "TABLES_DIR"]
@@ -161,26 +161,6 @@ def write_report(run_dir: str | Path, tables: Mapping[str, pd.DataFrame], figure
     return path
 
 
-def _load(load_model: Any, directory: Path) -> Any:
-    """``load_model(directory)``; if its type is not registered yet, import every identifier module listed in
-    :data:`sysid.identifiers.registry.IDENTIFIERS` (which registers their model types) and try once more."""
-    try:
-        return load_model(directory)
-    except ModelError as exc:
-        if "unknown or missing model type" not in str(exc):
-            raise
-    import importlib
-
-    from sysid.identifiers.registry import IDENTIFIERS
-
-    for module in sorted({entry[0] for entry in IDENTIFIERS.values()}):
-        try:
-            importlib.import_module(f"sysid.identifiers.{module}")
-        except ImportError:
-            continue
-    return load_model(directory)
-
-
 def report_from_run_dir(run_dir: str | Path, **options: Any) -> Path:
     """Rebuild the report of a run directory: load its models and data, run the diagnostics, write the report.
 
@@ -206,15 +186,8 @@ def report_from_run_dir(run_dir: str | Path, **options: Any) -> Path:
     from sysid.identifiers import load_model
 
     run_dir = Path(run_dir)
-    cfg_path = run_dir / "config.json"
-    if not cfg_path.is_file():
-        raise SysidError(f"{run_dir} is not a run directory (config.json missing)")
-    try:
-        config = json.loads(cfg_path.read_text())
-    except json.JSONDecodeError:
-        raise SysidError(f"{cfg_path} is not valid JSON") from None
-    if not isinstance(config, dict):
-        raise SysidError(f"{cfg_path} must hold a JSON object")
+    config = read_json_object(run_dir / "config.json", SysidError,
+                              f"{run_dir} is not a run directory (config.json missing)")
     model_dirs = sorted(p for p in (run_dir / "models").glob("*") if (p / "config.json").is_file()) \
         if (run_dir / "models").is_dir() else []
     if not model_dirs:
@@ -225,7 +198,7 @@ def report_from_run_dir(run_dir: str | Path, **options: Any) -> Path:
         if not model_dirs:
             raise ModelError(f"none of the run's models {order} is saved under {run_dir / 'models'}")
     model_dirs.sort(key=lambda p: (order.index(p.name) if p.name in order else len(order), p.name))
-    models = [_load(load_model, p) for p in model_dirs]
+    models = [load_model(p) for p in model_dirs]
     seen: dict[str, int] = {}
     for m in models:
         seen[m.name] = seen.get(m.name, 0) + 1
