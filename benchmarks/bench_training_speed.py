@@ -3,8 +3,9 @@
 One step = forward, loss, backward and Adam update (``zero_grad``, ``backward``, ``step``), through the same
 loss functions and optimizer the identifiers train with (reacher, 2 DoF, float32, fused Adam where
 available). Both nets have the same hidden widths. Each is warmed up, then timed in runs of ``steps`` steps,
-DeLaN and FFNN runs interleaved (so a busy, shared machine slows both alike); the best run of each counts.
-Prints ms/step and the ratio DeLaN / FFNN, and whether the target (<= 2.5) is met.
+DeLaN and FFNN runs interleaved (so a busy, shared machine slows both alike). Prints the best ms/step of
+each, their ratio, and the median over runs of the ratio of back-to-back runs (robust to the machine's speed
+drifting during the benchmark); the target (<= 2.5) counts as met only if both ratios meet it.
 
 Usage::
 
@@ -13,6 +14,7 @@ Usage::
 
 from __future__ import annotations
 
+import statistics
 import sys
 import time
 
@@ -40,24 +42,25 @@ def make_step(module: torch.nn.Module, loss_fn, batch: dict[str, torch.Tensor]):
     return step
 
 
-def time_steps(steps_by_name: dict, steps: int, runs: int, warmup: int = 20) -> dict[str, float]:
-    """Best wall time of one step [ms] per name, over ``runs`` interleaved runs of ``steps`` steps."""
+def time_steps(steps_by_name: dict, steps: int, runs: int, warmup: int = 20):
+    """Per name, the best wall time of one step [ms] over ``runs`` interleaved runs of ``steps`` steps, and the
+    per-run times (run ``r`` of every name is measured back to back, so their ratio sees the same machine)."""
     for step in steps_by_name.values():
         for _ in range(warmup):
             step()
-    best = {name: float("inf") for name in steps_by_name}
+    per_run: dict[str, list[float]] = {name: [] for name in steps_by_name}
     for _ in range(runs):
         for name, step in steps_by_name.items():
             t0 = time.perf_counter()
             for _ in range(steps):
                 step()
-            best[name] = min(best[name], (time.perf_counter() - t0) / steps * 1e3)
-    return best
+            per_run[name].append((time.perf_counter() - t0) / steps * 1e3)
+    return {name: min(t) for name, t in per_run.items()}, per_run
 
 
 def main(argv: list[str]) -> None:
-    steps = int(argv[1]) if len(argv) > 1 else 200
-    runs = int(argv[2]) if len(argv) > 2 else 7
+    steps = int(argv[1]) if len(argv) > 1 else 100
+    runs = int(argv[2]) if len(argv) > 2 else 15
     robot = sysid.load_robot("reacher")
     g = torch.Generator().manual_seed(0)
     batch = {k: torch.randn(BATCH, 2, generator=g) for k in ("q", "qd", "qdd", "tau", "u")}
@@ -75,12 +78,13 @@ def main(argv: list[str]) -> None:
     try:
         for threads in (1, 2):
             torch.set_num_threads(threads)
-            t = time_steps({"delan": make_step(delan, delan_loss, batch), "ffnn": make_step(ff, _loss, batch)},
-                           steps, runs)
+            t, per_run = time_steps({"delan": make_step(delan, delan_loss, batch),
+                                     "ffnn": make_step(ff, _loss, batch)}, steps, runs)
             ratio = t["delan"] / t["ffnn"]
-            verdict = "met" if ratio <= TARGET else "NOT met"
+            paired = statistics.median(d / f for d, f in zip(per_run["delan"], per_run["ffnn"]))
+            verdict = "met" if max(ratio, paired) <= TARGET else "NOT met"
             print(f"threads={threads}: DeLaN {t['delan']:.3f} ms/step   FFNN {t['ffnn']:.3f} ms/step   "
-                  f"ratio {ratio:.2f}   (target <= {TARGET}: {verdict})")
+                  f"ratio {ratio:.2f} (median of paired runs {paired:.2f})   (target <= {TARGET}: {verdict})")
     finally:
         torch.set_num_threads(previous)
 

@@ -8,8 +8,9 @@ import torch
 from sysid.identifiers.delan_net import ACTIVATIONS, LagrangianNet
 
 
-def _reference_tau(net: LagrangianNet, q, qd, qdd):
-    """``tau`` from plain autograd: ``L(q)``, ``g(q)`` by the layers, ``dL/dq`` by ``create_graph``."""
+def _reference_terms(net: LagrangianNet, q):
+    """``L`` ``(N, n, n)``, ``dL`` ``(N, n, n, n)`` (``[b, i, j, k] = dL_ij/dq_k``) and ``g`` by plain autograd
+    through the layers (``create_graph``, so their parameter gradients are autograd's too)."""
     n, k = net.n, net.n * net.n
     x, _ = net.features(q)
     h = x
@@ -25,18 +26,26 @@ def _reference_tau(net: LagrangianNet, q, qd, qdd):
         g = y[:, k:]
     dL = torch.stack([torch.autograd.grad(L[:, i, j].sum(), q, create_graph=True)[0]
                       for i in range(n) for j in range(n)], 1).view(-1, n, n, n)      # (N, i, j, k)
+    return L, dL, g
+
+
+def _reference_tau(net: LagrangianNet, q, qd, qdd):
+    """``tau`` from plain autograd: ``L(q)``, ``g(q)`` by the layers, ``dL/dq`` by ``create_graph``."""
+    L, dL, g = _reference_terms(net, q)
     H = L @ L.transpose(1, 2)
     dH = torch.einsum("bilk,bjl->bijk", dL, L) + torch.einsum("bil,bjlk->bijk", L, dL)
     c = torch.einsum("bijk,bk,bj->bi", dH, qd, qd) - 0.5 * torch.einsum("bjlk,bj,bl->bk", dH, qd, qd)
     return torch.einsum("bij,bj->bi", H, qdd) + c + g
 
 
-@pytest.mark.parametrize("activation", ["tanh", "softplus", "elu", "sin"])
+@pytest.mark.parametrize("activation", ["tanh", "softplus", "elu", "sin", "relu"])
 @pytest.mark.parametrize("potential", [False, True])
-def test_parameter_gradients_match_autograd(activation, potential):
+@pytest.mark.parametrize("revolute,hidden", [([True, False, True], (16, 12)),   # mixed joints, two layers
+                                             ([True, True, True], (16, 12)),    # the all-angle features path
+                                             ([False, True, False], (7,))])     # one hidden layer
+def test_parameter_gradients_match_autograd(activation, potential, revolute, hidden):
     torch.manual_seed(0)
-    net = LagrangianNet(3, [True, False, True], hidden=(16, 12), activation=activation,
-                        potential=potential).double()
+    net = LagrangianNet(3, revolute, hidden=hidden, activation=activation, potential=potential).double()
     net.q_mean.fill_(0.3)
     net.q_std.fill_(0.7)
     g = torch.Generator().manual_seed(4)
@@ -53,3 +62,95 @@ def test_parameter_gradients_match_autograd(activation, potential):
     for got in grads[:2]:
         for a, b in zip(got, grads[2]):
             assert float((a - b).abs().max() / b.abs().max().clamp_min(1e-30)) < 1e-10
+
+
+@pytest.mark.parametrize("potential", [False, True])
+def test_lower_gradients_match_autograd(potential):
+    """``lower()`` (no velocities: the Euler-Lagrange part idle) back to ``q`` and every parameter."""
+    torch.manual_seed(1)
+    net = LagrangianNet(3, [True, False, True], hidden=(10, 9), potential=potential).double()
+    g = torch.Generator().manual_seed(5)
+    q0 = torch.randn(7, 3, generator=g, dtype=torch.float64)
+    R = [torch.randn(7, 3, 3, generator=g, dtype=torch.float64), torch.randn(7, 3, 3, 3, generator=g,
+         dtype=torch.float64), torch.randn(7, 3, generator=g, dtype=torch.float64)]
+    params = list(net.parameters())
+    grads = []
+    for terms in (lambda q: (lambda o: (o["L"], o["dL"].permute(1, 2, 3, 0), o["g"]))(net.lower(q)),
+                  lambda q: _reference_terms(net, q)):
+        q = q0.clone().requires_grad_(True)
+        loss = sum((t * r).sum() for t, r in zip(terms(q), R))
+        grads.append(torch.autograd.grad(loss, [q, *params]))
+    for a, b in zip(*grads):
+        assert float((a - b).abs().max() / b.abs().max().clamp_min(1e-30)) < 1e-10
+
+
+# ---------------------------------------------------------------- the hand-written reverse passes, alone
+from sysid.identifiers.euler_lagrange import EulerLagrange  # noqa: E402
+from sysid.identifiers.jacobian_mlp import JacobianMLP, stack_rows  # noqa: E402
+
+
+@pytest.mark.parametrize("activation", sorted(ACTIVATIONS))
+def test_jacobian_mlp_gradcheck(activation):
+    """Every weight, bias and the stacked input rows, against finite differences (float64)."""
+    g = torch.Generator().manual_seed(2)
+    n, N, d, widths, m = 2, 5, 3, (4, 5), 3
+    x = torch.randn(N, d, generator=g, dtype=torch.float64)
+    dx = torch.randn(n, N, d, generator=g, dtype=torch.float64)
+    S0 = stack_rows(x, dx).requires_grad_(True)
+    sizes = [d, *widths, m]
+    params = []
+    for a, b in zip(sizes[:-1], sizes[1:]):
+        params += [torch.randn(b, a, generator=g, dtype=torch.float64, requires_grad=True),
+                   torch.randn(b, generator=g, dtype=torch.float64, requires_grad=True)]
+    assert torch.autograd.gradcheck(lambda S, *p: JacobianMLP.apply(S, N, activation, *p), (S0, *params))
+
+
+def test_jacobian_mlp_matches_the_autograd_jacobian():
+    """Its ``dy/dq`` is the Jacobian of its ``y``, by autograd through the plain layers."""
+    torch.manual_seed(0)
+    net = LagrangianNet(3, [True, False, True], hidden=(8, 8), activation="tanh").double()
+    q = torch.randn(4, 3, dtype=torch.float64)
+    Y = JacobianMLP.apply(net.stacked_features(q), 4, "tanh", *[p for lin in [*net.layers, net.head]
+                                                                 for p in (lin.weight, lin.bias)])
+    y_of_q = lambda q1: net.head(net.trunk(q1.unsqueeze(0)))[0]            # noqa: E731
+    J = torch.stack([torch.autograd.functional.jacobian(y_of_q, qi) for qi in q])   # (N, m, n)
+    assert torch.allclose(Y[:, 0].T, torch.stack([y_of_q(qi) for qi in q]), atol=1e-12)
+    assert torch.allclose(Y[:, 1:].permute(2, 0, 1), J, atol=1e-12)
+
+
+@pytest.mark.parametrize("potential", [False, True])
+@pytest.mark.parametrize("need_cg,with_w", [(True, True), (False, True), (True, False)])
+def test_euler_lagrange_gradcheck(potential, need_cg, with_w):
+    """Every output that is computed (and any combination of them) back to the head's outputs, float64."""
+    g = torch.Generator().manual_seed(3)
+    n, N = 3, 4
+    m = n * n + (1 if potential else n)
+    Y = torch.randn(m, n + 1, N, generator=g, dtype=torch.float64, requires_grad=True)
+    v, w = (torch.randn(n, N, generator=g, dtype=torch.float64) for _ in range(2))
+    diag = torch.zeros(n * n, 1, dtype=torch.bool)
+    diag[torch.arange(n) * (n + 1)] = True
+    lower = torch.ones(n, n, dtype=torch.float64).tril(-1).reshape(-1, 1)
+
+    def outputs(Y):
+        outs = EulerLagrange.apply(Y, v, w if with_w else None, diag, lower, 1e-3, potential, need_cg)
+        return tuple(o for o in outs if o is not None)
+
+    got = outputs(Y)
+    assert len(got) == 4 + need_cg + with_w + potential
+    assert torch.autograd.gradcheck(outputs, (Y,))
+
+
+def test_gradients_of_the_data_are_refused():
+    net = LagrangianNet(2, [True, True], hidden=(4,)).double()
+    q = torch.randn(3, 2, dtype=torch.float64)
+    qd = torch.randn(3, 2, dtype=torch.float64, requires_grad=True)
+    with pytest.raises(ValueError, match="qd / qdd"):                      # at the call, by the net
+        net(q, qd, torch.randn(3, 2, dtype=torch.float64))
+    with torch.no_grad():
+        net(q, qd, torch.randn(3, 2, dtype=torch.float64))                 # fine without autograd
+    Y = torch.randn(6, 3, 3, dtype=torch.float64, requires_grad=True)     # and by the bare node
+    diag = torch.tensor([True, False, False, True])[:, None]
+    lower = torch.tensor([0.0, 0.0, 1.0, 0.0], dtype=torch.float64)[:, None]
+    out = EulerLagrange.apply(Y, qd.t(), qd.detach().t(), diag, lower, 1e-3, False, False)
+    with pytest.raises(RuntimeError, match="qd / qdd"):
+        out[5].sum().backward()

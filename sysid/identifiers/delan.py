@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from sysid.errors import ModelError, ShapeError
@@ -241,6 +242,13 @@ def _std(x: np.ndarray) -> np.ndarray:
     return np.where(s > 1e-8 * max(1.0, float(s.max(initial=0.0))), s, 1.0)
 
 
+def _mse(pred: torch.Tensor, target: torch.Tensor | None, scale) -> torch.Tensor:
+    """``mean(((pred - target) / scale)^2)`` (``target`` ``None``: zero)."""
+    if target is None:
+        return F.mse_loss(pred / scale, torch.zeros_like(pred))
+    return F.mse_loss(pred / scale, target / scale)
+
+
 def _loss_fn(w_inv: float, w_fwd: float, w_en: float, w_pas: float = 0.0, passive_scale: float = 1.0):
     """The training loss of a :class:`_DeLaNModule`: ``w_inv * inverse + w_fwd * forward + w_en * energy
     + w_pas * passive`` (``passive``: the mean square of ``N^T tau_hat / passive_scale``, ``N`` a basis of
@@ -254,28 +262,24 @@ def _loss_fn(w_inv: float, w_fwd: float, w_en: float, w_pas: float = 0.0, passiv
         out = module.net(b["q"], b["qd"], b["qdd"], tau_in=Bu if w_fwd else None, power=bool(w_en))
         tau_hat = out["tau"]
         parts: dict[str, torch.Tensor] = {}
-        total = 0.0
         if w_inv:
             if module.mode in ("projected", "principled"):   # u_hat = (B^T B)^-1 B^T tau_hat against u
-                err = (tau_hat @ module.B_pinv.T - b["u"]) / module.u_scale
+                parts["inverse"] = _mse(tau_hat @ module.B_pinv.T, b["u"], module.u_scale)
             else:
                 if module.mode == "passive_zero":
                     tau_hat = tau_hat * module.actuated
-                err = (tau_hat - b["tau"]) / module.tau_scale
-            parts["inverse"] = (err * err).mean()
-            total = total + w_inv * parts["inverse"]
+                parts["inverse"] = _mse(tau_hat, b["tau"], module.tau_scale)
         if w_fwd:
-            err = (out["qdd_fwd"] - b["qdd"]) / module.qdd_scale
-            parts["forward"] = (err * err).mean()
-            total = total + w_fwd * parts["forward"]
+            parts["forward"] = _mse(out["qdd_fwd"], b["qdd"], module.qdd_scale)
         if w_en:
-            err = (out["power"] - (b["qd"] * Bu).sum(-1)) / module.power_scale
-            parts["energy"] = (err * err).mean()
-            total = total + w_en * parts["energy"]
+            parts["energy"] = _mse(out["power"], (b["qd"] * Bu).sum(-1), module.power_scale)
         if w_pas and module.passive_basis.shape[1]:
-            err = (tau_hat @ module.passive_basis) / passive_scale
-            parts["passive"] = (err * err).mean()
-            total = total + w_pas * parts["passive"]
+            parts["passive"] = _mse(tau_hat @ module.passive_basis, None, passive_scale)
+        weights = {"inverse": w_inv, "forward": w_fwd, "energy": w_en, "passive": w_pas}
+        total = None
+        for name, part in parts.items():
+            term = part if weights[name] == 1.0 else weights[name] * part
+            total = term if total is None else total + term
         return total, parts
 
     return loss

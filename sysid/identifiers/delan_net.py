@@ -24,9 +24,16 @@ batched), so ``dL/dq`` is known in closed form and the Euler-Lagrange terms foll
     qdd = H^-1 (B u - c - g)                           (forward model, via the Cholesky factor L)
 
 Shapes: ``q``, ``qd``, ``qdd`` are ``(N, n)``; ``L``, ``H`` are ``(N, n, n)``; ``dL/dq`` is ``(n, N, n, n)``
-with the derivative index first (``dL[k] = dL/dq_k``), and hidden-layer Jacobians ``(n, N, width)``. The
-2nd-derivative terms reach the parameters' gradients by ordinary (first-order) backward through these
-analytic expressions; there is no double backward.
+with the derivative index first (``dL[k] = dL/dq_k``). There is no double backward: the second-derivative
+terms reach the parameters' gradients through reverse passes written out by hand, for the trunk and head
+with their Jacobians (:mod:`sysid.identifiers.jacobian_mlp`) and for the Euler-Lagrange terms
+(:mod:`sysid.identifiers.euler_lagrange`, computed component-major, samples last), run as one autograd node
+per call. Both are checked against plain autograd (``tests/test_delan_net_grads.py``). Why: a training step
+(reacher, batch 512) runs about 100 kernels instead of about 260 under autograd, in 0.7x the time of the
+autograd version of the same maths; ``benchmarks/bench_training_speed.py`` prints it against the
+feed-forward net. The price: gradients are first order only (no double backward, no ``torch.func``
+transforms through the net), ``qd`` and ``qdd`` are data (no gradients with respect to them), and the
+sample-major outputs are views of component-major tensors (read them; do not modify them in place).
 """
 
 from __future__ import annotations
@@ -34,37 +41,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import torch
-import torch.nn.functional as F
 from torch import nn
+from torch.autograd.function import once_differentiable
+
+from sysid.identifiers.euler_lagrange import cholesky_rows, el_backward, el_forward, refuse_data_gradients
+from sysid.identifiers.jacobian_mlp import ACTIVATIONS, mlp_backward, mlp_forward, mlp_parameters, stack_rows
 
 __all__ = ["LagrangianNet", "ACTIVATIONS", "cholesky_solve"]
-
-
-def _tanh(z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    t = torch.tanh(z)
-    return t, 1.0 - t * t
-
-
-def _softplus(z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    return F.softplus(z), torch.sigmoid(z)
-
-
-def _relu(z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    return torch.relu(z), (z > 0).to(z.dtype)
-
-
-def _elu(z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    e = F.elu(z)
-    return e, torch.where(z > 0, torch.ones_like(z), e + 1.0)
-
-
-def _sin(z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    return torch.sin(z), torch.cos(z)
-
-
-#: activation name -> function returning (sigma(z), sigma'(z)). ``relu`` has sigma'' = 0 (piecewise linear
-#: Jacobians), so the smooth ``softplus`` / ``tanh`` are the better choices for DeLaN.
-ACTIVATIONS = {"softplus": _softplus, "tanh": _tanh, "relu": _relu, "elu": _elu, "sin": _sin}
 
 
 class LagrangianNet(nn.Module):
@@ -100,6 +83,14 @@ class LagrangianNet(nn.Module):
         rev = torch.tensor([bool(r) and angle_features for r in revolute], dtype=torch.bool)
         self.register_buffer("revolute", rev, persistent=False)
         self.register_buffer("rev_index", torch.nonzero(rev).flatten(), persistent=False)
+        self._all_angles = bool(rev.all())
+        # all angles: [x; dx/dq_0; ...] = x @ maps[b] with x = (cos q, sin q); maps[0] = I and maps[1 + k] sends
+        # (cos q_k, sin q_k) to (-sin q_k, cos q_k) in the same columns, zeroing the others
+        maps = torch.zeros(n + 1, 2 * n, 2 * n)
+        maps[0] = torch.eye(2 * n)
+        for k in range(n):
+            maps[1 + k, n + k, k], maps[1 + k, k, n + k] = -1.0, 1.0
+        self.register_buffer("angle_maps", maps, persistent=False)
         # feature_of[k, i] = 1 if input feature i depends on coordinate k (features: n firsts, then sines)
         feature_of = torch.cat([torch.eye(n), torch.eye(n)[:, rev]], dim=1)
         self.register_buffer("feature_of", feature_of, persistent=False)
@@ -144,44 +135,55 @@ class LagrangianNet(nn.Module):
         """Input features ``x = phi(q)`` ``(N, d)`` and their Jacobian, derivative first: ``(n, N, d)``."""
         rev, idx = self.revolute, self.rev_index
         cos, sin = torch.cos(q), torch.sin(q)
+        if self._all_angles:                                             # the same, in fewer passes
+            x = torch.cat([cos, sin], 1)
+            return x, torch.matmul(x, self.angle_maps[1:])
         x = torch.cat([torch.where(rev, cos, (q - self.q_mean) / self.q_std), sin.index_select(1, idx)], dim=1)
         dfeat = torch.cat([torch.where(rev, -sin, 1.0 / self.q_std), cos.index_select(1, idx)], dim=1)
         return x, self.feature_of.unsqueeze(1) * dfeat                  # feature_of: (n, d) 0/1 mask
 
-    def trunk(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Last hidden layer ``h`` ``(N, w)`` and ``dh/dq`` ``(n, N, w)`` (``J[k] = dh/dq_k``).
+    def stacked_features(self, q: torch.Tensor) -> torch.Tensor:
+        """``S0 = [x; dx/dq_0; ...; dx/dq_{n-1}]`` ``((n+1) N, d)``, the input rows of the Jacobian MLP."""
+        if self._all_angles:                                             # one batched product
+            x = torch.cat([torch.cos(q), torch.sin(q)], 1)
+            return torch.matmul(x, self.angle_maps).view(-1, x.shape[1])
+        return stack_rows(*self.features(q))
 
-        Each layer ``h' = sigma(W h + b)`` maps the Jacobian as ``J'[k] = sigma'(W h + b) * (J[k] W^T)``.
-        """
-        h, J = self.features(q)
+    def trunk(self, q: torch.Tensor) -> torch.Tensor:
+        """Last hidden layer ``h`` ``(N, w)``, without its Jacobian (which only the training path's
+        :func:`~sysid.identifiers.jacobian_mlp.mlp_forward` carries)."""
+        h = self.features(q)[0]
         for lin in self.layers:
-            h, dsig = self._act(lin(h))
-            J = dsig * torch.matmul(J, lin.weight.T)
-        return h, J
+            h = self._act(lin(h))[0]
+        return h
 
     def lower(self, q: torch.Tensor, need_grad: bool = True) -> dict[str, torch.Tensor]:
-        """``L`` ``(N, n, n)``, ``dL`` ``(n, N, n, n)`` with ``dL[k] = dL/dq_k``, and ``g`` ``(N, n)``.
+        """``L`` ``(N, n, n)``, ``g`` ``(N, n)``; with ``need_grad`` (always with ``potential``) ``dL``
+        ``(n, N, n, n)`` (``dL[k] = dL/dq_k``); with ``potential`` ``V`` ``(N,)``. With ``dL`` these are views
+        of the component-major terms (not copies; do not modify them in place).
 
-        From the head's outputs ``z``: ``L_ii = softplus(z_ii) + offset`` (so ``dL_ii/dq = sigmoid(z_ii)
-        dz_ii/dq``), ``L_ij = z_ij`` for ``i > j``, ``0`` above the diagonal. With ``potential`` also ``V``
-        ``(N,)`` and ``g = dV/dq``.
+        ``L_ii = softplus(z_ii) + offset``, ``L_ij = z_ij`` for ``i > j``, ``0`` above the diagonal, from the
+        head's outputs ``z``; ``g`` from its own outputs, or ``g = dV/dq`` with ``potential``.
         """
-        N, n, k = q.shape[0], self.n, self.n * self.n
-        h, J = self.trunk(q)
-        y = self.head(h)
-        zL = y[:, :k]
-        L = torch.where(self.diag_mask, F.softplus(zL) + self.diag_offset, zL * self.lower_mask).view(N, n, n)
-        out = {"L": L}
         if need_grad or self.potential:
-            yJ = torch.matmul(J, self.head.weight.T)                           # (n, N, n^2 + .)
-            scale = torch.where(self.diag_mask, torch.sigmoid(zL), self.lower_mask)
-            out["dL"] = (yJ[..., :k] * scale).view(n, N, n, n)
+            return self._dynamics(q)[0]
+        N, n, k = q.shape[0], self.n, self.n * self.n
+        y = self.head(self.trunk(q)).t()                                             # (m, N)
+        L = cholesky_rows(y[:k], self.diag_mask[:, None], self.lower_mask[:, None], self.diag_offset)
+        return {"L": L.view(n, n, N).permute(2, 0, 1), "g": y[k:].t()}
+
+    def _dynamics(self, q: torch.Tensor, v: torch.Tensor | None = None, w: torch.Tensor | None = None,
+                  need_cg: bool = False):
+        """The network and the Euler-Lagrange terms at ``q`` ``(N, n)`` and component-major ``v``, ``w``
+        ``(n, N)``, as one autograd node (:class:`_Lagrangian`): the sample-major dict of :meth:`lower`, and
+        ``a``, ``cg``, ``tau`` ``(n, N)`` (``None`` if not asked)."""
+        L, dL, g, a, cg, tau, V = _Lagrangian.apply(
+            self.stacked_features(q), q.shape[0], v, w, self.diag_mask[:, None], self.lower_mask[:, None],
+            self.diag_offset, self.potential, need_cg, self.activation, *mlp_parameters(self.layers, self.head))
+        terms = {"L": L.permute(2, 0, 1), "dL": dL.permute(2, 3, 0, 1), "g": g.t()}
         if self.potential:
-            out["V"] = y[:, k]
-            out["g"] = yJ[..., k].T
-        else:
-            out["g"] = y[:, k:]
-        return out
+            terms["V"] = V
+        return terms, a, cg, tau
 
     # ------------------------------------------------------------------ dynamics
     def forward(self, q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor | None = None,
@@ -193,7 +195,10 @@ class LagrangianNet(nn.Module):
             1/2 d(qd^T H qd)/dq_k = qd^T (dL/dq_k) a
             c = Hdot qd - 1/2 d(qd^T H qd)/dq = Ldot a + L Ldot^T qd - (qd^T (dL/dq_k) a)_k
             tau = L (L^T qdd + Ldot^T qd) + Ldot a - (qd^T (dL/dq_k) a)_k + g
-            dE/dt = qd^T (H qdd + 1/2 Hdot qd + g) = a . (L^T qdd + Ldot^T qd) + qd . g
+            dE/dt = qd^T (H qdd + 1/2 Hdot qd + g) = qd^T tau
+
+        (computed component-major by :func:`~sysid.identifiers.euler_lagrange.el_forward`, in one autograd
+        node with the network; ``qd`` and ``qdd`` are data: they must not require gradients).
 
         Args:
             q: ``(N, n)`` positions [rad or m].
@@ -206,26 +211,54 @@ class LagrangianNet(nn.Module):
             dict with ``L`` ``(N, n, n)``, ``dL`` ``(n, N, n, n)``, ``g`` ``(N, n)``, ``a = L^T qd``, and
             ``c`` (when ``qdd`` is not given, or with ``tau_in``), ``tau``, ``power``, ``qdd_fwd`` as asked.
         """
-        out = self.lower(q)
-        L, dL, g = out["L"], out["dL"], out["g"]
-        Ldot = (dL * qd.T[:, :, None, None]).sum(0)                      # dL/dt = sum_k dL/dq_k qd_k
-        Lt = L.transpose(1, 2)
-        a = torch.bmm(Lt, qd.unsqueeze(-1)).squeeze(-1)                   # L^T qd, (N, n)
-        Ldot_t_qd = torch.bmm(Ldot.transpose(1, 2), qd.unsqueeze(-1)).squeeze(-1)
-        half_dquad = (dL * (qd.unsqueeze(2) * a.unsqueeze(1))).sum((-1, -2)).T   # qd^T dL_k a = 1/2 d(qd^T H qd)/dq_k
-        base = torch.bmm(Ldot, a.unsqueeze(-1)).squeeze(-1) - half_dquad + g       # Ldot a - 1/2 d(..)/dq + g
-        out["a"] = a
+        if torch.is_grad_enabled() and (qd.requires_grad or (qdd is not None and qdd.requires_grad)):
+            raise ValueError("LagrangianNet: qd / qdd are data; gradients with respect to them are not "
+                             "implemented (pass detached tensors)")
+        if qdd is None:
+            v, w = qd.t().contiguous(), None                                            # (n, N)
+        else:
+            v, w = torch.stack([qd.t(), qdd.t()])                                       # one copy
+        out, a, cg, tau = self._dynamics(q, v, w, need_cg=qdd is None or tau_in is not None)
+        out["a"] = a.t()
         if qdd is None or tau_in is not None:
-            cg = torch.bmm(L, Ldot_t_qd.unsqueeze(-1)).squeeze(-1) + base           # c + g
-            out["c"] = cg - g
+            out["c"] = cg.t() - out["g"]
             if tau_in is not None:
-                out["qdd_fwd"] = cholesky_solve(L, tau_in - cg)
+                out["qdd_fwd"] = cholesky_solve(out["L"], tau_in - cg.t())
         if qdd is not None:
-            r = torch.bmm(Lt, qdd.unsqueeze(-1)).squeeze(-1) + Ldot_t_qd           # L^T qdd + Ldot^T qd
-            out["tau"] = torch.bmm(L, r.unsqueeze(-1)).squeeze(-1) + base
+            out["tau"] = tau.t()
             if power:
-                out["power"] = (a * r).sum(-1) + (qd * g).sum(-1)
+                out["power"] = (v * tau).sum(0)                                        # dE/dt = qd^T tau
         return out
+
+
+class _Lagrangian(torch.autograd.Function):
+    """:class:`~sysid.identifiers.jacobian_mlp.JacobianMLP` then
+    :class:`~sysid.identifiers.euler_lagrange.EulerLagrange` in one autograd node (one ``apply`` and one
+    backward call per training step instead of two; the maths is theirs).
+
+    ``apply(S0, N, v, w, diag, lower, offset, potential, need_cg, activation, *params)`` returns
+    ``(L, dL, g, a, cg, tau, V)`` as :class:`EulerLagrange` does.
+    """
+
+    @staticmethod
+    def forward(ctx, S0, N, v, w, diag, lower, offset, potential, need_cg, activation, *params):
+        Y, mlp_saved = mlp_forward(S0, N, activation, params)
+        outs, el_saved = el_forward(Y, v, w, diag, lower, offset, potential, need_cg)
+        ctx.set_materialize_grads(False)
+        ctx.N, ctx.potential, ctx.activation, ctx.n_mlp, ctx.n_el = N, potential, activation, len(mlp_saved), \
+            len(el_saved)
+        ctx.save_for_backward(*mlp_saved, *el_saved, *params)
+        return outs
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, *grads):
+        refuse_data_gradients(*ctx.needs_input_grad[2:4])
+        t = ctx.saved_tensors
+        mlp_saved, el_saved, params = t[:ctx.n_mlp], t[ctx.n_mlp:ctx.n_mlp + ctx.n_el], t[ctx.n_mlp + ctx.n_el:]
+        g_Y = el_backward(grads, el_saved, ctx.potential)
+        g_S0, g_params = mlp_backward(g_Y, mlp_saved, params, ctx.N, ctx.activation, ctx.needs_input_grad[0])
+        return (g_S0, None, None, None, None, None, None, None, None, None, *g_params)
 
 
 def cholesky_solve(L: torch.Tensor, rhs: torch.Tensor) -> torch.Tensor:

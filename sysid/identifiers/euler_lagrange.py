@@ -1,0 +1,161 @@
+"""DeLaN's Euler-Lagrange terms from the network head and its Jacobian, with the backward pass written out.
+
+Input: the head's outputs and their derivatives ``Y`` ``(m, n+1, N)`` (``Y[:, 0]`` values, ``Y[:, 1 + k]``
+derivatives along ``q_k``; :func:`sysid.identifiers.jacobian_mlp.jacobian_mlp`). The first ``n^2`` outputs
+``z`` are ``L`` row-major; then ``g`` (``n``) or, with a potential, ``V`` (``g = dV/dq``)::
+
+    L_ii = softplus(z_ii) + offset,   L_ij = z_ij (i > j),   L_ij = 0 (i < j)
+    dL_ij/dq_k = s_ij dz_ij/dq_k      with s = sigmoid(z) on the diagonal, 1 below, 0 above
+
+Everything is component-major (the samples last and contiguous, so a contraction over ``n <= 7`` components
+is one vectorized multiply-and-sum): ``L[i, j, s]`` ``(n, n, N)``, ``dL[i, j, k, s] = dL_ij/dq_k``
+``(n, n, n, N)``, ``g``, ``qd = v``, ``qdd = w`` ``(n, N)``. With ``Ldot = sum_k dL_k v_k`` and
+``a = L^T v``::
+
+    h_k = v^T dL_k a = 1/2 d(v^T H v)/dq_k
+    b   = Ldot a - h + g
+    cg  = L (Ldot^T v) + b                          = c + g
+    tau = L (L^T w + Ldot^T v) + b = H w + c + g    (r = L^T w + Ldot^T v)
+
+The reverse pass (``G = dl/dtau``, ``K = dl/dcg``, ``B = G + K``, plus the gradients arriving at ``L``,
+``dL``, ``g``, ``a`` directly)::
+
+    dl/dg    = B
+    dl/dLdot = B a^T + v (L^T B)^T
+    dl/da    = Ldot^T B - (sum_ik v_i dL_ijk B_k)_j
+    dl/dL    = G r^T + w (L^T G)^T + K (Ldot^T v)^T + v (dl/da)^T
+    dl/ddL   = (dl/dLdot)_ij v_k - v_i a_j B_k
+    dl/dz    = s * dl/dL + s (1 - s) [diagonal] * sum_k dl/ddL_k dz_k,    dl/d(dz) = s * dl/ddL
+
+which is a fraction of what autograd records for the same expressions (``tests/test_delan_net_grads.py``
+checks it against plain autograd to 1e-10 in float64).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+import torch.nn.functional as F
+from torch.autograd.function import once_differentiable
+
+__all__ = ["EulerLagrange", "cholesky_rows", "el_forward", "el_backward", "refuse_data_gradients"]
+
+
+def cholesky_rows(z: torch.Tensor, diag: torch.Tensor, lower: torch.Tensor, offset: float) -> torch.Tensor:
+    """``L`` row-major ``(n^2, N)`` from head outputs ``z`` ``(n^2, N)``: ``softplus(z) + offset`` on the
+    diagonal (``diag``: ``(n^2, 1)`` bool), ``z`` below (``lower``: ``(n^2, 1)`` 0/1), ``0`` above."""
+    return torch.where(diag, F.softplus(z) + offset, z * lower)
+
+
+def _add(x: torch.Tensor | None, y: torch.Tensor | None) -> torch.Tensor | None:
+    return y if x is None else x if y is None else x + y
+
+
+def refuse_data_gradients(need_qd: bool, need_qdd: bool) -> None:
+    """The reverse passes treat ``qd`` and ``qdd`` as data; a request for their gradients is an error."""
+    if need_qd or need_qdd:
+        raise RuntimeError("DeLaN's Euler-Lagrange terms: gradients with respect to qd / qdd are not implemented")
+
+
+def el_forward(Y: torch.Tensor, v: torch.Tensor | None, w: torch.Tensor | None, diag: torch.Tensor,
+               lower: torch.Tensor, offset: float, potential: bool, need_cg: bool):
+    """The forward pass of :class:`EulerLagrange`: its outputs and the tensors its reverse pass needs."""
+    _, n1, N = Y.shape
+    n = n1 - 1
+    k = n * n
+    z, dz = Y[:k, 0], Y[:k, 1:]                          # (k, N), (k, n, N)
+    s = torch.sigmoid(z)
+    scale = torch.where(diag, s, lower)                  # dL/dz
+    L = cholesky_rows(z, diag, lower, offset).view(n, n, N)
+    dL = (dz * scale.unsqueeze(1)).view(n, n, n, N)
+    g = (Y[k, 1:] if potential else Y[k:, 0]).contiguous()
+    a = cg = tau = Ldot = Ldtv = r = va = None
+    if v is not None:
+        v1 = v.unsqueeze(1)                              # (n, 1, N): v_i along the first index
+        Ldot = (dL * v).sum(2)                           # (n, n, N)
+        a = (L * v1).sum(0)                              # L^T v
+        Ldtv = (Ldot * v1).sum(0)                        # Ldot^T v
+        va = v1 * a                                      # (n, n, N): v_i a_j
+        h = (dL * va.unsqueeze(2)).sum((0, 1))
+        base = (Ldot * a).sum(1).sub_(h).add_(g)
+        if need_cg:
+            cg = (L * Ldtv).sum(1).add_(base)
+        if w is not None:
+            r = (L * w.unsqueeze(1)).sum(0).add_(Ldtv)   # L^T w + Ldot^T v
+            tau = (L * r).sum(1).add_(base)
+    outs = (L, dL, g, a, cg, tau, Y[k, 0].clone() if potential else None)
+    return outs, (Y, v, w, scale, L, dL, Ldot, a, va, Ldtv, r)
+
+
+def el_backward(grads: Sequence[torch.Tensor | None], saved: Sequence[torch.Tensor | None],
+                potential: bool) -> torch.Tensor:
+    """The reverse pass of :class:`EulerLagrange`: ``dl/dY`` from the gradients of ``(L, dL, g, a, cg, tau, V)``
+    (``None`` where an output is unused)."""
+    g_L, g_dL, g_g, g_a, K, G, g_V = grads
+    Y, v, w, scale, L, dL, Ldot, a, va, Ldtv, r = saved
+    _, n1, N = Y.shape
+    n = n1 - 1
+    k = n * n
+    G = None if G is None else G.contiguous()        # tau is handed out transposed: grads come strided
+    K = None if K is None else K.contiguous()
+    B = _add(G, K)
+    v1 = None if v is None else v.unsqueeze(1)
+    if B is not None:
+        g_g = _add(g_g, B)
+        B1 = B.unsqueeze(1)
+        u = (L * B1).sum(0)                              # L^T B
+        g_Ldot = torch.addcmul(B1 * a, v1, u)
+        # (Ldot^T B)_j - sum_ik v_i dL_ijk B_k, the second contracted over k first (one-dim reductions)
+        g_a = _add(g_a, (Ldot * B1).sum(0).sub_(((dL * B).sum(2) * v1).sum(0)))
+        g_dL = _add(g_dL, torch.addcmul(g_Ldot.unsqueeze(2) * v, va.unsqueeze(2), B, value=-1.0))
+    if G is not None:
+        g_r = u if K is None else (L * G.unsqueeze(1)).sum(0)   # L^T G
+        g_L = _add(g_L, torch.addcmul(G.unsqueeze(1) * r, w.unsqueeze(1), g_r))
+    if K is not None:
+        g_L = _add(g_L, K.unsqueeze(1) * Ldtv)
+    if g_a is not None:
+        g_L = v1 * g_a if g_L is None else torch.addcmul(g_L, v1, g_a)
+    g_Y = torch.zeros_like(Y)
+    g_z = g_Y[:k, 0]
+    if g_L is not None:
+        torch.mul(g_L.reshape(k, N), scale, out=g_z)
+    if g_dL is not None:
+        g_dL = g_dL.reshape(k, n, N)
+        torch.mul(g_dL, scale.unsqueeze(1), out=g_Y[:k, 1:])
+        # d scale / dz: s (1 - s) on the diagonal, 0 elsewhere (where scale is 0 or 1) = scale - scale^2
+        g_z.addcmul_((g_dL * Y[:k, 1:]).sum(1), scale - scale * scale)
+    if g_g is not None:
+        (g_Y[k, 1:] if potential else g_Y[k:, 0]).copy_(g_g)
+    if g_V is not None:
+        g_Y[k, 0].copy_(g_V)
+    return g_Y
+
+
+class EulerLagrange(torch.autograd.Function):
+    """``(L, dL, g, a, cg, tau, V)`` from ``(Y, qd, qdd)``, component-major; see the module docstring.
+
+    The stand-alone autograd node (DeLaN runs :func:`el_forward` / :func:`el_backward` fused with its network
+    in one node, ``sysid.identifiers.delan_net``).
+
+    ``apply(Y, v, w, diag, lower, offset, potential, need_cg)``: ``Y`` ``(m, n+1, N)``; ``v``, ``w``
+    ``(n, N)`` or ``None``; ``diag``, ``lower`` the ``(n^2, 1)`` masks of :func:`cholesky_rows`. Returns ``L``
+    ``(n, n, N)``, ``dL`` ``(n, n, n, N)``, ``g`` ``(n, N)``; with ``v``: ``a = L^T v`` and (``need_cg``)
+    ``cg = c + g``; with ``v`` and ``w``: ``tau`` (each ``(n, N)``); with ``potential``: ``V`` ``(N,)``
+    (``None`` where not computed). Gradients flow to ``Y`` from every output (the measured ``v``, ``w`` are
+    data: asking for their gradients is an error). First order only.
+    """
+
+    @staticmethod
+    def forward(ctx, Y, v, w, diag, lower, offset, potential, need_cg):
+        outs, saved = el_forward(Y, v, w, diag, lower, offset, potential, need_cg)
+        ctx.set_materialize_grads(False)
+        ctx.potential = potential
+        ctx.save_for_backward(*saved)
+        return outs
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, *grads):
+        refuse_data_gradients(*ctx.needs_input_grad[1:3])
+        return el_backward(grads, ctx.saved_tensors, ctx.potential), None, None, None, None, None, None, None
