@@ -145,3 +145,16 @@ def test_robot_pickles_after_parallel_calls(cartpole, rng):
     tau = cartpole.inverse_dynamics(q, qd, qdd)
     clone = pickle.loads(pickle.dumps(cartpole))
     np.testing.assert_array_equal(clone.inverse_dynamics(q, qd, qdd), tau)
+
+
+def test_bounded_position_limits_replace_only_the_unbounded():
+    robot = sysid.load_robot("cartpole")                       # cart +-3 m, pole +-10 rad: both kept
+    lo, hi = robot.position_limits
+    blo, bhi = robot.bounded_position_limits((-7.0, 7.0))
+    for i in range(robot.nq):
+        bounded = np.isfinite(lo[i]) and abs(lo[i]) < 1e6
+        assert blo[i] == (lo[i] if bounded else -7.0)
+        bounded = np.isfinite(hi[i]) and abs(hi[i]) < 1e6
+        assert bhi[i] == (hi[i] if bounded else 7.0)
+    tight_lo, _ = robot.bounded_position_limits((np.zeros(robot.nq), np.ones(robot.nq)), big=1.0)
+    assert np.all(tight_lo == 0.0)                                # |limit| >= big: every one replaced

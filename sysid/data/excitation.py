@@ -45,7 +45,6 @@ __all__ = [
 ]
 
 _MARGIN = 0.05   # fraction of each limit kept free
-_BIG = 1e6       # position limits beyond this are "unbounded"
 
 
 @dataclass
@@ -137,14 +136,14 @@ def joint_ranges(robot: Any, max_amplitude: float = math.pi) -> tuple[np.ndarray
         ``(centre (nv,), amplitude (nv,), velocity (nv,), effort (nv,))``.
     """
     model = robot.model
-    lo_all, hi_all = robot.position_limits
+    lo_all, hi_all = robot.bounded_position_limits((np.nan, np.nan))
     centre, amp = np.zeros(robot.nv), np.full(robot.nv, float(max_amplitude))
     for i in range(1, model.njoints):
         jm = model.joints[i]
         if jm.nq != jm.nv:  # continuous joint: unbounded angle
             continue
         lo, hi = float(lo_all[jm.idx_q]), float(hi_all[jm.idx_q])
-        if np.isfinite(lo) and np.isfinite(hi) and abs(lo) < _BIG and abs(hi) < _BIG and hi > lo:
+        if np.isfinite(lo) and np.isfinite(hi) and hi > lo:
             centre[jm.idx_v] = 0.5 * (lo + hi)
             amp[jm.idx_v] = min(0.5 * (hi - lo), float(max_amplitude))
     vel = np.asarray(robot.velocity_limits, dtype=float).copy()

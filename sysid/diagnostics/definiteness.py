@@ -25,8 +25,6 @@ from sysid.diagnostics._common import call, integrate, subsample
 
 __all__ = ["mass_matrix_eigenvalues", "definiteness", "summarize_definiteness", "sample_positions"]
 
-_BIG = 1e6
-
 
 def sample_positions(robot: Any, n: int, seed: int = 0, data_q: np.ndarray | None = None) -> np.ndarray:
     """``n`` positions ``(n, nq)`` drawn uniformly across the (capped) joint limits; see the module docstring."""
@@ -34,17 +32,13 @@ def sample_positions(robot: Any, n: int, seed: int = 0, data_q: np.ndarray | Non
     if robot.nq != robot.nv:
         v = rng.uniform(-np.pi, np.pi, size=(n, robot.nv))
         return integrate(robot, np.broadcast_to(robot.neutral(), (n, robot.nq)), v)
-    lo, hi = (np.array(x, dtype=float) for x in robot.position_limits)
     if data_q is not None and len(data_q):
         dlo, dhi = data_q.min(axis=0), data_q.max(axis=0)
     else:
         dlo, dhi = np.full(robot.nq, -np.pi), np.full(robot.nq, np.pi)
     dlo = np.where(dhi > dlo, dlo, -np.pi)
     dhi = np.where(dhi > dlo, dhi, np.pi)
-    bad_lo = ~np.isfinite(lo) | (lo < -_BIG)
-    bad_hi = ~np.isfinite(hi) | (hi > _BIG)
-    lo = np.where(bad_lo, dlo, lo)
-    hi = np.where(bad_hi, dhi, hi)
+    lo, hi = robot.bounded_position_limits((dlo, dhi))
     hi = np.maximum(hi, lo)
     return rng.uniform(lo, hi, size=(n, robot.nq))
 

@@ -270,9 +270,7 @@ def solve_least_squares(W_base: np.ndarray, b: np.ndarray, ridge: float = 0.0,
 
 def _random_states(robot: Any, n: int, seed: int = 12345) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     rng = np.random.default_rng(seed)
-    lo, hi = robot.position_limits
-    lo = np.where(np.isfinite(lo) & (lo > -10), lo, -np.pi)
-    hi = np.where(np.isfinite(hi) & (hi < 10), hi, np.pi)
+    lo, hi = robot.bounded_position_limits((-np.pi, np.pi), big=10.0)
     q = rng.uniform(lo, hi, size=(n, robot.nq))
     if robot.nq != robot.nv:  # continuous joints (cos, sin): build valid configurations
         q = np.stack([np.asarray(pin.randomConfiguration(robot.model)) for _ in range(n)])

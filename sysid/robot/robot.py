@@ -267,6 +267,22 @@ class Robot:
 
         return self._loop(fk, lead, flat, (3,))
 
+    def bounded_position_limits(self, fallback: tuple = (-np.pi, np.pi), big: float = 1e6
+                                ) -> tuple[np.ndarray, np.ndarray]:
+        """``(lower, upper)`` ``(nq,)`` position limits with the unbounded ones replaced by ``fallback``.
+
+        A limit counts as unbounded when it is infinite or beyond ``big`` in magnitude (URDF continuous joints
+        and Pinocchio's defaults use ``+-inf`` or ``+-1.79e308``).
+
+        Args:
+            fallback: ``(lower, upper)``, scalars or ``(nq,)`` arrays [rad or m].
+            big: the magnitude above which a limit is unbounded.
+        """
+        lo, hi = (np.array(x, dtype=float) for x in self.position_limits)
+        flo, fhi = (np.broadcast_to(np.asarray(f, dtype=float), lo.shape) for f in fallback)
+        return (np.where(np.isfinite(lo) & (lo > -big), lo, flo),
+                np.where(np.isfinite(hi) & (hi < big), hi, fhi))
+
     def neutral(self) -> np.ndarray:
         """The neutral configuration, ``(nq,)``."""
         return np.array(pin.neutral(self.model))
