@@ -77,13 +77,12 @@ def el_forward(Y: torch.Tensor, v: torch.Tensor | None, w: torch.Tensor | None, 
         a = (L * v1).sum(0)                              # L^T v
         Ldtv = (Ldot * v1).sum(0)                        # Ldot^T v
         va = v1 * a                                      # (n, n, N): v_i a_j
-        h = (dL * va.unsqueeze(2)).sum((0, 1))
-        base = (Ldot * a).sum(1).sub_(h).add_(g)
+        h_g = g - (dL * va.unsqueeze(2)).sum((0, 1))     # g - h
         if need_cg:
-            cg = (L * Ldtv).sum(1).add_(base)
+            cg = torch.addcmul(Ldot * a, L, Ldtv).sum(1).add_(h_g)           # L Ldot^T v + Ldot a - h + g
         if w is not None:
             r = (L * w.unsqueeze(1)).sum(0).add_(Ldtv)   # L^T w + Ldot^T v
-            tau = (L * r).sum(1).add_(base)
+            tau = torch.addcmul(Ldot * a, L, r).sum(1).add_(h_g)             # L r + Ldot a - h + g
     outs = (L, dL, g, a, cg, tau, Y[k, 0].clone() if potential else None)
     return outs, (Y, v, w, scale, L, dL, Ldot, a, va, Ldtv, r)
 
