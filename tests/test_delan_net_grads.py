@@ -85,59 +85,72 @@ def test_lower_gradients_match_autograd(potential):
 
 
 # ---------------------------------------------------------------- the hand-written reverse passes, alone
-from sysid.identifiers.euler_lagrange import EulerLagrange  # noqa: E402
-from sysid.identifiers.jacobian_mlp import JacobianMLP, stack_rows  # noqa: E402
+from sysid.identifiers.delan_net import _Lagrangian  # noqa: E402
+from sysid.identifiers.jacobian_mlp import mlp_forward, stack_rows  # noqa: E402
 
 
-@pytest.mark.parametrize("activation", sorted(ACTIVATIONS))
-def test_jacobian_mlp_gradcheck(activation):
-    """Every weight, bias and the stacked input rows, against finite differences (float64)."""
-    g = torch.Generator().manual_seed(2)
-    n, N, d, widths, m = 2, 5, 3, (4, 5), 3
+def _node_inputs(n, N, d, widths, potential, seed):
+    """Random float64 inputs of the fused node: stacked rows ``S0``, ``qd``, ``qdd``, masks, parameters."""
+    g = torch.Generator().manual_seed(seed)
     x = torch.randn(N, d, generator=g, dtype=torch.float64)
     dx = torch.randn(n, N, d, generator=g, dtype=torch.float64)
     S0 = stack_rows(x, dx).requires_grad_(True)
-    sizes = [d, *widths, m]
-    params = []
-    for a, b in zip(sizes[:-1], sizes[1:]):
-        params += [torch.randn(b, a, generator=g, dtype=torch.float64, requires_grad=True),
-                   torch.randn(b, generator=g, dtype=torch.float64, requires_grad=True)]
-    assert torch.autograd.gradcheck(lambda S, *p: JacobianMLP.apply(S, N, activation, *p), (S0, *params))
-
-
-def test_jacobian_mlp_matches_the_autograd_jacobian():
-    """Its ``dy/dq`` is the Jacobian of its ``y``, by autograd through the plain layers."""
-    torch.manual_seed(0)
-    net = LagrangianNet(3, [True, False, True], hidden=(8, 8), activation="tanh").double()
-    q = torch.randn(4, 3, dtype=torch.float64)
-    Y = JacobianMLP.apply(net.stacked_features(q), 4, "tanh", *[p for lin in [*net.layers, net.head]
-                                                                 for p in (lin.weight, lin.bias)])
-    y_of_q = lambda q1: net.head(net.trunk(q1.unsqueeze(0)))[0]            # noqa: E731
-    J = torch.stack([torch.autograd.functional.jacobian(y_of_q, qi) for qi in q])   # (N, m, n)
-    assert torch.allclose(Y[:, 0].T, torch.stack([y_of_q(qi) for qi in q]), atol=1e-12)
-    assert torch.allclose(Y[:, 1:].permute(2, 0, 1), J, atol=1e-12)
-
-
-@pytest.mark.parametrize("potential", [False, True])
-@pytest.mark.parametrize("need_cg,with_w", [(True, True), (False, True), (True, False)])
-def test_euler_lagrange_gradcheck(potential, need_cg, with_w):
-    """Every output that is computed (and any combination of them) back to the head's outputs, float64."""
-    g = torch.Generator().manual_seed(3)
-    n, N = 3, 4
-    m = n * n + (1 if potential else n)
-    Y = torch.randn(m, n + 1, N, generator=g, dtype=torch.float64, requires_grad=True)
     v, w = (torch.randn(n, N, generator=g, dtype=torch.float64) for _ in range(2))
     diag = torch.zeros(n * n, 1, dtype=torch.bool)
     diag[torch.arange(n) * (n + 1)] = True
     lower = torch.ones(n, n, dtype=torch.float64).tril(-1).reshape(-1, 1)
+    sizes = [d, *widths, n * n + (1 if potential else n)]
+    params = []
+    for a, b in zip(sizes[:-1], sizes[1:]):
+        params += [torch.randn(b, a, generator=g, dtype=torch.float64, requires_grad=True),
+                   0.3 * torch.randn(b, generator=g, dtype=torch.float64).requires_grad_(True)]
+    return S0, v, w, diag, lower, params
 
-    def outputs(Y):
-        outs = EulerLagrange.apply(Y, v, w if with_w else None, diag, lower, 1e-3, potential, need_cg)
+
+@pytest.mark.parametrize("activation", sorted(ACTIVATIONS))
+@pytest.mark.parametrize("potential", [False, True])
+def test_fused_node_gradcheck(activation, potential):
+    """Every output of the fused node (network, Jacobian, Euler-Lagrange terms) back to its stacked input rows
+    and every weight and bias, against finite differences (float64)."""
+    n, N = 2, 4
+    S0, v, w, diag, lower, params = _node_inputs(n, N, 3, (4, 5), potential, seed=2)
+
+    def outputs(S, *p):
+        outs = _Lagrangian.apply(S, N, v, w, diag, lower, 1e-3, potential, True, activation, *p)
         return tuple(o for o in outs if o is not None)
 
-    got = outputs(Y)
-    assert len(got) == 4 + need_cg + with_w + potential
-    assert torch.autograd.gradcheck(outputs, (Y,))
+    assert torch.autograd.gradcheck(outputs, (S0, *params))
+
+
+@pytest.mark.parametrize("potential", [False, True])
+@pytest.mark.parametrize("need_cg,with_w,with_v", [(True, True, True), (False, True, True), (True, False, True),
+                                                  (False, False, False)])
+def test_fused_node_gradcheck_for_each_set_of_outputs(potential, need_cg, with_w, with_v):
+    """The outputs that are computed (and only they), with 3 coordinates and one hidden layer."""
+    n, N = 3, 4
+    S0, v, w, diag, lower, params = _node_inputs(n, N, 3, (5,), potential, seed=3)
+
+    def outputs(S, *p):
+        outs = _Lagrangian.apply(S, N, v if with_v else None, w if with_w else None, diag, lower, 1e-3,
+                                 potential, need_cg, "tanh", *p)
+        return tuple(o for o in outs if o is not None)
+
+    got = outputs(S0, *params)
+    assert len(got) == 3 + with_v + (need_cg and with_v) + (with_w and with_v) + potential
+    assert torch.autograd.gradcheck(outputs, (S0, *params))
+
+
+def test_jacobian_rows_match_the_autograd_jacobian():
+    """:func:`mlp_forward`'s ``dy/dq`` is the Jacobian of its ``y``, by autograd through the plain layers."""
+    torch.manual_seed(0)
+    net = LagrangianNet(3, [True, False, True], hidden=(8, 8), activation="tanh").double()
+    q = torch.randn(4, 3, dtype=torch.float64)
+    params = [p.detach() for lin in [*net.layers, net.head] for p in (lin.weight, lin.bias)]
+    Y, _ = mlp_forward(net.stacked_features(q), 4, "tanh", params)
+    y_of_q = lambda q1: net.head(net.trunk(q1.unsqueeze(0)))[0]            # noqa: E731
+    J = torch.stack([torch.autograd.functional.jacobian(y_of_q, qi) for qi in q])   # (N, m, n)
+    assert torch.allclose(Y[:, 0].T, torch.stack([y_of_q(qi) for qi in q]), atol=1e-12)
+    assert torch.allclose(Y[:, 1:].permute(2, 0, 1), J, atol=1e-12)
 
 
 def test_gradients_of_the_data_are_refused():
@@ -148,9 +161,7 @@ def test_gradients_of_the_data_are_refused():
         net(q, qd, torch.randn(3, 2, dtype=torch.float64))
     with torch.no_grad():
         net(q, qd, torch.randn(3, 2, dtype=torch.float64))                 # fine without autograd
-    Y = torch.randn(6, 3, 3, dtype=torch.float64, requires_grad=True)     # and by the bare node
-    diag = torch.tensor([True, False, False, True])[:, None]
-    lower = torch.tensor([0.0, 0.0, 1.0, 0.0], dtype=torch.float64)[:, None]
-    out = EulerLagrange.apply(Y, qd.t(), qd.detach().t(), diag, lower, 1e-3, False, False)
+    S0, _, w, diag, lower, params = _node_inputs(2, 3, 3, (4,), False, seed=6)   # and by the bare node
+    out = _Lagrangian.apply(S0, 3, qd.t(), w, diag, lower, 1e-3, False, False, "tanh", *params)
     with pytest.raises(RuntimeError, match="qd / qdd"):
         out[5].sum().backward()

@@ -44,7 +44,7 @@ import torch
 from torch import nn
 from torch.autograd.function import once_differentiable
 
-from sysid.identifiers.euler_lagrange import cholesky_rows, el_backward, el_forward, refuse_data_gradients
+from sysid.identifiers.euler_lagrange import cholesky_rows, el_backward, el_forward
 from sysid.identifiers.jacobian_mlp import ACTIVATIONS, mlp_backward, mlp_forward, mlp_parameters, stack_rows
 
 __all__ = ["LagrangianNet", "ACTIVATIONS", "cholesky_solve"]
@@ -232,12 +232,13 @@ class LagrangianNet(nn.Module):
 
 
 class _Lagrangian(torch.autograd.Function):
-    """:class:`~sysid.identifiers.jacobian_mlp.JacobianMLP` then
-    :class:`~sysid.identifiers.euler_lagrange.EulerLagrange` in one autograd node (one ``apply`` and one
-    backward call per training step instead of two; the maths is theirs).
+    """The network with its Jacobian (:func:`~sysid.identifiers.jacobian_mlp.mlp_forward`) and the
+    Euler-Lagrange terms (:func:`~sysid.identifiers.euler_lagrange.el_forward`) as one autograd node, whose
+    backward runs their hand-written reverse passes.
 
     ``apply(S0, N, v, w, diag, lower, offset, potential, need_cg, activation, *params)`` returns
-    ``(L, dL, g, a, cg, tau, V)`` as :class:`EulerLagrange` does.
+    ``(L, dL, g, a, cg, tau, V)`` as :func:`el_forward` does. Gradients flow to ``S0`` and the parameters
+    (first order only); ``v`` and ``w`` are data.
     """
 
     @staticmethod
@@ -253,7 +254,8 @@ class _Lagrangian(torch.autograd.Function):
     @staticmethod
     @once_differentiable
     def backward(ctx, *grads):
-        refuse_data_gradients(*ctx.needs_input_grad[2:4])
+        if ctx.needs_input_grad[2] or ctx.needs_input_grad[3]:
+            raise RuntimeError("LagrangianNet: gradients with respect to qd / qdd are not implemented")
         t = ctx.saved_tensors
         mlp_saved, el_saved, params = t[:ctx.n_mlp], t[ctx.n_mlp:ctx.n_mlp + ctx.n_el], t[ctx.n_mlp + ctx.n_el:]
         g_Y = el_backward(grads, el_saved, ctx.potential)

@@ -37,9 +37,8 @@ from collections.abc import Sequence
 
 import torch
 import torch.nn.functional as F
-from torch.autograd.function import once_differentiable
 
-__all__ = ["EulerLagrange", "cholesky_rows", "el_forward", "el_backward", "refuse_data_gradients"]
+__all__ = ["cholesky_rows", "el_forward", "el_backward"]
 
 
 def cholesky_rows(z: torch.Tensor, diag: torch.Tensor, lower: torch.Tensor, offset: float) -> torch.Tensor:
@@ -52,15 +51,15 @@ def _add(x: torch.Tensor | None, y: torch.Tensor | None) -> torch.Tensor | None:
     return y if x is None else x if y is None else x + y
 
 
-def refuse_data_gradients(need_qd: bool, need_qdd: bool) -> None:
-    """The reverse passes treat ``qd`` and ``qdd`` as data; a request for their gradients is an error."""
-    if need_qd or need_qdd:
-        raise RuntimeError("DeLaN's Euler-Lagrange terms: gradients with respect to qd / qdd are not implemented")
-
-
 def el_forward(Y: torch.Tensor, v: torch.Tensor | None, w: torch.Tensor | None, diag: torch.Tensor,
                lower: torch.Tensor, offset: float, potential: bool, need_cg: bool):
-    """The forward pass of :class:`EulerLagrange`: its outputs and the tensors its reverse pass needs."""
+    """``(L, dL, g, a, cg, tau, V)`` from the head's outputs ``Y`` ``(m, n+1, N)``, and what the reverse pass needs.
+
+    ``v``, ``w`` are ``qd``, ``qdd`` ``(n, N)`` or ``None``; ``diag``, ``lower`` the ``(n^2, 1)`` masks of
+    :func:`cholesky_rows`. Returns ``L`` ``(n, n, N)``, ``dL`` ``(n, n, n, N)``, ``g`` ``(n, N)``; with ``v``:
+    ``a = L^T v`` and (``need_cg``) ``cg = c + g``; with ``v`` and ``w``: ``tau`` (each ``(n, N)``); with
+    ``potential``: ``V`` ``(N,)``; ``None`` where not computed.
+    """
     _, n1, N = Y.shape
     n = n1 - 1
     k = n * n
@@ -89,8 +88,8 @@ def el_forward(Y: torch.Tensor, v: torch.Tensor | None, w: torch.Tensor | None, 
 
 def el_backward(grads: Sequence[torch.Tensor | None], saved: Sequence[torch.Tensor | None],
                 potential: bool) -> torch.Tensor:
-    """The reverse pass of :class:`EulerLagrange`: ``dl/dY`` from the gradients of ``(L, dL, g, a, cg, tau, V)``
-    (``None`` where an output is unused)."""
+    """The reverse pass of :func:`el_forward`: ``dl/dY`` from the gradients of ``(L, dL, g, a, cg, tau, V)``
+    (``None`` where an output is unused; ``qd`` and ``qdd`` are data and get none)."""
     g_L, g_dL, g_g, g_a, K, G, g_V = grads
     Y, v, w, scale, L, dL, Ldot, a, va, Ldtv, r = saved
     _, n1, N = Y.shape
@@ -129,32 +128,3 @@ def el_backward(grads: Sequence[torch.Tensor | None], saved: Sequence[torch.Tens
     if g_V is not None:
         g_Y[k, 0].copy_(g_V)
     return g_Y
-
-
-class EulerLagrange(torch.autograd.Function):
-    """``(L, dL, g, a, cg, tau, V)`` from ``(Y, qd, qdd)``, component-major; see the module docstring.
-
-    The stand-alone autograd node (DeLaN runs :func:`el_forward` / :func:`el_backward` fused with its network
-    in one node, ``sysid.identifiers.delan_net``).
-
-    ``apply(Y, v, w, diag, lower, offset, potential, need_cg)``: ``Y`` ``(m, n+1, N)``; ``v``, ``w``
-    ``(n, N)`` or ``None``; ``diag``, ``lower`` the ``(n^2, 1)`` masks of :func:`cholesky_rows`. Returns ``L``
-    ``(n, n, N)``, ``dL`` ``(n, n, n, N)``, ``g`` ``(n, N)``; with ``v``: ``a = L^T v`` and (``need_cg``)
-    ``cg = c + g``; with ``v`` and ``w``: ``tau`` (each ``(n, N)``); with ``potential``: ``V`` ``(N,)``
-    (``None`` where not computed). Gradients flow to ``Y`` from every output (the measured ``v``, ``w`` are
-    data: asking for their gradients is an error). First order only.
-    """
-
-    @staticmethod
-    def forward(ctx, Y, v, w, diag, lower, offset, potential, need_cg):
-        outs, saved = el_forward(Y, v, w, diag, lower, offset, potential, need_cg)
-        ctx.set_materialize_grads(False)
-        ctx.potential = potential
-        ctx.save_for_backward(*saved)
-        return outs
-
-    @staticmethod
-    @once_differentiable
-    def backward(ctx, *grads):
-        refuse_data_gradients(*ctx.needs_input_grad[1:3])
-        return el_backward(grads, ctx.saved_tensors, ctx.potential), None, None, None, None, None, None, None

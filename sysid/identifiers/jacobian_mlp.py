@@ -9,7 +9,7 @@ closed form: for ``h_{l+1} = sigma(z_l)``, ``z_l = W_l h_l + b_l`` and an input 
 The value rows and the ``n`` Jacobian rows are stacked, ``S_l = [h_l; J_l[0]; ...; J_l[n-1]]``
 (``((n+1) N, width)``), so each layer is *one* matrix product ``Z = S_l W_l^T`` for the value and all
 directional derivatives at once. Autograd through these expressions would record some twenty small operations
-per layer; :class:`JacobianMLP` instead writes the reverse pass out (``g_X = d loss / d X``)::
+per layer; :func:`mlp_backward` instead writes the reverse pass out (``g_X = d loss / d X``)::
 
     g_ZJ = g_J' * sigma'(z)                      (n, N, w)
     g_z  = g_h' * sigma'(z) + (sum_k g_J'[k] * ZJ[k]) * sigma''(z)
@@ -26,10 +26,9 @@ from collections.abc import Callable, Sequence
 
 import torch
 import torch.nn.functional as F
-from torch.autograd.function import once_differentiable
 
-__all__ = ["ACTIVATIONS", "SLOPE_RATIOS", "CURVATURES", "JacobianMLP", "jacobian_mlp", "mlp_forward",
-           "mlp_backward", "mlp_parameters", "stack_rows"]
+__all__ = ["ACTIVATIONS", "SLOPE_RATIOS", "CURVATURES", "mlp_forward", "mlp_backward", "mlp_parameters",
+           "stack_rows"]
 
 _Act = Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor]]
 
@@ -99,7 +98,9 @@ def _dot0(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 
 
 def mlp_forward(S0: torch.Tensor, N: int, activation: str, params: Sequence[torch.Tensor]):
-    """The forward pass of :class:`JacobianMLP`: ``Y`` ``(m, n+1, N)`` and the tensors its reverse pass needs.
+    """``Y`` ``(m, n+1, N)`` of the MLP ``params`` from stacked rows ``S0`` ``((n+1) N, d)``, and what its reverse
+    pass needs. ``Y`` is output-major (each output's samples contiguous): ``Y[:, 0]`` is ``y^T``, ``Y[:, 1 + k]``
+    is ``(dy/dq_k)^T``; ``params`` is ``[W_1, b_1, ..., W_out, b_out]`` (:func:`mlp_parameters`).
 
     Each hidden layer keeps its input ``S`` and ``sigma'`` (and, for :data:`CURVATURES` activations, its
     Jacobian rows before the scaling by ``sigma'``), and works in place on its product ``Z``: the working set
@@ -134,7 +135,7 @@ def mlp_forward(S0: torch.Tensor, N: int, activation: str, params: Sequence[torc
 
 def mlp_backward(g_Y: torch.Tensor, saved: Sequence[torch.Tensor], params: Sequence[torch.Tensor], N: int,
                  activation: str, need_input: bool):
-    """The reverse pass of :class:`JacobianMLP` from ``g_Y = dl/dY``: ``(dl/dS0 or None, [dl/dparams])``."""
+    """The reverse pass of :func:`mlp_forward` from ``g_Y = dl/dY``: ``(dl/dS0 or None, [dl/dparams])``."""
     keep_z = activation in CURVATURES
     per_layer = 3 if keep_z else 2
     S_out, *saved = saved
@@ -170,56 +171,11 @@ def mlp_backward(g_Y: torch.Tensor, saved: Sequence[torch.Tensor], params: Seque
     return g_S, grads
 
 
-class JacobianMLP(torch.autograd.Function):
-    """An MLP's output and its Jacobian from stacked input rows ``[x; dx/dq_0; ...]``; see the module docstring.
-
-    The stand-alone autograd node (DeLaN runs :func:`mlp_forward` / :func:`mlp_backward` fused with its
-    Euler-Lagrange terms in one node, ``sysid.identifiers.delan_net``).
-
-    ``apply(S0, N, activation, W_1, b_1, ..., W_out, b_out)`` with ``S0`` ``((n+1) N, d)`` returns ``Y``
-    ``(m, n+1, N)``, output-major so that each output's samples are contiguous: ``Y[:, 0]`` is ``y^T`` and
-    ``Y[:, 1 + k]`` is ``(dy/dq_k)^T``. Gradients flow to every weight and bias and to ``S0`` (first order
-    only: the backward is not itself differentiable).
-    """
-
-    @staticmethod
-    def forward(ctx, S0: torch.Tensor, N: int, activation: str, *params: torch.Tensor):
-        Y, saved = mlp_forward(S0, N, activation, params)
-        ctx.N, ctx.activation, ctx.n_saved = N, activation, len(saved)
-        ctx.save_for_backward(*saved, *params)
-        return Y
-
-    @staticmethod
-    @once_differentiable
-    def backward(ctx, g_Y: torch.Tensor):
-        tensors = ctx.saved_tensors
-        saved, params = tensors[:ctx.n_saved], tensors[ctx.n_saved:]
-        g_S0, grads = mlp_backward(g_Y, saved, params, ctx.N, ctx.activation, ctx.needs_input_grad[0])
-        return (g_S0, None, None, *grads)
-
-
 def stack_rows(x: torch.Tensor, dx: torch.Tensor) -> torch.Tensor:
     """``S0 = [x; dx[0]; ...; dx[n-1]]`` ``((n+1) N, d)`` from ``x`` ``(N, d)`` and ``dx`` ``(n, N, d)``."""
     return torch.cat([x.unsqueeze(0), dx]).view(-1, x.shape[1])
 
 
-def jacobian_mlp(x: torch.Tensor, dx: torch.Tensor, layers, head: torch.nn.Linear,
-                 activation: str) -> torch.Tensor:
-    """``y = head(sigma(...sigma(layer_1(x))))`` and ``dy/dq``, output-major: ``(m, n+1, N)``.
-
-    Args:
-        x: ``(N, d)`` network inputs.
-        dx: ``(n, N, d)`` their derivatives, ``dx[k] = dx/dq_k``.
-        layers: the hidden ``nn.Linear`` layers, applied with ``activation``.
-        head: the output ``nn.Linear`` (no activation), ``m`` outputs.
-        activation: a key of :data:`ACTIVATIONS`.
-
-    Returns:
-        ``Y`` with ``Y[i, 0, s] = y_i`` and ``Y[i, 1 + k, s] = dy_i/dq_k`` at sample ``s``.
-    """
-    return JacobianMLP.apply(stack_rows(x, dx), x.shape[0], activation, *mlp_parameters(layers, head))
-
-
 def mlp_parameters(layers, head: torch.nn.Linear) -> list[torch.Tensor]:
-    """``[W_1, b_1, ..., W_out, b_out]``, the parameter order of :class:`JacobianMLP`."""
+    """``[W_1, b_1, ..., W_out, b_out]``, the parameter order of :func:`mlp_forward`."""
     return [p for lin in [*layers, head] for p in (lin.weight, lin.bias)]
