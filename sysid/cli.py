@@ -6,6 +6,7 @@ and exits with status 1, without a traceback.
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 from typing import Annotated, Optional
@@ -20,7 +21,16 @@ __all__ = ["app", "main"]
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Identify robot rigid-body dynamics from data and report how physical the result is.")
-console = Console()
+
+
+def _make_console() -> Console:
+    """Rich output on stdout; off a terminal (a pipe, a file, a CI log) and without ``COLUMNS`` set, wide
+    enough that no table truncates its numbers (rich would assume 80 columns)."""
+    console = Console()
+    return console if console.is_terminal or "COLUMNS" in os.environ else Console(width=200)
+
+
+console = _make_console()
 
 
 def _fail(message: str) -> None:

@@ -14,7 +14,7 @@ from sysid.data import Dataset
 
 def sysid_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "sysid.cli", *args], capture_output=True, text=True, cwd=cwd,
-                          timeout=600, env={"COLUMNS": "200", "PATH": "/usr/bin:/bin", "HOME": str(Path.home())})
+                          timeout=600, env={"PATH": "/usr/bin:/bin", "HOME": str(Path.home())})
 
 
 def assert_clean_error(result: subprocess.CompletedProcess, *words: str) -> None:
@@ -71,6 +71,7 @@ def test_identify_writes_a_run_and_guards_it(cartpole_file, tmp_path):
     r = sysid_cli("identify", "cartpole", "--data", str(cartpole_file), "--models", "ffnn,lr", "--epochs", "5",
                   "--out", str(out), "--test-kind", "revolution")
     assert r.returncode == 0, r.stderr
+    assert "models ranked" in r.stdout and "…" not in r.stdout        # piped: the table keeps its numbers
     for f in ("config.json", "report.html", "data/train.parquet", "data/test.parquet", "models/ffnn/config.json",
               "models/lr/config.json", "tables/summary.csv"):
         assert (out / f).is_file(), f
