@@ -131,13 +131,18 @@ class LagrangianNet(nn.Module):
             self.head.bias[:nn_][diag] = diag_bias
 
     # ------------------------------------------------------------------ pieces
+    def inputs(self, q: torch.Tensor) -> torch.Tensor:
+        """Input features ``x = phi(q)`` ``(N, d)``: ``(cos q_i | (q_i - mean_i) / std_i, then sin q_i)``, the
+        cosine for an angle fed as (cos, sin), the standardized coordinate otherwise; the sines of the angles
+        follow."""
+        rev = self.revolute
+        return torch.cat([torch.where(rev, torch.cos(q), (q - self.q_mean) / self.q_std),
+                          torch.sin(q.index_select(1, self.rev_index))], dim=1)
+
     def features(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Input features ``x = phi(q)`` ``(N, d)`` and their Jacobian, derivative first: ``(n, N, d)``."""
         rev, idx = self.revolute, self.rev_index
         cos, sin = torch.cos(q), torch.sin(q)
-        if self._all_angles:                                             # the same, in fewer passes
-            x = torch.cat([cos, sin], 1)
-            return x, torch.matmul(x, self.angle_maps[1:])
         x = torch.cat([torch.where(rev, cos, (q - self.q_mean) / self.q_std), sin.index_select(1, idx)], dim=1)
         dfeat = torch.cat([torch.where(rev, -sin, 1.0 / self.q_std), cos.index_select(1, idx)], dim=1)
         return x, self.feature_of.unsqueeze(1) * dfeat                  # feature_of: (n, d) 0/1 mask
@@ -152,7 +157,7 @@ class LagrangianNet(nn.Module):
     def trunk(self, q: torch.Tensor) -> torch.Tensor:
         """Last hidden layer ``h`` ``(N, w)``, without its Jacobian (which only the training path's
         :func:`~sysid.identifiers.jacobian_mlp.mlp_forward` carries)."""
-        h = self.features(q)[0]
+        h = self.inputs(q)
         for lin in self.layers:
             h = self._act(lin(h))[0]
         return h
