@@ -141,11 +141,10 @@ class LagrangianNet(nn.Module):
 
     def features(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Input features ``x = phi(q)`` ``(N, d)`` and their Jacobian, derivative first: ``(n, N, d)``."""
-        rev, idx = self.revolute, self.rev_index
-        cos, sin = torch.cos(q), torch.sin(q)
-        x = torch.cat([torch.where(rev, cos, (q - self.q_mean) / self.q_std), sin.index_select(1, idx)], dim=1)
-        dfeat = torch.cat([torch.where(rev, -sin, 1.0 / self.q_std), cos.index_select(1, idx)], dim=1)
-        return x, self.feature_of.unsqueeze(1) * dfeat                  # feature_of: (n, d) 0/1 mask
+        rev = self.revolute
+        dfeat = torch.cat([torch.where(rev, -torch.sin(q), 1.0 / self.q_std),
+                           torch.cos(q.index_select(1, self.rev_index))], dim=1)
+        return self.inputs(q), self.feature_of.unsqueeze(1) * dfeat     # feature_of: (n, d) 0/1 mask
 
     def stacked_features(self, q: torch.Tensor) -> torch.Tensor:
         """``S0 = [x; dx/dq_0; ...; dx/dq_{n-1}]`` ``((n+1) N, d)``, the input rows of the Jacobian MLP."""
