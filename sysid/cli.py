@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 from typing import Annotated, Optional
 
+import rich
 import typer
 from rich.console import Console
 from rich.table import Table
@@ -24,10 +25,12 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
 
 
 def _make_console() -> Console:
-    """Rich output on stdout; off a terminal (a pipe, a file, a CI log) and without ``COLUMNS`` set, wide
-    enough that no table truncates its numbers (rich would assume 80 columns)."""
-    console = Console()
-    return console if console.is_terminal or "COLUMNS" in os.environ else Console(width=200)
+    """Rich's console on stdout; off a terminal (a pipe, a file, a CI log) and without ``COLUMNS`` set, made
+    wide enough that no table truncates its numbers (rich would assume 80 columns). The global console is the
+    one reconfigured, so the library's progress bars (which print on it) keep their losses too."""
+    if not rich.get_console().is_terminal and "COLUMNS" not in os.environ:
+        rich.reconfigure(width=200)
+    return rich.get_console()
 
 
 console = _make_console()

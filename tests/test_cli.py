@@ -68,12 +68,13 @@ def test_generate_refuses_to_overwrite(cartpole_file):
 
 def test_identify_writes_a_run_and_guards_it(cartpole_file, tmp_path):
     out = tmp_path / "run"
-    r = sysid_cli("identify", "cartpole", "--data", str(cartpole_file), "--models", "ffnn,lr", "--epochs", "5",
-                  "--out", str(out), "--test-kind", "revolution")
+    r = sysid_cli("identify", "cartpole", "--data", str(cartpole_file), "--models", "delan,ffnn,lr",
+                  "--epochs", "5", "--out", str(out), "--test-kind", "revolution")
     assert r.returncode == 0, r.stderr
-    assert "models ranked" in r.stdout and "…" not in r.stdout        # piped: the table keeps its numbers
-    for f in ("config.json", "report.html", "data/train.parquet", "data/test.parquet", "models/ffnn/config.json",
-              "models/lr/config.json", "tables/summary.csv"):
+    # piped: the table keeps its numbers and DeLaN's progress line its five losses
+    assert "models ranked" in r.stdout and "…" not in r.stdout and "passive=" in r.stdout
+    for f in ("config.json", "report.html", "data/train.parquet", "data/test.parquet", "models/delan/config.json",
+              "models/ffnn/config.json", "models/lr/config.json", "tables/summary.csv"):
         assert (out / f).is_file(), f
     report = (out / "report.html").read_bytes()
     assert_clean_error(sysid_cli("identify", "cartpole", "--data", str(cartpole_file), "--models", "lr",
