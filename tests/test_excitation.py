@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 import sysid
-from sysid.data.excitation import (FourierCoefficients, base_columns, fourier_series, generate_excitation,
+from sysid.data.excitation import (FourierCoefficients, fourier_series, generate_excitation,
                                    generate_excitation_trajectory, joint_ranges)
 from sysid.errors import DatasetError
+from sysid.robot.regression import build_base, stacked_regressor
 
 
 @pytest.fixture(scope="module")
@@ -70,8 +71,9 @@ def test_optimization_improves_condition_number(reacher):
 
 def test_base_columns_drop_unidentifiable(reacher):
     res = generate_excitation_trajectory(reacher, seed=0, duration=5.0, rate=50.0)
-    W = reacher.regressor(res.trajectory.q, res.trajectory.qd, res.trajectory.qdd).reshape(-1, 10 * reacher.nbodies)
-    cols = base_columns(W)
+    W = stacked_regressor(reacher, res.trajectory.q, res.trajectory.qd, res.trajectory.qdd)
+    assert W.shape == (250 * reacher.nv, 10 * reacher.nbodies)
+    cols = np.sort(build_base(W).base)
     assert len(cols) == np.linalg.matrix_rank(W) < W.shape[1]
     assert np.linalg.matrix_rank(W[:, cols]) == len(cols)
     np.testing.assert_array_equal(cols, res.columns)

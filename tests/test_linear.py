@@ -13,9 +13,9 @@ from sysid.data.dataset import Dataset, Trajectory
 from sysid.errors import DatasetError, ModelError, SysidError
 from sysid.identifiers.base import NotAvailable, load_model
 from sysid.identifiers.consistent import pseudo_inertia, pseudo_inertia_eigenvalues, realizability_margin
-from sysid.identifiers.linear import (LinearModel, LinearRegression, build_base, build_problem, build_regressor,
-                                      friction_columns, parameter_names)
+from sysid.identifiers.linear import LinearModel, LinearRegression
 from sysid.robot import check_inertia
+from sysid.robot.regression import build_base, build_problem, build_regressor, friction_columns, parameter_names
 
 
 def states(robot, n, rng):

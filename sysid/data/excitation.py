@@ -12,10 +12,11 @@ so that the position stays inside the joint's range and the velocity below its l
 together until ``|inverse_dynamics(q, qd, qdd)|`` is below the effort limits (a limit of 0 means unknown
 and is skipped). Optionally the coefficients are optimized (derivative-free, a bounded number of
 evaluations) for the condition number of the stacked regressor ``W = [Y(q_1, qd_1, qdd_1); ...]``
-restricted to its identifiable (base) columns, found by QR with column pivoting (:func:`base_columns`).
+restricted to its identifiable (base) columns, found by QR with column pivoting
+(:func:`sysid.robot.regression.build_base`, the rank tolerance of all of sysid).
 
 Labels are exact: ``tau = inverse_dynamics(q, qd, qdd)`` and ``u`` solves ``B u = tau``. Continuous
-joints (``nq != nv``) are handled by mapping the angle coordinates with ``pinocchio.integrate``.
+joints (``nq != nv``) are handled by mapping the angle coordinates with :meth:`sysid.Robot.integrate`.
 """
 
 from __future__ import annotations
@@ -23,12 +24,16 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from sysid.data.dataset import Dataset, Trajectory
-from sysid.errors import DatasetError
+from sysid.errors import DatasetError, ModelError
+from sysid.robot.regression import build_base, condition_number, stacked_regressor
+
+if TYPE_CHECKING:
+    from sysid.robot.robot import Robot
 
 __all__ = [
     "FourierCoefficients",
@@ -37,7 +42,6 @@ __all__ = [
     "joint_ranges",
     "draw_coefficients",
     "scale_to_limits",
-    "base_columns",
     "regressor_condition",
     "optimize_coefficients",
     "generate_excitation_trajectory",
@@ -115,17 +119,14 @@ def fourier_series(c: FourierCoefficients, t: np.ndarray) -> tuple[np.ndarray, n
     return z, zd, zdd
 
 
-def _to_q(robot: Any, z: np.ndarray) -> np.ndarray:
-    """Velocity-coordinate positions ``(T, nv)`` -> configurations ``(T, nq)``."""
+def _to_q(robot: Robot, z: np.ndarray) -> np.ndarray:
+    """Velocity-coordinate positions ``(T, nv)`` -> configurations ``(T, nq)``: ``neutral ⊕ z``."""
     if robot.nq == robot.nv:
         return z
-    import pinocchio as pin
-
-    q0 = pin.neutral(robot.model)
-    return np.array([pin.integrate(robot.model, q0, zk) for zk in z])
+    return robot.integrate(robot.neutral(), z)
 
 
-def joint_ranges(robot: Any, max_amplitude: float = math.pi) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def joint_ranges(robot: Robot, max_amplitude: float = math.pi) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Per velocity coordinate: centre and allowed amplitude of the position, velocity and effort limits.
 
     Unbounded or continuous joints get a range of ``+-max_amplitude`` about 0; a range wider than
@@ -153,7 +154,7 @@ def joint_ranges(robot: Any, max_amplitude: float = math.pi) -> tuple[np.ndarray
     return centre, amp, vel, eff
 
 
-def draw_coefficients(robot: Any, rng: np.random.Generator, duration: float, harmonics: int) -> FourierCoefficients:
+def draw_coefficients(robot: Robot, rng: np.random.Generator, duration: float, harmonics: int) -> FourierCoefficients:
     """Random coefficients ``a_jk, b_jk ~ N(0, 1) / k``, ``q0`` at the centres of the joint ranges (unscaled)."""
     centre, _, _, _ = joint_ranges(robot)
     k = np.arange(1, harmonics + 1)
@@ -162,7 +163,7 @@ def draw_coefficients(robot: Any, rng: np.random.Generator, duration: float, har
     return FourierCoefficients(centre, a, b, 2 * math.pi / duration)
 
 
-def _kinematic_scale(robot: Any, c: FourierCoefficients, t: np.ndarray, margin: float) -> np.ndarray:
+def _kinematic_scale(robot: Robot, c: FourierCoefficients, t: np.ndarray, margin: float) -> np.ndarray:
     """Per-joint factors that bring the largest position excursion and velocity onto their limits."""
     centre, amp, vel, _ = joint_ranges(robot)
     z, zd, _ = fourier_series(c, t)
@@ -175,7 +176,7 @@ def _kinematic_scale(robot: Any, c: FourierCoefficients, t: np.ndarray, margin: 
     return s
 
 
-def scale_to_limits(robot: Any, c: FourierCoefficients, t: np.ndarray, margin: float = _MARGIN,
+def scale_to_limits(robot: Robot, c: FourierCoefficients, t: np.ndarray, margin: float = _MARGIN,
                     shrink: float = 0.85, max_shrinks: int = 40) -> tuple[FourierCoefficients, float]:
     """Scale the coefficients so that positions, velocities and efforts respect the robot's limits.
 
@@ -214,51 +215,32 @@ def scale_to_limits(robot: Any, c: FourierCoefficients, t: np.ndarray, margin: f
                        f"(gravity near q0 may exceed them)")
 
 
-def base_columns(W: np.ndarray, rtol: float = 1e-8) -> np.ndarray:
-    """Identifiable (base) columns of a stacked regressor by QR with column pivoting.
-
-    With ``W P = Q R`` (``|R_11| >= |R_22| >= ...``), the rank is ``r = #{i : |R_ii| > rtol |R_11|}`` and the
-    base columns are the first ``r`` pivots (returned sorted).
-
-    Args:
-        W: ``(M, p)`` stacked regressor.
-        rtol: rank tolerance relative to the largest pivot.
-
-    Returns:
-        ``(r,)`` column indices.
-    """
-    from scipy.linalg import qr
-
-    W = np.asarray(W, dtype=float)
-    _, R, piv = qr(W, mode="economic", pivoting=True)
-    d = np.abs(np.diag(R))
-    if d.size == 0 or d[0] == 0:
-        return np.zeros(0, dtype=int)
-    return np.sort(piv[: int(np.sum(d > rtol * d[0]))])
-
-
-def regressor_condition(robot: Any, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
-                        columns: np.ndarray | None = None, rtol: float = 1e-8) -> tuple[float, np.ndarray]:
+def regressor_condition(robot: Robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+                        columns: np.ndarray | None = None) -> tuple[float, np.ndarray]:
     """Condition number of the stacked regressor over a trajectory, on its base columns.
 
     Args:
         robot: a :class:`sysid.Robot`.
         q: ``(T, nq)``; qd, qdd: ``(T, nv)``.
-        columns: base columns to use; ``None`` finds them with :func:`base_columns`.
-        rtol: rank tolerance for :func:`base_columns`.
+        columns: base columns to use; ``None`` finds them (sorted) with
+            :func:`sysid.robot.regression.build_base`.
 
     Returns:
         ``(cond_2(W[:, columns]), columns)``; ``inf`` if ``W[:, columns]`` is rank deficient.
+
+    Raises:
+        DatasetError: the motion excites no parameter at all (a zero regressor).
     """
-    W = robot.regressor(q, qd, qdd).reshape(-1, 10 * robot.nbodies)
+    W = stacked_regressor(robot, q, qd, qdd)
     if columns is None:
-        columns = base_columns(W, rtol)
-    sv = np.linalg.svd(W[:, columns], compute_uv=False)
-    cond = float(sv[0] / sv[-1]) if sv.size and sv[-1] > 0 else float("inf")
-    return cond, np.asarray(columns)
+        try:
+            columns = np.sort(build_base(W).base)
+        except ModelError:
+            raise DatasetError(f"robot {robot.name!r}: the excitation excites no inertial parameter") from None
+    return condition_number(W[:, columns]), np.asarray(columns)
 
 
-def optimize_coefficients(robot: Any, c: FourierCoefficients, t_check: np.ndarray, t_fit: np.ndarray,
+def optimize_coefficients(robot: Robot, c: FourierCoefficients, t_check: np.ndarray, t_fit: np.ndarray,
                           columns: np.ndarray, max_evals: int = 200,
                           margin: float = _MARGIN) -> tuple[FourierCoefficients, int]:
     """Minimize ``log10 cond`` of the stacked regressor over the coefficients (Powell, ``max_evals``).
@@ -300,7 +282,7 @@ def optimize_coefficients(robot: Any, c: FourierCoefficients, t_check: np.ndarra
     return unpack(best), n_evals
 
 
-def _check_args(robot: Any, count: int, duration: float, rate: float, harmonics: int) -> None:
+def _check_args(robot: Robot, count: int, duration: float, rate: float, harmonics: int) -> None:
     if robot.nu < robot.nv or np.linalg.matrix_rank(np.asarray(robot.actuation)) < robot.nv:
         raise DatasetError(f"robot {robot.name!r} is underactuated (nu={robot.nu} < nv={robot.nv}); "
                            "Fourier excitation needs every joint actuated")
@@ -316,7 +298,7 @@ def _check_args(robot: Any, count: int, duration: float, rate: float, harmonics:
         raise DatasetError(f"duration {duration} s at {rate} Hz gives fewer than 2 samples")
 
 
-def generate_excitation_trajectory(robot: Any, seed: int | list[int] = 0, duration: float = 10.0,
+def generate_excitation_trajectory(robot: Robot, seed: int | list[int] = 0, duration: float = 10.0,
                                    rate: float = 100.0, harmonics: int = 5, optimize: bool = False,
                                    max_evals: int = 200, fit_samples: int = 100) -> ExcitationResult:
     """One Fourier excitation trajectory within the robot's limits.
@@ -370,7 +352,7 @@ def generate_excitation_trajectory(robot: Any, seed: int | list[int] = 0, durati
     return ExcitationResult(traj, c, cond, cond0, columns, int(evals))
 
 
-def generate_excitation(robot: Any, count: int = 5, duration: float = 10.0, rate: float = 100.0,
+def generate_excitation(robot: Robot, count: int = 5, duration: float = 10.0, rate: float = 100.0,
                         harmonics: int = 5, seed: int = 0, optimize: bool = False, progress: bool = False,
                         max_evals: int = 200, callback: Callable[[int, int], None] | None = None) -> Dataset:
     """``count`` Fourier excitation trajectories (kind ``"fourier"``) of a fully actuated robot.

@@ -3,7 +3,7 @@
 Per trajectory of ``T`` samples at rate ``f_s`` (from the time stamps):
 
 1. ``q~ = q + e_q``, ``e_q ~ N(0, q_std^2)`` (for continuous joints the noise is added in the tangent space
-   with ``pinocchio.integrate``);
+   with :meth:`sysid.Robot.integrate`);
 2. ``u~ = u + e_u``, ``e_u ~ N(0, tau_std^2)`` and ``tau~ = tau + B (u~ - u)``, so that ``tau~ = B u~`` still
    holds and a passive joint's generalized force stays exactly 0;
 3. ``qd^``, ``qdd^`` are re-estimated from ``q~`` alone: the positions (unwrapped to velocity coordinates)
@@ -101,8 +101,6 @@ def add_noise(dataset: Dataset, robot: Any, q_std: float | np.ndarray = 1e-3, ta
     Raises:
         DatasetError: the dataset is for another robot, bad noise settings, or unfilterable trajectories.
     """
-    import pinocchio as pin
-
     dataset.check_robot(robot)
     if dataset.meta.get("noise"):
         raise DatasetError("dataset is already noisy (meta['noise'] is set); add noise to the clean data")
@@ -128,14 +126,12 @@ def add_noise(dataset: Dataset, robot: Any, q_std: float | np.ndarray = 1e-3, ta
         cutoffs.append(fc)
         eq = rng.standard_normal((len(tr), robot.nv)) * qs
         eu = rng.standard_normal((len(tr), robot.nu)) * ts
+        q_noisy = robot.integrate(tr.q, eq)  # tangent-space noise
         if robot.nq == robot.nv:
-            q_noisy = tr.q + eq
             z = q_noisy
-        else:  # tangent-space noise, then unwrap to velocity coordinates by accumulated differences
-            q_noisy = np.array([pin.integrate(robot.model, qk, ek) for qk, ek in zip(tr.q, eq)])
-            steps = [np.zeros(robot.nv)] + [pin.difference(robot.model, q_noisy[k - 1], q_noisy[k])
-                                            for k in range(1, len(tr))]
-            z = np.cumsum(steps, axis=0)
+        else:  # unwrap to velocity coordinates by accumulated differences
+            steps = robot.difference(q_noisy[:-1], q_noisy[1:])
+            z = np.cumsum(np.concatenate([np.zeros((1, robot.nv)), steps]), axis=0)
         _, qd_hat, qdd_hat = estimate_derivatives(z, rate, fc, order)
         u_noisy = tr.u + eu
         tau_noisy = tr.tau + eu @ B.T

@@ -9,7 +9,6 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-import pinocchio as pin
 
 from sysid.identifiers.base import NotAvailable
 
@@ -24,31 +23,13 @@ FD_STEP = 1e-5
 
 
 def integrate(robot: Any, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``q ⊕ v``: move configurations ``(N, nq)`` by tangent vectors ``(N, nv)`` (plain sum when nq == nv)."""
-    q = np.asarray(q, dtype=float)
-    v = np.asarray(v, dtype=float)
-    if robot.nq == robot.nv:
-        return q + v
-    out = np.empty(np.broadcast_shapes(q.shape[:-1], v.shape[:-1]) + (robot.nq,))
-    qb = np.broadcast_to(q, out.shape).reshape(-1, robot.nq)
-    vb = np.broadcast_to(v, out.shape[:-1] + (robot.nv,)).reshape(-1, robot.nv)
-    flat = out.reshape(-1, robot.nq)
-    for k in range(flat.shape[0]):
-        flat[k] = pin.integrate(robot.model, qb[k], vb[k])
-    return out
+    """``q ⊕ v``: :meth:`sysid.Robot.integrate` (configurations ``(..., nq)`` moved by ``(..., nv)``)."""
+    return robot.integrate(q, v)
 
 
 def difference(robot: Any, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
-    """``q1 ⊖ q0``: tangent vectors ``(N, nv)`` from ``q0`` to ``q1`` (plain difference when nq == nv)."""
-    q0 = np.asarray(q0, dtype=float)
-    q1 = np.asarray(q1, dtype=float)
-    if robot.nq == robot.nv:
-        return q1 - q0
-    shape = np.broadcast_shapes(q0.shape[:-1], q1.shape[:-1])
-    a = np.broadcast_to(q0, shape + (robot.nq,)).reshape(-1, robot.nq)
-    b = np.broadcast_to(q1, shape + (robot.nq,)).reshape(-1, robot.nq)
-    out = np.array([pin.difference(robot.model, a[k], b[k]) for k in range(a.shape[0])]).reshape(shape + (robot.nv,))
-    return out
+    """``q1 ⊖ q0``: :meth:`sysid.Robot.difference` (tangent vectors ``(..., nv)`` from ``q0`` to ``q1``)."""
+    return robot.difference(q0, q1)
 
 
 def call(fn: Callable[..., np.ndarray] | None, *args: Any) -> tuple[np.ndarray | None, str]:
@@ -148,10 +129,10 @@ def simulate(forward: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
     """Integrate ``q̈ = forward(q, q̇, u)`` for a batch of ``B`` initial states with classical RK4.
 
     The input is held constant (zero-order hold) over each interval: ``u = inputs[k]`` on
-    ``[t_k, t_k + intervals[k])``, each interval taken in ``substeps`` RK4 steps of ``h = intervals[k] / substeps``.
-    Positions advance with ``⊕`` (so continuous joints stay on their circle). A member whose state becomes
-    non-finite or exceeds ``max_state`` in absolute value (a runaway) is stopped: its later records are NaN and
-    its status is ``"diverged"``; the other members go on.
+    ``[t_k, t_k + intervals[k])``, each interval taken in ``substeps`` RK4 steps of ``h = intervals[k] / substeps``
+    (:meth:`sysid.Robot.rk4_step`: positions advance with ``⊕``, so continuous joints stay on their circle). A
+    member whose state becomes non-finite or exceeds ``max_state`` in absolute value (a runaway) is stopped: its
+    later records are NaN and its status is ``"diverged"``; the other members go on.
 
     Args:
         forward: batched forward dynamics ``(B, nq), (B, nv), (B, nu) -> (B, nv)``.
@@ -195,15 +176,7 @@ def simulate(forward: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
             u = inputs[k]
             try:
                 for _ in range(substeps):
-                    a1 = f(q, v, u)
-                    q2, v2 = integrate(robot, q, 0.5 * h * v), v + 0.5 * h * a1
-                    a2 = f(q2, v2, u)
-                    q3, v3 = integrate(robot, q, 0.5 * h * v2), v + 0.5 * h * a2
-                    a3 = f(q3, v3, u)
-                    q4, v4 = integrate(robot, q, h * v3), v + h * a3
-                    a4 = f(q4, v4, u)
-                    q = integrate(robot, q, h / 6.0 * (v + 2 * v2 + 2 * v3 + v4))
-                    v = v + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+                    q, v = robot.rk4_step(q, v, lambda qq, vv: f(qq, vv, u), h)
                     dead = live & (bad_rows(q) | bad_rows(v))
                     for b in np.flatnonzero(dead):
                         status[b] = "diverged"

@@ -1,41 +1,16 @@
-r"""Linear regression on the rigid-body regressor: base parameters, OLS / ridge, physically consistent LMI.
+r"""Linear regression identifiers: OLS / ridge on the base parameters, and the physically consistent LMI fit.
 
-The equation of motion is linear in the standard inertial parameters ``theta`` (``10`` per body,
-``[m, m cx, m cy, m cz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz]``, inertia about the joint frame origin, see
-:attr:`sysid.Robot.parameters`) and in optional friction coefficients ``phi``:
+The maths of the regression (the columns ``[Y(q, qd, qdd) F(qd)]`` and their names, the stacked problem
+``W x ~ b``, the base parameters ``theta_b = theta_1 + beta theta_2`` by pivoted QR, ``compress`` and the
+least-squares solves) is in :mod:`sysid.robot.regression`; this module fits and wraps it as identifiers.
 
-.. math::
-
-    \tau = H(q)\ddot q + c(q, \dot q) + g(q) + \tau_f(\dot q)
-         = Y(q, \dot q, \ddot q)\,\theta + F(\dot q)\,\phi = B u,
-
-with ``Y`` Pinocchio's joint-torque regressor ``(nv, 10 nb)`` and ``F`` the friction columns: per joint
-``j`` a viscous column ``qd_j`` (coefficient ``fv_j`` [N m s/rad or N s/m]) and/or a Coulomb column
-``sign(qd_j)`` (or ``tanh(qd_j / friction_eps)``; coefficient ``fc_j`` [N m or N]) on row ``j``.
-
-**Stacking (build).** Over ``N`` samples the rows of all ``nv`` joints are stacked:
-``W = [Y_1 F_1; ...; Y_N F_N]`` ``(M = N nv, p)`` and ``b = [B u_1; ...; B u_N]`` ``(M,)``. For an
-underactuated robot the rows of passive joints are kept: their target is zero generalized force, and they
-constrain ``theta`` like any other row (the fit is on ``u`` through ``B``). Optional per-joint weights
-multiply the rows of each joint (weighted least squares).
-
-**Base parameters.** Not every column combination of ``W`` is excited (some parameters never affect the
-dynamics, others only in fixed combinations). A QR decomposition with column pivoting
-``W P = Q [R11 R12; 0 R22]`` with ``|R_kk| > tol |R_00|`` for the first ``r`` pivots splits the columns
-into ``r`` base (independent) columns ``W_1`` and dependent ones ``W_2 = W_1 beta``,
-``beta = R11^{-1} R12``. Then
-
-.. math::
-
-    W \theta_{\mathrm{all}} = W_1 \theta_b, \qquad \theta_b = \theta_1 + \beta\,\theta_2,
-
-so ``theta_b`` (``r`` base parameters) is what the data determine. All solves work on the ``p x p``
-factor of ``[W b] = Q [R z; 0 rho]`` (:func:`compress`), which has the same column dependencies, condition
-number and least-squares solutions as ``W``. OLS solves ``min ||W_1 theta_b - b||^2``;
-ridge solves ``min (1/M)||W_1 theta_b - b||^2 + lambda ||theta_b||^2``. The condition number
-``cond(W_1) = cond(R11)`` is reported in the model's :attr:`LinearModel.info` (and ``config.json``).
-For OLS and ridge the stored full vector is *one realization*: ``theta_1 = theta_b``, ``theta_2 = 0``
-(not physical in general: a link may get zero or negative mass; it reproduces ``W_1 theta_b`` exactly).
+**Fit.** ``W`` is built from the dataset (targets ``B u``, or ``tau``), compressed to its ``p x p`` factor,
+and its base columns found with the relative rank tolerance ``tol``. OLS solves
+``min ||W_1 theta_b - b||^2``; ridge solves ``min (1/M)||W_1 theta_b - b||^2 + lambda ||theta_b||^2``. The
+condition number ``cond(W_1) = cond(R11)`` is reported in the model's :attr:`LinearModel.info` (and
+``config.json``). For OLS and ridge the stored full vector is *one realization*: ``theta_1 = theta_b``,
+``theta_2 = 0`` (not physical in general: a link may get zero or negative mass; it reproduces
+``W_1 theta_b`` exactly).
 
 **Physically consistent.** With ``method="consistent"`` the full standard parameters are fitted under
 the LMI "every link's pseudo-inertia ``J(theta_i) >= eps 1``" and ``phi >= 0``, with a small
@@ -45,236 +20,35 @@ regularization toward a prior; see :mod:`sysid.identifiers.consistent` (and why 
 parameters are a physically valid set, also gives ``H``, ``c``, ``g``, forward dynamics (ABA) and energy
 through Pinocchio (:meth:`sysid.Robot.with_parameters`). For OLS/ridge the dynamics functions ``H(q)``,
 ``c``, ``g`` are determined by ``theta_b`` only if the data's column dependencies are the structural ones
-(checked at fit time against the regressor at random states: ``info["structural"]``); then they are
-computed from the regressor with the realization above (``H`` need not be positive definite!), and the
-energy up to a constant; otherwise only ``tau`` is available. ``c`` and ``g`` never contain friction;
-``tau`` and the forward dynamics do.
+(checked at fit time against the regressor at random states: ``info["structural"]``, see
+:func:`sysid.robot.regression.structural_rank`); then they are computed from the regressor with the
+realization above (``H`` need not be positive definite!), and the energy (from
+:meth:`sysid.Robot.energy_regressor`) up to a constant; otherwise only ``tau`` is available. ``c`` and
+``g`` never contain friction; ``tau`` and the forward dynamics do.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pinocchio as pin
-import scipy.linalg
 
 from sysid.errors import ModelError
 from sysid.identifiers.base import Identifier, Model, Prediction, register_model
 from sysid.identifiers.consistent import pseudo_inertia_eigenvalues, solve_consistent
+from sysid.robot.regression import (FRICTION, RANK_TOL, BaseParameters, build_base, build_problem, build_regressor,
+                                    compress, friction_columns, solve_least_squares, structural_rank)
 
-__all__ = ["LinearRegression", "LinearModel", "RegressionProblem", "BaseParameters", "METHODS", "FRICTION",
-           "friction_columns", "parameter_names", "build_regressor", "build_problem", "compress",
-           "build_base", "solve_least_squares"]
+if TYPE_CHECKING:
+    from sysid.data.dataset import Dataset
+    from sysid.robot.robot import Robot
+
+__all__ = ["LinearRegression", "LinearModel", "METHODS"]
 
 #: the solve methods of :class:`LinearRegression`.
 METHODS = ("ols", "ridge", "consistent")
-#: the friction models: which friction columns are added per joint.
-FRICTION = ("none", "viscous", "coulomb", "both")
-_BODY_PARAMS = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
-
-
-# ====================================================================== build (pure)
-def friction_columns(qd: np.ndarray, friction: str = "none", friction_eps: float = 0.0) -> np.ndarray:
-    """Friction columns ``F(qd)``: ``tau_f = F(qd) @ phi``.
-
-    Args:
-        qd: ``(..., nv)`` velocities.
-        friction: one of :data:`FRICTION`; ``"both"`` puts the ``nv`` viscous columns before the ``nv``
-            Coulomb ones.
-        friction_eps: ``0`` for ``sign(qd)``, else the Coulomb column is ``tanh(qd / friction_eps)``
-            [rad/s or m/s].
-
-    Returns:
-        ``(..., nv, nf)`` with ``nf`` = 0, ``nv`` or ``2 nv``.
-    """
-    if friction not in FRICTION:
-        raise ModelError(f"unknown friction model {friction!r}; choose one of {', '.join(FRICTION)}")
-    qd = np.asarray(qd, dtype=float)
-    nv = qd.shape[-1]
-    eye = np.eye(nv)
-    blocks = []
-    if friction in ("viscous", "both"):
-        blocks.append(qd[..., None, :] * eye)
-    if friction in ("coulomb", "both"):
-        s = np.sign(qd) if friction_eps <= 0 else np.tanh(qd / friction_eps)
-        blocks.append(s[..., None, :] * eye)
-    if not blocks:
-        return np.zeros(qd.shape + (0,))
-    return np.concatenate(blocks, axis=-1)
-
-
-def parameter_names(robot: Any, friction: str = "none") -> list[str]:
-    """Names of the ``p`` columns: ``<joint>.<m|mcx|...|Izz>`` per body, then ``<joint>.fv`` / ``<joint>.fc``."""
-    names = [f"{j}.{k}" for j in robot.joint_names for k in _BODY_PARAMS]
-    if friction in ("viscous", "both"):
-        names += [f"{j}.fv" for j in robot.joint_names]
-    if friction in ("coulomb", "both"):
-        names += [f"{j}.fc" for j in robot.joint_names]
-    return names
-
-
-def build_regressor(robot: Any, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, friction: str = "none",
-                    friction_eps: float = 0.0) -> np.ndarray:
-    """``[Y(q, qd, qdd)  F(qd)]``, ``(..., nv, 10 nbodies + nf)``: the columns of the regression."""
-    Y = robot.regressor(q, qd, qdd)
-    F = friction_columns(np.broadcast_to(np.asarray(qd, dtype=float), Y.shape[:-1]), friction, friction_eps)
-    return np.concatenate([Y, F], axis=-1) if F.shape[-1] else Y
-
-
-@dataclass
-class RegressionProblem:
-    """The stacked linear regression ``W x ~ b``.
-
-    Attributes:
-        W: ``(M, p)`` weighted stacked regressor (``M = N nv`` rows, sample-major).
-        b: ``(M,)`` weighted stacked targets ``B u`` (or ``tau``) [N m or N].
-        row_weights: ``(M,)`` the weight each row was multiplied by.
-        n_samples: ``N``.
-        nbodies: number of bodies (the first ``10 nbodies`` columns are inertial).
-        names: ``p`` column names.
-    """
-
-    W: np.ndarray
-    b: np.ndarray
-    row_weights: np.ndarray
-    n_samples: int
-    nbodies: int
-    names: list[str]
-
-
-def build_problem(robot: Any, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, tau: np.ndarray,
-                  friction: str = "none", friction_eps: float = 0.0,
-                  joint_weights: np.ndarray | None = None) -> RegressionProblem:
-    """Assemble the stacked regression for samples ``(N, nq)``, ``(N, nv)``, ``(N, nv)``, ``tau = B u (N, nv)``.
-
-    Args:
-        joint_weights: ``(nv,)`` positive weights of each joint's rows (default all ones).
-    """
-    tau = np.asarray(tau, dtype=float)
-    if tau.ndim != 2 or tau.shape[1] != robot.nv:
-        raise ModelError(f"targets must have shape (N, {robot.nv}), got {tau.shape}")
-    if not np.all(np.isfinite(tau)):
-        raise ModelError("targets (tau or u) contain NaN or infinite values")
-    A = build_regressor(robot, q, qd, qdd, friction, friction_eps)
-    if A.shape[:-1] != tau.shape:
-        raise ModelError(f"states give {A.shape[0]} samples but targets have shape {tau.shape}")
-    w = np.ones(robot.nv) if joint_weights is None else np.asarray(joint_weights, dtype=float)
-    if w.shape != (robot.nv,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
-        raise ModelError(f"joint_weights must be {robot.nv} positive numbers, got {joint_weights!r}")
-    n = tau.shape[0]
-    rw = np.tile(w, n)
-    W = A.reshape(n * robot.nv, A.shape[-1]) * rw[:, None]
-    return RegressionProblem(W, tau.reshape(-1) * rw, rw, n, robot.nbodies,
-                             parameter_names(robot, friction))
-
-
-@dataclass
-class BaseParameters:
-    """A base-parameter basis from a pivoted QR: ``W x = W[:, base] (x[base] + beta @ x[dep])``.
-
-    Attributes:
-        base: ``(r,)`` indices of the base (independent) columns, in pivot order.
-        dependent: ``(p - r,)`` indices of the dependent columns.
-        beta: ``(r, p - r)``: ``W[:, dependent] = W[:, base] @ beta``.
-        rank: ``r``.
-        condition_number: ``cond(W[:, base]) = cond(R11)``.
-    """
-
-    base: np.ndarray
-    dependent: np.ndarray
-    beta: np.ndarray
-    rank: int
-    condition_number: float
-
-    def project(self, theta: np.ndarray) -> np.ndarray:
-        """Base parameters ``theta_b = theta[base] + beta @ theta[dependent]`` of full parameters ``(p,)``."""
-        theta = np.asarray(theta, dtype=float)
-        return theta[self.base] + self.beta @ theta[self.dependent]
-
-    def projection(self, p: int) -> np.ndarray:
-        """``(r, p)`` matrix ``P`` with ``theta_b = P theta``."""
-        P = np.zeros((self.rank, p))
-        P[:, self.base] = np.eye(self.rank)
-        P[:, self.dependent] = self.beta
-        return P
-
-    def realize(self, theta_base: np.ndarray, p: int) -> np.ndarray:
-        """The full vector ``(p,)`` with ``theta[base] = theta_base`` and zeros for the dependent columns."""
-        full = np.zeros(p)
-        full[self.base] = theta_base
-        return full
-
-
-def build_base(W: np.ndarray, tol: float = 1e-8) -> BaseParameters:
-    """Base parameters of a stacked regressor ``W (M, p)`` by QR with column pivoting.
-
-    Args:
-        W: ``(M, p)``.
-        tol: relative rank tolerance: pivot ``k`` is independent if ``|R_kk| > tol |R_00|``.
-
-    Raises:
-        ModelError: ``W`` is zero (nothing excited).
-    """
-    p = W.shape[1]
-    if W.shape[0] > p:  # W = Q0 R0 (fast, blocked), then pivot the small R0: W P = Q0 (R0 P) has R0's pivots
-        W = np.linalg.qr(W, mode="r")
-    _, R, piv = scipy.linalg.qr(W, mode="economic", pivoting=True)
-    diag = np.abs(np.diag(R))
-    if diag.size == 0 or diag[0] == 0:
-        raise ModelError("the regressor is zero: the data excite no parameter")
-    r = int(np.sum(diag > tol * diag[0]))
-    R11, R12 = R[:r, :r], R[:r, r:p]
-    beta = scipy.linalg.solve_triangular(R11, R12) if p > r else np.zeros((r, 0))
-    s = np.linalg.svd(R11, compute_uv=False)
-    return BaseParameters(piv[:r].copy(), piv[r:].copy(), beta, r, float(s[0] / s[-1]))
-
-
-def compress(W: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(R, z)`` with ``||W x - b||^2 = ||R x - z||^2 + const`` for all ``x``: ``[W b] = Q [R z; 0 rho]``.
-
-    ``R`` is ``(p, p)`` upper triangular (if ``M > p``; else ``W`` and ``b`` are returned), so every solve
-    and the pivoted QR work on ``p`` rows whatever the number of samples. Column dependencies, condition
-    numbers and least-squares solutions of ``R`` are those of ``W``.
-    """
-    p = W.shape[1]
-    if W.shape[0] <= p:
-        return W, b
-    Rb = np.linalg.qr(np.column_stack([W, b]), mode="r")
-    return Rb[:p, :p], Rb[:p, p]
-
-
-# ====================================================================== solve
-def solve_least_squares(W_base: np.ndarray, b: np.ndarray, ridge: float = 0.0,
-                        n_rows: int | None = None) -> np.ndarray:
-    """``argmin (1/M)||W_base x - b||^2 + ridge ||x||^2`` (``ridge = 0``: ordinary least squares).
-
-    Args:
-        W_base: ``(M', r)`` base regressor (or its compressed factor, see :func:`compress`).
-        b: ``(M',)`` targets.
-        ridge: ``lambda >= 0``.
-        n_rows: ``M``, the number of data rows (default ``M'``; give it when passing a compressed factor).
-    """
-    if ridge < 0:
-        raise ModelError(f"ridge must be >= 0, got {ridge}")
-    if ridge == 0:
-        return np.linalg.lstsq(W_base, b, rcond=None)[0]
-    r = W_base.shape[1]
-    m = W_base.shape[0] if n_rows is None else n_rows
-    A = np.vstack([W_base / np.sqrt(m), np.sqrt(ridge) * np.eye(r)])
-    return np.linalg.lstsq(A, np.concatenate([b / np.sqrt(m), np.zeros(r)]), rcond=None)[0]
-
-
-def _random_states(robot: Any, n: int, seed: int = 12345) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    rng = np.random.default_rng(seed)
-    lo, hi = robot.bounded_position_limits((-np.pi, np.pi), big=10.0)
-    q = rng.uniform(lo, hi, size=(n, robot.nq))
-    if robot.nq != robot.nv:  # continuous joints (cos, sin): build valid configurations
-        q = np.stack([np.asarray(pin.randomConfiguration(robot.model)) for _ in range(n)])
-    return q, rng.standard_normal((n, robot.nv)), rng.standard_normal((n, robot.nv))
 
 
 # ====================================================================== model
@@ -292,7 +66,7 @@ class LinearModel(Model):
 
     type_name = "lr"
 
-    def __init__(self, robot: Any, config: dict[str, Any], arrays: dict[str, np.ndarray]):
+    def __init__(self, robot: Robot, config: dict[str, Any], arrays: dict[str, np.ndarray]):
         super().__init__(robot, config)
         self.theta_base = np.asarray(arrays["theta_base"], dtype=float)
         self.theta = np.asarray(arrays["theta"], dtype=float)
@@ -323,7 +97,7 @@ class LinearModel(Model):
     # ------------------------------------------------------------------ predictions
     def friction_torque(self, qd: np.ndarray) -> np.ndarray:
         """``(N, nv)`` friction forces ``F(qd) phi`` [N m or N] (zero without friction columns)."""
-        qd = self.robot._check(qd, self.robot.nv, "qd")
+        qd = self.robot.check_velocities(qd)
         F = friction_columns(qd, self.friction, self.friction_eps)
         return F @ self.friction_coefficients if F.shape[-1] else np.zeros(qd.shape)
 
@@ -370,7 +144,7 @@ class LinearModel(Model):
         self._need("mass_matrix", "mass matrix")
         if self._robot_hat is not None:
             return self._robot_hat.mass_matrix(q)
-        q = self.robot._check(q, self.robot.nq, "q")
+        q = self.robot.check_positions(q)
         lead, nv = q.shape[:-1], self.robot.nv
         z = np.zeros(lead + (nv,))
         g = self._inertial_torque(q, z, z)
@@ -394,12 +168,7 @@ class LinearModel(Model):
         self._need("energy", "energy")
         if self._robot_hat is not None:
             return self._robot_hat.kinetic_energy(q, qd) + self._robot_hat.potential_energy(q)
-        r = self.robot
-        lead, flat = r._inputs((q, r.nq, "q"), (qd, r.nv, "qd"))
-        m, d = r.model, r.model.createData()
-        out = np.array([(pin.computeKineticEnergyRegressor(m, d, qk, vk)
-                         + pin.computePotentialEnergyRegressor(m, d, qk)) @ self.inertial for qk, vk in zip(*flat)])
-        return out.reshape(lead)
+        return self.robot.energy_regressor(q, qd) @ self.inertial
 
     def pseudo_inertia_eigenvalues(self) -> np.ndarray:
         """``(nbodies, 4)`` eigenvalues of the pseudo-inertias of :attr:`theta` (all > 0: physically valid)."""
@@ -411,7 +180,7 @@ class LinearModel(Model):
                  dependent=self.base.dependent, beta=self.base.beta)
 
     @classmethod
-    def _load(cls, robot: Any, config: dict[str, Any], directory: Path) -> LinearModel:
+    def _load(cls, robot: Robot, config: dict[str, Any], directory: Path) -> LinearModel:
         path = directory / "parameters.npz"
         if not path.is_file():
             raise ModelError(f"no parameters.npz in {directory}")
@@ -422,7 +191,7 @@ class LinearModel(Model):
 
 # ====================================================================== identifier
 _DEFAULTS: dict[str, Any] = {"method": "ols", "ridge": 1e-4, "friction": "none", "friction_eps": 0.0,
-                             "tol": 1e-8, "target": "u", "joint_weights": None, "prior": None,
+                             "tol": RANK_TOL, "target": "u", "joint_weights": None, "prior": None,
                              "prior_weight": 1e-10, "epsilon": 1e-8, "solver": "CLARABEL", "label": None}
 
 
@@ -436,7 +205,7 @@ class LinearRegression(Identifier):
             [(N m)^2 / parameter unit^2]; default ``1e-4``; used by ``method="ridge"`` only).
         friction: ``"none"``, ``"viscous"``, ``"coulomb"`` or ``"both"``: friction columns per joint.
         friction_eps: ``0`` for ``sign(qd)`` Coulomb columns, else ``tanh(qd / friction_eps)``.
-        tol: relative rank tolerance of the pivoted QR.
+        tol: relative rank tolerance of the pivoted QR (default :data:`sysid.robot.regression.RANK_TOL`).
         target: ``"u"`` (fit ``B u``, default) or ``"tau"`` (the dataset's generalized forces).
         joint_weights: ``(nv,)`` row weights per joint, or ``None``.
         prior: consistent method: parameters ``(10 nbodies,)`` or ``(p,)`` to regularize toward, ``"urdf"``
@@ -455,7 +224,7 @@ class LinearRegression(Identifier):
     #: the options it takes (:func:`sysid.identifiers.registry.make_identifier` drops the others).
     options = frozenset(_DEFAULTS)
 
-    def __init__(self, robot: Any, **config: Any):
+    def __init__(self, robot: Robot, **config: Any):
         cfg = {**_DEFAULTS, **config}  # unknown options are refused by Identifier.__init__ at the end
         if cfg["method"] not in METHODS:
             raise ModelError(f"unknown method {cfg['method']!r}; choose one of {', '.join(METHODS)}")
@@ -496,7 +265,7 @@ class LinearRegression(Identifier):
             raise ModelError(f"prior must have shape ({ni},) or ({p},) and be finite, got {prior.shape}")
         return prior
 
-    def fit(self, dataset: Any, progress: bool = False) -> LinearModel:
+    def fit(self, dataset: Dataset, progress: bool = False) -> LinearModel:
         """Fit on ``dataset`` (of :attr:`robot`); returns a :class:`LinearModel`.
 
         Raises:
@@ -513,13 +282,10 @@ class LinearRegression(Identifier):
         basis = build_base(R, float(cfg["tol"]))
         p = prob.W.shape[1]
         # structural rank: the same columns at random states (does the data excite all it could?)
-        n_rand = max(32, 3 * p // robot.nv + 8)
-        Wr = build_problem(robot, *_random_states(robot, n_rand), np.zeros((n_rand, robot.nv)), cfg["friction"],
-                           float(cfg["friction_eps"])).W
-        structural_rank = build_base(Wr, float(cfg["tol"])).rank
+        structural = structural_rank(robot, cfg["friction"], float(cfg["friction_eps"]), float(cfg["tol"]))
         M = prob.W.shape[0]
-        info: dict[str, Any] = {"rank": basis.rank, "n_parameters": p, "structural_rank": structural_rank,
-                                "structural": bool(basis.rank == structural_rank), "samples": prob.n_samples,
+        info: dict[str, Any] = {"rank": basis.rank, "n_parameters": p, "structural_rank": structural,
+                                "structural": bool(basis.rank == structural), "samples": prob.n_samples,
                                 "rows": int(prob.W.shape[0]), "condition_number": basis.condition_number,
                                 "base_columns": [prob.names[k] for k in basis.base]}
         if cfg["method"] == "consistent":

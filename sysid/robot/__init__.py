@@ -1,4 +1,12 @@
-"""Robots: URDF loading and exact rigid-body dynamics (Pinocchio). The ground layer of sysid."""
+"""Robots: URDF loading, exact rigid-body dynamics and its linear regression (Pinocchio). The ground layer.
+
+* :mod:`~sysid.robot.robot` — :class:`Robot`: batched ``H``, ``C``, ``g``, inverse/forward dynamics, energies,
+  the torque and energy regressors, ``q ⊕ v`` / ``q1 ⊖ q0`` and an RK4 step;
+* :mod:`~sysid.robot.regression` — the regressor's column blocks, their stacking, base parameters by pivoted
+  QR, ``compress`` and least squares (used by the linear identifiers and the excitation design);
+* :mod:`~sysid.robot.loading` — URDF → :class:`Robot` (:func:`load_robot`), checks of the inertias;
+* :mod:`~sysid.robot.registry` — the names :func:`load_robot` knows, as small data.
+"""
 
 from sysid.robot.loading import check_inertia, load_robot, resolve_urdf, urdf_hash
 from sysid.robot.registry import BUNDLED, EXAMPLE_ROBOT_DATA, robot_names

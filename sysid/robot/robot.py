@@ -11,6 +11,9 @@ Conventions (used everywhere in sysid):
 
 All maths is done by Pinocchio in float64. Inverse and forward dynamics use Pinocchio's OpenMP batched
 entry points (``rneaInParallel``, ``abaInParallel``); the other quantities loop in C-order over samples.
+Configuration-space arithmetic (``q ⊕ v``, ``q1 ⊖ q0``, which differ from ``+``/``-`` for continuous joints)
+and one RK4 step on it are methods too, so that every simulation in sysid integrates positions the same way.
+The regression built on :meth:`Robot.regressor` lives in :mod:`sysid.robot.regression`.
 """
 
 from __future__ import annotations
@@ -108,24 +111,50 @@ class Robot:
 
     # ------------------------------------------------------------------ helpers
     def _check(self, x: np.ndarray, size: int, what: str) -> np.ndarray:
-        x = np.asarray(x, dtype=float)
-        if x.ndim == 0 or x.shape[-1] != size:
-            raise ShapeError(f"{what} must have shape (..., {size}) for robot {self.name!r}, got {x.shape}")
+        x = self._shape(x, size, what)
         if not np.all(np.isfinite(x)):
             raise ShapeError(f"{what} contains NaN or infinite values")
         return x
 
-    def _inputs(self, *args: tuple[np.ndarray, int, str]) -> tuple[tuple[int, ...], list[np.ndarray]]:
-        """Validate inputs, broadcast their leading dimensions, flatten them to ``(N, size)``."""
-        arrays = [self._check(x, n, w) for x, n, w in args]
-        try:
-            lead = np.broadcast_shapes(*(a.shape[:-1] for a in arrays))
-        except ValueError:
-            raise ShapeError("leading (batch) dimensions do not match: "
-                             + ", ".join(f"{w} {a.shape}" for a, (_, _, w) in zip(arrays, args))) from None
+    def check_positions(self, q: np.ndarray, what: str = "q") -> np.ndarray:
+        """``q`` as a float array ``(..., nq)``.
+
+        Raises:
+            ShapeError: the last dimension is not ``nq``, or ``q`` has NaN or infinite values.
+        """
+        return self._check(q, self.nq, what)
+
+    def check_velocities(self, v: np.ndarray, what: str = "qd") -> np.ndarray:
+        """``v`` (velocities, accelerations or generalized forces) as a float array ``(..., nv)``.
+
+        Raises:
+            ShapeError: the last dimension is not ``nv``, or ``v`` has NaN or infinite values.
+        """
+        return self._check(v, self.nv, what)
+
+    def _inputs(self, *args: tuple[np.ndarray, int, str], finite: bool = True
+                ) -> tuple[tuple[int, ...], list[np.ndarray]]:
+        """Validate inputs (``finite``: also refuse NaN/inf), broadcast their leading dimensions, flatten them
+        to ``(N, size)``."""
+        arrays = [self._check(x, n, w) if finite else self._shape(x, n, w) for x, n, w in args]
+        lead = self._lead(arrays, [w for _, _, w in args])
         flat = [np.ascontiguousarray(np.broadcast_to(a, lead + a.shape[-1:]).reshape(-1, a.shape[-1]))
                 for a in arrays]
         return lead, flat
+
+    def _shape(self, x: np.ndarray, size: int, what: str) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        if x.ndim == 0 or x.shape[-1] != size:
+            raise ShapeError(f"{what} must have shape (..., {size}) for robot {self.name!r}, got {x.shape}")
+        return x
+
+    @staticmethod
+    def _lead(arrays: list[np.ndarray], whats: list[str]) -> tuple[int, ...]:
+        try:
+            return np.broadcast_shapes(*(a.shape[:-1] for a in arrays))
+        except ValueError:
+            raise ShapeError("leading (batch) dimensions do not match: "
+                             + ", ".join(f"{w} {a.shape}" for a, w in zip(arrays, whats))) from None
 
     def _loop(self, fn: Callable[..., np.ndarray], lead: tuple[int, ...], flat: list[np.ndarray],
               out_shape: tuple[int, ...]) -> np.ndarray:
@@ -248,6 +277,102 @@ class Robot:
         lead, flat = self._inputs((q, self.nq, "q"), (qd, self.nv, "qd"), (qdd, self.nv, "qdd"))
         return self._loop(lambda m, d, *a: pin.computeJointTorqueRegressor(m, d, *a).copy(), lead, flat,
                           (self.nv, 10 * self.nbodies))
+
+    def energy_regressor(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Energy regressor ``e(q, qd)`` with ``e @ parameters = kinetic_energy(q, qd) + potential_energy(q)``.
+
+        The kinetic and potential energies are linear in the standard parameters:
+        ``T + V = (e_T(q, qd) + e_V(q)) theta`` (Pinocchio's kinetic and potential energy regressors).
+
+        Args:
+            q: positions, ``(..., nq)``.
+            qd: velocities, ``(..., nv)``.
+
+        Returns:
+            ``(..., 10 * nbodies)`` [J per parameter unit]; columns ordered as :attr:`parameters`.
+        """
+        lead, flat = self._inputs((q, self.nq, "q"), (qd, self.nv, "qd"))
+        return self._loop(lambda m, d, qk, vk: pin.computeKineticEnergyRegressor(m, d, qk, vk)
+                          + pin.computePotentialEnergyRegressor(m, d, qk), lead, flat, (10 * self.nbodies,))
+
+    # ------------------------------------------------------------------ configuration space
+    def integrate(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``q ⊕ v``: configurations moved along tangent (velocity-coordinate) displacements.
+
+        Per sample this is ``pinocchio.integrate(model, q, v)``: a revolute or prismatic coordinate is
+        added to (``q + v`` when ``nq == nv``, computed as that sum), a continuous joint's ``(cos, sin)`` pair
+        is rotated by its angle. Non-finite values are not refused: they propagate, so that a diverging
+        simulation can be stepped and detected by its caller.
+
+        Args:
+            q: configurations, ``(..., nq)``.
+            v: displacements, ``(..., nv)`` [rad or m]; the leading dimensions broadcast with ``q``'s.
+
+        Returns:
+            ``(..., nq)``.
+
+        Raises:
+            ShapeError: a wrong last dimension, or leading dimensions that do not broadcast.
+        """
+        lead, flat = self._inputs((q, self.nq, "q"), (v, self.nv, "v"), finite=False)
+        if self.nq == self.nv:
+            return (flat[0] + flat[1]).reshape(lead + (self.nq,))
+        return self._loop(lambda m, d, qk, vk: pin.integrate(m, qk, vk), lead, flat, (self.nq,))
+
+    def difference(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+        """``q1 ⊖ q0``: the tangent displacement ``v`` with ``q0 ⊕ v = q1`` (``pinocchio.difference``).
+
+        ``q1 - q0`` when ``nq == nv``; a continuous joint gives the angle from ``q0`` to ``q1`` in
+        ``[-pi, pi]``. Non-finite values propagate, as in :meth:`integrate`.
+
+        Args:
+            q0, q1: configurations, ``(..., nq)``, whose leading dimensions broadcast.
+
+        Returns:
+            ``(..., nv)`` [rad or m].
+
+        Raises:
+            ShapeError: a wrong last dimension, or leading dimensions that do not broadcast.
+        """
+        lead, flat = self._inputs((q0, self.nq, "q0"), (q1, self.nq, "q1"), finite=False)
+        if self.nq == self.nv:
+            return (flat[1] - flat[0]).reshape(lead + (self.nv,))
+        return self._loop(lambda m, d, ak, bk: pin.difference(m, ak, bk), lead, flat, (self.nv,))
+
+    def rk4_step(self, q: np.ndarray, qd: np.ndarray, acceleration: Callable[[np.ndarray, np.ndarray], np.ndarray],
+                 h: float) -> tuple[np.ndarray, np.ndarray]:
+        """One classical Runge-Kutta (RK4) step of ``qdd = acceleration(q, qd)``, positions on the manifold.
+
+        With ``f = acceleration`` and ``⊕`` = :meth:`integrate`::
+
+            a1 = f(q, qd)
+            q2 = q ⊕ (h/2) qd,  v2 = qd + (h/2) a1,  a2 = f(q2, v2)
+            q3 = q ⊕ (h/2) v2,  v3 = qd + (h/2) a2,  a3 = f(q3, v3)
+            q4 = q ⊕ h v3,      v4 = qd + h a3,      a4 = f(q4, v4)
+            q+ = q ⊕ (h/6)(qd + 2 v2 + 2 v3 + v4),   qd+ = qd + (h/6)(a1 + 2 a2 + 2 a3 + a4)
+
+        Local error ``O(h^5)``. An input held over the step (zero-order hold) goes into ``acceleration``, e.g.
+        ``lambda q, qd: robot.forward_dynamics(q, qd, tau)``.
+
+        Args:
+            q: positions, ``(..., nq)``.
+            qd: velocities, ``(..., nv)``.
+            acceleration: ``(q (..., nq), qd (..., nv)) -> qdd (..., nv)`` [rad/s^2 or m/s^2].
+            h: step [s].
+
+        Returns:
+            ``(q+ (..., nq), qd+ (..., nv))`` after ``h``. Non-finite values propagate (no check).
+        """
+        q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
+        a1 = acceleration(q, qd)
+        q2, v2 = self.integrate(q, 0.5 * h * qd), qd + 0.5 * h * a1
+        a2 = acceleration(q2, v2)
+        q3, v3 = self.integrate(q, 0.5 * h * v2), qd + 0.5 * h * a2
+        a3 = acceleration(q3, v3)
+        q4, v4 = self.integrate(q, h * v3), qd + h * a3
+        a4 = acceleration(q4, v4)
+        return (self.integrate(q, h / 6.0 * (qd + 2 * v2 + 2 * v3 + v4)),
+                qd + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4))
 
     def frame_position(self, q: np.ndarray, frame: str) -> np.ndarray:
         """World position of a frame (forward kinematics), ``(..., 3)`` [m].
