@@ -12,17 +12,9 @@ from sysid.identifiers.base import NotAvailable, load_model
 from sysid.identifiers.delan import DELAN_DEFAULTS, MODES, DeLaN, DeLaNModel, _build_module, _loss_fn
 from sysid.identifiers.delan_net import ACTIVATIONS, LagrangianNet
 
+from conftest import random_states
+
 SMOOTH = ["tanh", "softplus", "elu", "sin"]
-
-
-def _rand_states(robot, n, rng, u=False):
-    lo, hi = robot.position_limits
-    lo, hi = np.maximum(lo, -3.0), np.minimum(hi, 3.0)
-    q = rng.uniform(lo, hi, size=(n, robot.nq))
-    qd = rng.normal(size=(n, robot.nv))
-    if u:
-        return q, qd, rng.normal(scale=2.0, size=(n, robot.nu))
-    return q, qd, rng.normal(size=(n, robot.nv))
 
 
 def _dataset(robot, trajectories):
@@ -35,7 +27,7 @@ def _traj(kind, q, qd, qdd, tau, u):
 
 def reacher_data(robot, n, rng, parts=2):
     """Random states with exact torques ``tau = robot.inverse_dynamics`` (fully actuated: ``u = tau``)."""
-    q, qd, qdd = _rand_states(robot, n, rng)
+    q, qd, qdd = random_states(robot, n, rng, 3.0)
     tau = robot.inverse_dynamics(q, qd, qdd)
     idx = np.array_split(np.arange(n), parts)
     return _dataset(robot, [_traj("r", q[i], qd[i], qdd[i], tau[i], tau[i]) for i in idx])
@@ -43,7 +35,8 @@ def reacher_data(robot, n, rng, parts=2):
 
 def cartpole_data(robot, n, rng, parts=2):
     """Random states and inputs; ``qdd = forward_dynamics(q, qd, B u)``, ``tau = B u``."""
-    q, qd, u = _rand_states(robot, n, rng, u=True)
+    q, qd = random_states(robot, n, rng, 3.0, accelerations=False)
+    u = rng.normal(scale=2.0, size=(n, robot.nu))
     tau = u @ robot.actuation.T
     qdd = robot.forward_dynamics(q, qd, tau)
     idx = np.array_split(np.arange(n), parts)
@@ -131,7 +124,7 @@ def test_relu_is_available_but_has_zero_curvature():
 def test_mass_matrix_positive_definite(cartpole, rng, mode, activation):
     model = DeLaNModel(cartpole, {**DELAN_DEFAULTS, "mode": mode, "activation": activation, "dtype": "float64",
                                   "diag_bias": -5.0})
-    q, _, _ = _rand_states(cartpole, 200, rng)
+    q, _, _ = random_states(cartpole, 200, rng, 3.0)
     q[:, 1] = rng.uniform(-10, 10, size=200)
     H = model.mass_matrix(q)
     assert H.shape == (200, 2, 2)
@@ -166,7 +159,7 @@ def test_fully_actuated_modes_reduce_to_inverse_model(reacher):
 
 def test_forward_and_inverse_models_agree(reacher, rng):
     model = DeLaNModel(reacher, {**DELAN_DEFAULTS, "dtype": "float64"})
-    q, qd, qdd = _rand_states(reacher, 50, rng)
+    q, qd, qdd = random_states(reacher, 50, rng, 3.0)
     pred = model.predict(q, qd, qdd)
     assert np.allclose(model.forward_dynamics(q, qd, pred.u), qdd, rtol=1e-9, atol=1e-9)
     H = model.mass_matrix(q)
@@ -215,7 +208,8 @@ def test_principled_mode_learns_forward_model(cartpole, cart_sets):
 def test_energy_loss_reaches_the_gradient(cartpole, rng):
     torch.manual_seed(0)
     module = _build_module(cartpole, {**DELAN_DEFAULTS, "mode": "principled"}).double()
-    q, qd, u = _rand_states(cartpole, 64, rng, u=True)
+    q, qd = random_states(cartpole, 64, rng, 3.0, accelerations=False)
+    u = rng.normal(scale=2.0, size=(64, cartpole.nu))
     b = {"q": q, "qd": qd, "u": u, "qdd": rng.normal(size=(64, 2)), "tau": u @ cartpole.actuation.T}
     b = {k: torch.tensor(v) for k, v in b.items()}
     loss, parts = _loss_fn(0.0, 0.0, 1.0)(module, b)
@@ -278,7 +272,7 @@ def test_validation_and_large_predictions(reacher, rng, monkeypatch):
 
 def test_bad_input(reacher, cartpole, rng):
     model = DeLaNModel(reacher, {**DELAN_DEFAULTS})
-    q, qd, qdd = _rand_states(reacher, 5, rng)
+    q, qd, qdd = random_states(reacher, 5, rng, 3.0)
     with pytest.raises(ShapeError):
         model.predict(q[:, :1], qd, qdd)
     with pytest.raises(ShapeError):

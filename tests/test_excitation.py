@@ -79,6 +79,21 @@ def test_base_columns_drop_unidentifiable(reacher):
     np.testing.assert_array_equal(cols, res.columns)
 
 
+def test_status_reports_each_phase(reacher):
+    messages = []
+    res = generate_excitation_trajectory(reacher, seed=1, duration=2.0, rate=50.0, optimize=True, max_evals=5,
+                                         status=messages.append)
+    assert messages[0] == "scaling to the limits"
+    assert messages[1] == "base columns of the 200 x 20 regressor"
+    evaluations = [m for m in messages if m.startswith("optimizing: evaluation ")]
+    assert len(evaluations) == res.evaluations and evaluations[0] == "optimizing: evaluation 1/5"
+    assert messages[-1] == "final base columns and condition number (200 x 20)"
+    shown = []
+    ds = generate_excitation(reacher, count=2, duration=2.0, rate=50.0, progress=True,
+                             callback=lambda done, total: shown.append((done, total)))
+    assert shown == [(1, 2), (2, 2)] and ds.n_trajectories == 2
+
+
 def test_seeded(reacher):
     a = generate_excitation(reacher, count=1, duration=2.0, rate=50.0, seed=3)
     b = generate_excitation(reacher, count=1, duration=2.0, rate=50.0, seed=3)

@@ -11,11 +11,12 @@ from sysid.errors import ModelError, ShapeError
 from sysid.identifiers.base import NotAvailable, load_model
 from sysid.identifiers.ffnn import FFNN_DEFAULTS, FeedForward, FeedForwardModel
 
+from conftest import random_states
+
 
 def _data(robot, n, rng, underactuated=False):
     """Two trajectories of random states; exact ``tau`` (reacher) or ``qdd`` from random ``u`` (cartpole)."""
-    lo, hi = np.maximum(robot.position_limits[0], -3.0), np.minimum(robot.position_limits[1], 3.0)
-    q, qd = rng.uniform(lo, hi, size=(n, robot.nq)), rng.normal(size=(n, robot.nv))
+    q, qd = random_states(robot, n, rng, 3.0, accelerations=False)
     if underactuated:
         u = rng.normal(scale=2.0, size=(n, robot.nu))
         tau = u @ robot.actuation.T

@@ -15,20 +15,16 @@ from sysid.identifiers.base import NotAvailable, load_model
 from sysid.identifiers.consistent import pseudo_inertia, pseudo_inertia_eigenvalues, realizability_margin
 from sysid.identifiers.linear import LinearModel, LinearRegression
 from sysid.robot import check_inertia
-from sysid.robot.regression import build_base, build_problem, build_regressor, friction_columns, parameter_names
+from sysid.robot.regression import (RANK_TOL, build_base, build_problem, build_regressor, friction_columns,
+                                   parameter_names, stacked_regressor, structural_rank)
 
-
-def states(robot, n, rng):
-    lo, hi = robot.position_limits
-    q = rng.uniform(lo, hi, (n, robot.nq))
-    qd = rng.uniform(-1, 1, (n, robot.nv)) * np.minimum(robot.velocity_limits, 3.0)
-    return q, qd
+from conftest import random_states
 
 
 def inverse_data(robot, n, seed, friction=None):
     """Random states within limits, random accelerations, tau by inverse dynamics (fully actuated), u = tau."""
     rng = np.random.default_rng(seed)
-    q, qd = states(robot, n, rng)
+    q, qd = random_states(robot, n, rng, np.inf, accelerations=False)
     qdd = 2.0 * rng.standard_normal((n, robot.nv))
     tau = robot.inverse_dynamics(q, qd, qdd)
     if friction is not None:
@@ -39,7 +35,7 @@ def inverse_data(robot, n, seed, friction=None):
 def forward_data(robot, n, seed, noise=0.0):
     """Random states and inputs u, qdd by forward dynamics (valid for underactuated robots), noisy u."""
     rng = np.random.default_rng(seed)
-    q, qd = states(robot, n, rng)
+    q, qd = random_states(robot, n, rng, np.inf, accelerations=False)
     B = robot.actuation
     u = 3.0 * rng.standard_normal((n, robot.nu))
     qdd = robot.forward_dynamics(q, qd, u @ B.T)
@@ -81,6 +77,17 @@ def test_friction_columns_and_names(reacher):
     assert len(names) == 24 and names[0] == "joint1.m" and names[-1] == "joint2.fc"
     with pytest.raises(ModelError, match="friction"):
         friction_columns(qd, "stribeck")
+
+
+def test_structural_rank_and_one_rank_tolerance(reacher):
+    assert LinearRegression(reacher).config["tol"] == RANK_TOL
+    assert structural_rank(reacher) == 6                       # the planar two-link arm's 6 base parameters
+    assert structural_rank(reacher, "both") == 6 + 4           # each friction column is identifiable
+    q, qd, qdd = random_states(reacher, 7, np.random.default_rng(1))
+    W = stacked_regressor(reacher, q, qd, qdd, "viscous")
+    assert W.shape == (14, 22)
+    np.testing.assert_array_equal(W.reshape(7, 2, 22), build_regressor(reacher, q, qd, qdd, "viscous"))
+    assert parameter_names(reacher, "viscous")[20:] == ["joint1.fv", "joint2.fv"]
 
 
 # ---------------------------------------------------------------------- OLS, noise-free

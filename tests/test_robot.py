@@ -8,14 +8,9 @@ import pytest
 import sysid
 from sysid.errors import ShapeError
 
+from conftest import random_states
+
 ROBOTS = ["reacher", "cartpole", "ur5", "panda"]
-
-
-def random_state(robot: sysid.Robot, rng: np.random.Generator, n: int):
-    lo, hi = robot.position_limits
-    lo, hi = np.maximum(lo, -np.pi), np.minimum(hi, np.pi)
-    q = rng.uniform(lo, hi, size=(n, robot.nq))
-    return q, rng.normal(size=(n, robot.nv)), rng.normal(size=(n, robot.nv))
 
 
 @pytest.fixture(scope="module", params=ROBOTS)
@@ -24,7 +19,7 @@ def robot(request) -> sysid.Robot:
 
 
 def test_mass_matrix_symmetric_positive_definite(robot, rng):
-    q, _, _ = random_state(robot, rng, 50)
+    q, _, _ = random_states(robot, 50, rng)
     H = robot.mass_matrix(q)
     assert H.shape == (50, robot.nv, robot.nv)
     np.testing.assert_array_equal(H, np.swapaxes(H, -1, -2))
@@ -32,7 +27,7 @@ def test_mass_matrix_symmetric_positive_definite(robot, rng):
 
 
 def test_hdot_minus_2c_is_skew(robot, rng):
-    q, qd, _ = random_state(robot, rng, 20)
+    q, qd, _ = random_states(robot, 20, rng)
     eps = 1e-6
     Hdot = (robot.mass_matrix(q + eps * qd) - robot.mass_matrix(q - eps * qd)) / (2 * eps)
     N = Hdot - 2 * robot.coriolis_matrix(q, qd)
@@ -41,7 +36,7 @@ def test_hdot_minus_2c_is_skew(robot, rng):
 
 
 def test_inverse_dynamics_is_sum_of_terms(robot, rng):
-    q, qd, qdd = random_state(robot, rng, 100)  # 100 > the parallel threshold
+    q, qd, qdd = random_states(robot, 100, rng)  # 100 > the parallel threshold
     tau = robot.inverse_dynamics(q, qd, qdd)
     terms = np.einsum("nij,nj->ni", robot.mass_matrix(q), qdd) + robot.coriolis(q, qd) + robot.gravity(q)
     np.testing.assert_allclose(tau, terms, atol=1e-9 * (1 + np.abs(tau).max()))
@@ -51,13 +46,13 @@ def test_inverse_dynamics_is_sum_of_terms(robot, rng):
 
 def test_forward_dynamics_inverts_inverse_dynamics(robot, rng):
     for n in (5, 200):  # per-sample loop and Pinocchio's parallel path
-        q, qd, qdd = random_state(robot, rng, n)
+        q, qd, qdd = random_states(robot, n, rng)
         tau = robot.inverse_dynamics(q, qd, qdd)
         np.testing.assert_allclose(robot.forward_dynamics(q, qd, tau), qdd, atol=1e-7)
 
 
 def test_regressor_times_parameters_is_inverse_dynamics(robot, rng):
-    q, qd, qdd = random_state(robot, rng, 30)
+    q, qd, qdd = random_states(robot, 30, rng)
     Y = robot.regressor(q, qd, qdd)
     assert Y.shape == (30, robot.nv, 10 * robot.nbodies)
     np.testing.assert_allclose(Y @ robot.parameters, robot.inverse_dynamics(q, qd, qdd), atol=1e-9)
@@ -65,7 +60,7 @@ def test_regressor_times_parameters_is_inverse_dynamics(robot, rng):
 
 def test_energy_balance_along_integrated_trajectory(robot, rng):
     """d(T + V)/dt = qd^T tau along a trajectory integrated with forward_dynamics (RK4)."""
-    q, qd, _ = random_state(robot, rng, 1)
+    q, qd, _ = random_states(robot, 1, rng)
     q, qd = q[0], 0.5 * qd[0]
     dt, steps = 1e-3, 200
 
@@ -109,6 +104,68 @@ def test_mismatched_batch_dimensions_are_refused(reacher):
         reacher.inverse_dynamics(np.zeros((3, 2)), np.zeros((4, 2)), np.zeros((3, 2)))
 
 
+def test_energy_regressor_gives_kinetic_plus_potential_energy(robot, rng):
+    q, qd, _ = random_states(robot, 12, rng)
+    e = robot.energy_regressor(q.reshape(3, 4, -1), qd.reshape(3, 4, -1))
+    assert e.shape == (3, 4, 10 * robot.nbodies)
+    np.testing.assert_allclose(e.reshape(12, -1) @ robot.parameters,
+                               robot.kinetic_energy(q, qd) + robot.potential_energy(q), rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["reacher", "double_pendulum_continuous"])
+def test_integrate_and_difference_are_pinocchios_batched(name, rng):
+    import pinocchio as pin
+
+    robot = sysid.load_robot(name)
+    q = np.stack([pin.randomConfiguration(robot.model, -np.ones(robot.nq), np.ones(robot.nq))
+                  for _ in range(12)]).reshape(3, 4, robot.nq)
+    v = rng.normal(size=(3, 4, robot.nv))
+    q1 = robot.integrate(q, v)
+    assert q1.shape == (3, 4, robot.nq)
+    flat_q, flat_v, flat_q1 = q.reshape(12, -1), v.reshape(12, -1), q1.reshape(12, -1)
+    for k in range(12):
+        np.testing.assert_array_equal(flat_q1[k], pin.integrate(robot.model, flat_q[k], flat_v[k]))
+    d = robot.difference(q, q1)
+    for k in range(12):
+        np.testing.assert_array_equal(d.reshape(12, -1)[k], pin.difference(robot.model, flat_q[k], flat_q1[k]))
+    np.testing.assert_allclose(d, v if robot.nq == robot.nv else np.angle(np.exp(1j * v)), atol=1e-12)
+    # broadcasting: one configuration moved by many displacements, and back
+    np.testing.assert_allclose(robot.integrate(q[0, 0], v), robot.integrate(np.broadcast_to(q[0, 0], q.shape), v))
+    assert robot.difference(q[0, 0], q1).shape == (3, 4, robot.nv)
+    with np.errstate(invalid="ignore"):  # a diverged state propagates instead of raising
+        assert np.isnan(robot.integrate(q[0, 0], np.full(robot.nv, np.nan))).any()
+    with pytest.raises(ShapeError):
+        robot.integrate(q, v[..., :1])
+    with pytest.raises(ShapeError, match="leading"):
+        robot.difference(q[:2], q1)
+
+
+@pytest.mark.parametrize("name", ["cartpole", "double_pendulum_continuous"])
+def test_rk4_step_is_exact_for_constant_acceleration_on_the_manifold(name, rng):
+    robot = sysid.load_robot(name)
+    q = robot.integrate(robot.neutral(), rng.normal(size=(5, robot.nv)))
+    qd, a, h = rng.normal(size=(5, robot.nv)), rng.normal(size=(5, robot.nv)), 0.05
+    q1, qd1 = robot.rk4_step(q, qd, lambda q_, qd_: a, h)  # RK4 integrates a quadratic motion exactly
+    np.testing.assert_allclose(robot.difference(q, q1), h * qd + 0.5 * h**2 * a, atol=1e-14)
+    np.testing.assert_allclose(qd1, qd + h * a, atol=1e-14)
+    if robot.nq != robot.nv:  # continuous joints stay on their circle
+        np.testing.assert_allclose(np.linalg.norm(q1.reshape(5, -1, 2), axis=-1), 1.0, atol=1e-14)
+    # a real step: the energy of a free motion is kept to O(h^5) per step
+    q2, qd2 = q, 0.3 * qd
+    e0 = robot.kinetic_energy(q2, qd2) + robot.potential_energy(q2)
+    for _ in range(20):
+        q2, qd2 = robot.rk4_step(q2, qd2, lambda x, y: robot.forward_dynamics(x, y, np.zeros_like(y)), 1e-3)
+    np.testing.assert_allclose(robot.kinetic_energy(q2, qd2) + robot.potential_energy(q2), e0, rtol=1e-9, atol=1e-9)
+
+
+def test_public_checks_name_the_problem(reacher):
+    np.testing.assert_array_equal(reacher.check_positions([[0.1, 0.2]]), [[0.1, 0.2]])
+    with pytest.raises(ShapeError, match=r"q must have shape \(\.\.\., 2\)"):
+        reacher.check_positions(np.zeros(3))
+    with pytest.raises(ShapeError, match="qd contains NaN"):
+        reacher.check_velocities(np.array([0.0, np.nan]))
+
+
 def test_reacher_reproduces_reference_data(reacher, reference_data):
     data = np.load(reference_data / "delan_characters.npz", allow_pickle=False)
     for c in data["labels"]:
@@ -141,7 +198,7 @@ def test_cartpole_matches_textbook_equations(cartpole, rng):
 def test_robot_pickles_after_parallel_calls(cartpole, rng):
     import pickle
 
-    q, qd, qdd = random_state(cartpole, rng, 200)  # builds the thread pool, which cannot be pickled
+    q, qd, qdd = random_states(cartpole, 200, rng)  # builds the thread pool, which cannot be pickled
     tau = cartpole.inverse_dynamics(q, qd, qdd)
     clone = pickle.loads(pickle.dumps(cartpole))
     np.testing.assert_array_equal(clone.inverse_dynamics(q, qd, qdd), tau)

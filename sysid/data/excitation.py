@@ -241,8 +241,8 @@ def regressor_condition(robot: Robot, q: np.ndarray, qd: np.ndarray, qdd: np.nda
 
 
 def optimize_coefficients(robot: Robot, c: FourierCoefficients, t_check: np.ndarray, t_fit: np.ndarray,
-                          columns: np.ndarray, max_evals: int = 200,
-                          margin: float = _MARGIN) -> tuple[FourierCoefficients, int]:
+                          columns: np.ndarray, max_evals: int = 200, margin: float = _MARGIN,
+                          status: Callable[[str], None] | None = None) -> tuple[FourierCoefficients, int]:
     """Minimize ``log10 cond`` of the stacked regressor over the coefficients (Powell, ``max_evals``).
 
     Every candidate is first rescaled to the position and velocity limits (:func:`scale_to_limits` without
@@ -255,6 +255,9 @@ def optimize_coefficients(robot: Robot, c: FourierCoefficients, t_check: np.ndar
         t_fit: times where the regressor is stacked [s] (a subsample of the trajectory).
         columns: base columns of the regressor.
         max_evals: objective evaluations allowed.
+        margin: fraction of each limit kept free.
+        status: called with a short progress message (``"optimizing: evaluation k/max_evals"``) before each
+            evaluation.
 
     Returns:
         ``(best coefficients (kinematically scaled), evaluations used)``.
@@ -271,6 +274,8 @@ def optimize_coefficients(robot: Robot, c: FourierCoefficients, t_check: np.ndar
     def objective(x: np.ndarray) -> float:
         nonlocal n_evals
         n_evals += 1
+        if status is not None:
+            status(f"optimizing: evaluation {n_evals}/{int(max_evals)}")
         z, zd, zdd = fourier_series(unpack(x), t_fit)
         cond, _ = regressor_condition(robot, _to_q(robot, z), zd, zdd, columns)
         return math.log10(cond) if np.isfinite(cond) else 1e3
@@ -300,7 +305,8 @@ def _check_args(robot: Robot, count: int, duration: float, rate: float, harmonic
 
 def generate_excitation_trajectory(robot: Robot, seed: int | list[int] = 0, duration: float = 10.0,
                                    rate: float = 100.0, harmonics: int = 5, optimize: bool = False,
-                                   max_evals: int = 200, fit_samples: int = 100) -> ExcitationResult:
+                                   max_evals: int = 200, fit_samples: int = 100,
+                                   status: Callable[[str], None] | None = None) -> ExcitationResult:
     """One Fourier excitation trajectory within the robot's limits.
 
     Args:
@@ -312,6 +318,9 @@ def generate_excitation_trajectory(robot: Robot, seed: int | list[int] = 0, dura
         optimize: optimize the coefficients for the regressor's condition number.
         max_evals: objective evaluations of the optimizer.
         fit_samples: samples of the stacked regressor used while optimizing.
+        status: called with a short message as each phase starts (scaling, base columns, each optimizer
+            evaluation, final condition number): on a robot with many joints the stacked regressor's QR
+            and SVD take most of the time.
 
     Returns:
         :class:`ExcitationResult`; the trajectory's ``info`` holds the coefficients and condition numbers.
@@ -327,19 +336,25 @@ def generate_excitation_trajectory(robot: Robot, seed: int | list[int] = 0, dura
     n_fit = max(int(fit_samples), 2 * 10 * robot.nbodies // max(robot.nv, 1))
     t_fit = np.linspace(0.0, duration, n_fit, endpoint=False)
 
+    say = status or (lambda message: None)
+    nw = f"{T * robot.nv} x {10 * robot.nbodies}"
+    say("scaling to the limits")
     c = draw_coefficients(robot, rng, duration, int(harmonics))
     c, _ = scale_to_limits(robot, c, t_check)
     z, zd, zdd = fourier_series(c, t)
+    say(f"base columns of the {nw} regressor")
     cond0, columns = regressor_condition(robot, _to_q(robot, z), zd, zdd)
     evals = 0
     if optimize:
-        c_opt, evals = optimize_coefficients(robot, c, t_check, t_fit, columns, max_evals=max_evals)
+        c_opt, evals = optimize_coefficients(robot, c, t_check, t_fit, columns, max_evals=max_evals, status=status)
         c_opt, _ = scale_to_limits(robot, c_opt, t_check)
         z2, zd2, zdd2 = fourier_series(c_opt, t)
+        say(f"condition number of the optimized {nw} regressor")
         cond2, _ = regressor_condition(robot, _to_q(robot, z2), zd2, zdd2, columns)
         if cond2 < cond0:
             c, z, zd, zdd = c_opt, z2, zd2, zdd2
     q = _to_q(robot, z)
+    say(f"final base columns and condition number ({nw})")
     cond, columns = regressor_condition(robot, q, zd, zdd)
     tau = robot.inverse_dynamics(q, zd, zdd)
     B = np.asarray(robot.actuation, dtype=float)
@@ -368,7 +383,8 @@ def generate_excitation(robot: Robot, count: int = 5, duration: float = 10.0, ra
         harmonics: Fourier harmonics ``H``.
         seed: base seed.
         optimize: optimize each trajectory for the regressor's condition number.
-        progress: show a rich progress bar.
+        progress: show a rich progress bar, with the phase of the current trajectory (see
+            :func:`generate_excitation_trajectory`'s ``status``).
         max_evals: objective evaluations per optimized trajectory.
         callback: called as ``callback(done, total)`` after each trajectory.
 
@@ -378,10 +394,11 @@ def generate_excitation(robot: Robot, count: int = 5, duration: float = 10.0, ra
     _check_args(robot, count, duration, rate, harmonics)
     results: list[ExcitationResult] = []
 
-    def run(advance: Callable[[], None]) -> None:
+    def run(advance: Callable[[], None], say: Callable[[int, str], None] | None) -> None:
         for i in range(int(count)):
+            status = None if say is None else (lambda message, i=i: say(i, message))
             results.append(generate_excitation_trajectory(robot, [int(seed), i], duration, rate, harmonics,
-                                                          optimize, max_evals))
+                                                          optimize, max_evals, status=status))
             advance()
             if callback is not None:
                 callback(i + 1, int(count))
@@ -391,9 +408,10 @@ def generate_excitation(robot: Robot, count: int = 5, duration: float = 10.0, ra
 
         with Progress(transient=True) as bar:
             tid = bar.add_task("Fourier excitation", total=int(count))
-            run(lambda: bar.advance(tid))
+            run(lambda: bar.advance(tid),
+                lambda i, message: bar.update(tid, description=f"Fourier excitation {i + 1}/{count}: {message}"))
     else:
-        run(lambda: None)
+        run(lambda: None, None)
     return Dataset.from_trajectories([r.trajectory for r in results], robot, generator="fourier_excitation",
                                      rate=float(rate), seed=int(seed), count=int(count), duration=float(duration),
                                      harmonics=int(harmonics), optimized=bool(optimize),
