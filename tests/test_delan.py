@@ -5,14 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from conftest import random_states
 
 from sysid.data.dataset import Dataset, Trajectory
 from sysid.errors import ModelError, ShapeError
 from sysid.identifiers.base import NotAvailable, load_model
 from sysid.identifiers.delan import DELAN_DEFAULTS, MODES, DeLaN, DeLaNModel, _build_module, _loss_fn
 from sysid.identifiers.delan_net import ACTIVATIONS, LagrangianNet
-
-from conftest import random_states
 
 SMOOTH = ["tanh", "softplus", "elu", "sin"]
 

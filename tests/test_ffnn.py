@@ -5,13 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from conftest import random_states
 
 from sysid.data.dataset import Dataset, Trajectory
 from sysid.errors import ModelError, ShapeError
 from sysid.identifiers.base import NotAvailable, load_model
 from sysid.identifiers.ffnn import FFNN_DEFAULTS, FeedForward, FeedForwardModel
-
-from conftest import random_states
 
 
 def _data(robot, n, rng, underactuated=False):

@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import random_states
 
 import sysid
 from sysid.data.dataset import Dataset, Trajectory
@@ -17,8 +18,6 @@ from sysid.identifiers.linear import LinearModel, LinearRegression
 from sysid.robot import check_inertia
 from sysid.robot.regression import (RANK_TOL, build_base, build_problem, build_regressor, friction_columns,
                                    parameter_names, stacked_regressor, structural_rank)
-
-from conftest import random_states
 
 
 def inverse_data(robot, n, seed, friction=None):

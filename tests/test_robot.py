@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import random_states
 
 import sysid
 from sysid.errors import ShapeError
-
-from conftest import random_states
 
 ROBOTS = ["reacher", "cartpole", "ur5", "panda"]
 

@@ -221,7 +221,9 @@ def regressor_condition(robot: Robot, q: np.ndarray, qd: np.ndarray, qdd: np.nda
 
     Args:
         robot: a :class:`sysid.Robot`.
-        q: ``(T, nq)``; qd, qdd: ``(T, nv)``.
+        q: ``(T, nq)`` positions.
+        qd: ``(T, nv)`` velocities.
+        qdd: ``(T, nv)`` accelerations.
         columns: base columns to use; ``None`` finds them (sorted) with
             :func:`sysid.robot.regression.build_base`.
 

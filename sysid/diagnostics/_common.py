@@ -137,7 +137,8 @@ def simulate(forward: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
     Args:
         forward: batched forward dynamics ``(B, nq), (B, nv), (B, nu) -> (B, nv)``.
         robot: gives the configuration space.
-        q0: ``(B, nq)`` initial positions; qd0: ``(B, nv)`` initial velocities.
+        q0: ``(B, nq)`` initial positions.
+        qd0: ``(B, nv)`` initial velocities.
         inputs: ``(K, B, nu)`` inputs per interval.
         intervals: ``(K,)`` interval lengths [s].
         substeps: RK4 steps per interval.

@@ -141,8 +141,11 @@ def build_regressor(robot: Robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
 
     Args:
         robot: the robot.
-        q: ``(..., nq)`` positions; qd, qdd: ``(..., nv)`` velocities and accelerations.
-        friction, friction_eps: see :func:`friction_columns`.
+        q: ``(..., nq)`` positions.
+        qd: ``(..., nv)`` velocities.
+        qdd: ``(..., nv)`` accelerations.
+        friction: the friction model, see :func:`friction_columns`.
+        friction_eps: the Coulomb smoothing, see :func:`friction_columns`.
     """
     Y = inertial_columns(robot, q, qd, qdd)
     F = friction_columns(np.broadcast_to(np.asarray(qd, dtype=float), Y.shape[:-1]), friction, friction_eps)
@@ -189,9 +192,12 @@ def build_problem(robot: Robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, 
 
     Args:
         robot: the robot.
-        q, qd, qdd: the states.
+        q: ``(N, nq)`` positions.
+        qd: ``(N, nv)`` velocities.
+        qdd: ``(N, nv)`` accelerations.
         tau: ``(N, nv)`` targets [N m or N].
-        friction, friction_eps: see :func:`friction_columns`.
+        friction: the friction model, see :func:`friction_columns`.
+        friction_eps: the Coulomb smoothing, see :func:`friction_columns`.
         joint_weights: ``(nv,)`` positive weights of each joint's rows (default all ones).
 
     Raises:

@@ -134,8 +134,10 @@ class Robot:
 
     def _inputs(self, *args: tuple[np.ndarray, int, str], finite: bool = True
                 ) -> tuple[tuple[int, ...], list[np.ndarray]]:
-        """Validate inputs (``finite``: also refuse NaN/inf), broadcast their leading dimensions, flatten them
-        to ``(N, size)``."""
+        """Validate inputs, broadcast their leading dimensions, flatten them to ``(N, size)``.
+
+        ``finite``: also refuse NaN and infinite values.
+        """
         arrays = [self._check(x, n, w) if finite else self._shape(x, n, w) for x, n, w in args]
         lead = self._lead(arrays, [w for _, _, w in args])
         flat = [np.ascontiguousarray(np.broadcast_to(a, lead + a.shape[-1:]).reshape(-1, a.shape[-1]))
@@ -326,7 +328,8 @@ class Robot:
         ``[-pi, pi]``. Non-finite values propagate, as in :meth:`integrate`.
 
         Args:
-            q0, q1: configurations, ``(..., nq)``, whose leading dimensions broadcast.
+            q0: configurations, ``(..., nq)``.
+            q1: configurations, ``(..., nq)``; the leading dimensions broadcast with ``q0``'s.
 
         Returns:
             ``(..., nv)`` [rad or m].
