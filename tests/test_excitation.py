@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 import sysid
-from sysid.data.excitation import (FourierCoefficients, base_columns, fourier_series, generate_excitation,
+from sysid.data.excitation import (FourierCoefficients, fourier_series, generate_excitation,
                                    generate_excitation_trajectory, joint_ranges)
 from sysid.errors import DatasetError
+from sysid.robot.regression import build_base, stacked_regressor
 
 
 @pytest.fixture(scope="module")
@@ -70,11 +71,27 @@ def test_optimization_improves_condition_number(reacher):
 
 def test_base_columns_drop_unidentifiable(reacher):
     res = generate_excitation_trajectory(reacher, seed=0, duration=5.0, rate=50.0)
-    W = reacher.regressor(res.trajectory.q, res.trajectory.qd, res.trajectory.qdd).reshape(-1, 10 * reacher.nbodies)
-    cols = base_columns(W)
+    W = stacked_regressor(reacher, res.trajectory.q, res.trajectory.qd, res.trajectory.qdd)
+    assert W.shape == (250 * reacher.nv, 10 * reacher.nbodies)
+    cols = np.sort(build_base(W).base)
     assert len(cols) == np.linalg.matrix_rank(W) < W.shape[1]
     assert np.linalg.matrix_rank(W[:, cols]) == len(cols)
     np.testing.assert_array_equal(cols, res.columns)
+
+
+def test_status_reports_each_phase(reacher):
+    messages = []
+    res = generate_excitation_trajectory(reacher, seed=1, duration=2.0, rate=50.0, optimize=True, max_evals=5,
+                                         status=messages.append)
+    assert messages[0] == "scaling to the limits"
+    assert messages[1] == "base columns of the 200 x 20 regressor"
+    evaluations = [m for m in messages if m.startswith("optimizing: evaluation ")]
+    assert len(evaluations) == res.evaluations and evaluations[0] == "optimizing: evaluation 1/5"
+    assert messages[-1] == "final base columns and condition number (200 x 20)"
+    shown = []
+    ds = generate_excitation(reacher, count=2, duration=2.0, rate=50.0, progress=True,
+                             callback=lambda done, total: shown.append((done, total)))
+    assert shown == [(1, 2), (2, 2)] and ds.n_trajectories == 2
 
 
 def test_seeded(reacher):
