@@ -17,6 +17,10 @@ REACHER = (Path(__file__).resolve().parent.parent / "robots" / "reacher.urdf").r
 def test_every_listed_robot_loads():
     assert {"reacher", "cartpole", "double_pendulum", "ur5", "panda"} <= set(sysid.robot_names())
     for name in sysid.robot_names():
+        if name == "panda":  # its second finger mimics the first: refused rather than made independent
+            with pytest.raises(RobotError, match="'panda_finger_joint2' mimics joint 'panda_finger_joint1'"):
+                sysid.load_robot(name)
+            continue
         robot = sysid.load_robot(name)
         assert robot.nv >= 1 and robot.actuation.shape == (robot.nv, robot.nu)
 
@@ -63,7 +67,7 @@ def _write(tmp_path, text, name="bad.urdf"):
                              'iyy="-0.2" iyz="0" izz="0.2"'), "not positive semi-definite"),
         (lambda s: s.replace('iyy="0.21180418577981652" iyz="0" izz="0.21180418577981652"',
                              'iyy="0.01" iyz="0" izz="0.5"'), "triangle inequality"),
-        (lambda s: s.replace('value="0.0764525993883792"', 'value="abc"'), "malformed <mass>"),
+        (lambda s: s.replace('value="0.0764525993883792"', 'value="abc"'), "malformed <mass value='abc'>"),
         (lambda s: s.replace("</robot>", ""), "malformed URDF XML"),
         (lambda s: s.replace('type="revolute"', 'type="floating"', 1), "fixed-base"),
     ],
@@ -72,6 +76,85 @@ def test_bad_urdfs_get_one_clear_error(tmp_path, edit, message):
     with pytest.raises(RobotError, match=message) as info:
         sysid.load_robot(_write(tmp_path, edit(REACHER)))
     assert "\n" not in str(info.value)
+
+
+CARTPOLE = (Path(__file__).resolve().parent.parent / "robots" / "cartpole.urdf").read_text()
+_POLE_COM = '<origin xyz="0 0 0.5" rpy="0 0 0"/>'
+_EXTRA_JOINT = ('<joint name="j4" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
+                '<axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>')
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        # urdfdom drops these inertials with a printed warning: the pole would be massless, H singular
+        (lambda s: s.replace(_POLE_COM, '<origin xyz="0 0 nan" rpy="0 0 0"/>'), "<origin xyz='0 0 nan'>"),
+        (lambda s: s.replace(_POLE_COM, '<origin xyz="0 0 0.5" rpy="inf 0 0"/>'), "rpy='inf 0 0'"),
+        (lambda s: s.replace('<mass value="0.2"/>', '<mass value="1e400"/>'), "too large"),
+        (lambda s: s.replace('<mass value="0.2"/>', '<mass value="0.2 "/>'), "<mass value='0.2 '>"),
+        (lambda s: s.replace('<mass value="0.2"/>', '<mass value="0_2"/>'), "<mass value='0_2'>"),
+        (lambda s: s.replace('<mass value="0.2"/>', ''), "has no <mass"),
+        (lambda s: s.replace('ixx="0.016666666666666666" ixy="0" ', 'ixx="0.016666666666666666" '),
+         "lacks ixy"),
+        # XML turns the tab into a space, urdfdom does not: its own error line is raised
+        (lambda s: s.replace(_POLE_COM, '<origin xyz="0 0\t0.5" rpy="0 0 0"/>'), "Unable to parse component"),
+        (lambda s: s.replace(_POLE_COM, '<origin xyz="0 0.5" rpy="0 0 0"/>'), "expected 3 decimal numbers"),
+        # accepted by Pinocchio today, with wrong physics
+        (lambda s: s.replace('<axis xyz="0 1 0"/>', '<axis xyz="0 0 0"/>'), "'pole_hinge' has a zero axis"),
+        (lambda s: s.replace('lower="-3.0" upper="3.0"', 'lower="3.0" upper="-3.0"'),
+         "'slider': limit lower=3 is greater than upper=-3"),
+        (lambda s: s.replace('velocity="10.0"', 'velocity="-10.0"'), "limit velocity=-10 is negative"),
+        (lambda s: s.replace('<mass value="0.2"/>', '<mass value="1e300"/>'), r"H\(q\) is singular"),
+        (lambda s: s.replace('<mass value="0.2"/>', '<mass value="0"/>').replace(
+            'ixx="0.016666666666666666" ixy="0" ixz="0" iyy="0.016666666666666666" iyz="0" izz="1e-06"',
+            'ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"'), "singular .* along joint 'pole_hinge'"),
+        (lambda s: s.replace('<axis xyz="0 1 0"/>', '<axis xyz="0 1 0"/><mimic joint="slider"/>'),
+         "joint 'pole_hinge' mimics joint 'slider'; mimic joints are not supported"),
+        (lambda s: s.replace("</robot>", _EXTRA_JOINT.format(parent="cart", child="pole")),
+         "link 'pole' has two parents: joints 'pole_hinge' and 'j4'"),
+        (lambda s: s.replace("</robot>", _EXTRA_JOINT.format(parent="tip", child="rail")),
+         "closed kinematic loop 'rail' -> 'cart' -> 'pole' -> 'tip' -> 'rail'"),
+        (lambda s: s.replace('<link name="tip"/>', '<link name="tip"/><link name="tip"/>'),
+         "two <link> elements are named 'tip'"),
+        (lambda s: s.replace('name="pole_hinge" type', 'name="" type'), "a <joint> has no name"),
+        (lambda s: s.replace('<link name="tip"/>', '<link name="tip"/><link name="stray"/>'),
+         "2 separate trees"),
+        (lambda s: s.replace('<parent link="pole"/>', '<parent link="nolink"/>'),
+         "joint 'tip_joint' names parent link 'nolink', which is not defined"),
+        (lambda s: s.replace('<axis xyz="0 1 0"/>', '<axis xyz="0 1 0"/><axis xyz="1 0 0"/>'),
+         "has 2 <axis> elements"),
+    ],
+)
+def test_what_urdfdom_and_pinocchio_let_through_is_refused(tmp_path, edit, message):
+    text = edit(CARTPOLE)
+    assert text != CARTPOLE
+    with pytest.raises(RobotError, match=message) as info:
+        sysid.load_robot(_write(tmp_path, text))
+    assert "\n" not in str(info.value)
+
+
+def test_a_non_unit_axis_is_normalized(tmp_path):
+    robot = sysid.load_robot(_write(tmp_path, CARTPOLE.replace('<axis xyz="0 1 0"/>', '<axis xyz="0 5 0"/>')))
+    q = np.array([0.3, 0.7])
+    np.testing.assert_allclose(robot.mass_matrix(q), sysid.load_robot("cartpole").mass_matrix(q), rtol=1e-12)
+
+
+def test_urdfdom_errors_are_not_ignored(tmp_path, monkeypatch):
+    """An error urdfdom prints but then ignores (here: an unparsable inertial the XML checks let pass,
+    simulated by skipping them) is raised, with urdfdom's line."""
+    from sysid.robot import loading
+
+    monkeypatch.setattr(loading, "_check_link", lambda path, link: None)
+    with pytest.raises(RobotError, match="mass \\[abc\\] is not a float"):
+        sysid.load_robot(_write(tmp_path, CARTPOLE.replace('<mass value="0.2"/>', '<mass value="abc"/>')))
+
+
+def test_a_directory_is_not_called_missing(tmp_path):
+    folder = tmp_path / "arm.urdf"
+    folder.mkdir()
+    for spec in (folder, tmp_path):
+        with pytest.raises(RobotError, match="is a directory, not a URDF file"):
+            sysid.load_robot(spec)
 
 
 def test_massless_frames_are_fine(tmp_path):

@@ -8,7 +8,7 @@ import pytest
 import sysid
 from sysid.errors import ShapeError
 
-ROBOTS = ["reacher", "cartpole", "ur5", "panda"]
+ROBOTS = ["reacher", "cartpole", "ur5", "xarm7"]  # panda: its mimic finger joint is refused
 
 
 def random_state(robot: sysid.Robot, rng: np.random.Generator, n: int):

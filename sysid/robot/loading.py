@@ -1,13 +1,31 @@
 """Load a robot by name or URDF path: :func:`load_robot`.
 
-A URDF is read twice: once as XML by sysid, to check what Pinocchio would silently accept (malformed
-XML, floating joints, physically invalid inertias, the ``<passive joint="..."/>`` declarations), and once
-by Pinocchio, which builds the model.
+A URDF is read twice: once as XML by sysid, to check what Pinocchio and urdfdom would silently accept,
+and once by Pinocchio, which builds the model. sysid refuses, each with a one-line :class:`RobotError`:
+
+* malformed XML, a root element other than ``<robot>``, floating or planar joints, mimic joints (they would
+  be treated as independent);
+* links or joints without a name, or named twice; a joint whose parent or child link does not exist; a
+  link with two parents; a closed kinematic loop; several root links;
+* any ``<origin>``, ``<axis>``, ``<limit>``, ``<dynamics>``, ``<mass>`` or ``<inertia>`` number that is
+  not a finite decimal number urdfdom can parse (urdfdom drops an unparsable ``<inertial>`` with a warning,
+  leaving a massless link); an element given twice where urdfdom reads only the first;
+* a zero (or nearly zero, norm below 1e-6) joint axis; an axis that is not of unit length is fine, Pinocchio
+  normalizes it;
+* ``lower > upper``, or a negative effort or velocity limit;
+* physically invalid inertial parameters (:func:`check_inertia`);
+* a model whose joint-space inertia matrix ``H(q)`` is not positive definite and finite at the neutral
+  and a few other configurations (a joint that moves no mass, or masses of absurdly different scales).
+
+Anything urdfdom reports as an error while Pinocchio builds the model is refused too, with urdfdom's line.
 """
 
 from __future__ import annotations
 
 import hashlib
+import os
+import re
+import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from pathlib import Path
@@ -23,6 +41,18 @@ from sysid.robot.robot import Robot
 __all__ = ["load_robot", "resolve_urdf", "urdf_hash", "check_inertia"]
 
 _TOL = 1e-12
+#: a number as urdfdom's parser accepts it (a C++ stream read to the end): no spaces, no ``nan``/``inf``, no
+#: hex or ``_`` separators.
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+_MIN_AXIS_NORM = 1e-6
+_H_RCOND = 1e-12  # smallest accepted lambda_min(H) / lambda_max(H)
+_H_STATES = 3  # random configurations (besides the neutral one) at which H is checked
+#: per element, its numeric attributes and how many numbers each holds.
+_NUMERIC = {"origin": {"xyz": 3, "rpy": 3}, "axis": {"xyz": 3},
+            "limit": {"lower": 1, "upper": 1, "effort": 1, "velocity": 1},
+            "dynamics": {"damping": 1, "friction": 1}, "mass": {"value": 1},
+            "inertia": {k: 1 for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}}
+_MOVING = ("revolute", "continuous", "prismatic")
 
 
 def urdf_hash(text: str) -> str:
@@ -45,6 +75,8 @@ def resolve_urdf(spec: str | Path) -> tuple[str, Path]:
         raise RobotError(f"robot {text!r} has a floating base; sysid supports fixed-base robots only")
     path = Path(text).expanduser()
     if path.suffix.lower() == ".urdf" or path.exists() or "/" in text:
+        if path.is_dir():
+            raise RobotError(f"{path} is a directory, not a URDF file")
         if not path.is_file():
             raise RobotError(f"URDF file not found: {path}")
         return path.stem, path
@@ -93,28 +125,195 @@ def _read_urdf(path: Path) -> tuple[str, ET.Element]:
     return text, root
 
 
+def _numbers(where: str, el: ET.Element, attr: str, count: int) -> list[float] | None:
+    """The ``count`` finite numbers of ``el``'s attribute ``attr`` (None when it is absent)."""
+    raw = el.get(attr)
+    if raw is None:
+        return None
+    parts = raw.split(" ") if count > 1 else [raw]
+    parts = [p for p in parts if p] if count > 1 else parts
+    if len(parts) != count or not all(_NUMBER.fullmatch(p) for p in parts):
+        raise RobotError(f"{where}: malformed <{el.tag} {attr}={raw!r}>: expected {count} decimal number"
+                         f"{'s separated by spaces' if count > 1 else ''}")
+    values = [float(p) for p in parts]
+    if not all(np.isfinite(values)):
+        raise RobotError(f"{where}: <{el.tag} {attr}={raw!r}>: the number is too large (not finite)")
+    return values
+
+
+def _single(where: str, parent: ET.Element, tag: str) -> ET.Element | None:
+    """``parent``'s one child ``tag`` (None if absent); its numeric attributes checked finite."""
+    found = parent.findall(tag)
+    if len(found) > 1:
+        raise RobotError(f"{where} has {len(found)} <{tag}> elements; urdfdom would read only the first")
+    if not found:
+        return None
+    for attr, count in _NUMERIC.get(tag, {}).items():
+        _numbers(where, found[0], attr, count)
+    return found[0]
+
+
+def _names(path: Path, root: ET.Element, tag: str) -> list[str]:
+    names = []
+    for el in root.findall(tag):
+        name = el.get("name")
+        if not name or not name.strip():
+            raise RobotError(f"{path}: a <{tag}> has no name")
+        if name in names:
+            raise RobotError(f"{path}: two <{tag}> elements are named {name!r}")
+        names.append(name)
+    return names
+
+
+def _check_tree(path: Path, root: ET.Element, links: list[str]) -> None:
+    """Refuse unknown links, a link with two parents, closed loops and several roots."""
+    parent_of: dict[str, tuple[str, str]] = {}  # child link -> (joint, parent link)
+    for joint in root.findall("joint"):
+        name = joint.get("name")
+        ends = {}
+        for tag in ("parent", "child"):
+            els = joint.findall(tag)
+            if len(els) != 1 or not els[0].get("link"):
+                raise RobotError(f"{path}: joint {name!r} needs exactly one <{tag} link=\"...\"/>")
+            ends[tag] = els[0].get("link")
+            if ends[tag] not in links:
+                raise RobotError(f"{path}: joint {name!r} names {tag} link {ends[tag]!r}, which is not defined")
+        child = ends["child"]
+        if child in parent_of:
+            raise RobotError(f"{path}: link {child!r} has two parents: joints {parent_of[child][0]!r} and "
+                             f"{name!r} (a closed kinematic chain; sysid needs a tree)")
+        parent_of[child] = (name, ends["parent"])
+    for start in links:
+        seen, link = [start], start
+        while link in parent_of:
+            link = parent_of[link][1]
+            if link in seen:
+                loop = seen[seen.index(link):]
+                chain = " -> ".join(map(repr, [loop[0], *loop[:0:-1], loop[0]]))  # parent to child
+                raise RobotError(f"{path}: closed kinematic loop {chain} (sysid needs a tree)")
+            seen.append(link)
+    roots = [link for link in links if link not in parent_of]
+    if len(roots) != 1:
+        raise RobotError(f"{path}: the links form {len(roots)} separate trees (roots {roots[:4]}); "
+                         "a URDF needs exactly one root link")
+
+
+def _check_joint(path: Path, joint: ET.Element) -> None:
+    name, kind = joint.get("name"), joint.get("type")
+    where = f"{path}: joint {name!r}"
+    if kind in ("floating", "planar"):
+        raise RobotError(f"{where} is {kind}; sysid supports fixed-base robots with 1-DoF joints only")
+    if joint.find("mimic") is not None:
+        raise RobotError(f"{where} mimics joint {joint.find('mimic').get('joint')!r}; mimic joints are not "
+                         "supported (sysid would treat them as independent): remove the <mimic> element to "
+                         "model it as an independent joint")
+    _single(where, joint, "origin")
+    _single(where, joint, "dynamics")
+    axis = _single(where, joint, "axis")
+    if kind in _MOVING and axis is not None:
+        xyz = _numbers(where, axis, "xyz", 3)
+        if xyz is not None and np.linalg.norm(xyz) < _MIN_AXIS_NORM:
+            raise RobotError(f"{where} has a zero axis {axis.get('xyz')!r} (its norm must be at least "
+                             f"{_MIN_AXIS_NORM:g}; Pinocchio normalizes it)")
+    limit = _single(where, joint, "limit")
+    if limit is not None:
+        lower, upper = (_numbers(where, limit, k, 1) for k in ("lower", "upper"))
+        lo, hi = (lower or [0.0])[0], (upper or [0.0])[0]
+        if kind in ("revolute", "prismatic") and lo > hi:
+            raise RobotError(f"{where}: limit lower={lo:g} is greater than upper={hi:g}")
+        for key in ("effort", "velocity"):
+            value = _numbers(where, limit, key, 1)
+            if value is not None and value[0] < 0:
+                raise RobotError(f"{where}: limit {key}={value[0]:g} is negative")
+
+
+def _check_link(path: Path, link: ET.Element) -> None:
+    name = link.get("name")
+    where = f"{path}: link {name!r}"
+    inertial = _single(where, link, "inertial")
+    if inertial is None:
+        return
+    where += " <inertial>"
+    _single(where, inertial, "origin")
+    mass_el, inertia_el = _single(where, inertial, "mass"), _single(where, inertial, "inertia")
+    if mass_el is None or mass_el.get("value") is None:
+        raise RobotError(f"{where} has no <mass value=\"...\"/> (urdfdom would drop the link's inertia)")
+    if inertia_el is None:
+        raise RobotError(f"{where} has no <inertia .../> (urdfdom would drop the link's inertia)")
+    keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+    absent = [k for k in keys if inertia_el.get(k) is None]
+    if absent:
+        raise RobotError(f"{where}: <inertia> lacks {', '.join(absent)} (urdfdom would drop the link's inertia)")
+    v = {k: _numbers(where, inertia_el, k, 1)[0] for k in keys}
+    inertia = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
+                        [v["ixz"], v["iyz"], v["izz"]]])
+    check_inertia(name, _numbers(where, mass_el, "value", 1)[0], inertia)
+
+
 def _validate(path: Path, root: ET.Element) -> list[str]:
-    """Check the URDF's links and joints; return the joints declared passive."""
-    for joint in root.iter("joint"):
-        if joint.get("type") in ("floating", "planar"):
-            raise RobotError(f"{path}: joint {joint.get('name')!r} is {joint.get('type')}; "
-                             "sysid supports fixed-base robots with 1-DoF joints only")
-    for link in root.iter("link"):
-        inertial = link.find("inertial")
-        if inertial is None:
-            continue
-        name = link.get("name", "?")
-        mass_el, inertia_el = inertial.find("mass"), inertial.find("inertia")
-        try:
-            mass = float(mass_el.get("value")) if mass_el is not None else 0.0
-            keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
-            v = {k: float(inertia_el.get(k, 0.0)) if inertia_el is not None else 0.0 for k in keys}
-        except (TypeError, ValueError):
-            raise RobotError(f"{path}: link {name!r} has a malformed <mass> or <inertia> value") from None
-        inertia = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
-                            [v["ixz"], v["iyz"], v["izz"]]])
-        check_inertia(name, mass, inertia)
+    """Check the URDF's links, joints and tree (see the module docstring); return the joints declared passive.
+
+    Raises:
+        RobotError: the first problem found, in one line naming the link or joint.
+    """
+    links = _names(path, root, "link")
+    _names(path, root, "joint")
+    for joint in root.findall("joint"):
+        _check_joint(path, joint)
+    _check_tree(path, root, links)
+    for link in root.findall("link"):
+        _check_link(path, link)
     return [p.get("joint", "") for p in root.iter("passive")]
+
+
+def _build(path: Path, text: str) -> pin.Model:
+    """Pinocchio's model of ``text``; urdfdom's errors (printed on stderr, some of them then ignored) are
+    captured and raised as a :class:`RobotError`."""
+    with tempfile.TemporaryFile() as log:
+        saved = os.dup(2)
+        try:
+            os.dup2(log.fileno(), 2)
+            try:
+                model, failure = pin.buildModelFromXML(text), None
+            except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError for bad URDFs
+                model, failure = None, str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        log.seek(0)
+        errors = [line.strip()[len("Error:"):].strip() for line in log.read().decode(errors="replace").splitlines()
+                  if line.strip().startswith("Error:")]
+    if errors:
+        raise RobotError(f"Pinocchio cannot build a model from {path}: {errors[0]}")
+    if model is None:
+        raise RobotError(f"Pinocchio cannot build a model from {path}: {failure}")
+    return model
+
+
+def _check_model(path: Path, model: pin.Model) -> None:
+    """Every body's inertia valid and ``H(q)`` finite and positive definite at a few configurations."""
+    names = list(model.names)
+    for i in range(1, model.njoints):
+        inertia = model.inertias[i]
+        if not np.all(np.isfinite(inertia.lever)):
+            raise RobotError(f"{path}: the bodies moved by joint {names[i]!r} have a non-finite centre of mass")
+        check_inertia(f"body of joint {names[i]}", inertia.mass, inertia.inertia)
+    data = model.createData()
+    rng = np.random.default_rng(0)
+    states = [pin.neutral(model)] + [pin.integrate(model, pin.neutral(model), rng.uniform(-1.0, 1.0, model.nv))
+                                     for _ in range(_H_STATES)]
+    for q in states:
+        H = pin.crba(model, data, q)
+        H = np.triu(H) + np.triu(H, 1).T
+        if not np.all(np.isfinite(H)):
+            raise RobotError(f"{path}: the inertia matrix H(q) is not finite (numbers too large)")
+        eig, vec = np.linalg.eigh(H)
+        if not eig[-1] > 0 or eig[0] < _H_RCOND * eig[-1]:
+            by_v = {model.joints[i].idx_v: names[i] for i in range(1, model.njoints)}
+            joint = by_v[int(np.argmax(np.abs(vec[:, 0])))]
+            raise RobotError(f"{path}: the inertia matrix H(q) is singular (lambda_min / lambda_max = "
+                             f"{max(eig[0], 0.0) / max(eig[-1], 1e-300):.2g}), mostly along joint {joint!r}: "
+                             "a joint that moves no mass, or masses of very different scales")
 
 
 def load_robot(spec: str | Path, passive: Sequence[str] | None = None, name: str | None = None) -> Robot:
@@ -131,21 +330,20 @@ def load_robot(spec: str | Path, passive: Sequence[str] | None = None, name: str
         The :class:`Robot`, with actuation ``B`` selecting the actuated joints.
 
     Raises:
-        RobotError: unknown name, missing file, malformed XML, floating base, invalid inertia, unknown
-            passive joint.
+        RobotError: unknown name, missing file or a directory, malformed XML, floating base, mimic joint,
+            not a tree, non-finite or malformed numbers, zero axis, lower > upper, invalid inertia, singular
+            ``H(q)``, unknown passive joint (see the module docstring).
     """
     default_name, path = resolve_urdf(spec)
     text, root = _read_urdf(path)
     declared = _validate(path, root)
-    try:
-        model = pin.buildModelFromXML(text)
-    except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError for bad URDFs
-        raise RobotError(f"Pinocchio cannot build a model from {path}: {str(exc).splitlines()[0]}") from None
+    model = _build(path, text)
     if model.nv == 0:
         raise RobotError(f"{path}: the robot has no moving joint")
     joint_names = list(model.names)[1:]
     if any(model.joints[i].nv != 1 for i in range(1, model.njoints)):
         raise RobotError(f"{path}: only 1-DoF joints (revolute, continuous, prismatic) are supported")
+    _check_model(path, model)
     passive_all = list(declared) + list(passive or [])
     unknown = [j for j in passive_all if j not in joint_names]
     if unknown:
