@@ -6,6 +6,7 @@ and exits with status 1, without a traceback.
 
 from __future__ import annotations
 
+import errno
 import os
 import sys
 from pathlib import Path
@@ -14,6 +15,7 @@ from typing import Annotated, Optional
 import rich
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from sysid.errors import SysidError
@@ -162,15 +164,59 @@ def report(run_dir: Annotated[Path, typer.Argument(help="a run directory written
     console.print(f"report: {report_from_run_dir(run_dir)}")
 
 
+_WRITE_ERRNOS = {errno.EROFS, errno.ENOSPC, errno.EDQUOT, errno.EFBIG}
+
+
+def _os_error_line(exc: OSError) -> str:
+    """One line for an OS error: ``cannot write runs/x: No space left on device``."""
+    what = "cannot write" if exc.errno in _WRITE_ERRNOS else "cannot access"
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    if exc.filename is None:
+        return f"{what} a file: {reason}"
+    target = f"{exc.filename}" + (f" -> {exc.filename2}" if exc.filename2 is not None else "")
+    return f"{what} {target}: {reason}"
+
+
+def _interrupt_of(exc: BaseException | None) -> KeyboardInterrupt | None:
+    """The KeyboardInterrupt behind ``exc`` (typer turns one into ``Exit(130)``), if any."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
 def main() -> None:
-    """Entry point: run the app, turning sysid errors into one line and exit status 1."""
+    """Entry point: run the app, turning user errors into one line on stderr.
+
+    Exit status 1 for a :class:`SysidError` and an OS error (read-only or full disk, a too long path, a
+    missing folder: ``error: cannot write <path>: <reason>``); 130 for Ctrl-C, with one line: the
+    interrupt's own message if it carries one (``interrupted; nothing written to runs/x``), else
+    ``interrupted``.
+    """
     try:
-        app()
+        try:
+            app()
+        except SystemExit as exc:  # typer exits 130 on a KeyboardInterrupt, with the interrupt chained
+            if exc.code != 130:
+                raise
+            raise _interrupt_of(exc) or KeyboardInterrupt() from None
     except SysidError as exc:
-        Console(stderr=True).print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+        _print_error(str(exc))
         sys.exit(1)
-    except KeyboardInterrupt:
+    except OSError as exc:
+        _print_error(_os_error_line(exc))
+        sys.exit(1)
+    except KeyboardInterrupt as exc:
+        print(str(exc).strip().splitlines()[0] if str(exc).strip() else "interrupted", file=sys.stderr, flush=True)
         sys.exit(130)
+
+
+def _print_error(message: str) -> None:
+    """``error: <message>`` on stderr, the message printed as is (rich markup such as ``[abc]`` escaped)."""
+    Console(stderr=True).print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
 
 
 if __name__ == "__main__":

@@ -113,3 +113,79 @@ def test_os_errors_name_the_target_not_the_temporary(tmp_path):
     with pytest.raises(OSError) as info:
         atomic_write_bytes(tmp_path / ("n" * 300), b"x")
     assert TMP_MARK not in str(info.value)
+
+
+# ---------------------------------------------------------------- the CLI boundary: one line per OS error, Ctrl-C
+def _sysid(cwd: Path, *args: str, code: str | None = None) -> subprocess.CompletedProcess:
+    """Run ``python -m sysid.cli *args`` (or ``code`` then ``main()``) in ``cwd``."""
+    cmd = [sys.executable, "-m", "sysid.cli", *args] if code is None else [sys.executable, "-c", code, *args]
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
+    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, env=env, timeout=120)
+
+
+def _one_error_line(proc: subprocess.CompletedProcess) -> str:
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 1 and len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    return lines[0]
+
+
+@pytest.mark.parametrize("out, expected", [
+    ("/proc/sysid-nowhere/d.parquet", "error: cannot access /proc/sysid-nowhere: No such file or directory"),
+    ("afile/d.parquet", "error: cannot access afile: Not a directory"),  # a folder that is a file
+    ("n" * 300 + ".parquet", "File name too long"),
+    ("/sys/d.parquet", "error: cannot access /sys/d.parquet: "),  # read-only sysfs (EACCES or EROFS), even as root
+])
+def test_os_errors_are_one_line(tmp_path, out, expected):
+    (tmp_path / "afile").write_text("x")
+    line = _one_error_line(_sysid(tmp_path, "generate", "double_pendulum", "--count", "1", "--out", out))
+    assert expected in line
+    assert sorted(os.listdir(tmp_path)) == ["afile"]
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders; /sys above covers this")
+def test_a_read_only_folder_is_one_line(tmp_path):
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    folder.chmod(0o555)
+    try:
+        line = _one_error_line(_sysid(tmp_path, "generate", "double_pendulum", "--count", "1", "--out", "ro/d.parquet"))
+    finally:
+        folder.chmod(0o755)
+    assert line == "error: cannot access ro/d.parquet: Permission denied"
+
+
+_SLOW_GENERATE = """
+import sys, time
+import sysid.experiments.defaults as defaults
+from sysid import cli
+def slow(*args, **kwargs):
+    print("generating", flush=True)
+    {body}
+defaults.default_dataset = slow
+sys.argv = ["sysid", "generate", "double_pendulum", "--count", "1", "--out", "d.parquet"]
+cli.main()
+"""
+
+
+def test_ctrl_c_prints_interrupted_and_exits_130(tmp_path):
+    code = _SLOW_GENERATE.format(body="time.sleep(60)")
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-c", code], cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+    assert proc.stdout.readline().strip() == "generating"
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and err == "interrupted\n"
+    assert os.listdir(tmp_path) == []
+
+
+def test_an_interrupt_with_a_message_prints_it(tmp_path):
+    code = _SLOW_GENERATE.format(body="raise KeyboardInterrupt('interrupted; nothing written to d.parquet')")
+    proc = _sysid(tmp_path, code=code)
+    assert proc.returncode == 130 and proc.stderr == "interrupted; nothing written to d.parquet\n"
+
+
+def test_error_messages_are_printed_as_is(tmp_path):
+    """rich would read ``[bold]`` in a path as markup and drop it."""
+    line = _one_error_line(_sysid(tmp_path, "inspect", "[bold]arm.urdf"))
+    assert line == "error: URDF file not found: [bold]arm.urdf"
