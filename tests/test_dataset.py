@@ -117,3 +117,37 @@ def test_data_of_another_actuation_is_refused(tmp_path):
     with pytest.raises(DatasetError, match="drive joints"):
         Dataset.load(path, pendubot)
     assert Dataset.load(path, acrobot).meta["actuated_joints"] == ["joint2"]
+
+
+def test_times_must_increase_within_each_trajectory(cartpole):
+    ds = make(cartpole)
+    frame = ds.frame.copy()
+    rows = np.flatnonzero(frame["traj"].to_numpy() == 4)
+    frame.loc[rows[3], "t"], frame.loc[rows[4], "t"] = frame.loc[rows[4], "t"], frame.loc[rows[3], "t"]
+    with pytest.raises(DatasetError, match="trajectory 4: time t is not strictly increasing at sample 4 "
+                                           "\\(t = 0.2 then 0.15 s\\)") as info:
+        Dataset(frame, ds.meta)
+    assert "\n" not in str(info.value)
+    frame = ds.frame.copy()
+    frame.loc[rows[2], "t"] = frame.loc[rows[1], "t"]  # a repeated time stamp
+    with pytest.raises(DatasetError, match="trajectory 4: .* at sample 2"):
+        Dataset(frame, ds.meta)
+    shuffled = ds.frame.sample(frac=1.0, random_state=0)  # rows in any order, times shuffled within trajectories
+    with pytest.raises(DatasetError, match="not strictly increasing"):
+        Dataset(shuffled, ds.meta)
+    # trajectories interleaved row by row, each in time order, are fine
+    interleaved = ds.frame.sort_values(["t", "traj"], kind="stable")
+    assert Dataset(interleaved, ds.meta).n_trajectories == 9
+
+
+def test_trajectories_need_two_samples(cartpole, tmp_path):
+    ds = make(cartpole, T=2)
+    assert ds.n_trajectories == 9
+    first = ds.frame.drop_duplicates("traj")
+    with pytest.raises(DatasetError, match="trajectory 0 has 1 sample\\(s\\); each needs at least 2 .*; "
+                                           "9 trajectories are that short"):
+        Dataset(first, ds.meta)
+    with pytest.raises(DatasetError, match="trajectory 5 has 1 sample\\(s\\); each needs at least 2 \\(a time step"):
+        Dataset(ds.frame.drop(index=ds.frame.index[ds.frame["traj"] == 5][:1]), ds.meta)
+    with pytest.raises(DatasetError, match="trajectory 0 has 1 sample"):
+        make(cartpole, T=1)

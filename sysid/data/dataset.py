@@ -30,6 +30,9 @@ __all__ = ["Dataset", "Trajectory", "FIELDS"]
 FIELDS = {"q": "nq", "qd": "nv", "qdd": "nv", "tau": "nv", "u": "nu"}
 _META_KEY = b"sysid"
 _FORMAT = 1
+#: the fewest samples a trajectory may have: one time step, which the input-driven rollouts integrate over
+#: and the finite-difference diagnostics differentiate across.
+MIN_SAMPLES = 2
 
 
 @dataclass
@@ -72,7 +75,9 @@ class Dataset:
         meta: provenance; must hold ``robot``, ``nq``, ``nv``, ``nu``.
 
     Raises:
-        DatasetError: missing columns, non-finite values, or sizes that disagree with ``meta``.
+        DatasetError: missing columns, non-finite values, sizes that disagree with ``meta``, a trajectory
+            of fewer than :data:`MIN_SAMPLES` samples, or times ``t`` not strictly increasing within a
+            trajectory.
     """
 
     def __init__(self, frame: pd.DataFrame, meta: dict[str, Any]):
@@ -130,6 +135,26 @@ class Dataset:
             raise DatasetError(f"dataset has NaN or infinite values in columns {bad[:6]}")
         self.frame["traj"] = self.frame["traj"].astype(np.int64)
         self.frame["kind"] = self.frame["kind"].astype(str)
+        self._validate_times()
+
+    def _validate_times(self) -> None:
+        """Each trajectory has at least :data:`MIN_SAMPLES` samples and strictly increasing times ``t``."""
+        traj = self.frame["traj"].to_numpy()
+        order = np.argsort(traj, kind="stable")  # each trajectory's samples together, in file order
+        tr, t = traj[order], self.frame["t"].to_numpy(dtype=float)[order]
+        starts = np.flatnonzero(np.r_[True, tr[1:] != tr[:-1]])
+        counts = np.diff(np.r_[starts, len(tr)])
+        short = np.flatnonzero(counts < MIN_SAMPLES)
+        if len(short):
+            raise DatasetError(f"trajectory {tr[starts[short[0]]]} has {counts[short[0]]} sample(s); each needs at "
+                               f"least {MIN_SAMPLES} (a time step, for rollouts and finite differences)"
+                               + (f"; {len(short)} trajectories are that short" if len(short) > 1 else ""))
+        bad = np.flatnonzero((tr[1:] == tr[:-1]) & ~(np.diff(t) > 0)) + 1
+        if len(bad):
+            k = bad[0]
+            start = starts[np.searchsorted(starts, k, side="right") - 1]
+            raise DatasetError(f"trajectory {tr[k]}: time t is not strictly increasing at sample {k - start} "
+                               f"(t = {t[k - 1]:.6g} then {t[k]:.6g} s)")
 
     def check_robot(self, robot: Any) -> None:
         """Raise :class:`DatasetError` unless this dataset was made for ``robot`` (name, sizes, URDF hash)."""

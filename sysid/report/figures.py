@@ -18,10 +18,21 @@ from matplotlib.figure import Figure
 from sysid.diagnostics import DEFAULT_THRESHOLD, REFERENCE_LABEL, SPLIT_TERMS, split_terms
 
 __all__ = ["torque_figure", "split_figure", "eigenvalue_figure", "energy_figure", "rollout_figure",
-           "make_figures", "new_figure"]
+           "make_figures", "new_figure", "plain_text"]
 
 _TRUTH = dict(color="black", lw=2.0, alpha=0.6, label="truth")
 _FLOOR = 1e-16  # log-scale floor for exactly-zero errors
+
+
+def plain_text(text: Any) -> str:
+    """``text`` as matplotlib draws it literally: ``$`` escaped (no mathtext, so a joint named ``$\\frac{$``
+    cannot crash the figure) and a leading ``_`` protected (a legend would hide such a label)."""
+    text = str(text).replace("$", r"\$")
+    return "\u200b" + text if text.startswith("_") else text
+
+
+def _names(names: Sequence[Any]) -> str:
+    return ", ".join(plain_text(n) for n in names)
 
 
 def new_figure(nrows: int = 1, ncols: int = 1, width: float = 4.0, height: float = 2.6) -> tuple[Figure, np.ndarray]:
@@ -70,12 +81,12 @@ def torque_figure(models: Sequence[Any], dataset: Any, robot: Any, traj: int | N
         ax = axes[j, 0]
         ax.plot(t, u[:, j], **_TRUTH)
         for mname, p in preds.items():
-            ax.plot(t, p[:, j], color=colors[mname], lw=1.2, label=mname)
-        ax.set_ylabel(f"u[{name}]")
+            ax.plot(t, p[:, j], color=colors[mname], lw=1.2, label=plain_text(mname))
+        ax.set_ylabel(f"u[{plain_text(name)}]")
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("t [s]")
     axes[0, 0].legend(fontsize=7, ncol=min(4, len(preds) + 1), loc="upper right")
-    fig.suptitle(f"Predicted vs recorded actuator inputs (test trajectory {tid}, kind {dataset.frame['kind'].iloc[idx[0]]})")
+    fig.suptitle(f"Predicted vs recorded actuator inputs (test trajectory {tid}, kind {plain_text(dataset.frame['kind'].iloc[idx[0]])})")
     return fig
 
 
@@ -99,10 +110,10 @@ def split_figure(models: Sequence[Any], dataset: Any, robot: Any, traj: int | No
             for n, d in mine.items():
                 val = d[term][0]
                 if val is not None and val.shape == exact[term][0].shape:
-                    ax.plot(t, val[:, j], color=colors[n], lw=1.1, label=n)
-            title = f"{SPLIT_TERMS[term].split(' =')[0]} — {joint}"
+                    ax.plot(t, val[:, j], color=colors[n], lw=1.1, label=plain_text(n))
+            title = f"{SPLIT_TERMS[term].split(' =')[0]} — {plain_text(joint)}"
             if missing and j == 0:
-                title += f"\n(n/a: {', '.join(missing)})"
+                title += f"\n(n/a: {_names(missing)})"
             ax.set_title(title, fontsize=8)
             ax.grid(alpha=0.3)
             ax.tick_params(labelsize=7)
@@ -127,11 +138,11 @@ def eigenvalue_figure(eigenvalues: pd.DataFrame) -> Figure:
             vals = g["lambda_min"].to_numpy(dtype=float)
             vals = vals[np.isfinite(vals)]
             if len(vals):
-                ax.hist(vals, bins=40, histtype="step", lw=1.5, color=colors[n], label=n)
+                ax.hist(vals, bins=40, histtype="step", lw=1.5, color=colors[n], label=plain_text(n))
         ax.axvline(0.0, color="red", lw=1.0, ls="--")
         ax.set_xlabel("λ_min(Ĥ)")
         ax.set_ylabel("positions")
-        ax.set_title(f"{where}" + (f" (n/a: {', '.join(na)})" if na else ""), fontsize=9)
+        ax.set_title(f"{where}" + (f" (n/a: {_names(na)})" if na else ""), fontsize=9)
         ax.grid(alpha=0.3)
         if len(ok):
             ax.legend(fontsize=7)
@@ -156,7 +167,7 @@ def energy_figure(tables: dict[str, pd.DataFrame]) -> Figure:
         ax.plot(ref["t"], ref["power"], **{**_TRUTH, "label": "q̇ᵀτ"})
         for n, g in first.groupby("model", sort=False):
             g = g[g["method"] == g["method"].iloc[0]]  # the headline method of each model
-            ax.plot(g["t"], g["residual"], color=colors[n], lw=1.1, label=f"{n}: residual ({g['method'].iloc[0]})")
+            ax.plot(g["t"], g["residual"], color=colors[n], lw=1.1, label=plain_text(f"{n}: residual ({g['method'].iloc[0]})"))
         ax.set_title(f"power balance, test trajectory {tid}", fontsize=9)
         ax.legend(fontsize=7)
     else:
@@ -185,7 +196,7 @@ def energy_figure(tables: dict[str, pd.DataFrame]) -> Figure:
             ax.text(i, _FLOOR * 10, "n/a", ha="center", fontsize=8)
     ax.set_yscale("log")
     ax.set_ylim(bottom=_FLOOR)
-    ax.set_xticks(x, labels, rotation=20, fontsize=8)
+    ax.set_xticks(x, [plain_text(n) for n in labels], rotation=20, fontsize=8)
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3, axis="y")
     ax.set_title("energy consistency (lower is better)", fontsize=9)
@@ -209,7 +220,7 @@ def rollout_figure(rollout: pd.DataFrame, threshold: float = DEFAULT_THRESHOLD) 
                  else dict(color=colors[n], lw=1.0, alpha=0.8))
         for k, (tid, gt) in enumerate(g.groupby("traj", sort=False)):
             e = np.maximum(gt["error"].to_numpy(dtype=float), _FLOOR)
-            ax.plot(gt["t"], e, label=n if k == 0 else None, **style)
+            ax.plot(gt["t"], e, label=plain_text(n) if k == 0 else None, **style)
             if gt["status"].iloc[0] == "diverged":
                 last = np.flatnonzero(np.isfinite(e))
                 if len(last):
@@ -220,7 +231,7 @@ def rollout_figure(rollout: pd.DataFrame, threshold: float = DEFAULT_THRESHOLD) 
     ax.set_ylabel("‖q̂ − q‖ [rad or m]")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
-    ax.set_title("Rollouts driven by the recorded inputs" + (f" (no forward model: {', '.join(na)})" if na else ""),
+    ax.set_title("Rollouts driven by the recorded inputs" + (f" (no forward model: {_names(na)})" if na else ""),
                  fontsize=9)
     return fig
 
