@@ -129,13 +129,32 @@ class Dataset:
                                f"nu={self.meta['nu']})")
         if len(self.frame) == 0:
             raise DatasetError("dataset is empty")
-        numeric = self.frame[needed[2:]].to_numpy(dtype=float)
+        numeric = self._numbers(needed[2:])
         if not np.all(np.isfinite(numeric)):
             bad = sorted({needed[2 + j] for j in np.nonzero(~np.isfinite(numeric))[1]})
             raise DatasetError(f"dataset has NaN or infinite values in columns {bad[:6]}")
-        self.frame["traj"] = self.frame["traj"].astype(np.int64)
+        for j, col in enumerate(needed[2:]):
+            if self.frame[col].dtype != np.float64:
+                self.frame[col] = numeric[:, j]
+        traj = self._numbers(["traj"])[:, 0]
+        if not np.all(np.isfinite(traj) & (traj == np.round(traj)) & (np.abs(traj) < 2.0**53)):
+            raise DatasetError("dataset column 'traj' must hold integer trajectory ids")
+        self.frame["traj"] = traj.astype(np.int64)
         self.frame["kind"] = self.frame["kind"].astype(str)
         self._validate_times()
+
+    def _numbers(self, columns: list[str]) -> np.ndarray:
+        """``(N, len(columns))`` float values of ``columns``; a column holding non-numbers is a DatasetError."""
+        try:
+            return self.frame[columns].to_numpy(dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            for col in columns:
+                values = pd.to_numeric(self.frame[col], errors="coerce")
+                bad = self.frame[col][values.isna() & self.frame[col].notna()]
+                if len(bad):
+                    raise DatasetError(f"dataset column {col!r} holds non-numbers, e.g. {bad.iloc[0]!r} "
+                                       f"(row {bad.index[0]})") from None
+            raise DatasetError(f"dataset columns {columns[:6]} do not convert to numbers") from None
 
     def _validate_times(self) -> None:
         """Each trajectory has at least :data:`MIN_SAMPLES` samples and strictly increasing times ``t``."""
