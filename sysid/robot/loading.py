@@ -27,7 +27,8 @@ import os
 import re
 import tempfile
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -266,23 +267,36 @@ def _validate(path: Path, root: ET.Element) -> list[str]:
     return [p.get("joint", "") for p in root.iter("passive")]
 
 
-def _build(path: Path, text: str) -> pin.Model:
-    """Pinocchio's model of ``text``; urdfdom's errors (printed on stderr, some of them then ignored) are
-    captured and raised as a :class:`RobotError`."""
-    with tempfile.TemporaryFile() as log:
-        saved = os.dup(2)
+@contextmanager
+def _stderr_lines() -> Iterator[list[str]]:
+    """Capture what C++ code prints on file descriptor 2; the list is filled on exit (left empty where
+    descriptor 2 or a temporary file is unavailable: then nothing is captured)."""
+    lines: list[str] = []
+    try:
+        log, saved = tempfile.TemporaryFile(), os.dup(2)
+    except OSError:
+        yield lines
+        return
+    with log:
         try:
             os.dup2(log.fileno(), 2)
-            try:
-                model, failure = pin.buildModelFromXML(text), None
-            except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError for bad URDFs
-                model, failure = None, str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            yield lines
         finally:
             os.dup2(saved, 2)
             os.close(saved)
-        log.seek(0)
-        errors = [line.strip()[len("Error:"):].strip() for line in log.read().decode(errors="replace").splitlines()
-                  if line.strip().startswith("Error:")]
+            log.seek(0)
+            lines.extend(log.read().decode(errors="replace").splitlines())
+
+
+def _build(path: Path, text: str) -> pin.Model:
+    """Pinocchio's model of ``text``; urdfdom's errors (printed on stderr, some of them then ignored) are
+    captured and raised as a :class:`RobotError`."""
+    with _stderr_lines() as printed:
+        try:
+            model, failure = pin.buildModelFromXML(text), None
+        except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError for bad URDFs
+            model, failure = None, str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    errors = [line.strip()[len("Error:"):].strip() for line in printed if line.strip().startswith("Error:")]
     if errors:
         raise RobotError(f"Pinocchio cannot build a model from {path}: {errors[0]}")
     if model is None:
