@@ -86,7 +86,8 @@ def torque_figure(models: Sequence[Any], dataset: Any, robot: Any, traj: int | N
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("t [s]")
     axes[0, 0].legend(fontsize=7, ncol=min(4, len(preds) + 1), loc="upper right")
-    fig.suptitle(f"Predicted vs recorded actuator inputs (test trajectory {tid}, kind {plain_text(dataset.frame['kind'].iloc[idx[0]])})")
+    kind = plain_text(dataset.frame["kind"].iloc[idx[0]])
+    fig.suptitle(f"Predicted vs recorded actuator inputs (test trajectory {tid}, kind {kind})")
     return fig
 
 
@@ -167,7 +168,8 @@ def energy_figure(tables: dict[str, pd.DataFrame]) -> Figure:
         ax.plot(ref["t"], ref["power"], **{**_TRUTH, "label": "q̇ᵀτ"})
         for n, g in first.groupby("model", sort=False):
             g = g[g["method"] == g["method"].iloc[0]]  # the headline method of each model
-            ax.plot(g["t"], g["residual"], color=colors[n], lw=1.1, label=plain_text(f"{n}: residual ({g['method'].iloc[0]})"))
+            ax.plot(g["t"], g["residual"], color=colors[n], lw=1.1,
+                    label=plain_text(f"{n}: residual ({g['method'].iloc[0]})"))
         ax.set_title(f"power balance, test trajectory {tid}", fontsize=9)
         ax.legend(fontsize=7)
     else:
