@@ -184,15 +184,17 @@ def _check_tree(path: Path, root: ET.Element, links: list[str]) -> None:
             raise RobotError(f"{path}: link {child!r} has two parents: joints {parent_of[child][0]!r} and "
                              f"{name!r} (a closed kinematic chain; sysid needs a tree)")
         parent_of[child] = (name, ends["parent"])
+    rooted: set[str] = set()  # links whose chain of parents is known to end at a root
     for start in links:
         seen, link = [start], start
-        while link in parent_of:
+        while link in parent_of and link not in rooted:
             link = parent_of[link][1]
             if link in seen:
                 loop = seen[seen.index(link):]
                 chain = " -> ".join(map(repr, [loop[0], *loop[:0:-1], loop[0]]))  # parent to child
                 raise RobotError(f"{path}: closed kinematic loop {chain} (sysid needs a tree)")
             seen.append(link)
+        rooted.update(seen)
     roots = [link for link in links if link not in parent_of]
     if len(roots) != 1:
         raise RobotError(f"{path}: the links form {len(roots)} separate trees (roots {roots[:4]}); "
@@ -304,26 +306,23 @@ def _build(path: Path, text: str) -> pin.Model:
     return model
 
 
-def _check_model(path: Path, model: pin.Model) -> None:
+def _check_model(path: Path, robot: Robot) -> None:
     """Every body's inertia valid and ``H(q)`` finite and positive definite at a few configurations."""
-    names = list(model.names)
+    model, names = robot.model, robot.joint_names
     for i in range(1, model.njoints):
         inertia = model.inertias[i]
         if not np.all(np.isfinite(inertia.lever)):
-            raise RobotError(f"{path}: the bodies moved by joint {names[i]!r} have a non-finite centre of mass")
-        check_inertia(f"body of joint {names[i]}", inertia.mass, inertia.inertia)
-    data = model.createData()
+            raise RobotError(f"{path}: the bodies moved by joint {names[i - 1]!r} have a non-finite centre of mass")
+        check_inertia(f"body of joint {names[i - 1]}", inertia.mass, inertia.inertia)
     rng = np.random.default_rng(0)
-    states = [pin.neutral(model)] + [pin.integrate(model, pin.neutral(model), rng.uniform(-1.0, 1.0, model.nv))
-                                     for _ in range(_H_STATES)]
-    for q in states:
-        H = pin.crba(model, data, q)
-        H = np.triu(H) + np.triu(H, 1).T
+    neutral = pin.neutral(model)
+    states = [neutral] + [pin.integrate(model, neutral, rng.uniform(-1.0, 1.0, model.nv)) for _ in range(_H_STATES)]
+    for H in robot.mass_matrix(np.array(states)):
         if not np.all(np.isfinite(H)):
             raise RobotError(f"{path}: the inertia matrix H(q) is not finite (numbers too large)")
         eig, vec = np.linalg.eigh(H)
         if not eig[-1] > 0 or eig[0] < _H_RCOND * eig[-1]:
-            by_v = {model.joints[i].idx_v: names[i] for i in range(1, model.njoints)}
+            by_v = {model.joints[i].idx_v: names[i - 1] for i in range(1, model.njoints)}
             joint = by_v[int(np.argmax(np.abs(vec[:, 0])))]
             raise RobotError(f"{path}: the inertia matrix H(q) is singular (lambda_min / lambda_max = "
                              f"{max(eig[0], 0.0) / max(eig[-1], 1e-300):.2g}), mostly along joint {joint!r}: "
@@ -357,10 +356,11 @@ def load_robot(spec: str | Path, passive: Sequence[str] | None = None, name: str
     joint_names = list(model.names)[1:]
     if any(model.joints[i].nv != 1 for i in range(1, model.njoints)):
         raise RobotError(f"{path}: only 1-DoF joints (revolute, continuous, prismatic) are supported")
-    _check_model(path, model)
     passive_all = list(declared) + list(passive or [])
     unknown = [j for j in passive_all if j not in joint_names]
     if unknown:
         raise RobotError(f"passive joint(s) {unknown} not in the robot's joints {joint_names}")
     actuated = [j for j in joint_names if j not in passive_all]
-    return Robot(model, name or default_name, path, text, actuated)
+    robot = Robot(model, name or default_name, path, text, actuated)
+    _check_model(path, robot)
+    return robot
