@@ -9,7 +9,7 @@ from conftest import random_states
 import sysid
 from sysid.errors import ShapeError
 
-ROBOTS = ["reacher", "cartpole", "ur5", "panda"]
+ROBOTS = ["reacher", "cartpole", "ur5", "xarm7"]  # panda: its mimic finger joint is refused
 
 
 @pytest.fixture(scope="module", params=ROBOTS)

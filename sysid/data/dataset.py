@@ -30,6 +30,9 @@ __all__ = ["Dataset", "Trajectory", "FIELDS"]
 FIELDS = {"q": "nq", "qd": "nv", "qdd": "nv", "tau": "nv", "u": "nu"}
 _META_KEY = b"sysid"
 _FORMAT = 1
+#: the fewest samples a trajectory may have: one time step, which the input-driven rollouts integrate over
+#: and the finite-difference diagnostics differentiate across.
+MIN_SAMPLES = 2
 
 
 @dataclass
@@ -72,7 +75,9 @@ class Dataset:
         meta: provenance; must hold ``robot``, ``nq``, ``nv``, ``nu``.
 
     Raises:
-        DatasetError: missing columns, non-finite values, or sizes that disagree with ``meta``.
+        DatasetError: missing columns, non-finite values, sizes that disagree with ``meta``, a trajectory
+            of fewer than :data:`MIN_SAMPLES` samples, or times ``t`` not strictly increasing within a
+            trajectory.
     """
 
     def __init__(self, frame: pd.DataFrame, meta: dict[str, Any]):
@@ -124,12 +129,51 @@ class Dataset:
                                f"nu={self.meta['nu']})")
         if len(self.frame) == 0:
             raise DatasetError("dataset is empty")
-        numeric = self.frame[needed[2:]].to_numpy(dtype=float)
+        numeric = self._numbers(needed[2:])
         if not np.all(np.isfinite(numeric)):
             bad = sorted({needed[2 + j] for j in np.nonzero(~np.isfinite(numeric))[1]})
             raise DatasetError(f"dataset has NaN or infinite values in columns {bad[:6]}")
-        self.frame["traj"] = self.frame["traj"].astype(np.int64)
+        for j, col in enumerate(needed[2:]):
+            if self.frame[col].dtype != np.float64:
+                self.frame[col] = numeric[:, j]
+        traj = self._numbers(["traj"])[:, 0]
+        if not np.all(np.isfinite(traj) & (traj == np.round(traj)) & (np.abs(traj) < 2.0**53)):
+            raise DatasetError("dataset column 'traj' must hold integer trajectory ids")
+        self.frame["traj"] = traj.astype(np.int64)
         self.frame["kind"] = self.frame["kind"].astype(str)
+        self._validate_times()
+
+    def _numbers(self, columns: list[str]) -> np.ndarray:
+        """``(N, len(columns))`` float values of ``columns``; a column holding non-numbers is a DatasetError."""
+        try:
+            return self.frame[columns].to_numpy(dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            for col in columns:
+                values = pd.to_numeric(self.frame[col], errors="coerce")
+                bad = self.frame[col][values.isna() & self.frame[col].notna()]
+                if len(bad):
+                    raise DatasetError(f"dataset column {col!r} holds non-numbers, e.g. {bad.iloc[0]!r} "
+                                       f"(row {bad.index[0]})") from None
+            raise DatasetError(f"dataset columns {columns[:6]} do not convert to numbers") from None
+
+    def _validate_times(self) -> None:
+        """Each trajectory has at least :data:`MIN_SAMPLES` samples and strictly increasing times ``t``."""
+        traj = self.frame["traj"].to_numpy()
+        order = np.argsort(traj, kind="stable")  # each trajectory's samples together, in file order
+        tr, t = traj[order], self.frame["t"].to_numpy(dtype=float)[order]
+        starts = np.flatnonzero(np.r_[True, tr[1:] != tr[:-1]])
+        counts = np.diff(np.r_[starts, len(tr)])
+        short = np.flatnonzero(counts < MIN_SAMPLES)
+        if len(short):
+            raise DatasetError(f"trajectory {tr[starts[short[0]]]} has {counts[short[0]]} sample(s); each needs at "
+                               f"least {MIN_SAMPLES} (a time step, for rollouts and finite differences)"
+                               + (f"; {len(short)} trajectories are that short" if len(short) > 1 else ""))
+        bad = np.flatnonzero((tr[1:] == tr[:-1]) & ~(np.diff(t) > 0)) + 1
+        if len(bad):
+            k = bad[0]
+            start = starts[np.searchsorted(starts, k, side="right") - 1]
+            raise DatasetError(f"trajectory {tr[k]}: time t is not strictly increasing at sample {k - start} "
+                               f"(t = {t[k - 1]:.6g} then {t[k]:.6g} s)")
 
     def check_robot(self, robot: Any) -> None:
         """Raise :class:`DatasetError` unless this dataset was made for ``robot`` (name, sizes, URDF hash)."""
