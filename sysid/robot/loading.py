@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +18,7 @@ import pinocchio as pin
 from sysid.errors import RobotError
 from sysid.robot.registry import (BUNDLED, EXAMPLE_ROBOT_DATA, FLOATING_BASE, bundled_dir,
                                   example_robot_data_dir, robot_names)
+from sysid.robot.reduce import reduce_robot
 from sysid.robot.robot import Robot
 
 __all__ = ["load_robot", "resolve_urdf", "urdf_hash", "check_inertia"]
@@ -117,7 +118,8 @@ def _validate(path: Path, root: ET.Element) -> list[str]:
     return [p.get("joint", "") for p in root.iter("passive")]
 
 
-def load_robot(spec: str | Path, passive: Sequence[str] | None = None, name: str | None = None) -> Robot:
+def load_robot(spec: str | Path, passive: Sequence[str] | None = None, name: str | None = None,
+               lock: Mapping[str, float] | None = None) -> Robot:
     """Load a fixed-base robot.
 
     Args:
@@ -126,13 +128,15 @@ def load_robot(spec: str | Path, passive: Sequence[str] | None = None, name: str
         passive: joints without an actuator, added to those the URDF declares with
             ``<passive joint="..."/>``. ``load_robot("double_pendulum", passive=["joint2"])`` is an acrobot.
         name: the robot's name; by default the registry name or the URDF file's stem.
+        lock: joints fixed at a position ``{joint: rad or m}`` (see :mod:`sysid.robot.reduce`), added to
+            those the URDF declares with ``<locked joint="..." position="..."/>``.
 
     Returns:
         The :class:`Robot`, with actuation ``B`` selecting the actuated joints.
 
     Raises:
         RobotError: unknown name, missing file, malformed XML, floating base, invalid inertia, unknown
-            passive joint.
+            passive joint, unknown or conflicting locked joint.
     """
     default_name, path = resolve_urdf(spec)
     text, root = _read_urdf(path)
@@ -141,13 +145,14 @@ def load_robot(spec: str | Path, passive: Sequence[str] | None = None, name: str
         model = pin.buildModelFromXML(text)
     except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError for bad URDFs
         raise RobotError(f"Pinocchio cannot build a model from {path}: {str(exc).splitlines()[0]}") from None
+    model, text, locked = reduce_robot(model, text, lock)
     if model.nv == 0:
         raise RobotError(f"{path}: the robot has no moving joint")
     joint_names = list(model.names)[1:]
     if any(model.joints[i].nv != 1 for i in range(1, model.njoints)):
         raise RobotError(f"{path}: only 1-DoF joints (revolute, continuous, prismatic) are supported")
     passive_all = list(declared) + list(passive or [])
-    unknown = [j for j in passive_all if j not in joint_names]
+    unknown = [j for j in passive_all if j not in joint_names and j not in locked]
     if unknown:
         raise RobotError(f"passive joint(s) {unknown} not in the robot's joints {joint_names}")
     actuated = [j for j in joint_names if j not in passive_all]
