@@ -7,7 +7,8 @@ import pytest
 
 from sysid.data.cartpole import generate_cartpole
 from sysid.data.excitation import generate_excitation
-from sysid.data.noise import add_noise, estimate_derivatives
+from sysid.data.noise import add_noise
+from sysid.data.signals import estimate_derivatives
 from sysid.errors import DatasetError
 
 

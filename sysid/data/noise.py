@@ -16,61 +16,15 @@ The stored ``q`` is the noisy measurement ``q~``; the clean ``qd``/``qdd`` are n
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
 
 from sysid.data.dataset import Dataset, Trajectory
+from sysid.data.signals import estimate_derivatives
 from sysid.errors import DatasetError
 
 __all__ = ["add_noise", "estimate_derivatives"]
-
-
-def estimate_derivatives(z: np.ndarray, rate: float, cutoff_hz: float, order: int = 4
-                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Zero-phase low-pass filter a position signal and differentiate it twice.
-
-    Args:
-        z: ``(T, n)`` positions sampled at ``rate`` [rad or m].
-        rate: sample rate ``f_s`` [Hz].
-        cutoff_hz: Butterworth cutoff, ``0 < cutoff_hz < f_s / 2`` [Hz].
-        order: Butterworth order (the zero-phase filter has twice this order).
-
-    Returns:
-        ``(z_filtered, zd, zdd)``, each ``(T, n)`` [units, units/s, units/s^2].
-
-    Raises:
-        DatasetError: cutoff at or above the Nyquist frequency, or too few samples to filter.
-    """
-    from scipy.signal import butter, filtfilt
-
-    z = np.asarray(z, dtype=float)
-    nyq = 0.5 * rate
-    if not (0 < cutoff_hz < nyq):
-        raise DatasetError(f"cutoff {cutoff_hz} Hz must lie in (0, {nyq:g}) Hz, the Nyquist range at {rate:g} Hz")
-    if z.shape[0] < 4:
-        raise DatasetError(f"a trajectory of {z.shape[0]} samples is too short to filter and differentiate")
-    b, a = butter(int(order), cutoff_hz / nyq)
-    # Pad each end by cubic extrapolation of its last 1/cutoff seconds (over 3/cutoff seconds): unlike odd
-    # (point-reflected) padding this keeps the curvature at the ends, so qdd is not biased there.
-    T = z.shape[0]
-    n_pad = int(math.ceil(3 * rate / cutoff_hz))
-    k = int(min(T, max(8, math.ceil(rate / cutoff_hz))))
-    deg = min(3, k - 1)
-    z2 = z.reshape(T, -1)
-    s = np.arange(k, dtype=float)
-    P = np.polynomial.polynomial
-    left, right = P.polyfit(s, z2[:k], deg), P.polyfit(s, z2[T - k:], deg)
-    ext = np.arange(1, n_pad + 1, dtype=float)
-    pad_l = P.polyval(-ext[::-1], left).T.reshape(n_pad, -1)       # samples -n_pad .. -1
-    pad_r = P.polyval(k - 1 + ext, right).T.reshape(n_pad, -1)      # samples T .. T + n_pad - 1
-    zp = np.concatenate([pad_l, z2, pad_r], axis=0)
-    zf = filtfilt(b, a, zp, axis=0, padlen=0)[n_pad:n_pad + T].reshape(z.shape)
-    dt = 1.0 / rate
-    zd = np.gradient(zf, dt, axis=0, edge_order=2)
-    zdd = np.gradient(zd, dt, axis=0, edge_order=2)
-    return zf, zd, zdd
 
 
 def _std(value: Any, n: int, what: str) -> np.ndarray:

@@ -1,0 +1,421 @@
+"""Measured signals to identification data: uniform time, automatic low-pass cutoff, derivatives, rest.
+
+:func:`process_signals` runs the whole chain on one trajectory; each step is public on its own.
+
+1. **Uniform time** (:func:`resample_uniform`). The stamps must increase strictly (a duplicated or decreasing
+   stamp is a :class:`~sysid.errors.DatasetError` naming its index). Unless given, the new rate is
+   ``f_s = 1 / median(diff(t))``, robust to the odd late sample of a jittery log, and the grid is
+   ``t_0 + k / f_s`` up to the last stamp. Stamps already uniform to ``1e-6`` relative are kept as they are.
+   Otherwise every signal is interpolated by a cubic spline through its samples (``scipy.interpolate``,
+   not-a-knot ends): exact for polynomials up to degree 3 and, for a smooth signal, an error bounded by
+   ``(5/384) h^4 max|x''''|`` with ``h`` the largest stamp step (linear interpolation: ``h^2 max|x''| / 8``).
+   White sensor noise stays white noise of about the same variance. Resampling *down* aliases the noise: keep
+   the log's own rate here and reduce it with ``decimate`` after filtering.
+2. **Cutoff** (:func:`auto_cutoff`), unless given. Per joint, the positions are detrended (straight line),
+   weighted by a Kaiser window (``beta = 14``, side lobes below -100 dB so the motion's leakage does not
+   mask the noise floor) and their periodogram ``P(f)`` is taken over the whole record. The noise floor
+   ``N`` is the mean of ``P`` over the upper half of the Nyquist band ``[f_s/4, f_s/2]``, estimated robustly
+   as ``median / ln 2`` (white noise: exponential periodogram values). The motion's band edge ``f_j`` is
+   the highest frequency where a 5-bin running median of ``P`` exceeds ``snr * N`` (``snr = 100``, 20 dB:
+   a real spectral line spans the window's main lobe, several bins, while noise exceeds this level with
+   probability ``e^-100``). One cutoff serves all joints (the regressor couples them):
+   ``f_c = margin * max_j f_j`` (``margin = 3``: the zero-phase order-4 Butterworth's gain at ``f_c / 3``
+   is ``1 - 1.5e-4``), never above ``f_s / 5`` (sysid's former fixed default, used as is when no joint
+   rises above its noise floor or the motion reaches into the band the floor was read from).
+   Given the excitation's highest frequency (``band=``, e.g. ``H * f_0`` of a Fourier excitation),
+   ``f_c = margin * band`` instead.
+3. **Filter and differentiate** (:func:`lowpass`, :func:`estimate_derivatives`). Each signal is padded at
+   both ends by cubic extrapolation of its last ``1/f_c`` seconds (over ``3/f_c`` seconds), filtered by a
+   zero-phase Butterworth filter (``scipy.signal.butter`` in second-order sections + ``sosfiltfilt``,
+   order ``2 * order`` in effect) and cut back; ``qd``, ``qdd`` are second-order central differences
+   (``numpy.gradient``) of the filtered positions. The torque, and any recorded ``qd``/``qdd``, go through
+   the same filter, so the regressor ``Y(q, qd, qdd)`` and the torque see the same filter ("parallel
+   filtering").
+4. **Decimation** (optional): every ``d``-th sample after filtering; ``f_c`` must stay below the new Nyquist
+   frequency ``f_s / (2 d)``.
+5. **Rest** (:func:`rest_segments`): runs of at least ``min_duration`` seconds where every joint's speed is
+   below ``speed``; kept (``rest="keep"``, default) or dropped (``rest="trim"``; a Coulomb friction term is
+   undefined at zero speed). Trimming leaves gaps in ``t``; the stamps keep their values.
+
+Positions must be in velocity coordinates (a continuous joint's angle unwrapped), so that their difference
+quotient is the velocity.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sysid.errors import DatasetError
+
+__all__ = ["SignalResult", "process_signals", "resample_uniform", "auto_cutoff", "lowpass",
+           "estimate_derivatives", "rest_segments", "check_time"]
+
+_UNIFORM_RTOL = 1e-6
+_KAISER_BETA = 14.0
+_SMOOTH_BINS = 5
+
+
+@dataclass(frozen=True)
+class SignalResult:
+    """The output of :func:`process_signals`, on the final (uniform, filtered, decimated) grid.
+
+    Attributes:
+        t: ``(T,)`` time [s] (with gaps where rest was trimmed).
+        q: ``(T, n)`` filtered positions.
+        qd: ``(T, n)`` velocities (estimated, or the recorded ones filtered); ``None`` if neither.
+        qdd: ``(T, n)`` accelerations, likewise.
+        tau: ``(T, m)`` filtered torques/forces, or ``None`` if none were given.
+        info: every choice made (see :func:`process_signals`); JSON-serializable.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray | None
+    qdd: np.ndarray | None
+    tau: np.ndarray | None
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+# ---------------------------------------------------------------------------------------------- time
+def check_time(t: np.ndarray) -> np.ndarray:
+    """``t`` as a float ``(T,)`` array, or a :class:`DatasetError` if it is not finite and strictly increasing."""
+    t = np.asarray(t, dtype=float)
+    if t.ndim != 1 or len(t) < 2:
+        raise DatasetError(f"time stamps must be a 1-D array of at least 2 samples, got shape {t.shape}")
+    bad = np.flatnonzero(~np.isfinite(t))
+    if len(bad):
+        raise DatasetError(f"time stamp {bad[0]} is {t[bad[0]]} (not finite)")
+    steps = np.diff(t)
+    bad = np.flatnonzero(steps <= 0)
+    if len(bad):
+        i = int(bad[0]) + 1
+        what = "duplicates" if steps[i - 1] == 0 else "goes back from"
+        raise DatasetError(f"time stamps must increase: sample {i} (t = {t[i]:.9g} s) {what} "
+                           f"sample {i - 1} (t = {t[i - 1]:.9g} s)")
+    return t
+
+
+def _as_2d(x: np.ndarray, T: int, name: str) -> np.ndarray:
+    x = np.asarray(x, dtype=float)
+    if x.ndim == 1:
+        x = x[:, None]
+    if x.ndim != 2 or x.shape[0] != T:
+        raise DatasetError(f"{name} has shape {x.shape}, expected ({T}, n) to match {T} time stamps")
+    bad = np.argwhere(~np.isfinite(x))
+    if len(bad):
+        raise DatasetError(f"{name} is {x[tuple(bad[0])]} at sample {bad[0][0]}, column {bad[0][1]} (not finite)")
+    return x
+
+
+def resample_uniform(t: np.ndarray, *signals: np.ndarray | None, rate: float | None = None,
+                     method: str = "cubic") -> tuple[np.ndarray, list[np.ndarray | None], dict[str, Any]]:
+    """Put signals sampled at increasing, possibly jittery stamps onto a uniform time grid.
+
+    Args:
+        t: ``(T,)`` strictly increasing time stamps [s].
+        *signals: ``(T,)`` or ``(T, n)`` arrays sampled at ``t``; ``None`` passes through as ``None``.
+        rate: new sample rate [Hz]; ``None``: ``1 / median(diff(t))``.
+        method: ``"cubic"`` (cubic spline, not-a-knot) or ``"linear"``.
+
+    Returns:
+        ``(t_u, resampled, info)``: ``t_u = t_0 + k / rate`` for ``k = 0 .. floor((t_{T-1} - t_0) rate)``,
+        the signals at ``t_u`` (each ``(T_u, n)``; unchanged if ``t`` was already uniform at ``rate``), and
+        ``info = {"method", "rate", "rate_from", "samples_in", "samples", "step_median", "step_min",
+        "step_max"}`` (steps in seconds; ``method`` is ``"none"`` when nothing was interpolated).
+
+    Raises:
+        DatasetError: bad stamps (not increasing, duplicated, non-finite), a bad rate or method,
+            signals whose length differs from ``t``'s.
+    """
+    from scipy.interpolate import interp1d, make_interp_spline
+
+    t = check_time(t)
+    if method not in ("cubic", "linear"):
+        raise DatasetError(f"unknown resampling method {method!r}; use 'cubic' or 'linear'")
+    T = len(t)
+    sigs = [None if s is None else _as_2d(s, T, f"signal {i}") for i, s in enumerate(signals)]
+    steps = np.diff(t)
+    median = float(np.median(steps))
+    if rate is None:
+        rate_from, rate = "median step", 1.0 / median
+    else:
+        if isinstance(rate, bool) or not (np.isfinite(rate) and rate > 0):
+            raise DatasetError(f"rate must be a positive number of Hz, got {rate!r}")
+        rate_from, rate = "given", float(rate)
+    info: dict[str, Any] = {"rate": rate, "rate_from": rate_from, "samples_in": T, "step_median": median,
+                            "step_min": float(steps.min()), "step_max": float(steps.max())}
+    if np.allclose(steps, 1.0 / rate, rtol=_UNIFORM_RTOL, atol=0.0):
+        return t, sigs, {**info, "method": "none", "samples": T}
+    n = math.floor((t[-1] - t[0]) * rate * (1 + 1e-12)) + 1
+    if n < 2:
+        raise DatasetError(f"a {t[-1] - t[0]:.6g} s record at {rate:g} Hz has fewer than 2 samples")
+    t_u = t[0] + np.arange(n) / rate
+    t_u[-1] = min(t_u[-1], t[-1])
+    out: list[np.ndarray | None] = []
+    for s in sigs:
+        if s is None:
+            out.append(None)
+        elif method == "cubic" and T >= 4:
+            out.append(make_interp_spline(t, s, k=3, axis=0)(t_u))
+        else:
+            out.append(interp1d(t, s, axis=0, assume_sorted=True)(t_u))
+    return t_u, out, {**info, "method": method if T >= 4 else "linear", "samples": n}
+
+
+# ---------------------------------------------------------------------------------------------- cutoff
+def _running_median(x: np.ndarray, width: int) -> np.ndarray:
+    from scipy.ndimage import median_filter
+
+    return median_filter(x, size=width, mode="nearest")
+
+
+def auto_cutoff(q: np.ndarray, rate: float, *, snr: float = 100.0, margin: float = 3.0,
+                band: float | None = None) -> tuple[float, dict[str, Any]]:
+    """The low-pass cutoff the positions call for: ``margin`` times the highest frequency of their motion.
+
+    The rule (see the module docstring, step 2): per joint, the frequency ``f_j`` up to which the
+    smoothed periodogram stands ``snr`` times above the noise floor (the mean level of ``[f_s/4, f_s/2]``);
+    ``f_c = min(margin * max_j f_j, f_s / 5)``; ``f_s / 5`` also when no joint rises above its floor or the
+    motion reaches ``f_s / 4``. With ``band`` (the excitation's known highest frequency [Hz]) the spectrum
+    is not read: ``f_c = margin * band``.
+
+    Args:
+        q: ``(T, n)`` positions on a uniform grid.
+        rate: sample rate ``f_s`` [Hz].
+        snr: how far above the noise floor (power ratio) the motion must stand.
+        margin: cutoff over band edge.
+        band: known highest frequency of the motion [Hz], or ``None``.
+
+    Returns:
+        ``(cutoff_hz, info)`` with ``info = {"rule", "how", "band_hz", "per_joint_band_hz",
+        "noise_floor", "snr", "margin"}`` (``per_joint_band_hz[j]`` is ``None`` for a joint without
+        motion above its floor; ``noise_floor`` is in units^2/Hz).
+
+    Raises:
+        DatasetError: bad ``rate``, ``snr``, ``margin`` or ``band``, or fewer than 16 samples.
+    """
+    from scipy.signal import periodogram
+
+    if not (np.isfinite(rate) and rate > 0):
+        raise DatasetError(f"rate must be a positive number of Hz, got {rate!r}")
+    if not (snr > 1 and margin >= 1):
+        raise DatasetError(f"auto_cutoff needs snr > 1 and margin >= 1, got snr={snr!r}, margin={margin!r}")
+    cap = rate / 5.0
+    base = {"rule": "spectrum", "snr": float(snr), "margin": float(margin), "cap_hz": cap}
+    if band is not None:
+        if not (np.isfinite(band) and band > 0):
+            raise DatasetError(f"band must be a positive number of Hz, got {band!r}")
+        fc = margin * float(band)
+        return fc, {**base, "rule": "known band", "how": f"{margin:g} x the given band {band:g} Hz",
+                    "band_hz": float(band)}
+    q = np.asarray(q, dtype=float)
+    q = q[:, None] if q.ndim == 1 else q
+    if q.shape[0] < 16:
+        raise DatasetError(f"{q.shape[0]} samples are too few to read a spectrum from (need 16)")
+    f, P = periodogram(q, fs=rate, window=("kaiser", _KAISER_BETA), detrend="linear", axis=0)
+    high = f >= rate / 4
+    floor = np.median(P[high], axis=0) / math.log(2.0)          # (n,)
+    edges: list[float | None] = []
+    for j in range(q.shape[1]):
+        if not floor[j] > 0:       # an exactly constant (or noise-free quantized) joint: nothing to read
+            edges.append(None)
+            continue
+        above = np.flatnonzero(_running_median(P[:, j], _SMOOTH_BINS) > snr * floor[j])
+        above = above[f[above] > 0]
+        edges.append(float(f[above[-1]]) if len(above) else None)
+    seen = [e for e in edges if e is not None]
+    info = {**base, "per_joint_band_hz": edges, "noise_floor": floor.tolist()}
+    if not seen:
+        return cap, {**info, "band_hz": None, "how": "no joint's motion rises above its noise floor: f_s/5"}
+    edge = max(seen)
+    if edge >= rate / 4:
+        return cap, {**info, "band_hz": edge, "how": "motion reaches the noise-floor band f_s/4: f_s/5"}
+    fc = margin * edge
+    if fc > cap:
+        return cap, {**info, "band_hz": edge, "how": f"{margin:g} x band edge {edge:.4g} Hz, capped at f_s/5"}
+    return fc, {**info, "band_hz": edge, "how": f"{margin:g} x band edge {edge:.4g} Hz"}
+
+
+# ---------------------------------------------------------------------------------------------- filtering
+def _check_cutoff(rate: float, cutoff_hz: float) -> None:
+    nyq = 0.5 * rate
+    if not (0 < cutoff_hz < nyq):
+        raise DatasetError(f"cutoff {cutoff_hz:g} Hz must lie in (0, {nyq:g}) Hz, the Nyquist range at {rate:g} Hz "
+                           f"(sample rate too low for the cutoff)")
+
+
+def lowpass(z: np.ndarray, rate: float, cutoff_hz: float, order: int = 4) -> np.ndarray:
+    """Zero-phase Butterworth low-pass, ends padded by cubic extrapolation (module docstring, step 3).
+
+    Args:
+        z: ``(T, ...)`` signal sampled at ``rate``.
+        rate: sample rate ``f_s`` [Hz].
+        cutoff_hz: cutoff, ``0 < cutoff_hz < f_s / 2`` [Hz].
+        order: Butterworth order (the zero-phase filter has twice this order).
+
+    Returns:
+        The filtered signal, same shape as ``z``.
+
+    Raises:
+        DatasetError: cutoff at or above the Nyquist frequency, or fewer than 4 samples.
+    """
+    from scipy.signal import butter, sosfiltfilt
+
+    z = np.asarray(z, dtype=float)
+    _check_cutoff(rate, cutoff_hz)
+    if z.shape[0] < 4:
+        raise DatasetError(f"a trajectory of {z.shape[0]} samples is too short to filter and differentiate")
+    sos = butter(int(order), cutoff_hz / (0.5 * rate), output="sos")
+    # Pad each end by cubic extrapolation of its last 1/cutoff seconds (over 3/cutoff seconds): unlike odd
+    # (point-reflected) padding this keeps the curvature at the ends, so qdd is not biased there.
+    T = z.shape[0]
+    n_pad = math.ceil(3 * rate / cutoff_hz)
+    k = int(min(T, max(8, math.ceil(rate / cutoff_hz))))
+    deg = min(3, k - 1)
+    z2 = z.reshape(T, -1)
+    s = np.arange(k, dtype=float)
+    P = np.polynomial.polynomial
+    left, right = P.polyfit(s, z2[:k], deg), P.polyfit(s, z2[T - k:], deg)
+    ext = np.arange(1, n_pad + 1, dtype=float)
+    pad_l = P.polyval(-ext[::-1], left).T.reshape(n_pad, -1)       # samples -n_pad .. -1
+    pad_r = P.polyval(k - 1 + ext, right).T.reshape(n_pad, -1)      # samples T .. T + n_pad - 1
+    zp = np.concatenate([pad_l, z2, pad_r], axis=0)
+    return sosfiltfilt(sos, zp, axis=0, padlen=0)[n_pad:n_pad + T].reshape(z.shape)
+
+
+def estimate_derivatives(z: np.ndarray, rate: float, cutoff_hz: float, order: int = 4
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Zero-phase low-pass filter a position signal and differentiate it twice.
+
+    Args:
+        z: ``(T, n)`` positions sampled at ``rate`` [rad or m].
+        rate: sample rate ``f_s`` [Hz].
+        cutoff_hz: Butterworth cutoff, ``0 < cutoff_hz < f_s / 2`` [Hz].
+        order: Butterworth order (the zero-phase filter has twice this order).
+
+    Returns:
+        ``(z_filtered, zd, zdd)``, each ``(T, n)`` [units, units/s, units/s^2].
+
+    Raises:
+        DatasetError: cutoff at or above the Nyquist frequency, or too few samples to filter.
+    """
+    zf = lowpass(z, rate, cutoff_hz, order)
+    dt = 1.0 / rate
+    zd = np.gradient(zf, dt, axis=0, edge_order=2)
+    zdd = np.gradient(zd, dt, axis=0, edge_order=2)
+    return zf, zd, zdd
+
+
+# ---------------------------------------------------------------------------------------------- rest
+def rest_segments(qd: np.ndarray, rate: float, speed: float = 1e-2, min_duration: float = 0.2
+                  ) -> list[tuple[int, int]]:
+    """Runs of samples where the robot stands still: every ``|qd_j| < speed`` for ``min_duration`` or more.
+
+    Args:
+        qd: ``(T, n)`` velocities [rad/s or m/s] at ``rate``.
+        rate: sample rate [Hz].
+        speed: speed below which a joint is still [rad/s or m/s].
+        min_duration: shortest rest [s]; a velocity reversal (an instant at zero speed) is not a rest.
+
+    Returns:
+        ``[(start, stop), ...]``, half-open sample ranges in increasing order.
+    """
+    qd = np.asarray(qd, dtype=float)
+    qd = qd[:, None] if qd.ndim == 1 else qd
+    still = np.all(np.abs(qd) < speed, axis=1).astype(np.int8)
+    change = np.flatnonzero(np.diff(np.concatenate([[0], still, [0]])))
+    starts, stops = change[0::2], change[1::2]
+    need = max(1, math.ceil(min_duration * rate))
+    return [(int(a), int(b)) for a, b in zip(starts, stops) if b - a >= need]
+
+
+# ---------------------------------------------------------------------------------------------- all
+def process_signals(t: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None, *,
+                    qd: np.ndarray | None = None, qdd: np.ndarray | None = None, rate: float | None = None,
+                    cutoff: float | None = None, band: float | None = None, order: int = 4, decimate: int = 1,
+                    derivatives: bool = True, rest: str = "keep", rest_speed: float = 1e-2,
+                    rest_duration: float = 0.2, method: str = "cubic") -> SignalResult:
+    """One trajectory's measured signals to uniform, filtered positions, velocities, accelerations, torques.
+
+    The chain of the module docstring: resample onto a uniform grid, choose the cutoff (or take
+    ``cutoff``), filter ``q``, ``tau`` (and recorded ``qd``, ``qdd``) with the same zero-phase filter,
+    estimate the missing derivatives from the filtered ``q``, decimate, find (and optionally trim) rest.
+
+    Args:
+        t: ``(T,)`` strictly increasing time stamps [s].
+        q: ``(T, n)`` positions in velocity coordinates [rad or m].
+        tau: ``(T, m)`` measured torques/forces, or ``None``.
+        qd: ``(T, n)`` recorded velocities, or ``None`` (estimated when ``derivatives``).
+        qdd: ``(T, n)`` recorded accelerations, or ``None`` (likewise).
+        rate: uniform rate to resample to [Hz]; ``None``: the median stamp step's.
+        cutoff: low-pass cutoff [Hz]; ``None``: :func:`auto_cutoff`.
+        band: the excitation's known highest frequency [Hz] for :func:`auto_cutoff`, or ``None``.
+        order: Butterworth order.
+        decimate: keep every ``decimate``-th sample after filtering.
+        derivatives: estimate ``qd``/``qdd`` that were not given.
+        rest: ``"keep"`` or ``"trim"`` the rest segments.
+        rest_speed: speed threshold of :func:`rest_segments` [rad/s or m/s].
+        rest_duration: minimum rest duration [s].
+        method: resampling interpolation, ``"cubic"`` or ``"linear"``.
+
+    Returns:
+        A :class:`SignalResult`; ``info = {"resample": {...}, "cutoff_hz", "cutoff": {...}, "filter",
+        "order", "decimate", "rate", "derivatives", "rest": {"mode", "speed", "min_duration",
+        "segments_s", "samples"}}`` (``rate`` is the final one, ``segments_s`` the rests' ``[t_start, t_end]``).
+
+    Raises:
+        DatasetError: bad stamps, shapes or non-finite samples, a cutoff at or above the Nyquist frequency of
+            the (decimated) rate, a bad ``decimate`` or ``rest``.
+    """
+    if rest not in ("keep", "trim"):
+        raise DatasetError(f"rest must be 'keep' or 'trim', got {rest!r}")
+    if isinstance(decimate, bool) or not isinstance(decimate, (int, np.integer)) or decimate < 1:
+        raise DatasetError(f"decimate must be a positive integer, got {decimate!r}")
+    t_u, (q_u, tau_u, qd_u, qdd_u), rs = resample_uniform(t, q, tau, qd, qdd, rate=rate, method=method)
+    fs = rs["rate"]
+    if cutoff is None:
+        fc, cinfo = auto_cutoff(q_u, fs, band=band)
+    else:
+        if isinstance(cutoff, bool) or not np.isfinite(cutoff):
+            raise DatasetError(f"cutoff must be a number of Hz, got {cutoff!r}")
+        fc, cinfo = float(cutoff), {"rule": "given", "how": "given"}
+    _check_cutoff(fs, fc)
+    if fc >= 0.5 * fs / decimate:
+        raise DatasetError(f"decimating {fs:g} Hz by {decimate} gives a Nyquist frequency of {0.5 * fs / decimate:g} "
+                           f"Hz, not above the cutoff {fc:g} Hz; use decimate <= {max(1, int(0.5 * fs / fc - 1e-9))}")
+    made = []
+    if derivatives and (qd_u is None or qdd_u is None):
+        q_f, qd_e, qdd_e = estimate_derivatives(q_u, fs, fc, order)
+        made = [name for name, given in (("qd", qd_u), ("qdd", qdd_u)) if given is None]
+        qd_u = qd_e if qd_u is None else lowpass(qd_u, fs, fc, order)
+        qdd_u = qdd_e if qdd_u is None else lowpass(qdd_u, fs, fc, order)
+    else:
+        q_f = lowpass(q_u, fs, fc, order)
+        qd_u = None if qd_u is None else lowpass(qd_u, fs, fc, order)
+        qdd_u = None if qdd_u is None else lowpass(qdd_u, fs, fc, order)
+    tau_f = None if tau_u is None else lowpass(tau_u, fs, fc, order)
+    arrays = {"t": t_u, "q": q_f, "qd": qd_u, "qdd": qdd_u, "tau": tau_f}
+    arrays = {k: None if v is None else v[::decimate] for k, v in arrays.items()}
+    fs_out = fs / decimate
+    segs = rest_segments(arrays["qd"], fs_out, rest_speed, rest_duration) if arrays["qd"] is not None else []
+    t_out = arrays["t"]
+    rinfo = {"mode": rest, "speed": float(rest_speed), "min_duration": float(rest_duration),
+             "segments_s": [[float(t_out[a]), float(t_out[b - 1])] for a, b in segs],
+             "samples": int(sum(b - a for a, b in segs)), "detected": arrays["qd"] is not None}
+    if rest == "trim" and segs:
+        keep = np.ones(len(t_out), dtype=bool)
+        for a, b in segs:
+            keep[a:b] = False
+        if not keep.any():
+            raise DatasetError("the whole trajectory is at rest; nothing is left after trimming it")
+        arrays = {k: None if v is None else v[keep] for k, v in arrays.items()}
+    info = {"resample": rs, "cutoff_hz": fc, "cutoff": cinfo,
+            "filter": "butterworth sosfiltfilt (zero phase), cubic-extrapolation padding", "order": int(order),
+            "decimate": int(decimate), "rate": fs_out, "derivatives": {"estimated": made,
+                                                                        "method": "central differences"},
+            "rest": rinfo, "samples": int(len(arrays["t"]))}
+    return SignalResult(info=info, **arrays)
