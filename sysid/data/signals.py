@@ -28,9 +28,13 @@
    both ends by cubic extrapolation of its last ``1/f_c`` seconds (over ``3/f_c`` seconds), filtered by a
    zero-phase Butterworth filter (``scipy.signal.butter`` in second-order sections + ``sosfiltfilt``,
    order ``2 * order`` in effect) and cut back; ``qd``, ``qdd`` are second-order central differences
-   (``numpy.gradient``) of the filtered positions. The torque, and any recorded ``qd``/``qdd``, go through
-   the same filter, so the regressor ``Y(q, qd, qdd)`` and the torque see the same filter ("parallel
-   filtering").
+   (``numpy.gradient``) of the filtered positions. Recorded ``qd``/``qdd`` go through the same filter as
+   ``q``. The torque goes through the same zero-phase Butterworth filter ("parallel filtering": no phase
+   shift between the regressor ``Y(q, qd, qdd)`` and the torque), at the larger of ``f_c`` and the cutoff
+   the same rule reads from the torque's own spectrum: the torque is nonlinear in ``q`` (``sin q`` in
+   gravity, products in Coriolis terms), so its band reaches higher than the positions'; the regressor
+   computed from the filtered ``q`` keeps those harmonics, so must the torque. (``tau_cutoff="same"`` uses
+   ``f_c`` itself; on the UR5 noisy benchmark it is the less accurate choice.)
 4. **Decimation** (optional): every ``d``-th sample after filtering; ``f_c`` must stay below the new Nyquist
    frequency ``f_s / (2 d)``.
 5. **Rest** (:func:`rest_segments`): runs of at least ``min_duration`` seconds where every joint's speed is
@@ -334,9 +338,30 @@ def rest_segments(qd: np.ndarray, rate: float, speed: float = 1e-2, min_duration
 
 
 # ---------------------------------------------------------------------------------------------- all
+def _tau_cutoff(tau: np.ndarray | None, rate: float, fc: float, choice: float | str | None
+                ) -> tuple[float | None, dict[str, Any]]:
+    """The torque's cutoff (step 3 of the module docstring) and how it was chosen."""
+    if tau is None:
+        return None, {"rule": "no torque"}
+    if choice is None:
+        own, info = auto_cutoff(tau, rate)
+        if own > fc:
+            return own, {**info, "rule": "torque spectrum", "how": f"the torque's own: {info['how']}"}
+        return fc, {**info, "rule": "torque spectrum", "how": f"the positions' (the torque's own, {own:.4g} Hz, is lower)"}
+    if isinstance(choice, str):
+        if choice != "same":
+            raise DatasetError(f"tau_cutoff must be None, 'same' or a number of Hz, got {choice!r}")
+        return fc, {"rule": "same", "how": "the positions' cutoff"}
+    if isinstance(choice, bool) or not np.isfinite(choice):
+        raise DatasetError(f"tau_cutoff must be None, 'same' or a number of Hz, got {choice!r}")
+    _check_cutoff(rate, float(choice))
+    return float(choice), {"rule": "given", "how": "given"}
+
+
 def process_signals(t: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None, *,
                     qd: np.ndarray | None = None, qdd: np.ndarray | None = None, rate: float | None = None,
-                    cutoff: float | None = None, band: float | None = None, order: int = 4, decimate: int = 1,
+                    cutoff: float | None = None, tau_cutoff: float | str | None = None, band: float | None = None,
+                    order: int = 4, decimate: int = 1,
                     derivatives: bool = True, rest: str = "keep", rest_speed: float = 1e-2,
                     rest_duration: float = 0.2, method: str = "cubic") -> SignalResult:
     """One trajectory's measured signals to uniform, filtered positions, velocities, accelerations, torques.
@@ -352,7 +377,9 @@ def process_signals(t: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None,
         qd: ``(T, n)`` recorded velocities, or ``None`` (estimated when ``derivatives``).
         qdd: ``(T, n)`` recorded accelerations, or ``None`` (likewise).
         rate: uniform rate to resample to [Hz]; ``None``: the median stamp step's.
-        cutoff: low-pass cutoff [Hz]; ``None``: :func:`auto_cutoff`.
+        cutoff: low-pass cutoff of ``q`` (and recorded ``qd``, ``qdd``) [Hz]; ``None``: :func:`auto_cutoff`.
+        tau_cutoff: the torque's cutoff [Hz]; ``None``: the larger of ``cutoff`` and :func:`auto_cutoff` of
+            the torque (step 3 of the module docstring); ``"same"``: ``cutoff``.
         band: the excitation's known highest frequency [Hz] for :func:`auto_cutoff`, or ``None``.
         order: Butterworth order.
         decimate: keep every ``decimate``-th sample after filtering.
@@ -363,7 +390,8 @@ def process_signals(t: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None,
         method: resampling interpolation, ``"cubic"`` or ``"linear"``.
 
     Returns:
-        A :class:`SignalResult`; ``info = {"resample": {...}, "cutoff_hz", "cutoff": {...}, "filter",
+        A :class:`SignalResult`; ``info = {"resample": {...}, "cutoff_hz", "cutoff": {...}, "tau_cutoff_hz",
+        "tau_cutoff": {...}, "filter",
         "order", "decimate", "rate", "derivatives", "rest": {"mode", "speed", "min_duration",
         "segments_s", "samples"}}`` (``rate`` is the final one, ``segments_s`` the rests' ``[t_start, t_end]``).
 
@@ -384,9 +412,11 @@ def process_signals(t: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None,
             raise DatasetError(f"cutoff must be a number of Hz, got {cutoff!r}")
         fc, cinfo = float(cutoff), {"rule": "given", "how": "given"}
     _check_cutoff(fs, fc)
-    if fc >= 0.5 * fs / decimate:
+    ftau, tinfo = _tau_cutoff(tau_u, fs, fc, tau_cutoff)
+    top = max(fc, ftau or 0.0)
+    if top >= 0.5 * fs / decimate:
         raise DatasetError(f"decimating {fs:g} Hz by {decimate} gives a Nyquist frequency of {0.5 * fs / decimate:g} "
-                           f"Hz, not above the cutoff {fc:g} Hz; use decimate <= {max(1, int(0.5 * fs / fc - 1e-9))}")
+                           f"Hz, not above the cutoff {top:g} Hz; use decimate <= {max(1, int(0.5 * fs / top - 1e-9))}")
     made = []
     if derivatives and (qd_u is None or qdd_u is None):
         q_f, qd_e, qdd_e = estimate_derivatives(q_u, fs, fc, order)
@@ -397,7 +427,7 @@ def process_signals(t: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None,
         q_f = lowpass(q_u, fs, fc, order)
         qd_u = None if qd_u is None else lowpass(qd_u, fs, fc, order)
         qdd_u = None if qdd_u is None else lowpass(qdd_u, fs, fc, order)
-    tau_f = None if tau_u is None else lowpass(tau_u, fs, fc, order)
+    tau_f = None if tau_u is None else lowpass(tau_u, fs, ftau, order)
     arrays = {"t": t_u, "q": q_f, "qd": qd_u, "qdd": qdd_u, "tau": tau_f}
     arrays = {k: None if v is None else v[::decimate] for k, v in arrays.items()}
     fs_out = fs / decimate
@@ -413,7 +443,7 @@ def process_signals(t: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None,
         if not keep.any():
             raise DatasetError("the whole trajectory is at rest; nothing is left after trimming it")
         arrays = {k: None if v is None else v[keep] for k, v in arrays.items()}
-    info = {"resample": rs, "cutoff_hz": fc, "cutoff": cinfo,
+    info = {"resample": rs, "cutoff_hz": fc, "cutoff": cinfo, "tau_cutoff_hz": ftau, "tau_cutoff": tinfo,
             "filter": "butterworth sosfiltfilt (zero phase), cubic-extrapolation padding", "order": int(order),
             "decimate": int(decimate), "rate": fs_out, "derivatives": {"estimated": made,
                                                                         "method": "central differences"},

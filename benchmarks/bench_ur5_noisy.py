@@ -1,0 +1,91 @@
+"""UR5 noisy protocol: held-out torque RMSE of OLS on signals processed by ``process_signals``'s defaults.
+
+Protocol (issue "Measured logs in"):
+
+* robot: the UR5 of example-robot-data (``sysid.load_robot("ur5")``), 6 revolute joints;
+* trajectories: per joint ``j`` a 5-harmonic sum of sines
+  ``q_j(t) = sum_{k=1..5} a_jk sin(2 pi k f_0 t)``, ``f_0 = 0.05 Hz`` (one period in the record), so
+  ``q(0) = 0``; ``a_jk ~ N(0, 0.3^2)`` drawn by ``numpy.random.default_rng(seed).normal``, seed 0 for
+  training and seed 1 for the held-out trajectory; ``qd``, ``qdd`` analytic; 100 Hz, 20 s (2000 samples);
+* exact torques by RNEA (``robot.inverse_dynamics``);
+* training data only: Gaussian noise ``sigma = 1e-3 rad`` on ``q`` and ``1e-2 N m`` on ``tau``
+  (``default_rng(100)``); its clean ``qd``/``qdd`` are thrown away;
+* signals: ``sysid.data.signals.process_signals(t, q_noisy, tau_noisy)`` with no setting, then a
+  :class:`~sysid.data.Dataset` built with ``Dataset.from_trajectories`` (the importer's path);
+* identification: ``LinearRegression(robot, method="ols", target="tau")`` on the base parameters;
+* score: RMSE over all joints and samples of the predicted torque on the held-out trajectory's exact states
+  against its exact torques, unmasked (edges included).
+
+Also printed: the same chain with the torque filtered at the positions' cutoff (``tau_cutoff="same"``).
+Baseline, measured in the same run: sysid's former default, ``estimate_derivatives`` at ``f_s / 5`` (20 Hz)
+on the noisy positions, torque unfiltered (as ``add_noise`` does). Goal: RMSE <= 0.015 N m.
+
+    python benchmarks/bench_ur5_noisy.py
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+
+import sysid
+from sysid.data import Dataset, Trajectory
+from sysid.data.signals import estimate_derivatives, process_signals
+from sysid.identifiers.linear import LinearRegression
+
+F0, HARMONICS, SCALE, RATE, DURATION = 0.05, 5, 0.3, 100.0, 20.0
+Q_STD, TAU_STD, NOISE_SEED = 1e-3, 1e-2, 100
+GOAL = 0.015
+
+
+def sum_of_sines(nv: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(t, q, qd, qdd)`` of the protocol's trajectory for ``seed``: ``(T,)``, then ``(T, nv)`` each."""
+    a = np.random.default_rng(seed).normal(0.0, SCALE, size=(nv, HARMONICS))
+    t = np.arange(round(DURATION * RATE)) / RATE
+    w = 2 * np.pi * F0 * np.arange(1, HARMONICS + 1)                       # (H,)
+    s, c = np.sin(t[:, None] * w), np.cos(t[:, None] * w)                   # (T, H)
+    return t, s @ a.T, (c * w) @ a.T, -(s * w ** 2) @ a.T
+
+
+def fit_rmse(robot, trajectory: Trajectory, test: tuple[np.ndarray, ...]) -> float:
+    model = LinearRegression(robot, method="ols", target="tau").fit(Dataset.from_trajectories([trajectory], robot))
+    q, qd, qdd, tau = test
+    return float(np.sqrt(np.mean((model.predict(q, qd, qdd).tau - tau) ** 2)))
+
+
+def main() -> None:
+    robot = sysid.load_robot("ur5")
+    t, q, qd, qdd = sum_of_sines(robot.nv, seed=0)
+    tau = robot.inverse_dynamics(q, qd, qdd)
+    _, q1, qd1, qdd1 = sum_of_sines(robot.nv, seed=1)
+    test = (q1, qd1, qdd1, robot.inverse_dynamics(q1, qd1, qdd1))
+    rng = np.random.default_rng(NOISE_SEED)
+    q_noisy = q + rng.normal(0.0, Q_STD, q.shape)
+    tau_noisy = tau + rng.normal(0.0, TAU_STD, tau.shape)
+
+    t0 = time.perf_counter()
+    res = process_signals(t, q_noisy, tau_noisy)
+    seconds = time.perf_counter() - t0
+    new = fit_rmse(robot, Trajectory("train", res.t, res.q, res.qd, res.qdd, res.tau, res.tau), test)
+
+    _, qd_old, qdd_old = estimate_derivatives(q_noisy, RATE, RATE / 5.0)
+    old = fit_rmse(robot, Trajectory("train", t, q_noisy, qd_old, qdd_old, tau_noisy, tau_noisy), test)
+
+    same = process_signals(t, q_noisy, tau_noisy, tau_cutoff="same")
+    new_same = fit_rmse(robot, Trajectory("train", same.t, same.q, same.qd, same.qdd, same.tau, same.tau), test)
+
+    edges = [None if e is None else round(e, 4) for e in res.info["cutoff"]["per_joint_band_hz"]]
+    print(f"process_signals chose: cutoff {res.info['cutoff_hz']:.4g} Hz ({res.info['cutoff']['how']}; "
+          f"band edges per joint {json.dumps(edges)} Hz), torque cutoff {res.info['tau_cutoff_hz']:.4g} Hz "
+          f"({res.info['tau_cutoff']['how']}); {seconds * 1e3:.0f} ms")
+    print(f"held-out torque RMSE, process_signals defaults : {new:.5f} N m   (goal <= {GOAL} N m: "
+          f"{'met' if new <= GOAL else 'NOT met'})")
+    print(f"held-out torque RMSE, torque at the positions' cutoff (tau_cutoff='same'): {new_same:.5f} N m")
+    print(f"held-out torque RMSE, former default f_s/5 = {RATE / 5:g} Hz: {old:.5f} N m")
+    print(f"ratio former / new: {old / new:.1f}")
+
+
+if __name__ == "__main__":
+    main()
