@@ -56,13 +56,15 @@ def robots() -> None:
 def inspect(
     robot: Annotated[str, typer.Argument(help="robot name or .urdf path")],
     passive: Annotated[Optional[list[str]], typer.Option(help="declare a joint passive (repeatable)")] = None,
+    lock: Annotated[Optional[list[str]], typer.Option(help="lock a joint, JOINT=POSITION (repeatable)")] = None,
 ) -> None:
     """Show a robot's DoF, joints, limits, actuation and inertial parameters."""
     import numpy as np
 
     from sysid.robot import load_robot
+    from sysid.robot.reduce import parse_lock
 
-    r = load_robot(robot, passive=passive)
+    r = load_robot(robot, passive=passive, lock=parse_lock(lock))
     console.print(f"[bold]{r.name}[/]  ({r.urdf_path})")
     console.print(f"nq = {r.nq}, nv = {r.nv}, nu = {r.nu}   passive: {', '.join(r.passive_joints) or 'none'}")
     joints = Table("joint", "type", "lower", "upper", "velocity", "effort", "actuated")
@@ -108,6 +110,56 @@ def generate(
     r = load_robot(robot, passive=passive)
     ds = default_dataset(r, kinds=kind, count=count, rate=rate, seed=seed, noise=parse_noise(noise),
                          characters=characters, progress=True)
+    ds.save(out, overwrite=overwrite)
+    console.print(f"wrote {out}: {ds}")
+
+
+@app.command("import")
+def import_(
+    robot: Annotated[str, typer.Argument(help="robot name or .urdf path")],
+    files: Annotated[Optional[list[Path]], typer.Argument(
+        help="log files, one trajectory each: CSV, Parquet, .npz (columns t, q_<joint>, qd_*, qdd_*, tau_* or "
+             "i_*), ROS bags or MCAP (sensor_msgs/JointState)")] = None,
+    out: Annotated[Path, typer.Option("--out", help="output dataset (Parquet)")] = Path("data.parquet"),
+    positions: Annotated[Optional[list[Path]], typer.Option(
+        "--positions", help="file of positions only, one column per joint in order (repeatable, per trajectory)")] = None,
+    torques: Annotated[Optional[list[Path]], typer.Option(
+        "--torques", help="file of torques only, one column per joint in order (repeatable)")] = None,
+    currents: Annotated[Optional[list[Path]], typer.Option(
+        "--currents", help="file of motor currents only, one column per joint in order (repeatable)")] = None,
+    label: Annotated[Optional[list[str]], typer.Option("--label", help="trajectory kind (repeatable; default: file stem)")] = None,
+    columns: Annotated[Optional[str], typer.Option(help="column mapping TARGET=SOURCE,... or a .toml file")] = None,
+    drive: Annotated[Optional[Path], typer.Option(help="drive file (TOML): reductions, coupling, signs, offsets, gains")] = None,
+    topic: Annotated[Optional[str], typer.Option(help="JointState topic of a bag")] = None,
+    rate: Annotated[Optional[float], typer.Option(help="sample rate [Hz] of logs without a t column; else the rate to resample to")] = None,
+    cutoff: Annotated[Optional[float], typer.Option(help="low-pass cutoff [Hz] (default: from the positions' spectrum)")] = None,
+    band: Annotated[Optional[float], typer.Option(help="the excitation's highest frequency [Hz], for the automatic cutoff")] = None,
+    decimate: Annotated[int, typer.Option(help="keep every n-th sample after filtering")] = 1,
+    rest: Annotated[str, typer.Option(help="rest segments: keep or trim")] = "keep",
+    drop_nonfinite: Annotated[bool, typer.Option("--drop-nonfinite", help="drop samples with NaN/inf values")] = False,
+    lock: Annotated[Optional[list[str]], typer.Option(help="lock a joint, JOINT=POSITION (repeatable)")] = None,
+    passive: Annotated[Optional[list[str]], typer.Option(help="declare a joint passive (repeatable)")] = None,
+    overwrite: Annotated[bool, typer.Option(help="replace an existing --out file")] = False,
+) -> None:
+    """Import a robot's measured logs as a dataset (motor side to joint side, filtering, derivatives)."""
+    from sysid.data.logs import SignalOptions, import_logs
+    from sysid.robot import load_robot
+    from sysid.robot.reduce import parse_lock
+
+    if out.exists() and not overwrite:
+        _fail(f"{out} exists; pass --overwrite to replace it")
+    r = load_robot(robot, passive=passive, lock=parse_lock(lock))
+    options = SignalOptions(rate=rate, cutoff=cutoff, band=band, decimate=decimate, rest=rest,
+                            drop_nonfinite=drop_nonfinite)
+    ds = import_logs(r, files or [], positions=positions or [], torques=torques or [], currents=currents or [],
+                     labels=label, columns=columns, drive=drive, topic=topic, options=options)
+    table = Table("trajectory", "files", "samples", "rate [Hz]", "cutoff [Hz]", "cutoff rule", "rest [s]")
+    for k, tr in enumerate(ds.trajectories()):
+        sig = tr.info["signals"]
+        rests = ", ".join(f"{a:.2f}-{b:.2f}" for a, b in sig["rest"]["segments_s"]) or "none"
+        table.add_row(f"{k} ({tr.kind})", tr.info["files"], str(len(tr)), f"{sig['rate']:.6g}", f"{sig['cutoff_hz']:.4g}",
+                      sig["cutoff"]["how"], f"{rests} ({sig['rest']['mode']})")
+    console.print(table)
     ds.save(out, overwrite=overwrite)
     console.print(f"wrote {out}: {ds}")
 

@@ -4,7 +4,8 @@
 * :mod:`~sysid.data.characters` — handwritten characters for the reacher (UCI pen-tip data → IK → torques);
 * :mod:`~sysid.data.cartpole` — closed-loop MPC (CasADi) on the cartpole, the paper's four task types;
 * :mod:`~sysid.data.excitation` — finite Fourier series excitation for any fully actuated URDF;
-* :mod:`~sysid.data.noise` — sensor noise with re-estimated velocities and accelerations.
+* :mod:`~sysid.data.noise` — sensor noise with re-estimated velocities and accelerations;
+* :mod:`~sysid.data.logs` — measured logs (CSV, Parquet, ``.npz``, ROS bags, MCAP) and drives: :func:`import_logs`.
 
 A new generator goes in its own module here and returns a :class:`Dataset`.
 """
@@ -12,10 +13,12 @@ A new generator goes in its own module here and returns a :class:`Dataset`.
 from sysid.data.cartpole import TASK_NUMBERS, TASK_TYPES, generate_cartpole, generate_cartpole_trajectory
 from sysid.data.characters import (characters_to_dataset, download_uci_characters, read_delan_characters,
                                    read_uci_mat, read_uci_npz, reference_split)
-from sysid.data.dataset import FIELDS, Dataset, Trajectory
+from sysid.data.dataset import FIELDS, MEASURED_SPLIT, Dataset, Trajectory, parse_split
 from sysid.data.excitation import generate_excitation
+from sysid.data.logs import Drive, SignalOptions, import_logs
 from sysid.data.noise import add_noise
 
 __all__ = ["Dataset", "Trajectory", "FIELDS", "generate_cartpole", "generate_cartpole_trajectory", "TASK_TYPES",
            "TASK_NUMBERS", "characters_to_dataset", "read_uci_mat", "read_uci_npz", "read_delan_characters",
-           "download_uci_characters", "reference_split", "generate_excitation", "add_noise"]
+           "download_uci_characters", "reference_split", "generate_excitation", "add_noise", "import_logs", "Drive",
+           "SignalOptions", "MEASURED_SPLIT", "parse_split"]

@@ -1,0 +1,128 @@
+"""Which log column is which signal: the column convention and explicit mappings.
+
+Convention (names are case-sensitive)::
+
+    t                 time [s] (optional: without it the importer needs a sample rate)
+    q_<joint>         position of a joint [rad or m]       <joint>: a URDF joint name, or its index 0..nv-1
+    qd_<joint>        velocity (optional: estimated from q when absent)
+    qdd_<joint>       acceleration (optional)
+    tau_<joint>       torque / force [N m or N] of a joint (motor side when the drive says so)
+    i_<joint>         motor current [A], turned into torque by the drive's torque constants
+
+Other columns are ignored. An explicit mapping renames log columns to the convention first, written
+``TARGET=SOURCE`` on the command line (``--columns t=stamp,q_0=pos1``) or as a TOML file::
+
+    [columns]
+    t = "stamp"
+    q_joint1 = "pos1"
+"""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Sequence
+from pathlib import Path
+
+import pandas as pd
+
+from sysid.errors import DatasetError
+
+__all__ = ["SIGNALS", "parse_columns", "rename_columns", "find_signals", "role_columns"]
+
+#: the per-joint signals of a log, by column prefix.
+SIGNALS = ("q", "qd", "qdd", "tau", "i")
+
+
+def parse_columns(spec: str | Path | None) -> dict[str, str]:
+    """``{target: source}`` from ``"t=stamp,q_0=pos1"`` or from a TOML file's ``[columns]`` table.
+
+    Raises:
+        DatasetError: malformed items, an unreadable TOML file, or non-string entries.
+    """
+    if spec is None or str(spec).strip() == "":
+        return {}
+    text = str(spec)
+    if text.endswith(".toml"):
+        path = Path(text)
+        if not path.is_file():
+            raise DatasetError(f"column mapping file not found: {path}")
+        try:
+            table = tomllib.loads(path.read_text())
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raise DatasetError(f"column mapping {path} is not valid TOML: {exc}") from None
+        table = table.get("columns", table)
+        if not all(isinstance(v, str) for v in table.values()):
+            raise DatasetError(f"column mapping {path}: every entry must be TARGET = \"log column\"")
+        return dict(table)
+    out = {}
+    for item in text.split(","):
+        target, sep, source = item.partition("=")
+        if not sep or not target.strip() or not source.strip():
+            raise DatasetError(f"--columns item {item!r}: expected TARGET=SOURCE, e.g. q_0=pos1")
+        out[target.strip()] = source.strip()
+    return out
+
+
+def rename_columns(frame: pd.DataFrame, mapping: dict[str, str], source: str) -> pd.DataFrame:
+    """``frame`` with its columns renamed by ``{target: source}``.
+
+    Raises:
+        DatasetError: a mapped source column is absent from the log.
+    """
+    missing = [s for s in mapping.values() if s not in frame.columns]
+    if missing:
+        raise DatasetError(f"{source}: the column mapping names column(s) {missing} the log lacks "
+                           f"(its columns: {list(frame.columns)[:12]})")
+    return frame.rename(columns={s: t for t, s in mapping.items()})
+
+
+def role_columns(frame: pd.DataFrame, role: str, n: int, source: str) -> pd.DataFrame:
+    """A file holding one signal only (``--currents FILE``): its columns but ``t``, in order, become
+    ``<role>_0 .. <role>_{n-1}``.
+
+    Raises:
+        DatasetError: the file does not have ``n`` such columns.
+    """
+    cols = [c for c in frame.columns if c != "t"]
+    if len(cols) != n:
+        raise DatasetError(f"{source}: {len(cols)} columns {cols[:8]}, expected {n} ({role} of each joint, in order)")
+    renamed = frame.rename(columns={c: f"{role}_{j}" for j, c in enumerate(cols)})
+    return renamed
+
+
+def find_signals(columns: Sequence[str], joints: Sequence[str], source: str) -> dict[str, dict[int, str]]:
+    """Match the convention's columns to joints.
+
+    Args:
+        columns: the log's column names.
+        joints: the robot's joint names (index = position in this list).
+        source: the log's name, for messages.
+
+    Returns:
+        ``{signal: {joint index: column}}`` for the signals present.
+
+    Raises:
+        DatasetError: a column names no joint of the robot (naming it and the robot's joints), or two columns
+            give the same signal of one joint.
+    """
+    found: dict[str, dict[int, str]] = {}
+    unknown: list[str] = []
+    for col in columns:
+        prefix, sep, key = str(col).partition("_")
+        if not sep or prefix not in SIGNALS:
+            continue
+        if key in joints:
+            j = list(joints).index(key)
+        elif key.isdigit() and int(key) < len(joints):
+            j = int(key)
+        else:
+            unknown.append(str(col))
+            continue
+        slot = found.setdefault(prefix, {})
+        if j in slot:
+            raise DatasetError(f"{source}: columns {slot[j]!r} and {col!r} both give {prefix} of joint {joints[j]!r}")
+        slot[j] = str(col)
+    if unknown:
+        raise DatasetError(f"{source}: column(s) {unknown[:6]} name no joint of the robot; "
+                           f"its joints: {list(joints)} (or indices 0..{len(joints) - 1})")
+    return found

@@ -1,0 +1,220 @@
+"""The drive model: from what a controller logs (motor side) to what the dynamics sees (joint side).
+
+For ``n`` joints and ``n`` motors, with motor positions ``theta`` ``(n,)`` [rad], motor torques ``tau_m``
+``(n,)`` [N m] (or currents ``i`` [A] with torque constants ``k``: ``tau_m = k * i``):
+
+* positions: ``theta = R q_raw``, so ``q = S R^-1 theta - offsets``;
+* velocities, accelerations: ``qd = S R^-1 theta_dot`` (no offset);
+* torques: ``tau = S R_tau tau_m`` (by power conservation ``R_tau = R^T``, its default).
+
+``R`` ``(n, n)`` is the reduction matrix (diagonal ratios plus coupling terms: on the Stäubli TX40 wrist motor
+6 turns with joints 5 and 6, ``R[5, 4] = r6``), ``S = diag(signs)`` flips joint directions to the URDF's, and
+``offsets`` move the encoder zero to the URDF's zero. A joint-side log (``side = "joint"``) has ``R = I`` and
+still gets signs, offsets and torque constants.
+
+The drive file is TOML::
+
+    name = "tx40"
+    side = "motor"                  # "motor" or "joint": the side the log's signals are on
+    joints = ["joint_1", ...]       # URDF joint names, in the order of the matrices' rows
+    ratios = [32, 32, 45, -48, 45, 32]          # shorthand for a diagonal R
+    position_matrix = [[...], ...]  # R (n x n), overrides ratios
+    torque_matrix = [[...], ...]    # R_tau (n x n), default R^T
+    signs = [1, 1, 1, 1, 1, 1]      # default all +1
+    offsets = [0, 1.5707963, ...]   # [rad or m], default 0
+    torque_constants = [...]        # k [N m / A] per motor, default 1 (the log's currents are torques)
+
+    [nominal]                       # free facts (friction, rotor inertia ...), kept as they are in the metadata
+
+The importer applies :meth:`Drive.joint_positions`, :meth:`Drive.joint_velocities` and
+:meth:`Drive.joint_torques`, and keeps :meth:`Drive.to_meta` in ``dataset.meta["drive"]``.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sysid.errors import DatasetError
+
+__all__ = ["Drive", "DriveError"]
+
+_KEYS = {"name", "side", "joints", "ratios", "position_matrix", "torque_matrix", "signs", "offsets",
+         "torque_constants", "nominal"}
+_COND_MAX = 1e12
+
+
+class DriveError(DatasetError):
+    """A drive file is unreadable or inconsistent (wrong size, singular matrix, unknown key)."""
+
+
+def _matrix(value: Any, n: int, what: str) -> np.ndarray:
+    try:
+        m = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise DriveError(f"{what} is not a matrix of numbers") from None
+    if m.shape != (n, n):
+        raise DriveError(f"{what} is {'x'.join(map(str, m.shape)) or 'a scalar'}, expected {n}x{n} "
+                         f"(one row per joint)")
+    if not np.all(np.isfinite(m)):
+        raise DriveError(f"{what} has NaN or infinite entries")
+    if np.linalg.cond(m) > _COND_MAX:
+        raise DriveError(f"{what} is singular (condition number {np.linalg.cond(m):.3g}); "
+                         "every joint needs its own motor")
+    return m
+
+
+def _vector(value: Any, n: int, what: str, default: float) -> np.ndarray:
+    if value is None:
+        return np.full(n, float(default))
+    try:
+        v = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise DriveError(f"{what} is not a list of numbers") from None
+    if v.shape != (n,):
+        raise DriveError(f"{what} has {v.size} entries, expected {n} (one per joint)")
+    if not np.all(np.isfinite(v)):
+        raise DriveError(f"{what} has NaN or infinite entries")
+    return v
+
+
+@dataclass(frozen=True, eq=False)
+class Drive:
+    """Transmission from motors to joints (see the module docstring for the maths).
+
+    Attributes:
+        joints: URDF joint names, the order of every row/entry below (``n`` of them).
+        side: ``"motor"`` or ``"joint"``: which side the log's positions and torques are on.
+        position_matrix: ``R`` ``(n, n)``: ``theta = R q_raw``.
+        torque_matrix: ``R_tau`` ``(n, n)``: ``tau_raw = R_tau tau_m``.
+        signs: ``(n,)`` +1 or -1 per joint (``S``).
+        offsets: ``(n,)`` [rad or m], subtracted from the joint positions.
+        torque_constants: ``(n,)`` [N m / A] per motor, ``tau_m = k * i``.
+        name: a label.
+        nominal: free per-drive facts (friction, rotor inertia, ...), not used by the importer.
+    """
+
+    joints: tuple[str, ...]
+    side: str
+    position_matrix: np.ndarray
+    torque_matrix: np.ndarray
+    signs: np.ndarray
+    offsets: np.ndarray
+    torque_constants: np.ndarray
+    name: str = ""
+    nominal: dict[str, Any] = field(default_factory=dict)
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_dict(cls, spec: dict[str, Any], joints: list[str] | None = None, source: str = "drive") -> Drive:
+        """Build and validate a drive from a parsed drive file.
+
+        Args:
+            spec: the TOML's content (keys of the module docstring).
+            joints: the robot's joint names, used when ``spec`` has no ``joints`` and checked against it.
+            source: the file's name, for messages.
+
+        Raises:
+            DriveError: an unknown key, wrong sizes, a singular matrix, a sign other than +-1, an unknown side.
+        """
+        unknown = sorted(set(spec) - _KEYS)
+        if unknown:
+            raise DriveError(f"{source}: unknown key(s) {unknown}; keys: {sorted(_KEYS)}")
+        names = spec.get("joints", joints)
+        if not names or not all(isinstance(j, str) for j in names):
+            raise DriveError(f"{source}: 'joints' must list the URDF joint names")
+        if joints is not None:
+            missing = [j for j in names if j not in joints]
+            if missing:
+                raise DriveError(f"{source}: joint(s) {missing} not in the robot's joints {list(joints)}")
+        n = len(names)
+        side = spec.get("side", "motor")
+        if side not in ("motor", "joint"):
+            raise DriveError(f"{source}: side must be 'motor' or 'joint', got {side!r}")
+        if "position_matrix" in spec:
+            R = _matrix(spec["position_matrix"], n, f"{source}: position_matrix")
+        elif "ratios" in spec:
+            R = np.diag(_vector(spec["ratios"], n, f"{source}: ratios", 1.0))
+            R = _matrix(R, n, f"{source}: ratios")
+        else:
+            R = np.eye(n)
+        if side == "joint" and not np.array_equal(R, np.eye(n)):
+            raise DriveError(f"{source}: a joint-side drive has no reduction (drop ratios/position_matrix)")
+        R_tau = _matrix(spec["torque_matrix"], n, f"{source}: torque_matrix") if "torque_matrix" in spec else R.T.copy()
+        signs = _vector(spec.get("signs"), n, f"{source}: signs", 1.0)
+        if not np.all(np.abs(signs) == 1):
+            raise DriveError(f"{source}: signs must be +1 or -1, got {signs.tolist()}")
+        nominal = spec.get("nominal", {})
+        if not isinstance(nominal, dict):
+            raise DriveError(f"{source}: [nominal] must be a table")
+        arrays = dict(position_matrix=R, torque_matrix=R_tau, signs=signs,
+                      offsets=_vector(spec.get("offsets"), n, f"{source}: offsets", 0.0),
+                      torque_constants=_vector(spec.get("torque_constants"), n, f"{source}: torque_constants", 1.0))
+        for a in arrays.values():
+            a.setflags(write=False)
+        return cls(joints=tuple(names), side=side, name=str(spec.get("name", "")), nominal=dict(nominal), **arrays)
+
+    @classmethod
+    def from_toml(cls, path: str | Path, joints: list[str] | None = None) -> Drive:
+        """Read a drive file (see the module docstring).
+
+        Raises:
+            DriveError: missing or malformed file, or an inconsistent drive (see :meth:`from_dict`).
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise DriveError(f"drive file not found: {path}")
+        try:
+            spec = tomllib.loads(path.read_text())
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raise DriveError(f"drive file {path} is not valid TOML: {exc}") from None
+        return cls.from_dict(spec, joints, source=str(path))
+
+    @classmethod
+    def identity(cls, joints: list[str]) -> Drive:
+        """A joint-side drive that changes nothing (``R = R_tau = I``, no sign, offset or gain)."""
+        return cls.from_dict({"side": "joint"}, joints)
+
+    @property
+    def n(self) -> int:
+        return len(self.joints)
+
+    # ------------------------------------------------------------------ motor side -> joint side
+    def _rows(self, x: np.ndarray, what: str) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        if x.ndim == 0 or x.shape[-1] != self.n:
+            raise DriveError(f"{what} must have shape (..., {self.n}) for drive {self.name or self.joints}, "
+                             f"got {x.shape}")
+        return x
+
+    def joint_positions(self, theta: np.ndarray) -> np.ndarray:
+        """``q = S R^-1 theta - offsets``; ``theta`` ``(..., n)`` log positions -> ``(..., n)`` joint positions."""
+        return self._unreduce(self._rows(theta, "positions")) - self.offsets
+
+    def joint_velocities(self, theta_dot: np.ndarray) -> np.ndarray:
+        """``qd = S R^-1 theta_dot`` (also accelerations); ``(..., n)`` -> ``(..., n)``."""
+        return self._unreduce(self._rows(theta_dot, "velocities"))
+
+    def _unreduce(self, x: np.ndarray) -> np.ndarray:
+        """``S R^-1 x`` row by row."""
+        return np.linalg.solve(self.position_matrix, x.reshape(-1, self.n).T).T.reshape(x.shape) * self.signs
+
+    def joint_torques(self, tau_m: np.ndarray) -> np.ndarray:
+        """``tau = S R_tau tau_m``; ``tau_m`` ``(..., n)`` log torques -> ``(..., n)`` joint torques [N m or N]."""
+        tau_m = self._rows(tau_m, "torques")
+        return (tau_m @ self.torque_matrix.T) * self.signs
+
+    def motor_torques(self, current: np.ndarray) -> np.ndarray:
+        """``tau_m = k * i``; ``(..., n)`` currents [A] -> ``(..., n)`` motor torques [N m]."""
+        return self._rows(current, "currents") * self.torque_constants
+
+    def to_meta(self) -> dict[str, Any]:
+        """The drive as JSON-ready data (kept in ``dataset.meta["drive"]``); ``from_dict`` reads it back."""
+        return {"name": self.name, "side": self.side, "joints": list(self.joints),
+                "position_matrix": self.position_matrix.tolist(), "torque_matrix": self.torque_matrix.tolist(),
+                "signs": self.signs.tolist(), "offsets": self.offsets.tolist(),
+                "torque_constants": self.torque_constants.tolist(), "nominal": self.nominal}

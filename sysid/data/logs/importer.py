@@ -1,0 +1,315 @@
+"""Measured logs to a :class:`~sysid.data.Dataset`: :func:`import_logs` reads, :func:`build_trajectory` computes.
+
+Per trajectory (one log file, or one set of files that split a log by signal):
+
+1. read the file(s) into one table (:func:`read_log`: the column mapping applied, the single-signal files of
+   ``positions`` / ``torques`` / ``currents`` joined column-wise);
+2. match the columns to the URDF's joints by name or index (:mod:`sysid.data.logs.columns`); positions of
+   every joint and torques (or currents) of every actuated joint are required;
+3. reject NaN/inf samples (naming the column and row), or drop those rows (``drop_nonfinite``);
+4. motor side to joint side through the :class:`~sysid.data.logs.drive.Drive` (``q = S R^-1 theta - offsets``,
+   ``tau = S R_tau k i``), before filtering: the map is linear and constant, so it commutes with the filter;
+5. uniform time, cutoff, zero-phase filtering of ``q`` and ``tau`` alike, derivatives, decimation, rest
+   (:func:`sysid.data.signals.process_signals`);
+6. ``u = B^T tau`` (the actuated joints' torques; a passive joint's torque is 0 unless logged).
+
+The dataset's ``meta["source"]`` is ``"measured"``, ``meta["drive"]`` the drive, ``meta["files"]`` the logs, and
+each trajectory's ``info`` holds its files, its absolute start time ``t0`` and every signal-processing choice
+(``info["signals"]``: rate, resampling, cutoff and its rule, filter, decimation, rest segments).
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from sysid.data.dataset import Dataset, Trajectory
+from sysid.data.logs.columns import find_signals, parse_columns, rename_columns, role_columns
+from sysid.data.logs.drive import Drive
+from sysid.data.logs.tables import read_table
+from sysid.errors import DatasetError
+
+__all__ = ["SignalOptions", "read_log", "build_trajectory", "import_logs"]
+
+#: the single-signal file roles of :func:`import_logs` and the column prefix each becomes.
+ROLES = {"positions": "q", "torques": "tau", "currents": "i"}
+
+
+@dataclass(frozen=True)
+class SignalOptions:
+    """How the importer turns samples into identification data (see :func:`sysid.data.signals.process_signals`).
+
+    Attributes:
+        rate: sample rate [Hz] of a log without a ``t`` column; with one, the uniform rate to resample to
+            (``None``: the median stamp step's).
+        cutoff: low-pass cutoff [Hz]; ``None``: chosen from the positions' spectrum.
+        band: the excitation's known highest frequency [Hz] for the automatic cutoff, or ``None``.
+        decimate: keep every ``decimate``-th sample after filtering.
+        rest: ``"keep"`` or ``"trim"`` the segments at rest.
+        drop_nonfinite: drop samples with NaN/inf values instead of refusing the log.
+    """
+
+    rate: float | None = None
+    cutoff: float | None = None
+    band: float | None = None
+    decimate: int = 1
+    rest: str = "keep"
+    drop_nonfinite: bool = False
+
+
+def read_log(path: str | Path | None, *, columns: Mapping[str, str] | None = None, topic: str | None = None,
+             roles: Mapping[str, str | Path] | None = None, n: int = 0) -> tuple[pd.DataFrame, str]:
+    """One trajectory's table: ``path`` read and renamed, joined with its single-signal files.
+
+    Args:
+        path: the main log file (CSV, Parquet, ``.npz``, bag, MCAP), or ``None`` when ``roles`` give it all.
+        columns: ``{convention name: log column}`` renames (applied to the main file).
+        topic: the JointState topic of a bag.
+        roles: ``{"positions" | "torques" | "currents": file}``: files holding one signal of every joint, as
+            many columns as joints in joint order (a ``t`` column among them is kept as time).
+        n: the number of joints (the column count of a single-signal file).
+
+    Returns:
+        ``(table, name)``, ``name`` the files for messages.
+
+    Raises:
+        DatasetError: unreadable files, a mapping naming absent columns, files of different lengths, or the
+            same column from two files.
+    """
+    parts: list[pd.DataFrame] = []
+    names: list[str] = []
+    if path is not None:
+        frame = read_table(path, topic)
+        parts.append(rename_columns(frame, dict(columns or {}), str(path)))
+        names.append(str(path))
+    for role, file in (roles or {}).items():
+        if role not in ROLES:
+            raise DatasetError(f"unknown signal file role {role!r}; roles: {list(ROLES)}")
+        parts.append(role_columns(read_table(file), ROLES[role], n, str(file)))
+        names.append(str(file))
+    if not parts:
+        raise DatasetError("no log file given")
+    name = " + ".join(names)
+    lengths = {nm: len(p) for nm, p in zip(names, parts)}
+    if len(set(lengths.values())) > 1:
+        raise DatasetError(f"files of one trajectory have different numbers of rows: {lengths}")
+    seen: dict[str, str] = {}
+    for nm, p in zip(names, parts):
+        for c in p.columns:
+            if c in seen and c != "t":
+                raise DatasetError(f"column {c!r} comes from both {seen[c]} and {nm}")
+            seen.setdefault(c, nm)
+    frame = parts[0]
+    for p in parts[1:]:
+        extra = p.drop(columns=[c for c in p.columns if c in frame.columns])
+        frame = pd.concat([frame.reset_index(drop=True), extra.reset_index(drop=True)], axis=1)
+    return frame, name
+
+
+def _locked_joints(robot: Any) -> set[str]:
+    from sysid.robot.reduce import declared_locks
+
+    return set(declared_locks(ET.fromstring(robot.urdf_text)))
+
+
+def _gather(frame: pd.DataFrame, robot: Any, source: str) -> dict[str, np.ndarray | None]:
+    """The log's per-joint signals as ``(T, nv)`` arrays in the robot's joint order (``None`` if absent)."""
+    joints = list(robot.joint_names)
+    locked = _locked_joints(robot)
+    cols = [c for c in frame.columns if str(c).partition("_")[2] not in locked]
+    found = find_signals(cols, joints, source)
+    if "tau" in found and "i" in found:
+        raise DatasetError(f"{source} has both torque (tau_*) and current (i_*) columns; keep one")
+    out: dict[str, np.ndarray | None] = {}
+    for sig in ("q", "qd", "qdd", "tau", "i"):
+        slot = found.get(sig)
+        if not slot:
+            out[sig] = None
+            continue
+        need = joints if sig in ("q", "qd", "qdd") else list(robot.actuated_joints)
+        missing = [j for j in need if joints.index(j) not in slot]
+        if missing:
+            idx = [joints.index(j) for j in missing]
+            raise DatasetError(f"{source} lacks column(s) for {sig} of joint(s) {missing} "
+                               f"({', '.join(f'{sig}_{j} or {sig}_{k}' for j, k in zip(missing, idx))})")
+        arr = np.zeros((len(frame), len(joints)))
+        for j, c in slot.items():
+            arr[:, j] = frame[c].to_numpy(dtype=float)
+        out[sig] = arr
+    if out["q"] is None:
+        raise DatasetError(f"{source} has no position columns (q_<joint> or q_<index>; joints {joints})")
+    if out["tau"] is None and out["i"] is None:
+        raise DatasetError(f"{source} has no torque (tau_<joint>) or current (i_<joint>) columns")
+    out["t"] = frame["t"].to_numpy(dtype=float) if "t" in frame.columns else None
+    return out
+
+
+def _finite_rows(arrays: dict[str, np.ndarray | None], source: str, drop: bool) -> dict[str, np.ndarray | None]:
+    used = {k: v for k, v in arrays.items() if v is not None}
+    bad_rows = np.zeros(len(used["q"]), dtype=bool)
+    first: tuple[int, str] | None = None
+    for name, a in used.items():
+        bad = ~np.isfinite(a) if a.ndim == 1 else ~np.all(np.isfinite(a), axis=1)
+        if bad.any():
+            row = int(np.argmax(bad))
+            col = name if a.ndim == 1 else f"{name}_{int(np.argmax(~np.isfinite(a[row])))}"
+            if first is None or row < first[0]:
+                first = (row, col)
+        bad_rows |= bad
+    if first is None:
+        return arrays
+    if not drop:
+        raise DatasetError(f"{source}: NaN or infinite value in {first[1]} at row {first[0]} "
+                           f"({int(bad_rows.sum())} row(s) in all); pass --drop-nonfinite to drop them")
+    if bad_rows.all():
+        raise DatasetError(f"{source}: every row has a NaN or infinite value")
+    return {k: None if v is None else v[~bad_rows] for k, v in arrays.items()}
+
+
+def _through_drive(arrays: dict[str, np.ndarray | None], robot: Any, drive: Drive | None,
+                   source: str) -> dict[str, np.ndarray | None]:
+    """Motor side to joint side on the drive's joints; currents to torques."""
+    if arrays["i"] is not None and drive is None:
+        raise DatasetError(f"{source} logs currents (i_*): give a drive file with their torque_constants")
+    out = dict(arrays)
+    if drive is None:
+        return out
+    missing = [j for j in drive.joints if j not in robot.joint_names]
+    if missing:
+        raise DatasetError(f"drive {drive.name or ''} names joint(s) {missing} not in the robot's joints "
+                           f"{list(robot.joint_names)}")
+    idx = [list(robot.joint_names).index(j) for j in drive.joints]
+    for name in ("q", "qd", "qdd"):
+        if out[name] is not None:
+            a = out[name].copy()
+            a[:, idx] = drive.joint_positions(a[:, idx]) if name == "q" else drive.joint_velocities(a[:, idx])
+            out[name] = a
+    torque = out.pop("i")
+    if torque is not None:
+        torque = torque.copy()
+        torque[:, idx] = drive.motor_torques(torque[:, idx])
+    else:
+        torque = out["tau"].copy()
+    torque[:, idx] = drive.joint_torques(torque[:, idx])
+    out["tau"] = torque
+    return out
+
+
+def _to_configuration(robot: Any, z: np.ndarray) -> np.ndarray:
+    """Velocity-coordinate positions ``(T, nv)`` to configurations ``(T, nq)`` (continuous joints as cos, sin)."""
+    if robot.nq == robot.nv:
+        return z
+    q = np.empty((len(z), robot.nq))
+    for jid in range(1, robot.model.njoints):
+        j = robot.model.joints[jid]
+        if j.nq == 1:
+            q[:, j.idx_q] = z[:, j.idx_v]
+        else:
+            q[:, j.idx_q], q[:, j.idx_q + 1] = np.cos(z[:, j.idx_v]), np.sin(z[:, j.idx_v])
+    return q
+
+
+def build_trajectory(frame: pd.DataFrame, robot: Any, *, drive: Drive | None = None,
+                     options: SignalOptions = SignalOptions(), kind: str = "log", source: str = "log") -> Trajectory:
+    """One log table to one :class:`Trajectory` of ``robot`` (steps 2-6 of the module docstring).
+
+    Args:
+        frame: the samples, columns by the convention (see :mod:`sysid.data.logs.columns`).
+        robot: the :class:`sysid.Robot` (possibly reduced with ``load_robot(..., lock=...)``).
+        drive: the motor-to-joint transmission, or ``None`` for a joint-side log in SI units.
+        options: rate, cutoff, decimation, rest, non-finite handling.
+        kind: the trajectory's kind.
+        source: the log's name, for messages and ``info["files"]``.
+
+    Returns:
+        The trajectory, ``t`` from 0; ``info = {"files", "t0", "signals"}``.
+
+    Raises:
+        DatasetError: unmatched or missing columns, NaN/inf samples, no time column and no rate, currents
+            without a drive, bad time stamps or a cutoff the rate cannot carry (from the signal processing).
+    """
+    from sysid.data.signals import process_signals
+
+    arrays = _finite_rows(_gather(frame, robot, source), source, options.drop_nonfinite)
+    t = arrays.pop("t")
+    if t is None:
+        if options.rate is None:
+            raise DatasetError(f"{source} has no time column 't'; give the sample rate (--rate HZ)")
+        if not (np.isfinite(options.rate) and options.rate > 0):
+            raise DatasetError(f"rate must be a positive number of Hz, got {options.rate!r}")
+        t = np.arange(len(arrays["q"])) / float(options.rate)
+    arrays = _through_drive(arrays, robot, drive, source)
+    try:
+        res = process_signals(t, arrays["q"], arrays["tau"], qd=arrays["qd"], qdd=arrays["qdd"], rate=options.rate,
+                              cutoff=options.cutoff, band=options.band, decimate=options.decimate, rest=options.rest)
+    except DatasetError as exc:
+        raise DatasetError(f"{source}: {exc}") from None
+    B = np.asarray(robot.actuation, dtype=float)
+    info = {"files": source, "t0": float(t[0]), "signals": res.info}
+    return Trajectory(kind=str(kind), t=res.t - t[0], q=_to_configuration(robot, res.q), qd=res.qd, qdd=res.qdd,
+                      tau=res.tau, u=res.tau @ B, info=info)
+
+
+def _sources(files: Sequence[str | Path], roles: Mapping[str, Sequence[str | Path]]) -> list[tuple[Any, dict]]:
+    counts = {"FILE": len(files), **{f"--{r}": len(v) for r, v in roles.items() if v}}
+    if not any(counts.values()):
+        raise DatasetError("no log file given")
+    n = max(counts.values())
+    uneven = {k: c for k, c in counts.items() if c not in (0, n)}
+    if uneven:
+        raise DatasetError(f"one file of each kind per trajectory: got {counts}")
+    return [(files[k] if files else None, {r: v[k] for r, v in roles.items() if v}) for k in range(n)]
+
+
+def import_logs(robot: Any, files: Sequence[str | Path] = (), *, positions: Sequence[str | Path] = (),
+                torques: Sequence[str | Path] = (), currents: Sequence[str | Path] = (),
+                labels: Sequence[str] | None = None, columns: str | Path | Mapping[str, str] | None = None,
+                drive: Drive | str | Path | None = None, topic: str | None = None,
+                options: SignalOptions = SignalOptions()) -> Dataset:
+    """Import measured logs of ``robot`` as a dataset, one trajectory per file (or per set of files).
+
+    Args:
+        robot: the :class:`sysid.Robot` the logs were recorded on.
+        files: log files (CSV, Parquet, ``.npz``, ROS bag, MCAP) with columns by the convention of
+            :mod:`sysid.data.logs.columns` (after ``columns``).
+        positions, torques, currents: single-signal files (one column per joint, in joint order), the
+            ``k``-th joined to the ``k``-th trajectory; e.g. the Stäubli TX40's ``pos_read_data.csv`` and
+            ``curr_data.csv``.
+        labels: the trajectories' kinds; default each first file's stem.
+        columns: ``{convention name: log column}``, or its ``"t=stamp,q_0=pos1"`` / TOML-file form.
+        drive: a :class:`Drive` or a drive TOML file, for motor-side logs, signs, offsets, current gains.
+        topic: the JointState topic of bags.
+        options: the signal processing's settings.
+
+    Returns:
+        The :class:`Dataset` with ``meta["source"] = "measured"``, ``meta["files"]``, ``meta["drive"]``,
+        ``meta["rate"]`` (the final rate when all trajectories share it).
+
+    Raises:
+        DatasetError: any bad input (see :func:`read_log` and :func:`build_trajectory`), wrong label count.
+    """
+    if isinstance(drive, (str, Path)):
+        drive = Drive.from_toml(drive, list(robot.joint_names))
+    mapping = dict(columns) if isinstance(columns, Mapping) else parse_columns(columns)
+    sources = _sources(list(files), {"positions": list(positions), "torques": list(torques),
+                                     "currents": list(currents)})
+    if labels is not None and len(labels) != len(sources):
+        raise DatasetError(f"{len(labels)} label(s) for {len(sources)} trajectories")
+    trajectories = []
+    for k, (path, roles) in enumerate(sources):
+        frame, name = read_log(path, columns=mapping, topic=topic, roles=roles, n=robot.nv)
+        first = Path(path if path is not None else next(iter(roles.values())))
+        kind = labels[k] if labels is not None else first.stem
+        trajectories.append(build_trajectory(frame, robot, drive=drive, options=options, kind=kind, source=name))
+    rates = {tr.info["signals"]["rate"] for tr in trajectories}
+    return Dataset.from_trajectories(
+        trajectories, robot, source="measured", generator="import",
+        rate=rates.pop() if len(rates) == 1 else None, files=[tr.info["files"] for tr in trajectories],
+        drive=drive.to_meta() if drive is not None else None,
+        signal_options={k: getattr(options, k) for k in SignalOptions.__dataclass_fields__})
