@@ -4,7 +4,8 @@
 
 1. **Uniform time** (:func:`resample_uniform`). The stamps must increase strictly (a duplicated or decreasing
    stamp is a :class:`~sysid.errors.DatasetError` naming its index). Unless given, the new rate is
-   ``f_s = 1 / median(diff(t))``, robust to the odd late sample of a jittery log, and the grid is
+   ``f_s = 1 / median(diff(t))`` (to 10 significant digits), robust to the odd late sample of a jittery
+   log, and the grid is
    ``t_0 + k / f_s`` up to the last stamp. Stamps already uniform to ``1e-6`` relative are kept as they are.
    Otherwise every signal is interpolated by a cubic spline through its samples (``scipy.interpolate``,
    not-a-knot ends): exact for polynomials up to degree 3 and, for a smooth signal, an error bounded by
@@ -122,7 +123,7 @@ def resample_uniform(t: np.ndarray, *signals: np.ndarray | None, rate: float | N
     Args:
         t: ``(T,)`` strictly increasing time stamps [s].
         *signals: ``(T,)`` or ``(T, n)`` arrays sampled at ``t``; ``None`` passes through as ``None``.
-        rate: new sample rate [Hz]; ``None``: ``1 / median(diff(t))``.
+        rate: new sample rate [Hz]; ``None``: ``1 / median(diff(t))`` to 10 significant digits.
         method: ``"cubic"`` (cubic spline, not-a-knot) or ``"linear"``.
 
     Returns:
@@ -145,7 +146,7 @@ def resample_uniform(t: np.ndarray, *signals: np.ndarray | None, rate: float | N
     steps = np.diff(t)
     median = float(np.median(steps))
     if rate is None:
-        rate_from, rate = "median step", 1.0 / median
+        rate_from, rate = "median step", float(f"{1.0 / median:.10g}")   # 1 / 0.01000...02 is 100 Hz
     else:
         if isinstance(rate, bool) or not (np.isfinite(rate) and rate > 0):
             raise DatasetError(f"rate must be a positive number of Hz, got {rate!r}")
