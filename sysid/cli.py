@@ -133,6 +133,7 @@ def import_(
     topic: Annotated[Optional[str], typer.Option(help="JointState topic of a bag")] = None,
     rate: Annotated[Optional[float], typer.Option(help="sample rate [Hz] of logs without a t column; else the rate to resample to")] = None,
     cutoff: Annotated[Optional[float], typer.Option(help="low-pass cutoff [Hz] (default: from the positions' spectrum)")] = None,
+    tau_cutoff: Annotated[Optional[str], typer.Option(help="the torque's cutoff [Hz], or 'same' as the positions'")] = None,
     band: Annotated[Optional[float], typer.Option(help="the excitation's highest frequency [Hz], for the automatic cutoff")] = None,
     decimate: Annotated[int, typer.Option(help="keep every n-th sample after filtering")] = 1,
     rest: Annotated[str, typer.Option(help="rest segments: keep or trim")] = "keep",
@@ -149,7 +150,12 @@ def import_(
     if out.exists() and not overwrite:
         _fail(f"{out} exists; pass --overwrite to replace it")
     r = load_robot(robot, passive=passive, lock=parse_lock(lock))
-    options = SignalOptions(rate=rate, cutoff=cutoff, band=band, decimate=decimate, rest=rest,
+    if tau_cutoff not in (None, "same"):
+        try:
+            tau_cutoff = float(tau_cutoff)
+        except ValueError:
+            _fail(f"--tau-cutoff {tau_cutoff!r}: expected a number of Hz or 'same'")
+    options = SignalOptions(rate=rate, cutoff=cutoff, tau_cutoff=tau_cutoff, band=band, decimate=decimate, rest=rest,
                             drop_nonfinite=drop_nonfinite)
     ds = import_logs(r, files or [], positions=positions or [], torques=torques or [], currents=currents or [],
                      labels=label, columns=columns, drive=drive, topic=topic, options=options)

@@ -7,7 +7,8 @@ with SQLite3 or MCAP storage) and bare ``.mcap`` / ``.db3`` files. Each message 
 
 named by the message's ``name`` field (joints are matched to the URDF by name, never by position), with
 ``t`` [s] the header stamp (the bag's receive time when the stamp is zero) from the first message.
-``velocity`` and ``effort`` columns appear only when every message fills them.
+``velocity`` and ``effort`` columns appear when messages fill them; a value some message lacks is NaN
+(the importer names it, or drops the row with ``drop_nonfinite``).
 """
 
 from __future__ import annotations

@@ -49,6 +49,8 @@ class SignalOptions:
         rate: sample rate [Hz] of a log without a ``t`` column; with one, the uniform rate to resample to
             (``None``: the median stamp step's).
         cutoff: low-pass cutoff [Hz]; ``None``: chosen from the positions' spectrum.
+        tau_cutoff: the torque's cutoff [Hz], ``"same"`` (the positions') or ``None`` (the signal
+            processing's default).
         band: the excitation's known highest frequency [Hz] for the automatic cutoff, or ``None``.
         decimate: keep every ``decimate``-th sample after filtering.
         rest: ``"keep"`` or ``"trim"`` the segments at rest.
@@ -57,6 +59,7 @@ class SignalOptions:
 
     rate: float | None = None
     cutoff: float | None = None
+    tau_cutoff: float | str | None = None
     band: float | None = None
     decimate: int = 1
     rest: str = "keep"
@@ -76,7 +79,8 @@ def read_log(path: str | Path | None, *, columns: Mapping[str, str] | None = Non
         n: the number of joints (the column count of a single-signal file).
 
     Returns:
-        ``(table, name)``, ``name`` the files for messages.
+        ``(table, name)``, ``name`` the files for messages; ``table.attrs["t0"]`` is the absolute time [s] of
+        ``t = 0`` when the file knows it (a bag's stamps), else 0.
 
     Raises:
         DatasetError: unreadable files, a mapping naming absent columns, files of different lengths, or the
@@ -84,8 +88,10 @@ def read_log(path: str | Path | None, *, columns: Mapping[str, str] | None = Non
     """
     parts: list[pd.DataFrame] = []
     names: list[str] = []
+    t0 = 0.0
     if path is not None:
         frame = read_table(path, topic)
+        t0 = float(frame.attrs.get("t0", 0.0))
         parts.append(rename_columns(frame, dict(columns or {}), str(path)))
         names.append(str(path))
     for role, file in (roles or {}).items():
@@ -109,6 +115,7 @@ def read_log(path: str | Path | None, *, columns: Mapping[str, str] | None = Non
     for p in parts[1:]:
         extra = p.drop(columns=[c for c in p.columns if c in frame.columns])
         frame = pd.concat([frame.reset_index(drop=True), extra.reset_index(drop=True)], axis=1)
+    frame.attrs["t0"] = t0
     return frame, name
 
 
@@ -228,7 +235,8 @@ def build_trajectory(frame: pd.DataFrame, robot: Any, *, drive: Drive | None = N
         source: the log's name, for messages and ``info["files"]``.
 
     Returns:
-        The trajectory, ``t`` from 0; ``info = {"files", "t0", "signals"}``.
+        The trajectory, ``t`` from 0; ``info = {"files", "t0", "signals"}`` (``t0``: the absolute time of its
+        first sample [s]).
 
     Raises:
         DatasetError: unmatched or missing columns, NaN/inf samples, no time column and no rate, currents
@@ -247,11 +255,12 @@ def build_trajectory(frame: pd.DataFrame, robot: Any, *, drive: Drive | None = N
     arrays = _through_drive(arrays, robot, drive, source)
     try:
         res = process_signals(t, arrays["q"], arrays["tau"], qd=arrays["qd"], qdd=arrays["qdd"], rate=options.rate,
-                              cutoff=options.cutoff, band=options.band, decimate=options.decimate, rest=options.rest)
+                              cutoff=options.cutoff, tau_cutoff=options.tau_cutoff,
+                              band=options.band, decimate=options.decimate, rest=options.rest)
     except DatasetError as exc:
         raise DatasetError(f"{source}: {exc}") from None
     B = np.asarray(robot.actuation, dtype=float)
-    info = {"files": source, "t0": float(t[0]), "signals": res.info}
+    info = {"files": source, "t0": float(frame.attrs.get("t0", 0.0)) + float(t[0]), "signals": res.info}
     return Trajectory(kind=str(kind), t=res.t - t[0], q=_to_configuration(robot, res.q), qd=res.qd, qdd=res.qdd,
                       tau=res.tau, u=res.tau @ B, info=info)
 

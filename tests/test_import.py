@@ -1,0 +1,285 @@
+"""Importing measured logs: formats, the column convention, drives, reduced robots, splits and bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import sysid
+from sysid.data import Dataset, Drive, SignalOptions, import_logs, parse_split
+from sysid.data.logs import DriveError
+from sysid.errors import DatasetError, RobotError
+
+RATE = 200.0
+OPTS = SignalOptions(cutoff=10.0, tau_cutoff="same")
+
+
+def motion(robot, seconds: float = 6.0, rate: float = RATE, phase: float = 0.0):
+    """A smooth motion (0.3-0.8 Hz sines) with its exact derivatives and inverse-dynamics torques."""
+    t = np.arange(int(seconds * rate)) / rate
+    w = 2 * np.pi * np.linspace(0.3, 0.8, robot.nv)
+    a = np.linspace(0.5, 0.3, robot.nv)
+    q = a * np.sin(w * t[:, None] + phase)
+    qd = a * w * np.cos(w * t[:, None] + phase)
+    qdd = -a * w**2 * np.sin(w * t[:, None] + phase)
+    return t, q, qd, qdd, robot.inverse_dynamics(q, qd, qdd)
+
+
+def log_frame(robot, by: str = "name", **kw) -> pd.DataFrame:
+    t, q, _, _, tau = motion(robot, **kw)
+    keys = robot.joint_names if by == "name" else [str(j) for j in range(robot.nv)]
+    cols = {"t": t, **{f"q_{k}": q[:, j] for j, k in enumerate(keys)},
+            **{f"tau_{k}": tau[:, j] for j, k in enumerate(keys)}}
+    return pd.DataFrame(cols)
+
+
+def interior(x: np.ndarray, n: int = 40) -> np.ndarray:
+    return x[n:-n]
+
+
+def test_csv_by_joint_name_gives_the_motion_and_torques(reacher, tmp_path):
+    path = tmp_path / "run1.csv"
+    log_frame(reacher).to_csv(path, index=False)
+    ds = import_logs(reacher, [path], options=OPTS)
+    t, q, qd, qdd, tau = motion(reacher)
+    assert ds.meta["source"] == "measured" and ds.measured and ds.kinds == ["run1"]
+    assert ds.meta["rate"] == pytest.approx(RATE)
+    np.testing.assert_allclose(ds.t, t, atol=1e-12)
+    np.testing.assert_allclose(interior(ds.q), interior(q), atol=1e-5)
+    np.testing.assert_allclose(interior(ds.qd), interior(qd), atol=1e-3)
+    np.testing.assert_allclose(interior(ds.qdd), interior(qdd), atol=2e-2)
+    np.testing.assert_allclose(interior(ds.tau), interior(tau), atol=1e-4)
+    np.testing.assert_array_equal(ds.u, ds.tau)  # fully actuated: u = tau, no u column needed
+    sig = ds.meta["info"]["0"]["signals"]
+    assert sig["cutoff_hz"] == 10.0 and sig["derivatives"]["estimated"] == ["qd", "qdd"]
+    back = Dataset.load(ds.save(tmp_path / "out.parquet"), reacher)
+    assert back.meta["source"] == "measured"
+
+
+@pytest.mark.parametrize("fmt", ["parquet", "npz", "tsv"])
+def test_parquet_npz_tsv_read_like_csv(reacher, tmp_path, fmt):
+    frame = log_frame(reacher, by="index")
+    ref = tmp_path / "ref.csv"
+    frame.to_csv(ref, index=False)
+    path = tmp_path / f"log.{fmt}"
+    if fmt == "parquet":
+        frame.to_parquet(path)
+    elif fmt == "tsv":
+        frame.to_csv(path, index=False, sep="\t")
+    else:
+        t, q, _, _, tau = motion(reacher)
+        np.savez(path, t=t, q=q, tau=tau)   # 2-D arrays become q_0, q_1, tau_0, tau_1
+    a, b = import_logs(reacher, [ref], options=OPTS), import_logs(reacher, [path], options=OPTS)
+    np.testing.assert_allclose(b.q, a.q, atol=1e-12)
+    np.testing.assert_allclose(b.tau, a.tau, atol=1e-12)
+
+
+def test_several_files_are_several_trajectories_with_labels(reacher, tmp_path):
+    paths = []
+    for k in range(3):
+        paths.append(tmp_path / f"r{k}.csv")
+        log_frame(reacher, phase=k).to_csv(paths[-1], index=False)
+    ds = import_logs(reacher, paths, labels=["a", "b", "a"], options=OPTS)
+    assert ds.n_trajectories == 3 and ds.kinds == ["a", "b"]
+    assert ds.meta["files"] == [str(p) for p in paths]
+    train, test = ds.split_spec("auto")           # several trajectories: by trajectory
+    assert train.n_trajectories == 2 and test.n_trajectories == 1
+
+
+def test_column_mapping_string_and_toml(reacher, tmp_path):
+    frame = log_frame(reacher).rename(columns={"t": "stamp", "q_joint1": "pos1", "tau_joint2": "eff2"})
+    path = tmp_path / "log.csv"
+    frame.to_csv(path, index=False)
+    with pytest.raises(DatasetError, match="lacks column"):
+        import_logs(reacher, [path], options=OPTS)
+    a = import_logs(reacher, [path], columns="t=stamp,q_joint1=pos1,tau_joint2=eff2", options=OPTS)
+    toml = tmp_path / "cols.toml"
+    toml.write_text('[columns]\nt = "stamp"\nq_joint1 = "pos1"\ntau_joint2 = "eff2"\n')
+    b = import_logs(reacher, [path], columns=toml, options=OPTS)
+    np.testing.assert_allclose(a.q, b.q)
+    np.testing.assert_allclose(interior(a.q), interior(motion(reacher)[1]), atol=1e-5)
+    with pytest.raises(DatasetError, match="lacks"):
+        import_logs(reacher, [path], columns="q_joint1=nosuch", options=OPTS)
+
+
+def test_rate_instead_of_time_and_recorded_velocities(reacher, tmp_path):
+    t, q, qd, qdd, tau = motion(reacher)
+    frame = pd.DataFrame({"q_0": q[:, 0], "q_1": q[:, 1], "qd_0": qd[:, 0], "qd_1": qd[:, 1],
+                          "tau_0": tau[:, 0], "tau_1": tau[:, 1]})
+    path = tmp_path / "notime.csv"
+    frame.to_csv(path, index=False)
+    with pytest.raises(DatasetError, match="no time column 't'; give the sample rate"):
+        import_logs(reacher, [path], options=OPTS)
+    ds = import_logs(reacher, [path], options=SignalOptions(rate=RATE, cutoff=10.0))
+    np.testing.assert_allclose(ds.t, t, atol=1e-12)
+    np.testing.assert_allclose(interior(ds.qd), interior(qd), atol=1e-4)  # the recorded ones, filtered
+    assert ds.meta["info"]["0"]["signals"]["derivatives"]["estimated"] == ["qdd"]
+
+
+def test_jittery_stamps_are_resampled(reacher, tmp_path):
+    rng = np.random.default_rng(0)
+    t = np.cumsum(rng.uniform(0.7e-3, 8.8e-3, 3000))
+    t -= t[0]
+    w = 2 * np.pi * np.linspace(0.3, 0.8, 2)
+    a = np.linspace(0.5, 0.3, 2)
+    q = a * np.sin(w * t[:, None])
+    frame = pd.DataFrame({"t": t, "q_0": q[:, 0], "q_1": q[:, 1], "tau_0": 0 * t, "tau_1": 0 * t})
+    (tmp_path / "j.csv").write_text(frame.to_csv(index=False))
+    ds = import_logs(reacher, [tmp_path / "j.csv"], options=SignalOptions(rate=200.0, cutoff=5.0))
+    assert np.allclose(np.diff(ds.t), 1 / 200.0)
+    np.testing.assert_allclose(interior(ds.qd), interior(a * w * np.cos(w * ds.t[:, None])), atol=2e-3)
+
+
+def test_passive_joint_needs_no_torque_column(cartpole, tmp_path):
+    t, q, _, _, tau = motion(cartpole)
+    frame = pd.DataFrame({"t": t, "q_slider": q[:, 0], "q_pole_hinge": q[:, 1], "tau_slider": tau[:, 0]})
+    (tmp_path / "c.csv").write_text(frame.to_csv(index=False))
+    ds = import_logs(cartpole, [tmp_path / "c.csv"], options=OPTS)
+    assert ds.u.shape == (len(t), 1) and np.all(ds.tau[:, 1] == 0)
+    np.testing.assert_allclose(ds.u[:, 0], ds.tau[:, 0])
+
+
+# ---------------------------------------------------------------------------------------------- drive
+def tx40_like_drive(joints) -> Drive:
+    r = [32.0, 32.0, 45.0, -48.0, 45.0, 32.0][: len(joints)]
+    R = np.diag(r)
+    R[-1, -2] = r[-1]
+    return Drive.from_dict({"side": "motor", "joints": list(joints), "position_matrix": R.tolist(),
+                            "offsets": [0.1] * len(joints), "torque_constants": [2.0] * len(joints),
+                            "signs": [1] + [-1] * (len(joints) - 1)}, list(joints))
+
+
+def test_drive_maps_motor_side_to_joint_side(reacher):
+    d = tx40_like_drive(reacher.joint_names)
+    R, S = d.position_matrix, np.diag(d.signs)
+    np.testing.assert_array_equal(d.torque_matrix, R.T)  # default R_tau = R^T
+    rng = np.random.default_rng(1)
+    theta, i = rng.normal(size=(5, 2)), rng.normal(size=(5, 2))
+    np.testing.assert_allclose(d.joint_positions(theta), (S @ np.linalg.solve(R, theta.T)).T - 0.1)
+    np.testing.assert_allclose(d.joint_torques(d.motor_torques(i)), (S @ R.T @ (2.0 * i).T).T)
+    # power is conserved: tau . qd == tau_m . theta_dot (signs flip both)
+    thd = rng.normal(size=2)
+    assert d.joint_torques(i[0]) @ d.joint_velocities(thd) == pytest.approx(i[0] @ thd)
+    assert Drive.from_dict(d.to_meta(), reacher.joint_names).to_meta() == d.to_meta()
+
+
+def test_motor_side_currents_import_through_the_drive(reacher, tmp_path):
+    d = tx40_like_drive(reacher.joint_names)
+    t, q, qd, _, tau = motion(reacher)
+    S, R = np.diag(d.signs), d.position_matrix
+    theta = (R @ S @ (q + 0.1).T).T                       # q = S R^-1 theta - offsets
+    current = np.linalg.solve(S @ R.T * 2.0, tau.T).T     # tau = S R_tau k i
+    pd.DataFrame({"t": t, "q_0": theta[:, 0], "q_1": theta[:, 1]}).to_csv(tmp_path / "pos.csv", index=False)
+    pd.DataFrame({"m1": current[:, 0], "m2": current[:, 1]}).to_csv(tmp_path / "cur.csv", index=False)
+    with pytest.raises(DatasetError, match="give a drive file"):
+        import_logs(reacher, [tmp_path / "pos.csv"], currents=[tmp_path / "cur.csv"], options=OPTS)
+    ds = import_logs(reacher, [tmp_path / "pos.csv"], currents=[tmp_path / "cur.csv"], drive=d, options=OPTS)
+    np.testing.assert_allclose(interior(ds.q), interior(q), atol=1e-5)
+    np.testing.assert_allclose(interior(ds.qd), interior(qd), atol=1e-3)
+    np.testing.assert_allclose(interior(ds.tau), interior(tau), atol=1e-4)
+    assert ds.meta["drive"]["position_matrix"] == R.tolist()
+
+
+def test_drive_file_errors_are_one_line(reacher, tmp_path):
+    f = tmp_path / "d.toml"
+    f.write_text('joints = ["joint1", "joint2"]\nposition_matrix = [[1.0, 2.0], [2.0, 4.0]]\n')
+    with pytest.raises(DriveError, match="singular"):
+        Drive.from_toml(f, reacher.joint_names)
+    f.write_text('joints = ["joint1", "joint2"]\nposition_matrix = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]\n')
+    with pytest.raises(DriveError, match="is 2x3, expected 2x2"):
+        Drive.from_toml(f, reacher.joint_names)
+    f.write_text('joints = ["joint1", "elbow"]\n')
+    with pytest.raises(DriveError, match=r"\['elbow'\] not in the robot's joints"):
+        Drive.from_toml(f, reacher.joint_names)
+    f.write_text('ratio = [1, 2]\n')
+    with pytest.raises(DriveError, match="unknown key"):
+        Drive.from_toml(f, reacher.joint_names)
+    f.write_text('signs = [1, 2]\n')
+    with pytest.raises(DriveError, match="signs must be"):
+        Drive.from_toml(f, reacher.joint_names)
+    f.write_text("side = [\n")
+    with pytest.raises(DriveError, match="not valid TOML"):
+        Drive.from_toml(f, reacher.joint_names)
+    for e in (DriveError,):
+        assert issubclass(e, sysid.SysidError)
+
+
+# ---------------------------------------------------------------------------------------------- bad input
+def test_bad_logs_are_one_line_errors(reacher, tmp_path):
+    frame = log_frame(reacher)
+    bad = frame.rename(columns={"q_joint2": "q_elbow"})
+    bad.to_csv(tmp_path / "names.csv", index=False)
+    with pytest.raises(DatasetError, match=r"\['q_elbow'\] name no joint.*joint1"):
+        import_logs(reacher, [tmp_path / "names.csv"], options=OPTS)
+    frame.drop(columns=["tau_joint2"]).to_csv(tmp_path / "missing.csv", index=False)
+    with pytest.raises(DatasetError, match=r"lacks column\(s\) for tau of joint\(s\) \['joint2'\]"):
+        import_logs(reacher, [tmp_path / "missing.csv"], options=OPTS)
+    nan = frame.copy()
+    nan.loc[17, "q_joint2"] = np.nan
+    nan.loc[30, "tau_joint1"] = np.inf
+    nan.to_csv(tmp_path / "nan.csv", index=False)
+    with pytest.raises(DatasetError, match=r"NaN or infinite value in q_1 at row 17 \(2 row\(s\)"):
+        import_logs(reacher, [tmp_path / "nan.csv"], options=OPTS)
+    ds = import_logs(reacher, [tmp_path / "nan.csv"], options=SignalOptions(cutoff=10.0, drop_nonfinite=True))
+    assert len(ds) == len(frame) and np.allclose(np.diff(ds.t), 1 / RATE)  # resampled over the gaps
+    np.testing.assert_allclose(ds.q[17], motion(reacher)[1][17], atol=1e-5)
+    (tmp_path / "log.xlsx").write_text("x")
+    with pytest.raises(DatasetError, match="unknown log format '.xlsx'"):
+        import_logs(reacher, [tmp_path / "log.xlsx"], options=OPTS)
+    with pytest.raises(DatasetError, match="not found"):
+        import_logs(reacher, [tmp_path / "nosuch.csv"], options=OPTS)
+    back = frame.copy()
+    back.loc[50, "t"] = back.loc[49, "t"]
+    back.to_csv(tmp_path / "dup.csv", index=False)
+    with pytest.raises(DatasetError, match="dup.csv.*time stamps must increase"):
+        import_logs(reacher, [tmp_path / "dup.csv"], options=OPTS)
+    frame.to_csv(tmp_path / "ok.csv", index=False)
+    with pytest.raises(DatasetError, match="1 label"):
+        import_logs(reacher, [tmp_path / "ok.csv", tmp_path / "ok.csv"], labels=["a"], options=OPTS)
+
+
+# ---------------------------------------------------------------------------------------------- lock
+def test_locked_panda_takes_a_seven_joint_log(tmp_path):
+    lock = {"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0}
+    panda7 = sysid.load_robot("panda", lock=lock)
+    full = sysid.load_robot("panda")
+    assert (panda7.nq, panda7.nv, panda7.nu) == (7, 7, 7) and "panda_finger_joint1" not in panda7.joint_names
+    rng = np.random.default_rng(0)
+    q, qd, qdd = rng.normal(size=(3, 4, 7))
+    pad = np.zeros((4, 2))
+    np.testing.assert_allclose(panda7.inverse_dynamics(q, qd, qdd),
+                               full.inverse_dynamics(np.c_[q, pad], np.c_[qd, pad], np.c_[qdd, pad])[:, :7],
+                               atol=1e-10)
+    frame = log_frame(panda7, seconds=2.0)
+    frame["q_panda_finger_joint1"] = 0.0  # a locked joint's column is ignored
+    frame.to_csv(tmp_path / "p.csv", index=False)
+    ds = import_logs(panda7, [tmp_path / "p.csv"], options=OPTS)
+    ds.check_robot(panda7)
+    with pytest.raises(DatasetError):
+        ds.check_robot(full)
+    other = sysid.load_robot("panda", lock={**lock, "panda_finger_joint2": 0.01})
+    with pytest.raises(DatasetError, match="another URDF"):
+        ds.check_robot(other)  # same sizes, another lock: another hash
+    saved = tmp_path / "panda7.urdf"
+    saved.write_text(panda7.urdf_text)                     # what a saved model stores
+    assert sysid.load_robot(saved).nv == 7
+    with pytest.raises(RobotError, match=r"cannot lock joint\(s\) \['finger'\]"):
+        sysid.load_robot("panda", lock={"finger": 0.0})
+
+
+# ---------------------------------------------------------------------------------------------- split
+def test_split_tail_and_spec(reacher, tmp_path):
+    log_frame(reacher).to_csv(tmp_path / "one.csv", index=False)
+    ds = import_logs(reacher, [tmp_path / "one.csv"], options=OPTS)
+    train, test = ds.split_spec("tail:0.3")
+    assert len(test) == int(np.ceil(0.3 * len(ds))) and len(train) + len(test) == len(ds)
+    assert train.t.max() < test.t.min()
+    a, b = ds.split_spec()                                  # one trajectory: auto = tail:0.3
+    np.testing.assert_array_equal(b.t, test.t)
+    assert parse_split("traj") == ("traj", 0.3) and parse_split("tail:0.25") == ("tail", 0.25)
+    for bad in ("tail:1.5", "random", "tail:x", "auto:0.2"):
+        with pytest.raises(DatasetError):
+            parse_split(bad)
+    with pytest.raises(DatasetError, match="at least two trajectories"):
+        ds.split_spec("traj")

@@ -1,0 +1,113 @@
+"""ROS bags and MCAP files with sensor_msgs/JointState, written here with rosbags' own writers (no network)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sysid.data import Dataset, SignalOptions, import_logs
+from sysid.data.logs import read_joint_states
+from sysid.errors import DatasetError
+
+RATE = 100.0
+
+
+def states(robot, n: int = 400):
+    """Joint states of a smooth motion, ``(t, q, qd, tau)``, and the names in a shuffled (reversed) order."""
+    t = np.arange(n) / RATE
+    w = 2 * np.pi * np.array([0.4, 0.7])
+    q = np.array([0.5, 0.3]) * np.sin(w * t[:, None])
+    qd = np.array([0.5, 0.3]) * w * np.cos(w * t[:, None])
+    qdd = -np.array([0.5, 0.3]) * w**2 * np.sin(w * t[:, None])
+    return t, q, qd, robot.inverse_dynamics(q, qd, qdd)
+
+
+def write_bag(path: Path, robot, kind: str = "ros2", storage: str = "sqlite3", msgtype: str = "joint_state",
+              t0: int = 1_700_000_000):
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE if kind == "ros2" else Stores.ROS1_NOETIC)
+    JointState = store.types["sensor_msgs/msg/JointState"]
+    Header = store.types["std_msgs/msg/Header"]
+    String = store.types["std_msgs/msg/String"]
+    t, q, qd, tau = states(robot)
+    names = list(reversed(robot.joint_names))        # not the URDF's order: matched by name
+    def stamp(sec: float):
+        s = int(np.floor(t0 + sec))
+        ns = int(round((t0 + sec - s) * 1e9))
+        return s, ns
+
+    if kind == "ros2":
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3)
+        serialize = store.serialize_cdr
+        Time = store.types["builtin_interfaces/msg/Time"]
+        header = lambda k: Header(stamp=Time(sec=stamp(t[k])[0], nanosec=stamp(t[k])[1]), frame_id="")
+    else:
+        from rosbags.rosbag1 import Writer
+        writer = Writer(path)
+        serialize = store.serialize_ros1
+        Time = store.types["builtin_interfaces/msg/Time"]
+        header = lambda k: Header(seq=k, stamp=Time(sec=stamp(t[k])[0], nanosec=stamp(t[k])[1]), frame_id="")
+    with writer:
+        typ = "std_msgs/msg/String" if msgtype == "string" else "sensor_msgs/msg/JointState"
+        conn = writer.add_connection("/joint_states" if msgtype != "string" else "/chatter", typ, typestore=store)
+        for k in range(len(t)):
+            if msgtype == "string":
+                msg = String(data="hello")
+            else:
+                msg = JointState(header=header(k), name=names, position=q[k, ::-1].copy(),
+                                 velocity=qd[k, ::-1].copy(), effort=tau[k, ::-1].copy())
+            writer.write(conn, int((t0 + t[k]) * 1e9), serialize(msg, typ))
+    return t, q, qd, tau
+
+
+@pytest.mark.parametrize("kind,storage", [("ros2", "sqlite3"), ("ros2", "mcap"), ("ros1", "")])
+def test_joint_states_are_matched_by_name(reacher, tmp_path, kind, storage):
+    path = tmp_path / ("run.bag" if kind == "ros1" else "run")
+    t, q, qd, tau = write_bag(path, reacher, kind, storage)
+    table = read_joint_states(path)
+    np.testing.assert_allclose(table["t"], t, atol=1e-6)
+    np.testing.assert_allclose(table[["q_joint1", "q_joint2"]], q)
+    ds = import_logs(reacher, [path], options=SignalOptions(cutoff=10.0, tau_cutoff="same"))
+    assert ds.kinds == ["run"] and ds.meta["source"] == "measured"
+    assert ds.meta["info"]["0"]["t0"] == pytest.approx(1_700_000_000, abs=1e-3)
+    inner = slice(30, -30)
+    np.testing.assert_allclose(ds.q[inner], q[inner], atol=1e-4)
+    np.testing.assert_allclose(ds.qd[inner], qd[inner], atol=1e-3)   # the recorded velocities
+    np.testing.assert_allclose(ds.tau[inner], tau[inner], atol=1e-3)
+
+
+def test_bare_mcap_file(reacher, tmp_path):
+    write_bag(tmp_path / "bag", reacher, "ros2", "mcap")
+    mcap = next((tmp_path / "bag").glob("*.mcap"))
+    ds = import_logs(reacher, [mcap], options=SignalOptions(cutoff=10.0))
+    assert len(ds) == 400
+
+
+def test_bag_without_joint_states(reacher, tmp_path):
+    write_bag(tmp_path / "chat", reacher, msgtype="string")
+    with pytest.raises(DatasetError, match=r"no sensor_msgs/JointState messages.*'/chatter \(std_msgs/msg/String\)'"):
+        import_logs(reacher, [tmp_path / "chat"])
+    with pytest.raises(DatasetError, match="no sensor_msgs/JointState messages on topic '/js'"):
+        write_bag(tmp_path / "b", reacher)
+        import_logs(reacher, [tmp_path / "b"], topic="/js")
+
+
+def test_bag_joint_names_must_match_the_urdf(cartpole, reacher, tmp_path):
+    write_bag(tmp_path / "b", reacher)
+    with pytest.raises(DatasetError, match=r"name no joint of the robot; its joints: \['slider', 'pole_hinge'\]"):
+        import_logs(cartpole, [tmp_path / "b"])
+
+
+def test_cli_imports_a_bag(reacher, tmp_path):
+    write_bag(tmp_path / "b", reacher)
+    out = tmp_path / "d.parquet"
+    r = subprocess.run([sys.executable, "-m", "sysid.cli", "import", "reacher", str(tmp_path / "b"), "--out", str(out),
+                        "--cutoff", "10"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "cutoff" in r.stdout and Dataset.load(out, reacher).measured
