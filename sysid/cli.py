@@ -159,13 +159,14 @@ def import_(
                             drop_nonfinite=drop_nonfinite)
     ds = import_logs(r, files or [], positions=positions or [], torques=torques or [], currents=currents or [],
                      labels=label, columns=columns, drive=drive, topic=topic, options=options)
-    table = Table("trajectory", "files", "samples", "rate [Hz]", "cutoff [Hz]", "cutoff rule", "rest [s]")
     for k, tr in enumerate(ds.trajectories()):
         sig = tr.info["signals"]
-        rests = ", ".join(f"{a:.2f}-{b:.2f}" for a, b in sig["rest"]["segments_s"]) or "none"
-        table.add_row(f"{k} ({tr.kind})", tr.info["files"], str(len(tr)), f"{sig['rate']:.6g}", f"{sig['cutoff_hz']:.4g}",
-                      sig["cutoff"]["how"], f"{rests} ({sig['rest']['mode']})")
-    console.print(table)
+        rests = ", ".join(f"{a:.2f}-{b:.2f} s" for a, b in sig["rest"]["segments_s"]) or "none"
+        console.print(f"trajectory {k} ({tr.kind}): {tr.info['files']}\n"
+                      f"  {len(tr)} samples at {sig['rate']:.6g} Hz (resampling: {sig['resample']['method']}, "
+                      f"decimated by {sig['decimate']}); cutoff {sig['cutoff_hz']:.4g} Hz ({sig['cutoff']['how']}), "
+                      f"torque cutoff {sig['tau_cutoff_hz']:.4g} Hz; rest: {rests} ({sig['rest']['mode']})",
+                      highlight=False, soft_wrap=True)
     ds.save(out, overwrite=overwrite)
     console.print(f"wrote {out}: {ds}")
 

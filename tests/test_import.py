@@ -283,3 +283,41 @@ def test_split_tail_and_spec(reacher, tmp_path):
             parse_split(bad)
     with pytest.raises(DatasetError, match="at least two trajectories"):
         ds.split_spec("traj")
+
+
+# ---------------------------------------------------------------------------------------------- CLI
+def run_cli(*args: str):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "sysid.cli", *args], capture_output=True, text=True, timeout=300)
+
+
+def assert_one_line(result, *words: str) -> None:
+    assert result.returncode == 1, result.stdout + result.stderr
+    lines = [l for l in result.stderr.splitlines() if l.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error:") and "Traceback" not in result.stderr, result.stderr
+    for w in words:
+        assert w in lines[0], lines[0]
+
+
+def test_cli_import_errors_write_nothing(reacher, tmp_path):
+    frame = log_frame(reacher)
+    frame.rename(columns={"q_joint2": "q_elbow"}).to_csv(tmp_path / "names.csv", index=False)
+    out = tmp_path / "d.parquet"
+    assert_one_line(run_cli("import", "reacher", str(tmp_path / "names.csv"), "--out", str(out)), "q_elbow", "joint2")
+    frame.to_csv(tmp_path / "ok.csv", index=False)
+    (tmp_path / "bad.toml").write_text('position_matrix = [[1.0, 1.0], [1.0, 1.0]]\n')
+    assert_one_line(run_cli("import", "reacher", str(tmp_path / "ok.csv"), "--drive", str(tmp_path / "bad.toml"),
+                            "--out", str(out)), "singular")
+    assert_one_line(run_cli("import", "reacher", str(tmp_path / "ok.csv"), "--lock", "elbow=0", "--out", str(out)),
+                    "cannot lock")
+    assert_one_line(run_cli("import", "reacher", str(tmp_path / "ok.csv"), "--cutoff", "150", "--out", str(out)),
+                    "Nyquist")
+    assert not out.exists()
+    r = run_cli("import", "reacher", str(tmp_path / "ok.csv"), "--cutoff", "10", "--rest", "trim", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "cutoff 10 Hz (given)" in r.stdout and Dataset.load(out, reacher).measured
+    r = run_cli("inspect", "panda", "--lock", "panda_finger_joint1=0", "--lock", "panda_finger_joint2=0")
+    assert r.returncode == 0 and "nq = 7, nv = 7, nu = 7" in r.stdout
+    assert_one_line(run_cli("inspect", "panda", "--lock", "panda_finger_joint1"), "JOINT=POSITION")
