@@ -178,6 +178,23 @@ def _running_median(x: np.ndarray, width: int) -> np.ndarray:
     return median_filter(x, size=width, mode="nearest")
 
 
+def _density(x: np.ndarray, rate: float, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One-sided power spectral density of ``x`` (T,) after a linear detrend and the window ``w`` (T,).
+
+    ``P(f_k) = c |sum_i w_i x_i e^{-2 pi i k / N}|^2 / (f_s sum_i w_i^2)``, ``c = 2`` but at 0 and Nyquist;
+    zero-padded to a fast FFT length ``N >= T`` (a finer grid of the same spectrum).
+    """
+    from scipy.fft import next_fast_len, rfft, rfftfreq
+
+    T = len(x)
+    s = np.arange(T, dtype=float) - 0.5 * (T - 1)
+    x = x - x.mean() - s * (s @ x) / (s @ s)
+    n = next_fast_len(T, real=True)
+    P = np.abs(rfft(x * w, n=n)) ** 2 / (rate * (w @ w))
+    P[1:n // 2 + (n % 2)] *= 2.0
+    return rfftfreq(n, 1.0 / rate), P
+
+
 def auto_cutoff(q: np.ndarray, rate: float, *, snr: float = 100.0, margin: float = 3.0,
                 band: float | None = None) -> tuple[float, dict[str, Any]]:
     """The low-pass cutoff the positions call for: ``margin`` times the highest frequency of their motion.
@@ -203,8 +220,6 @@ def auto_cutoff(q: np.ndarray, rate: float, *, snr: float = 100.0, margin: float
     Raises:
         DatasetError: bad ``rate``, ``snr``, ``margin`` or ``band``, or fewer than 16 samples.
     """
-    from scipy.signal import periodogram
-
     if not (np.isfinite(rate) and rate > 0):
         raise DatasetError(f"rate must be a positive number of Hz, got {rate!r}")
     if not (snr > 1 and margin >= 1):
@@ -221,19 +236,23 @@ def auto_cutoff(q: np.ndarray, rate: float, *, snr: float = 100.0, margin: float
     q = q[:, None] if q.ndim == 1 else q
     if q.shape[0] < 16:
         raise DatasetError(f"{q.shape[0]} samples are too few to read a spectrum from (need 16)")
-    f, P = periodogram(q, fs=rate, window=("kaiser", _KAISER_BETA), detrend="linear", axis=0)
-    high = f >= rate / 4
-    floor = np.median(P[high], axis=0) / math.log(2.0)          # (n,)
+    from scipy.signal.windows import kaiser
+
+    w = kaiser(q.shape[0], _KAISER_BETA, sym=False)
     edges: list[float | None] = []
+    floors: list[float] = []
     for j in range(q.shape[1]):
-        if not floor[j] > 0:       # an exactly constant (or noise-free quantized) joint: nothing to read
+        f, P = _density(np.ascontiguousarray(q[:, j]), rate, w)
+        floor = float(np.median(P[f >= rate / 4]) / math.log(2.0))
+        floors.append(floor)
+        if not floor > 0:       # an exactly constant (or noise-free quantized) joint: nothing to read
             edges.append(None)
             continue
-        above = np.flatnonzero(_running_median(P[:, j], _SMOOTH_BINS) > snr * floor[j])
+        above = np.flatnonzero(_running_median(P, _SMOOTH_BINS) > snr * floor)
         above = above[f[above] > 0]
         edges.append(float(f[above[-1]]) if len(above) else None)
     seen = [e for e in edges if e is not None]
-    info = {**base, "per_joint_band_hz": edges, "noise_floor": floor.tolist()}
+    info = {**base, "per_joint_band_hz": edges, "noise_floor": floors}
     if not seen:
         return cap, {**info, "band_hz": None, "how": "no joint's motion rises above its noise floor: f_s/5"}
     edge = max(seen)
