@@ -181,28 +181,23 @@ def test_motor_side_currents_import_through_the_drive(reacher, tmp_path):
     assert ds.meta["drive"]["position_matrix"] == R.tolist()
 
 
-def test_drive_file_errors_are_one_line(reacher, tmp_path):
+@pytest.mark.parametrize("text,message", [
+    ('joints = ["joint1", "joint2"]\nposition_matrix = [[1.0, 2.0], [2.0, 4.0]]\n', "singular"),
+    ('joints = ["joint1", "joint2"]\nposition_matrix = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]\n', "is 2x3, expected 2x2"),
+    ('torque_matrix = [[1.0, 0.0], [1.0, 0.0]]\n', "torque_matrix is singular"),
+    ('joints = ["joint1", "elbow"]\n', r"\['elbow'\] not in the robot's joints"),
+    ("ratio = [1, 2]\n", "unknown key"),
+    ("signs = [1, 2]\n", "signs must be"),
+    ("offsets = [0.0]\n", "offsets has 1 entries, expected 2"),
+    ('side = "rotor"\n', "side must be"),
+    ("side = [\n", "not valid TOML"),
+])
+def test_drive_file_errors_are_one_line(reacher, tmp_path, text, message):
     f = tmp_path / "d.toml"
-    f.write_text('joints = ["joint1", "joint2"]\nposition_matrix = [[1.0, 2.0], [2.0, 4.0]]\n')
-    with pytest.raises(DriveError, match="singular"):
+    f.write_text(text)
+    with pytest.raises(DriveError, match=message) as err:
         Drive.from_toml(f, reacher.joint_names)
-    f.write_text('joints = ["joint1", "joint2"]\nposition_matrix = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]\n')
-    with pytest.raises(DriveError, match="is 2x3, expected 2x2"):
-        Drive.from_toml(f, reacher.joint_names)
-    f.write_text('joints = ["joint1", "elbow"]\n')
-    with pytest.raises(DriveError, match=r"\['elbow'\] not in the robot's joints"):
-        Drive.from_toml(f, reacher.joint_names)
-    f.write_text('ratio = [1, 2]\n')
-    with pytest.raises(DriveError, match="unknown key"):
-        Drive.from_toml(f, reacher.joint_names)
-    f.write_text('signs = [1, 2]\n')
-    with pytest.raises(DriveError, match="signs must be"):
-        Drive.from_toml(f, reacher.joint_names)
-    f.write_text("side = [\n")
-    with pytest.raises(DriveError, match="not valid TOML"):
-        Drive.from_toml(f, reacher.joint_names)
-    for e in (DriveError,):
-        assert issubclass(e, sysid.SysidError)
+    assert isinstance(err.value, sysid.SysidError) and "\n" not in str(err.value).strip()
 
 
 # ---------------------------------------------------------------------------------------------- bad input

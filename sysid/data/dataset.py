@@ -363,7 +363,8 @@ class Dataset:
         meta[_META_KEY] = json.dumps(self.meta, default=json_default).encode()
         table = table.replace_schema_metadata(meta)
         with atomic_path(path) as tmp:
-            pq.write_table(table, tmp)
+            # dictionary-encode the labels only: trying it on every float column costs 5x the write time
+            pq.write_table(table, tmp, use_dictionary=["traj", "kind"])
         return path
 
     @classmethod

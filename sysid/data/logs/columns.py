@@ -19,12 +19,12 @@ Other columns are ignored. An explicit mapping renames log columns to the conven
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Sequence
 from pathlib import Path
 
 import pandas as pd
 
+from sysid.data.logs._toml import read_toml
 from sysid.errors import DatasetError
 
 __all__ = ["SIGNALS", "parse_columns", "rename_columns", "find_signals", "role_columns"]
@@ -44,12 +44,7 @@ def parse_columns(spec: str | Path | None) -> dict[str, str]:
     text = str(spec)
     if text.endswith(".toml"):
         path = Path(text)
-        if not path.is_file():
-            raise DatasetError(f"column mapping file not found: {path}")
-        try:
-            table = tomllib.loads(path.read_text())
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise DatasetError(f"column mapping {path} is not valid TOML: {exc}") from None
+        table = read_toml(path, DatasetError, "column mapping")
         table = table.get("columns", table)
         if not all(isinstance(v, str) for v in table.values()):
             raise DatasetError(f"column mapping {path}: every entry must be TARGET = \"log column\"")

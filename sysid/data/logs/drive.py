@@ -32,13 +32,13 @@ The importer applies :meth:`Drive.joint_positions`, :meth:`Drive.joint_velocitie
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from sysid.data.logs._toml import read_toml
 from sysid.errors import DatasetError
 
 __all__ = ["Drive", "DriveError"]
@@ -165,14 +165,7 @@ class Drive:
         Raises:
             DriveError: missing or malformed file, or an inconsistent drive (see :meth:`from_dict`).
         """
-        path = Path(path)
-        if not path.is_file():
-            raise DriveError(f"drive file not found: {path}")
-        try:
-            spec = tomllib.loads(path.read_text())
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise DriveError(f"drive file {path} is not valid TOML: {exc}") from None
-        return cls.from_dict(spec, joints, source=str(path))
+        return cls.from_dict(read_toml(path, DriveError, "drive"), joints, source=str(path))
 
     @classmethod
     def identity(cls, joints: list[str]) -> Drive:
