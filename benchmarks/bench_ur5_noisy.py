@@ -20,11 +20,14 @@ Also printed: the same chain with the torque filtered at the positions' cutoff (
 Baseline, measured in the same run: sysid's former default, ``estimate_derivatives`` at ``f_s / 5`` (20 Hz)
 on the noisy positions, torque unfiltered (as ``add_noise`` does). Goal: RMSE <= 0.015 N m.
 
-    python benchmarks/bench_ur5_noisy.py
+The defaults' RMSE is also reported over further noise draws (``--seeds``, seeds 101, 102, ...).
+
+    python benchmarks/bench_ur5_noisy.py [--seeds 9]
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import time
 
@@ -56,6 +59,9 @@ def fit_rmse(robot, trajectory: Trajectory, test: tuple[np.ndarray, ...]) -> flo
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=9, help="further noise seeds to report the spread over")
+    args = parser.parse_args()
     robot = sysid.load_robot("ur5")
     t, q, qd, qdd = sum_of_sines(robot.nv, seed=0)
     tau = robot.inverse_dynamics(q, qd, qdd)
@@ -85,6 +91,17 @@ def main() -> None:
     print(f"held-out torque RMSE, torque at the positions' cutoff (tau_cutoff='same'): {new_same:.5f} N m")
     print(f"held-out torque RMSE, former default f_s/5 = {RATE / 5:g} Hz: {old:.5f} N m")
     print(f"ratio former / new: {old / new:.1f}")
+
+    spread = []
+    for seed in range(NOISE_SEED + 1, NOISE_SEED + 1 + args.seeds):
+        rng = np.random.default_rng(seed)
+        qn, tn = q + rng.normal(0.0, Q_STD, q.shape), tau + rng.normal(0.0, TAU_STD, tau.shape)
+        r = process_signals(t, qn, tn)
+        spread.append(fit_rmse(robot, Trajectory("train", r.t, r.q, r.qd, r.qdd, r.tau, r.tau), test))
+    if spread:
+        print(f"over {len(spread)} more noise seeds ({NOISE_SEED + 1}..{NOISE_SEED + len(spread)}): RMSE median "
+              f"{np.median(spread):.5f}, max {max(spread):.5f} N m; goal met in {sum(x <= GOAL for x in spread)}"
+              f"/{len(spread)}")
 
 
 if __name__ == "__main__":

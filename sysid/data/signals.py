@@ -15,11 +15,14 @@
 2. **Cutoff** (:func:`auto_cutoff`), unless given. Per joint, the positions are detrended (straight line),
    weighted by a Kaiser window (``beta = 14``, side lobes below -100 dB so the motion's leakage does not
    mask the noise floor) and their periodogram ``P(f)`` is taken over the whole record. The noise floor
-   ``N`` is the mean of ``P`` over the upper half of the Nyquist band ``[f_s/4, f_s/2]``, estimated robustly
-   as ``median / ln 2`` (white noise: exponential periodogram values). The motion's band edge ``f_j`` is
-   the highest frequency where a 5-bin running median of ``P`` exceeds ``snr * N`` (``snr = 100``, 20 dB:
-   a real spectral line spans the window's main lobe, several bins, while noise exceeds this level with
-   probability ``e^-100``). One cutoff serves all joints (the regressor couples them):
+   ``N`` is the mean of ``P`` over the upper half of the Nyquist band ``[f_s/4, f_s/2]`` (the noise power
+   per hertz). ``P`` is smoothed over third-octave bands (``S(f)`` = mean of ``P`` over
+   ``[f 2^-1/6, f 2^1/6]``, at least one bin): white noise averages out, and so does a line spectrum such as
+   the quantization error of a periodic motion, while the motion's lines (few, at low frequency) stay
+   sharp. The motion's band edge ``f_j`` is the highest frequency where ``S > snr * N`` (``snr = 100``,
+   20 dB: a periodogram bin of white noise exceeds this with probability ``e^-100``; a component this
+   close to the noise is not worth the noise a wider band lets in). One cutoff serves all joints (the
+   regressor couples them):
    ``f_c = margin * max_j f_j`` (``margin = 3``: the zero-phase order-4 Butterworth's gain at ``f_c / 3``
    is ``1 - 1.5e-4``), never above ``f_s / 5`` (sysid's former fixed default, used as is when no joint
    rises above its noise floor or the motion reaches into the band the floor was read from).
@@ -61,7 +64,7 @@ __all__ = ["SignalResult", "process_signals", "resample_uniform", "auto_cutoff",
 
 _UNIFORM_RTOL = 1e-6
 _KAISER_BETA = 14.0
-_SMOOTH_BINS = 5
+_BAND_RATIO = 2.0 ** (1.0 / 6.0)     # a third-octave band, centred
 
 
 @dataclass(frozen=True)
@@ -172,10 +175,12 @@ def resample_uniform(t: np.ndarray, *signals: np.ndarray | None, rate: float | N
 
 
 # ---------------------------------------------------------------------------------------------- cutoff
-def _running_median(x: np.ndarray, width: int) -> np.ndarray:
-    from scipy.ndimage import median_filter
-
-    return median_filter(x, size=width, mode="nearest")
+def _band_mean(f: np.ndarray, P: np.ndarray, ratio: float) -> np.ndarray:
+    """``P`` averaged over the band ``[f / ratio, f * ratio]`` around each frequency ``f`` (at least one bin)."""
+    c = np.concatenate([[0.0], np.cumsum(P)])
+    lo = np.searchsorted(f, f / ratio, side="left")
+    hi = np.maximum(np.searchsorted(f, f * ratio, side="right"), lo + 1)
+    return (c[hi] - c[lo]) / (hi - lo)
 
 
 def _density(x: np.ndarray, rate: float, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -200,7 +205,8 @@ def auto_cutoff(q: np.ndarray, rate: float, *, snr: float = 100.0, margin: float
     """The low-pass cutoff the positions call for: ``margin`` times the highest frequency of their motion.
 
     The rule (see the module docstring, step 2): per joint, the frequency ``f_j`` up to which the
-    smoothed periodogram stands ``snr`` times above the noise floor (the mean level of ``[f_s/4, f_s/2]``);
+    third-octave-smoothed periodogram stands ``snr`` times above the noise floor (the mean level of
+    ``[f_s/4, f_s/2]``);
     ``f_c = min(margin * max_j f_j, f_s / 5)``; ``f_s / 5`` also when no joint rises above its floor or the
     motion reaches ``f_s / 4``. With ``band`` (the excitation's known highest frequency [Hz]) the spectrum
     is not read: ``f_c = margin * band``.
@@ -243,12 +249,12 @@ def auto_cutoff(q: np.ndarray, rate: float, *, snr: float = 100.0, margin: float
     floors: list[float] = []
     for j in range(q.shape[1]):
         f, P = _density(np.ascontiguousarray(q[:, j]), rate, w)
-        floor = float(np.median(P[f >= rate / 4]) / math.log(2.0))
+        floor = float(np.mean(P[f >= rate / 4]))
         floors.append(floor)
-        if not floor > 0:       # an exactly constant (or noise-free quantized) joint: nothing to read
+        if not floor > 0:       # an exactly constant joint: nothing to read
             edges.append(None)
             continue
-        above = np.flatnonzero(_running_median(P, _SMOOTH_BINS) > snr * floor)
+        above = np.flatnonzero(_band_mean(f, P, _BAND_RATIO) > snr * floor)
         above = above[f[above] > 0]
         edges.append(float(f[above[-1]]) if len(above) else None)
     seen = [e for e in edges if e is not None]
