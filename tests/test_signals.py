@@ -117,7 +117,7 @@ def test_auto_cutoff_more_noise_lower_edge_and_fallbacks():
     assert low_noise >= 3.0 > 1.0 <= high_noise < 3.0              # a component buried in noise is not motion
     # encoder quantization of a periodic motion: a line spectrum, not white, yet not taken for motion
     quantized = np.round(clean / 1e-3) * 1e-3
-    assert 0.25 < auto_cutoff(quantized, rate)[1]["band_hz"] < 1.0
+    assert 1.0 <= auto_cutoff(quantized, rate)[1]["band_hz"] < 3.0  # the 3 Hz one is below the steps
     fc, info = auto_cutoff(rng.normal(0, 1.0, clean.shape), rate)  # noise only: no motion above the floor
     assert fc == rate / 5 and info["band_hz"] is None
     fc, info = auto_cutoff(clean, rate, band=0.25)
