@@ -8,9 +8,10 @@ noise, 15 columns) into a temporary folder, then, each in a fresh process so tha
 * ``pandas.read_csv`` of the same file, the baseline.
 
 Prints seconds and peak resident memory (``resource.getrusage``) of each, and their ratio. Targets: 60 s and
-4 GiB for the import.
+4 GiB for the import on 2 cores. Arrow sizes its thread pool by ``OMP_NUM_THREADS`` when set; ``--threads``
+(default 2) sets it in the import's process (``pyarrow.set_cpu_count``), pandas' C parser is single-threaded.
 
-    python benchmarks/bench_import.py [--minutes 60] [--rate 1000] [--keep DIR]
+    python benchmarks/bench_import.py [--minutes 60] [--rate 1000] [--threads 2] [--keep DIR]
 """
 
 from __future__ import annotations
@@ -63,10 +64,13 @@ def write_log(path: Path, minutes: float, rate: float) -> int:
     return n
 
 
-def child_import(path: Path, out: Path) -> dict:
+def child_import(path: Path, out: Path, threads: int) -> dict:
+    import pyarrow as pa
+
     import sysid
     from sysid.data import import_logs
 
+    pa.set_cpu_count(threads)
     robot = sysid.load_robot("panda", lock=LOCK)
     t0 = time.perf_counter()
     ds = import_logs(robot, [path])
@@ -74,7 +78,7 @@ def child_import(path: Path, out: Path) -> dict:
     ds.save(out, overwrite=True)
     t2 = time.perf_counter()
     sig = ds.meta["info"]["0"]["signals"]
-    return {"seconds": t2 - t0, "import_s": t1 - t0, "save_s": t2 - t1, "rows": len(ds), "peak_gib": _peak_gib(),
+    return {"seconds": t2 - t0, "import_s": t1 - t0, "threads": pa.cpu_count(), "save_s": t2 - t1, "rows": len(ds), "peak_gib": _peak_gib(),
             "cutoff_hz": sig["cutoff_hz"], "tau_cutoff_hz": sig.get("tau_cutoff_hz")}
 
 
@@ -97,12 +101,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=60.0, help="log duration [min]")
     ap.add_argument("--rate", type=float, default=1000.0, help="sample rate [Hz]")
+    ap.add_argument("--threads", type=int, default=2, help="Arrow's CPU threads in the import")
     ap.add_argument("--keep", type=Path, default=None, help="write the log here instead of a temporary folder")
     ap.add_argument("--child", nargs="+", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
         what, *paths = args.child
-        result = child_import(Path(paths[0]), Path(paths[1])) if what == "import" else child_pandas(Path(paths[0]))
+        result = (child_import(Path(paths[0]), Path(paths[1]), int(paths[2])) if what == "import"
+                  else child_pandas(Path(paths[0])))
         print(json.dumps(result))
         return
 
@@ -115,10 +121,10 @@ def main() -> None:
         print(f"wrote {rows:,} rows x 15 columns ({log.stat().st_size / 2**20:.0f} MiB) in "
               f"{time.perf_counter() - t0:.1f} s")
         base = _run_child("pandas", str(log))
-        imp = _run_child("import", str(log), str(folder / "data.parquet"))
+        imp = _run_child("import", str(log), str(folder / "data.parquet"), str(args.threads))
     print(f"pandas.read_csv:        {base['seconds']:7.2f} s   peak {base['peak_gib']:.2f} GiB")
     print(f"sysid import_logs+save: {imp['seconds']:7.2f} s   peak {imp['peak_gib']:.2f} GiB   "
-          f"(import {imp['import_s']:.2f} s, save {imp['save_s']:.2f} s; cutoff {imp['cutoff_hz']:.3g} Hz, "
+          f"(Arrow threads {imp['threads']}, import {imp['import_s']:.2f} s, save {imp['save_s']:.2f} s; cutoff {imp['cutoff_hz']:.3g} Hz, "
           f"torque cutoff {imp['tau_cutoff_hz']:.3g} Hz)")
     print(f"ratio to pandas.read_csv: {imp['seconds'] / base['seconds']:.2f} x time, "
           f"{imp['peak_gib'] / base['peak_gib']:.2f} x memory")
