@@ -112,9 +112,14 @@ def test_auto_cutoff_more_noise_lower_edge_and_fallbacks():
     t = np.arange(2000) / rate
     rng = np.random.default_rng(0)
     clean = multisine(t, freqs=(0.25, 1.0, 3.0), amps=(1.0, 1e-2, 1e-4))[:, None]
-    low_noise = auto_cutoff(clean + rng.normal(0, 1e-6, clean.shape), rate)[1]["band_hz"]
-    high_noise = auto_cutoff(clean + rng.normal(0, 1e-3, clean.shape), rate)[1]["band_hz"]
-    assert low_noise >= 3.0 > 1.0 <= high_noise < 3.0              # a component buried in noise is not motion
+    precise = clean + rng.normal(0, 1e-6, clean.shape)
+    low_noise = auto_cutoff(precise, rate)[1]
+    high_noise = auto_cutoff(clean + rng.normal(0, 1e-3, clean.shape), rate)[1]
+    assert low_noise["per_joint_top_hz"][0] >= 3.0 > high_noise["per_joint_top_hz"][0]  # buried in noise: not motion
+    # the 3 Hz "vibration" stands above a precise sensor's floor but holds ~1e-6 of the velocity power
+    assert 1.0 <= low_noise["band_hz"] < 3.0 and 1.0 <= high_noise["band_hz"] < 3.0
+    assert auto_cutoff(precise, rate, energy=0.0)[1]["band_hz"] == low_noise["per_joint_top_hz"][0]
+    assert auto_cutoff(precise, rate, energy=1e-7)[1]["band_hz"] >= 3.0
     # encoder quantization of a periodic motion: a line spectrum, not white, yet not taken for motion
     quantized = np.round(clean / 1e-3) * 1e-3
     assert 1.0 <= auto_cutoff(quantized, rate)[1]["band_hz"] < 3.0  # the 3 Hz one is below the steps

@@ -19,9 +19,12 @@
    per hertz). ``P`` is smoothed over third-octave bands (``S(f)`` = mean of ``P`` over
    ``[f 2^-1/6, f 2^1/6]``, at least one bin): white noise averages out, and so does a line spectrum such as
    the quantization error of a periodic motion, while the motion's lines (few, at low frequency) stay
-   sharp. The motion's band edge ``f_j`` is the highest frequency where ``S > snr * N`` (``snr = 100``,
-   20 dB: a periodogram bin of white noise exceeds this with probability ``e^-100``; a component this
-   close to the noise is not worth the noise a wider band lets in). One cutoff serves all joints (the
+   sharp. The motion is where ``S > snr * N`` (``snr = 100``, 20 dB: a periodogram bin of white noise
+   exceeds this with probability ``e^-100``; a component this close to the noise is not worth the noise a
+   wider band lets in). The motion's band edge ``f_j`` is the frequency below which all but ``energy =
+   1e-4`` of the motion's velocity power ``sum (2 pi f)^2 P(f)`` lies (the RMS velocity beyond it is at
+   most 1 % of the whole): a precise encoder also sees small vibrations well above its noise floor, up to
+   hundreds of hertz on a real arm, which carry next to none of the motion. One cutoff serves all joints (the
    regressor couples them):
    ``f_c = margin * max_j f_j`` (``margin = 3``: the zero-phase order-4 Butterworth's gain at ``f_c / 3``
    is ``1 - 1.5e-4``), never above ``f_s / 5`` (sysid's former fixed default, used as is when no joint
@@ -200,13 +203,14 @@ def _density(x: np.ndarray, rate: float, w: np.ndarray) -> tuple[np.ndarray, np.
     return rfftfreq(n, 1.0 / rate), P
 
 
-def auto_cutoff(q: np.ndarray, rate: float, *, snr: float = 100.0, margin: float = 3.0,
+def auto_cutoff(q: np.ndarray, rate: float, *, snr: float = 100.0, margin: float = 3.0, energy: float = 1e-4,
                 band: float | None = None) -> tuple[float, dict[str, Any]]:
     """The low-pass cutoff the positions call for: ``margin`` times the highest frequency of their motion.
 
-    The rule (see the module docstring, step 2): per joint, the frequency ``f_j`` up to which the
+    The rule (see the module docstring, step 2): per joint, among the frequencies where the
     third-octave-smoothed periodogram stands ``snr`` times above the noise floor (the mean level of
-    ``[f_s/4, f_s/2]``);
+    ``[f_s/4, f_s/2]``), ``f_j`` is the one below which all but ``energy`` of their velocity power
+    ``sum (2 pi f)^2 P(f)`` lies;
     ``f_c = min(margin * max_j f_j, f_s / 5)``; ``f_s / 5`` also when no joint rises above its floor or the
     motion reaches ``f_s / 4``. With ``band`` (the excitation's known highest frequency [Hz]) the spectrum
     is not read: ``f_c = margin * band``.
@@ -216,22 +220,25 @@ def auto_cutoff(q: np.ndarray, rate: float, *, snr: float = 100.0, margin: float
         rate: sample rate ``f_s`` [Hz].
         snr: how far above the noise floor (power ratio) the motion must stand.
         margin: cutoff over band edge.
+        energy: the fraction of the velocity power above the noise floor allowed beyond the band edge.
         band: known highest frequency of the motion [Hz], or ``None``.
 
     Returns:
         ``(cutoff_hz, info)`` with ``info = {"rule", "how", "band_hz", "per_joint_band_hz",
-        "noise_floor", "snr", "margin"}`` (``per_joint_band_hz[j]`` is ``None`` for a joint without
-        motion above its floor; ``noise_floor`` is in units^2/Hz).
+        "per_joint_top_hz", "noise_floor", "snr", "margin", "energy", "cap_hz"}`` (``per_joint_band_hz[j]``
+        is ``f_j``, ``per_joint_top_hz[j]`` the highest frequency above the floor, both ``None`` for a joint
+        without motion above its floor; ``noise_floor`` is in units^2/Hz).
 
     Raises:
         DatasetError: bad ``rate``, ``snr``, ``margin`` or ``band``, or fewer than 16 samples.
     """
     if not (np.isfinite(rate) and rate > 0):
         raise DatasetError(f"rate must be a positive number of Hz, got {rate!r}")
-    if not (snr > 1 and margin >= 1):
-        raise DatasetError(f"auto_cutoff needs snr > 1 and margin >= 1, got snr={snr!r}, margin={margin!r}")
+    if not (snr > 1 and margin >= 1 and 0 <= energy < 1):
+        raise DatasetError(f"auto_cutoff needs snr > 1, margin >= 1 and 0 <= energy < 1, got snr={snr!r}, "
+                           f"margin={margin!r}, energy={energy!r}")
     cap = rate / 5.0
-    base = {"rule": "spectrum", "snr": float(snr), "margin": float(margin), "cap_hz": cap}
+    base = {"rule": "spectrum", "snr": float(snr), "margin": float(margin), "energy": float(energy), "cap_hz": cap}
     if band is not None:
         if not (np.isfinite(band) and band > 0):
             raise DatasetError(f"band must be a positive number of Hz, got {band!r}")
@@ -246,6 +253,7 @@ def auto_cutoff(q: np.ndarray, rate: float, *, snr: float = 100.0, margin: float
 
     w = kaiser(q.shape[0], _KAISER_BETA, sym=False)
     edges: list[float | None] = []
+    tops: list[float | None] = []
     floors: list[float] = []
     for j in range(q.shape[1]):
         f, P = _density(np.ascontiguousarray(q[:, j]), rate, w)
@@ -253,12 +261,18 @@ def auto_cutoff(q: np.ndarray, rate: float, *, snr: float = 100.0, margin: float
         floors.append(floor)
         if not floor > 0:       # an exactly constant joint: nothing to read
             edges.append(None)
+            tops.append(None)
             continue
-        above = np.flatnonzero(_band_mean(f, P, _BAND_RATIO) > snr * floor)
-        above = above[f[above] > 0]
-        edges.append(float(f[above[-1]]) if len(above) else None)
+        above = (_band_mean(f, P, _BAND_RATIO) > snr * floor) & (f > 0)
+        if not above.any():
+            edges.append(None)
+            tops.append(None)
+            continue
+        tops.append(float(f[np.flatnonzero(above)[-1]]))
+        power = np.cumsum(np.where(above, P * f ** 2, 0.0))     # the velocity's, above the noise
+        edges.append(float(f[min(np.searchsorted(power, (1.0 - energy) * power[-1]), len(f) - 1)]))
     seen = [e for e in edges if e is not None]
-    info = {**base, "per_joint_band_hz": edges, "noise_floor": floors}
+    info = {**base, "per_joint_band_hz": edges, "per_joint_top_hz": tops, "noise_floor": floors}
     if not seen:
         return cap, {**info, "band_hz": None, "how": "no joint's motion rises above its noise floor: f_s/5"}
     edge = max(seen)
