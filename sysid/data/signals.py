@@ -203,9 +203,24 @@ def _density(x: np.ndarray, rate: float, w: np.ndarray) -> tuple[np.ndarray, np.
     return rfftfreq(n, 1.0 / rate), P
 
 
+def _band_edge(x: np.ndarray, rate: float, w: np.ndarray, snr: float, energy: float
+               ) -> tuple[float | None, float | None, float]:
+    """``(f_j, highest frequency above the floor, floor)`` of one joint's positions ``x`` (T,) (module step 2)."""
+    f, P = _density(x, rate, w)
+    floor = float(np.mean(P[f >= rate / 4]))
+    if not floor > 0:                                     # an exactly constant joint: nothing to read
+        return None, None, floor
+    above = (_band_mean(f, P, _BAND_RATIO) > snr * floor) & (f > 0)
+    if not above.any():
+        return None, None, floor
+    power = np.cumsum(np.where(above, P * f ** 2, 0.0))  # the velocity's, above the noise
+    k = min(int(np.searchsorted(power, (1.0 - energy) * power[-1])), len(f) - 1)
+    return float(f[k]), float(f[np.flatnonzero(above)[-1]]), floor
+
+
 def auto_cutoff(q: np.ndarray, rate: float, *, snr: float = 100.0, margin: float = 3.0, energy: float = 1e-4,
                 band: float | None = None) -> tuple[float, dict[str, Any]]:
-    """The low-pass cutoff the positions call for: ``margin`` times the highest frequency of their motion.
+    """The low-pass cutoff the positions call for: ``margin`` times the band edge of their motion.
 
     The rule (see the module docstring, step 2): per joint, among the frequencies where the
     third-octave-smoothed periodogram stands ``snr`` times above the noise floor (the mean level of
@@ -232,6 +247,8 @@ def auto_cutoff(q: np.ndarray, rate: float, *, snr: float = 100.0, margin: float
     Raises:
         DatasetError: bad ``rate``, ``snr``, ``margin`` or ``band``, or fewer than 16 samples.
     """
+    from scipy.signal.windows import kaiser
+
     if not (np.isfinite(rate) and rate > 0):
         raise DatasetError(f"rate must be a positive number of Hz, got {rate!r}")
     if not (snr > 1 and margin >= 1 and 0 <= energy < 1):
@@ -249,28 +266,10 @@ def auto_cutoff(q: np.ndarray, rate: float, *, snr: float = 100.0, margin: float
     q = q[:, None] if q.ndim == 1 else q
     if q.shape[0] < 16:
         raise DatasetError(f"{q.shape[0]} samples are too few to read a spectrum from (need 16)")
-    from scipy.signal.windows import kaiser
-
     w = kaiser(q.shape[0], _KAISER_BETA, sym=False)
-    edges: list[float | None] = []
-    tops: list[float | None] = []
-    floors: list[float] = []
-    for j in range(q.shape[1]):
-        f, P = _density(np.ascontiguousarray(q[:, j]), rate, w)
-        floor = float(np.mean(P[f >= rate / 4]))
-        floors.append(floor)
-        if not floor > 0:       # an exactly constant joint: nothing to read
-            edges.append(None)
-            tops.append(None)
-            continue
-        above = (_band_mean(f, P, _BAND_RATIO) > snr * floor) & (f > 0)
-        if not above.any():
-            edges.append(None)
-            tops.append(None)
-            continue
-        tops.append(float(f[np.flatnonzero(above)[-1]]))
-        power = np.cumsum(np.where(above, P * f ** 2, 0.0))     # the velocity's, above the noise
-        edges.append(float(f[min(np.searchsorted(power, (1.0 - energy) * power[-1]), len(f) - 1)]))
+    edges, tops, floors = zip(*(_band_edge(np.ascontiguousarray(q[:, j]), rate, w, snr, energy)
+                                for j in range(q.shape[1])))
+    edges, tops, floors = list(edges), list(tops), list(floors)
     seen = [e for e in edges if e is not None]
     info = {**base, "per_joint_band_hz": edges, "per_joint_top_hz": tops, "noise_floor": floors}
     if not seen:
