@@ -486,5 +486,5 @@ def process_signals(t: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None,
             "filter": "butterworth sosfiltfilt (zero phase), cubic-extrapolation padding", "order": int(order),
             "decimate": int(decimate), "rate": fs_out, "derivatives": {"estimated": made,
                                                                         "method": "central differences"},
-            "rest": rinfo, "samples": int(len(arrays["t"]))}
+            "rest": rinfo, "samples": len(arrays["t"])}
     return SignalResult(info=info, **arrays)
