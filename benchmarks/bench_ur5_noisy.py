@@ -10,8 +10,9 @@ Protocol (issue "Measured logs in"):
 * exact torques by RNEA (``robot.inverse_dynamics``);
 * training data only: Gaussian noise ``sigma = 1e-3 rad`` on ``q`` and ``1e-2 N m`` on ``tau``
   (``default_rng(100)``); its clean ``qd``/``qdd`` are thrown away;
-* signals: ``sysid.data.signals.process_signals(t, q_noisy, tau_noisy)`` with no setting, then a
-  :class:`~sysid.data.Dataset` built with ``Dataset.from_trajectories`` (the importer's path);
+* signals: the noisy log written as an ``.npz`` file (``t``, ``q``, ``tau``) and read back by
+  ``sysid.data.import_logs(robot, [file])`` with no setting: the importer's defaults, i.e.
+  ``sysid.data.signals.process_signals`` with none (the same path as ``sysid import ur5 train.npz``);
 * identification: ``LinearRegression(robot, method="ols", target="tau")`` on the base parameters;
 * score: RMSE over all joints and samples of the predicted torque on the held-out trajectory's exact states
   against its exact torques, unmasked (edges included).
@@ -29,12 +30,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
 import sysid
-from sysid.data import Dataset, Trajectory
+from sysid.data import Dataset, SignalOptions, Trajectory, import_logs
 from sysid.data.signals import estimate_derivatives, process_signals
 from sysid.identifiers.linear import LinearRegression
 
@@ -52,8 +55,11 @@ def sum_of_sines(nv: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return t, s @ a.T, (c * w) @ a.T, -(s * w ** 2) @ a.T
 
 
-def fit_rmse(robot, trajectory: Trajectory, test: tuple[np.ndarray, ...]) -> float:
-    model = LinearRegression(robot, method="ols", target="tau").fit(Dataset.from_trajectories([trajectory], robot))
+def fit_rmse(robot, data: Dataset | Trajectory, test: tuple[np.ndarray, ...]) -> float:
+    """Held-out torque RMSE [N m] of OLS on ``data``'s base parameters, on the exact ``(q, qd, qdd, tau)``."""
+    if isinstance(data, Trajectory):
+        data = Dataset.from_trajectories([data], robot)
+    model = LinearRegression(robot, method="ols", target="tau").fit(data)
     q, qd, qdd, tau = test
     return float(np.sqrt(np.mean((model.predict(q, qd, qdd).tau - tau) ** 2)))
 
@@ -71,22 +77,27 @@ def main() -> None:
     q_noisy = q + rng.normal(0.0, Q_STD, q.shape)
     tau_noisy = tau + rng.normal(0.0, TAU_STD, tau.shape)
 
-    t0 = time.perf_counter()
-    res = process_signals(t, q_noisy, tau_noisy)
-    seconds = time.perf_counter() - t0
-    new = fit_rmse(robot, Trajectory("train", res.t, res.q, res.qd, res.qdd, res.tau, res.tau), test)
+    with tempfile.TemporaryDirectory() as tmp:
+        log = Path(tmp) / "train.npz"
+        np.savez(log, t=t, q=q_noisy, tau=tau_noisy)
+        t0 = time.perf_counter()
+        imported = import_logs(robot, [log])
+        seconds = time.perf_counter() - t0
+        same_ds = import_logs(robot, [log], options=SignalOptions(tau_cutoff="same"))
+    res = imported.meta["info"]["0"]["signals"]
+    new = fit_rmse(robot, imported, test)
+    new_same = fit_rmse(robot, same_ds, test)
+    direct = process_signals(t, q_noisy, tau_noisy)          # the same chain called directly: the same data
+    assert np.allclose(direct.qdd, imported.qdd, rtol=0, atol=1e-12), "import_logs and process_signals disagree"
 
     _, qd_old, qdd_old = estimate_derivatives(q_noisy, RATE, RATE / 5.0)
     old = fit_rmse(robot, Trajectory("train", t, q_noisy, qd_old, qdd_old, tau_noisy, tau_noisy), test)
 
-    same = process_signals(t, q_noisy, tau_noisy, tau_cutoff="same")
-    new_same = fit_rmse(robot, Trajectory("train", same.t, same.q, same.qd, same.qdd, same.tau, same.tau), test)
-
-    edges = [None if e is None else round(e, 4) for e in res.info["cutoff"]["per_joint_band_hz"]]
-    print(f"process_signals chose: cutoff {res.info['cutoff_hz']:.4g} Hz ({res.info['cutoff']['how']}; "
-          f"band edges per joint {json.dumps(edges)} Hz), torque cutoff {res.info['tau_cutoff_hz']:.4g} Hz "
-          f"({res.info['tau_cutoff']['how']}); {seconds * 1e3:.0f} ms")
-    print(f"held-out torque RMSE, process_signals defaults : {new:.5f} N m   (goal <= {GOAL} N m: "
+    edges = [None if e is None else round(e, 4) for e in res["cutoff"]["per_joint_band_hz"]]
+    print(f"import_logs chose: cutoff {res['cutoff_hz']:.4g} Hz ({res['cutoff']['how']}; band edges per joint "
+          f"{json.dumps(edges)} Hz), torque cutoff {res['tau_cutoff_hz']:.4g} Hz ({res['tau_cutoff']['how']}); "
+          f"import {seconds * 1e3:.0f} ms")
+    print(f"held-out torque RMSE, importer defaults : {new:.5f} N m   (goal <= {GOAL} N m: "
           f"{'met' if new <= GOAL else 'NOT met'})")
     print(f"held-out torque RMSE, torque at the positions' cutoff (tau_cutoff='same'): {new_same:.5f} N m")
     print(f"held-out torque RMSE, former default f_s/5 = {RATE / 5:g} Hz: {old:.5f} N m")
@@ -96,7 +107,7 @@ def main() -> None:
     for seed in range(NOISE_SEED + 1, NOISE_SEED + 1 + args.seeds):
         rng = np.random.default_rng(seed)
         qn, tn = q + rng.normal(0.0, Q_STD, q.shape), tau + rng.normal(0.0, TAU_STD, tau.shape)
-        r = process_signals(t, qn, tn)
+        r = process_signals(t, qn, tn)                    # what import_logs does, without the file
         spread.append(fit_rmse(robot, Trajectory("train", r.t, r.q, r.qd, r.qdd, r.tau, r.tau), test))
     if spread:
         print(f"over {len(spread)} more noise seeds ({NOISE_SEED + 1}..{NOISE_SEED + len(spread)}): RMSE median "
