@@ -400,9 +400,8 @@ def _tau_cutoff(tau: np.ndarray | None, rate: float, fc: float, choice: float | 
 def process_signals(t: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None, *,
                     qd: np.ndarray | None = None, qdd: np.ndarray | None = None, rate: float | None = None,
                     cutoff: float | None = None, tau_cutoff: float | str | None = None, band: float | None = None,
-                    order: int = 4, decimate: int = 1,
-                    derivatives: bool = True, rest: str = "keep", rest_speed: float = 1e-2,
-                    rest_duration: float = 0.2, method: str = "cubic") -> SignalResult:
+                    order: int = 4, decimate: int = 1, derivatives: bool = True, rest: str = "keep",
+                    rest_speed: float = 1e-2, rest_duration: float = 0.2, method: str = "cubic") -> SignalResult:
     """One trajectory's measured signals to uniform, filtered positions, velocities, accelerations, torques.
 
     The chain of the module docstring: resample onto a uniform grid, choose the cutoff (or take
@@ -430,13 +429,14 @@ def process_signals(t: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None,
 
     Returns:
         A :class:`SignalResult`; ``info = {"resample": {...}, "cutoff_hz", "cutoff": {...}, "tau_cutoff_hz",
-        "tau_cutoff": {...}, "filter",
-        "order", "decimate", "rate", "derivatives", "rest": {"mode", "speed", "min_duration",
-        "segments_s", "samples"}}`` (``rate`` is the final one, ``segments_s`` the rests' ``[t_start, t_end]``).
+        "tau_cutoff": {...}, "filter", "order", "decimate", "rate", "derivatives": {"estimated", "method"},
+        "rest": {"mode", "speed", "min_duration", "segments_s", "samples", "detected"}, "samples"}``
+        (``rate`` is the final one, ``segments_s`` the rests' ``[t_start, t_end]``, ``samples`` the count left;
+        JSON-serializable, for the dataset's metadata).
 
     Raises:
         DatasetError: bad stamps, shapes or non-finite samples, a cutoff at or above the Nyquist frequency of
-            the (decimated) rate, a bad ``decimate`` or ``rest``.
+            the (decimated) rate, a bad ``decimate``, ``rest`` or ``tau_cutoff``, or nothing left after trimming.
     """
     if rest not in ("keep", "trim"):
         raise DatasetError(f"rest must be 'keep' or 'trim', got {rest!r}")
