@@ -119,5 +119,6 @@ def find_signals(columns: Sequence[str], joints: Sequence[str], source: str) -> 
         slot[j] = str(col)
     if unknown:
         raise DatasetError(f"{source}: column(s) {unknown[:6]} name no joint of the robot; "
-                           f"its joints: {list(joints)} (or indices 0..{len(joints) - 1})")
+                           f"its joints: {list(joints)} (or indices 0..{len(joints) - 1}); a column mapping can "
+                           "rename other columns out of the convention")
     return found
