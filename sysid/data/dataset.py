@@ -129,11 +129,11 @@ class Dataset:
                     raise DatasetError(f"trajectory {k} ({tr.kind}): {name} has shape {arr.shape}, "
                                        f"expected ({len(tr)}, {sizes[size]})")
                 cols.update(dict(zip(_columns(name, sizes[size]), arr.T)))
-            parts.append(pd.DataFrame(cols))
+            parts.append(pd.DataFrame(cols, copy=False))  # no copy into one block: a 1-hour log is ~1 GB
         full = {"format": _FORMAT, "robot": robot.name, "urdf_hash": urdf_hash(robot.urdf_text),
                 "joint_names": list(robot.joint_names), "actuated_joints": list(robot.actuated_joints), **sizes,
                 "source": "simulated", "info": {str(k): tr.info for k, tr in enumerate(trajectories)}, **meta}
-        return cls(pd.concat(parts, ignore_index=True), full)
+        return cls(parts[0] if len(parts) == 1 else pd.concat(parts, ignore_index=True), full)
 
     # ------------------------------------------------------------------ validation
     def _validate(self) -> None:
@@ -151,9 +151,9 @@ class Dataset:
                                f"nu={self.meta['nu']})")
         if len(self.frame) == 0:
             raise DatasetError("dataset is empty")
-        numeric = self.frame[needed[2:]].to_numpy(dtype=float)
-        if not np.all(np.isfinite(numeric)):
-            bad = sorted({needed[2 + j] for j in np.nonzero(~np.isfinite(numeric))[1]})
+        # column by column: no (N, columns) copy of a long measured log
+        bad = sorted(c for c in needed[2:] if not np.isfinite(self.frame[c].to_numpy(dtype=float)).all())
+        if bad:
             raise DatasetError(f"dataset has NaN or infinite values in columns {bad[:6]}")
         self.frame["traj"] = self.frame["traj"].astype(np.int64)
         self.frame["kind"] = self.frame["kind"].astype(str)

@@ -1,7 +1,8 @@
 """Log files as tables: CSV, Parquet, NumPy ``.npz`` and ROS bags / MCAP, each read into a DataFrame.
 
-* CSV (``.csv``, ``.tsv``, ``.txt``): a header row of column names, read by pyarrow's multithreaded CSV reader
-  (a tab-separated file by its ``.tsv`` suffix);
+* CSV (``.csv``, ``.tsv``, ``.txt``): a header row of column names, read by pandas' C parser (a tab-separated
+  file by its ``.tsv`` suffix); on full-precision floats it is faster than pyarrow's CSV reader (see
+  ``benchmarks/bench_import.py``);
 * Parquet (``.parquet``, ``.pq``): read by pyarrow;
 * ``.npz``: a 1-D array is one column named by its key, a 2-D ``(T, n)`` array ``key`` gives the columns
   ``key_0 .. key_{n-1}`` (so ``np.savez(f, t=t, q=q, tau=tau)`` follows the column convention);
@@ -59,15 +60,10 @@ def read_table(path: str | Path, topic: str | None = None) -> pd.DataFrame:
 
 
 def _read_csv(path: Path, delimiter: str) -> pd.DataFrame:
-    import pyarrow as pa
-    import pyarrow.csv as pcsv
-
     try:
-        table = pcsv.read_csv(path, parse_options=pcsv.ParseOptions(delimiter=delimiter),
-                              convert_options=pcsv.ConvertOptions(strings_can_be_null=True))
-    except (pa.ArrowInvalid, OSError) as exc:
+        return pd.read_csv(path, sep=delimiter, engine="c")
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, OSError) as exc:
         raise DatasetError(f"{path} is not a readable CSV file: {str(exc).splitlines()[0]}") from None
-    return _numeric(table, path)
 
 
 def _read_parquet(path: Path) -> pd.DataFrame:
