@@ -5,7 +5,8 @@ noise, 15 columns) into a temporary folder, then, each in a fresh process so tha
 
 * ``sysid.data.import_logs`` with its defaults (automatic cutoff, derivatives, torque filter) and
   ``Dataset.save`` — what ``sysid import`` does;
-* ``pandas.read_csv`` of the same file, the baseline.
+* ``pandas.read_csv`` of the same file, the baseline;
+* ``pyarrow.csv.read_csv`` of it, for the choice of CSV parser.
 
 Prints seconds and peak resident memory (``resource.getrusage``) of each, and their ratio. Targets: 60 s and
 4 GiB for the import on 2 cores. Arrow sizes its thread pool by ``OMP_NUM_THREADS`` when set; ``--threads``
@@ -90,6 +91,16 @@ def child_pandas(path: Path) -> dict:
     return {"seconds": time.perf_counter() - t0, "rows": len(frame), "peak_gib": _peak_gib()}
 
 
+def child_arrow(path: Path, threads: int) -> dict:
+    import pyarrow as pa
+    import pyarrow.csv as pcsv
+
+    pa.set_cpu_count(threads)
+    t0 = time.perf_counter()
+    table = pcsv.read_csv(path)
+    return {"seconds": time.perf_counter() - t0, "rows": table.num_rows, "peak_gib": _peak_gib()}
+
+
 def _run_child(*args: str) -> dict:
     r = subprocess.run([sys.executable, __file__, "--child", *args], capture_output=True, text=True)
     if r.returncode != 0:
@@ -107,8 +118,12 @@ def main() -> None:
     args = ap.parse_args()
     if args.child:
         what, *paths = args.child
-        result = (child_import(Path(paths[0]), Path(paths[1]), int(paths[2])) if what == "import"
-                  else child_pandas(Path(paths[0])))
+        if what == "import":
+            result = child_import(Path(paths[0]), Path(paths[1]), int(paths[2]))
+        elif what == "arrow":
+            result = child_arrow(Path(paths[0]), int(paths[1]))
+        else:
+            result = child_pandas(Path(paths[0]))
         print(json.dumps(result))
         return
 
@@ -121,8 +136,11 @@ def main() -> None:
         print(f"wrote {rows:,} rows x 15 columns ({log.stat().st_size / 2**20:.0f} MiB) in "
               f"{time.perf_counter() - t0:.1f} s")
         base = _run_child("pandas", str(log))
+        arrow = _run_child("arrow", str(log), str(args.threads))
         imp = _run_child("import", str(log), str(folder / "data.parquet"), str(args.threads))
     print(f"pandas.read_csv:        {base['seconds']:7.2f} s   peak {base['peak_gib']:.2f} GiB")
+    print(f"pyarrow.csv.read_csv:   {arrow['seconds']:7.2f} s   peak {arrow['peak_gib']:.2f} GiB   "
+          f"({args.threads} threads)")
     print(f"sysid import_logs+save: {imp['seconds']:7.2f} s   peak {imp['peak_gib']:.2f} GiB   "
           f"(Arrow threads {imp['threads']}, import {imp['import_s']:.2f} s, save {imp['save_s']:.2f} s; cutoff {imp['cutoff_hz']:.3g} Hz, "
           f"torque cutoff {imp['tau_cutoff_hz']:.3g} Hz)")
