@@ -2,7 +2,7 @@
 
 Bounded and reproducible: ``derandomize=True`` (the same examples on every run), no example database, a
 fixed number of examples (about half a minute in all on one core). A URDF that loads must be physically valid: every
-body's inertia passes :func:`sysid.robot.check_inertia`, ``H(q)`` is finite and positive definite at a few
+body's inertia passes :func:`sysid.robot.check_inertia`, ``H(q)`` is finite and positive semi-definite at a few
 configurations, limits are ordered. A dataset that loads must be finite with strictly increasing times and
 at least two samples per trajectory.
 """
@@ -104,7 +104,9 @@ def assert_physically_valid(robot: sysid.Robot) -> None:
     for q in qs:
         H = robot.mass_matrix(q)
         assert np.all(np.isfinite(H)) and np.all(np.isfinite(robot.gravity(q)))
-        assert np.linalg.eigvalsh(H)[0] > 0, f"H(q) not positive definite at q = {q}"
+        eig = np.linalg.eigvalsh(H)
+        # semi-definite: a link that moves no mass (a removed <inertial>) is valid, H is then singular
+        assert eig[0] >= -1e-12 * max(eig[-1], 1e-300), f"H(q) not positive semi-definite at q = {q}"
 
 
 def _write_text(folder: Path, text: str) -> Path:

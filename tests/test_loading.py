@@ -17,12 +17,19 @@ REACHER = (Path(__file__).resolve().parent.parent / "robots" / "reacher.urdf").r
 def test_every_listed_robot_loads():
     assert {"reacher", "cartpole", "double_pendulum", "ur5", "panda"} <= set(sysid.robot_names())
     for name in sysid.robot_names():
-        if name == "panda":  # its second finger mimics the first: refused rather than made independent
-            with pytest.raises(RobotError, match="'panda_finger_joint2' mimics joint 'panda_finger_joint1'"):
-                sysid.load_robot(name)
-            continue
         robot = sysid.load_robot(name)
         assert robot.nv >= 1 and robot.actuation.shape == (robot.nv, robot.nu)
+
+
+def test_mimic_joint_refused_unless_locked():
+    """The Panda's second finger mimics the first: its registry entry locks both fingers (a 7-joint arm);
+    unlocked, the mimic joint is refused rather than silently made independent."""
+    panda = sysid.load_robot("panda")
+    assert panda.nv == 7 and not any("finger" in j for j in panda.joint_names)
+    path = sysid.robot.loading.resolve_urdf("panda")[1]
+    with pytest.raises(RobotError, match="'panda_finger_joint2' mimics joint 'panda_finger_joint1'.*lock"):
+        sysid.load_robot(path)
+    assert sysid.load_robot(path, lock={"panda_finger_joint2": 0.0}).nv == 8
 
 
 def test_attributes_of_bundled_robots(reacher, cartpole):
@@ -104,10 +111,7 @@ _EXTRA_JOINT = ('<joint name="j4" type="revolute"><parent link="{parent}"/><chil
         (lambda s: s.replace('lower="-3.0" upper="3.0"', 'lower="3.0" upper="-3.0"'),
          "'slider': limit lower=3 is greater than upper=-3"),
         (lambda s: s.replace('velocity="10.0"', 'velocity="-10.0"'), "limit velocity=-10 is negative"),
-        (lambda s: s.replace('<mass value="0.2"/>', '<mass value="1e300"/>'), r"H\(q\) is singular"),
-        (lambda s: s.replace('<mass value="0.2"/>', '<mass value="0"/>').replace(
-            'ixx="0.016666666666666666" ixy="0" ixz="0" iyy="0.016666666666666666" iyz="0" izz="1e-06"',
-            'ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"'), "singular .* along joint 'pole_hinge'"),
+        (lambda s: s.replace('<mass value="0.2"/>', '<mass value="1e300"/>'), "implausibly large mass"),
         (lambda s: s.replace('<axis xyz="0 1 0"/>', '<axis xyz="0 1 0"/><mimic joint="slider"/>'),
          "joint 'pole_hinge' mimics joint 'slider'; mimic joints are not supported"),
         (lambda s: s.replace("</robot>", _EXTRA_JOINT.format(parent="cart", child="pole")),
@@ -172,3 +176,23 @@ def test_unknown_name_missing_file_and_floating_base(tmp_path):
         sysid.load_robot("solo12")
     with pytest.raises(RobotError, match="not a URDF"):
         sysid.load_robot(_write(tmp_path, "<sdf/>"))
+
+
+def test_a_joint_that_moves_no_mass_is_accepted():
+    """A link whose mass sits on its joint's axis with no rotational inertia (the TX40's CAD link 6) is a valid
+    model: H(q) is singular along that joint, and identification (rotor inertia, friction) still applies."""
+    from sysid.robot.registry import bundled_dir
+
+    cart = (bundled_dir() / "cartpole.urdf").read_text()
+    massless = cart.replace('<mass value="0.2"/>', '<mass value="0"/>').replace(
+        'ixx="0.016666666666666666" ixy="0" ixz="0" iyy="0.016666666666666666" iyz="0" izz="1e-06"',
+        'ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"')
+    assert massless != cart
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "cartpole_massless_pole.urdf"
+        path.write_text(massless)
+        robot = sysid.load_robot(path)
+    H = robot.mass_matrix(robot.neutral())
+    assert np.linalg.eigvalsh(H)[0] == pytest.approx(0.0, abs=1e-12)

@@ -27,7 +27,7 @@ import os
 import re
 import tempfile
 import xml.etree.ElementTree as ET
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -37,6 +37,7 @@ import pinocchio as pin
 from sysid.errors import RobotError
 from sysid.robot.registry import (BUNDLED, EXAMPLE_ROBOT_DATA, FLOATING_BASE, bundled_dir,
                                   example_robot_data_dir, robot_names)
+from sysid.robot.reduce import declared_locks, reduce_robot
 from sysid.robot.robot import Robot
 
 __all__ = ["load_robot", "resolve_urdf", "urdf_hash", "check_inertia"]
@@ -46,7 +47,9 @@ _TOL = 1e-12
 #: hex or ``_`` separators.
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
 _MIN_AXIS_NORM = 1e-6
-_H_RCOND = 1e-12  # smallest accepted lambda_min(H) / lambda_max(H)
+#: the largest mass [kg] (and rotational inertia [kg m^2]) accepted for one link: beyond any robot, and past it
+#: the float64 inertia matrix would lose the other links' contributions.
+MAX_MASS = 1e9
 _H_STATES = 3  # random configurations (besides the neutral one) at which H is checked
 #: per element, its numeric attributes and how many numbers each holds.
 _NUMERIC = {"origin": {"xyz": 3, "rpy": 3}, "axis": {"xyz": 3},
@@ -98,6 +101,10 @@ def check_inertia(link: str, mass: float, inertia: np.ndarray) -> None:
         raise RobotError(f"link {link!r} has a non-finite mass or inertia")
     if mass < 0:
         raise RobotError(f"link {link!r} has a negative mass ({mass:g} kg)")
+    if mass > MAX_MASS or np.abs(inertia).max() > MAX_MASS:
+        raise RobotError(f"link {link!r} has an implausibly large mass or inertia ({mass:g} kg, "
+                         f"{np.abs(inertia).max():g} kg m^2; at most {MAX_MASS:g}): float64 dynamics would lose "
+                         "the other links")
     scale = max(np.abs(inertia).max(), 1e-300)
     if mass == 0:
         if np.abs(inertia).max() > 0:
@@ -201,15 +208,15 @@ def _check_tree(path: Path, root: ET.Element, links: list[str]) -> None:
                          "a URDF needs exactly one root link")
 
 
-def _check_joint(path: Path, joint: ET.Element) -> None:
+def _check_joint(path: Path, joint: ET.Element, locked: frozenset[str] = frozenset()) -> None:
     name, kind = joint.get("name"), joint.get("type")
     where = f"{path}: joint {name!r}"
     if kind in ("floating", "planar"):
         raise RobotError(f"{where} is {kind}; sysid supports fixed-base robots with 1-DoF joints only")
-    if joint.find("mimic") is not None:
+    if joint.find("mimic") is not None and name not in locked:
         raise RobotError(f"{where} mimics joint {joint.find('mimic').get('joint')!r}; mimic joints are not "
-                         "supported (sysid would treat them as independent): remove the <mimic> element to "
-                         "model it as an independent joint")
+                         f"supported (sysid would treat them as independent): lock it (lock={{{name!r}: 0.0}}, "
+                         "--lock NAME=VALUE) or remove the <mimic> element to model it as an independent joint")
     _single(where, joint, "origin")
     _single(where, joint, "dynamics")
     axis = _single(where, joint, "axis")
@@ -253,8 +260,10 @@ def _check_link(path: Path, link: ET.Element) -> None:
     check_inertia(name, _numbers(where, mass_el, "value", 1)[0], inertia)
 
 
-def _validate(path: Path, root: ET.Element) -> list[str]:
+def _validate(path: Path, root: ET.Element, locked: frozenset[str] = frozenset()) -> list[str]:
     """Check the URDF's links, joints and tree (see the module docstring); return the joints declared passive.
+
+    ``locked`` names the joints that will be locked (a locked mimic joint is accepted: it no longer moves).
 
     Raises:
         RobotError: the first problem found, in one line naming the link or joint.
@@ -262,7 +271,7 @@ def _validate(path: Path, root: ET.Element) -> list[str]:
     links = _names(path, root, "link")
     _names(path, root, "joint")
     for joint in root.findall("joint"):
-        _check_joint(path, joint)
+        _check_joint(path, joint, locked)
     _check_tree(path, root, links)
     for link in root.findall("link"):
         _check_link(path, link)
@@ -307,7 +316,7 @@ def _build(path: Path, text: str) -> pin.Model:
 
 
 def _check_model(path: Path, robot: Robot) -> None:
-    """Every body's inertia valid and ``H(q)`` finite and positive definite at a few configurations."""
+    """Every body's inertia valid and ``H(q)`` finite at a few configurations (it may be singular)."""
     model, names = robot.model, robot.joint_names
     for i in range(1, model.njoints):
         inertia = model.inertias[i]
@@ -320,16 +329,12 @@ def _check_model(path: Path, robot: Robot) -> None:
     for H in robot.mass_matrix(np.array(states)):
         if not np.all(np.isfinite(H)):
             raise RobotError(f"{path}: the inertia matrix H(q) is not finite (numbers too large)")
-        eig, vec = np.linalg.eigh(H)
-        if not eig[-1] > 0 or eig[0] < _H_RCOND * eig[-1]:
-            by_v = {model.joints[i].idx_v: names[i - 1] for i in range(1, model.njoints)}
-            joint = by_v[int(np.argmax(np.abs(vec[:, 0])))]
-            raise RobotError(f"{path}: the inertia matrix H(q) is singular (lambda_min / lambda_max = "
-                             f"{max(eig[0], 0.0) / max(eig[-1], 1e-300):.2g}), mostly along joint {joint!r}: "
-                             "a joint that moves no mass, or masses of very different scales")
+        # A singular H (a joint that moves no mass, like a CAD model's bare last link) is physically valid and
+        # common in real URDFs (a rotor inertia identified later makes it definite): accepted.
 
 
-def load_robot(spec: str | Path, passive: Sequence[str] | None = None, name: str | None = None) -> Robot:
+def load_robot(spec: str | Path, passive: Sequence[str] | None = None, name: str | None = None,
+               lock: Mapping[str, float] | None = None) -> Robot:
     """Load a fixed-base robot.
 
     Args:
@@ -338,26 +343,33 @@ def load_robot(spec: str | Path, passive: Sequence[str] | None = None, name: str
         passive: joints without an actuator, added to those the URDF declares with
             ``<passive joint="..."/>``. ``load_robot("double_pendulum", passive=["joint2"])`` is an acrobot.
         name: the robot's name; by default the registry name or the URDF file's stem.
+        lock: joints fixed at a position ``{joint: rad or m}`` (see :mod:`sysid.robot.reduce`), added to
+            those the URDF declares with ``<locked joint="..." position="..."/>``.
 
     Returns:
         The :class:`Robot`, with actuation ``B`` selecting the actuated joints.
 
     Raises:
-        RobotError: unknown name, missing file or a directory, malformed XML, floating base, mimic joint,
-            not a tree, non-finite or malformed numbers, zero axis, lower > upper, invalid inertia, singular
-            ``H(q)``, unknown passive joint (see the module docstring).
+        RobotError: unknown name, missing file or a directory, malformed XML, floating base, mimic joint
+            (unless locked), not a tree, non-finite or malformed numbers, zero axis, lower > upper, invalid
+            inertia, singular ``H(q)``, unknown passive joint, unknown or conflicting locked joint (see the
+            module docstring).
     """
     default_name, path = resolve_urdf(spec)
+    entry = BUNDLED.get(str(spec)) or EXAMPLE_ROBOT_DATA.get(str(spec))
+    if entry is not None and entry.lock:
+        lock = {**dict(entry.lock), **(lock or {})}
     text, root = _read_urdf(path)
-    declared = _validate(path, root)
+    declared = _validate(path, root, frozenset(lock or {}) | frozenset(declared_locks(root)))
     model = _build(path, text)
+    model, text, locked = reduce_robot(model, text, lock)
     if model.nv == 0:
         raise RobotError(f"{path}: the robot has no moving joint")
     joint_names = list(model.names)[1:]
     if any(model.joints[i].nv != 1 for i in range(1, model.njoints)):
         raise RobotError(f"{path}: only 1-DoF joints (revolute, continuous, prismatic) are supported")
     passive_all = list(declared) + list(passive or [])
-    unknown = [j for j in passive_all if j not in joint_names]
+    unknown = [j for j in passive_all if j not in joint_names and j not in locked]
     if unknown:
         raise RobotError(f"passive joint(s) {unknown} not in the robot's joints {joint_names}")
     actuated = [j for j in joint_names if j not in passive_all]

@@ -25,12 +25,15 @@ class RobotEntry:
         source: ``"bundled"`` or ``"example-robot-data"``.
         path: URDF path relative to the source's root folder.
         description: one line for ``sysid robots``.
+        lock: joints held fixed by default, ``((joint, position [rad or m]), ...)`` (e.g. a gripper's fingers,
+            which an arm's identification log does not record); a caller's ``lock`` adds to or overrides it.
     """
 
     name: str
     source: str
     path: str
     description: str
+    lock: tuple[tuple[str, float], ...] = ()
 
 
 BUNDLED = {
@@ -61,7 +64,8 @@ EXAMPLE_ROBOT_DATA = {
         RobotEntry("ur10", "example-robot-data", "ur_description/urdf/ur10_robot.urdf",
                    "Universal Robots UR10 (6 revolute)"),
         RobotEntry("panda", "example-robot-data", "panda_description/urdf/panda.urdf",
-                   "Franka Emika Panda (7 revolute + 2 prismatic fingers)"),
+                   "Franka Emika Panda arm (7 revolute; the 2 prismatic fingers locked at 0)",
+                   lock=(("panda_finger_joint1", 0.0), ("panda_finger_joint2", 0.0))),
         RobotEntry("kinova", "example-robot-data", "kinova_description/robots/kinova.urdf", "Kinova arm"),
         RobotEntry("xarm7", "example-robot-data", "xarm_description/urdf/xarm7.urdf", "UFactory xArm7 (7 revolute)"),
         RobotEntry("z1", "example-robot-data", "z1_description/urdf/z1.urdf", "Unitree Z1 arm"),
