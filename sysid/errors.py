@@ -6,7 +6,7 @@ with a one-line message naming the problem; the CLI prints that line and exits n
 
 from __future__ import annotations
 
-__all__ = ["SysidError", "RobotError", "DatasetError", "ModelError", "ShapeError"]
+__all__ = ["SysidError", "RobotError", "DatasetError", "ModelError", "NotAvailable", "ShapeError"]
 
 
 class SysidError(Exception):
@@ -23,6 +23,13 @@ class DatasetError(SysidError):
 
 class ModelError(SysidError):
     """An identifier cannot be fitted, saved, loaded or asked for a quantity."""
+
+
+class NotAvailable(ModelError):
+    """The model has no such quantity (a feed-forward net has no inertia matrix).
+
+    Not a fault of the user's input: the diagnostics report it as "not available".
+    """
 
 
 class ShapeError(SysidError, ValueError):

@@ -144,7 +144,7 @@ def test_learns_reacher_dynamics(reacher):
     rng = np.random.default_rng(0)
     train, test = reacher_data(reacher, 1000, rng), reacher_data(reacher, 300, rng)
     ident = DeLaN(reacher, epochs=80, batch_size=100, dtype="float32", seed=0)
-    untrained = DeLaN(reacher, epochs=0, dtype="float32").fit(train)
+    untrained = DeLaN(reacher, dtype="float32").build_model()
     model = ident.fit(train)
     p0 = untrained.predict(test.q, test.qd, test.qdd)
     p = model.predict(test.q, test.qd, test.qdd)
@@ -302,6 +302,7 @@ def test_bad_input(reacher, cartpole, rng):
 
 
 def test_registry_names_build_delan_and_ffnn(cartpole, cart_sets):
+    from sysid.identifiers.ffnn import FeedForward
     from sysid.identifiers.registry import IDENTIFIERS, make_identifier
 
     modes = {"delan": "principled", "delan-free": "free", "delan-zero": "passive_zero",
@@ -311,7 +312,7 @@ def test_registry_names_build_delan_and_ffnn(cartpole, cart_sets):
         assert isinstance(ident, DeLaN) and ident.config["label"] == name
         model = ident.fit(cart_sets[0])
         assert model.module.mode == mode and model.name == name
-    assert IDENTIFIERS["ffnn"][1] == "FeedForward"
+    assert IDENTIFIERS["ffnn"].cls == "FeedForward" and IDENTIFIERS["ffnn"].load() is FeedForward
     ff = make_identifier("ffnn", cartpole, epochs=1, seed=0, device=None).fit(cart_sets[0])
     assert ff.name == "ffnn"
 

@@ -31,7 +31,7 @@ def _net(seed: int = 0) -> nn.Module:
 
 def test_trains_and_is_deterministic():
     data = _problem()
-    cfg = TrainConfig(epochs=30, batch_size=32, lr=1e-2, seed=3)
+    cfg = TrainConfig(epochs=30, batch_size=32, lr=1e-2, lr_schedule=None, seed=3)
     a, b = _net(), _net()
     ra = train(a, _loss, data, cfg)
     train(b, _loss, data, cfg)
@@ -40,7 +40,7 @@ def test_trains_and_is_deterministic():
     for pa, pb in zip(a.state_dict().values(), b.state_dict().values()):
         assert torch.equal(pa, pb)
     c = _net()
-    train(c, _loss, data, TrainConfig(epochs=30, batch_size=32, lr=1e-2, seed=4))
+    train(c, _loss, data, TrainConfig(epochs=30, batch_size=32, lr=1e-2, lr_schedule=None, seed=4))
     assert not all(torch.equal(p, q) for p, q in zip(a.state_dict().values(), c.state_dict().values()))
 
 
@@ -51,13 +51,13 @@ def test_lr_schedules():
     assert _lr_factor(cos, 5) == pytest.approx(0.55)
     exp = TrainConfig(epochs=11, lr_schedule="exp", lr_final=0.01)
     assert _lr_factor(exp, 5) == pytest.approx(0.1)
-    assert _lr_factor(TrainConfig(epochs=11), 7) == 1.0
+    assert _lr_factor(TrainConfig(epochs=11, lr_schedule=None), 7) == 1.0
 
 
 def test_validation_early_stopping_restores_best():
     data, val = _problem(), _problem(64, seed=1)
     net = _net()
-    res = train(net, _loss, data, TrainConfig(epochs=400, batch_size=64, lr=0.05, patience=3), val)
+    res = train(net, _loss, data, TrainConfig(epochs=400, batch_size=64, lr=0.05, lr_schedule=None, patience=3), val)
     assert res.epochs_run < 400 or res.best_epoch >= 0
     assert len(res.val_history) == res.epochs_run
     with torch.no_grad():
@@ -81,6 +81,44 @@ def test_checkpoint_is_atomic_and_loadable(tmp_path):
 def test_progress_bar_runs():
     res = train(_net(), _loss, _problem(), TrainConfig(epochs=2, progress=True))
     assert res.epochs_run == 2 and math.isfinite(res.history[-1]["loss"])
+
+
+def test_defaults_are_the_identifiers_defaults():
+    """One table of training defaults: TrainConfig's, and every torch identifier's (numbers unchanged)."""
+    from sysid.identifiers.delan import DELAN_DEFAULTS
+    from sysid.identifiers.ffnn import FFNN_DEFAULTS
+    from sysid.identifiers.registry import SHARED_OPTIONS, TRAIN_DEFAULTS
+
+    cfg = TrainConfig()
+    assert {k: getattr(cfg, k) for k in TRAIN_DEFAULTS} == dict(TRAIN_DEFAULTS)
+    assert (cfg.epochs, cfg.batch_size, cfg.lr, cfg.lr_schedule, cfg.lr_final) == (200, 512, 3e-3, "cosine", 0.01)
+    for defaults in (DELAN_DEFAULTS, FFNN_DEFAULTS):
+        assert {k: defaults[k] for k in TRAIN_DEFAULTS} == dict(TRAIN_DEFAULTS)
+        assert (defaults["dtype"], defaults["validation"], defaults["threads"]) == ("float32", 0.0, 1)
+    assert {"epochs", "seed", "device", "threads", "batch_size", "lr", "dtype", "progress"} <= SHARED_OPTIONS
+
+
+@pytest.mark.parametrize("option, value, message", [
+    ("epochs", 0, "epochs must be an integer >= 1, got 0"),
+    ("epochs", -1, "epochs must be an integer >= 1, got -1"),
+    ("epochs", 2.5, "epochs must be an integer >= 1, got 2.5"),
+    ("batch_size", 0, "batch_size must be an integer >= 1"),
+    ("lr", 0.0, "lr must be a finite number > 0"),
+    ("lr", float("nan"), "lr must be a finite number > 0"),
+    ("weight_decay", -1.0, "weight_decay must be a finite number >= 0"),
+    ("seed", "x", "seed must be an integer"),
+])
+def test_bad_options_are_refused_when_the_identifier_is_made(reacher, option, value, message):
+    """``epochs`` 0 or negative (and other bad training options): one line, before any data is touched."""
+    from sysid.identifiers import DeLaN, FeedForward, make_identifier
+
+    for make in (lambda: DeLaN(reacher, **{option: value}), lambda: FeedForward(reacher, **{option: value}),
+                 lambda: make_identifier("ffnn", reacher, **{option: value})):
+        with pytest.raises(ModelError, match=message.replace("(", r"\(")) as info:
+            make()
+        assert "\n" not in str(info.value)
+    with pytest.raises(ModelError, match=message):
+        TrainConfig(**{option: value})
 
 
 def test_bad_input():

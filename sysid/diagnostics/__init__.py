@@ -3,8 +3,10 @@
 Pure numerics: every function takes ``(model, dataset, robot, ...)`` — a fitted
 :class:`sysid.identifiers.Model`, a :class:`sysid.data.Dataset` and the exact :class:`sysid.Robot` — and
 returns a tidy :class:`pandas.DataFrame` with a ``model`` column (``model.name``) and a ``status`` column.
-A diagnostic that does not apply to a model (it lacks the quantity) gives rows with status
-``"not available"`` and NaN values; it never raises and never fakes a number. Nothing here plots or writes.
+What a model can be asked is its declared ``model.provides`` (``model.has(...)``); a diagnostic that does not
+apply to a model gives rows with status ``"not available"`` and NaN values; it never fakes a number. A model
+or dataset of another robot is refused by :func:`run_all` with one line. Nothing here plots or writes, and
+importing this package does not import torch.
 
 Modules: :mod:`~sysid.diagnostics.torque` (prediction error), :mod:`~sysid.diagnostics.split`
 (``H q̈ / c / g`` and ``Ĥ`` errors), :mod:`~sysid.diagnostics.definiteness` (eigenvalues of ``Ĥ``),
@@ -16,12 +18,12 @@ Modules: :mod:`~sysid.diagnostics.torque` (prediction error), :mod:`~sysid.diagn
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 
-from sysid.diagnostics._common import NOT_AVAILABLE, OK, reference_model
+from sysid.diagnostics._common import NOT_AVAILABLE, OK, check_inputs, reference_model
 from sysid.diagnostics.definiteness import (definiteness, mass_matrix_eigenvalues, sample_positions,
                                             summarize_definiteness)
 from sysid.diagnostics.energy import free_energy_drift, power_balance, power_residual_series, summarize_power
@@ -29,6 +31,11 @@ from sysid.diagnostics.rollout import DEFAULT_THRESHOLD, rollout_error, rollouts
 from sysid.diagnostics.split import SPLIT_TERMS, force_split_error, mass_matrix_error, split_terms
 from sysid.diagnostics.structure import skew_symmetry
 from sysid.diagnostics.torque import torque_error
+
+if TYPE_CHECKING:
+    from sysid.data import Dataset
+    from sysid.identifiers import Model
+    from sysid.robot import Robot
 
 __all__ = ["torque_error", "force_split_error", "mass_matrix_error", "split_terms", "SPLIT_TERMS",
            "mass_matrix_eigenvalues", "definiteness", "summarize_definiteness", "sample_positions",
@@ -55,7 +62,7 @@ TABLES = {
 }
 
 
-def run_all(models: Sequence[Any], dataset: Any, robot: Any, *, train: Any = None,
+def run_all(models: Sequence[Model], dataset: Dataset, robot: Robot, *, train: Dataset | None = None,
             threshold: float = DEFAULT_THRESHOLD, reference: bool = True, n_limits: int = 1000,
             max_samples: int | None = 5000, substeps: int = 10, max_trajectories: int | None = None,
             drift_states: int = 3, drift_duration: float = 1.0, drift_dt: float = 1e-3,
@@ -78,8 +85,13 @@ def run_all(models: Sequence[Any], dataset: Any, robot: Any, *, train: Any = Non
 
     Returns:
         ``{name: DataFrame}`` for the names in :data:`TABLES`, each the concatenation over the models.
+
+    Raises:
+        ModelError: a model fitted for another robot (joint count, actuated joints or URDF).
+        DatasetError: ``dataset`` or ``train`` made for another robot.
     """
     models = list(models)
+    check_inputs(models, robot, dataset, train)
     ref = [reference_model(robot, REFERENCE_LABEL)] if reference else []
     out: dict[str, list[pd.DataFrame]] = {k: [] for k in TABLES}
     for m in models:

@@ -5,22 +5,25 @@ Private to :mod:`sysid.diagnostics`. Nothing here plots or touches files.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
 
-from sysid.identifiers.base import NotAvailable
+from sysid.errors import NotAvailable
+from sysid.identifiers.exact import ExactModel
 
-__all__ = ["OK", "NOT_AVAILABLE", "integrate", "difference", "call", "failure", "subsample", "mass_matrix_dot",
-           "joint_names_u", "trajectory_slices", "reference_model", "coriolis_matrix_fn", "simulate"]
+if TYPE_CHECKING:
+    from sysid.data import Dataset
+    from sysid.identifiers import Model
+    from sysid.robot import Robot
+
+__all__ = ["OK", "NOT_AVAILABLE", "integrate", "difference", "call", "failure", "subsample", "joint_names_u",
+           "trajectory_slices", "reference_model", "check_inputs", "simulate"]
 
 OK = "ok"
 NOT_AVAILABLE = "not available"
-
-#: finite-difference displacement along qd (in configuration units, rad or m) for dH/dt.
-FD_STEP = 1e-5
 
 
 def integrate(robot: Any, q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -83,63 +86,34 @@ def subsample(n: int, max_samples: int | None, seed: int) -> np.ndarray:
     return np.sort(np.random.default_rng(seed).choice(n, size=max_samples, replace=False))
 
 
-def mass_matrix_dot(model: Any, robot: Any, q: np.ndarray, qd: np.ndarray, step: float = FD_STEP) -> np.ndarray:
-    """``dH/dt = dH/dq · qd``: the model's own ``mass_matrix_dot`` where it has one (analytic), else central
-    finite differences of ``model.mass_matrix`` along ``qd``.
-
-    With ``d = qd / |qd|`` and ``δ = step``: ``Ḣ ≈ |qd| (H(q ⊕ δ d) − H(q ⊖ δ d)) / (2 δ)``, truncation error
-    ``O(δ²)`` independent of the speed. Samples with ``qd = 0`` give ``Ḣ = 0``. (For a float32 model the
-    rounding error ``eps / δ`` would dominate, hence the analytic route.)
-
-    Args:
-        model: has ``mass_matrix(q (N, nq)) -> (N, nv, nv)`` and optionally ``mass_matrix_dot(q, qd)``.
-        robot: gives the configuration space (for ``⊕``).
-        q: ``(N, nq)``.
-        qd: ``(N, nv)``.
-        step: ``δ`` [rad or m].
-
-    Returns:
-        ``(N, nv, nv)``.
-    """
-    analytic = getattr(model, "mass_matrix_dot", None)
-    if analytic is not None:
-        return np.asarray(analytic(q, qd), dtype=float)
-    speed = np.linalg.norm(qd, axis=-1)
-    d = np.divide(qd, speed[:, None], out=np.zeros_like(qd), where=speed[:, None] > 0)
-    Hp = np.asarray(model.mass_matrix(integrate(robot, q, step * d)), dtype=float)
-    Hm = np.asarray(model.mass_matrix(integrate(robot, q, -step * d)), dtype=float)
-    return (Hp - Hm) * (speed / (2.0 * step))[:, None, None]
-
-
-def joint_names_u(robot: Any) -> list[str]:
+def joint_names_u(robot: Robot) -> list[str]:
     """Names of the actuator inputs (the actuated joints, in ``u`` order)."""
     return list(robot.actuated_joints)
 
 
-def trajectory_slices(dataset: Any) -> list[tuple[int, np.ndarray]]:
+def trajectory_slices(dataset: Dataset) -> list[tuple[int, np.ndarray]]:
     """``[(traj id, sample indices)]`` in order of appearance."""
     traj = dataset.traj
     return [(int(tid), np.flatnonzero(traj == tid)) for tid in dataset.trajectory_ids]
 
 
-def reference_model(robot: Any, label: str = "reference (exact)") -> Any:
+def reference_model(robot: Robot, label: str = "reference (exact)") -> ExactModel:
     """The robot's exact dynamics as a model named ``label`` (rows of the reference in the tables)."""
-    from sysid.identifiers.exact import ExactModel
-
     return ExactModel(robot, {"label": label})
 
 
-def coriolis_matrix_fn(model: Any) -> Callable[[np.ndarray, np.ndarray], np.ndarray] | None:
-    """The model's ``C(q, qd)`` if it exposes one: ``model.coriolis_matrix``, or for an exact (Pinocchio) model
-    its robot's ``coriolis_matrix``; else None."""
-    fn = getattr(model, "coriolis_matrix", None)
-    if callable(fn):
-        return fn
-    from sysid.identifiers.exact import ExactModel
+def check_inputs(models: Sequence[Model], robot: Robot, *datasets: Dataset | None) -> None:
+    """Raise unless every model was fitted for ``robot`` and every dataset (``None``: skipped) was made for it.
 
-    if isinstance(model, ExactModel):
-        return model.robot.coriolis_matrix
-    return None
+    Raises:
+        ModelError: a model of another robot (joint count, actuated joints or URDF).
+        DatasetError: a dataset of another robot.
+    """
+    for ds in datasets:
+        if ds is not None:
+            ds.check_robot(robot)
+    for m in models:
+        m.check_robot(robot)
 
 
 def simulate(forward: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray], robot: Any, q0: np.ndarray,

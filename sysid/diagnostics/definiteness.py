@@ -16,17 +16,22 @@ Two sets of positions (``where`` column):
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 
 from sysid.diagnostics._common import call, integrate, subsample
 
+if TYPE_CHECKING:
+    from sysid.data import Dataset
+    from sysid.identifiers import Model
+    from sysid.robot import Robot
+
 __all__ = ["mass_matrix_eigenvalues", "definiteness", "summarize_definiteness", "sample_positions"]
 
 
-def sample_positions(robot: Any, n: int, seed: int = 0, data_q: np.ndarray | None = None) -> np.ndarray:
+def sample_positions(robot: Robot, n: int, seed: int = 0, data_q: np.ndarray | None = None) -> np.ndarray:
     """``n`` positions ``(n, nq)`` drawn uniformly across the (capped) joint limits; see the module docstring."""
     rng = np.random.default_rng(seed)
     if robot.nq != robot.nv:
@@ -43,7 +48,7 @@ def sample_positions(robot: Any, n: int, seed: int = 0, data_q: np.ndarray | Non
     return rng.uniform(lo, hi, size=(n, robot.nq))
 
 
-def mass_matrix_eigenvalues(model: Any, dataset: Any, robot: Any, n_limits: int = 1000,
+def mass_matrix_eigenvalues(model: Model, dataset: Dataset, robot: Robot, n_limits: int = 1000,
                             max_samples: int | None = 5000, seed: int = 0) -> pd.DataFrame:
     """Per-position extreme eigenvalues of ``Ĥ``, on the data and across the joint limits.
 
@@ -81,7 +86,7 @@ def mass_matrix_eigenvalues(model: Any, dataset: Any, robot: Any, n_limits: int 
     return pd.concat(frames, ignore_index=True)
 
 
-def definiteness(model: Any, dataset: Any, robot: Any, n_limits: int = 1000, max_samples: int | None = 5000,
+def definiteness(model: Model, dataset: Dataset, robot: Robot, n_limits: int = 1000, max_samples: int | None = 5000,
                  seed: int = 0) -> pd.DataFrame:
     """Smallest eigenvalue, condition number and violations of ``Ĥ`` on the data and across the limits.
 

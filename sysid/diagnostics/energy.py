@@ -5,8 +5,8 @@ along the data is ``r_k = dÊ/dt(t_k) − q̇_kᵀ τ_k`` [W], with ``τ`` the r
 computed by every method the model allows (the ``method`` column says which; the first is the headline):
 
 * ``"analytic"``: for models with ``mass_matrix`` and ``gravity``,
-  ``dÊ/dt = q̇ᵀ (Ĥ q̈ + ½ Ḣ q̇ + ĝ)`` at each sample, with ``Ḣ`` from the model's ``mass_matrix_dot`` (DeLaN:
-  analytic) or by central finite differences of ``mass_matrix`` along ``q̇``. This is the rate of change of an
+  ``dÊ/dt = q̇ᵀ (Ĥ q̈ + ½ Ḣ q̇ + ĝ)`` at each sample, with the model's ``Ḣ = mass_matrix_dot`` (DeLaN:
+  analytic; else central finite differences of ``mass_matrix`` along ``q̇``). This is the rate of change of an
   energy only where ``ĝ = ∂V̂/∂q`` (the exact and linear models, DeLaN with ``potential=True``); for a model
   whose ``ĝ`` is a free function of ``q`` it equals ``q̇ᵀ τ̂`` (the identity ``q̇ᵀ ĉ = ½ q̇ᵀ Ḣ q̇`` holds for any
   Lagrangian structure), so the residual is then the *power* of the torque error, ``q̇ᵀ (τ̂ − τ)``, and says
@@ -28,25 +28,29 @@ arbitrary constant; 1 J if that range is zero). Needs ``forward_dynamics`` and `
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 
-from sysid.diagnostics._common import (NOT_AVAILABLE, OK, call, mass_matrix_dot, simulate, subsample,
-                                       trajectory_slices)
-from sysid.identifiers.base import NotAvailable
+from sysid.diagnostics._common import NOT_AVAILABLE, OK, call, simulate, subsample, trajectory_slices
+from sysid.errors import NotAvailable
+
+if TYPE_CHECKING:
+    from sysid.data import Dataset
+    from sysid.identifiers import Model
+    from sysid.robot import Robot
 
 __all__ = ["power_residual_series", "power_balance", "summarize_power", "free_energy_drift"]
 
 
-def power_residual_series(model: Any, dataset: Any, robot: Any) -> pd.DataFrame:
+def power_residual_series(model: Model, dataset: Dataset, robot: Robot) -> pd.DataFrame:
     """The power-balance residual per sample, by every method the model allows.
 
     Args:
         model: the fitted model.
         dataset: trajectories (consecutive samples are needed for the time derivative).
-        robot: the exact robot (configuration space for the finite differences of ``Ĥ``).
+        robot: the exact robot (unused: the model's ``Ḣ`` is its own; kept for the common signature).
 
     Returns:
         Long table ``model, method, traj, t, power, dEdt, residual, status``: ``power = q̇ᵀτ`` [W], ``dEdt`` the
@@ -70,7 +74,7 @@ def power_residual_series(model: Any, dataset: Any, robot: Any) -> pd.DataFrame:
     if model.has("mass_matrix") and model.has("gravity"):
         H, s1 = call(model.mass_matrix, q)
         g, s2 = call(model.gravity, q)
-        Hd, s3 = call(lambda a, b: mass_matrix_dot(model, robot, a, b), q, qd) if s1 == OK else (None, s1)
+        Hd, s3 = call(model.mass_matrix_dot, q, qd) if s1 == OK else (None, s1)
         status = next((s for s in (s1, s2, s3) if s != OK), OK)
         if status == OK:
             dEdt = np.einsum("ni,ni->n", qd, np.einsum("nij,nj->ni", H, qdd) + 0.5 * np.einsum("nij,nj->ni", Hd, qd) + g)
@@ -114,13 +118,13 @@ def summarize_power(series: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["model", "method", "n", "rms_residual", "rms_power", "normalized", "status"])
 
 
-def power_balance(model: Any, dataset: Any, robot: Any) -> pd.DataFrame:
+def power_balance(model: Model, dataset: Dataset, robot: Robot) -> pd.DataFrame:
     """RMS power-balance residual and its normalized value, one row per method (``"analytic"`` first);
     :func:`summarize_power` of :func:`power_residual_series`."""
     return summarize_power(power_residual_series(model, dataset, robot))
 
 
-def free_energy_drift(model: Any, dataset: Any, robot: Any, n_states: int = 3, duration: float = 1.0,
+def free_energy_drift(model: Model, dataset: Dataset, robot: Robot, n_states: int = 3, duration: float = 1.0,
                       dt: float = 1e-3, seed: int = 0, max_state: float = 1e6) -> pd.DataFrame:
     """Energy drift of unforced (``u = 0``) rollouts of the model's own dynamics.
 

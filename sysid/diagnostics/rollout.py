@@ -14,13 +14,18 @@ that never exceeds it within the trajectory has ``inf`` (``exceeded`` False). Mo
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 
 from sysid.diagnostics._common import NOT_AVAILABLE, OK, difference, simulate, trajectory_slices
-from sysid.identifiers.base import NotAvailable
+from sysid.errors import NotAvailable
+
+if TYPE_CHECKING:
+    from sysid.data import Dataset
+    from sysid.identifiers import Model
+    from sysid.robot import Robot
 
 __all__ = ["rollout_error", "summarize_rollouts", "rollouts", "DEFAULT_THRESHOLD"]
 
@@ -30,7 +35,7 @@ SUMMARY_COLUMNS = ["model", "traj", "horizon", "threshold", "time_to_threshold",
                    "max_error", "status"]
 
 
-def rollout_error(model: Any, dataset: Any, robot: Any, substeps: int = 10, max_state: float = 1e6,
+def rollout_error(model: Model, dataset: Dataset, robot: Robot, substeps: int = 10, max_state: float = 1e6,
                   max_trajectories: int | None = None) -> pd.DataFrame:
     """Position error over time of input-driven rollouts, one per trajectory.
 
@@ -113,7 +118,7 @@ def summarize_rollouts(series: pd.DataFrame, threshold: float = DEFAULT_THRESHOL
     return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
 
 
-def rollouts(model: Any, dataset: Any, robot: Any, threshold: float = DEFAULT_THRESHOLD, substeps: int = 10,
+def rollouts(model: Model, dataset: Dataset, robot: Robot, threshold: float = DEFAULT_THRESHOLD, substeps: int = 10,
              max_state: float = 1e6, max_trajectories: int | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
     """``(series, summary)``: :func:`rollout_error` and its :func:`summarize_rollouts`."""
     series = rollout_error(model, dataset, robot, substeps, max_state, max_trajectories)

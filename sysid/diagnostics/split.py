@@ -10,12 +10,17 @@ A term the model does not have gives rows with status ``"not available"`` and Na
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 
 from sysid.diagnostics._common import OK, call, subsample
+
+if TYPE_CHECKING:
+    from sysid.data import Dataset
+    from sysid.identifiers import Model
+    from sysid.robot import Robot
 
 __all__ = ["force_split_error", "mass_matrix_error", "split_terms", "SPLIT_TERMS"]
 
@@ -23,7 +28,7 @@ __all__ = ["force_split_error", "mass_matrix_error", "split_terms", "SPLIT_TERMS
 SPLIT_TERMS = {"inertial": "H(q) qdd", "coriolis": "c(q, qd) = C(q, qd) qd", "gravity": "g(q)"}
 
 
-def split_terms(model: Any, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> dict[str, tuple[np.ndarray | None, str]]:
+def split_terms(model: Model | Robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> dict[str, tuple[np.ndarray | None, str]]:
     """The model's three terms at the given states: ``{term: (array (N, nv) or None, status)}``.
 
     Args:
@@ -35,7 +40,7 @@ def split_terms(model: Any, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> d
     return {"inertial": (inertial, sH), "coriolis": call(model.coriolis, q, qd), "gravity": call(model.gravity, q)}
 
 
-def force_split_error(model: Any, dataset: Any, robot: Any, max_samples: int | None = 5000,
+def force_split_error(model: Model, dataset: Dataset, robot: Robot, max_samples: int | None = 5000,
                       seed: int = 0) -> pd.DataFrame:
     """Per-joint error of ``Ĥ q̈``, ``ĉ`` and ``ĝ`` against the exact terms.
 
@@ -78,7 +83,7 @@ def force_split_error(model: Any, dataset: Any, robot: Any, max_samples: int | N
     return pd.DataFrame(rows, columns=["model", "term", "joint", "mse", "nmse", "n", "status"])
 
 
-def mass_matrix_error(model: Any, dataset: Any, robot: Any, max_samples: int | None = 5000,
+def mass_matrix_error(model: Model, dataset: Dataset, robot: Robot, max_samples: int | None = 5000,
                       seed: int = 0) -> pd.DataFrame:
     """Relative Frobenius error of the inertia matrix, ``‖Ĥ − H‖_F / ‖H‖_F``, over the data's positions.
 

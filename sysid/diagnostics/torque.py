@@ -15,13 +15,18 @@ Units: ``mse`` in (N m)² or N², ``nmse`` dimensionless.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 
 from sysid.diagnostics._common import NOT_AVAILABLE, OK, failure, joint_names_u
-from sysid.identifiers.base import NotAvailable
+from sysid.errors import NotAvailable
+
+if TYPE_CHECKING:
+    from sysid.data import Dataset
+    from sysid.identifiers import Model
+    from sysid.robot import Robot
 
 __all__ = ["torque_error", "TORQUE_COLUMNS"]
 
@@ -52,7 +57,7 @@ def _rows(name: str, split: str, quantity: str, joints: list[str], pred: np.ndar
     return rows
 
 
-def torque_error(model: Any, dataset: Any, robot: Any, split: str = "test") -> pd.DataFrame:
+def torque_error(model: Model, dataset: Dataset, robot: Robot, split: str = "test") -> pd.DataFrame:
     """MSE and normalized MSE of the predicted ``u`` and ``tau``, per joint and overall.
 
     Args:

@@ -1,13 +1,36 @@
-"""Identifiers: each in its own module behind the interface of :mod:`sysid.identifiers.base`."""
+"""Identifiers: each in its own module behind the interface of :mod:`sysid.identifiers.base`.
 
-from sysid.identifiers.base import (QUANTITIES, Identifier, Model, NotAvailable, Prediction, load_model,
-                                    model_types, register_model)
-from sysid.identifiers.delan import DeLaN, DeLaNModel
-from sysid.identifiers.exact import Exact, ExactModel
-from sysid.identifiers.ffnn import FeedForward, FeedForwardModel
-from sysid.identifiers.linear import LinearModel, LinearRegression
-from sysid.identifiers.registry import IDENTIFIERS, identifier_names, make_identifier
+Modules: :mod:`~sysid.identifiers.base` (``Identifier``, ``Model``, ``load_model``),
+:mod:`~sysid.identifiers.registry` (the names ``make_identifier`` knows, as :class:`IdentifierEntry` records),
+:mod:`~sysid.identifiers.torch_base` (the template of the torch identifiers) over
+:mod:`~sysid.identifiers.training` (their training loop), :mod:`~sysid.identifiers.delan` (DeLaN, its network in
+:mod:`~sysid.identifiers.delan_net`), :mod:`~sysid.identifiers.ffnn` (feed-forward net),
+:mod:`~sysid.identifiers.linear` (regression on the rigid-body regressor), :mod:`~sysid.identifiers.exact`
+(the robot's own dynamics). The identifier classes are imported on first use, so ``import sysid.identifiers``
+does not import torch.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from sysid.errors import NotAvailable
+from sysid.identifiers.base import QUANTITIES, Identifier, Model, Prediction, load_model, model_types, register_model
+from sysid.identifiers.registry import IDENTIFIERS, IdentifierEntry, identifier_names, make_identifier
 
 __all__ = ["Identifier", "Model", "Prediction", "NotAvailable", "QUANTITIES", "load_model", "model_types",
-           "register_model", "Exact", "ExactModel", "DeLaN", "DeLaNModel", "FeedForward", "FeedForwardModel", "LinearRegression", "LinearModel", "IDENTIFIERS",
-           "identifier_names", "make_identifier"]
+           "register_model", "Exact", "ExactModel", "DeLaN", "DeLaNModel", "FeedForward", "FeedForwardModel",
+           "LinearRegression", "LinearModel", "IDENTIFIERS", "IdentifierEntry", "identifier_names", "make_identifier"]
+
+#: public classes imported on first access: name -> module under ``sysid.identifiers``.
+_LAZY = {"Exact": "exact", "ExactModel": "exact", "DeLaN": "delan", "DeLaNModel": "delan",
+         "FeedForward": "ffnn", "FeedForwardModel": "ffnn", "LinearRegression": "linear", "LinearModel": "linear"}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        value = getattr(importlib.import_module(f"sysid.identifiers.{_LAZY[name]}"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -6,9 +6,11 @@ An *identifier* is configured with a robot (its sizes, joint types and actuation
     model.predict(q, qd, qdd) -> Prediction(u=(N, nu), tau=(N, nv) or None)
 
 Structured models also give ``mass_matrix(q)`` (N, nv, nv), ``coriolis(q, qd)`` (N, nv), ``gravity(q)``
-(N, nv), and where they can ``forward_dynamics(q, qd, u)`` (N, nv) and ``energy(q, qd)`` (N,).
-A quantity a model does not have raises :class:`NotAvailable` (``model.has("mass_matrix")`` asks first);
-the diagnostics report it as "not available". Nothing is faked.
+(N, nv), and where they can ``coriolis_matrix(q, qd)`` (N, nv, nv), ``forward_dynamics(q, qd, u)`` (N, nv) and
+``energy(q, qd)`` (N,). What a model has is one declared set, :attr:`Model.provides` (``model.has(name)``
+asks); a quantity it does not have raises :class:`~sysid.errors.NotAvailable`, which the diagnostics report
+as "not available". Nothing is faked. ``mass_matrix_dot(q, qd)`` (``dH/dt``) comes with ``mass_matrix``: by
+central finite differences unless the model overrides it with an analytic one.
 
 Every model saves to a directory (``config.json`` + weights + the robot's URDF) and :func:`load_model`
 reads it back; a loaded model predicts bit-identically.
@@ -20,22 +22,35 @@ import json
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
+import pinocchio as pin
 
 from sysid._io import json_default, read_json_object
-from sysid.errors import ModelError
+from sysid.errors import ModelError, NotAvailable
+from sysid.identifiers.registry import IDENTIFIERS, model_entry
 
-__all__ = ["Identifier", "Model", "Prediction", "NotAvailable", "QUANTITIES", "register_model", "load_model",
-           "model_types"]
+if TYPE_CHECKING:
+    from sysid.data import Dataset
+    from sysid.robot import Robot
 
-#: the structured quantities a model may provide, beyond ``predict``.
-QUANTITIES = ("tau", "mass_matrix", "coriolis", "gravity", "forward_dynamics", "energy")
+__all__ = ["Identifier", "Model", "Prediction", "NotAvailable", "QUANTITIES", "FD_STEP", "register_model",
+           "load_model", "model_types"]
+
+#: the structured quantities a model may provide, beyond ``predict`` (``mass_matrix_dot`` comes with
+#: ``mass_matrix``).
+QUANTITIES = ("tau", "mass_matrix", "coriolis", "coriolis_matrix", "gravity", "forward_dynamics", "energy")
+
+#: finite-difference displacement along qd (in configuration units, rad or m) of the default ``dH/dt``.
+FD_STEP = 1e-5
 
 
-class NotAvailable(ModelError):
-    """The model has no such quantity (a feed-forward net has no inertia matrix)."""
+def _displace(robot: Robot, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``q ⊕ v`` for ``(N, nq)`` positions and ``(N, nv)`` tangent vectors (a plain sum when nq == nv)."""
+    if robot.nq == robot.nv:
+        return q + v
+    return np.array([pin.integrate(robot.model, a, b) for a, b in zip(q, v)]).reshape(q.shape)
 
 
 @dataclass
@@ -55,13 +70,21 @@ class Model(ABC):
     """A fitted identifier.
 
     Subclasses set :attr:`type_name` (the key in ``config.json``), implement :meth:`predict`,
-    :meth:`_save` and :meth:`_load`, override the quantities they have and list them in :attr:`provides`.
+    :meth:`_save` and :meth:`_load`, override the quantities they have and declare them in :attr:`provides`
+    (a class attribute, or an instance attribute set in ``__init__`` when it depends on the fit).
+
+    Attributes:
+        robot: the :class:`sysid.Robot` the model was fitted for.
+        config: the options it was fitted with (saved in ``config.json``).
+        name: display name (the ``label`` option, else :attr:`type_name`).
+        provides: the names of :data:`QUANTITIES` the model has; every other one raises
+            :class:`~sysid.errors.NotAvailable`.
     """
 
     type_name: ClassVar[str] = ""
-    provides: ClassVar[frozenset[str]] = frozenset()
+    provides: frozenset[str] = frozenset()
 
-    def __init__(self, robot: Any, config: dict[str, Any]):
+    def __init__(self, robot: Robot, config: dict[str, Any]):
         self.robot = robot
         self.config = dict(config)
         self.name: str = str(self.config.get("label") or self.type_name)
@@ -69,6 +92,22 @@ class Model(ABC):
     def has(self, quantity: str) -> bool:
         """Whether the model provides ``quantity`` (one of :data:`QUANTITIES`)."""
         return quantity in self.provides
+
+    def check_robot(self, robot: Robot) -> None:
+        """Raise :class:`ModelError` unless the model was fitted for ``robot`` (sizes, actuated joints, URDF)."""
+        mine = self.robot
+        if mine is robot:
+            return
+        sizes, theirs = (mine.nq, mine.nv, mine.nu), (robot.nq, robot.nv, robot.nu)
+        if sizes != theirs:
+            raise ModelError(f"model {self.name!r} was fitted for robot {mine.name!r} (nq, nv, nu = {sizes}), "
+                             f"not for {robot.name!r} {theirs}")
+        if list(mine.actuated_joints) != list(robot.actuated_joints):
+            raise ModelError(f"model {self.name!r} drives joints {list(mine.actuated_joints)}, robot "
+                             f"{robot.name!r} actuates {list(robot.actuated_joints)}")
+        if mine.urdf_text != robot.urdf_text:
+            raise ModelError(f"model {self.name!r} was fitted with another URDF of {mine.name!r} than "
+                             f"{robot.urdf_path}")
 
     @abstractmethod
     def predict(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> Prediction:
@@ -81,9 +120,35 @@ class Model(ABC):
         """``(N, nv, nv)`` learned inertia matrix."""
         raise self._missing("mass matrix")
 
+    def mass_matrix_dot(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """``(N, nv, nv)`` ``dH/dt = dH/dq · qd``; by default central finite differences of :meth:`mass_matrix`.
+
+        With ``d = qd / |qd|`` and ``δ =`` :data:`FD_STEP`: ``Ḣ ≈ |qd| (H(q ⊕ δ d) − H(q ⊖ δ d)) / (2 δ)``,
+        truncation error ``O(δ²)`` independent of the speed; samples with ``qd = 0`` give ``Ḣ = 0``. A float32
+        model's rounding error ``eps / δ`` would dominate: such a model overrides this with an analytic one.
+
+        Args:
+            q: ``(N, nq)`` positions.
+            qd: ``(N, nv)`` velocities.
+
+        Raises:
+            NotAvailable: the model has no mass matrix.
+        """
+        q = np.asarray(q, dtype=float)
+        qd = np.asarray(qd, dtype=float)
+        speed = np.linalg.norm(qd, axis=-1)
+        d = np.divide(qd, speed[:, None], out=np.zeros_like(qd), where=speed[:, None] > 0)
+        Hp = np.asarray(self.mass_matrix(_displace(self.robot, q, FD_STEP * d)), dtype=float)
+        Hm = np.asarray(self.mass_matrix(_displace(self.robot, q, -FD_STEP * d)), dtype=float)
+        return (Hp - Hm) * (speed / (2.0 * FD_STEP))[:, None, None]
+
     def coriolis(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``(N, nv)`` learned Coriolis and centrifugal forces ``c``."""
         raise self._missing("Coriolis term")
+
+    def coriolis_matrix(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """``(N, nv, nv)`` a Coriolis matrix ``C`` with ``c = C qd`` (few models have one)."""
+        raise self._missing("Coriolis matrix")
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """``(N, nv)`` learned gravity forces ``g``."""
@@ -115,8 +180,8 @@ class Model(ABC):
 
     @classmethod
     @abstractmethod
-    def _load(cls, robot: Any, config: dict[str, Any], directory: Path) -> Model:
-        """Rebuild the model from ``directory``."""
+    def _load(cls, robot: Robot, config: dict[str, Any], directory: Path) -> Model:
+        """Rebuild the model from ``directory`` (:class:`ModelError` naming the file if it cannot)."""
 
 
 class Identifier(ABC):
@@ -131,7 +196,7 @@ class Identifier(ABC):
     #: the option names the identifier takes (None: any); others raise ModelError, and the registry drops them.
     options: ClassVar[frozenset[str] | None] = None
 
-    def __init__(self, robot: Any, **config: Any):
+    def __init__(self, robot: Robot, **config: Any):
         if self.options is not None:
             unknown = sorted(set(config) - self.options)
             if unknown:
@@ -140,7 +205,7 @@ class Identifier(ABC):
         self.config = config
 
     @abstractmethod
-    def fit(self, dataset: Any, progress: bool = False) -> Model:
+    def fit(self, dataset: Dataset, progress: bool = False) -> Model:
         """Fit on a :class:`sysid.data.Dataset` of ``self.robot`` and return the fitted model."""
 
 
@@ -154,27 +219,53 @@ def register_model(cls: type[Model]) -> type[Model]:
 
 
 def model_types() -> list[str]:
-    return sorted(_MODEL_TYPES)
+    """The model types :func:`load_model` knows: the built-in ones and those registered since."""
+    return sorted(set(_MODEL_TYPES) | {e.model_type for e in IDENTIFIERS.values()})
+
+
+def _model_class(model_type: Any, cfg_path: Path) -> type[Model]:
+    """The class saved as ``model_type``, importing a built-in one's module on first use."""
+    if isinstance(model_type, str) and model_type not in _MODEL_TYPES:
+        entry = model_entry(model_type)
+        if entry is not None:
+            entry.load()  # importing the module registers its model type
+    cls = _MODEL_TYPES.get(model_type) if isinstance(model_type, str) else None
+    if cls is None:
+        raise ModelError(f"{cfg_path}: unknown or missing model type {model_type!r} (known: {model_types()})")
+    return cls
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
 
 
 def load_model(directory: str | Path) -> Model:
     """Load a model saved by :meth:`Model.save`.
 
     Raises:
-        ModelError: missing directory or files, unknown model type, malformed config.
+        ModelError: missing directory or files, unknown model type, a malformed or edited ``config.json``,
+            weights that are corrupt, truncated or of another model (one line naming the file).
+        RobotError: the saved ``robot.urdf`` cannot be loaded.
     """
     from sysid.robot import load_robot
-
-    import sysid.identifiers  # noqa: F401  (registers the built-in model types)
 
     directory = Path(directory)
     cfg_path = directory / "config.json"
     meta = read_json_object(cfg_path, ModelError, f"no saved model in {directory} (config.json missing)")
     if not isinstance(meta.get("config"), dict):
         raise ModelError(f"{cfg_path} is not a saved sysid model (no 'config' object)")
-    cls = _MODEL_TYPES.get(meta.get("type"))
-    if cls is None:
-        raise ModelError(f"{cfg_path}: unknown or missing model type {meta.get('type')!r} (known: {model_types()})")
-    robot = load_robot(directory / "robot.urdf", passive=meta.get("passive", []), name=meta.get("robot"))
-    return cls._load(robot, meta["config"], directory)
-
+    cls = _model_class(meta.get("type"), cfg_path)
+    passive = meta.get("passive", [])
+    if not (isinstance(passive, list) and all(isinstance(p, str) for p in passive)):
+        raise ModelError(f"{cfg_path}: 'passive' must be a list of joint names, got {passive!r}")
+    robot = load_robot(directory / "robot.urdf", passive=passive, name=meta.get("robot"))
+    try:
+        return cls._load(robot, meta["config"], directory)
+    except ModelError as exc:
+        if str(directory) in str(exc):
+            raise
+        raise ModelError(f"{cfg_path}: {_first_line(exc).split(': ', 1)[-1]}") from None
+    except Exception as exc:  # a corrupt or edited file can make a loader raise anything: one line naming it
+        raise ModelError(f"{cfg_path}: cannot rebuild the {meta.get('type')} model from it "
+                         f"({_first_line(exc)})") from None

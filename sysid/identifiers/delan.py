@@ -30,36 +30,38 @@ zero on passive joints).
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from sysid.errors import ModelError, ShapeError
-from sysid.identifiers.base import Identifier, Prediction, register_model
+from sysid.errors import ModelError
+from sysid.identifiers.base import Prediction, register_model
 from sysid.identifiers.delan_net import LagrangianNet
-from sysid.identifiers.training import (TorchModel, TrainConfig, resolve_device, seed_everything,
-                                       train)
+from sysid.identifiers.registry import TORCH_DEFAULTS
+from sysid.identifiers.torch_base import TorchIdentifier, TorchModel
+from sysid.identifiers.training import LossFn
+
+if TYPE_CHECKING:
+    from sysid.data import Dataset
+    from sysid.robot import Robot
 
 __all__ = ["DeLaN", "DeLaNModel", "DELAN_DEFAULTS", "MODES", "MODE_WEIGHTS"]
 
 MODES = ("free", "passive_zero", "projected", "principled")
 CHUNK = 16384  #: samples per forward pass when predicting (bounds the (n, N, width) Jacobians' memory)
 
-#: default options of :class:`DeLaN` (see the class docstring).
-DELAN_DEFAULTS: dict[str, Any] = {
+#: default options of :class:`DeLaN` (see the class docstring): the network's and the loss's, then the
+#: training options every torch identifier shares (:data:`sysid.identifiers.registry.TORCH_DEFAULTS`).
+DELAN_DEFAULTS: Mapping[str, Any] = {
     "hidden": [64, 64], "activation": "tanh", "diag_offset": 1e-3, "potential": None,
     "angle_features": True, "init": "xavier_normal", "init_gain": 1.0, "diag_bias": 0.0,
     "mode": "principled", "w_inverse": None, "w_forward": None, "w_energy": None, "w_passive": None,
-    "passive_scale": 1.0, "normalize": True,
-    "epochs": 200, "batch_size": 512, "lr": 3e-3, "lr_schedule": "cosine", "lr_final": 0.01,
-    "weight_decay": 0.0, "seed": 0, "validation": 0.0, "patience": None, "checkpoint": None,
-    "checkpoint_every": 50, "device": "cpu", "threads": 1, "dtype": "float32", "label": None,
+    "passive_scale": 1.0, "normalize": True, **TORCH_DEFAULTS,
 }
-
-_DTYPES = {"float32": torch.float32, "float64": torch.float64}
 
 
 class _DeLaNModule(nn.Module):
@@ -93,39 +95,19 @@ class _DeLaNModule(nn.Module):
 
 @register_model
 class DeLaNModel(TorchModel):
-    """A trained DeLaN: ``tau``, ``H``, ``c``, ``g``, forward dynamics (and energy with ``potential=True``)."""
+    """A trained DeLaN: ``tau``, ``H``, analytic ``dH/dt``, ``c``, ``g``, forward dynamics (and energy with
+    ``potential=True``)."""
 
     type_name = "delan"
     provides = frozenset({"tau", "mass_matrix", "coriolis", "gravity", "forward_dynamics", "energy"})
 
-    def __init__(self, robot: Any, config: dict[str, Any], module: _DeLaNModule | None = None):
-        super().__init__(robot, resolve_config(robot, config))
-        self.dtype = _DTYPES[self.config["dtype"]]
-        self.device = resolve_device(self.config.get("device"))
-        self.module = module if module is not None else _build_module(robot, self.config)
-        self.module.to(device=self.device, dtype=self.dtype).eval()
+    def __init__(self, robot: Robot, config: dict[str, Any], module: _DeLaNModule | None = None):
+        super().__init__(robot, resolve_config(robot, config), module)
         if not self.config["potential"]:  # without a potential there is no V: no energy, nothing faked
             self.provides = frozenset(self.provides - {"energy"})
-        self.train_result = None
 
-    # ------------------------------------------------------------------ helpers
-    def _tensor(self, x: np.ndarray, size: int, what: str) -> torch.Tensor:
-        x = np.asarray(x, dtype=np.float64)
-        if x.ndim != 2 or x.shape[1] != size:
-            raise ShapeError(f"{what} must have shape (N, {size}), got {x.shape}")
-        if not np.all(np.isfinite(x)):
-            raise ShapeError(f"{what} contains NaN or infinite values")
-        return torch.tensor(x, dtype=self.dtype, device=self.device)
-
-    def _states(self, q, qd=None, qdd=None, u=None) -> list[torch.Tensor]:
-        r = self.robot
-        out = [self._tensor(q, r.nq, "q")]
-        for x, n, w in ((qd, r.nv, "qd"), (qdd, r.nv, "qdd"), (u, r.nu, "u")):
-            if x is not None:
-                out.append(self._tensor(x, n, w))
-                if out[-1].shape[0] != out[0].shape[0]:
-                    raise ShapeError(f"{w} has {out[-1].shape[0]} samples, q has {out[0].shape[0]}")
-        return out
+    def build_module(self) -> _DeLaNModule:
+        return _build_module(self.robot, self.config)
 
     @torch.no_grad()
     def _eval(self, fn, *xs: torch.Tensor) -> list[np.ndarray]:
@@ -137,7 +119,7 @@ class DeLaNModel(TorchModel):
     def predict(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> Prediction:
         """``u_hat`` ``(N, nu)`` and ``tau`` ``(N, nv)`` (by mode, see the module docstring)."""
         m = self.module
-        u, tau = self._eval(lambda *x: m.outputs(m.net(*x)["tau"]), *self._states(q, qd, qdd))
+        u, tau = self._eval(lambda *x: m.outputs(m.net(*x)["tau"]), *self.states(q, qd, qdd))
         return Prediction(u=u, tau=tau)
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
@@ -145,7 +127,7 @@ class DeLaNModel(TorchModel):
         def fn(q):
             L = self.module.net.lower(q, need_grad=False)["L"]
             return (L @ L.transpose(1, 2),)
-        return self._eval(fn, *self._states(q))[0]
+        return self._eval(fn, *self.states(q))[0]
 
     def mass_matrix_dot(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``dH/dt = Ldot L^T + L Ldot^T`` with ``Ldot = sum_k dL/dq_k qd_k`` (analytic), ``(N, nv, nv)``.
@@ -157,21 +139,21 @@ class DeLaNModel(TorchModel):
             Ldot = (out["dL"] * qd.T[:, :, None, None]).sum(0)
             LLd = out["L"] @ Ldot.transpose(1, 2)
             return (LLd + LLd.transpose(1, 2),)
-        return self._eval(fn, *self._states(q, qd))[0]
+        return self._eval(fn, *self.states(q, qd))[0]
 
     def coriolis(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``c = Hdot qd - 1/2 d(qd^T H qd)/dq`` ``(N, nv)``."""
-        return self._eval(lambda q, qd: (self.module.net(q, qd)["c"],), *self._states(q, qd))[0]
+        return self._eval(lambda q, qd: (self.module.net(q, qd)["c"],), *self.states(q, qd))[0]
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """``g`` ``(N, nv)`` (``dV/dq`` with ``potential``)."""
-        return self._eval(lambda q: (self.module.net.lower(q, need_grad=False)["g"],), *self._states(q))[0]
+        return self._eval(lambda q: (self.module.net.lower(q, need_grad=False)["g"],), *self.states(q))[0]
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
         """``qdd = H^-1 (B u - c - g)`` ``(N, nv)`` for actuator inputs ``u`` ``(N, nu)``."""
         B = self.module.B
         return self._eval(lambda q, qd, u: (self.module.net(q, qd, tau_in=u @ B.T)["qdd_fwd"],),
-                          *self._states(q, qd, None, u))[0]
+                          *self.states(q, qd, None, u))[0]
 
     def energy(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``E = 1/2 qd^T H qd + V(q)`` ``(N,)`` [J], up to a constant (only with ``potential=True``)."""
@@ -181,31 +163,29 @@ class DeLaNModel(TorchModel):
         def fn(q, qd):
             out = self.module.net(q, qd)
             return (0.5 * (out["a"] * out["a"]).sum(-1) + out["V"],)
-        return self._eval(fn, *self._states(q, qd))[0]
+        return self._eval(fn, *self.states(q, qd))[0]
 
 
-def _fully_actuated(robot: Any) -> bool:
+def _fully_actuated(robot: Robot) -> bool:
     B = np.asarray(robot.actuation, dtype=float)
     return B.shape[0] == B.shape[1] and np.linalg.matrix_rank(B) == B.shape[0]
 
 
-def resolve_config(robot: Any, cfg: dict[str, Any]) -> dict[str, Any]:
-    """``cfg`` with the robot-dependent defaults filled in: ``potential=None`` becomes ``True`` for the
-    ``principled`` mode on an underactuated robot, else ``False`` (measured: see :class:`DeLaN`)."""
+def resolve_config(robot: Robot, cfg: Mapping[str, Any]) -> dict[str, Any]:
+    """``cfg`` over :data:`DELAN_DEFAULTS`, with the robot-dependent default filled in: ``potential=None``
+    becomes ``True`` for the ``principled`` mode on an underactuated robot, else ``False`` (see :class:`DeLaN`)."""
     cfg = {**DELAN_DEFAULTS, **cfg}
     if cfg.get("potential") is None:
         cfg["potential"] = bool(cfg["mode"] == "principled" and not _fully_actuated(robot))
     return cfg
 
 
-def _build_module(robot: Any, cfg: dict[str, Any]) -> _DeLaNModule:
+def _build_module(robot: Robot, cfg: Mapping[str, Any]) -> _DeLaNModule:
     if robot.nq != robot.nv:
         raise ModelError(f"DeLaN needs nq == nv (no continuous joints); robot {robot.name!r} has "
                          f"nq={robot.nq}, nv={robot.nv}")
     if cfg["mode"] not in MODES:
         raise ModelError(f"unknown DeLaN mode {cfg['mode']!r}; choose from {MODES}")
-    if cfg["dtype"] not in _DTYPES:
-        raise ModelError(f"unknown dtype {cfg['dtype']!r}; choose float32 or float64")
     try:
         net = LagrangianNet(robot.nv, robot.revolute, hidden=cfg["hidden"], activation=cfg["activation"],
                             diag_offset=cfg["diag_offset"], potential=cfg["potential"],
@@ -224,7 +204,7 @@ MODE_WEIGHTS: dict[str, tuple[float, float, float, float]] = {
 }
 
 
-def _weights(mode: str, cfg: dict[str, Any]) -> tuple[float, float, float, float]:
+def _weights(mode: str, cfg: Mapping[str, Any]) -> tuple[float, float, float, float]:
     """``(w_inverse, w_forward, w_energy, w_passive)``: the configured ones, else the mode's defaults.
 
     ``w_passive`` only acts in the ``principled`` mode (the other modes' inverse losses already decide what
@@ -295,100 +275,75 @@ def _needed(module: _DeLaNModule, w: tuple[float, ...]) -> tuple[str, ...]:
     return tuple(keys)
 
 
-class DeLaN(Identifier):
+class DeLaN(TorchIdentifier):
     """Deep Lagrangian Network identifier.
+
+    Why each default is what it is, with the measurements behind it: ``benchmarks/results/delan_defaults.md``.
 
     Options (defaults in :data:`DELAN_DEFAULTS`):
         hidden (list[int]): widths of the shared trunk, ``[64, 64]``.
         activation (str): ``tanh`` (default), ``softplus``, ``elu``, ``sin`` or ``relu`` (zero second
-            derivative: ``dL/dq`` is piecewise constant in ``q``; not recommended). Measured on the reference
-            character split (200 epochs, lr 3e-3 cosine, batch 512): tanh 8.0e-4 vs softplus 5.1e-3 test MSE,
-            and tanh's ``sigma' = 1 - tanh^2`` is cheaper than softplus' separate sigmoid.
+            derivative: ``dL/dq`` is piecewise constant in ``q``; not recommended). ``tanh``'s derivative
+            ``1 - tanh^2`` also costs less than softplus' separate sigmoid.
         diag_offset (float): ``b`` in ``L_ii = softplus(.) + b``: ``L`` is invertible, so ``H = L L^T`` is
             positive definite with ``det H >= b^(2 n)`` (this does not bound ``lambda_min(H)`` from below: a large
-            off-diagonal ``L_ij`` can make it small). Default ``1e-3``; the underactuated study found results
-            insensitive to it from 1e-6 to 1e-2 (``benchmarks/results/underactuated_study.md``).
+            off-diagonal ``L_ij`` can make it small). Default ``1e-3``.
         potential (bool | None): learn ``V(q)`` and take ``g = dV/dq`` (then ``energy`` is available).
-            ``None`` (default): ``True`` for the ``principled`` mode on an underactuated robot, else ``False``.
-            Measured (``benchmarks/results/underactuated_study.md``, 200 epochs, seeds 0-2): cartpole
-            principled with ``w_passive=10``, held-out revolution 0.23 vs 0.37 test u-MSE with vs without
-            (lr 1e-2: 0.11 vs 0.23), swing-up 0.055 vs 0.13; on the reacher character split it hurt (3.6e-3
-            vs 1.0e-3), so off for fully actuated robots.
+            ``None`` (default): ``True`` for the ``principled`` mode on an underactuated robot (it helps there),
+            else ``False`` (it hurts the fully actuated reacher).
         angle_features (bool): feed revolute angles as ``(cos q, sin q)``; prismatic coordinates standardized.
         init, init_gain, diag_bias: weight initialization (see :class:`LagrangianNet`).
         mode (str): underactuated handling, one of :data:`MODES` (module docstring); default ``principled``
             (irrelevant for fully actuated robots, which always train the plain inverse model).
         w_inverse, w_forward, w_energy (float | None): loss weights; ``None`` = the mode's default
-            (:data:`MODE_WEIGHTS`: ``1, 0, 0``; ``principled``: ``1, 1, 1``). On the cartpole the forward
-            loss hurt extrapolation to the held-out revolution (study page), but with ``w_passive=10`` and
-            the potential ``w_forward=0.1`` was no better than ``1``, so the defaults stay.
+            (:data:`MODE_WEIGHTS`: ``1, 0, 0``; ``principled``: ``1, 1, 1``).
         w_passive (float | None): ``principled`` only: weight of the passive rows of the Euler-Lagrange
             equation, ``N^T (H qdd + c + g) = N^T B u = 0`` with ``N`` an orthonormal basis of ``null(B^T)``
             (for the cartpole: the pole's torque is zero). ``B`` known makes this an exact equation, not a
             guess; the projection ``(B^T B)^-1 B^T`` of the actuated inverse loss throws it away.
-            ``None`` = the mode's default (:data:`MODE_WEIGHTS`: ``10`` for ``principled``; measured on the
-            cartpole held-out revolution, 200 epochs, 3 seeds: w_passive 0 / 1 / 10 gave 1.6 / 0.86 / 0.37
-            test u-MSE at lr 3e-3).
+            ``None`` = the mode's default (:data:`MODE_WEIGHTS`: ``10`` for ``principled``).
         passive_scale (float): the passive residual is divided by this [N or N m] (it has no training
             target to take a standard deviation of); ``1``.
         normalize (bool): divide each loss component by the training targets' standard deviation.
         epochs, batch_size, lr, lr_schedule, lr_final, weight_decay, seed, patience, checkpoint,
-        checkpoint_every, device: see :class:`sysid.identifiers.training.TrainConfig`. Defaults: 200 epochs
-            of batch 512, Adam lr 3e-3 with a cosine decay to 3e-5 (the reference code's constant 5e-4 needs
-            ~3000 epochs for what this reaches in 200). lr 1e-2 was measured better on the reacher
-            character split (6.3e-4 vs 1.0e-3, seeds 0-2) and for the cartpole principled mode (held-out
-            revolution 0.11 vs 0.20, 5 seeds) but much worse for the cartpole free / passive_zero /
-            projected modes (held-out swing-up up to 31 vs 0.2), so it is not the default.
-        threads (int | None): CPU threads while training (see ``TrainConfig.threads``).
+        checkpoint_every, device, threads: see :class:`sysid.identifiers.training.TrainConfig`; defaults
+            :data:`sysid.identifiers.registry.TRAIN_DEFAULTS` (200 epochs of batch 512, Adam lr 3e-3 with a
+            cosine decay to 3e-5, one thread).
         validation (float): fraction of trajectories held out for early stopping (``0``: none).
         dtype (str): ``float32`` (fast) or ``float64``.
+
+    Raises:
+        ModelError: an unknown option or a bad training option (``epochs < 1``, ...).
     """
 
     name = "delan"
+    defaults = DELAN_DEFAULTS
+    model_cls = DeLaNModel
     #: the option names it takes (the registry drops others).
     options = frozenset(DELAN_DEFAULTS)
 
-    def fit(self, dataset: Any, progress: bool = False) -> DeLaNModel:
-        dataset.check_robot(self.robot)
-        cfg = resolve_config(self.robot, self.config)
-        cfg["hidden"] = [int(h) for h in cfg["hidden"]]
-        cfg["label"] = cfg["label"] or "delan"
-        seed_everything(cfg["seed"])
-        model = DeLaNModel(self.robot, cfg)
-        module = model.module
-        train_set, val_set = _split(dataset, cfg["validation"], cfg["seed"])
-        arrays = {k: getattr(train_set, k) for k in ("q", "qd", "qdd", "tau", "u")}
-        # normalization statistics, saved with the weights
-        net = module.net
+    def resolve_config(self) -> dict[str, Any]:
+        return resolve_config(self.robot, super().resolve_config())
+
+    def loss_fields(self, model: DeLaNModel) -> tuple[str, ...]:
+        return _needed(model.module, _weights(model.module.mode, model.config))
+
+    def prepare(self, model: DeLaNModel, train_set: Dataset, data: Mapping[str, torch.Tensor]) -> None:
+        """Position normalization of the net's input, and (``normalize``) the loss scales: the training
+        targets' standard deviations, all saved with the weights."""
+        module, net = model.module, model.module.net
+        q = train_set.q
         rev = net.revolute.cpu().numpy()
-        q_mean, q_std = arrays["q"].mean(0), _std(arrays["q"])
-        net.q_mean.copy_(torch.as_tensor(np.where(rev, 0.0, q_mean)))
-        net.q_std.copy_(torch.as_tensor(np.where(rev, 1.0, q_std)))
-        if cfg["normalize"]:
-            module.tau_scale.copy_(torch.as_tensor(_std(arrays["tau"])))
-            module.u_scale.copy_(torch.as_tensor(_std(arrays["u"])))
-            module.qdd_scale.copy_(torch.as_tensor(_std(arrays["qdd"])))
-            power = (arrays["qd"] * (arrays["u"] @ self.robot.actuation.T)).sum(1)
+        net.q_mean.copy_(torch.as_tensor(np.where(rev, 0.0, q.mean(0))))
+        net.q_std.copy_(torch.as_tensor(np.where(rev, 1.0, _std(q))))
+        if model.config["normalize"]:
+            u = train_set.u
+            module.tau_scale.copy_(torch.as_tensor(_std(train_set.tau)))
+            module.u_scale.copy_(torch.as_tensor(_std(u)))
+            module.qdd_scale.copy_(torch.as_tensor(_std(train_set.qdd)))
+            power = (train_set.qd * (u @ self.robot.actuation.T)).sum(1)
             module.power_scale.copy_(torch.as_tensor(_std(power)))
-        w = _weights(module.mode, cfg)
-        tcfg = TrainConfig(**{k: cfg[k] for k in ("epochs", "batch_size", "lr", "lr_schedule", "lr_final",
-                                                  "weight_decay", "seed", "patience", "checkpoint",
-                                                  "checkpoint_every", "device", "threads")}, progress=progress)
 
-        def tensors(ds):
-            return None if ds is None else {k: torch.tensor(getattr(ds, k), dtype=model.dtype,
-                                                            device=model.device) for k in _needed(module, w)}
-
-        loss = _loss_fn(*w, passive_scale=float(cfg["passive_scale"]))
-        model.train_result = train(module, loss, tensors(train_set), tcfg, tensors(val_set))
-        module.eval()
-        return model
-
-
-def _split(dataset: Any, fraction: float, seed: int):
-    """``(train, validation or None)``, splitting whole trajectories."""
-    if not fraction:
-        return dataset, None
-    if dataset.n_trajectories < 2:
-        raise ModelError("validation needs a dataset of at least two trajectories")
-    return dataset.split(fraction, seed=seed)
+    def loss(self, model: DeLaNModel) -> LossFn:
+        return _loss_fn(*_weights(model.module.mode, model.config),
+                        passive_scale=float(model.config["passive_scale"]))

@@ -7,21 +7,29 @@ every quantity, which makes it the natural test double for the diagnostics and t
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from sysid.identifiers.base import Identifier, Model, Prediction, register_model
+
+if TYPE_CHECKING:
+    from sysid.data import Dataset
+    from sysid.robot import Robot
 
 __all__ = ["ExactModel", "Exact"]
 
 
 @register_model
 class ExactModel(Model):
-    """The robot's exact dynamics (``H``, ``c``, ``g``, ``tau``, forward dynamics, energy)."""
+    """The robot's exact dynamics (``H``, ``c``, Pinocchio's ``C``, ``g``, ``tau``, forward dynamics, energy).
+
+    ``dH/dt`` is the base class's finite difference of ``H`` (the diagnostics' reference numbers).
+    """
 
     type_name = "exact"
-    provides = frozenset({"tau", "mass_matrix", "coriolis", "gravity", "forward_dynamics", "energy"})
+    provides = frozenset({"tau", "mass_matrix", "coriolis", "coriolis_matrix", "gravity", "forward_dynamics",
+                          "energy"})
 
     def predict(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> Prediction:
         tau = self.robot.inverse_dynamics(q, qd, qdd)
@@ -34,6 +42,9 @@ class ExactModel(Model):
 
     def coriolis(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         return self.robot.coriolis(q, qd)
+
+    def coriolis_matrix(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        return self.robot.coriolis_matrix(q, qd)
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         return self.robot.gravity(q)
@@ -48,7 +59,7 @@ class ExactModel(Model):
         pass
 
     @classmethod
-    def _load(cls, robot: Any, config: dict[str, Any], directory: Path) -> ExactModel:
+    def _load(cls, robot: Robot, config: dict[str, Any], directory: Path) -> ExactModel:
         return cls(robot, config)
 
 
@@ -57,6 +68,6 @@ class Exact(Identifier):
 
     name = "exact"
 
-    def fit(self, dataset: Any, progress: bool = False) -> ExactModel:
+    def fit(self, dataset: Dataset, progress: bool = False) -> ExactModel:
         dataset.check_robot(self.robot)
         return ExactModel(self.robot, {"label": "exact", **self.config})

@@ -7,28 +7,30 @@ provides ``tau = B u`` only when the robot is fully actuated, and no ``H``, ``c`
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 from torch import nn
 
-from sysid.errors import ModelError, ShapeError
-from sysid.identifiers.base import Identifier, Prediction, register_model
-from sysid.identifiers.training import (TorchModel, TrainConfig, resolve_device, seed_everything,
-                                       train)
+from sysid.errors import ModelError
+from sysid.identifiers.base import Prediction, register_model
+from sysid.identifiers.registry import TORCH_DEFAULTS
+from sysid.identifiers.torch_base import TorchIdentifier, TorchModel
+from sysid.identifiers.training import LossFn
+
+if TYPE_CHECKING:
+    from sysid.data import Dataset
+    from sysid.robot import Robot
 
 __all__ = ["FeedForward", "FeedForwardModel", "FFNN_DEFAULTS"]
 
-#: default options of :class:`FeedForward`.
-FFNN_DEFAULTS: dict[str, Any] = {
-    "hidden": [64, 64], "activation": "relu", "angle_features": False,
-    "epochs": 200, "batch_size": 512, "lr": 3e-3, "lr_schedule": "cosine", "lr_final": 0.01,
-    "weight_decay": 0.0, "seed": 0, "validation": 0.0, "patience": None, "checkpoint": None,
-    "checkpoint_every": 50, "device": "cpu", "threads": 1, "dtype": "float32", "label": None,
-}
+#: default options of :class:`FeedForward`: the network's, then the training options every torch identifier
+#: shares (:data:`sysid.identifiers.registry.TORCH_DEFAULTS`).
+FFNN_DEFAULTS: Mapping[str, Any] = {"hidden": [64, 64], "activation": "relu", "angle_features": False,
+                                    **TORCH_DEFAULTS}
 _ACT = {"relu": nn.ReLU, "tanh": nn.Tanh, "softplus": nn.Softplus, "elu": nn.ELU}
-_DTYPES = {"float32": torch.float32, "float64": torch.float64}
 
 
 class _MLP(nn.Module):
@@ -65,75 +67,54 @@ class FeedForwardModel(TorchModel):
     type_name = "ffnn"
     provides = frozenset({"tau"})
 
-    def __init__(self, robot: Any, config: dict[str, Any]):
-        super().__init__(robot, config)
-        if config.get("dtype", "float32") not in _DTYPES or config.get("activation", "relu") not in _ACT:
-            raise ModelError(f"bad ffnn options: dtype={config.get('dtype')!r}, "
-                             f"activation={config.get('activation')!r}")
-        self.dtype = _DTYPES[self.config["dtype"]]
-        self.device = resolve_device(self.config.get("device"))
-        flags = robot.revolute if self.config["angle_features"] and robot.nq == robot.nv \
-            else [False] * robot.nq
-        self.module = _MLP(flags, robot.nv, robot.nu, [int(h) for h in self.config["hidden"]],
-                           self.config["activation"]).to(device=self.device, dtype=self.dtype).eval()
+    def __init__(self, robot: Robot, config: dict[str, Any], module: _MLP | None = None):
+        config = {**FFNN_DEFAULTS, **config}
+        if config["activation"] not in _ACT:
+            raise ModelError(f"unknown ffnn activation {config['activation']!r}; choose from {sorted(_ACT)}")
+        super().__init__(robot, config, module)
         B = np.asarray(robot.actuation, dtype=float)
         self.fully_actuated = B.shape[0] == B.shape[1] and np.linalg.matrix_rank(B) == B.shape[0]
         if not self.fully_actuated:
             self.provides = frozenset()
-        self.train_result = None
 
-    def _tensor(self, x: np.ndarray, size: int, what: str, n: int | None = None) -> torch.Tensor:
-        x = np.asarray(x, dtype=np.float64)
-        if x.ndim != 2 or x.shape[1] != size or (n is not None and x.shape[0] != n):
-            raise ShapeError(f"{what} must have shape ({n if n is not None else 'N'}, {size}), got {x.shape}")
-        if not np.all(np.isfinite(x)):
-            raise ShapeError(f"{what} contains NaN or infinite values")
-        return torch.tensor(x, dtype=self.dtype, device=self.device)
+    def build_module(self) -> _MLP:
+        r, cfg = self.robot, self.config
+        flags = r.revolute if cfg["angle_features"] and r.nq == r.nv else [False] * r.nq
+        return _MLP(flags, r.nv, r.nu, [int(h) for h in cfg["hidden"]], cfg["activation"])
 
     @torch.no_grad()
     def predict(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> Prediction:
-        r = self.robot
-        q = self._tensor(q, r.nq, "q")
-        qd, qdd = self._tensor(qd, r.nv, "qd", q.shape[0]), self._tensor(qdd, r.nv, "qdd", q.shape[0])
-        u = self.module(q, qd, qdd).to("cpu", torch.float64).numpy()
-        return Prediction(u=u, tau=u @ r.actuation.T if self.fully_actuated else None)
+        u = self.module(*self.states(q, qd, qdd)).to("cpu", torch.float64).numpy()
+        return Prediction(u=u, tau=u @ self.robot.actuation.T if self.fully_actuated else None)
 
 
-
-def _loss(module: _MLP, b: dict[str, torch.Tensor]):
+def _loss(module: _MLP, b: Mapping[str, torch.Tensor]):
     err = ((module(b["q"], b["qd"], b["qdd"]) - b["u"]) / module.u_std) ** 2
     mse = err.mean()
     return mse, {"inverse": mse}
 
 
-class FeedForward(Identifier):
-    """Feed-forward baseline identifier (options: :data:`FFNN_DEFAULTS`; training ones as for DeLaN)."""
+class FeedForward(TorchIdentifier):
+    """Feed-forward baseline identifier.
+
+    Options (defaults in :data:`FFNN_DEFAULTS`): ``hidden`` (widths), ``activation`` (``relu``, ``tanh``,
+    ``softplus``, ``elu``), ``angle_features`` (revolute angles as ``(cos q, sin q)``), and the training
+    options of every torch identifier (as for :class:`~sysid.identifiers.delan.DeLaN`).
+
+    Raises:
+        ModelError: an unknown option or a bad training option (``epochs < 1``, ...).
+    """
 
     name = "ffnn"
+    defaults = FFNN_DEFAULTS
+    model_cls = FeedForwardModel
     #: the option names it takes (the registry drops others).
     options = frozenset(FFNN_DEFAULTS)
 
-    def fit(self, dataset: Any, progress: bool = False) -> FeedForwardModel:
-        dataset.check_robot(self.robot)
-        cfg = {**FFNN_DEFAULTS, **self.config}
-        cfg["hidden"] = [int(h) for h in cfg["hidden"]]
-        cfg["label"] = cfg["label"] or "ffnn"
-        seed_everything(cfg["seed"])
-        model = FeedForwardModel(self.robot, cfg)
+    def prepare(self, model: FeedForwardModel, train_set: Dataset, data: Mapping[str, torch.Tensor]) -> None:
+        """Standardization of the net's input ``x`` and output ``u`` by the training data's mean and standard
+        deviation (in the model's dtype; saved with the weights)."""
         m = model.module
-        if cfg["validation"]:
-            if dataset.n_trajectories < 2:
-                raise ModelError("validation needs a dataset of at least two trajectories")
-            train_set, val_set = dataset.split(cfg["validation"], seed=cfg["seed"])
-        else:
-            train_set, val_set = dataset, None
-
-        def tensors(ds):
-            return None if ds is None else {k: torch.tensor(getattr(ds, k), dtype=model.dtype,
-                                                            device=model.device)
-                                            for k in ("q", "qd", "qdd", "u")}
-
-        data = tensors(train_set)
         with torch.no_grad():
             x = m.features(data["q"], data["qd"], data["qdd"])
             std = x.std(0)
@@ -142,8 +123,6 @@ class FeedForward(Identifier):
             su = data["u"].std(0) if len(data["u"]) > 1 else torch.ones_like(m.u_std)
             m.u_mean.copy_(data["u"].mean(0))
             m.u_std.copy_(torch.where(su > 1e-8, su, torch.ones_like(su)))
-        tcfg = TrainConfig(**{k: cfg[k] for k in ("epochs", "batch_size", "lr", "lr_schedule", "lr_final",
-                                                  "weight_decay", "seed", "patience", "checkpoint",
-                                                  "checkpoint_every", "device", "threads")}, progress=progress)
-        model.train_result = train(m, _loss, data, tcfg, tensors(val_set))
-        return model
+
+    def loss(self, model: FeedForwardModel) -> LossFn:
+        return _loss

@@ -311,14 +311,10 @@ class LinearModel(Model):
         self._robot_hat = None
         if self.method == "consistent":
             self._robot_hat = robot.with_parameters(self.inertial)
-            provides |= {"mass_matrix", "coriolis", "gravity", "forward_dynamics", "energy"}
+            provides |= {"mass_matrix", "coriolis", "coriolis_matrix", "gravity", "forward_dynamics", "energy"}
         elif self.info.get("structural", False):
             provides |= {"mass_matrix", "coriolis", "gravity", "forward_dynamics", "energy"}
-        self._provides = frozenset(provides)
-
-    @property
-    def provides(self) -> frozenset[str]:  # type: ignore[override]
-        return self._provides
+        self.provides = frozenset(provides)
 
     # ------------------------------------------------------------------ predictions
     def friction_torque(self, qd: np.ndarray) -> np.ndarray:
@@ -337,7 +333,7 @@ class LinearModel(Model):
         return Prediction(u=u.reshape(tau.shape[:-1] + (self.robot.nu,)), tau=tau)
 
     def _need(self, quantity: str, what: str) -> None:
-        if quantity not in self._provides:
+        if not self.has(quantity):
             why = ("" if self.method == "consistent" else
                    f" (method {self.method!r}: the data's parameter dependencies are not the structural ones, "
                    "so the base parameters do not determine it)")
@@ -362,7 +358,7 @@ class LinearModel(Model):
 
     def coriolis_matrix(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``(N, nv, nv)`` Pinocchio's Coriolis matrix of the identified bodies (consistent fits only)."""
-        if self._robot_hat is None:
+        if not self.has("coriolis_matrix"):
             raise self._missing("Coriolis matrix (only the physically consistent fit has bodies)")
         return self._robot_hat.coriolis_matrix(q, qd)
 

@@ -3,13 +3,15 @@
 Mini-batch Adam over a dict of equally long tensors, with an optional learning-rate schedule, weight decay,
 a validation set with early stopping, atomic checkpoints and a rich progress bar. Deterministic for a given
 seed: the caller seeds the initialization (:func:`seed_everything`), and the shuffling uses its own
-:class:`torch.Generator`.
+:class:`torch.Generator`. The defaults are :data:`sysid.identifiers.registry.TRAIN_DEFAULTS`, the ones every
+torch identifier trains with.
 """
 
 from __future__ import annotations
 
 import copy
 import math
+import numbers
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -21,9 +23,10 @@ from torch import nn
 
 from sysid._io import atomic_path
 from sysid.errors import ModelError
-from sysid.identifiers.base import Model
+from sysid.identifiers.registry import TRAIN_DEFAULTS
 
-__all__ = ["TorchModel", "TrainConfig", "TrainResult", "train", "seed_everything", "resolve_device", "save_atomic", "make_adam"]
+__all__ = ["TrainConfig", "TrainResult", "train", "seed_everything", "resolve_device", "save_atomic", "make_adam",
+           "LossFn"]
 
 #: ``loss_fn(module, batch) -> (total loss, {name: float-able part})``.
 LossFn = Callable[[nn.Module, Mapping[str, torch.Tensor]], tuple[torch.Tensor, Mapping[str, torch.Tensor]]]
@@ -31,7 +34,7 @@ LossFn = Callable[[nn.Module, Mapping[str, torch.Tensor]], tuple[torch.Tensor, M
 
 @dataclass
 class TrainConfig:
-    """Options of :func:`train`.
+    """Options of :func:`train`; the defaults are :data:`sysid.identifiers.registry.TRAIN_DEFAULTS`.
 
     Attributes:
         epochs: passes over the training data.
@@ -53,26 +56,46 @@ class TrainConfig:
             loses many-fold when the cores are shared.
     """
 
-    epochs: int = 200
-    batch_size: int = 512
-    lr: float = 1e-3
-    lr_schedule: str | None = None
-    lr_final: float = 0.01
-    weight_decay: float = 0.0
-    seed: int = 0
-    patience: int | None = None
-    checkpoint: str | None = None
-    checkpoint_every: int = 50
+    epochs: int = TRAIN_DEFAULTS["epochs"]
+    batch_size: int = TRAIN_DEFAULTS["batch_size"]
+    lr: float = TRAIN_DEFAULTS["lr"]
+    lr_schedule: str | None = TRAIN_DEFAULTS["lr_schedule"]
+    lr_final: float = TRAIN_DEFAULTS["lr_final"]
+    weight_decay: float = TRAIN_DEFAULTS["weight_decay"]
+    seed: int = TRAIN_DEFAULTS["seed"]
+    patience: int | None = TRAIN_DEFAULTS["patience"]
+    checkpoint: str | None = TRAIN_DEFAULTS["checkpoint"]
+    checkpoint_every: int = TRAIN_DEFAULTS["checkpoint_every"]
     progress: bool = False
-    device: str = "cpu"
-    threads: int | None = 1
+    device: str = TRAIN_DEFAULTS["device"]
+    threads: int | None = TRAIN_DEFAULTS["threads"]
 
     def __post_init__(self) -> None:
-        if self.epochs < 0 or self.batch_size < 1 or not self.lr > 0:
-            raise ModelError(f"bad training options: epochs={self.epochs}, batch_size={self.batch_size}, "
-                             f"lr={self.lr}")
+        for name in ("epochs", "batch_size", "checkpoint_every"):
+            value = getattr(self, name)
+            if not _is_int(value) or value < 1:
+                raise ModelError(f"{name} must be an integer >= 1, got {value!r}")
+        for name in ("seed", "patience", "threads"):
+            value = getattr(self, name)
+            if value is not None and not _is_int(value):
+                raise ModelError(f"{name} must be an integer, got {value!r}")
+        for name in ("lr", "lr_final", "weight_decay"):
+            value = getattr(self, name)
+            if not isinstance(value, numbers.Real) or isinstance(value, bool) or not math.isfinite(value) or (
+                    value <= 0 if name == "lr" else value < 0):
+                raise ModelError(f"{name} must be a finite number {'> 0' if name == 'lr' else '>= 0'}, "
+                                 f"got {value!r}")
         if self.lr_schedule not in (None, "cosine", "exp"):
             raise ModelError(f"unknown lr_schedule {self.lr_schedule!r}; choose None, 'cosine' or 'exp'")
+
+    @classmethod
+    def from_options(cls, options: Mapping[str, Any], progress: bool = False) -> TrainConfig:
+        """The training options among an identifier's ``options`` (those named in ``TRAIN_DEFAULTS``)."""
+        return cls(**{k: options[k] for k in TRAIN_DEFAULTS if k in options}, progress=progress)
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
 @dataclass
@@ -97,28 +120,6 @@ def resolve_device(device: str | None) -> torch.device:
     if dev.type == "cuda" and not torch.cuda.is_available():
         raise ModelError(f"device {device!r} asked for but CUDA is not available")
     return dev
-
-
-class TorchModel(Model):
-    """A :class:`Model` whose state is a torch ``module`` on ``device``: saved as ``weights.pt``.
-
-    Subclasses build ``self.module`` and ``self.device`` in ``__init__(robot, config)``.
-    """
-
-    module: nn.Module
-    device: torch.device
-
-    def _save(self, directory: Path) -> None:
-        save_atomic(self.module.state_dict(), directory / "weights.pt")
-
-    @classmethod
-    def _load(cls, robot: Any, config: dict[str, Any], directory: Path) -> TorchModel:
-        path = Path(directory) / "weights.pt"
-        if not path.is_file():
-            raise ModelError(f"no weights.pt in {directory}")
-        model = cls(robot, config)
-        model.module.load_state_dict(torch.load(path, map_location=model.device, weights_only=True))
-        return model
 
 
 def save_atomic(obj: Any, path: str | Path) -> Path:
