@@ -22,8 +22,7 @@ import time
 import torch
 
 import sysid
-from sysid.identifiers.delan import DELAN_DEFAULTS, _build_module, _loss_fn, _weights
-from sysid.identifiers.ffnn import FFNN_DEFAULTS, FeedForwardModel, _loss
+from sysid.identifiers import DeLaN, FeedForward
 from sysid.identifiers.training import make_adam
 
 BATCH = 512
@@ -32,6 +31,7 @@ TARGET = 2.5   #: DeLaN step / FFNN step
 
 def make_step(module: torch.nn.Module, loss_fn, batch: dict[str, torch.Tensor]):
     """One training step of ``module`` (forward, loss, backward, Adam update), as a closure."""
+    module.train()
     opt = make_adam(module, 1e-4)
 
     def step():
@@ -65,22 +65,22 @@ def main(argv: list[str]) -> None:
     robot = sysid.load_robot("reacher")
     g = torch.Generator().manual_seed(0)
     batch = {k: torch.randn(BATCH, 2, generator=g) for k in ("q", "qd", "qdd", "tau", "u")}
-    torch.manual_seed(0)
-    delan = _build_module(robot, DELAN_DEFAULTS).float()
-    delan_loss = _loss_fn(*_weights(delan.mode, DELAN_DEFAULTS))
-    ff = FeedForwardModel(robot, FFNN_DEFAULTS).module
-    if list(DELAN_DEFAULTS["hidden"]) != list(FFNN_DEFAULTS["hidden"]):
-        raise SystemExit(f"unfair comparison: DeLaN hidden {DELAN_DEFAULTS['hidden']} vs FFNN "
-                         f"{FFNN_DEFAULTS['hidden']}")
-    print(f"batch {BATCH}, hidden {DELAN_DEFAULTS['hidden']} (DeLaN {DELAN_DEFAULTS['activation']}, "
-          f"FFNN {FFNN_DEFAULTS['activation']}), float32, DeLaN mode {delan.mode!r}, "
+    # the identifiers' own untrained models (defaults, float32) and training losses
+    identifiers = {"delan": DeLaN(robot), "ffnn": FeedForward(robot)}
+    models = {name: ident.build_model() for name, ident in identifiers.items()}
+    losses = {name: ident.loss(models[name]) for name, ident in identifiers.items()}
+    cfg = {name: m.config for name, m in models.items()}
+    if cfg["delan"]["hidden"] != cfg["ffnn"]["hidden"]:
+        raise SystemExit(f"unfair comparison: DeLaN hidden {cfg['delan']['hidden']} vs FFNN {cfg['ffnn']['hidden']}")
+    print(f"batch {BATCH}, hidden {cfg['delan']['hidden']} (DeLaN {cfg['delan']['activation']}, "
+          f"FFNN {cfg['ffnn']['activation']}), {cfg['delan']['dtype']}, DeLaN mode {models['delan'].module.mode!r}, "
           f"{runs} interleaved runs x {steps} steps")
     previous = torch.get_num_threads()
     try:
         for threads in (1, 2):
             torch.set_num_threads(threads)
-            t, per_run = time_steps({"delan": make_step(delan, delan_loss, batch),
-                                     "ffnn": make_step(ff, _loss, batch)}, steps, runs)
+            t, per_run = time_steps({name: make_step(m.module, losses[name], batch) for name, m in models.items()},
+                                    steps, runs)
             ratio = t["delan"] / t["ffnn"]
             paired = statistics.median(d / f for d, f in zip(per_run["delan"], per_run["ffnn"]))
             verdict = "met" if paired <= TARGET else "NOT met"

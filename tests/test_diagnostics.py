@@ -327,3 +327,69 @@ def test_rollout_batches_trajectories_of_different_lengths(cartpole_case):
     assert set(series["status"]) == {"ok"} and series["error"].max() < 1e-6
     assert list(summary["horizon"].round(6)) == [1.0, 1.0, 0.4]
     assert len(series) == len(both)
+
+
+# ---------------------------------------------------------------------------------------------- inputs
+def test_run_all_refuses_a_model_or_data_of_another_robot(reacher_case, cartpole_case, tmp_path):
+    """A model of another robot (joint count, actuation or URDF) or data of another robot: one line, no numbers."""
+    from sysid.errors import DatasetError, ModelError
+
+    robot, ds = reacher_case
+    cart, cart_ds = cartpole_case
+    other_urdf = tmp_path / "reacher_heavy.urdf"
+    other_urdf.write_text(robot.urdf_text.replace('value="0.0764525993883792"', 'value="0.5"', 1))
+    heavy = sysid.load_robot(other_urdf)
+    assert (heavy.nq, heavy.nv, heavy.nu) == (robot.nq, robot.nv, robot.nu)
+    acrobot, pendulum = (sysid.load_robot("double_pendulum", passive=[j]) for j in ("joint1", "joint2"))
+    cases = [([ExactModel(cart, {"label": "cart"})], ds, robot, "fitted for robot 'cartpole'"),
+             ([ExactModel(heavy, {"label": "heavy"})], ds, robot, "another URDF"),
+             ([ExactModel(acrobot, {"label": "acro"})], sines_dataset(pendulum, n_traj=1, duration=0.1), pendulum,
+              "drives joints")]
+    for models, data, r, message in cases:
+        with pytest.raises(ModelError, match=message) as info:
+            D.run_all(models, data, r, n_limits=10)
+        assert "\n" not in str(info.value)
+    with pytest.raises(DatasetError, match="dataset is for robot 'cartpole'"):
+        D.run_all([ExactModel(robot, {"label": "exact"})], cart_ds, robot, n_limits=10)
+    with pytest.raises(DatasetError):
+        D.run_all([ExactModel(robot, {"label": "exact"})], ds, robot, train=cart_ds, n_limits=10)
+
+
+def test_declared_quantities_match_what_models_do(reacher_case):
+    """``provides`` is the whole truth: declared quantities answer, the others raise NotAvailable."""
+    from sysid.errors import NotAvailable
+    from sysid.identifiers import QUANTITIES, make_identifier
+
+    robot, ds = reacher_case
+    q, qd, u = ds.q[:5], ds.qd[:5], ds.u[:5]
+    calls = {"tau": lambda m: m.predict(q, qd, ds.qdd[:5]).tau, "mass_matrix": lambda m: m.mass_matrix(q),
+             "coriolis": lambda m: m.coriolis(q, qd), "coriolis_matrix": lambda m: m.coriolis_matrix(q, qd),
+             "gravity": lambda m: m.gravity(q), "forward_dynamics": lambda m: m.forward_dynamics(q, qd, u),
+             "energy": lambda m: m.energy(q, qd)}
+    assert set(calls) == set(QUANTITIES)
+    models = [ExactModel(robot, {"label": "exact"}), PredictOnly(robot, {"label": "ff"})]
+    models += [make_identifier(n, robot).fit(ds) for n in ("lr", "lr-consistent")]
+    for m in models:
+        for quantity, fn in calls.items():
+            if m.has(quantity):
+                assert fn(m) is not None, (m.name, quantity)
+            elif quantity != "tau":
+                with pytest.raises(NotAvailable):
+                    fn(m)
+        if m.has("mass_matrix"):  # dH/dt comes with H: the base class's finite differences
+            Hd = m.mass_matrix_dot(q, qd)
+            eps = 1e-6
+            fd = (m.mass_matrix(q + eps * qd) - m.mass_matrix(q - eps * qd)) / (2 * eps)
+            np.testing.assert_allclose(Hd, fd, rtol=1e-5, atol=1e-8)
+        else:
+            with pytest.raises(NotAvailable):
+                m.mass_matrix_dot(q, qd)
+    assert models[0].has("coriolis_matrix") and not models[2].has("coriolis_matrix") and models[3].has("coriolis_matrix")
+
+
+def test_importing_the_diagnostics_does_not_import_torch():
+    import subprocess
+    import sys
+
+    code = "import sysid.diagnostics, sys; assert 'torch' not in sys.modules, sorted(sys.modules)"
+    subprocess.run([sys.executable, "-c", code], check=True)

@@ -1,0 +1,128 @@
+"""Saved model folders that are corrupt, edited or mismatched: one ModelError line naming the file, never a
+traceback (or click's bare "Aborted." for the EOFError of an empty weights file)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+from test_delan import reacher_data
+
+from sysid.errors import ModelError
+from sysid.identifiers import load_model, make_identifier, model_types
+
+
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory, reacher):
+    """``{name: folder}`` of a DeLaN, a feed-forward net and a linear model fitted for the reacher."""
+    root = tmp_path_factory.mktemp("models")
+    data = reacher_data(reacher, 200, np.random.default_rng(0))
+    return {name: make_identifier(name, reacher, epochs=1).fit(data).save(root / name)
+            for name in ("delan", "ffnn", "lr")}
+
+
+@pytest.fixture
+def folder(saved, tmp_path):
+    """A fresh copy of a saved model folder, to damage."""
+    def copy(name: str):
+        return shutil.copytree(saved[name], tmp_path / name)
+    return copy
+
+
+def _edit_config(path, **changes):
+    meta = json.loads((path / "config.json").read_text())
+    for key, value in changes.items():
+        if key in ("type", "passive"):
+            meta[key] = value
+        else:
+            meta["config"][key] = value
+    (path / "config.json").write_text(json.dumps(meta))
+
+
+def _refused(path, *fragments):
+    with pytest.raises(ModelError) as info:
+        load_model(path)
+    text = str(info.value)
+    assert "\n" not in text, text
+    for fragment in fragments:
+        assert fragment in text, text
+    return text
+
+
+def test_intact_folders_load(saved):
+    for path in saved.values():
+        assert load_model(path).name in saved
+
+
+@pytest.mark.parametrize("name", ["delan", "ffnn"])
+def test_truncated_weights(folder, name):
+    path = folder(name)
+    weights = path / "weights.pt"
+    weights.write_bytes(weights.read_bytes()[: weights.stat().st_size // 2])
+    _refused(path, str(weights), "not a readable weights file")
+
+
+@pytest.mark.parametrize("name", ["delan", "ffnn"])
+def test_empty_weights(folder, name):
+    path = folder(name)
+    (path / "weights.pt").write_bytes(b"")
+    _refused(path, str(path / "weights.pt"))
+
+
+@pytest.mark.parametrize("name", ["delan", "ffnn"])
+def test_edited_hidden_size(folder, name):
+    path = folder(name)
+    _edit_config(path, hidden=[32, 64])
+    _refused(path, str(path / "weights.pt"), "does not fit", "config.json")
+
+
+@pytest.mark.parametrize("name", ["delan", "ffnn"])
+def test_float16_dtype(folder, name):
+    path = folder(name)
+    _edit_config(path, dtype="float16")
+    _refused(path, str(path / "config.json"), "dtype 'float16'")
+
+
+@pytest.mark.parametrize("name", ["delan", "ffnn"])
+def test_malformed_option_values(folder, name):
+    path = folder(name)
+    _edit_config(path, hidden="wide")
+    _refused(path, str(path / "config.json"))
+
+
+@pytest.mark.parametrize("into, source", [("delan", "ffnn"), ("ffnn", "delan")])
+def test_another_models_weights(folder, saved, into, source):
+    path = folder(into)
+    shutil.copyfile(saved[source] / "weights.pt", path / "weights.pt")
+    _refused(path, str(path / "weights.pt"), "another model's weights")
+
+
+def test_another_model_type_in_config(folder):
+    path = folder("ffnn")
+    _edit_config(path, type="delan")  # the feed-forward folder now claims to hold a DeLaN
+    _refused(path, str(path / "weights.pt"))
+
+
+def test_corrupt_linear_parameters(folder):
+    path = folder("lr")
+    (path / "parameters.npz").write_bytes(b"PK\x03\x04 not a zip")
+    _refused(path, str(path / "config.json"), "cannot rebuild the lr model")
+
+
+@pytest.mark.parametrize("bad", ["no-such-model", ["delan"], None, 3])
+def test_unknown_model_type(folder, bad):
+    path = folder("lr")
+    _edit_config(path, type=bad)
+    _refused(path, str(path / "config.json"), "unknown or missing model type")
+
+
+def test_bad_passive_list(folder):
+    path = folder("lr")
+    _edit_config(path, passive="shoulder")
+    _refused(path, str(path / "config.json"), "'passive'")
+
+
+def test_model_types_are_known_without_importing_them():
+    assert {"delan", "ffnn", "lr", "exact"} <= set(model_types())
