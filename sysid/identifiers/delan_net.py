@@ -29,9 +29,9 @@ terms reach the parameters' gradients through reverse passes written out by hand
 with their Jacobians (:mod:`sysid.identifiers.jacobian_mlp`) and for the Euler-Lagrange terms
 (:mod:`sysid.identifiers.euler_lagrange`, computed component-major, samples last), run as one autograd node
 per call. Both are checked against plain autograd (``tests/test_delan_net_grads.py``). Why: a training step
-(reacher, batch 512) runs about 100 kernels instead of about 260 under autograd, in 0.7x the time of the
-autograd version of the same maths; ``benchmarks/bench_training_speed.py`` prints it against the
-feed-forward net. The price: gradients are first order only (no double backward, no ``torch.func``
+launches far fewer kernels than under autograd and takes less time (figures:
+``benchmarks/results/delan_defaults.md``; ``benchmarks/bench_training_speed.py`` prints the current cost
+against the feed-forward net). The price: gradients are first order only (no double backward, no ``torch.func``
 transforms through the net), ``qd`` and ``qdd`` are data (no gradients with respect to them), and the
 sample-major outputs are views of component-major tensors (read them; do not modify them in place).
 """

@@ -30,8 +30,7 @@ from torch import nn
 from sysid.errors import ModelError, ShapeError
 from sysid.identifiers.base import Identifier, Model
 from sysid.identifiers.registry import TORCH_DEFAULTS
-from sysid.identifiers.training import (LossFn, TrainConfig, resolve_device, save_atomic, seed_everything,
-                                        train)
+from sysid.identifiers.training import LossFn, TrainConfig, resolve_device, save_atomic, seed_everything, train
 
 if TYPE_CHECKING:
     from sysid.data import Dataset

@@ -52,8 +52,8 @@ class TrainConfig:
         progress: show a rich progress bar with the losses.
         device: ``"cpu"``, ``"cuda"``, ``"cuda:1"`` ...
         threads: CPU threads torch uses while training (restored afterwards); ``None`` leaves torch's
-            setting. Default 1: the nets are small, a second thread gains ~5 % on an idle 2-core machine and
-            loses many-fold when the cores are shared.
+            setting. Default 1: the nets are small, and a shared machine's cores are better left to other work
+            (``benchmarks/results/delan_defaults.md``).
     """
 
     epochs: int = TRAIN_DEFAULTS["epochs"]
