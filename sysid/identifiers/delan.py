@@ -311,16 +311,11 @@ class DeLaN(TorchIdentifier):
             cosine decay to 3e-5, one thread).
         validation (float): fraction of trajectories held out for early stopping (``0``: none).
         dtype (str): ``float32`` (fast) or ``float64``.
-
-    Raises:
-        ModelError: an unknown option or a bad training option (``epochs < 1``, ...).
     """
 
     name = "delan"
     defaults = DELAN_DEFAULTS
     model_cls = DeLaNModel
-    #: the option names it takes (the registry drops others).
-    options = frozenset(DELAN_DEFAULTS)
 
     def resolve_config(self) -> dict[str, Any]:
         return resolve_config(self.robot, super().resolve_config())

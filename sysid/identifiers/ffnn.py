@@ -100,16 +100,11 @@ class FeedForward(TorchIdentifier):
     Options (defaults in :data:`FFNN_DEFAULTS`): ``hidden`` (widths), ``activation`` (``relu``, ``tanh``,
     ``softplus``, ``elu``), ``angle_features`` (revolute angles as ``(cos q, sin q)``), and the training
     options of every torch identifier (as for :class:`~sysid.identifiers.delan.DeLaN`).
-
-    Raises:
-        ModelError: an unknown option or a bad training option (``epochs < 1``, ...).
     """
 
     name = "ffnn"
     defaults = FFNN_DEFAULTS
     model_cls = FeedForwardModel
-    #: the option names it takes (the registry drops others).
-    options = frozenset(FFNN_DEFAULTS)
 
     def prepare(self, model: FeedForwardModel, train_set: Dataset, data: Mapping[str, torch.Tensor]) -> None:
         """Standardization of the net's input ``x`` and output ``u`` by the training data's mean and standard

@@ -63,33 +63,31 @@ class IdentifierEntry:
         return getattr(importlib.import_module(f"sysid.identifiers.{self.module}"), self.cls)
 
 
-def _entries(*entries: IdentifierEntry) -> dict[str, IdentifierEntry]:
-    return {e.name: e for e in entries}
+def _family(module: str, cls: str, model_type: str,
+            *variants: tuple[str, Mapping[str, Any], str]) -> list[IdentifierEntry]:
+    """The entries of one class: ``(name, preset, description)`` per variant."""
+    return [IdentifierEntry(name, module, cls, model_type, preset, text) for name, preset, text in variants]
 
 
 #: every identifier name, in listing order.
-IDENTIFIERS: dict[str, IdentifierEntry] = _entries(
-    IdentifierEntry("delan", "delan", "DeLaN", "delan", {}, "DeLaN; on underactuated robots the principled mode"),
-    IdentifierEntry("delan-free", "delan", "DeLaN", "delan", {"mode": "free"},
-                    "DeLaN trained on tau with zeros for passive joints"),
-    IdentifierEntry("delan-zero", "delan", "DeLaN", "delan", {"mode": "passive_zero"},
-                    "DeLaN with passive tau set to 0 (paper)"),
-    IdentifierEntry("delan-projected", "delan", "DeLaN", "delan", {"mode": "projected"},
-                    "DeLaN with u = (B^T B)^-1 B^T tau (paper eq. 16)"),
-    IdentifierEntry("delan-principled", "delan", "DeLaN", "delan", {"mode": "principled"},
-                    "DeLaN trained on u through B and the forward model"),
-    IdentifierEntry("ffnn", "ffnn", "FeedForward", "ffnn", {},
-                    "feed-forward net (q, qd, qdd) -> u, the paper's baseline"),
-    IdentifierEntry("ffnn-angles", "ffnn", "FeedForward", "ffnn", {"angle_features": True},
-                    "feed-forward net with revolute angles fed as (cos, sin), like DeLaN's input"),
-    IdentifierEntry("lr", "linear", "LinearRegression", "lr", {"method": "ols"},
-                    "least squares on Pinocchio's regressor (base parameters)"),
-    IdentifierEntry("lr-ridge", "linear", "LinearRegression", "lr", {"method": "ridge"},
-                    "ridge least squares on the regressor"),
-    IdentifierEntry("lr-consistent", "linear", "LinearRegression", "lr", {"method": "consistent"},
-                    "physically consistent least squares (pseudo-inertia LMI)"),
-    IdentifierEntry("exact", "exact", "Exact", "exact", {}, "the robot's exact model (a reference, not an identifier)"),
-)
+IDENTIFIERS: dict[str, IdentifierEntry] = {e.name: e for e in [
+    *_family("delan", "DeLaN", "delan",
+             ("delan", {}, "DeLaN; on underactuated robots the principled mode"),
+             ("delan-free", {"mode": "free"}, "DeLaN trained on tau with zeros for passive joints"),
+             ("delan-zero", {"mode": "passive_zero"}, "DeLaN with passive tau set to 0 (paper)"),
+             ("delan-projected", {"mode": "projected"}, "DeLaN with u = (B^T B)^-1 B^T tau (paper eq. 16)"),
+             ("delan-principled", {"mode": "principled"}, "DeLaN trained on u through B and the forward model")),
+    *_family("ffnn", "FeedForward", "ffnn",
+             ("ffnn", {}, "feed-forward net (q, qd, qdd) -> u, the paper's baseline"),
+             ("ffnn-angles", {"angle_features": True},
+              "feed-forward net with revolute angles fed as (cos, sin), like DeLaN's input")),
+    *_family("linear", "LinearRegression", "lr",
+             ("lr", {"method": "ols"}, "least squares on Pinocchio's regressor (base parameters)"),
+             ("lr-ridge", {"method": "ridge"}, "ridge least squares on the regressor"),
+             ("lr-consistent", {"method": "consistent"}, "physically consistent least squares (pseudo-inertia LMI)")),
+    *_family("exact", "Exact", "exact",
+             ("exact", {}, "the robot's exact model (a reference, not an identifier)")),
+]}
 
 
 def identifier_names() -> list[str]:

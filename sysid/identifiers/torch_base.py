@@ -139,7 +139,7 @@ def split_validation(dataset: Dataset, fraction: float, seed: int) -> tuple[Data
 class TorchIdentifier(Identifier):
     """An identifier that trains a :class:`TorchModel` by mini-batch Adam (see the module docstring).
 
-    The options are the class's :attr:`defaults` (which include
+    The options are the keys of the class's :attr:`defaults` (which include
     :data:`~sysid.identifiers.registry.TORCH_DEFAULTS`); the training ones are checked when the identifier is
     made (``epochs >= 1``, ``lr > 0``, ...), before any work.
 
@@ -147,10 +147,15 @@ class TorchIdentifier(Identifier):
         ModelError: an unknown option or a bad training option.
     """
 
-    #: every option the identifier takes, with its default.
+    #: every option the identifier takes, with its default (a subclass's :attr:`options` are its keys).
     defaults: ClassVar[Mapping[str, Any]] = TORCH_DEFAULTS
+    options: ClassVar[frozenset[str] | None] = frozenset(TORCH_DEFAULTS)
     #: the model class it fits.
     model_cls: ClassVar[type[TorchModel]]
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        cls.options = frozenset(cls.defaults)
 
     def __init__(self, robot: Robot, **config: Any):
         super().__init__(robot, **config)
