@@ -107,6 +107,8 @@ def test_defaults_are_the_identifiers_defaults():
     ("lr", float("nan"), "lr must be a finite number > 0"),
     ("weight_decay", -1.0, "weight_decay must be a finite number >= 0"),
     ("seed", "x", "seed must be an integer"),
+    ("dtype", "float16", "unknown dtype 'float16'"),
+    ("validation", 1.5, "validation must be a fraction"),
 ])
 def test_bad_options_are_refused_when_the_identifier_is_made(reacher, option, value, message):
     """``epochs`` 0 or negative (and other bad training options): one line, before any data is touched."""
@@ -117,8 +119,9 @@ def test_bad_options_are_refused_when_the_identifier_is_made(reacher, option, va
         with pytest.raises(ModelError, match=message.replace("(", r"\(")) as info:
             make()
         assert "\n" not in str(info.value)
-    with pytest.raises(ModelError, match=message):
-        TrainConfig(**{option: value})
+    if option in TrainConfig.__dataclass_fields__:
+        with pytest.raises(ModelError, match=message):
+            TrainConfig(**{option: value})
 
 
 def test_bad_input():

@@ -159,7 +159,13 @@ class TorchIdentifier(Identifier):
 
     def __init__(self, robot: Robot, **config: Any):
         super().__init__(robot, **config)
-        TrainConfig.from_options({**self.defaults, **config})
+        cfg = {**self.defaults, **config}
+        TrainConfig.from_options(cfg)
+        if cfg["dtype"] not in DTYPES:
+            raise ModelError(f"unknown dtype {cfg['dtype']!r}; choose float32 or float64")
+        fraction = cfg["validation"]
+        if not isinstance(fraction, (int, float)) or isinstance(fraction, bool) or not 0 <= fraction < 1:
+            raise ModelError(f"validation must be a fraction in [0, 1), got {fraction!r}")
 
     def resolve_config(self) -> dict[str, Any]:
         """The options the model is fitted with: :attr:`defaults` with the caller's over them, ``hidden`` as
