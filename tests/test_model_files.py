@@ -68,7 +68,7 @@ def test_truncated_weights(folder, name):
 def test_empty_weights(folder, name):
     path = folder(name)
     (path / "weights.pt").write_bytes(b"")
-    _refused(path, str(path / "weights.pt"))
+    _refused(path, str(path / "weights.pt"), "is empty")
 
 
 @pytest.mark.parametrize("name", ["delan", "ffnn"])

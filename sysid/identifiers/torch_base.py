@@ -102,6 +102,8 @@ class TorchModel(Model):
         path = Path(directory) / "weights.pt"
         if not path.is_file():
             raise ModelError(f"no weights.pt in {directory}")
+        if path.stat().st_size == 0:
+            raise ModelError(f"{path} is empty (an interrupted save?)")
         model = cls(robot, config)
         try:
             state = torch.load(path, map_location=model.device, weights_only=True)
