@@ -18,21 +18,11 @@ if TYPE_CHECKING:
     from sysid.identifiers import Model
     from sysid.robot import Robot
 
-__all__ = ["OK", "NOT_AVAILABLE", "integrate", "difference", "call", "failure", "subsample", "joint_names_u",
+__all__ = ["OK", "NOT_AVAILABLE", "call", "failure", "subsample", "joint_names_u",
            "trajectory_slices", "reference_model", "check_inputs", "simulate"]
 
 OK = "ok"
 NOT_AVAILABLE = "not available"
-
-
-def integrate(robot: Any, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``q ⊕ v``: :meth:`sysid.Robot.integrate` (configurations ``(..., nq)`` moved by ``(..., nv)``)."""
-    return robot.integrate(q, v)
-
-
-def difference(robot: Any, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
-    """``q1 ⊖ q0``: :meth:`sysid.Robot.difference` (tangent vectors ``(..., nv)`` from ``q0`` to ``q1``)."""
-    return robot.difference(q0, q1)
 
 
 def call(fn: Callable[..., np.ndarray] | None, *args: Any) -> tuple[np.ndarray | None, str]:

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from sysid.diagnostics._common import call, integrate, subsample
+from sysid.diagnostics._common import call, subsample
 
 if TYPE_CHECKING:
     from sysid.data import Dataset
@@ -36,7 +36,7 @@ def sample_positions(robot: Robot, n: int, seed: int = 0, data_q: np.ndarray | N
     rng = np.random.default_rng(seed)
     if robot.nq != robot.nv:
         v = rng.uniform(-np.pi, np.pi, size=(n, robot.nv))
-        return integrate(robot, np.broadcast_to(robot.neutral(), (n, robot.nq)), v)
+        return robot.integrate(np.broadcast_to(robot.neutral(), (n, robot.nq)), v)
     if data_q is not None and len(data_q):
         dlo, dhi = data_q.min(axis=0), data_q.max(axis=0)
     else:

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from sysid.diagnostics._common import NOT_AVAILABLE, OK, difference, simulate, trajectory_slices
+from sysid.diagnostics._common import NOT_AVAILABLE, OK, simulate, trajectory_slices
 from sysid.errors import NotAvailable
 
 if TYPE_CHECKING:
@@ -84,7 +84,7 @@ def rollout_error(model: Model, dataset: Dataset, robot: Robot, substeps: int = 
             live = alive[:n, b]
             err = np.full(n, np.nan)
             if live.any():
-                err[live] = np.linalg.norm(difference(robot, q_all[idx][live], qs[:n][live, b]), axis=-1)
+                err[live] = np.linalg.norm(robot.difference(q_all[idx][live], qs[:n][live, b]), axis=-1)
             st = status[b] if not live.all() else OK  # what happened past this trajectory's end does not count
             frames[tid] = pd.DataFrame({"model": model.name, "traj": tid, "t": t_all[idx] - t_all[idx[0]],
                                         "error": err, "status": st})

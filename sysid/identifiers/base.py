@@ -25,7 +25,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
-import pinocchio as pin
 
 from sysid._io import json_default, read_json_object
 from sysid.errors import ModelError, NotAvailable
@@ -44,13 +43,6 @@ QUANTITIES = ("tau", "mass_matrix", "coriolis", "coriolis_matrix", "gravity", "f
 
 #: finite-difference displacement along qd (in configuration units, rad or m) of the default ``dH/dt``.
 FD_STEP = 1e-5
-
-
-def _displace(robot: Robot, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``q ⊕ v`` for ``(N, nq)`` positions and ``(N, nv)`` tangent vectors (a plain sum when nq == nv)."""
-    if robot.nq == robot.nv:
-        return q + v
-    return np.array([pin.integrate(robot.model, a, b) for a, b in zip(q, v)]).reshape(q.shape)
 
 
 @dataclass
@@ -138,8 +130,8 @@ class Model(ABC):
         qd = np.asarray(qd, dtype=float)
         speed = np.linalg.norm(qd, axis=-1)
         d = np.divide(qd, speed[:, None], out=np.zeros_like(qd), where=speed[:, None] > 0)
-        Hp = np.asarray(self.mass_matrix(_displace(self.robot, q, FD_STEP * d)), dtype=float)
-        Hm = np.asarray(self.mass_matrix(_displace(self.robot, q, -FD_STEP * d)), dtype=float)
+        Hp = np.asarray(self.mass_matrix(self.robot.integrate(q, FD_STEP * d)), dtype=float)
+        Hm = np.asarray(self.mass_matrix(self.robot.integrate(q, -FD_STEP * d)), dtype=float)
         return (Hp - Hm) * (speed / (2.0 * FD_STEP))[:, None, None]
 
     def coriolis(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
