@@ -1,0 +1,490 @@
+"""Measured signals to identification data: uniform time, automatic low-pass cutoff, derivatives, rest.
+
+:func:`process_signals` runs the whole chain on one trajectory; each step is public on its own.
+
+1. **Uniform time** (:func:`resample_uniform`). The stamps must increase strictly (a duplicated or decreasing
+   stamp is a :class:`~sysid.errors.DatasetError` naming its index). Unless given, the new rate is
+   ``f_s = 1 / median(diff(t))`` (to 10 significant digits), robust to the odd late sample of a jittery
+   log, and the grid is
+   ``t_0 + k / f_s`` up to the last stamp. Stamps already uniform to ``1e-6`` relative are kept as they are.
+   Otherwise every signal is interpolated by a cubic spline through its samples (``scipy.interpolate``,
+   not-a-knot ends): exact for polynomials up to degree 3 and, for a smooth signal, an error bounded by
+   ``(5/384) h^4 max|x''''|`` with ``h`` the largest stamp step (linear interpolation: ``h^2 max|x''| / 8``).
+   White sensor noise stays white noise of about the same variance. Resampling *down* aliases the noise: keep
+   the log's own rate here and reduce it with ``decimate`` after filtering.
+2. **Cutoff** (:func:`auto_cutoff`), unless given. Per joint, the positions are detrended (straight line),
+   weighted by a Kaiser window (``beta = 14``, side lobes below -100 dB so the motion's leakage does not
+   mask the noise floor) and their periodogram ``P(f)`` is taken over the whole record. The noise floor
+   ``N`` is the mean of ``P`` over the upper half of the Nyquist band ``[f_s/4, f_s/2]`` (the noise power
+   per hertz). ``P`` is smoothed over third-octave bands (``S(f)`` = mean of ``P`` over
+   ``[f 2^-1/6, f 2^1/6]``, at least one bin): white noise averages out, and so does a line spectrum such as
+   the quantization error of a periodic motion, while the motion's lines (few, at low frequency) stay
+   sharp. The motion is where ``S > snr * N`` (``snr = 100``, 20 dB: a periodogram bin of white noise
+   exceeds this with probability ``e^-100``; a component this close to the noise is not worth the noise a
+   wider band lets in). The motion's band edge ``f_j`` is the frequency below which all but ``energy =
+   1e-4`` of the motion's velocity power ``sum (2 pi f)^2 P(f)`` lies (the RMS velocity beyond it is at
+   most 1 % of the whole): a precise encoder also sees small vibrations well above its noise floor, up to
+   hundreds of hertz on a real arm, which carry next to none of the motion. One cutoff serves all joints (the
+   regressor couples them):
+   ``f_c = margin * max_j f_j`` (``margin = 3``: the zero-phase order-4 Butterworth's gain at ``f_c / 3``
+   is ``1 - 1.5e-4``), never above ``f_s / 5`` (sysid's former fixed default, used as is when no joint
+   rises above its noise floor or the motion reaches into the band the floor was read from).
+   Given the excitation's highest frequency (``band=``, e.g. ``H * f_0`` of a Fourier excitation),
+   ``f_c = margin * band`` instead.
+3. **Filter and differentiate** (:func:`lowpass`, :func:`estimate_derivatives`). Each signal is padded at
+   both ends by cubic extrapolation of its last ``1/f_c`` seconds (over ``3/f_c`` seconds), filtered by a
+   zero-phase Butterworth filter (``scipy.signal.butter`` in second-order sections + ``sosfiltfilt``,
+   order ``2 * order`` in effect) and cut back; ``qd``, ``qdd`` are second-order central differences
+   (``numpy.gradient``) of the filtered positions. Recorded ``qd``/``qdd`` go through the same filter as
+   ``q``. The torque goes through the same zero-phase Butterworth filter ("parallel filtering": no phase
+   shift between the regressor ``Y(q, qd, qdd)`` and the torque), at the larger of ``f_c`` and the cutoff
+   the same rule reads from the torque's own spectrum: the torque is nonlinear in ``q`` (``sin q`` in
+   gravity, products in Coriolis terms), so its band reaches higher than the positions'; the regressor
+   computed from the filtered ``q`` keeps those harmonics, so must the torque. (``tau_cutoff="same"`` uses
+   ``f_c`` itself; on the UR5 noisy benchmark it is the less accurate choice.)
+4. **Decimation** (optional): every ``d``-th sample after filtering; ``f_c`` must stay below the new Nyquist
+   frequency ``f_s / (2 d)``.
+5. **Rest** (:func:`rest_segments`): runs of at least ``min_duration`` seconds where every joint's speed is
+   below ``speed``; kept (``rest="keep"``, default) or dropped (``rest="trim"``; a Coulomb friction term is
+   undefined at zero speed). Trimming leaves gaps in ``t``; the stamps keep their values.
+
+Positions must be in velocity coordinates (a continuous joint's angle unwrapped), so that their difference
+quotient is the velocity.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sysid.errors import DatasetError
+
+__all__ = ["SignalResult", "process_signals", "resample_uniform", "auto_cutoff", "lowpass",
+           "estimate_derivatives", "rest_segments", "check_time"]
+
+_UNIFORM_RTOL = 1e-6
+_KAISER_BETA = 14.0
+_BAND_RATIO = 2.0 ** (1.0 / 6.0)     # a third-octave band, centred
+
+
+@dataclass(frozen=True)
+class SignalResult:
+    """The output of :func:`process_signals`, on the final (uniform, filtered, decimated) grid.
+
+    Attributes:
+        t: ``(T,)`` time [s] (with gaps where rest was trimmed).
+        q: ``(T, n)`` filtered positions.
+        qd: ``(T, n)`` velocities (estimated, or the recorded ones filtered); ``None`` if neither.
+        qdd: ``(T, n)`` accelerations, likewise.
+        tau: ``(T, m)`` filtered torques/forces, or ``None`` if none were given.
+        info: every choice made (see :func:`process_signals`); JSON-serializable.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray | None
+    qdd: np.ndarray | None
+    tau: np.ndarray | None
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+# ---------------------------------------------------------------------------------------------- time
+def check_time(t: np.ndarray) -> np.ndarray:
+    """``t`` as a float ``(T,)`` array, or a :class:`DatasetError` if it is not finite and strictly increasing."""
+    t = np.asarray(t, dtype=float)
+    if t.ndim != 1 or len(t) < 2:
+        raise DatasetError(f"time stamps must be a 1-D array of at least 2 samples, got shape {t.shape}")
+    bad = np.flatnonzero(~np.isfinite(t))
+    if len(bad):
+        raise DatasetError(f"time stamp {bad[0]} is {t[bad[0]]} (not finite)")
+    steps = np.diff(t)
+    bad = np.flatnonzero(steps <= 0)
+    if len(bad):
+        i = int(bad[0]) + 1
+        what = "duplicates" if steps[i - 1] == 0 else "goes back from"
+        raise DatasetError(f"time stamps must increase: sample {i} (t = {t[i]:.9g} s) {what} "
+                           f"sample {i - 1} (t = {t[i - 1]:.9g} s)")
+    return t
+
+
+def _as_2d(x: np.ndarray, T: int, name: str) -> np.ndarray:
+    x = np.asarray(x, dtype=float)
+    if x.ndim == 1:
+        x = x[:, None]
+    if x.ndim != 2 or x.shape[0] != T:
+        raise DatasetError(f"{name} has shape {x.shape}, expected ({T}, n) to match {T} time stamps")
+    bad = np.argwhere(~np.isfinite(x))
+    if len(bad):
+        raise DatasetError(f"{name} is {x[tuple(bad[0])]} at sample {bad[0][0]}, column {bad[0][1]} (not finite)")
+    return x
+
+
+def resample_uniform(t: np.ndarray, *signals: np.ndarray | None, rate: float | None = None,
+                     method: str = "cubic") -> tuple[np.ndarray, list[np.ndarray | None], dict[str, Any]]:
+    """Put signals sampled at increasing, possibly jittery stamps onto a uniform time grid.
+
+    Args:
+        t: ``(T,)`` strictly increasing time stamps [s].
+        *signals: ``(T,)`` or ``(T, n)`` arrays sampled at ``t``; ``None`` passes through as ``None``.
+        rate: new sample rate [Hz]; ``None``: ``1 / median(diff(t))`` to 10 significant digits.
+        method: ``"cubic"`` (cubic spline, not-a-knot) or ``"linear"``.
+
+    Returns:
+        ``(t_u, resampled, info)``: ``t_u = t_0 + k / rate`` for ``k = 0 .. floor((t_{T-1} - t_0) rate)``,
+        the signals at ``t_u`` (each ``(T_u, n)``; unchanged if ``t`` was already uniform at ``rate``), and
+        ``info = {"method", "rate", "rate_from", "samples_in", "samples", "step_median", "step_min",
+        "step_max"}`` (steps in seconds; ``method`` is ``"none"`` when nothing was interpolated).
+
+    Raises:
+        DatasetError: bad stamps (not increasing, duplicated, non-finite), a bad rate or method,
+            signals whose length differs from ``t``'s.
+    """
+    from scipy.interpolate import interp1d, make_interp_spline
+
+    t = check_time(t)
+    if method not in ("cubic", "linear"):
+        raise DatasetError(f"unknown resampling method {method!r}; use 'cubic' or 'linear'")
+    T = len(t)
+    sigs = [None if s is None else _as_2d(s, T, f"signal {i}") for i, s in enumerate(signals)]
+    steps = np.diff(t)
+    median = float(np.median(steps))
+    if rate is None:
+        rate_from, rate = "median step", float(f"{1.0 / median:.10g}")   # 1 / 0.01000...02 is 100 Hz
+    else:
+        if isinstance(rate, bool) or not (np.isfinite(rate) and rate > 0):
+            raise DatasetError(f"rate must be a positive number of Hz, got {rate!r}")
+        rate_from, rate = "given", float(rate)
+    info: dict[str, Any] = {"rate": rate, "rate_from": rate_from, "samples_in": T, "step_median": median,
+                            "step_min": float(steps.min()), "step_max": float(steps.max())}
+    if np.allclose(steps, 1.0 / rate, rtol=_UNIFORM_RTOL, atol=0.0):
+        return t, sigs, {**info, "method": "none", "samples": T}
+    n = math.floor((t[-1] - t[0]) * rate * (1 + 1e-12)) + 1
+    if n < 2:
+        raise DatasetError(f"a {t[-1] - t[0]:.6g} s record at {rate:g} Hz has fewer than 2 samples")
+    t_u = t[0] + np.arange(n) / rate
+    t_u[-1] = min(t_u[-1], t[-1])
+    out: list[np.ndarray | None] = []
+    for s in sigs:
+        if s is None:
+            out.append(None)
+        elif method == "cubic" and T >= 4:
+            out.append(make_interp_spline(t, s, k=3, axis=0)(t_u))
+        else:
+            out.append(interp1d(t, s, axis=0, assume_sorted=True)(t_u))
+    return t_u, out, {**info, "method": method if T >= 4 else "linear", "samples": n}
+
+
+# ---------------------------------------------------------------------------------------------- cutoff
+def _band_mean(f: np.ndarray, P: np.ndarray, ratio: float) -> np.ndarray:
+    """``P`` averaged over the band ``[f / ratio, f * ratio]`` around each frequency ``f`` (at least one bin)."""
+    c = np.concatenate([[0.0], np.cumsum(P)])
+    lo = np.searchsorted(f, f / ratio, side="left")
+    hi = np.maximum(np.searchsorted(f, f * ratio, side="right"), lo + 1)
+    return (c[hi] - c[lo]) / (hi - lo)
+
+
+def _density(x: np.ndarray, rate: float, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One-sided power spectral density of ``x`` (T,) after a linear detrend and the window ``w`` (T,).
+
+    ``P(f_k) = c |sum_i w_i x_i e^{-2 pi i k / N}|^2 / (f_s sum_i w_i^2)``, ``c = 2`` but at 0 and Nyquist;
+    zero-padded to a fast FFT length ``N >= T`` (a finer grid of the same spectrum).
+    """
+    from scipy.fft import next_fast_len, rfft, rfftfreq
+
+    T = len(x)
+    s = np.arange(T, dtype=float) - 0.5 * (T - 1)
+    x = x - x.mean() - s * (s @ x) / (s @ s)
+    n = next_fast_len(T, real=True)
+    P = np.abs(rfft(x * w, n=n)) ** 2 / (rate * (w @ w))
+    P[1:n // 2 + (n % 2)] *= 2.0
+    return rfftfreq(n, 1.0 / rate), P
+
+
+def _band_edge(x: np.ndarray, rate: float, w: np.ndarray, snr: float, energy: float
+               ) -> tuple[float | None, float | None, float]:
+    """``(f_j, highest frequency above the floor, floor)`` of one joint's positions ``x`` (T,) (module step 2)."""
+    f, P = _density(x, rate, w)
+    floor = float(np.mean(P[f >= rate / 4]))
+    if not floor > 0:                                     # an exactly constant joint: nothing to read
+        return None, None, floor
+    above = (_band_mean(f, P, _BAND_RATIO) > snr * floor) & (f > 0)
+    if not above.any():
+        return None, None, floor
+    power = np.cumsum(np.where(above, P * f ** 2, 0.0))  # the velocity's, above the noise
+    k = min(int(np.searchsorted(power, (1.0 - energy) * power[-1])), len(f) - 1)
+    return float(f[k]), float(f[np.flatnonzero(above)[-1]]), floor
+
+
+def auto_cutoff(q: np.ndarray, rate: float, *, snr: float = 100.0, margin: float = 3.0, energy: float = 1e-4,
+                band: float | None = None) -> tuple[float, dict[str, Any]]:
+    """The low-pass cutoff the positions call for: ``margin`` times the band edge of their motion.
+
+    The rule (see the module docstring, step 2): per joint, among the frequencies where the
+    third-octave-smoothed periodogram stands ``snr`` times above the noise floor (the mean level of
+    ``[f_s/4, f_s/2]``), ``f_j`` is the one below which all but ``energy`` of their velocity power
+    ``sum (2 pi f)^2 P(f)`` lies;
+    ``f_c = min(margin * max_j f_j, f_s / 5)``; ``f_s / 5`` also when no joint rises above its floor or the
+    motion reaches ``f_s / 4``. With ``band`` (the excitation's known highest frequency [Hz]) the spectrum
+    is not read: ``f_c = margin * band``.
+
+    Args:
+        q: ``(T, n)`` positions on a uniform grid.
+        rate: sample rate ``f_s`` [Hz].
+        snr: how far above the noise floor (power ratio) the motion must stand.
+        margin: cutoff over band edge.
+        energy: the fraction of the velocity power above the noise floor allowed beyond the band edge.
+        band: known highest frequency of the motion [Hz], or ``None``.
+
+    Returns:
+        ``(cutoff_hz, info)`` with ``info = {"rule", "how", "band_hz", "per_joint_band_hz",
+        "per_joint_top_hz", "noise_floor", "snr", "margin", "energy", "cap_hz"}`` (``per_joint_band_hz[j]``
+        is ``f_j``, ``per_joint_top_hz[j]`` the highest frequency above the floor, both ``None`` for a joint
+        without motion above its floor; ``noise_floor`` is in units^2/Hz).
+
+    Raises:
+        DatasetError: bad ``rate``, ``snr``, ``margin`` or ``band``, or fewer than 16 samples.
+    """
+    from scipy.signal.windows import kaiser
+
+    if not (np.isfinite(rate) and rate > 0):
+        raise DatasetError(f"rate must be a positive number of Hz, got {rate!r}")
+    if not (snr > 1 and margin >= 1 and 0 <= energy < 1):
+        raise DatasetError(f"auto_cutoff needs snr > 1, margin >= 1 and 0 <= energy < 1, got snr={snr!r}, "
+                           f"margin={margin!r}, energy={energy!r}")
+    cap = rate / 5.0
+    base = {"rule": "spectrum", "snr": float(snr), "margin": float(margin), "energy": float(energy), "cap_hz": cap}
+    if band is not None:
+        if not (np.isfinite(band) and band > 0):
+            raise DatasetError(f"band must be a positive number of Hz, got {band!r}")
+        fc = margin * float(band)
+        return fc, {**base, "rule": "known band", "how": f"{margin:g} x the given band {band:g} Hz",
+                    "band_hz": float(band)}
+    q = np.asarray(q, dtype=float)
+    q = q[:, None] if q.ndim == 1 else q
+    if q.shape[0] < 16:
+        raise DatasetError(f"{q.shape[0]} samples are too few to read a spectrum from (need 16)")
+    w = kaiser(q.shape[0], _KAISER_BETA, sym=False)
+    edges, tops, floors = zip(*(_band_edge(np.ascontiguousarray(q[:, j]), rate, w, snr, energy)
+                                for j in range(q.shape[1])))
+    edges, tops, floors = list(edges), list(tops), list(floors)
+    seen = [e for e in edges if e is not None]
+    info = {**base, "per_joint_band_hz": edges, "per_joint_top_hz": tops, "noise_floor": floors}
+    if not seen:
+        return cap, {**info, "band_hz": None, "how": "no joint's motion rises above its noise floor: f_s/5"}
+    edge = max(seen)
+    if edge >= rate / 4:
+        return cap, {**info, "band_hz": edge, "how": "motion reaches the noise-floor band f_s/4: f_s/5"}
+    fc = margin * edge
+    if fc > cap:
+        return cap, {**info, "band_hz": edge, "how": f"{margin:g} x band edge {edge:.4g} Hz, capped at f_s/5"}
+    return fc, {**info, "band_hz": edge, "how": f"{margin:g} x band edge {edge:.4g} Hz"}
+
+
+# ---------------------------------------------------------------------------------------------- filtering
+def _check_cutoff(rate: float, cutoff_hz: float) -> None:
+    nyq = 0.5 * rate
+    if not (0 < cutoff_hz < nyq):
+        raise DatasetError(f"cutoff {cutoff_hz:g} Hz must lie in (0, {nyq:g}) Hz, the Nyquist range at {rate:g} Hz "
+                           f"(sample rate too low for the cutoff)")
+
+
+def lowpass(z: np.ndarray, rate: float, cutoff_hz: float, order: int = 4) -> np.ndarray:
+    """Zero-phase Butterworth low-pass, ends padded by cubic extrapolation (module docstring, step 3).
+
+    Args:
+        z: ``(T, ...)`` signal sampled at ``rate``.
+        rate: sample rate ``f_s`` [Hz].
+        cutoff_hz: cutoff, ``0 < cutoff_hz < f_s / 2`` [Hz].
+        order: Butterworth order (the zero-phase filter has twice this order).
+
+    Returns:
+        The filtered signal, same shape as ``z``.
+
+    Raises:
+        DatasetError: cutoff at or above the Nyquist frequency, or fewer than 4 samples.
+    """
+    from scipy.signal import butter, sosfiltfilt
+
+    z = np.asarray(z, dtype=float)
+    _check_cutoff(rate, cutoff_hz)
+    if z.shape[0] < 4:
+        raise DatasetError(f"a trajectory of {z.shape[0]} samples is too short to filter and differentiate")
+    sos = butter(int(order), cutoff_hz / (0.5 * rate), output="sos")
+    # Pad each end by cubic extrapolation of its last 1/cutoff seconds (over 3/cutoff seconds): unlike odd
+    # (point-reflected) padding this keeps the curvature at the ends, so qdd is not biased there.
+    T = z.shape[0]
+    n_pad = math.ceil(3 * rate / cutoff_hz)
+    k = int(min(T, max(8, math.ceil(rate / cutoff_hz))))
+    deg = min(3, k - 1)
+    z2 = z.reshape(T, -1)
+    s = np.arange(k, dtype=float)
+    P = np.polynomial.polynomial
+    left, right = P.polyfit(s, z2[:k], deg), P.polyfit(s, z2[T - k:], deg)
+    ext = np.arange(1, n_pad + 1, dtype=float)
+    pad_l = P.polyval(-ext[::-1], left).T.reshape(n_pad, -1)       # samples -n_pad .. -1
+    pad_r = P.polyval(k - 1 + ext, right).T.reshape(n_pad, -1)      # samples T .. T + n_pad - 1
+    zp = np.concatenate([pad_l, z2, pad_r], axis=0)
+    return sosfiltfilt(sos, zp, axis=0, padlen=0)[n_pad:n_pad + T].reshape(z.shape)
+
+
+def estimate_derivatives(z: np.ndarray, rate: float, cutoff_hz: float, order: int = 4
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Zero-phase low-pass filter a position signal and differentiate it twice.
+
+    Args:
+        z: ``(T, n)`` positions sampled at ``rate`` [rad or m].
+        rate: sample rate ``f_s`` [Hz].
+        cutoff_hz: Butterworth cutoff, ``0 < cutoff_hz < f_s / 2`` [Hz].
+        order: Butterworth order (the zero-phase filter has twice this order).
+
+    Returns:
+        ``(z_filtered, zd, zdd)``, each ``(T, n)`` [units, units/s, units/s^2].
+
+    Raises:
+        DatasetError: cutoff at or above the Nyquist frequency, or too few samples to filter.
+    """
+    zf = lowpass(z, rate, cutoff_hz, order)
+    dt = 1.0 / rate
+    zd = np.gradient(zf, dt, axis=0, edge_order=2)
+    zdd = np.gradient(zd, dt, axis=0, edge_order=2)
+    return zf, zd, zdd
+
+
+# ---------------------------------------------------------------------------------------------- rest
+def rest_segments(qd: np.ndarray, rate: float, speed: float = 1e-2, min_duration: float = 0.2
+                  ) -> list[tuple[int, int]]:
+    """Runs of samples where the robot stands still: every ``|qd_j| < speed`` for ``min_duration`` or more.
+
+    Args:
+        qd: ``(T, n)`` velocities [rad/s or m/s] at ``rate``.
+        rate: sample rate [Hz].
+        speed: speed below which a joint is still [rad/s or m/s].
+        min_duration: shortest rest [s]; a velocity reversal (an instant at zero speed) is not a rest.
+
+    Returns:
+        ``[(start, stop), ...]``, half-open sample ranges in increasing order.
+    """
+    qd = np.asarray(qd, dtype=float)
+    qd = qd[:, None] if qd.ndim == 1 else qd
+    still = np.all(np.abs(qd) < speed, axis=1).astype(np.int8)
+    change = np.flatnonzero(np.diff(np.concatenate([[0], still, [0]])))
+    starts, stops = change[0::2], change[1::2]
+    need = max(1, math.ceil(min_duration * rate))
+    return [(int(a), int(b)) for a, b in zip(starts, stops) if b - a >= need]
+
+
+# ---------------------------------------------------------------------------------------------- all
+def _tau_cutoff(tau: np.ndarray | None, rate: float, fc: float, choice: float | str | None
+                ) -> tuple[float | None, dict[str, Any]]:
+    """The torque's cutoff (step 3 of the module docstring) and how it was chosen."""
+    if tau is None:
+        return None, {"rule": "no torque"}
+    if choice is None:
+        own, info = auto_cutoff(tau, rate)
+        if own > fc:
+            return own, {**info, "rule": "torque spectrum", "how": f"the torque's own: {info['how']}"}
+        return fc, {**info, "rule": "torque spectrum", "how": f"the positions' (the torque's own, {own:.4g} Hz, is lower)"}
+    if isinstance(choice, str):
+        if choice != "same":
+            raise DatasetError(f"tau_cutoff must be None, 'same' or a number of Hz, got {choice!r}")
+        return fc, {"rule": "same", "how": "the positions' cutoff"}
+    if isinstance(choice, bool) or not np.isfinite(choice):
+        raise DatasetError(f"tau_cutoff must be None, 'same' or a number of Hz, got {choice!r}")
+    _check_cutoff(rate, float(choice))
+    return float(choice), {"rule": "given", "how": "given"}
+
+
+def process_signals(t: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None, *,
+                    qd: np.ndarray | None = None, qdd: np.ndarray | None = None, rate: float | None = None,
+                    cutoff: float | None = None, tau_cutoff: float | str | None = None, band: float | None = None,
+                    order: int = 4, decimate: int = 1,
+                    derivatives: bool = True, rest: str = "keep", rest_speed: float = 1e-2,
+                    rest_duration: float = 0.2, method: str = "cubic") -> SignalResult:
+    """One trajectory's measured signals to uniform, filtered positions, velocities, accelerations, torques.
+
+    The chain of the module docstring: resample onto a uniform grid, choose the cutoff (or take
+    ``cutoff``), filter ``q``, ``tau`` (and recorded ``qd``, ``qdd``) with the same zero-phase filter,
+    estimate the missing derivatives from the filtered ``q``, decimate, find (and optionally trim) rest.
+
+    Args:
+        t: ``(T,)`` strictly increasing time stamps [s].
+        q: ``(T, n)`` positions in velocity coordinates [rad or m].
+        tau: ``(T, m)`` measured torques/forces, or ``None``.
+        qd: ``(T, n)`` recorded velocities, or ``None`` (estimated when ``derivatives``).
+        qdd: ``(T, n)`` recorded accelerations, or ``None`` (likewise).
+        rate: uniform rate to resample to [Hz]; ``None``: the median stamp step's.
+        cutoff: low-pass cutoff of ``q`` (and recorded ``qd``, ``qdd``) [Hz]; ``None``: :func:`auto_cutoff`.
+        tau_cutoff: the torque's cutoff [Hz]; ``None``: the larger of ``cutoff`` and :func:`auto_cutoff` of
+            the torque (step 3 of the module docstring); ``"same"``: ``cutoff``.
+        band: the excitation's known highest frequency [Hz] for :func:`auto_cutoff`, or ``None``.
+        order: Butterworth order.
+        decimate: keep every ``decimate``-th sample after filtering.
+        derivatives: estimate ``qd``/``qdd`` that were not given.
+        rest: ``"keep"`` or ``"trim"`` the rest segments.
+        rest_speed: speed threshold of :func:`rest_segments` [rad/s or m/s].
+        rest_duration: minimum rest duration [s].
+        method: resampling interpolation, ``"cubic"`` or ``"linear"``.
+
+    Returns:
+        A :class:`SignalResult`; ``info = {"resample": {...}, "cutoff_hz", "cutoff": {...}, "tau_cutoff_hz",
+        "tau_cutoff": {...}, "filter",
+        "order", "decimate", "rate", "derivatives", "rest": {"mode", "speed", "min_duration",
+        "segments_s", "samples"}}`` (``rate`` is the final one, ``segments_s`` the rests' ``[t_start, t_end]``).
+
+    Raises:
+        DatasetError: bad stamps, shapes or non-finite samples, a cutoff at or above the Nyquist frequency of
+            the (decimated) rate, a bad ``decimate`` or ``rest``.
+    """
+    if rest not in ("keep", "trim"):
+        raise DatasetError(f"rest must be 'keep' or 'trim', got {rest!r}")
+    if isinstance(decimate, bool) or not isinstance(decimate, (int, np.integer)) or decimate < 1:
+        raise DatasetError(f"decimate must be a positive integer, got {decimate!r}")
+    t_u, (q_u, tau_u, qd_u, qdd_u), rs = resample_uniform(t, q, tau, qd, qdd, rate=rate, method=method)
+    fs = rs["rate"]
+    if cutoff is None:
+        fc, cinfo = auto_cutoff(q_u, fs, band=band)
+    else:
+        if isinstance(cutoff, bool) or not np.isfinite(cutoff):
+            raise DatasetError(f"cutoff must be a number of Hz, got {cutoff!r}")
+        fc, cinfo = float(cutoff), {"rule": "given", "how": "given"}
+    _check_cutoff(fs, fc)
+    ftau, tinfo = _tau_cutoff(tau_u, fs, fc, tau_cutoff)
+    top = max(fc, ftau or 0.0)
+    if top >= 0.5 * fs / decimate:
+        raise DatasetError(f"decimating {fs:g} Hz by {decimate} gives a Nyquist frequency of {0.5 * fs / decimate:g} "
+                           f"Hz, not above the cutoff {top:g} Hz; use decimate <= {max(1, int(0.5 * fs / top - 1e-9))}")
+    made = []
+    if derivatives and (qd_u is None or qdd_u is None):
+        q_f, qd_e, qdd_e = estimate_derivatives(q_u, fs, fc, order)
+        made = [name for name, given in (("qd", qd_u), ("qdd", qdd_u)) if given is None]
+        qd_u = qd_e if qd_u is None else lowpass(qd_u, fs, fc, order)
+        qdd_u = qdd_e if qdd_u is None else lowpass(qdd_u, fs, fc, order)
+    else:
+        q_f = lowpass(q_u, fs, fc, order)
+        qd_u = None if qd_u is None else lowpass(qd_u, fs, fc, order)
+        qdd_u = None if qdd_u is None else lowpass(qdd_u, fs, fc, order)
+    tau_f = None if tau_u is None else lowpass(tau_u, fs, ftau, order)
+    arrays = {"t": t_u, "q": q_f, "qd": qd_u, "qdd": qdd_u, "tau": tau_f}
+    arrays = {k: None if v is None else v[::decimate] for k, v in arrays.items()}
+    fs_out = fs / decimate
+    segs = rest_segments(arrays["qd"], fs_out, rest_speed, rest_duration) if arrays["qd"] is not None else []
+    t_out = arrays["t"]
+    rinfo = {"mode": rest, "speed": float(rest_speed), "min_duration": float(rest_duration),
+             "segments_s": [[float(t_out[a]), float(t_out[b - 1])] for a, b in segs],
+             "samples": int(sum(b - a for a, b in segs)), "detected": arrays["qd"] is not None}
+    if rest == "trim" and segs:
+        keep = np.ones(len(t_out), dtype=bool)
+        for a, b in segs:
+            keep[a:b] = False
+        if not keep.any():
+            raise DatasetError("the whole trajectory is at rest; nothing is left after trimming it")
+        arrays = {k: None if v is None else v[keep] for k, v in arrays.items()}
+    info = {"resample": rs, "cutoff_hz": fc, "cutoff": cinfo, "tau_cutoff_hz": ftau, "tau_cutoff": tinfo,
+            "filter": "butterworth sosfiltfilt (zero phase), cubic-extrapolation padding", "order": int(order),
+            "decimate": int(decimate), "rate": fs_out, "derivatives": {"estimated": made,
+                                                                        "method": "central differences"},
+            "rest": rinfo, "samples": len(arrays["t"])}
+    return SignalResult(info=info, **arrays)
