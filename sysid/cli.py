@@ -221,6 +221,25 @@ def report(run_dir: Annotated[Path, typer.Argument(help="a run directory written
     console.print(f"report: {report_from_run_dir(run_dir)}")
 
 
+@app.command()
+def export(
+    model_dir: Annotated[Path, typer.Argument(help="a saved model, e.g. RUN_DIR/models/lr-consistent")],
+    urdf: Annotated[Path, typer.Option("--urdf", help="the URDF to write (OUT.sysid.toml, OUT.parameters.csv beside it)")],
+    overwrite: Annotated[bool, typer.Option(help="replace existing output files")] = False,
+) -> None:
+    """Write an identified model as a URDF, a sidecar (drive terms, fit) and a table of its parameters."""
+    from sysid.identifiers import load_model
+    from sysid.identifiers.export import export_model
+
+    model = load_model(model_dir)
+    train = model_dir.parent.parent / "data" / "train.parquet"  # the run directory's training data, if any
+    result = export_model(model, urdf, overwrite=overwrite,
+                          dataset=train if model_dir.parent.name == "models" and train.is_file() else None)
+    console.print(f"wrote {result.urdf}, {result.sidecar.name}, {result.parameters.name}", highlight=False)
+    for note in result.notes:
+        console.print(f"note: {note}", highlight=False, soft_wrap=True)
+
+
 def main() -> None:
     """Entry point: run the app, turning sysid errors into one line and exit status 1."""
     try:

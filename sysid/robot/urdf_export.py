@@ -49,7 +49,7 @@ from sysid.robot.reduce import declared_locks, reduce_robot
 if TYPE_CHECKING:
     from sysid.robot.robot import Robot
 
-__all__ = ["MIN_MASS", "body_inertial", "build_urdf", "urdf_parameters"]
+__all__ = ["MIN_MASS", "body_inertial", "build_urdf", "urdf_parameters", "urdf_joint_dynamics"]
 
 #: the smallest mass [kg] of a moving body :func:`build_urdf` writes; below it the body counts as massless.
 MIN_MASS = 1e-12
@@ -257,3 +257,25 @@ def urdf_parameters(robot: Robot, text: str) -> np.ndarray:
     if missing:
         raise RobotError(f"the URDF has no moving joint(s) {missing}")
     return np.concatenate([model.inertias[model.getJointId(n)].toDynamicParameters() for n in robot.joint_names])
+
+
+def urdf_joint_dynamics(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+    """The ``<dynamics damping friction>`` of the robot's URDF per moving joint (0 where absent).
+
+    Returns:
+        ``(damping (nv,) [N m s/rad or N s/m], friction (nv,) [N m or N])``, in joint order.
+
+    Raises:
+        RobotError: a non-numeric value.
+    """
+    root = _parse(robot.urdf_text)
+    joints = {j.get("name"): j for j in root.iter("joint")}
+    out = np.zeros((2, robot.nv))
+    for k, name in enumerate(robot.joint_names):
+        dyn = joints[name].find("dynamics") if name in joints else None
+        for row, attr in enumerate(("damping", "friction")):
+            try:
+                out[row, k] = float(dyn.get(attr, 0.0)) if dyn is not None else 0.0
+            except ValueError:
+                raise RobotError(f"joint {name!r} has a non-numeric <dynamics {attr}>") from None
+    return out[0], out[1]

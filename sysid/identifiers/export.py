@@ -1,0 +1,315 @@
+r"""The identified model out: a URDF, a sidecar for what URDF cannot say, and a table of every parameter.
+
+:func:`export_model` writes, for a model with physical parameters (the linear-regression models)::
+
+    OUT.urdf                the robot's URDF with the identified bodies and joint <dynamics>
+    OUT.sysid.toml          what the URDF cannot hold: drive terms, Coulomb smoothing, the model and its fit
+    OUT.parameters.csv      every standard and base parameter: value, %sigma, the source URDF's value
+
+**URDF** (:func:`sysid.robot.urdf_export.build_urdf`): each moving joint's body (mass, centre of mass, inertia
+tensor; the composite of the links it carries rigidly) and ``<dynamics damping="fv" friction="fc">`` from the
+per-joint viscous (``<joint>.fv``) and Coulomb (``<joint>.fc``) columns. A friction term the model does not
+have is written as ``0``, so that the URDF states the identified model and not the source URDF's guesses. The
+URDF's Coulomb friction is a plain ``fc sign(qd)``: when the fit used ``tanh(qd / eps)``, ``eps`` is in the
+sidecar. The text is read back by Pinocchio before anything is written, and its bodies must equal the
+model's to ``1e-9`` (relative).
+
+**Which models.** The physically consistent fit (``lr-consistent``) has a physically valid body per joint.
+OLS and ridge store *one realization* of their base parameters (``theta_1 = theta_b``, zeros for the dependent
+columns), which in general has massless or non-physical bodies: such a model is refused, with the advice to
+fit ``lr-consistent``; if its realization happens to pass :func:`sysid.robot.check_inertia` it is exported
+(the URDF then reproduces the model's rigid-body torques only where ``theta_b`` determines them, see
+``info["structural"]``). A model without physical parameters (DeLaN, the feed-forward nets, the exact
+reference) raises :class:`sysid.errors.ModelError`.
+
+**Sidecar** (TOML, read it with :mod:`tomllib`): ``[source]`` (robot, source URDF and its hash, training data
+hash), ``[model]`` (type, method, friction model, Coulomb smoothing ``coulomb_eps`` with ``tau_c = fc tanh(qd /
+eps)``, or ``sign`` when ``eps = 0``, the drive), ``[fit]`` (rank, condition number, residuals, solver
+status ...), ``[urdf_dynamics]`` (what each joint's ``<dynamics>`` holds) and ``[parameters]``: every identified
+term beyond the rigid bodies (friction, and whatever drive columns the model has: rotor inertia, offsets, coupled
+motors), by regressor column name.
+
+**Table** (``parameters.csv``, one row per parameter): ``kind`` (``standard`` / ``base``), ``name``, ``value``,
+``sigma_percent`` (the relative standard deviation ``100 sigma / |value|`` where the model provides it, NaN
+otherwise — standard parameters that are not base parameters have none: the data do not determine them),
+``urdf`` (the source URDF's value: its inertial parameters and ``<dynamics>``; NaN for a term a URDF cannot
+hold), ``exported`` (the value the exported files hold, read back from the URDF), ``stored_in`` (``urdf`` or
+``sidecar``) and, for base parameters, ``definition`` (``theta_b = theta_1 + beta theta_2`` written out).
+
+Nothing is written unless every file can be: an existing output without ``overwrite`` is refused before
+anything is built, and each file is written atomically.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import tomli_w
+
+from sysid._io import atomic_write_bytes
+from sysid.errors import ModelError, RobotError
+from sysid.identifiers.base import Model
+from sysid.identifiers.linear import LinearModel
+from sysid.robot.loading import urdf_hash
+from sysid.robot.regression import parameter_names
+from sysid.robot.urdf_export import build_urdf, urdf_joint_dynamics, urdf_parameters
+
+__all__ = ["ExportFiles", "ExportResult", "export_paths", "build_export", "export_model", "ROUND_TRIP_TOL"]
+
+#: relative tolerance of the read-back check: ``max |theta_urdf - theta| <= tol max(1, max |theta|)``.
+ROUND_TRIP_TOL = 1e-9
+FORMAT = "sysid-export-1"
+
+
+@dataclass
+class ExportFiles:
+    """What an export writes, built in memory (:func:`build_export`).
+
+    Attributes:
+        urdf: the URDF text.
+        sidecar: the sidecar's content (a TOML table).
+        table: the parameter table (columns of the module docstring).
+        notes: one line each on what the URDF could not hold or the table lacks.
+    """
+
+    urdf: str
+    sidecar: dict[str, Any]
+    table: pd.DataFrame
+    notes: list[str] = field(default_factory=list)
+
+
+@dataclass
+class ExportResult:
+    """The files :func:`export_model` wrote.
+
+    Attributes:
+        urdf: the URDF.
+        sidecar: the ``<stem>.sysid.toml`` sidecar.
+        parameters: the ``<stem>.parameters.csv`` table.
+        notes: see :attr:`ExportFiles.notes`.
+    """
+
+    urdf: Path
+    sidecar: Path
+    parameters: Path
+    notes: list[str] = field(default_factory=list)
+
+
+def export_paths(out_urdf: str | Path) -> tuple[Path, Path, Path]:
+    """``(OUT.urdf, OUT.sysid.toml, OUT.parameters.csv)`` for an output URDF path."""
+    out = Path(out_urdf)
+    stem = out.name[: -len(".urdf")] if out.name.lower().endswith(".urdf") else out.name
+    return out, out.with_name(f"{stem}.sysid.toml"), out.with_name(f"{stem}.parameters.csv")
+
+
+# ====================================================================== pure
+def _check_exportable(model: Model) -> LinearModel:
+    if not isinstance(model, LinearModel):
+        raise ModelError(f"model {model.name!r} ({model.type_name}) has no physical parameters to export; only "
+                         "the linear-regression models (lr, lr-ridge, lr-consistent) can be written as a URDF")
+    return model
+
+
+def _column_names(model: LinearModel) -> list[str]:
+    names = getattr(model, "parameter_names", None) or model.info.get("parameter_names")
+    if names is None:
+        names = parameter_names(model.robot, model.friction)
+    names = [str(n) for n in names]
+    if len(names) != model.theta.shape[0]:
+        raise ModelError(f"model {model.name!r}: {model.theta.shape[0]} parameters but {len(names)} column names")
+    return names
+
+
+def _base_sigma_percent(model: LinearModel) -> np.ndarray:
+    """``(r,)`` %sigma of the base parameters where the model gives them, NaN otherwise."""
+    for source in (getattr(model, "sigma_percent", None), getattr(model, "base_sigma_percent", None),
+                   model.info.get("sigma_percent"), model.info.get("base_sigma_percent")):
+        if source is not None:
+            arr = np.asarray(source, dtype=float)
+            if arr.shape == model.theta_base.shape:
+                return arr
+    return np.full(model.theta_base.shape, np.nan)
+
+
+def _dataset_hash(dataset: Any) -> str | None:
+    """A short hash of the training data: a file's bytes, or a :class:`sysid.data.Dataset`'s samples."""
+    if dataset is None:
+        return None
+    if isinstance(dataset, (str, Path)):
+        path = Path(dataset)
+        if not path.is_file():
+            raise ModelError(f"training data file not found: {path}")
+        return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+    frame = getattr(dataset, "frame", None)
+    if frame is None:
+        raise ModelError(f"dataset must be a file path or a sysid Dataset, got {type(dataset).__name__}")
+    return hashlib.sha256(pd.util.hash_pandas_object(frame, index=False).to_numpy().tobytes()).hexdigest()[:16]
+
+
+def _toml_ready(value: Any) -> Any:
+    """``value`` with numpy types as Python ones and ``None`` entries dropped (TOML has no null)."""
+    if isinstance(value, dict):
+        return {str(k): _toml_ready(v) for k, v in value.items() if v is not None}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_toml_ready(v) for v in (value.tolist() if isinstance(value, np.ndarray) else value)]
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def _combination(names: list[str], base: int, dependent: np.ndarray, beta_row: np.ndarray) -> str:
+    terms = [names[base]] + [f"{b:+.6g} {names[j]}" for j, b in zip(dependent, beta_row) if abs(b) > 1e-12]
+    return " ".join(terms)
+
+
+def build_export(model: Model, urdf_name: str = "model.urdf", dataset_hash: str | None = None) -> ExportFiles:
+    """Build the three outputs of an export in memory (see the module docstring); nothing is written.
+
+    Args:
+        model: a fitted model; only a :class:`sysid.identifiers.LinearModel` has physical parameters.
+        urdf_name: the URDF's file name, recorded in the sidecar.
+        dataset_hash: a hash of the training data, recorded in the sidecar (``None``: the model's own
+            ``info["dataset_hash"]`` if it has one).
+
+    Raises:
+        ModelError: a model without physical parameters, a non-physical body (OLS / ridge realizations: fit
+            ``lr-consistent``), or a URDF that does not read back as the model's bodies.
+    """
+    model = _check_exportable(model)
+    robot, nb, nv = model.robot, model.robot.nbodies, model.robot.nv
+    names = _column_names(model)
+    ni = 10 * nb
+    index = {n: k for k, n in enumerate(names)}
+    theta = np.asarray(model.theta, dtype=float)
+    damping, coulomb = np.zeros(nv), np.zeros(nv)
+    for k, joint in enumerate(robot.joint_names):
+        damping[k] = theta[index[f"{joint}.fv"]] if f"{joint}.fv" in index else 0.0
+        coulomb[k] = theta[index[f"{joint}.fc"]] if f"{joint}.fc" in index else 0.0
+    in_urdf = {f"{j}.{s}" for j in robot.joint_names for s in ("fv", "fc")} | set(names[:ni])
+    label = f"{model.name} ({model.type_name}, method {model.method})"
+    try:
+        text = build_urdf(robot, theta[:ni], damping, coulomb,
+                          comment=f"inertials and joint dynamics identified by sysid: model {label}")
+    except RobotError as exc:
+        advice = ("; the consistent fit's result is not physically valid (an inaccurate solve?): refit it"
+                  if model.method == "consistent" else
+                  f"; method {model.method!r} stores one realization of the base parameters, not physical bodies: "
+                  "fit lr-consistent to export a URDF")
+        raise ModelError(f"cannot export model {label}: {exc}{advice}") from None
+    back = urdf_parameters(robot, text)
+    err = float(np.max(np.abs(back - theta[:ni])))
+    if err > ROUND_TRIP_TOL * max(1.0, float(np.max(np.abs(theta[:ni])))):
+        raise ModelError(f"cannot export model {label}: the written URDF reads back with bodies off by {err:.3g} "
+                         "(its link frames are not the joint frames sysid assumes)")
+
+    # ---- the table
+    nominal_fv, nominal_fc = urdf_joint_dynamics(robot)
+    nominal = np.full(theta.shape, np.nan)
+    nominal[:ni] = robot.parameters
+    exported = theta.copy()
+    exported[:ni] = back
+    for k, joint in enumerate(robot.joint_names):
+        for suffix, nom in (("fv", nominal_fv), ("fc", nominal_fc)):
+            if f"{joint}.{suffix}" in index:
+                nominal[index[f"{joint}.{suffix}"]] = nom[k]
+    sigma = _base_sigma_percent(model)
+    basis = model.base
+    rows = [{"kind": "standard", "name": n, "value": theta[k], "sigma_percent": np.nan, "urdf": nominal[k],
+             "exported": exported[k], "stored_in": "urdf" if n in in_urdf else "sidecar", "definition": ""}
+            for k, n in enumerate(names)]
+    base_pos = {int(b): i for i, b in enumerate(basis.base)}
+    for row in rows[: len(names)]:
+        i = base_pos.get(index[row["name"]])
+        if i is not None and not np.any(basis.beta[i]):
+            row["sigma_percent"] = sigma[i]  # a standard parameter that is a base parameter by itself
+    nominal_b, exported_b = basis.project(nominal), basis.project(exported)
+    for i, b in enumerate(basis.base):
+        rows.append({"kind": "base", "name": f"base.{names[b]}", "value": model.theta_base[i],
+                     "sigma_percent": sigma[i], "urdf": nominal_b[i], "exported": exported_b[i],
+                     "stored_in": "urdf" if all(names[j] in in_urdf for j in [b, *basis.dependent]) else "urdf+sidecar",
+                     "definition": _combination(names, int(b), basis.dependent, basis.beta[i])})
+    table = pd.DataFrame(rows, columns=["kind", "name", "value", "sigma_percent", "urdf", "exported", "stored_in",
+                                        "definition"])
+
+    # ---- the sidecar
+    notes = []
+    extra = [n for n in names[ni:] if n not in in_urdf]
+    if extra:
+        notes.append(f"URDF cannot hold {len(extra)} drive term(s) ({', '.join(extra[:4])}"
+                     f"{' ...' if len(extra) > 4 else ''}): they are in the sidecar")
+    if model.friction in ("coulomb", "both") and model.friction_eps > 0:
+        notes.append(f"the URDF's Coulomb friction is fc sign(qd); the model used tanh(qd / {model.friction_eps:g}) "
+                     "(coulomb_eps in the sidecar)")
+    if np.all(np.isnan(sigma)):
+        notes.append("the model gives no %sigma of its base parameters: sigma_percent is NaN")
+    cfg = model.config
+    dataset_hash = dataset_hash or model.info.get("dataset_hash")
+    fit_keys = ("rank", "n_parameters", "structural_rank", "structural", "samples", "rows", "condition_number",
+                "rms_residual", "solver", "status", "objective", "min_pseudo_inertia_eigenvalue", "fit_seconds")
+    scalar_config = {k: v for k, v in cfg.items()
+                     if k not in ("info", "label", "method", "friction", "friction_eps", "drive")
+                     and (v is None or isinstance(v, (str, int, float, bool)))}
+    drive = cfg.get("drive")
+    import sysid
+
+    sidecar = {
+        "format": FORMAT,
+        "written_by": f"sysid {sysid.__version__}",
+        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "urdf": urdf_name,
+        "urdf_hash": urdf_hash(text),
+        "source": {"robot": robot.name, "urdf": str(robot.urdf_path), "urdf_hash": urdf_hash(robot.urdf_text),
+                   "joints": list(robot.joint_names), "passive_joints": list(robot.passive_joints),
+                   "dataset_hash": dataset_hash},
+        "model": {"type": model.type_name, "label": model.name, "method": model.method, "friction": model.friction,
+                  "coulomb": "none" if model.friction in ("none", "viscous") else
+                  ("sign(qd)" if model.friction_eps <= 0 else "tanh(qd / coulomb_eps)"),
+                  "coulomb_eps": model.friction_eps, "options": scalar_config,
+                  "drive": drive if isinstance(drive, (dict, str)) else None},
+        "fit": {k: model.info[k] for k in fit_keys if k in model.info},
+        "urdf_dynamics": {"joints": list(robot.joint_names), "damping": damping, "friction": coulomb},
+        "parameters": {n: float(theta[index[n]]) for n in names[ni:]},
+        "notes": notes,
+    }
+    return ExportFiles(text, _toml_ready(sidecar), table, notes)
+
+
+# ====================================================================== files
+def export_model(model: Model, out_urdf: str | Path, overwrite: bool = False, dataset: Any = None) -> ExportResult:
+    """Write a model's URDF, sidecar and parameter table (see the module docstring).
+
+    Args:
+        model: a fitted model with physical parameters (``lr``, ``lr-ridge``, ``lr-consistent``).
+        out_urdf: the URDF to write; the sidecar and table go beside it (:func:`export_paths`).
+        overwrite: replace existing output files.
+        dataset: the training data, to record its hash: a file path (its bytes are hashed) or a
+            :class:`sysid.data.Dataset` (its samples are hashed); ``None``: the model's own record if any.
+
+    Returns:
+        The :class:`ExportResult`.
+
+    Raises:
+        ModelError: an existing output without ``overwrite`` (nothing is written), an output path that is a
+            directory, or see :func:`build_export`.
+    """
+    paths = export_paths(out_urdf)
+    for path in paths:
+        if path.is_dir():
+            raise ModelError(f"{path} is a directory; give the URDF file to write, e.g. {path / 'model.urdf'}")
+    existing = [str(p) for p in paths if p.exists()]
+    if existing and not overwrite:
+        raise ModelError(f"{', '.join(existing)} exist(s); pass --overwrite (overwrite=True) to replace")
+    files = build_export(model, paths[0].name, _dataset_hash(dataset))
+    atomic_write_bytes(paths[0], files.urdf.encode())
+    atomic_write_bytes(paths[1], (f"# what {paths[0].name} cannot say (sysid export)\n"
+                                  + tomli_w.dumps(files.sidecar)).encode())
+    atomic_write_bytes(paths[2], files.table.to_csv(index=False, float_format="%.17g").encode())
+    return ExportResult(paths[0], paths[1], paths[2], files.notes)
