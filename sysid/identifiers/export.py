@@ -8,8 +8,9 @@ r"""The identified model out: a URDF, a sidecar for what URDF cannot say, and a 
 
 **URDF** (:func:`sysid.robot.urdf_export.build_urdf`): each moving joint's body (mass, centre of mass, inertia
 tensor; the composite of the links it carries rigidly) and ``<dynamics damping="fv" friction="fc">`` from the
-per-joint viscous (``<joint>.fv``) and Coulomb (``<joint>.fc``) columns. A friction term the model does not
-have is written as ``0``, so that the URDF states the identified model and not the source URDF's guesses. The
+per-joint viscous (``<joint>.fv``) and Coulomb (``<joint>.fc``) columns, and from the motor-side friction of a
+motor that turns one joint only (``r^2 fv`` and ``|r| fc`` on that joint, ``r`` its ratio; a coupled motor's
+friction stays in the sidecar). A friction term the model does not have is written as ``0``, so that the URDF states the identified model and not the source URDF's guesses. The
 URDF's Coulomb friction is a plain ``fc sign(qd)``: when the fit used ``tanh(qd / eps)``, ``eps`` is in the
 sidecar. The text is read back by Pinocchio before anything is written, and its bodies must equal the
 model's to ``1e-9`` (relative).
@@ -25,7 +26,9 @@ reference) raises :class:`sysid.errors.ModelError`.
 **Sidecar** (TOML, read it with :mod:`tomllib`): ``[source]`` (robot, source URDF and its hash, training data
 hash), ``[model]`` (type, method, friction model, Coulomb smoothing ``coulomb_eps`` with ``tau_c = fc tanh(qd /
 eps)``, or ``sign`` when ``eps = 0``, the drive), ``[fit]`` (rank, condition number, residuals, solver
-status ...), ``[urdf_dynamics]`` (what each joint's ``<dynamics>`` holds) and ``[parameters]``: every identified
+status ...), ``[urdf_dynamics]`` (what each joint's ``<dynamics>`` holds), ``[transmission]`` (the drive's ``R``,
+``theta_motor = R q``, and the rotor inertia it puts on the joints, ``armature = R^T diag(Ia) R`` [kg m^2],
+which a simulator adds to ``H(q)``) and ``[parameters]``: every identified
 term beyond the rigid bodies (friction, and whatever drive columns the model has: rotor inertia, offsets, coupled
 motors), by regressor column name.
 
@@ -128,13 +131,9 @@ def _column_names(model: LinearModel) -> list[str]:
 
 def _base_sigma_percent(model: LinearModel) -> np.ndarray:
     """``(r,)`` %sigma of the base parameters where the model gives them, NaN otherwise."""
-    for source in (getattr(model, "sigma_percent", None), getattr(model, "base_sigma_percent", None),
-                   model.info.get("sigma_percent"), model.info.get("base_sigma_percent")):
-        if source is not None:
-            arr = np.asarray(source, dtype=float)
-            if arr.shape == model.theta_base.shape:
-                return arr
-    return np.full(model.theta_base.shape, np.nan)
+    pct = model.info.get("percent_sigma")
+    arr = np.asarray(pct if pct is not None else np.nan, dtype=float)
+    return arr if arr.shape == model.theta_base.shape else np.full(model.theta_base.shape, np.nan)
 
 
 def _dataset_hash(dataset: Any) -> str | None:
@@ -165,6 +164,68 @@ def _toml_ready(value: Any) -> Any:
     return value
 
 
+def _transmission(model: LinearModel) -> np.ndarray | None:
+    """The drive's transmission ``R`` ``(nm, nv)`` (``theta_motor = R q``), or ``None`` (``R = 1``)."""
+    nv = model.robot.nv
+    drive = getattr(model, "drive", None)
+    if hasattr(drive, "matrix"):
+        return None if getattr(drive, "transmission", None) is None else np.asarray(drive.matrix(nv), dtype=float)
+    spec = model.config.get("drive")
+    if isinstance(spec, dict) and spec.get("transmission") is not None:
+        return np.asarray(spec["transmission"], dtype=float)
+    return None
+
+
+def _motor_row(name: str) -> int | None:
+    owner = name.rsplit(".", 1)[0]
+    if owner.startswith("motor_") and owner[6:].isdigit():
+        return int(owner[6:]) - 1
+    return None
+
+
+def _joint_friction(joints: list[str], names: list[str], phi: np.ndarray, R: np.ndarray | None
+                    ) -> tuple[np.ndarray, np.ndarray, set[str]]:
+    r"""Per-joint URDF damping and Coulomb friction of the drive terms, and the names that went into them.
+
+    A joint-side term ``<joint>.fv|fc`` is the joint's own. A motor-side term of motor ``k`` that turns one
+    joint only (row ``k`` of ``R`` with one non-zero ``r``) acts on that joint as ``r^2 fv`` (viscous, through
+    ``R^T fv R qd``) and ``|r| fc`` (Coulomb, ``R^T fc tanh(r qd / (|r| eps)) = |r| fc tanh(qd / eps)``); a
+    coupled motor's terms act on several joints at once, which a URDF cannot say: they stay in the sidecar.
+    """
+    nv = len(joints)
+    damping, coulomb, used = np.zeros(nv), np.zeros(nv), set()
+    col = {j: k for k, j in enumerate(joints)}
+    for name, value in zip(names, phi):
+        owner, _, kind = name.rpartition(".")
+        if kind not in ("fv", "fc"):
+            continue
+        target = damping if kind == "fv" else coulomb
+        if owner in col:
+            target[col[owner]] += value
+            used.add(name)
+            continue
+        k = _motor_row(name)
+        Rm = np.eye(nv) if R is None else R
+        if k is None or k >= Rm.shape[0] or np.count_nonzero(Rm[k]) != 1:
+            continue
+        j = int(np.flatnonzero(Rm[k])[0])
+        target[j] += (Rm[k, j] ** 2 if kind == "fv" else abs(Rm[k, j])) * value
+        used.add(name)
+    return damping, coulomb, used
+
+
+def _armature(names: list[str], phi: np.ndarray, R: np.ndarray | None, nv: int) -> np.ndarray | None:
+    """``R^T diag(Ia) R`` ``(nv, nv)`` of the rotor inertias ``motor_<k>.Ia`` (None without any)."""
+    Rm = np.eye(nv) if R is None else R
+    A, found = np.zeros((nv, nv)), False
+    for name, value in zip(names, phi):
+        k = _motor_row(name)
+        if name.endswith(".Ia") and k is not None and k < Rm.shape[0]:
+            A += value * np.outer(Rm[k], Rm[k])
+            found = True
+    return A if found else None
+
+
 def _combination(names: list[str], base: int, dependent: np.ndarray, beta_row: np.ndarray) -> str:
     terms = [names[base]] + [f"{b:+.6g} {names[j]}" for j, b in zip(dependent, beta_row) if abs(b) > 1e-12]
     return " ".join(terms)
@@ -189,11 +250,9 @@ def build_export(model: Model, urdf_name: str = "model.urdf", dataset_hash: str 
     ni = 10 * nb
     index = {n: k for k, n in enumerate(names)}
     theta = np.asarray(model.theta, dtype=float)
-    damping, coulomb = np.zeros(nv), np.zeros(nv)
-    for k, joint in enumerate(robot.joint_names):
-        damping[k] = theta[index[f"{joint}.fv"]] if f"{joint}.fv" in index else 0.0
-        coulomb[k] = theta[index[f"{joint}.fc"]] if f"{joint}.fc" in index else 0.0
-    in_urdf = {f"{j}.{s}" for j in robot.joint_names for s in ("fv", "fc")} | set(names[:ni])
+    R = _transmission(model)
+    damping, coulomb, in_urdf = _joint_friction(robot.joint_names, names[ni:], theta[ni:], R)
+    in_urdf |= set(names[:ni])
     label = f"{model.name} ({model.type_name}, method {model.method})"
     try:
         text = build_urdf(robot, theta[:ni], damping, coulomb,
@@ -253,11 +312,12 @@ def build_export(model: Model, urdf_name: str = "model.urdf", dataset_hash: str 
     cfg = model.config
     dataset_hash = dataset_hash or model.info.get("dataset_hash")
     fit_keys = ("rank", "n_parameters", "structural_rank", "structural", "samples", "rows", "condition_number",
-                "rms_residual", "solver", "status", "objective", "min_pseudo_inertia_eigenvalue", "fit_seconds")
+                "rms_residual", "solver", "status", "objective", "min_pseudo_inertia_eigenvalue", "verified",
+                "fit_seconds")
     scalar_config = {k: v for k, v in cfg.items()
-                     if k not in ("info", "label", "method", "friction", "friction_eps", "drive")
+                     if k not in ("info", "label", "method", "friction", "friction_eps", "drive", "drive_model")
                      and (v is None or isinstance(v, (str, int, float, bool)))}
-    drive = cfg.get("drive")
+    drive = model.drive.to_dict() if hasattr(getattr(model, "drive", None), "to_dict") else cfg.get("drive_model")
     import sysid
 
     sidecar = {
@@ -273,9 +333,10 @@ def build_export(model: Model, urdf_name: str = "model.urdf", dataset_hash: str 
                   "coulomb": "none" if model.friction in ("none", "viscous") else
                   ("sign(qd)" if model.friction_eps <= 0 else "tanh(qd / coulomb_eps)"),
                   "coulomb_eps": model.friction_eps, "options": scalar_config,
-                  "drive": drive if isinstance(drive, (dict, str)) else None},
+                  "drive": drive if isinstance(drive, dict) else None},
         "fit": {k: model.info[k] for k in fit_keys if k in model.info},
         "urdf_dynamics": {"joints": list(robot.joint_names), "damping": damping, "friction": coulomb},
+        "transmission": {"matrix": R, "armature": _armature(names[ni:], theta[ni:], R, nv)},
         "parameters": {n: float(theta[index[n]]) for n in names[ni:]},
         "notes": notes,
     }

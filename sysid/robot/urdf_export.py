@@ -92,6 +92,11 @@ def _parse(text: str) -> ET.Element:
     return ET.fromstring(text, parser=ET.XMLParser(target=ET.TreeBuilder(insert_comments=True)))
 
 
+def _joints(root: ET.Element) -> dict[str, ET.Element]:
+    """The URDF's kinematic joints by name (not the ``<joint>`` references inside ``<transmission>``)."""
+    return {j.get("name"): j for j in root.iter("joint") if j.find("child") is not None}
+
+
 def _per_joint(values: np.ndarray | None, robot: Robot, what: str) -> np.ndarray | None:
     if values is None:
         return None
@@ -174,7 +179,7 @@ def build_urdf(robot: Robot, parameters: np.ndarray, damping: np.ndarray | None 
     damping = _per_joint(damping, robot, "damping (viscous friction)")
     friction = _per_joint(friction, robot, "friction (Coulomb)")
     root = _parse(robot.urdf_text)
-    joints = {j.get("name"): j for j in root.iter("joint") if j.find("child") is not None}
+    joints = _joints(root)
     links = {link.get("name"): link for link in root.iter("link")}
     children: dict[str, list[ET.Element]] = {}
     for j in joints.values():
@@ -268,8 +273,7 @@ def urdf_joint_dynamics(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
     Raises:
         RobotError: a non-numeric value.
     """
-    root = _parse(robot.urdf_text)
-    joints = {j.get("name"): j for j in root.iter("joint")}
+    joints = _joints(_parse(robot.urdf_text))
     out = np.zeros((2, robot.nv))
     for k, name in enumerate(robot.joint_names):
         dyn = joints[name].find("dynamics") if name in joints else None

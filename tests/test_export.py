@@ -1,0 +1,261 @@
+"""The identified model out: URDF + sidecar + parameter table, read back by sysid and by MuJoCo."""
+
+from __future__ import annotations
+
+import hashlib
+import tomllib
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import sysid
+from conftest import random_states, skip_or_fail
+from sysid.data import generate_excitation
+from sysid.errors import ModelError, RobotError, ShapeError
+from sysid.identifiers import make_identifier
+from sysid.identifiers.export import build_export, export_model, export_paths
+from sysid.robot.urdf_export import body_inertial, build_urdf, urdf_joint_dynamics, urdf_parameters
+from test_cli import assert_clean_error, sysid_cli
+
+EPS = 0.01  # Coulomb smoothing of the fits [rad/s]
+
+
+def rigid_body_torque(model, q, qd, qdd):
+    """The model's rigid-body torques from its public quantities: H qdd + c + g (no drive terms)."""
+    return np.einsum("nij,nj->ni", model.rigid_mass_matrix(q), qdd) + model.coriolis(q, qd) + model.gravity(q)
+
+
+@pytest.fixture(scope="module")
+def fits():
+    """lr-consistent with viscous + Coulomb friction on small excitation data of the UR5 and the reacher."""
+    out = {}
+    for name in ("ur5", "reacher"):
+        robot = sysid.load_robot(name)
+        data = generate_excitation(robot, count=1, duration=4.0, rate=50.0, seed=3)
+        out[name] = (make_identifier("lr-consistent", robot, friction="both", friction_eps=EPS).fit(data), data)
+    return out
+
+
+# ---------------------------------------------------------------------- robot layer
+@pytest.mark.parametrize("name, lock", [("reacher", None), ("ur5", None), ("cartpole", None),
+                                        ("panda", {"panda_finger_joint1": 0.01, "panda_finger_joint2": 0.03})])
+def test_build_urdf_reads_back_as_the_same_robot(name, lock, tmp_path):
+    robot = sysid.load_robot(name, lock=lock)
+    text = build_urdf(robot, robot.parameters)
+    np.testing.assert_allclose(urdf_parameters(robot, text), robot.parameters, rtol=0, atol=1e-12)
+    path = tmp_path / f"{name}.urdf"
+    path.write_text(text)
+    again = sysid.load_robot(path)
+    assert again.joint_names == robot.joint_names and again.passive_joints == robot.passive_joints
+    q, qd, qdd = random_states(robot, 5, np.random.default_rng(0))
+    np.testing.assert_allclose(again.inverse_dynamics(q, qd, qdd), robot.inverse_dynamics(q, qd, qdd),
+                               rtol=0, atol=1e-12)
+    if lock:  # locked joints became fixed joints at their positions: same kinematics, no <locked> left
+        assert "<locked" not in text
+        for frame in ("panda_leftfinger", "panda_rightfinger", "panda_hand_tcp"):
+            np.testing.assert_allclose(again.frame_position(q, frame), robot.frame_position(q, frame), atol=1e-12)
+
+
+def test_composite_goes_onto_the_moving_link_and_fixed_children_are_cleared(tmp_path):
+    # link1 has no inertial of its own; its rigidly attached child carries a rotated, off-centre inertia
+    urdf = """<robot name="two">
+      <link name="base"/>
+      <joint name="j1" type="revolute"><parent link="base"/><child link="link1"/>
+        <origin xyz="0 0 0.1" rpy="0 0.2 0"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/>
+      </joint>
+      <link name="link1"><visual><geometry><box size="0.1 0.1 0.1"/></geometry></visual></link>
+      <joint name="fix" type="fixed"><parent link="link1"/><child link="tip"/><origin xyz="0.3 0.1 0" rpy="0.1 0 0.4"/></joint>
+      <link name="tip"><inertial><origin xyz="0.05 0 0.02" rpy="0.3 0.2 0.1"/><mass value="2"/>
+        <inertia ixx="0.02" ixy="0.001" ixz="0" iyy="0.03" iyz="0.002" izz="0.04"/></inertial></link>
+      <joint name="j2" type="revolute"><parent link="tip"/><child link="link2"/>
+        <origin xyz="0.2 0 0"/><axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+      <link name="link2"><inertial><origin xyz="0.1 0 0" rpy="0 0.5 0"/><mass value="1"/>
+        <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/></inertial></link>
+    </robot>"""
+    path = tmp_path / "two.urdf"
+    path.write_text(urdf)
+    robot = sysid.load_robot(path)
+    text = build_urdf(robot, robot.parameters)
+    root = ET.fromstring(text)
+    links = {l.get("name"): l for l in root.iter("link")}
+    assert links["tip"].find("inertial") is None  # merged into link1's composite
+    inertial = links["link1"].find("inertial")
+    assert float(inertial.find("mass").get("value")) == pytest.approx(2.0, abs=1e-14)
+    assert inertial.find("origin").get("rpy") == "0 0 0"
+    assert links["link1"].find("visual") is not None  # everything else kept
+    np.testing.assert_allclose(urdf_parameters(robot, text), robot.parameters, atol=1e-14)
+    m, c, I = body_inertial(robot.parameters[:10])
+    assert m == pytest.approx(2.0) and np.all(np.linalg.eigvalsh(I) > 0)
+
+
+def test_joint_dynamics_written_per_joint(reacher, tmp_path):
+    path = tmp_path / "r.urdf"
+    path.write_text(build_urdf(reacher, reacher.parameters, damping=np.array([0.1, 0.2]),
+                               friction=np.array([0.3, 0.4])))
+    built = sysid.load_robot(path)
+    damping, friction = urdf_joint_dynamics(built)
+    np.testing.assert_array_equal(damping, [0.1, 0.2])
+    np.testing.assert_array_equal(friction, [0.3, 0.4])
+    path.write_text(build_urdf(built, reacher.parameters, damping=None, friction=np.zeros(2)))  # None: kept
+    damping, friction = urdf_joint_dynamics(sysid.load_robot(path))
+    np.testing.assert_array_equal(damping, [0.1, 0.2])
+    np.testing.assert_array_equal(friction, [0.0, 0.0])
+
+
+def test_build_urdf_refuses_what_a_urdf_cannot_hold(reacher):
+    theta = reacher.parameters.copy()
+    massless = theta.copy()
+    massless[10:20] = 0.0
+    with pytest.raises(RobotError, match="joint2.*massless"):
+        build_urdf(reacher, massless)
+    bad = theta.copy()
+    bad[4:10] = [-1.0, 0, 0, 0, 0, 0]  # Ixx about the joint < 0: not a body
+    with pytest.raises(RobotError, match="link1"):
+        build_urdf(reacher, bad)
+    with pytest.raises(RobotError, match="joint1"):
+        build_urdf(reacher, theta, damping=np.array([-0.1, 0.0]))
+    with pytest.raises(ShapeError, match=r"\(20,\)"):
+        build_urdf(reacher, theta[:10])
+    with pytest.raises(ShapeError, match="NaN"):
+        build_urdf(reacher, np.full(20, np.nan))
+
+
+# ---------------------------------------------------------------------- identifier layer: round trip
+@pytest.mark.parametrize("name", ["ur5", "reacher"])
+def test_export_round_trip_through_sysid(fits, name, tmp_path):
+    model, data = fits[name]
+    result = export_model(model, tmp_path / f"{name}_id.urdf", dataset=data)
+    assert (result.urdf, result.sidecar, result.parameters) == export_paths(tmp_path / f"{name}_id.urdf")
+    robot = sysid.load_robot(result.urdf)
+    q, qd, qdd = random_states(robot, 20, np.random.default_rng(1))
+    tau_model = rigid_body_torque(model, q, qd, qdd)
+    assert np.max(np.abs(robot.inverse_dynamics(q, qd, qdd) - tau_model)) <= 1e-9
+    np.testing.assert_allclose(robot.parameters, model.inertial, rtol=0, atol=1e-12)
+    # the friction went into <dynamics>; with it the URDF model gives the model's whole torque (up to tanh vs sign)
+    damping, coulomb = urdf_joint_dynamics(robot)
+    fv = model.theta[10 * robot.nbodies: 10 * robot.nbodies + robot.nv]
+    fc = model.theta[10 * robot.nbodies + robot.nv:]
+    np.testing.assert_array_equal(damping, fv)
+    np.testing.assert_array_equal(coulomb, fc)
+    fast = qd + 10 * EPS * np.sign(qd)  # tanh(qd / eps) = sign(qd) to 1e-8 here
+    tau_urdf = robot.inverse_dynamics(q, fast, qdd) + damping * fast + coulomb * np.sign(fast)
+    np.testing.assert_allclose(tau_urdf, model.predict(q, fast, qdd).tau, rtol=0, atol=1e-7 * (1 + np.abs(fc).max()))
+
+    side = tomllib.loads(result.sidecar.read_text())
+    assert side["urdf"] == result.urdf.name and side["model"]["method"] == "consistent"
+    assert side["model"]["coulomb_eps"] == EPS and side["model"]["coulomb"] == "tanh(qd / coulomb_eps)"
+    assert side["source"]["urdf_hash"] == sysid.robot.urdf_hash(model.robot.urdf_text)
+    assert side["urdf_hash"] == sysid.robot.urdf_hash(result.urdf.read_text())
+    assert len(side["source"]["dataset_hash"]) == 16
+    assert side["fit"]["rank"] == model.info["rank"]
+    assert side["urdf_dynamics"]["damping"] == list(fv)
+
+    table = pd.read_csv(result.parameters)
+    std, base = table[table.kind == "standard"], table[table.kind == "base"]
+    assert len(std) == model.theta.size and len(base) == model.theta_base.size
+    np.testing.assert_allclose(std.value, model.theta, rtol=0, atol=0)
+    np.testing.assert_allclose(std.exported, std.value, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(base.value, model.theta_base, rtol=0, atol=0)
+    np.testing.assert_allclose(std.urdf.to_numpy()[: 10 * robot.nbodies], model.robot.parameters, atol=0)
+    # the base parameters of the nominal URDF are its projection onto the same basis
+    nominal = np.concatenate([model.robot.parameters, np.zeros(model.theta.size - 10 * robot.nbodies)])
+    np.testing.assert_allclose(base.urdf, model.base.project(nominal), atol=1e-12)
+    np.testing.assert_array_equal(base.sigma_percent, model.info["percent_sigma"])
+    assert set(std.stored_in) == {"urdf"}
+
+
+def test_export_loads_in_mujoco_with_the_same_mass_matrix(fits, tmp_path):
+    try:
+        import mujoco
+    except ImportError:
+        skip_or_fail("mujoco is not installed (pip install -e '.[dev]')")
+    for name, (model, _) in fits.items():
+        result = export_model(model, tmp_path / f"{name}.urdf")
+        # a MuJoCo-ready copy: MuJoCo cannot resolve package:// meshes; geometry does not enter H
+        root = ET.fromstring(result.urdf.read_text())
+        for link in root.iter("link"):
+            for tag in ("visual", "collision"):
+                for el in link.findall(tag):
+                    link.remove(el)
+        ET.SubElement(ET.SubElement(root, "mujoco"), "compiler", fusestatic="false", balanceinertia="false",
+                      discardvisual="true")
+        ready = tmp_path / f"{name}_mujoco.urdf"
+        ready.write_text(ET.tostring(root, encoding="unicode"))
+        mj = mujoco.MjModel.from_xml_path(str(ready))
+        d = mujoco.MjData(mj)
+        robot = model.robot
+        assert mj.nv == robot.nv and np.all(mj.dof_armature == 0)
+        qadr = [mj.joint(j).qposadr[0] for j in robot.joint_names]
+        dadr = [mj.joint(j).dofadr[0] for j in robot.joint_names]
+        q = random_states(robot, 4, np.random.default_rng(2))[0]
+        H = model.rigid_mass_matrix(q)  # MuJoCo's URDF import has no armature (it is in the sidecar)
+        for k in range(len(q)):
+            d.qpos[:] = 0
+            d.qpos[qadr] = q[k]
+            mujoco.mj_forward(mj, d)
+            full = np.zeros((mj.nv, mj.nv))
+            mujoco.mj_fullM(mj, d, full)
+            M = full[np.ix_(dadr, dadr)]
+            assert np.max(np.abs(M - H[k])) <= 1e-6 * np.max(np.abs(H[k])), (name, k)
+
+
+# ---------------------------------------------------------------------- bad input
+def test_models_without_physical_bodies_are_refused(fits, reacher, tmp_path):
+    _, data = fits["reacher"]
+    ffnn = make_identifier("ffnn", reacher, epochs=1, seed=0).fit(data)
+    with pytest.raises(ModelError, match="no physical parameters") as err:
+        export_model(ffnn, tmp_path / "ffnn.urdf")
+    assert "\n" not in str(err.value)
+    ols = make_identifier("lr", reacher).fit(data)
+    try:  # OLS's realization (zeros for the dependent columns) is refused unless it is physical
+        build_export(ols)
+    except ModelError as exc:
+        assert "lr-consistent" in str(exc) and "\n" not in str(exc)
+    assert not any(tmp_path.iterdir())
+
+
+def test_existing_files_are_not_overwritten(fits, tmp_path):
+    model, _ = fits["reacher"]
+    out = tmp_path / "r.urdf"
+    out.write_text("mine")
+    with pytest.raises(ModelError, match="overwrite"):
+        export_model(model, out)
+    assert out.read_text() == "mine" and sorted(p.name for p in tmp_path.iterdir()) == ["r.urdf"]
+    export_paths(out)[2].write_text("table")  # any of the three outputs blocks the export
+    out.unlink()
+    with pytest.raises(ModelError, match="parameters.csv"):
+        export_model(model, out)
+    assert not out.exists()
+    result = export_model(model, out, overwrite=True)
+    assert result.parameters.read_text().startswith("kind,name,value")
+    with pytest.raises(ModelError, match="directory"):
+        export_model(model, tmp_path)
+
+
+# ---------------------------------------------------------------------- CLI
+def test_cli_export(fits, tmp_path):
+    model, data = fits["reacher"]
+    run = tmp_path / "run"
+    model.save(run / "models" / "lr-consistent")
+    data.save(run / "data" / "train.parquet")
+    r = sysid_cli("export", "run/models/lr-consistent", "--urdf", "out/reacher.urdf", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / "out" / "reacher.urdf"
+    assert "wrote" in r.stdout and out.is_file()
+    side = tomllib.loads(export_paths(out)[1].read_text())
+    assert side["source"]["dataset_hash"] == hashlib.sha256((run / "data" / "train.parquet").read_bytes()).hexdigest()[:16]
+    before = out.read_bytes()
+    assert_clean_error(sysid_cli("export", "run/models/lr-consistent", "--urdf", "out/reacher.urdf", cwd=tmp_path),
+                       "overwrite")
+    assert out.read_bytes() == before
+    r = sysid_cli("export", "run/models/lr-consistent", "--urdf", "out/reacher.urdf", "--overwrite", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert_clean_error(sysid_cli("export", "run/models/nothing", "--urdf", "x.urdf", cwd=tmp_path), "no saved model")
+    ffnn = make_identifier("ffnn", model.robot, epochs=1, seed=0).fit(data)
+    ffnn.save(run / "models" / "ffnn")
+    assert_clean_error(sysid_cli("export", "run/models/ffnn", "--urdf", "f.urdf", cwd=tmp_path),
+                       "no physical parameters")
+    assert not (tmp_path / "f.urdf").exists()
