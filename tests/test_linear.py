@@ -168,7 +168,8 @@ def test_cartpole_fit_on_u_through_B(cartpole):
 def test_friction_coefficients_recovered(reacher, method):
     fv, fc = np.array([0.3, 0.1]), np.array([0.5, 0.2])
     q, qd, qdd, tau = inverse_data(reacher, 400, seed=4, friction=(fv, fc))
-    model = LinearRegression(reacher, method=method, friction="both").fit(dataset(reacher, q, qd, qdd, tau))
+    model = LinearRegression(reacher, method=method, friction="both",          # the data's Coulomb term is sign(qd)
+                             friction_eps=0.0).fit(dataset(reacher, q, qd, qdd, tau))
     np.testing.assert_allclose(model.friction_coefficients, np.concatenate([fv, fc]), atol=1e-6)
     qt, qdt, qddt, taut = inverse_data(reacher, 100, seed=5, friction=(fv, fc))
     assert np.abs(model.predict(qt, qdt, qddt).tau - taut).max() < 1e-5

@@ -41,14 +41,14 @@ URDF's parameters) instead of zero.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from sysid.errors import ModelError
 
-__all__ = ["pseudo_inertia", "pseudo_inertia_eigenvalues", "ConsistentSolution", "solve_consistent",
-           "realizability_margin"]
+__all__ = ["pseudo_inertia", "pseudo_inertia_eigenvalues", "ConsistentSolution", "Bounds", "VERIFY_RTOL",
+           "verify_solution", "solve_consistent", "realizability_margin"]
 
 
 def pseudo_inertia(theta: np.ndarray) -> np.ndarray:
@@ -98,11 +98,12 @@ class ConsistentSolution:
     """Result of :func:`solve_consistent`.
 
     Attributes:
-        theta: ``(10 * nbodies + n_friction,)`` physically consistent standard parameters, then friction.
+        theta: ``(10 * nbodies + n_drive,)`` physically consistent standard parameters, then drive terms.
         status: the solver's status string.
-        solver: the solver that produced it.
+        solver: the solver (and settings) that produced it.
         objective: the optimal objective value.
-        min_eigenvalue: smallest eigenvalue over all pseudo-inertias [kg m^2].
+        min_eigenvalue: smallest eigenvalue over all pseudo-inertias [kg m^2] (verified ``>= epsilon``).
+        attempts: every solve tried, in order, and why a rejected one was rejected.
     """
 
     theta: np.ndarray
@@ -110,58 +111,215 @@ class ConsistentSolution:
     solver: str
     objective: float
     min_eigenvalue: float
+    attempts: list[str] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """Optional bounds on the bodies' inertial parameters (all in the joint frames of :attr:`sysid.Robot.parameters`).
+
+    Attributes:
+        mass: ``(nbodies, 2)`` ``[lo, hi]`` mass range per body [kg] (``nan``/``inf`` for none), or ``None``.
+        total_mass: ``(lo, hi)`` range of the summed body masses [kg], or ``None``.
+        com: ``(nbodies, 2, 3)`` ``[lo, hi]`` box of each body's centre of mass [m] (``nan``/``inf`` for none),
+            or ``None``; linear in ``theta``: ``m lo <= h <= m hi``.
+    """
+
+    mass: np.ndarray | None = None
+    total_mass: tuple[float, float] | None = None
+    com: np.ndarray | None = None
+
+    @property
+    def empty(self) -> bool:
+        return self.mass is None and self.total_mass is None and self.com is None
+
+    def violations(self, theta: np.ndarray, names: list[str], rtol: float = 0.0) -> list[str]:
+        """What ``theta`` ``(10 nbodies,)`` breaks, one phrase per broken bound (``rtol``: relative slack)."""
+        th = np.asarray(theta, dtype=float).reshape(-1, 10)
+        m, h = th[:, 0], th[:, 1:4]
+        out = []
+        if self.mass is not None:
+            for i, (lo, hi) in enumerate(np.asarray(self.mass, dtype=float)):
+                slack = rtol * max(abs(m[i]), 1e-12)
+                if (np.isfinite(lo) and m[i] < lo - slack) or (np.isfinite(hi) and m[i] > hi + slack):
+                    out.append(f"{names[i]}: mass {m[i]:.4g} kg outside [{lo:g}, {hi:g}]")
+        if self.total_mass is not None:
+            lo, hi = self.total_mass
+            tot = float(m.sum())
+            slack = rtol * max(abs(tot), 1e-12)
+            if (np.isfinite(lo) and tot < lo - slack) or (np.isfinite(hi) and tot > hi + slack):
+                out.append(f"total mass {tot:.4g} kg outside [{lo:g}, {hi:g}]")
+        if self.com is not None:
+            box = np.asarray(self.com, dtype=float)
+            for i in range(th.shape[0]):
+                c = h[i] / m[i] if m[i] > 0 else np.full(3, np.nan)
+                lo, hi = box[i, 0], box[i, 1]
+                slack = rtol * np.maximum(np.abs(c), 1e-3)
+                bad = (np.isfinite(lo) & ~(c >= lo - slack)) | (np.isfinite(hi) & ~(c <= hi + slack))
+                if bad.any():
+                    out.append(f"{names[i]}: centre of mass {np.round(c, 4).tolist()} m outside the box "
+                               f"{lo.tolist()}..{hi.tolist()}")
+        return out
+
+    def constraints(self, x, nbodies: int) -> list:
+        """cvxpy constraints on the variable ``x`` (inertial part first)."""
+        cons = []
+        m = [x[10 * i] for i in range(nbodies)]
+        if self.mass is not None:
+            for i, (lo, hi) in enumerate(np.asarray(self.mass, dtype=float)):
+                if np.isfinite(lo):
+                    cons.append(m[i] >= lo)
+                if np.isfinite(hi):
+                    cons.append(m[i] <= hi)
+        if self.total_mass is not None:
+            lo, hi = self.total_mass
+            total = sum(m)
+            if np.isfinite(lo):
+                cons.append(total >= lo)
+            if np.isfinite(hi):
+                cons.append(total <= hi)
+        if self.com is not None:
+            box = np.asarray(self.com, dtype=float)
+            for i in range(nbodies):
+                for a in range(3):
+                    lo, hi = box[i, 0, a], box[i, 1, a]
+                    if np.isfinite(lo):
+                        cons.append(x[10 * i + 1 + a] >= lo * m[i])
+                    if np.isfinite(hi):
+                        cons.append(x[10 * i + 1 + a] <= hi * m[i])
+        return cons
+
+
+#: the verification's tolerance on ``J >= epsilon 1``: ``eig >= epsilon (1 - VERIFY_RTOL)``.
+VERIFY_RTOL = 1e-3
+#: the solves tried in order: (solver, settings); the requested solver's defaults go first.
+_RETRIES = (("CLARABEL", {}),
+            ("CLARABEL", {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-12, "max_iter": 500}),
+            ("SCS", {"eps": 1e-9, "max_iters": 200000}))
+
+
+def _solve_once(problem, x, solver: str, settings: dict) -> tuple[str, np.ndarray | None, list[str]]:
+    """One cvxpy solve: ``(status, x.value, warnings)`` (the solver's warnings are returned, not printed)."""
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        problem.solve(solver=solver, **settings)
+    return str(problem.status), None if x.value is None else np.array(x.value, dtype=float), \
+        [str(w.message).splitlines()[0] for w in caught]
+
+
+def verify_solution(theta: np.ndarray, nbodies: int, epsilon: float, nonneg: np.ndarray,
+                    bounds: Bounds | None = None, names: list[str] | None = None) -> list[str]:
+    """What a candidate solution of :func:`solve_consistent` breaks (empty: verified).
+
+    Checks every pseudo-inertia eigenvalue ``>= epsilon (1 - VERIFY_RTOL)``, the nonnegative coefficients
+    ``>= 0`` and the bounds (relative slack ``1e-6``).
+    """
+    names = names or [f"body {i}" for i in range(nbodies)]
+    theta = np.asarray(theta, dtype=float)
+    if not np.all(np.isfinite(theta)):
+        return ["non-finite parameters"]
+    out = []
+    if nbodies:
+        eig = pseudo_inertia_eigenvalues(theta[: 10 * nbodies]).min(axis=1)
+        for i in np.flatnonzero(eig < epsilon * (1 - VERIFY_RTOL)):
+            out.append(f"{names[i]}: pseudo-inertia eigenvalue {eig[i]:.3g} < margin {epsilon:g}")
+    neg = np.flatnonzero(theta[10 * nbodies + nonneg] < 0) if nonneg.size else []
+    if len(neg):
+        out.append(f"{len(neg)} coefficient(s) that must be >= 0 are negative")
+    if bounds is not None and not bounds.empty:
+        out += bounds.violations(theta[: 10 * nbodies], names, rtol=1e-6)
+    return out
 
 
 def solve_consistent(R: np.ndarray, z: np.ndarray, n_rows: int, nbodies: int, friction_nonneg: np.ndarray,
-                     prior: np.ndarray | None = None, weight: float = 1e-10, epsilon: float = 1e-8,
-                     solver: str = "CLARABEL") -> ConsistentSolution:
-    r"""Solve the LMI-constrained least squares of the module docstring.
+                     prior: np.ndarray | None = None, weight: float | np.ndarray = 1e-10, epsilon: float = 1e-8,
+                     solver: str = "CLARABEL", bounds: Bounds | None = None,
+                     body_names: list[str] | None = None) -> ConsistentSolution:
+    r"""Solve the LMI-constrained least squares of the module docstring, and verify the result.
+
+    The regularization is scaled per parameter by its column's power, ``lambda_k = w_k d_k``,
+    ``d_k = ||W e_k||^2 / M`` (floored at ``1e-6`` of the mean): moving parameter ``k`` by ``delta`` from the
+    prior costs ``w_k`` times the mean squared torque that ``delta`` alone would produce, so ``w`` is
+    dimensionless and means the same for a link mass, an inertia and a rotor inertia.
+
+    The LMI is imposed with twice the margin (``J >= 2 epsilon 1``) so that the solver's own tolerance
+    leaves the verified ``J >= epsilon 1`` intact; tiny negative values of the nonnegative coefficients
+    (above ``-1e-9`` of their scale) are set to 0. Every solution is verified (:func:`verify_solution`); an
+    inaccurate, failed or unverified solve is retried with tighter settings and another solver
+    (``_RETRIES``), and if none is verified the fit is a :class:`ModelError`.
 
     Args:
         R: ``(p, p)`` upper-triangular factor of the weighted regressor ``W = Q R`` (full parameter columns:
-            ``10 * nbodies`` inertial, then friction).
+            ``10 * nbodies`` inertial, then the drive terms).
         z: ``(p,)`` ``Q^T b``.
         n_rows: ``M``, the number of rows of ``W`` (the data term is divided by it).
         nbodies: number of bodies.
-        friction_nonneg: ``(p - 10 * nbodies,)`` bool: which friction coefficients must be ``>= 0``.
+        friction_nonneg: ``(p - 10 * nbodies,)`` bool: which drive coefficients must be ``>= 0``.
         prior: ``(p,)`` parameters the regularization pulls toward (default zeros).
-        weight: relative weight ``w`` of the regularization: ``lambda = w ||R||_F^2 / (M p)``, i.e. relative to
-            the mean squared column norm of ``W / sqrt(M)`` (so it is dimensionless and independent of ``N``).
+        weight: ``w`` (scalar or ``(p,)``), relative weight of the regularization (see above).
         epsilon: margin ``eps`` [kg m^2] of ``J >= eps 1``.
-        solver: cvxpy solver name (``"CLARABEL"`` or ``"SCS"``).
+        solver: the cvxpy solver tried first (``"CLARABEL"`` or ``"SCS"``).
+        bounds: optional :class:`Bounds`.
+        body_names: the bodies' names for messages.
 
     Returns:
-        A :class:`ConsistentSolution`.
+        A verified :class:`ConsistentSolution`.
 
     Raises:
-        ModelError: the solver fails or reports an infeasible/unbounded problem.
+        ModelError: a weight <= 0, the bounds make the problem infeasible, or no solve is verified.
     """
     import cvxpy as cp
 
     p = R.shape[1]
+    names = body_names or [f"body {i}" for i in range(nbodies)]
     prior = np.zeros(p) if prior is None else np.asarray(prior, dtype=float)
+    w = np.broadcast_to(np.asarray(weight, dtype=float), (p,))
+    if not np.all(np.isfinite(w)) or np.any(w <= 0):
+        raise ModelError(f"the prior weight must be > 0, got {np.unique(w).tolist()}")
+    m = max(n_rows, 1)
+    d = np.sum(R ** 2, axis=0) / m
+    lam = w * np.maximum(d, 1e-6 * max(float(d.mean()), np.finfo(float).tiny))
     x = cp.Variable(p)
-    scale = 1.0 / np.sqrt(max(n_rows, 1))
-    lam = weight * float(np.sum(R ** 2)) / (max(n_rows, 1) * p)  # relative to the mean column power
-    objective = cp.sum_squares(scale * R @ x - scale * z) + lam * cp.sum_squares(x - prior)
-    cons = [_pseudo_inertia_expr(x[10 * i: 10 * i + 10]) >> epsilon * np.eye(4) for i in range(nbodies)]
+    objective = cp.sum_squares(R @ x - z) / m + cp.sum_squares(cp.multiply(np.sqrt(lam), x - prior))
+    cons = [_pseudo_inertia_expr(x[10 * i: 10 * i + 10]) >> 2 * epsilon * np.eye(4) for i in range(nbodies)]
     nonneg = np.flatnonzero(np.asarray(friction_nonneg, dtype=bool))
     if nonneg.size:
         cons.append(x[10 * nbodies + nonneg] >= 0)
+    if bounds is not None and not bounds.empty:
+        cons += bounds.constraints(x, nbodies)
     prob = cp.Problem(cp.Minimize(objective), cons)
-    tried = []
-    for name in dict.fromkeys([solver.upper(), "CLARABEL", "SCS"]):
+    tried: list[str] = []
+    order = [(solver.upper(), {})] + [r for r in _RETRIES if r != (solver.upper(), {})]
+    infeasible = 0
+    for name, settings in order:
+        label = name + (" (tight)" if settings else "")
         try:
-            prob.solve(solver=name)
+            status, value, warns = _solve_once(prob, x, name, settings)
         except (cp.error.SolverError, ValueError) as exc:
-            tried.append(f"{name}: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}")
+            tried.append(f"{label}: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}")
             continue
-        if prob.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and x.value is not None:
-            theta = np.asarray(x.value, dtype=float).copy()
-            eig = pseudo_inertia_eigenvalues(theta[: 10 * nbodies]) if nbodies else np.array([np.inf])
-            return ConsistentSolution(theta, str(prob.status), name, float(prob.value), float(eig.min()))
-        tried.append(f"{name}: status {prob.status}")
-    raise ModelError("physically consistent fit failed (" + "; ".join(tried) + ")")
+        if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+            infeasible += 1
+        if status != cp.OPTIMAL or value is None:
+            tried.append(f"{label}: status {status}" + (f" ({warns[0]})" if warns else ""))
+            continue
+        theta = value.copy()
+        if nonneg.size:
+            idx = 10 * nbodies + nonneg
+            scale = max(1.0, float(np.abs(theta[idx]).max()))
+            theta[idx] = np.where((theta[idx] < 0) & (theta[idx] > -1e-9 * scale), 0.0, theta[idx])
+        problems = verify_solution(theta, nbodies, epsilon, nonneg, bounds, names)
+        if problems:
+            tried.append(f"{label}: not verified ({'; '.join(problems[:3])})")
+            continue
+        eig = pseudo_inertia_eigenvalues(theta[: 10 * nbodies]) if nbodies else np.array([np.inf])
+        return ConsistentSolution(theta, status, label, float(prob.value), float(eig.min()), tried + [f"{label}: ok"])
+    if bounds is not None and not bounds.empty and infeasible:
+        raise ModelError("the bounds make the physically consistent fit infeasible (no parameters satisfy them "
+                         "and J >= epsilon together; " + "; ".join(tried) + ")")
+    raise ModelError("physically consistent fit failed: no verified solution (" + "; ".join(tried) + ")")
 
 
 def realizability_margin(projection: np.ndarray, theta_base: np.ndarray, nbodies: int, cap: float = 1.0,

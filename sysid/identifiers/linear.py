@@ -37,18 +37,40 @@ import numpy as np
 
 from sysid.errors import ModelError
 from sysid.identifiers.base import Identifier, Model, Prediction, register_model
-from sysid.identifiers.consistent import pseudo_inertia_eigenvalues, solve_consistent
-from sysid.robot.regression import (FRICTION, RANK_TOL, BaseParameters, build_base, build_problem, build_regressor,
-                                    compress, friction_columns, solve_least_squares, structural_rank)
+from sysid.identifiers.consistent import (
+    Bounds,
+    pseudo_inertia_eigenvalues,
+    solve_consistent,
+)
+from sysid.robot.regression import (
+    FRICTION,
+    FRICTION_EPS,
+    FRICTION_SIDES,
+    RANK_TOL,
+    BaseParameters,
+    DriveModel,
+    build_base,
+    build_problem,
+    build_regressor,
+    compress,
+    parameter_uncertainty,
+    solve_least_squares,
+    structural_rank,
+)
 
 if TYPE_CHECKING:
     from sysid.data.dataset import Dataset
     from sysid.robot.robot import Robot
 
-__all__ = ["LinearRegression", "LinearModel", "METHODS"]
+__all__ = ["LinearRegression", "LinearModel", "METHODS", "PRIOR_WEIGHT"]
 
 #: the solve methods of :class:`LinearRegression`.
 METHODS = ("ols", "ridge", "consistent")
+#: default relative weight of the prior of the consistent fit (see :class:`LinearRegression`, ``prior_weight``).
+PRIOR_WEIGHT = 1e-3
+#: the regularization weight without a prior (toward zero) and of the drive coefficients: only picks one
+#: realization among equally good fits.
+_TINY_WEIGHT = 1e-10
 
 
 # ====================================================================== model
@@ -57,11 +79,21 @@ class LinearModel(Model):
     """A fitted linear-regression model (see the module docstring for what each method provides).
 
     Attributes:
-        theta_base: ``(r,)`` identified base parameters (friction coefficients included when excited).
-        theta: ``(10 nbodies + nf,)`` a full realization (consistent: the physically valid solution; OLS /
+        theta_base: ``(r,)`` identified base parameters (drive coefficients included when excited).
+        theta: ``(10 nbodies + nd,)`` a full realization (consistent: the physically valid solution; OLS /
             ridge: base values and zeros).
         base: the :class:`BaseParameters` basis.
-        info: fit facts: ``rank``, ``condition_number``, ``structural``, ``rms_residual`` per joint, ...
+        drive: the :class:`~sysid.robot.regression.DriveModel` of the drive columns.
+        inertial: ``(10 nbodies,)`` the rigid-body part of :attr:`theta`.
+        drive_parameters: ``(nd,)`` the drive part (order of ``drive.names``; alias ``friction_coefficients``).
+        info: fit facts: ``rank``, ``condition_number``, ``structural``, ``rms_residual`` per joint,
+            ``parameter_names``, ``base_columns`` with their ``sigma`` and ``percent_sigma``, ...
+
+    ``mass_matrix`` *includes* the rotor inertia: it is ``H(q) + R^T diag(Ia) R``, the inertia the forward
+    dynamics inverts (:meth:`rigid_mass_matrix` is ``H(q)`` alone, :meth:`rotor_mass_matrix` the drive part).
+    ``gravity`` and ``coriolis`` are rigid-body only; the friction and torque offsets are in ``tau`` and the
+    forward dynamics (:meth:`drive_torque`), the rotor's kinetic energy ``qd^T R^T diag(Ia) R qd / 2`` in
+    ``energy``.
     """
 
     type_name = "lr"
@@ -76,11 +108,17 @@ class LinearModel(Model):
                                    float(self.config.get("info", {}).get("condition_number", np.nan)))
         self.info: dict[str, Any] = dict(self.config.get("info", {}))
         self.method = str(self.config.get("method", "ols"))
-        self.friction = str(self.config.get("friction", "none"))
-        self.friction_eps = float(self.config.get("friction_eps", 0.0))
+        if self.config.get("drive_model") is not None:
+            self.drive = DriveModel.from_dict(self.config["drive_model"])
+        else:  # saved before the drive model: joint-side friction of the given name
+            self.drive = DriveModel(friction=str(self.config.get("friction") or "none"),
+                                    friction_eps=float(self.config.get("friction_eps") or 0.0), friction_side="joint")
+        self.friction, self.friction_eps = self.drive.friction, self.drive.friction_eps
         self._ni = 10 * robot.nbodies
         self.inertial = self.theta[: self._ni]
-        self.friction_coefficients = self.theta[self._ni:]
+        self.drive_parameters = self.theta[self._ni:]
+        self.friction_coefficients = self.drive_parameters
+        self._rotor = self.drive.rotor_mass_matrix(self.drive_parameters, robot.nv)
         provides = {"tau"}
         self._robot_hat = None
         if self.method == "consistent":
@@ -95,17 +133,43 @@ class LinearModel(Model):
         return self._provides
 
     # ------------------------------------------------------------------ predictions
-    def friction_torque(self, qd: np.ndarray) -> np.ndarray:
-        """``(N, nv)`` friction forces ``F(qd) phi`` [N m or N] (zero without friction columns)."""
+    def drive_torque(self, qd: np.ndarray, qdd: np.ndarray | None = None) -> np.ndarray:
+        """``(N, nv)`` drive forces ``D(qd, qdd) phi`` [N m or N]: friction and offsets, plus the rotor inertia's
+        ``R^T diag(Ia) R qdd`` when ``qdd`` is given (zero without drive columns)."""
         qd = self.robot.check_velocities(qd)
-        F = friction_columns(qd, self.friction, self.friction_eps)
-        return F @ self.friction_coefficients if F.shape[-1] else np.zeros(qd.shape)
+        qdd = np.zeros(qd.shape) if qdd is None else np.asarray(qdd, dtype=float)
+        D = self.drive.columns(qd, qdd)
+        return D @ self.drive_parameters if D.shape[-1] else np.zeros(qd.shape)
+
+    def friction_torque(self, qd: np.ndarray) -> np.ndarray:
+        """``(N, nv)`` the velocity-dependent drive forces: friction and torque offsets [N m or N]."""
+        return self.drive_torque(qd)
+
+    def rotor_mass_matrix(self) -> np.ndarray:
+        """``(nv, nv)`` ``R^T diag(Ia) R``, the identified rotor inertia seen at the joints (zero without it)."""
+        return self._rotor.copy()
+
+    def rigid_mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """``(N, nv, nv)`` the rigid-body ``H(q)`` alone (without the rotor inertia)."""
+        return self.mass_matrix(q) - self._rotor
+
+    def identifiability(self):
+        """The base parameters as a :class:`pandas.DataFrame`: ``name``, ``value``, ``sigma``, ``percent_sigma``
+        (see :func:`sysid.robot.regression.parameter_uncertainty`)."""
+        import pandas as pd
+
+        n = len(self.theta_base)
+        names = self.info.get("base_columns") or [f"base_{k}" for k in range(n)]
+        sigma = self.info.get("sigma") or [np.nan] * n
+        pct = self.info.get("percent_sigma") or [np.nan] * n
+        return pd.DataFrame({"name": names, "value": self.theta_base, "sigma": np.asarray(sigma, dtype=float),
+                             "percent_sigma": np.asarray(pct, dtype=float)})
 
     def predict(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> Prediction:
         if self._robot_hat is not None:
-            tau = self._robot_hat.inverse_dynamics(q, qd, qdd) + self.friction_torque(qd)
+            tau = self._robot_hat.inverse_dynamics(q, qd, qdd) + self.drive_torque(qd, qdd)
         else:
-            A = build_regressor(self.robot, q, qd, qdd, self.friction, self.friction_eps)
+            A = build_regressor(self.robot, q, qd, qdd, self.drive)
             tau = A[..., self.base.base] @ self.theta_base
         u = np.linalg.lstsq(self.robot.actuation, tau.reshape(-1, self.robot.nv).T, rcond=None)[0].T
         return Prediction(u=u.reshape(tau.shape[:-1] + (self.robot.nu,)), tau=tau)
@@ -141,21 +205,22 @@ class LinearModel(Model):
         return self._robot_hat.coriolis_matrix(q, qd)
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """``(N, nv, nv)`` ``H(q) + R^T diag(Ia) R`` (rotor inertia included, see the class docstring)."""
         self._need("mass_matrix", "mass matrix")
         if self._robot_hat is not None:
-            return self._robot_hat.mass_matrix(q)
+            return self._robot_hat.mass_matrix(q) + self._rotor
         q = self.robot.check_positions(q)
         lead, nv = q.shape[:-1], self.robot.nv
         z = np.zeros(lead + (nv,))
         g = self._inertial_torque(q, z, z)
         cols = [self._inertial_torque(q, z, np.broadcast_to(np.eye(nv)[k], lead + (nv,))) - g for k in range(nv)]
         H = np.stack(cols, axis=-1)
-        return 0.5 * (H + np.swapaxes(H, -1, -2))
+        return 0.5 * (H + np.swapaxes(H, -1, -2)) + self._rotor
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
         self._need("forward_dynamics", "forward model")
         tau = np.asarray(u, dtype=float) @ self.robot.actuation.T - self.friction_torque(qd)
-        if self._robot_hat is not None:
+        if self._robot_hat is not None and not self._rotor.any():
             return self._robot_hat.forward_dynamics(q, qd, tau)
         H = self.mass_matrix(q)
         rhs = tau - self.coriolis(q, qd) - self.gravity(q)
@@ -167,8 +232,11 @@ class LinearModel(Model):
     def energy(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         self._need("energy", "energy")
         if self._robot_hat is not None:
-            return self._robot_hat.kinetic_energy(q, qd) + self._robot_hat.potential_energy(q)
-        return self.robot.energy_regressor(q, qd) @ self.inertial
+            rigid = self._robot_hat.kinetic_energy(q, qd) + self._robot_hat.potential_energy(q)
+        else:
+            rigid = self.robot.energy_regressor(q, qd) @ self.inertial
+        qd = np.asarray(qd, dtype=float)
+        return rigid + 0.5 * np.einsum("...i,ij,...j->...", qd, self._rotor, qd)
 
     def pseudo_inertia_eigenvalues(self) -> np.ndarray:
         """``(nbodies, 4)`` eigenvalues of the pseudo-inertias of :attr:`theta` (all > 0: physically valid)."""
@@ -190,34 +258,77 @@ class LinearModel(Model):
 
 
 # ====================================================================== identifier
-_DEFAULTS: dict[str, Any] = {"method": "ols", "ridge": 1e-4, "friction": "none", "friction_eps": 0.0,
-                             "tol": RANK_TOL, "target": "u", "joint_weights": None, "prior": None,
-                             "prior_weight": 1e-10, "epsilon": 1e-8, "solver": "CLARABEL", "label": None}
+_DEFAULTS: dict[str, Any] = {"method": "ols", "ridge": 1e-4, "friction": None, "friction_eps": FRICTION_EPS,
+                             "friction_side": "auto", "offset": None, "rotor_inertia": None, "drive": "auto",
+                             "drive_joints": None, "tol": RANK_TOL, "target": "u", "joint_weights": None,
+                             "prior": "urdf", "prior_weight": None, "epsilon": 1e-8, "solver": "CLARABEL",
+                             "mass_range": None, "total_mass": None, "com_box": None, "label": None}
+
+
+def _pairs(value: Any, n: int, what: str, width: int) -> np.ndarray | None:
+    """``value`` as ``(n, 2, width)`` ranges (one ``[lo, hi]`` for all, or one per body; ``None`` for none)."""
+    if value is None:
+        return None
+    try:
+        a = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ModelError(f"{what} must be [lo, hi] numbers (or one pair per link)") from None
+    shape = (2, width) if width > 1 else (2,)
+    if a.shape == shape:
+        a = np.broadcast_to(a, (n,) + shape).copy()
+    if a.shape != (n,) + shape:
+        raise ModelError(f"{what} must have shape {shape} or {(n,) + shape}, got {a.shape}")
+    lo, hi = a[:, 0], a[:, 1]
+    lo[np.isnan(lo)], hi[np.isnan(hi)] = -np.inf, np.inf          # nan: no bound on that side
+    if np.any(a[:, 0] > a[:, 1]):
+        raise ModelError(f"{what}: a lower bound is above its upper bound")
+    return a
 
 
 class LinearRegression(Identifier):
-    """Least squares on the rigid-body regressor (module docstring has the maths).
+    """Least squares on the rigid-body regressor and the drive model (module docstring has the maths).
+
+    The drive options left at ``None`` follow the data: on measured data (``dataset.meta["source"] ==
+    "measured"``) viscous + Coulomb friction and torque offsets are on, and rotor inertia when the dataset's
+    drive (written by the importer) has a transmission; on simulated data all are off (the rigid body alone).
 
     Args:
         robot: the :class:`sysid.Robot`.
         method: ``"ols"``, ``"ridge"`` or ``"consistent"``.
         ridge: ``lambda`` of ridge regression on the base parameters (per-row-mean data term, so
             [(N m)^2 / parameter unit^2]; default ``1e-4``; used by ``method="ridge"`` only).
-        friction: ``"none"``, ``"viscous"``, ``"coulomb"`` or ``"both"``: friction columns per joint.
-        friction_eps: ``0`` for ``sign(qd)`` Coulomb columns, else ``tanh(qd / friction_eps)``.
+        friction: ``"none"``, ``"viscous"``, ``"coulomb"``, ``"both"``, or ``None`` (by the data, see above).
+        friction_eps: Coulomb smoothing ``tanh(qd / eps)`` [rad/s of the joint], default
+            :data:`~sysid.robot.regression.FRICTION_EPS` (0.01); ``0`` for ``sign(qd)``.
+        friction_side: ``"auto"`` (per motor through the transmission when there is one, else per joint),
+            ``"joint"`` or ``"motor"``.
+        offset: a constant torque offset per joint (``None``: by the data).
+        rotor_inertia: a rotor inertia per motor, ``R^T diag(Ia) R qdd`` (``None``: by the data).
+        drive: the transmission ``R`` (``theta_motor = R q``): ``"auto"`` (from ``dataset.meta["drive"]``
+            when it is motor side, mapped to the robot's joint order with its signs), ``"none"`` (``R = 1``)
+            or an ``(nm, nv)`` matrix.
+        drive_joints: joint names that get drive terms (``None``: all).
         tol: relative rank tolerance of the pivoted QR (default :data:`sysid.robot.regression.RANK_TOL`).
         target: ``"u"`` (fit ``B u``, default) or ``"tau"`` (the dataset's generalized forces).
         joint_weights: ``(nv,)`` row weights per joint, or ``None``.
-        prior: consistent method: parameters ``(10 nbodies,)`` or ``(p,)`` to regularize toward, ``"urdf"``
-            for the robot's own, or ``None`` for zeros.
-        prior_weight: consistent method: relative weight ``w`` of ``lambda ||theta - prior||^2``,
-            ``lambda = w ||W||_F^2 / (M p)`` (see :func:`sysid.identifiers.consistent.solve_consistent`).
-        epsilon: consistent method: ``J(theta_i) >= epsilon 1`` [kg m^2].
-        solver: consistent method: cvxpy solver (``"CLARABEL"``, fallback ``"SCS"``).
+        prior: consistent method: ``"urdf"`` (default: the robot's own inertial parameters), parameters
+            ``(10 nbodies,)`` or ``(p,)``, or ``None`` for zeros. Drive coefficients have prior 0.
+        prior_weight: consistent method: relative weight ``w > 0`` of the prior, per parameter
+            ``w ||W e_k||^2 / M (theta_k - prior_k)^2`` (see :func:`sysid.identifiers.consistent.solve_consistent`).
+            Default with a prior :data:`PRIOR_WEIGHT` = 1e-3: the prior decides a parameter only where the data's
+            own excitation of it (the part of its column outside the span of the others) is below about 0.1 %
+            of its column's power, i.e. the directions with a large ``%sigma``; elsewhere the data decide.
+            Without a prior ``1e-10`` (picks one realization). Drive coefficients always get ``1e-10``.
+        epsilon: consistent method: ``J(theta_i) >= epsilon 1`` [kg m^2], verified after the solve.
+        solver: consistent method: cvxpy solver tried first (``"CLARABEL"``; retried tighter, then ``"SCS"``).
+        mass_range: consistent method: ``[lo, hi]`` [kg] for every link, or one pair per link (``nan``: none).
+        total_mass: consistent method: ``[lo, hi]`` [kg] of the links' summed mass.
+        com_box: consistent method: ``[[xlo, ylo, zlo], [xhi, yhi, zhi]]`` [m] box of every link's centre of
+            mass in its joint frame, or one per link.
         label: the model's display name (default ``"lr-<method>"``).
 
     Raises:
-        ModelError: an unknown option or value.
+        ModelError: an unknown option or value; bounds that exclude the URDF's own parameters (naming the link).
     """
 
     name = "lr"
@@ -228,11 +339,18 @@ class LinearRegression(Identifier):
         cfg = {**_DEFAULTS, **config}  # unknown options are refused by Identifier.__init__ at the end
         if cfg["method"] not in METHODS:
             raise ModelError(f"unknown method {cfg['method']!r}; choose one of {', '.join(METHODS)}")
-        if cfg["friction"] not in FRICTION:
+        if cfg["friction"] is not None and cfg["friction"] not in FRICTION:
             raise ModelError(f"unknown friction model {cfg['friction']!r}; choose one of {', '.join(FRICTION)}")
+        if cfg["friction_side"] not in FRICTION_SIDES:
+            raise ModelError(f"unknown friction side {cfg['friction_side']!r}; choose one of "
+                             f"{', '.join(FRICTION_SIDES)}")
         if cfg["target"] not in ("u", "tau"):
             raise ModelError(f"target must be 'u' or 'tau', got {cfg['target']!r}")
-        for key in ("ridge", "tol", "prior_weight", "epsilon", "friction_eps"):
+        for key in ("offset", "rotor_inertia"):
+            if cfg[key] is not None and not isinstance(cfg[key], (bool, np.bool_)):
+                raise ModelError(f"{key} must be true, false or None (by the data), got {cfg[key]!r}")
+        for key in ("ridge", "tol", "epsilon", "friction_eps") + (("prior_weight",) if cfg["prior_weight"] is not None
+                                                                   else ()):
             try:
                 value = float(cfg[key])
             except (TypeError, ValueError):
@@ -240,6 +358,22 @@ class LinearRegression(Identifier):
             if not np.isfinite(value) or value < 0:
                 raise ModelError(f"{key} must be a finite number >= 0, got {cfg[key]!r}")
             cfg[key] = value
+        if cfg["prior_weight"] is not None and cfg["prior_weight"] <= 0:
+            raise ModelError(f"prior_weight must be > 0, got {cfg['prior_weight']!r}")
+        drive = cfg["drive"]
+        if not (isinstance(drive, str) and drive in ("auto", "none")):
+            try:
+                R = np.array(drive, dtype=float)
+            except (TypeError, ValueError):
+                R = np.zeros(0)
+            if R.ndim != 2 or R.shape[1] != robot.nv or not np.all(np.isfinite(R)):
+                raise ModelError(f"drive must be 'auto', 'none' or a (motors x {robot.nv}) matrix, got {drive!r}")
+            cfg["drive"] = R.tolist()
+        if cfg["drive_joints"] is not None:
+            unknown = [j for j in cfg["drive_joints"] if j not in robot.joint_names]
+            if unknown:
+                raise ModelError(f"drive_joints {unknown} are not joints of {robot.name} {list(robot.joint_names)}")
+            cfg["drive_joints"] = list(cfg["drive_joints"])
         try:
             if isinstance(cfg["prior"], (np.ndarray, list, tuple)):
                 cfg["prior"] = np.asarray(cfg["prior"], dtype=float).tolist()
@@ -247,7 +381,70 @@ class LinearRegression(Identifier):
                 cfg["joint_weights"] = np.asarray(cfg["joint_weights"], dtype=float).tolist()
         except (TypeError, ValueError):
             raise ModelError("prior and joint_weights must be arrays of numbers") from None
+        nb = robot.nbodies
+        mass = _pairs(cfg["mass_range"], nb, "mass_range", 1)
+        com = _pairs(cfg["com_box"], nb, "com_box", 3)
+        total = None
+        if cfg["total_mass"] is not None:
+            total = _pairs(cfg["total_mass"], 1, "total_mass", 1)[0]
+        for key, v in (("mass_range", mass), ("com_box", com), ("total_mass", total)):
+            cfg[key] = None if v is None else v.tolist()
+        self._bounds = Bounds(mass=mass, total_mass=None if total is None else (float(total[0]), float(total[1])),
+                              com=com)
+        if not self._bounds.empty:
+            bad = self._bounds.violations(robot.parameters, list(robot.joint_names))
+            if bad:
+                raise ModelError(f"the bounds exclude the URDF's own parameters: {bad[0]}")
         super().__init__(robot, **cfg)
+
+    # ------------------------------------------------------------------ drive model
+    def transmission(self, dataset: Dataset | None = None) -> np.ndarray | None:
+        """The transmission ``R`` ``(nm, nv)`` the fit uses (``None``: none, ``R = 1``).
+
+        ``drive="auto"``: from ``dataset.meta["drive"]`` (the importer's :meth:`~sysid.data.logs.Drive.to_meta`)
+        when it is motor side: ``theta = R_drive S (q + offsets)``, so ``R = R_drive S`` on the drive's joints
+        (the robot's other joints keep ``R = 1`` rows).
+
+        Raises:
+            ModelError: the dataset's drive names joints the robot does not have, or is malformed.
+        """
+        drive = self.config["drive"]
+        if isinstance(drive, list):
+            return np.asarray(drive, dtype=float)
+        meta = (dataset.meta.get("drive") if dataset is not None else None) if drive == "auto" else None
+        if not meta or meta.get("side", "motor") != "motor":
+            return None
+        names = list(self.robot.joint_names)
+        try:
+            joints = list(meta["joints"])
+            Rd = np.asarray(meta["position_matrix"], dtype=float)
+            signs = np.asarray(meta.get("signs") or np.ones(len(joints)), dtype=float)
+        except (KeyError, TypeError, ValueError):
+            raise ModelError("the dataset's drive record (meta['drive']) is malformed") from None
+        missing = [j for j in joints if j not in names]
+        if missing or Rd.shape != (len(joints), len(joints)) or signs.shape != (len(joints),):
+            raise ModelError(f"the dataset's drive does not fit {self.robot.name}: joints {missing or joints}, "
+                             f"matrix {Rd.shape}")
+        idx = [names.index(j) for j in joints]
+        R = np.eye(self.robot.nv)
+        R[idx, :] = 0.0
+        R[np.ix_(idx, idx)] = Rd * signs
+        return R
+
+    def drive_model(self, dataset: Dataset | None = None) -> DriveModel:
+        """The :class:`~sysid.robot.regression.DriveModel` the fit on ``dataset`` uses (defaults resolved)."""
+        cfg = self.config
+        measured = dataset is not None and dataset.meta.get("source") == "measured"
+        R = self.transmission(dataset)
+        friction = cfg["friction"] if cfg["friction"] is not None else ("both" if measured else "none")
+        offset = bool(cfg["offset"]) if cfg["offset"] is not None else measured
+        rotor = bool(cfg["rotor_inertia"]) if cfg["rotor_inertia"] is not None else (measured and R is not None)
+        joints = None
+        if cfg["drive_joints"] is not None:
+            joints = tuple(list(self.robot.joint_names).index(j) for j in cfg["drive_joints"])
+        return DriveModel(friction=friction, friction_eps=float(cfg["friction_eps"]), offset=offset,
+                          rotor_inertia=rotor, transmission=None if R is None else tuple(map(tuple, R)),
+                          friction_side=cfg["friction_side"], joints=joints)
 
     def _prior(self, p: int) -> np.ndarray:
         prior = self.config["prior"]
@@ -265,47 +462,62 @@ class LinearRegression(Identifier):
             raise ModelError(f"prior must have shape ({ni},) or ({p},) and be finite, got {prior.shape}")
         return prior
 
+    def _weights(self, p: int) -> np.ndarray:
+        cfg, ni = self.config, 10 * self.robot.nbodies
+        w = cfg["prior_weight"]
+        if w is None:
+            w = PRIOR_WEIGHT if cfg["prior"] is not None else _TINY_WEIGHT
+        out = np.full(p, _TINY_WEIGHT)
+        out[:ni] = float(w)
+        return out
+
     def fit(self, dataset: Dataset, progress: bool = False) -> LinearModel:
         """Fit on ``dataset`` (of :attr:`robot`); returns a :class:`LinearModel`.
 
         Raises:
             DatasetError: the dataset is of another robot.
-            ModelError: nothing excited, or the consistent solve failed.
+            ModelError: nothing excited, or the consistent solve failed or was not verified.
         """
         t0 = time.perf_counter()
         robot, cfg = self.robot, self.config
         dataset.check_robot(robot)
+        drive = self.drive_model(dataset)
         target = dataset.u @ robot.actuation.T if cfg["target"] == "u" else dataset.tau
-        prob = build_problem(robot, dataset.q, dataset.qd, dataset.qdd, target, cfg["friction"],
-                             float(cfg["friction_eps"]), cfg["joint_weights"])
+        prob = build_problem(robot, dataset.q, dataset.qd, dataset.qdd, target, drive,
+                             joint_weights=cfg["joint_weights"])
         R, z = compress(prob.W, prob.b)
         basis = build_base(R, float(cfg["tol"]))
         p = prob.W.shape[1]
         # structural rank: the same columns at random states (does the data excite all it could?)
-        structural = structural_rank(robot, cfg["friction"], float(cfg["friction_eps"]), float(cfg["tol"]))
+        structural = structural_rank(robot, drive, tol=float(cfg["tol"]))
         M = prob.W.shape[0]
         info: dict[str, Any] = {"rank": basis.rank, "n_parameters": p, "structural_rank": structural,
                                 "structural": bool(basis.rank == structural), "samples": prob.n_samples,
                                 "rows": int(prob.W.shape[0]), "condition_number": basis.condition_number,
+                                "parameter_names": list(prob.names),
                                 "base_columns": [prob.names[k] for k in basis.base]}
         if cfg["method"] == "consistent":
-            nf = p - 10 * robot.nbodies
-            sol = solve_consistent(R, z, M, robot.nbodies, np.ones(nf, dtype=bool), self._prior(p),
-                                   float(cfg["prior_weight"]), float(cfg["epsilon"]), str(cfg["solver"]))
+            sol = solve_consistent(R, z, M, robot.nbodies, drive.nonnegative(list(robot.joint_names)),
+                                   self._prior(p), self._weights(p), float(cfg["epsilon"]), str(cfg["solver"]),
+                                   self._bounds, list(robot.joint_names))
             theta = sol.theta
             theta_base = basis.project(theta)
             info.update({"solver": sol.solver, "status": sol.status, "objective": sol.objective,
-                         "min_pseudo_inertia_eigenvalue": sol.min_eigenvalue})
+                         "min_pseudo_inertia_eigenvalue": sol.min_eigenvalue, "verified": True,
+                         "solver_attempts": sol.attempts})
             resid = prob.W @ theta - prob.b
         else:
             theta_base = solve_least_squares(R[:, basis.base], z,
                                              float(cfg["ridge"]) if cfg["method"] == "ridge" else 0.0, M)
             theta = basis.realize(theta_base, p)
             resid = prob.W[:, basis.base] @ theta_base - prob.b
+        sigma, pct = parameter_uncertainty(R[:, basis.base], theta_base, float(resid @ resid), M)
+        info["sigma"], info["percent_sigma"] = sigma.tolist(), pct.tolist()
         resid = (resid / prob.row_weights).reshape(prob.n_samples, robot.nv)
         info["rms_residual"] = np.sqrt(np.mean(resid ** 2, axis=0)).tolist()
         info["fit_seconds"] = time.perf_counter() - t0
-        config = {**cfg, "label": cfg["label"] or f"lr-{cfg['method']}", "info": info}
+        config = {**cfg, "label": cfg["label"] or f"lr-{cfg['method']}", "drive_model": drive.to_dict(),
+                  "info": info}
         arrays = {"theta_base": theta_base, "theta": theta, "base": basis.base, "dependent": basis.dependent,
                   "beta": basis.beta}
         return LinearModel(robot, config, arrays)
