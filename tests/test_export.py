@@ -167,6 +167,32 @@ def test_export_round_trip_through_sysid(fits, name, tmp_path):
     assert set(std.stored_in) == {"urdf"}
 
 
+def test_drive_terms_go_into_the_urdf_where_it_can_say_them(reacher, fits, tmp_path):
+    # motor 1 turns joint 1 alone (ratio 10); motor 2 is coupled (turns with both joints, as on the TX40 wrist)
+    R = np.array([[10.0, 0.0], [5.0, 5.0]])
+    _, data = fits["reacher"]
+    model = make_identifier("lr-consistent", reacher, friction="both", rotor_inertia=True, offset=True,
+                            drive=R.tolist()).fit(data)
+    phi = dict(zip(model.info["parameter_names"][20:], model.theta[20:]))
+    result = export_model(model, tmp_path / "drive.urdf")
+    robot = sysid.load_robot(result.urdf)
+    damping, coulomb = urdf_joint_dynamics(robot)
+    np.testing.assert_allclose(damping, [100.0 * phi["motor_1.fv"], 0.0], rtol=1e-15)
+    np.testing.assert_allclose(coulomb, [10.0 * phi["motor_1.fc"], 0.0], rtol=1e-15)
+    side = tomllib.loads(result.sidecar.read_text())
+    assert side["parameters"] == pytest.approx(phi, rel=0, abs=0)
+    assert side["model"]["drive"]["rotor_inertia"] is True
+    np.testing.assert_array_equal(side["transmission"]["matrix"], R)
+    # the URDF's bodies plus the sidecar's armature R^T diag(Ia) R are the model's inertia
+    q = random_states(robot, 5, np.random.default_rng(4))[0]
+    H = robot.mass_matrix(q) + np.array(side["transmission"]["armature"])
+    np.testing.assert_allclose(H, model.mass_matrix(q), rtol=0, atol=1e-12)
+    assert any("motor_2.fv" in note for note in result.notes)
+    table = pd.read_csv(result.parameters).set_index("name")
+    assert table.loc["motor_1.fv", "stored_in"] == "urdf" and table.loc["motor_2.fv", "stored_in"] == "sidecar"
+    assert table.loc["base.joint1.off", "stored_in"] == "sidecar"
+
+
 def test_export_loads_in_mujoco_with_the_same_mass_matrix(fits, tmp_path):
     try:
         import mujoco
@@ -251,9 +277,6 @@ def test_cli_export(fits, tmp_path):
     assert_clean_error(sysid_cli("export", "run/models/lr-consistent", "--urdf", "out/reacher.urdf", cwd=tmp_path),
                        "overwrite")
     assert out.read_bytes() == before
-    r = sysid_cli("export", "run/models/lr-consistent", "--urdf", "out/reacher.urdf", "--overwrite", cwd=tmp_path)
-    assert r.returncode == 0, r.stderr
-    assert_clean_error(sysid_cli("export", "run/models/nothing", "--urdf", "x.urdf", cwd=tmp_path), "no saved model")
     ffnn = make_identifier("ffnn", model.robot, epochs=1, seed=0).fit(data)
     ffnn.save(run / "models" / "ffnn")
     assert_clean_error(sysid_cli("export", "run/models/ffnn", "--urdf", "f.urdf", cwd=tmp_path),

@@ -55,6 +55,7 @@ import numpy as np
 import pandas as pd
 import tomli_w
 
+from sysid import __version__
 from sysid._io import atomic_write_bytes
 from sysid.errors import ModelError, RobotError
 from sysid.identifiers.base import Model
@@ -226,6 +227,11 @@ def _armature(names: list[str], phi: np.ndarray, R: np.ndarray | None, nv: int) 
     return A if found else None
 
 
+def _stored_in(terms: list[str], in_urdf: set[str]) -> str:
+    inside = [t in in_urdf for t in terms]
+    return "urdf" if all(inside) else "sidecar" if not any(inside) else "urdf+sidecar"
+
+
 def _combination(names: list[str], base: int, dependent: np.ndarray, beta_row: np.ndarray) -> str:
     terms = [names[base]] + [f"{b:+.6g} {names[j]}" for j, b in zip(dependent, beta_row) if abs(b) > 1e-12]
     return " ".join(terms)
@@ -293,7 +299,8 @@ def build_export(model: Model, urdf_name: str = "model.urdf", dataset_hash: str 
     for i, b in enumerate(basis.base):
         rows.append({"kind": "base", "name": f"base.{names[b]}", "value": model.theta_base[i],
                      "sigma_percent": sigma[i], "urdf": nominal_b[i], "exported": exported_b[i],
-                     "stored_in": "urdf" if all(names[j] in in_urdf for j in [b, *basis.dependent]) else "urdf+sidecar",
+                     "stored_in": _stored_in([names[b]] + [names[j] for j, c in zip(basis.dependent, basis.beta[i])
+                                                           if abs(c) > 1e-12], in_urdf),
                      "definition": _combination(names, int(b), basis.dependent, basis.beta[i])})
     table = pd.DataFrame(rows, columns=["kind", "name", "value", "sigma_percent", "urdf", "exported", "stored_in",
                                         "definition"])
@@ -318,11 +325,9 @@ def build_export(model: Model, urdf_name: str = "model.urdf", dataset_hash: str 
                      if k not in ("info", "label", "method", "friction", "friction_eps", "drive", "drive_model")
                      and (v is None or isinstance(v, (str, int, float, bool)))}
     drive = model.drive.to_dict() if hasattr(getattr(model, "drive", None), "to_dict") else cfg.get("drive_model")
-    import sysid
-
     sidecar = {
         "format": FORMAT,
-        "written_by": f"sysid {sysid.__version__}",
+        "written_by": f"sysid {__version__}",
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "urdf": urdf_name,
         "urdf_hash": urdf_hash(text),

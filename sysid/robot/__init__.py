@@ -5,12 +5,15 @@
 * :mod:`~sysid.robot.regression` — the regressor's column blocks, their stacking, base parameters by pivoted
   QR, ``compress`` and least squares (used by the linear identifiers and the excitation design);
 * :mod:`~sysid.robot.loading` — URDF → :class:`Robot` (:func:`load_robot`), checks of the inertias;
+* :mod:`~sysid.robot.urdf_export` — the robot's URDF with other inertial parameters and joint friction
+  (:func:`build_urdf`);
 * :mod:`~sysid.robot.registry` — the names :func:`load_robot` knows, as small data.
 """
 
 from sysid.robot.loading import check_inertia, load_robot, resolve_urdf, urdf_hash
 from sysid.robot.registry import BUNDLED, EXAMPLE_ROBOT_DATA, robot_names
 from sysid.robot.robot import Robot
+from sysid.robot.urdf_export import build_urdf
 
 __all__ = ["Robot", "load_robot", "resolve_urdf", "urdf_hash", "check_inertia", "robot_names", "BUNDLED",
-           "EXAMPLE_ROBOT_DATA"]
+           "EXAMPLE_ROBOT_DATA", "build_urdf"]
