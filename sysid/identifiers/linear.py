@@ -67,7 +67,7 @@ __all__ = ["LinearRegression", "LinearModel", "METHODS", "PRIOR_WEIGHT"]
 #: the solve methods of :class:`LinearRegression`.
 METHODS = ("ols", "ridge", "consistent")
 #: default relative weight of the prior of the consistent fit (see :class:`LinearRegression`, ``prior_weight``).
-PRIOR_WEIGHT = 1e-3
+PRIOR_WEIGHT = 0.1
 #: the regularization weight without a prior (toward zero) and of the drive coefficients: only picks one
 #: realization among equally good fits.
 _TINY_WEIGHT = 1e-10
@@ -315,9 +315,11 @@ class LinearRegression(Identifier):
             ``(10 nbodies,)`` or ``(p,)``, or ``None`` for zeros. Drive coefficients have prior 0.
         prior_weight: consistent method: relative weight ``w > 0`` of the prior, per parameter
             ``w ||W e_k||^2 / M (theta_k - prior_k)^2`` (see :func:`sysid.identifiers.consistent.solve_consistent`).
-            Default with a prior :data:`PRIOR_WEIGHT` = 1e-3: the prior decides a parameter only where the data's
-            own excitation of it (the part of its column outside the span of the others) is below about 0.1 %
-            of its column's power, i.e. the directions with a large ``%sigma``; elsewhere the data decide.
+            Default with a prior :data:`PRIOR_WEIGHT` = 0.1, by this rule: along a parameter whose column the
+            data excite independently of the others the fit moves ``1 / (1 + w)`` (91 %) of the way from the
+            prior to the data's least-squares value; a direction the data excite by less than ``w`` = 10 % of its
+            columns' power (a poorly identified one, large ``%sigma``) stays near the prior. Smaller weights let
+            noise move such parameters (on the TX40 log ``w = 1e-3`` sends link 6's mass from CAD 0.2 kg to 0).
             Without a prior ``1e-10`` (picks one realization). Drive coefficients always get ``1e-10``.
         epsilon: consistent method: ``J(theta_i) >= epsilon 1`` [kg m^2], verified after the solve.
         solver: consistent method: cvxpy solver tried first (``"CLARABEL"``; retried tighter, then ``"SCS"``).
