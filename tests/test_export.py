@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 import sysid
-from conftest import random_states, skip_or_fail
+from conftest import ROOT, random_states, skip_or_fail
 from sysid.data import generate_excitation
 from sysid.errors import ModelError, RobotError, ShapeError
 from sysid.identifiers import make_identifier
@@ -193,39 +193,72 @@ def test_drive_terms_go_into_the_urdf_where_it_can_say_them(reacher, fits, tmp_p
     assert table.loc["base.joint1.off", "stored_in"] == "sidecar"
 
 
-def test_export_loads_in_mujoco_with_the_same_mass_matrix(fits, tmp_path):
+def mujoco_mass_matrix_error(model, urdf: Path, q: np.ndarray) -> float:
+    """Largest relative difference of MuJoCo's mass matrix of the exported ``urdf`` from the model's rigid-body
+    ``H(q)`` over the states ``q``. MuJoCo reads a copy without geometry (it cannot resolve ``package://``
+    meshes; geometry does not enter ``H`` when every link has an ``<inertial>``), with no static-body fusing
+    and no inertia balancing."""
     try:
         import mujoco
     except ImportError:
         skip_or_fail("mujoco is not installed (pip install -e '.[dev]')")
+    root = ET.fromstring(urdf.read_text())
+    for link in root.iter("link"):
+        for tag in ("visual", "collision"):
+            for el in link.findall(tag):
+                link.remove(el)
+    ET.SubElement(ET.SubElement(root, "mujoco"), "compiler", fusestatic="false", balanceinertia="false",
+                  discardvisual="true")
+    ready = urdf.with_name(urdf.stem + "_mujoco.urdf")
+    ready.write_text(ET.tostring(root, encoding="unicode"))
+    mj = mujoco.MjModel.from_xml_path(str(ready))
+    d = mujoco.MjData(mj)
+    joints = model.robot.joint_names
+    assert mj.nv == len(joints) and np.all(mj.dof_armature == 0)
+    qadr = [mj.joint(j).qposadr[0] for j in joints]
+    dadr = [mj.joint(j).dofadr[0] for j in joints]
+    H = model.rigid_mass_matrix(q)  # MuJoCo's URDF import has no armature (it is in the sidecar)
+    worst = 0.0
+    for k in range(len(q)):
+        d.qpos[:] = 0
+        d.qpos[qadr] = q[k]
+        mujoco.mj_forward(mj, d)
+        full = np.zeros((mj.nv, mj.nv))
+        mujoco.mj_fullM(mj, d, full)
+        worst = max(worst, np.max(np.abs(full[np.ix_(dadr, dadr)] - H[k])) / np.max(np.abs(H[k])))
+    return worst
+
+
+def test_export_loads_in_mujoco_with_the_same_mass_matrix(fits, tmp_path):
     for name, (model, _) in fits.items():
         result = export_model(model, tmp_path / f"{name}.urdf")
-        # a MuJoCo-ready copy: MuJoCo cannot resolve package:// meshes; geometry does not enter H
-        root = ET.fromstring(result.urdf.read_text())
-        for link in root.iter("link"):
-            for tag in ("visual", "collision"):
-                for el in link.findall(tag):
-                    link.remove(el)
-        ET.SubElement(ET.SubElement(root, "mujoco"), "compiler", fusestatic="false", balanceinertia="false",
-                      discardvisual="true")
-        ready = tmp_path / f"{name}_mujoco.urdf"
-        ready.write_text(ET.tostring(root, encoding="unicode"))
-        mj = mujoco.MjModel.from_xml_path(str(ready))
-        d = mujoco.MjData(mj)
-        robot = model.robot
-        assert mj.nv == robot.nv and np.all(mj.dof_armature == 0)
-        qadr = [mj.joint(j).qposadr[0] for j in robot.joint_names]
-        dadr = [mj.joint(j).dofadr[0] for j in robot.joint_names]
-        q = random_states(robot, 4, np.random.default_rng(2))[0]
-        H = model.rigid_mass_matrix(q)  # MuJoCo's URDF import has no armature (it is in the sidecar)
-        for k in range(len(q)):
-            d.qpos[:] = 0
-            d.qpos[qadr] = q[k]
-            mujoco.mj_forward(mj, d)
-            full = np.zeros((mj.nv, mj.nv))
-            mujoco.mj_fullM(mj, d, full)
-            M = full[np.ix_(dadr, dadr)]
-            assert np.max(np.abs(M - H[k])) <= 1e-6 * np.max(np.abs(H[k])), (name, k)
+        q = random_states(model.robot, 4, np.random.default_rng(2))[0]
+        assert mujoco_mass_matrix_error(model, result.urdf, q) <= 1e-6, name
+
+
+def test_tx40_fit_on_its_real_log_exports_and_round_trips(reference_data, tmp_path):
+    """The issue's target: the consistent fit of the TX40's real log with the measured-data defaults (friction,
+    offsets, rotor inertia through the coupled wrist) exports a URDF that sysid and MuJoCo read as the model."""
+    from sysid.data import SignalOptions, import_logs
+
+    folder = reference_data / "real" / "staubli_tx40"
+    if not (folder / "pos_read_data.csv").is_file():
+        skip_or_fail(f"TX40 log not found in {folder}")
+    robot = sysid.load_robot(folder / "tx40_mdh_modified.urdf")
+    data = import_logs(robot, positions=[folder / "pos_read_data.csv"], currents=[folder / "curr_data.csv"],
+                       drive=ROOT / "robots" / "drives" / "tx40.toml",
+                       options=SignalOptions(rate=5000.0, cutoff=100.0, tau_cutoff="same", decimate=10))
+    train, test = data.split_spec()
+    model = make_identifier("lr-consistent", robot).fit(train)
+    result = export_model(model, tmp_path / "tx40.urdf", dataset=train)
+    again = sysid.load_robot(result.urdf)
+    q, qd, qdd = test.q[::10], test.qd[::10], test.qdd[::10]
+    assert np.max(np.abs(again.inverse_dynamics(q, qd, qdd) - rigid_body_torque(model, q, qd, qdd))) <= 1e-9
+    assert mujoco_mass_matrix_error(model, result.urdf, q[::50]) <= 1e-6
+    side = tomllib.loads(result.sidecar.read_text())
+    assert side["model"]["drive"]["rotor_inertia"] and side["urdf_dynamics"]["damping"][5] == 0.0  # coupled motor 6
+    np.testing.assert_allclose(side["transmission"]["armature"], model.rotor_mass_matrix(), rtol=0, atol=1e-15)
+    assert any("motor_6.fv" in note for note in result.notes)
 
 
 # ---------------------------------------------------------------------- bad input

@@ -314,6 +314,9 @@ def build_export(model: Model, urdf_name: str = "model.urdf", dataset_hash: str 
     if model.friction in ("coulomb", "both") and model.friction_eps > 0:
         notes.append(f"the URDF's Coulomb friction is fc sign(qd); the model used tanh(qd / {model.friction_eps:g}) "
                      "(coulomb_eps in the sidecar)")
+    if model.info.get("verified") is False:
+        notes.append("the consistent fit's pseudo-inertias were not verified above their margin (see [fit]); "
+                     "the URDF's bodies pass sysid's inertia check")
     if np.all(np.isnan(sigma)):
         notes.append("the model gives no %sigma of its base parameters: sigma_percent is NaN")
     cfg = model.config
