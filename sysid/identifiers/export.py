@@ -121,17 +121,14 @@ def _check_exportable(model: Model) -> LinearModel:
 
 
 def _column_names(model: LinearModel) -> list[str]:
-    names = getattr(model, "parameter_names", None) or model.info.get("parameter_names")
-    if names is None:
-        names = parameter_names(model.robot, model.friction)
-    names = [str(n) for n in names]
+    names = model.info.get("parameter_names") or parameter_names(model.robot, model.drive)
     if len(names) != model.theta.shape[0]:
         raise ModelError(f"model {model.name!r}: {model.theta.shape[0]} parameters but {len(names)} column names")
-    return names
+    return [str(n) for n in names]
 
 
 def _base_sigma_percent(model: LinearModel) -> np.ndarray:
-    """``(r,)`` %sigma of the base parameters where the model gives them, NaN otherwise."""
+    """``(r,)`` %sigma of the base parameters (the fit's ``info["percent_sigma"]``), NaN where absent."""
     pct = model.info.get("percent_sigma")
     arr = np.asarray(pct if pct is not None else np.nan, dtype=float)
     return arr if arr.shape == model.theta_base.shape else np.full(model.theta_base.shape, np.nan)
@@ -167,14 +164,7 @@ def _toml_ready(value: Any) -> Any:
 
 def _transmission(model: LinearModel) -> np.ndarray | None:
     """The drive's transmission ``R`` ``(nm, nv)`` (``theta_motor = R q``), or ``None`` (``R = 1``)."""
-    nv = model.robot.nv
-    drive = getattr(model, "drive", None)
-    if hasattr(drive, "matrix"):
-        return None if getattr(drive, "transmission", None) is None else np.asarray(drive.matrix(nv), dtype=float)
-    spec = model.config.get("drive")
-    if isinstance(spec, dict) and spec.get("transmission") is not None:
-        return np.asarray(spec["transmission"], dtype=float)
-    return None
+    return None if model.drive.transmission is None else model.drive.matrix(model.robot.nv)
 
 
 def _motor_row(name: str) -> int | None:
@@ -237,28 +227,12 @@ def _combination(names: list[str], base: int, dependent: np.ndarray, beta_row: n
     return " ".join(terms)
 
 
-def build_export(model: Model, urdf_name: str = "model.urdf", dataset_hash: str | None = None) -> ExportFiles:
-    """Build the three outputs of an export in memory (see the module docstring); nothing is written.
-
-    Args:
-        model: a fitted model; only a :class:`sysid.identifiers.LinearModel` has physical parameters.
-        urdf_name: the URDF's file name, recorded in the sidecar.
-        dataset_hash: a hash of the training data, recorded in the sidecar (``None``: the model's own
-            ``info["dataset_hash"]`` if it has one).
-
-    Raises:
-        ModelError: a model without physical parameters, a non-physical body (OLS / ridge realizations: fit
-            ``lr-consistent``), or a URDF that does not read back as the model's bodies.
-    """
-    model = _check_exportable(model)
-    robot, nb, nv = model.robot, model.robot.nbodies, model.robot.nv
-    names = _column_names(model)
-    ni = 10 * nb
-    index = {n: k for k, n in enumerate(names)}
+def _write_urdf(model: LinearModel, names: list[str], R: np.ndarray | None
+                ) -> tuple[str, np.ndarray, np.ndarray, np.ndarray, set[str]]:
+    """``(URDF text, its bodies read back (10 nb,), damping (nv,), Coulomb (nv,), names held by the URDF)``."""
+    robot, ni = model.robot, 10 * model.robot.nbodies
     theta = np.asarray(model.theta, dtype=float)
-    R = _transmission(model)
     damping, coulomb, in_urdf = _joint_friction(robot.joint_names, names[ni:], theta[ni:], R)
-    in_urdf |= set(names[:ni])
     label = f"{model.name} ({model.type_name}, method {model.method})"
     try:
         text = build_urdf(robot, theta[:ni], damping, coulomb,
@@ -274,40 +248,40 @@ def build_export(model: Model, urdf_name: str = "model.urdf", dataset_hash: str 
     if err > ROUND_TRIP_TOL * max(1.0, float(np.max(np.abs(theta[:ni])))):
         raise ModelError(f"cannot export model {label}: the written URDF reads back with bodies off by {err:.3g} "
                          "(its link frames are not the joint frames sysid assumes)")
+    return text, back, damping, coulomb, in_urdf | set(names[:ni])
 
-    # ---- the table
-    nominal_fv, nominal_fc = urdf_joint_dynamics(robot)
-    nominal = np.full(theta.shape, np.nan)
+
+def _parameter_table(model: LinearModel, names: list[str], back: np.ndarray, in_urdf: set[str]) -> pd.DataFrame:
+    """The rows of ``parameters.csv`` (module docstring): standard parameters, then base parameters."""
+    robot, ni = model.robot, 10 * model.robot.nbodies
+    theta, basis, sigma = np.asarray(model.theta, dtype=float), model.base, _base_sigma_percent(model)
+    index = {n: k for k, n in enumerate(names)}
+    nominal = np.full(theta.shape, np.nan)  # the source URDF's values; NaN for what a URDF cannot hold
     nominal[:ni] = robot.parameters
+    for k, (fv, fc) in enumerate(zip(*urdf_joint_dynamics(robot))):
+        for suffix, value in (("fv", fv), ("fc", fc)):
+            if f"{robot.joint_names[k]}.{suffix}" in index:
+                nominal[index[f"{robot.joint_names[k]}.{suffix}"]] = value
     exported = theta.copy()
     exported[:ni] = back
-    for k, joint in enumerate(robot.joint_names):
-        for suffix, nom in (("fv", nominal_fv), ("fc", nominal_fc)):
-            if f"{joint}.{suffix}" in index:
-                nominal[index[f"{joint}.{suffix}"]] = nom[k]
-    sigma = _base_sigma_percent(model)
-    basis = model.base
-    rows = [{"kind": "standard", "name": n, "value": theta[k], "sigma_percent": np.nan, "urdf": nominal[k],
-             "exported": exported[k], "stored_in": "urdf" if n in in_urdf else "sidecar", "definition": ""}
-            for k, n in enumerate(names)]
-    base_pos = {int(b): i for i, b in enumerate(basis.base)}
-    for row in rows[: len(names)]:
-        i = base_pos.get(index[row["name"]])
-        if i is not None and not np.any(basis.beta[i]):
-            row["sigma_percent"] = sigma[i]  # a standard parameter that is a base parameter by itself
+    own = {int(b): sigma[i] for i, b in enumerate(basis.base) if not np.any(basis.beta[i])}
+    rows = [{"kind": "standard", "name": n, "value": theta[k], "sigma_percent": own.get(k, np.nan),
+             "urdf": nominal[k], "exported": exported[k], "stored_in": "urdf" if n in in_urdf else "sidecar",
+             "definition": ""} for k, n in enumerate(names)]
     nominal_b, exported_b = basis.project(nominal), basis.project(exported)
     for i, b in enumerate(basis.base):
+        terms = [names[b]] + [names[j] for j, c in zip(basis.dependent, basis.beta[i]) if abs(c) > 1e-12]
         rows.append({"kind": "base", "name": f"base.{names[b]}", "value": model.theta_base[i],
                      "sigma_percent": sigma[i], "urdf": nominal_b[i], "exported": exported_b[i],
-                     "stored_in": _stored_in([names[b]] + [names[j] for j, c in zip(basis.dependent, basis.beta[i])
-                                                           if abs(c) > 1e-12], in_urdf),
+                     "stored_in": _stored_in(terms, in_urdf),
                      "definition": _combination(names, int(b), basis.dependent, basis.beta[i])})
-    table = pd.DataFrame(rows, columns=["kind", "name", "value", "sigma_percent", "urdf", "exported", "stored_in",
-                                        "definition"])
+    return pd.DataFrame(rows, columns=["kind", "name", "value", "sigma_percent", "urdf", "exported", "stored_in",
+                                       "definition"])
 
-    # ---- the sidecar
+
+def _notes(model: LinearModel, names: list[str], in_urdf: set[str]) -> list[str]:
     notes = []
-    extra = [n for n in names[ni:] if n not in in_urdf]
+    extra = [n for n in names[10 * model.robot.nbodies:] if n not in in_urdf]
     if extra:
         notes.append(f"URDF cannot hold {len(extra)} drive term(s) ({', '.join(extra[:4])}"
                      f"{' ...' if len(extra) > 4 else ''}): they are in the sidecar")
@@ -317,17 +291,38 @@ def build_export(model: Model, urdf_name: str = "model.urdf", dataset_hash: str 
     if model.info.get("verified") is False:
         notes.append("the consistent fit's pseudo-inertias were not verified above their margin (see [fit]); "
                      "the URDF's bodies pass sysid's inertia check")
-    if np.all(np.isnan(sigma)):
+    if np.all(np.isnan(_base_sigma_percent(model))):
         notes.append("the model gives no %sigma of its base parameters: sigma_percent is NaN")
-    cfg = model.config
-    dataset_hash = dataset_hash or model.info.get("dataset_hash")
-    fit_keys = ("rank", "n_parameters", "structural_rank", "structural", "samples", "rows", "condition_number",
-                "rms_residual", "solver", "status", "objective", "min_pseudo_inertia_eigenvalue", "verified",
-                "fit_seconds")
-    scalar_config = {k: v for k, v in cfg.items()
-                     if k not in ("info", "label", "method", "friction", "friction_eps", "drive", "drive_model")
-                     and (v is None or isinstance(v, (str, int, float, bool)))}
-    drive = model.drive.to_dict() if hasattr(getattr(model, "drive", None), "to_dict") else cfg.get("drive_model")
+    return notes
+
+
+_FIT_KEYS = ("rank", "n_parameters", "structural_rank", "structural", "samples", "rows", "condition_number",
+             "rms_residual", "solver", "status", "objective", "min_pseudo_inertia_eigenvalue", "verified",
+             "fit_seconds")
+_NOT_OPTIONS = ("info", "label", "method", "friction", "friction_eps", "drive", "drive_model")
+
+
+def build_export(model: Model, urdf_name: str = "model.urdf", dataset_hash: str | None = None) -> ExportFiles:
+    """Build the three outputs of an export in memory (see the module docstring); nothing is written.
+
+    Args:
+        model: a fitted model; only a :class:`sysid.identifiers.LinearModel` has physical parameters.
+        urdf_name: the URDF's file name, recorded in the sidecar.
+        dataset_hash: a hash of the training data, recorded in the sidecar (``None``: the model's own
+            ``info["dataset_hash"]`` if it has one).
+
+    Raises:
+        ModelError: a model without physical parameters, a non-physical body (OLS / ridge realizations: fit
+            ``lr-consistent``), or a URDF that does not read back as the model's bodies.
+    """
+    model = _check_exportable(model)
+    robot, ni = model.robot, 10 * model.robot.nbodies
+    names, R = _column_names(model), _transmission(model)
+    text, back, damping, coulomb, in_urdf = _write_urdf(model, names, R)
+    notes = _notes(model, names, in_urdf)
+    drive_phi = np.asarray(model.theta, dtype=float)[ni:]
+    options = {k: v for k, v in model.config.items()
+               if k not in _NOT_OPTIONS and (v is None or isinstance(v, (str, int, float, bool)))}
     sidecar = {
         "format": FORMAT,
         "written_by": f"sysid {__version__}",
@@ -336,19 +331,18 @@ def build_export(model: Model, urdf_name: str = "model.urdf", dataset_hash: str 
         "urdf_hash": urdf_hash(text),
         "source": {"robot": robot.name, "urdf": str(robot.urdf_path), "urdf_hash": urdf_hash(robot.urdf_text),
                    "joints": list(robot.joint_names), "passive_joints": list(robot.passive_joints),
-                   "dataset_hash": dataset_hash},
+                   "dataset_hash": dataset_hash or model.info.get("dataset_hash")},
         "model": {"type": model.type_name, "label": model.name, "method": model.method, "friction": model.friction,
                   "coulomb": "none" if model.friction in ("none", "viscous") else
                   ("sign(qd)" if model.friction_eps <= 0 else "tanh(qd / coulomb_eps)"),
-                  "coulomb_eps": model.friction_eps, "options": scalar_config,
-                  "drive": drive if isinstance(drive, dict) else None},
-        "fit": {k: model.info[k] for k in fit_keys if k in model.info},
+                  "coulomb_eps": model.friction_eps, "options": options, "drive": model.drive.to_dict()},
+        "fit": {k: model.info[k] for k in _FIT_KEYS if k in model.info},
         "urdf_dynamics": {"joints": list(robot.joint_names), "damping": damping, "friction": coulomb},
-        "transmission": {"matrix": R, "armature": _armature(names[ni:], theta[ni:], R, nv)},
-        "parameters": {n: float(theta[index[n]]) for n in names[ni:]},
+        "transmission": {"matrix": R, "armature": _armature(names[ni:], drive_phi, R, robot.nv)},
+        "parameters": dict(zip(names[ni:], drive_phi.tolist())),
         "notes": notes,
     }
-    return ExportFiles(text, _toml_ready(sidecar), table, notes)
+    return ExportFiles(text, _toml_ready(sidecar), _parameter_table(model, names, back, in_urdf), notes)
 
 
 # ====================================================================== files
