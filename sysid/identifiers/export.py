@@ -53,7 +53,6 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-import tomli_w
 
 from sysid import __version__
 from sysid._io import atomic_write_bytes
@@ -370,6 +369,8 @@ def export_model(model: Model, out_urdf: str | Path, overwrite: bool = False, da
     existing = [str(p) for p in paths if p.exists()]
     if existing and not overwrite:
         raise ModelError(f"{', '.join(existing)} exist(s); pass --overwrite (overwrite=True) to replace")
+    import tomli_w  # only the writer needs it (reading is the standard library's tomllib)
+
     files = build_export(model, paths[0].name, _dataset_hash(dataset))
     atomic_write_bytes(paths[0], files.urdf.encode())
     atomic_write_bytes(paths[1], (f"# what {paths[0].name} cannot say (sysid export)\n"
