@@ -12,8 +12,13 @@ from sysid.data.dataset import Dataset, Trajectory
 from sysid.errors import ModelError
 from sysid.identifiers import consistent
 from sysid.identifiers.linear import LinearRegression
-from sysid.robot.regression import (DriveModel, build_regressor, parameter_names, parameter_uncertainty,
-                                    structural_rank)
+from sysid.robot.regression import (
+    DriveModel,
+    build_regressor,
+    parameter_names,
+    parameter_uncertainty,
+    structural_rank,
+)
 
 #: a coupled 2-motor transmission: motor 1 turns joint 1 (ratio 2), motor 2 turns with both joints (ratio 3).
 R2 = np.array([[2.0, 0.0], [3.0, 3.0]])
@@ -211,7 +216,7 @@ def test_percent_sigma_of_a_barely_excited_parameter_is_huge():
     b = W @ theta + 0.01 * rng.standard_normal(400)
     x = np.linalg.lstsq(W, b, rcond=None)[0]
     rss = float(np.sum((W @ x - b) ** 2))
-    sigma, pct = parameter_uncertainty(W, theta, rss, 400)            # %sigma at the true values
+    _, pct = parameter_uncertainty(W, theta, rss, 400)                # %sigma at the true values
     assert pct[1] < 1 and pct[0] > 1e4 and pct[2] > 1e4
     # the formula: sigma^2 = rss / (M - r) diag((W^T W)^-1), on a well-conditioned W
     V = rng.standard_normal((50, 3))

@@ -1,0 +1,53 @@
+"""The Stäubli TX40's real log identified with the drive model (benchmarks/bench_tx40.py's pipeline): held-out
+accuracy, plausible consistent masses, verified pseudo-inertias. The bounds are looser than the benchmark's
+targets (which the benchmark prints), so that the check is stable yet fails if the drive model breaks: the
+rigid body alone scores 0.7-1.0 per joint, and without the wrist coupling joint 5 scores about 3."""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+import pytest
+from conftest import ROOT, skip_or_fail
+
+#: per-joint held-out rel RMSE bounds of this test (the benchmark's targets are [0.25, 0.30, 0.25, 0.20, 0.80, 0.50]).
+BOUND = np.array([0.30, 0.35, 0.35, 0.25, 0.90, 0.60])
+
+
+def _bench():
+    spec = importlib.util.spec_from_file_location("bench_tx40", ROOT / "benchmarks" / "bench_tx40.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def tx40_dir(reference_data):
+    path = reference_data / "real" / "staubli_tx40"
+    if not (path / "pos_read_data.csv").is_file():
+        skip_or_fail(f"TX40 log not found in {path}")
+    return path
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("cutoff, decimate", [(100.0, 10), (None, 1)], ids=["cutoff100-decimate10", "defaults"])
+def test_tx40_drive_model_fit(tx40_dir, cutoff, decimate):
+    bench = _bench()
+    r = bench.run(tx40_dir, cutoff=cutoff, decimate=decimate)
+    nominal = r["rel"]["URDF nominal"]
+    for name in ("lr", "lr-consistent"):
+        rel = r["rel"][name]
+        assert np.all(rel <= BOUND), (name, rel)
+        assert np.all(rel[:4] < 0.5 * nominal[:4]), (name, rel, nominal)  # half the rigid-body URDF's error or less
+        assert r[name].info["rank"] == 58                              # FIGAROH's count of base parameters
+    if cutoff == 100.0:                                                # the benchmark's targets hold here
+        for name in ("lr", "lr-consistent"):
+            assert np.all(r["rel"][name] <= bench.TARGET_REL), (name, r["rel"][name])
+    cons = r["lr-consistent"]
+    ratio = cons.inertial[::10] / r["cad_masses"]
+    assert np.all((ratio >= 0.5) & (ratio <= 2.0)), ratio               # within a factor 2 of CAD
+    assert cons.info["verified"] and cons.pseudo_inertia_eigenvalues().min() >= cons.config["epsilon"] * (1 - 1e-3)
+    nonneg = cons.drive.nonnegative(list(cons.robot.joint_names))
+    assert np.all(cons.drive_parameters[nonneg] >= 0)
+    assert cons.drive.transmission[5][4] == 32.0                        # the coupled wrist came from the drive file
