@@ -109,7 +109,7 @@ def test_build_urdf_refuses_what_a_urdf_cannot_hold(reacher):
     theta = reacher.parameters.copy()
     massless = theta.copy()
     massless[10:20] = 0.0
-    with pytest.raises(RobotError, match="joint2.*massless"):
+    with pytest.raises(RobotError, match="joint2.*mass 0 kg.*positive mass"):
         build_urdf(reacher, massless)
     bad = theta.copy()
     bad[4:10] = [-1.0, 0, 0, 0, 0, 0]  # Ixx about the joint < 0: not a body

@@ -195,8 +195,8 @@ def build_urdf(robot: Robot, parameters: np.ndarray, damping: np.ndarray | None 
         child = joint.find("child").get("link")
         m, c, I = body_inertial(theta[10 * k: 10 * k + 10])
         if m < MIN_MASS:
-            raise RobotError(f"the body of joint {name!r} (link {child!r}) has mass {m:.3g} kg: a massless moving "
-                             "link cannot be simulated, so no URDF is written")
+            raise RobotError(f"the body of joint {name!r} (link {child!r}) has mass {m:.3g} kg: a moving link "
+                             f"without a positive mass (>= {MIN_MASS:g} kg) cannot be simulated, so no URDF is written")
         check_inertia(child, m, I)
         _set_inertial(links[child], m, c, I)
         stack = list(children.get(child, []))  # links rigidly attached below: their mass is in the composite
