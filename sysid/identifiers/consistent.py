@@ -17,13 +17,24 @@ physically consistent fit
 .. math::
 
     \min_{\theta, \phi}\ \tfrac1M \lVert W \theta_{\mathrm{all}} - b \rVert^2
-        + \lambda \lVert \theta_{\mathrm{all}} - \theta_{\mathrm{prior}} \rVert^2,
-    \qquad \lambda = w \lVert W \rVert_F^2 / (M p)
-    \quad \text{s.t.}\quad J(\theta_i) \succeq \varepsilon 1_4\ (i = 1..n_b),\quad \phi \ge 0
+        + \sum_k w_k d_k (\theta_{\mathrm{all},k} - \theta_{\mathrm{prior},k})^2,
+    \qquad d_k = \lVert W e_k \rVert^2 / M
+    \quad \text{s.t.}\quad J(\theta_i) \succeq \varepsilon 1_4\ (i = 1..n_b),\quad \phi_{\ge} \ge 0,
+    \quad \text{bounds}
 
-(``theta_all = [theta; phi]``, ``phi`` the friction coefficients, ``M`` the number of rows) is a convex
-semi-definite programme with a global optimum. It is solved here with cvxpy and the open-source interior
-point solver Clarabel (SCS as a fallback).
+(``theta_all = [theta; phi]``, ``phi`` the drive coefficients of which friction and rotor inertia must be
+``>= 0`` and torque offsets are free, ``M`` the number of rows; ``d_k`` the power of parameter ``k``'s
+column, so the weights ``w_k`` are dimensionless) is a convex semi-definite programme with a global optimum.
+Optional :class:`Bounds` add linear constraints: a mass range per link, a total-mass range, and a box for
+each centre of mass (``m lo <= h <= m hi``). It is solved here with cvxpy and the open-source interior
+point solver Clarabel.
+
+**Verified.** A solver's "optimal" is not taken on trust: the returned parameters are checked
+(:func:`verify_solution`: every pseudo-inertia eigenvalue ``>= epsilon (1 - VERIFY_RTOL)``, the
+nonnegative coefficients ``>= 0``, the bounds). The LMI is imposed with twice the margin so that the
+solver's tolerance does not eat the verified one. An inaccurate status (cvxpy's "Solution may be
+inaccurate"), a failure or an unverified result is retried with tighter Clarabel settings, then with SCS;
+if no attempt is verified the fit raises :class:`~sysid.errors.ModelError` listing every attempt.
 
 Why the LMI and not a log-Cholesky parametrization with CasADi/ipopt: the LMI problem is convex, so the
 solution is the global optimum, independent of any initial guess, and solvers certify it; the
@@ -34,9 +45,10 @@ singular ``J`` (``eps = 0``) either. The LMI is also fast here: the data enter o
 conic problem has ``p`` rows whatever the number of samples (measured, whole fit on a loaded 2-core machine:
 about 0.15 s for the reacher with 2000 samples, 0.4-0.8 s for the UR5 with 100-2000 samples).
 
-The regularization ``lambda`` picks one realization among the parameter vectors with the same fit (the
-standard parameters are not all identifiable); it is tiny by default and can pull toward a prior (e.g. the
-URDF's parameters) instead of zero.
+The regularization picks one realization among the parameter vectors with the same fit (the standard
+parameters are not all identifiable): toward the URDF's parameters by default in
+:class:`~sysid.identifiers.LinearRegression` (weight 0.1, the rule is in its docstring), toward zero with a
+tiny weight without a prior.
 """
 
 from __future__ import annotations

@@ -1,6 +1,7 @@
 r"""Linear regression identifiers: OLS / ridge on the base parameters, and the physically consistent LMI fit.
 
-The maths of the regression (the columns ``[Y(q, qd, qdd) F(qd)]`` and their names, the stacked problem
+The maths of the regression (the columns ``[Y(q, qd, qdd) D(qd, qdd)]`` and their names, ``D`` the drive
+model's friction, torque offsets and rotor inertia (:class:`sysid.robot.regression.DriveModel`), the stacked problem
 ``W x ~ b``, the base parameters ``theta_b = theta_1 + beta theta_2`` by pivoted QR, ``compress`` and the
 least-squares solves) is in :mod:`sysid.robot.regression`; this module fits and wraps it as identifiers.
 
@@ -12,9 +13,21 @@ condition number ``cond(W_1) = cond(R11)`` is reported in the model's :attr:`Lin
 ``theta_2 = 0`` (not physical in general: a link may get zero or negative mass; it reproduces
 ``W_1 theta_b`` exactly).
 
+**Drive model.** Options left at ``None`` follow the data: measured data (``meta["source"] ==
+"measured"``) get viscous + Coulomb friction (smooth, ``tanh``) and a torque offset per joint, and a rotor
+inertia per motor when the importer's drive record (``meta["drive"]``) has a motor-side transmission;
+friction is then per motor through the transmission (so the TX40's coupled wrist motor acts on joints 5
+and 6). Simulated data get none of them (the rigid body alone, as before).
+
 **Physically consistent.** With ``method="consistent"`` the full standard parameters are fitted under
-the LMI "every link's pseudo-inertia ``J(theta_i) >= eps 1``" and ``phi >= 0``, with a small
-regularization toward a prior; see :mod:`sysid.identifiers.consistent` (and why an LMI was chosen).
+the LMI "every link's pseudo-inertia ``J(theta_i) >= eps 1``", friction and rotor inertia ``>= 0`` and
+optional bounds, regularized toward the URDF's parameters (``prior="urdf"``, weight
+:data:`PRIOR_WEIGHT`), and the solution is verified; see :mod:`sysid.identifiers.consistent` (and why an
+LMI was chosen).
+
+**Identifiability.** ``info["sigma"]`` and ``info["percent_sigma"]`` hold the base parameters' standard
+deviations and relative standard deviations (:func:`sysid.robot.regression.parameter_uncertainty`),
+:meth:`LinearModel.identifiability` the table, ``info["condition_number"]`` ``cond(W_1)``.
 
 **What the models give.** ``tau`` and ``u = (B^T B)^{-1} B^T tau`` always. The consistent model, whose
 parameters are a physically valid set, also gives ``H``, ``c``, ``g``, forward dynamics (ABA) and energy
@@ -24,7 +37,8 @@ through Pinocchio (:meth:`sysid.Robot.with_parameters`). For OLS/ridge the dynam
 :func:`sysid.robot.regression.structural_rank`); then they are computed from the regressor with the
 realization above (``H`` need not be positive definite!), and the energy (from
 :meth:`sysid.Robot.energy_regressor`) up to a constant; otherwise only ``tau`` is available. ``c`` and
-``g`` never contain friction; ``tau`` and the forward dynamics do.
+``g`` never contain friction; ``tau`` and the forward dynamics do. ``H`` includes the rotor inertia
+``R^T diag(Ia) R`` (the diagonal part is what Pinocchio's ``armature`` can hold; a coupled motor's is not).
 """
 
 from __future__ import annotations
