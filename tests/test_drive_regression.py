@@ -230,3 +230,21 @@ def test_percent_sigma_of_a_barely_excited_parameter_is_huge():
 def test_structural_rank_counts_the_drive_columns(reacher):
     d = DriveModel(friction="both", offset=True)
     assert structural_rank(reacher, d) == 6 + 4 + 2
+
+
+def test_drive_model_saves_and_loads(reacher, tmp_path):
+    from sysid.identifiers.base import load_model
+
+    d = DriveModel(friction="both", offset=True, rotor_inertia=True, transmission=R2)
+    phi = np.array([0.1, 0.05, 0.3, 0.2, 0.4, -0.2, 0.01, 0.002])
+    ds = drive_data(reacher, d, phi, 200, seed=13)
+    opts = {"friction": "both", "offset": True, "rotor_inertia": True, "drive": R2.tolist()}
+    for method in ("ols", "consistent"):
+        model = LinearRegression(reacher, method=method, mass_range=[0.0, 10.0], **opts).fit(ds)
+        again = load_model(model.save(tmp_path / method))
+        assert again.drive == model.drive
+        np.testing.assert_array_equal(again.predict(ds.q, ds.qd, ds.qdd).tau, model.predict(ds.q, ds.qd, ds.qdd).tau)
+        np.testing.assert_allclose(again.mass_matrix(ds.q[:3]) - again.rigid_mass_matrix(ds.q[:3]),
+                                   np.broadcast_to(again.rotor_mass_matrix(), (3, 2, 2)), atol=1e-12)
+        E = again.energy(ds.q[:3], ds.qd[:3])
+        assert E.shape == (3,) and np.all(np.isfinite(E))
