@@ -248,3 +248,13 @@ def test_drive_model_saves_and_loads(reacher, tmp_path):
                                    np.broadcast_to(again.rotor_mass_matrix(), (3, 2, 2)), atol=1e-12)
         E = again.energy(ds.q[:3], ds.qd[:3])
         assert E.shape == (3,) and np.all(np.isfinite(E))
+
+
+def test_drive_record_given_directly(reacher):
+    record = {"side": "motor", "joints": list(reacher.joint_names), "position_matrix": R2.tolist()}
+    assert LinearRegression(reacher, drive=record).transmission() == pytest.approx(R2)
+    assert LinearRegression(reacher, drive="none").transmission() is None
+    with pytest.raises(ModelError, match="does not fit"):
+        LinearRegression(reacher, drive={**record, "joints": ["joint1", "elbow"]})
+    with pytest.raises(ModelError, match="drive must be"):
+        LinearRegression(reacher, drive=[[1.0, 2.0, 3.0]])

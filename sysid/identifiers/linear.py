@@ -319,8 +319,8 @@ class LinearRegression(Identifier):
         offset: a constant torque offset per joint (``None``: by the data).
         rotor_inertia: a rotor inertia per motor, ``R^T diag(Ia) R qdd`` (``None``: by the data).
         drive: the transmission ``R`` (``theta_motor = R q``): ``"auto"`` (from ``dataset.meta["drive"]``
-            when it is motor side, mapped to the robot's joint order with its signs), ``"none"`` (``R = 1``)
-            or an ``(nm, nv)`` matrix.
+            when it is motor side, mapped to the robot's joint order with its signs), ``"none"`` (``R = 1``),
+            a drive record of that form (``Drive.to_meta()`` of a drive file) or an ``(nm, nv)`` matrix.
         drive_joints: joint names that get drive terms (``None``: all).
         tol: relative rank tolerance of the pivoted QR (default :data:`sysid.robot.regression.RANK_TOL`).
         target: ``"u"`` (fit ``B u``, default) or ``"tau"`` (the dataset's generalized forces).
@@ -377,7 +377,10 @@ class LinearRegression(Identifier):
         if cfg["prior_weight"] is not None and cfg["prior_weight"] <= 0:
             raise ModelError(f"prior_weight must be > 0, got {cfg['prior_weight']!r}")
         drive = cfg["drive"]
-        if not (isinstance(drive, str) and drive in ("auto", "none")):
+        if isinstance(drive, dict):
+            cfg["drive"] = dict(drive)
+            self._record_transmission(cfg["drive"], robot)           # checked now, one line if it does not fit
+        elif not (isinstance(drive, str) and drive in ("auto", "none")):
             try:
                 R = np.array(drive, dtype=float)
             except (TypeError, ValueError):
@@ -427,22 +430,28 @@ class LinearRegression(Identifier):
         drive = self.config["drive"]
         if isinstance(drive, list):
             return np.asarray(drive, dtype=float)
+        if isinstance(drive, dict):
+            return self._record_transmission(drive, self.robot)
         meta = (dataset.meta.get("drive") if dataset is not None else None) if drive == "auto" else None
-        if not meta or meta.get("side", "motor") != "motor":
+        return self._record_transmission(meta, self.robot) if meta else None
+
+    @staticmethod
+    def _record_transmission(meta: dict[str, Any], robot: Robot) -> np.ndarray | None:
+        """``R S`` of a drive record on the robot's joints (``None`` for a joint-side drive)."""
+        if meta.get("side", "motor") != "motor":
             return None
-        names = list(self.robot.joint_names)
+        names = list(robot.joint_names)
         try:
             joints = list(meta["joints"])
             Rd = np.asarray(meta["position_matrix"], dtype=float)
             signs = np.asarray(meta.get("signs") or np.ones(len(joints)), dtype=float)
         except (KeyError, TypeError, ValueError):
-            raise ModelError("the dataset's drive record (meta['drive']) is malformed") from None
+            raise ModelError("the drive record is malformed (needs joints and position_matrix)") from None
         missing = [j for j in joints if j not in names]
         if missing or Rd.shape != (len(joints), len(joints)) or signs.shape != (len(joints),):
-            raise ModelError(f"the dataset's drive does not fit {self.robot.name}: joints {missing or joints}, "
-                             f"matrix {Rd.shape}")
+            raise ModelError(f"the drive does not fit {robot.name}: joints {missing or joints}, matrix {Rd.shape}")
         idx = [names.index(j) for j in joints]
-        R = np.eye(self.robot.nv)
+        R = np.eye(robot.nv)
         R[idx, :] = 0.0
         R[np.ix_(idx, idx)] = Rd * signs
         return R
