@@ -21,11 +21,13 @@ from sysid.identifiers.registry import IDENTIFIERS, IdentifierEntry, identifier_
 
 __all__ = ["Identifier", "Model", "Prediction", "NotAvailable", "QUANTITIES", "load_model", "model_types",
            "register_model", "Exact", "ExactModel", "DeLaN", "DeLaNModel", "FeedForward", "FeedForwardModel",
-           "LinearRegression", "LinearModel", "IDENTIFIERS", "IdentifierEntry", "identifier_names", "make_identifier"]
+           "LinearRegression", "LinearModel", "IDENTIFIERS", "IdentifierEntry", "identifier_names", "make_identifier",
+           "export_model", "ExportResult"]
 
 #: public classes imported on first access: name -> module under ``sysid.identifiers``.
 _LAZY = {"Exact": "exact", "ExactModel": "exact", "DeLaN": "delan", "DeLaNModel": "delan",
-         "FeedForward": "ffnn", "FeedForwardModel": "ffnn", "LinearRegression": "linear", "LinearModel": "linear"}
+         "FeedForward": "ffnn", "FeedForwardModel": "ffnn", "LinearRegression": "linear", "LinearModel": "linear",
+         "export_model": "export", "ExportResult": "export"}
 
 
 def __getattr__(name: str) -> Any:
