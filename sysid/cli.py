@@ -103,13 +103,25 @@ def generate(
     from sysid.experiments.defaults import default_dataset, parse_noise
     from sysid.robot import load_robot
 
-    if out.exists() and not overwrite:
-        _fail(f"{out} exists; pass --overwrite to replace it")
+    if out.exists() and (out.is_dir() or not overwrite):
+        _fail(f"{out} exists" + (" and is a directory" if out.is_dir() else "; pass --overwrite to replace it"))
+    if count < 1:
+        _fail(f"--count must be at least 1, got {count}")
+    noise_options = parse_noise(noise)
     r = load_robot(robot, passive=passive)
-    ds = default_dataset(r, kinds=kind, count=count, rate=rate, seed=seed, noise=parse_noise(noise),
-                         characters=characters, progress=True)
-    ds.save(out, overwrite=overwrite)
+    try:
+        ds = default_dataset(r, kinds=kind, count=count, rate=rate, seed=seed, noise=noise_options,
+                             characters=characters, progress=True)
+        ds.save(out, overwrite=overwrite)
+    except KeyboardInterrupt:
+        _interrupted(f"nothing written to {out}")
     console.print(f"wrote {out}: {ds}")
+
+
+def _interrupted(what: str) -> None:
+    """Ctrl-C: one line saying what was kept, exit status 130."""
+    Console(stderr=True).print(f"interrupted; {what}", highlight=False, soft_wrap=True)
+    raise typer.Exit(code=130)
 
 
 @app.command()
@@ -117,23 +129,30 @@ def identify(
     robot: Annotated[str, typer.Argument(help="robot name or .urdf path")],
     data: Annotated[Optional[Path], typer.Option(help="dataset (Parquet from `sysid generate`)")] = None,
     models: Annotated[str, typer.Option(help="comma-separated identifiers")] = "delan,ffnn,lr",
-    epochs: Annotated[Optional[int], typer.Option(help="training epochs of the networks")] = None,
+    epochs: Annotated[Optional[int], typer.Option(help="training epochs of the networks (>= 1)")] = None,
     seed: Annotated[int, typer.Option(help="random seed")] = 0,
     out: Annotated[Optional[Path], typer.Option(help="run directory")] = None,
     test_kind: Annotated[Optional[list[str]], typer.Option("--test-kind", help="held-out kind (repeatable)")] = None,
     characters: Annotated[Optional[Path], typer.Option(help="character data file (reacher)")] = None,
     passive: Annotated[Optional[list[str]], typer.Option(help="declare a joint passive (repeatable)")] = None,
-    overwrite: Annotated[bool, typer.Option(help="replace an earlier run in a non-empty --out directory")] = False,
+    overwrite: Annotated[bool, typer.Option(help="replace the run sysid wrote in --out (other files are kept)")] = False,
 ) -> None:
     """Fit every identifier, run the diagnostics against the exact model, write the report."""
-    from sysid.experiments.identify import run_identify
+    from sysid.experiments.identify import check_identify_options, run_identify
+    from sysid.experiments.run_dir import RunDir
     from sysid.robot import load_robot
 
+    check_identify_options(data, epochs)
     r = load_robot(robot, passive=passive)
     out = out or Path("runs") / r.name
-    result = run_identify(r, data=data, models=[m.strip() for m in models.split(",") if m.strip()],
-                          epochs=epochs, seed=seed, out=out, test_kinds=test_kind, characters=characters,
-                          overwrite=overwrite, progress=True, console=console)
+    before = RunDir(out).manifest() if (out / "manifest.json").is_file() else None
+    try:
+        result = run_identify(r, data=data, models=[m.strip() for m in models.split(",") if m.strip()],
+                              epochs=epochs, seed=seed, out=out, test_kinds=test_kind, characters=characters,
+                              overwrite=overwrite, progress=True, console=console)
+    except KeyboardInterrupt:
+        after = RunDir(out).manifest() if (out / "manifest.json").is_file() else None
+        _interrupted(f"nothing written to {out}" if after == before else f"the finished run is kept in {out}")
     _print_summary(result.summary)
     console.print(f"report: {result.report}")
 
@@ -157,9 +176,12 @@ def _print_summary(summary) -> None:
 @app.command()
 def report(run_dir: Annotated[Path, typer.Argument(help="a run directory written by `sysid identify`")]) -> None:
     """(Re)build report.html and the CSV tables of a run directory."""
-    from sysid.report import report_from_run_dir
+    from sysid.experiments.identify import report_from_run_dir
 
-    console.print(f"report: {report_from_run_dir(run_dir)}")
+    try:
+        console.print(f"report: {report_from_run_dir(run_dir)}")
+    except KeyboardInterrupt:
+        _interrupted(f"the run in {run_dir} is unchanged (each report file is replaced whole)")
 
 
 def main() -> None:

@@ -1,18 +1,13 @@
-"""``sysid identify``: data → every identifier → diagnostics against the exact model → report.
+"""``sysid identify``: data → every identifier → diagnostics against the exact model → report; and
+``sysid report``: the diagnostics and report of a finished run again.
 
-The run directory it writes (and ``sysid report`` reads)::
-
-    RUN_DIR/config.json            the run's configuration and data provenance
-    RUN_DIR/data/train.parquet     the training and test datasets
-    RUN_DIR/data/test.parquet
-    RUN_DIR/models/<name>/         each fitted model (load with sysid.identifiers.load_model)
-    RUN_DIR/tables/*.csv           the diagnostics tables
-    RUN_DIR/report.html            the self-contained report
+What is written where, and how a run is written as one transaction, is :mod:`sysid.experiments.run_dir`'s.
+Everything the options can get wrong is refused before any work (:func:`check_identify_options`).
 """
 
 from __future__ import annotations
 
-import json
+import inspect
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,8 +16,10 @@ from typing import Any
 import pandas as pd
 
 from sysid.errors import DatasetError, SysidError
+from sysid.experiments.run_dir import RunDir
 
-__all__ = ["run_identify", "IdentifyResult", "default_split"]
+__all__ = ["run_identify", "IdentifyResult", "default_split", "report_from_run_dir", "run_diagnostics",
+           "check_identify_options"]
 
 
 @dataclass
@@ -35,7 +32,8 @@ class IdentifyResult:
 
 
 def default_split(dataset: Any, test_kinds: list[str] | None = None, seed: int = 0) -> tuple[Any, Any]:
-    """``(train, test)``: the given kinds held out; else the reacher's e, q, v; else one trajectory per kind.
+    """``(train, test)``: the given kinds held out; else the reacher's reference split
+    (:func:`sysid.data.characters.reference_split`); else a random 20 % of the trajectories.
 
     Raises:
         DatasetError: a held-out kind is absent, or nothing would be left to train on.
@@ -46,28 +44,44 @@ def default_split(dataset: Any, test_kinds: list[str] | None = None, seed: int =
         if missing:
             raise DatasetError(f"held-out kinds {missing} not in the data (kinds: {kinds})")
         return dataset.exclude(test_kinds), dataset.select(kinds=test_kinds)
-    if dataset.meta["robot"] == "reacher" and {"e", "q", "v"} <= set(kinds) and len(kinds) > 3:
-        return dataset.exclude(["e", "q", "v"]), dataset.select(kinds=["e", "q", "v"])
+    from sysid.data.characters import has_reference_split, reference_split
+
+    if dataset.meta["robot"] == "reacher" and has_reference_split(dataset):
+        return reference_split(dataset)
     return dataset.split(test_fraction=0.2, seed=seed)
 
 
-def _check_out(out: Path, overwrite: bool) -> None:
-    if out.exists() and not out.is_dir():
-        raise SysidError(f"--out {out} exists and is not a directory")
-    if out.is_dir() and any(out.iterdir()) and not overwrite:
-        raise SysidError(f"run directory {out} is not empty; pass --overwrite to write into it")
+def check_identify_options(data: Path | None, epochs: int | None) -> None:
+    """Refuse bad options before any work: ``epochs`` < 1, a ``data`` file that does not exist.
+
+    Raises:
+        SysidError: with the option named.
+    """
+    if epochs is not None and (isinstance(epochs, bool) or int(epochs) != epochs or epochs < 1):
+        raise SysidError(f"--epochs must be a whole number >= 1, got {epochs}")
+    if data is not None and not Path(data).is_file():
+        raise DatasetError(f"dataset file not found: {data}")
 
 
-def _clear_run(out: Path) -> None:
-    """Remove what an earlier run wrote into ``out`` (only sysid's own files), so no stale model is reported."""
-    import shutil
+def run_diagnostics(models: list[Any], test: Any, robot: Any, train: Any = None,
+                    options: dict[str, Any] | None = None) -> dict[str, pd.DataFrame]:
+    """The diagnostics tables of ``models`` on ``test`` (:func:`sysid.diagnostics.run_all`), with the summary.
 
-    for name in ("models", "tables", "data"):
-        if (out / name).is_dir():
-            shutil.rmtree(out / name)
-    for name in ("config.json", "report.html"):
-        if (out / name).is_file():
-            (out / name).unlink()
+    Args:
+        options: keyword arguments of ``run_all`` (e.g. a run config's ``"diagnostics"``).
+
+    Raises:
+        SysidError: an option ``run_all`` does not take.
+    """
+    from sysid.diagnostics import run_all, summary_table
+
+    options = dict(options or {})
+    known = set(inspect.signature(run_all).parameters) - {"models", "dataset", "robot", "train"}
+    unknown = sorted(set(options) - known)
+    if unknown:
+        raise SysidError(f"unknown diagnostics option(s) {unknown}; known: {sorted(known)}")
+    tables = run_all(models, test, robot, train=train, **options)
+    return {"summary": summary_table(tables), **tables}
 
 
 def run_identify(robot: Any, data: Path | None = None, models: list[str] | None = None,
@@ -76,16 +90,19 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
                  progress: bool = False, console: Any = None, device: str = "cpu") -> IdentifyResult:
     """Identify ``robot`` with every model in ``models`` and write the run directory and report.
 
+    The options are checked first (:func:`check_identify_options`, the identifiers, ``out``), then the run is
+    written as one transaction (:meth:`RunDir.writer`): interrupted or failed, it leaves ``out`` as it was.
+
     Args:
         robot: the :class:`sysid.Robot` (the exact reference of every diagnostic).
         data: a dataset file; without it, the robot's default data are generated.
         models: identifier names (see :data:`sysid.identifiers.registry.IDENTIFIERS`).
-        epochs: training epochs of the networks (their default if None).
+        epochs: training epochs of the networks (their default if None); at least 1.
         seed: random seed of the data, the split and the training.
         out: the run directory; must be empty or absent unless ``overwrite``.
         test_kinds: kinds held out for testing (see :func:`default_split`).
         characters: character data file for the reacher's default data.
-        overwrite: allow writing into a non-empty ``out``.
+        overwrite: replace the run sysid wrote in ``out`` (only the files its manifest lists).
         progress: show progress bars.
         console: a rich Console for messages (or None).
         device: torch device of the networks.
@@ -98,35 +115,74 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
     from sysid.identifiers.registry import make_identifier
     from sysid.report import build_report
 
+    check_identify_options(data, epochs)
     models = models or ["delan", "ffnn", "lr"]
     identifiers = [make_identifier(name, robot, epochs=epochs, seed=seed, device=device) for name in models]
-    out = Path(out)
-    _check_out(out, overwrite)
+    run = RunDir(out)
     say = console.print if console is not None else (lambda *a, **k: None)
-    if data is not None:
-        dataset = Dataset.load(data, robot)
-    else:
-        say(f"generating the default data of {robot.name} ...")
-        dataset = default_dataset(robot, seed=seed, characters=characters, progress=progress)
-    train, test = default_split(dataset, test_kinds, seed)
-    say(f"train: {train}\ntest:  {test}")
-    _check_out(out, overwrite)  # again: generating the data took a while
-    _clear_run(out)
-    (out / "data").mkdir(parents=True, exist_ok=True)
-    train.save(out / "data" / "train.parquet", overwrite=True)
-    test.save(out / "data" / "test.parquet", overwrite=True)
-    fitted, timing = [], {}
-    for name, ident in zip(models, identifiers):
-        say(f"fitting {name} ...")
-        t0 = time.perf_counter()
-        model = ident.fit(train, progress=progress)
-        timing[name] = time.perf_counter() - t0
-        model.save(out / "models" / name)
-        fitted.append(model)
-    config = {"robot": robot.name, "urdf": str(robot.urdf_path), "models": models, "epochs": epochs, "seed": seed,
-              "test_kinds": test.kinds, "train_kinds": train.kinds, "data_file": str(data) if data else None,
-              "dataset_meta": {k: v for k, v in dataset.meta.items() if k != "info"}, "fit_seconds": timing}
-    (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
-    say("running the diagnostics and writing the report ...")
-    report, tables = build_report(out, fitted, test, robot, config, train=train)
-    return IdentifyResult(out, tables["summary"], report)
+    with run.writer(overwrite=overwrite, protect=[data], models=models) as w:
+        if data is not None:
+            dataset = Dataset.load(data, robot)
+        else:
+            say(f"generating the default data of {robot.name} ...")
+            dataset = default_dataset(robot, seed=seed, characters=characters, progress=progress)
+        train, test = default_split(dataset, test_kinds, seed)
+        say(f"train: {train}\ntest:  {test}")
+        w.save_dataset("train", train)
+        w.save_dataset("test", test)
+        fitted, timing = [], {}
+        for name, ident in zip(models, identifiers):
+            say(f"fitting {name} ...")
+            t0 = time.perf_counter()
+            model = ident.fit(train, progress=progress)
+            timing[name] = time.perf_counter() - t0
+            w.save_model(name, model)
+            fitted.append(model)
+        config = {"robot": robot.name, "urdf": str(robot.urdf_path), "models": models, "epochs": epochs,
+                  "seed": seed, "test_kinds": test.kinds, "train_kinds": train.kinds,
+                  "data_file": str(data) if data else None,
+                  "dataset_meta": {k: v for k, v in dataset.meta.items() if k != "info"}, "fit_seconds": timing}
+        w.save_config(config)
+        say("running the diagnostics and writing the report ...")
+        tables = run_diagnostics(fitted, test, robot, train=train)
+        build_report(w.root, fitted, test, robot, tables, config, train=train)
+    return IdentifyResult(run.root, tables["summary"], run.report_path)
+
+
+def report_from_run_dir(run_dir: str | Path, **options: Any) -> Path:
+    """Rebuild the report of a finished run: load its models and data, run the diagnostics, write the report.
+
+    The exact reference robot is the one saved with the first model (its URDF); the test data must match it.
+    Models come in the order of the config's ``models``; the config's optional ``"diagnostics"`` mapping
+    gives keyword arguments of :func:`sysid.diagnostics.run_all`, which ``options`` override. The run's
+    manifest is brought up to date with the rewritten report and tables.
+
+    Returns:
+        The path of the written ``report.html``.
+
+    Raises:
+        SysidError: not a (complete) run directory, a malformed config; ModelError: no or unloadable models;
+            DatasetError: missing, malformed or mismatched data.
+    """
+    from sysid.report import TABLES_DIR, build_report
+
+    run = RunDir.open(run_dir)
+    config = run.config()
+    models = run.load_models()
+    robot = models[0].robot
+    test, train = run.load_data(robot)
+    diag = config.get("diagnostics", {}) or {}
+    if not isinstance(diag, dict):
+        raise SysidError(f"{run.config_path}: 'diagnostics' must be a mapping of run_all options")
+    opts = {**diag, **options}
+    tables = run_diagnostics(models, test, robot, train=train, options=opts)
+    with run.lock():
+        stale = [rel for rel in run.sysid_files() if rel.startswith(f"{TABLES_DIR}/")
+                 and Path(rel).stem not in tables]
+        path = build_report(run.root, models, test, robot, tables, config, train=train,
+                            threshold=opts.get("threshold"))
+        for rel in stale:
+            (run.root / rel).unlink(missing_ok=True)
+        written = [path.name] + [f"{TABLES_DIR}/{name}.csv" for name in tables]
+        run.write_manifest([rel for rel in run.sysid_files() if rel not in stale] + written)
+    return path

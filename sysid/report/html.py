@@ -9,7 +9,8 @@ The inline script sets ``document.body.dataset.imagesLoaded = "<loaded>/<total>"
 ``naturalWidth > 0``) on the window's ``load`` event, so a headless browser can check that every figure
 decoded.
 
-:func:`report_from_run_dir` rebuilds the report from a run directory (what ``sysid report RUN_DIR`` calls).
+:func:`build_report` draws the figures of fitted models and their diagnostics tables and writes both; the
+run directory around the report (and rebuilding a report from it) is :mod:`sysid.experiments.run_dir`'s.
 """
 
 from __future__ import annotations
@@ -25,10 +26,9 @@ from typing import Any
 
 import pandas as pd
 
-from sysid._io import atomic_write_bytes, read_json_object
-from sysid.errors import ModelError, SysidError
+from sysid._io import atomic_write_bytes
 
-__all__ = ["write_report", "report_from_run_dir", "figure_to_png", "REPORT_NAME", "TABLES_DIR"]
+__all__ = ["write_report", "build_report", "figure_to_png", "REPORT_NAME", "TABLES_DIR"]
 
 REPORT_NAME = "report.html"
 TABLES_DIR = "tables"
@@ -161,78 +161,30 @@ def write_report(run_dir: str | Path, tables: Mapping[str, pd.DataFrame], figure
     return path
 
 
-def report_from_run_dir(run_dir: str | Path, **options: Any) -> Path:
-    """Rebuild the report of a run directory: load its models and data, run the diagnostics, write the report.
+def build_report(run_dir: str | Path, models: Sequence[Any], test: Any, robot: Any,
+                 tables: Mapping[str, pd.DataFrame], config: Mapping[str, Any], train: Any = None,
+                 threshold: float | None = None) -> Path:
+    """Draw the figures of fitted ``models`` and their diagnostics ``tables`` and write the report into ``run_dir``.
 
-    Layout read: ``run_dir/config.json`` (the run's configuration; its optional ``"diagnostics"`` mapping gives
-    keyword arguments of :func:`sysid.diagnostics.run_all`), ``run_dir/models/<name>/`` (models saved with
-    :meth:`sysid.identifiers.Model.save`), ``run_dir/data/train.parquet`` (optional) and
-    ``run_dir/data/test.parquet``. The exact reference robot is the one saved with the first model (its URDF);
-    the test data must match it. Models come in the order of ``config["models"]`` (then by directory name);
-    models whose names collide are renamed after their directory.
-
-    Args:
-        run_dir: the run directory.
-        **options: override ``run_all`` keyword arguments (``threshold``, ``n_limits``, ...).
-
-    Returns:
-        The path of the written ``report.html``.
-
-    Raises:
-        SysidError: missing or malformed ``config.json``; ModelError: no or unloadable models;
-            DatasetError: missing, malformed or mismatched data.
-    """
-    from sysid.data import Dataset
-    from sysid.identifiers import load_model
-
-    run_dir = Path(run_dir)
-    config = read_json_object(run_dir / "config.json", SysidError,
-                              f"{run_dir} is not a run directory (config.json missing)")
-    model_dirs = sorted(p for p in (run_dir / "models").glob("*") if (p / "config.json").is_file()) \
-        if (run_dir / "models").is_dir() else []
-    if not model_dirs:
-        raise ModelError(f"no saved models under {run_dir / 'models'}")
-    order = [str(n) for n in config.get("models", []) or []]
-    if order:  # the run's own models only, not whatever else lies in models/
-        model_dirs = [p for p in model_dirs if p.name in order]
-        if not model_dirs:
-            raise ModelError(f"none of the run's models {order} is saved under {run_dir / 'models'}")
-    model_dirs.sort(key=lambda p: (order.index(p.name) if p.name in order else len(order), p.name))
-    models = [load_model(p) for p in model_dirs]
-    seen: dict[str, int] = {}
-    for m in models:
-        seen[m.name] = seen.get(m.name, 0) + 1
-    for m, p in zip(models, model_dirs):
-        if seen[m.name] > 1:
-            m.name = p.name
-    robot = models[0].robot
-    test = Dataset.load(run_dir / "data" / "test.parquet", robot=robot)
-    train_path = run_dir / "data" / "train.parquet"
-    train = Dataset.load(train_path, robot=robot) if train_path.is_file() else None
-    opts = {**dict(config.get("diagnostics", {}) or {}), **options}
-    return build_report(run_dir, models, test, robot, config, train=train, **opts)[0]
-
-
-def build_report(run_dir: str | Path, models: Sequence[Any], test: Any, robot: Any, config: Mapping[str, Any],
-                 train: Any = None, **options: Any) -> tuple[Path, dict[str, pd.DataFrame]]:
-    """Run the diagnostics of fitted ``models`` on ``test`` and write the report into ``run_dir``.
+    The report only renders: the tables come from :func:`sysid.diagnostics.run_all` (run by the experiment
+    pipeline, :mod:`sysid.experiments.identify`).
 
     Args:
         run_dir: where ``report.html`` and ``tables/`` go.
-        models: fitted models.
-        test: the evaluation dataset; ``train`` (optional) adds training-set torque rows.
+        models: fitted models (the torque and split figures evaluate them on the first test trajectory).
+        test: the evaluation dataset; ``train`` (optional) is listed in the provenance.
         robot: the exact robot.
+        tables: the diagnostics' tables (a ``"summary"`` is added if absent, see :func:`write_report`).
         config: the run's configuration, shown in the report.
-        **options: keyword arguments of :func:`sysid.diagnostics.run_all`.
+        threshold: the rollout threshold drawn in the rollout figure (default: the diagnostics' default).
 
     Returns:
-        ``(path of report.html, the tables including "summary")``.
+        The path of ``report.html``.
     """
-    from sysid.diagnostics import run_all, summary_table
+    from sysid.diagnostics import DEFAULT_THRESHOLD
     from sysid.report.figures import make_figures
 
-    tables = run_all(models, test, robot, train=train, **options)
-    tables = {"summary": summary_table(tables), **tables}
-    figures = make_figures(models, test, robot, tables, threshold=options.get("threshold", 0.1))
+    figures = make_figures(models, test, robot, dict(tables), threshold=DEFAULT_THRESHOLD if threshold is None
+                           else threshold)
     provenance = {"test": test.meta, **({"train": train.meta} if train is not None else {})}
-    return write_report(run_dir, tables, figures, config, provenance), tables
+    return write_report(run_dir, tables, figures, config, provenance)
