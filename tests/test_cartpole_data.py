@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from sysid.data.cartpole import (TASK_NUMBERS, TASK_TYPES, TaskDraw, build_cartpole_dynamics, cartpole_parameters,
-                                 check_goal, draw_task, generate_cartpole, generate_cartpole_trajectory,
-                                 run_cartpole_mpc)
+from sysid.data.cartpole import (TASK_NUMBERS, TASK_TYPES, TaskDraw, check_goal, draw_task, generate_cartpole,
+                                 generate_cartpole_trajectory, run_cartpole_mpc)
+from sysid.data.cartpole_mpc import build_cartpole_dynamics, cartpole_parameters
 from sysid.errors import DatasetError
 
 SEEDS = (0, 1)
@@ -154,3 +154,21 @@ def test_bad_arguments(cartpole, reacher):
         generate_cartpole(cartpole, rate=20.0, control_rate=15.0)
     with pytest.raises(DatasetError, match="workers"):
         generate_cartpole(cartpole, workers=0)
+
+
+def test_ctrl_c_in_a_casadi_solve_raises_keyboard_interrupt(cartpole):
+    """Issue 14, case 4: a SIGINT that reaches CasADi mid-solve stops the generation instead of being swallowed."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        pytest.skip("signals are delivered to the main thread only")
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    timer = threading.Timer(1.0, lambda: signal.raise_signal(signal.SIGINT))
+    try:
+        timer.start()
+        with pytest.raises(KeyboardInterrupt):
+            generate_cartpole(cartpole, kinds=["swingup"], count=20, seed=0)
+    finally:
+        timer.cancel()
+        signal.signal(signal.SIGINT, previous)

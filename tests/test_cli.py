@@ -1,9 +1,17 @@
-"""The ``sysid`` command as a user meets it: output, exit codes, one-line errors, nothing overwritten."""
+"""The ``sysid`` command as a user meets it: output, exit codes, one-line errors, nothing overwritten.
+
+Every command runs in a fresh temporary working directory (never the checkout's), so a ``runs/`` folder the
+README's first command left in the checkout cannot change what a test sees.
+"""
 
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 import sys
+import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -11,10 +19,14 @@ import pytest
 
 from sysid.data import Dataset
 
+ENV = {"PATH": "/usr/bin:/bin", "HOME": str(Path.home()), "OMP_NUM_THREADS": "1"}
+
 
 def sysid_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """Run ``python -m sysid.cli ARGS`` in ``cwd`` (default: a new empty temporary folder)."""
+    cwd = Path(tempfile.mkdtemp(prefix="sysid-cli-")) if cwd is None else cwd
     return subprocess.run([sys.executable, "-m", "sysid.cli", *args], capture_output=True, text=True, cwd=cwd,
-                          timeout=600, env={"PATH": "/usr/bin:/bin", "HOME": str(Path.home())})
+                          timeout=600, env=ENV)
 
 
 def assert_clean_error(result: subprocess.CompletedProcess, *words: str) -> None:
@@ -77,6 +89,7 @@ def test_identify_writes_a_run_and_guards_it(cartpole_file, tmp_path):
               "models/ffnn/config.json", "models/lr/config.json", "tables/summary.csv"):
         assert (out / f).is_file(), f
     report = (out / "report.html").read_bytes()
+    assert (out / "manifest.json").is_file() and not list(tmp_path.glob(".run.sysid-*"))
     assert_clean_error(sysid_cli("identify", "cartpole", "--data", str(cartpole_file), "--models", "lr",
                                  "--out", str(out)), "not empty")
     assert (out / "report.html").read_bytes() == report
@@ -109,3 +122,86 @@ def test_identify_bad_inputs(cartpole_file, tmp_path):
                        "not a sysid dataset")
     assert not (tmp_path / "d").exists() and not (tmp_path / "e").exists()
     assert_clean_error(sysid_cli("report", str(tmp_path / "nowhere")), "not a run directory")
+
+
+def test_missing_data_is_reported_before_the_output_folder(tmp_path):
+    """Issue 14, case 0: a default ``runs/cartpole`` left in the working directory does not hide the real error."""
+    (tmp_path / "runs" / "cartpole").mkdir(parents=True)
+    (tmp_path / "runs" / "cartpole" / "report.html").write_text("an earlier run")
+    assert_clean_error(sysid_cli("identify", "cartpole", "--data", "none.parquet", cwd=tmp_path), "not found")
+
+
+def test_options_are_checked_before_any_work(cartpole_file, tmp_path):
+    """Issue 14, case 6: --epochs -1 / 0 and an unusable --out are refused before data are generated or written."""
+    for bad in ("-1", "0"):
+        t0 = time.perf_counter()
+        assert_clean_error(sysid_cli("identify", "cartpole", "--epochs", bad, "--out", str(tmp_path / "r")),
+                           "--epochs")
+        assert time.perf_counter() - t0 < 60  # no MPC data were generated first
+    assert not (tmp_path / "r").exists()
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    assert_clean_error(sysid_cli("identify", "cartpole", "--out", str(blocker)), "not a directory")
+    assert_clean_error(sysid_cli("generate", "cartpole", "--out", str(tmp_path / "g.parquet"), "--count", "0"),
+                       "--count")
+    assert blocker.read_text() == "not a folder" and not (tmp_path / "g.parquet").exists()
+
+
+def test_overwrite_keeps_the_users_files(cartpole_file, tmp_path):
+    """Issue 14, case 1: --overwrite replaces only what sysid wrote, never the --data input or other files."""
+    proj = tmp_path / "proj"
+    (proj / "data").mkdir(parents=True)
+    (proj / "models").mkdir()
+    data = proj / "data" / "cp.parquet"
+    data.write_bytes(cartpole_file.read_bytes())
+    (proj / "data" / "notes.txt").write_text("x")
+    (proj / "models" / "mine.txt").write_text("y")
+    mine = {p: p.read_bytes() for p in proj.rglob("*") if p.is_file()}
+    for model in ("lr", "lr-consistent"):
+        r = sysid_cli("identify", "cartpole", "--data", str(data), "--models", model, "--out", str(proj),
+                      "--test-kind", "revolution", "--overwrite")
+        assert r.returncode == 0, r.stderr
+        assert all(p.read_bytes() == b for p, b in mine.items())
+        assert sorted(p.name for p in (proj / "models").iterdir()) == sorted(["mine.txt", model])
+    # the input would be replaced by the run's own data file: refused before any work
+    train = proj / "data" / "train.parquet"
+    before = train.read_bytes()
+    assert_clean_error(sysid_cli("identify", "cartpole", "--data", str(train), "--models", "lr", "--out", str(proj),
+                                 "--overwrite"), "would replace")
+    assert train.read_bytes() == before
+
+
+def test_a_second_concurrent_writer_is_refused(cartpole_file, tmp_path):
+    """Issue 14, case 2: while one process writes --out, another is refused with one line."""
+    from sysid.experiments.run_dir import RunDir
+
+    out = tmp_path / "run"
+    with RunDir(out).lock():
+        assert_clean_error(sysid_cli("identify", "cartpole", "--data", str(cartpole_file), "--models", "lr",
+                                     "--out", str(out)), "another sysid process is writing")
+    assert not out.exists()
+
+
+def _interrupt(args: list[str], cwd: Path, wait_for: str) -> subprocess.CompletedProcess:
+    """Start ``sysid ARGS``, send Ctrl-C (SIGINT) once ``wait_for`` appears on its stdout, return the result."""
+    proc = subprocess.Popen([sys.executable, "-u", "-m", "sysid.cli", *args], cwd=cwd, env=ENV, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    seen = []
+    for line in proc.stdout:
+        seen.append(line)
+        if wait_for in line:
+            time.sleep(1.0)  # inside the MPC solves
+            proc.send_signal(signal.SIGINT)
+            break
+    out, err = proc.communicate(timeout=300)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, "".join(seen) + out, err)
+
+
+def test_ctrl_c_during_cartpole_generation_stops_the_run(tmp_path):
+    """Issue 14, case 4: Ctrl-C in CasADi's solves is not swallowed: one line, exit 130, nothing written."""
+    r = _interrupt(["identify", "cartpole", "--models", "lr", "--out", "run"], tmp_path, "generating")
+    assert r.returncode == 130, r.stdout + r.stderr
+    assert "Traceback" not in r.stderr and "interrupted; nothing written to run" in r.stderr
+    assert "fitting" not in r.stdout
+    assert sorted(os.listdir(tmp_path)) == []

@@ -2,7 +2,8 @@
 
 * :mod:`~sysid.data.dataset` — :class:`Dataset` (pandas, Parquet) and :class:`Trajectory`;
 * :mod:`~sysid.data.characters` — handwritten characters for the reacher (UCI pen-tip data → IK → torques);
-* :mod:`~sysid.data.cartpole` — closed-loop MPC (CasADi) on the cartpole, the paper's four task types;
+* :mod:`~sysid.data.cartpole` — the paper's four cartpole task types, driven in closed loop by the MPC of
+  :mod:`~sysid.data.cartpole_mpc` (CasADi + Ipopt: the model, the NLP, its solver cache);
 * :mod:`~sysid.data.excitation` — finite Fourier series excitation for any fully actuated URDF;
 * :mod:`~sysid.data.noise` — sensor noise with re-estimated velocities and accelerations.
 

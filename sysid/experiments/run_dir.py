@@ -149,9 +149,9 @@ class RunDir:
         return read_json_object(self.manifest_path, RunError, f"{self.manifest_path} is missing")
 
     def sysid_files(self) -> list[str]:
-        """The relative paths sysid wrote (the manifest's files; empty without a manifest)."""
+        """The relative paths sysid wrote: the manifest's files and the manifest (empty without one)."""
         m = self.manifest()
-        return sorted(m.get("files", {})) if m else []
+        return sorted([*m.get("files", {}), MANIFEST_NAME]) if m else []
 
     def write_manifest(self, files: Iterable[str] | None = None) -> None:
         """(Re)write the manifest listing ``files`` (relative paths; default: every file under ``root``, for
@@ -308,7 +308,7 @@ class RunDir:
             if self.manifest_path.is_file():
                 _move(self.manifest_path, old / MANIFEST_NAME)
             for rel in previous:
-                if (self.root / rel).is_file():
+                if rel != MANIFEST_NAME and (self.root / rel).is_file():
                     _move(self.root / rel, old / rel)
             for rel in new_files:
                 if rel != MANIFEST_NAME:
