@@ -16,14 +16,11 @@ from sysid.data.characters import (
     character_trajectory,
     characters_to_dataset,
     default_scale,
-    download_uci_characters,
     pen_positions,
-    read_delan_characters,
-    read_uci_mat,
-    read_uci_npz,
     reference_split,
     workspace_box,
 )
+from sysid.data.character_files import download_uci_characters, read_delan_characters, read_uci_mat, read_uci_npz
 from sysid.errors import DatasetError
 
 CHARS = "abcdeghlmnopqrsuvwyz"

@@ -1,7 +1,8 @@
 """Data: the dataset format and its generators.
 
 * :mod:`~sysid.data.dataset` — :class:`Dataset` (pandas, Parquet) and :class:`Trajectory`;
-* :mod:`~sysid.data.characters` — handwritten characters for the reacher (UCI pen-tip data → IK → torques);
+* :mod:`~sysid.data.characters` — handwritten characters for the reacher (UCI pen-tip data → IK → torques),
+  the files read (and the UCI file downloaded) by :mod:`~sysid.data.character_files`;
 * :mod:`~sysid.data.cartpole` — the paper's four cartpole task types, driven in closed loop by the MPC of
   :mod:`~sysid.data.cartpole_mpc` (CasADi + Ipopt: the model, the NLP, its solver cache);
 * :mod:`~sysid.data.excitation` — finite Fourier series excitation for any fully actuated URDF;
@@ -11,8 +12,8 @@ A new generator goes in its own module here and returns a :class:`Dataset`.
 """
 
 from sysid.data.cartpole import TASK_NUMBERS, TASK_TYPES, generate_cartpole, generate_cartpole_trajectory
-from sysid.data.characters import (characters_to_dataset, download_uci_characters, read_delan_characters,
-                                   read_uci_mat, read_uci_npz, reference_split)
+from sysid.data.character_files import download_uci_characters, read_delan_characters, read_uci_mat, read_uci_npz
+from sysid.data.characters import characters_to_dataset, reference_split
 from sysid.data.dataset import FIELDS, Dataset, Trajectory
 from sysid.data.excitation import generate_excitation
 from sysid.data.noise import add_noise

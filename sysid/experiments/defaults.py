@@ -30,7 +30,7 @@ def find_characters(path: Path | None = None) -> Path:
     Raises:
         DatasetError: none is found.
     """
-    from sysid.data.characters import uci_cache_path
+    from sysid.data.character_files import uci_cache_path
 
     if path is not None:
         if not Path(path).is_file():
@@ -46,12 +46,12 @@ def find_characters(path: Path | None = None) -> Path:
             return c
     raise DatasetError("the reacher's data are handwritten characters: pass --characters FILE "
                        "(UCI mixoutALL_shifted.mat or a sysid .npz), or fetch the UCI file once with "
-                       "`python -c 'import sysid.data.characters as c; c.download_uci_characters()'`")
+                       "`python -c 'import sysid.data as d; d.download_uci_characters()'`")
 
 
 def _is_cartpole(robot: Any) -> bool:
     """Whether ``robot`` has the cartpole's structure (a driven prismatic cart, a passive revolute pole)."""
-    from sysid.data.cartpole import cartpole_parameters
+    from sysid.data.cartpole_mpc import cartpole_parameters
 
     try:
         cartpole_parameters(robot)
@@ -92,15 +92,16 @@ def default_dataset(robot: Any, kinds: list[str] | None = None, count: int = 5, 
     if count < 1:
         raise DatasetError(f"count must be at least 1, got {count}")
     if robot.name == "reacher":
+        from sysid.data import character_files as files
         from sysid.data import characters as ch
 
         path = find_characters(characters)
         if path.suffix == ".npz" and _is_joint_space(path):
-            ds = ch.read_delan_characters(path, robot)
+            ds = files.read_delan_characters(path, robot)
             if kinds:
                 ds = ds.select(kinds=kinds)
         else:
-            records = ch.read_uci_mat(path) if path.suffix == ".mat" else ch.read_uci_npz(path)
+            records = files.read_uci_mat(path) if path.suffix == ".mat" else files.read_uci_npz(path)
             if kinds:
                 records = [r for r in records if r[0] in kinds]
             ds = ch.characters_to_dataset(records, robot, rate=rate or 25.0, per_character=count, seed=seed)
