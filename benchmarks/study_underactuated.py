@@ -16,20 +16,20 @@ Usage::
 
 ``--quick``: 2 seeds, 100 epochs, held-out swingup and revolution, ffnn vs the default principled DeLaN.
 The data pool (``generate_cartpole(robot, count=10, seed=0, rate=20.0)``) is generated on first use.
-Finished runs are appended to ``--out`` and reused on the next call (same key = same variant/split/seed/epochs).
+Runs go through :func:`sysid.experiments.sweep.run_sweep`: each finished fit is appended to the log ``--out``
+and reused on the next call (same key = same variant/split/seed/epochs).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # before torch is imported (by sysid)
 
@@ -111,7 +111,7 @@ def pool(path: str):
 def run_one(task: dict) -> dict:
     import torch
     torch.set_num_threads(1)
-    from sysid.experiments.paper import _mse
+    from sysid.diagnostics.torque import mse_sum
     from sysid.identifiers.registry import make_identifier
 
     data, robot = pool(task["pool"])
@@ -124,7 +124,7 @@ def run_one(task: dict) -> dict:
     fit_s = time.perf_counter() - t0
     pred = model.predict(test.q, test.qd, test.qdd)
     row = {**{k: task[k] for k in ("key", "variant", "held_out", "seed", "epochs")},
-           "mse_u": _mse(pred.u, test.u), "train_mse_u": _mse(model.predict(train.q, train.qd, train.qdd).u,
+           "mse_u": mse_sum(pred.u, test.u), "train_mse_u": mse_sum(model.predict(train.q, train.qd, train.qdd).u,
                                                               train.u), "fit_s": fit_s}
     if model.has("mass_matrix"):
         row["min_eig_H_test"] = float(np.linalg.eigvalsh(model.mass_matrix(test.q)).min())
@@ -134,7 +134,7 @@ def run_one(task: dict) -> dict:
             model.mass_matrix(np.stack([xs.ravel(), ths.ravel()], 1))).min())
         if model.has("forward_dynamics"):
             qdd = model.forward_dynamics(test.q, test.qd, test.u)
-            row["mse_qdd_fwd"] = _mse(qdd, test.qdd)
+            row["mse_qdd_fwd"] = mse_sum(qdd, test.qdd)
     return row
 
 
@@ -153,22 +153,11 @@ def tasks_for(data, pool_path: str, variants: list[str], held_out: list[str], se
 
 
 def run(tasks: list[dict], out: Path, workers: int = 2) -> list[dict]:
-    done = {}
-    if out.exists():
-        for line in out.read_text().splitlines():
-            r = json.loads(line)
-            done[r["key"]] = r
-    todo = [t for t in tasks if t["key"] not in done]
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if todo:
-        with ProcessPoolExecutor(workers) as ex, out.open("a") as f:
-            for r in ex.map(run_one, todo):
-                done[r["key"]] = r
-                f.write(json.dumps(r) + "\n")
-                f.flush()
-                print(f"  {r['variant']:<18s} {r['held_out']:<10s} seed={r['seed']} mse_u={r['mse_u']:.4g} "
-                      f"({r['fit_s']:.1f} s)", file=sys.stderr, flush=True)
-    return [done[t["key"]] for t in tasks]
+    """Run the tasks not yet in the log ``out`` on :func:`sysid.experiments.sweep.run_sweep`; the ok rows."""
+    from sysid.experiments.sweep import run_sweep
+
+    df = run_sweep(tasks, run_one, out, executor="local", n_workers=workers, progress=True)
+    return [r for r in df.to_dict("records") if r.get("status") == "ok"]
 
 
 def table(rows: list[dict], variants: list[str], held_out: list[str]) -> str:
@@ -179,7 +168,7 @@ def table(rows: list[dict], variants: list[str], held_out: list[str]) -> str:
         for h in held_out:
             x = np.array([r["mse_u"] for r in rows if r["variant"] == v and r["held_out"] == h])
             cells.append(f"{x.mean():.3g} ± {x.std(ddof=1) if len(x) > 1 else 0:.2g} (n={len(x)})" if len(x) else "")
-        e = [r.get("min_eig_H_grid") for r in rows if r["variant"] == v and r.get("min_eig_H_grid") is not None]
+        e = [r["min_eig_H_grid"] for r in rows if r["variant"] == v and pd.notna(r.get("min_eig_H_grid"))]
         cells.append(f"{min(e):.2g}" if e else "–")
         lines.append(f"| {v} | " + " | ".join(cells) + " |")
     return "\n".join(lines)

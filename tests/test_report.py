@@ -17,7 +17,9 @@ import sysid
 from sysid import diagnostics as D
 from sysid.data.dataset import Dataset, Trajectory
 from sysid.identifiers import ExactModel, Model, Prediction, register_model
-from sysid.report import REPORT_NAME, TABLES_DIR, make_figures, report_from_run_dir, write_report
+from sysid.experiments.identify import report_from_run_dir
+from sysid.experiments.run_dir import RunDir
+from sysid.report import REPORT_NAME, TABLES_DIR, build_report, make_figures, write_report
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -133,31 +135,59 @@ def test_write_report(setup, tmp_path):
     check_self_contained(path, 1)
 
 
+def test_build_report_only_renders(setup, tmp_path, monkeypatch):
+    """build_report draws the tables it is given: the diagnostics are not run again."""
+    robot, train, test, models, tables = setup
+    import sysid.diagnostics
+
+    monkeypatch.setattr(sysid.diagnostics, "run_all", None)  # would fail if called
+    path = build_report(tmp_path, models, test, robot, tables, {"robot": robot.name}, train=train)
+    check_self_contained(path, 5)
+    assert {f.stem for f in (tmp_path / TABLES_DIR).glob("*.csv")} == set(tables) | {"summary"}
+
+
+def _write_run(run, train, test, models, config):
+    with RunDir(run).writer() as w:
+        w.save_dataset("train", train)
+        w.save_dataset("test", test)
+        for name, model in models.items():
+            w.save_model(name, model)
+        w.save_config(config)
+
+
 def test_report_from_run_dir(setup, tmp_path):
     robot, train, test, models, tables = setup
     run = tmp_path / "run"
-    (run / "data").mkdir(parents=True)
-    train.save(run / "data" / "train.parquet")
-    test.save(run / "data" / "test.parquet")
-    models[0].save(run / "models" / "exact")
-    models[2].save(run / "models" / "ff")
-    (run / "config.json").write_text(json.dumps({"robot": "cartpole", "models": ["ff", "exact"], "seed": 0,
-                                                 "diagnostics": {"n_limits": 30, "drift_duration": 0.1}}))
-    before = {p: p.read_bytes() for p in run.rglob("*") if p.is_file()}
+    _write_run(run, train, test, {"exact": models[0], "ff": models[2]},
+               {"robot": "cartpole", "models": ["ff", "exact"], "seed": 0,
+                "diagnostics": {"n_limits": 30, "drift_duration": 0.1}})
+    (run / "models" / "notes.txt").write_text("the user's")
+    before = {p: p.read_bytes() for p in run.rglob("*") if p.is_file() and p.name != "manifest.json"}
     path = report_from_run_dir(run)
     assert path == run / REPORT_NAME
     check_self_contained(path, 5)
     after = {p for p in run.rglob("*") if p.is_file()}
     assert all(p.read_bytes() == b for p, b in before.items())  # nothing else touched
-    assert {p.relative_to(run).parts[0] for p in after - set(before)} == {REPORT_NAME, TABLES_DIR}
+    assert {p.relative_to(run).parts[0] for p in after - set(before)} == {REPORT_NAME, TABLES_DIR, "manifest.json"}
+    listed = set(json.loads((run / "manifest.json").read_text())["files"])
+    assert REPORT_NAME in listed and "tables/summary.csv" in listed and "models/notes.txt" not in listed
     summary = pd.read_csv(run / TABLES_DIR / "summary.csv", keep_default_na=False)  # keep "n/a" as text
     assert list(summary["model"]) == ["exact", "ff"]
     assert summary.set_index("model").loc["ff", "pd_violations"] == "n/a"
 
 
-def test_report_from_run_dir_errors(tmp_path):
+def test_report_from_run_dir_errors(setup, tmp_path):
+    robot, train, test, models, tables = setup
     with pytest.raises(sysid.SysidError, match="config.json"):
         report_from_run_dir(tmp_path)
     (tmp_path / "config.json").write_text("{}")
-    with pytest.raises(sysid.ModelError, match="no saved models"):
+    with pytest.raises(sysid.SysidError, match="not a complete sysid run"):
         report_from_run_dir(tmp_path)
+    run = tmp_path / "run"
+    _write_run(run, train, test, {}, {"robot": "cartpole"})
+    with pytest.raises(sysid.ModelError, match="no saved models"):
+        report_from_run_dir(run)
+    bogus = tmp_path / "bogus"
+    _write_run(bogus, train, test, {"ff": models[2]}, {"robot": "cartpole", "diagnostics": {"bogus": 1}})
+    with pytest.raises(sysid.SysidError, match="unknown diagnostics option"):
+        report_from_run_dir(bogus)

@@ -23,9 +23,21 @@ import pandas as pd
 from sysid.diagnostics._common import NOT_AVAILABLE, OK, failure, joint_names_u
 from sysid.identifiers.base import NotAvailable
 
-__all__ = ["torque_error", "TORQUE_COLUMNS"]
+__all__ = ["torque_error", "mse_sum", "TORQUE_COLUMNS"]
 
 TORQUE_COLUMNS = ["model", "split", "quantity", "joint", "mse", "nmse", "mse_sum", "n", "status"]
+
+
+def mse_sum(pred: np.ndarray | None, truth: np.ndarray) -> float:
+    """``mean_k sum_j (pred_kj - truth_kj)^2``: the squared error summed over the joints (or inputs) of each
+    sample, averaged over the ``N`` samples (the DeLaN paper's metric); NaN when ``pred`` is None.
+
+    Args:
+        pred, truth: ``(N, n)`` arrays (``pred`` may be None).
+    """
+    if pred is None:
+        return float("nan")
+    return float(np.mean(np.sum((pred - truth) ** 2, axis=-1)))
 
 
 def _rows(name: str, split: str, quantity: str, joints: list[str], pred: np.ndarray | None, truth: np.ndarray,
@@ -48,7 +60,7 @@ def _rows(name: str, split: str, quantity: str, joints: list[str], pred: np.ndar
              "nmse": float(nmse[i]), "mse_sum": float(mse[i]), "n": n, "status": OK} for i, j in enumerate(joints)]
     rows.append({"model": name, "split": split, "quantity": quantity, "joint": "all", "mse": float(mse.mean()),
                  "nmse": float(nmse[ok_var].mean()) if ok_var.any() else float("nan"),
-                 "mse_sum": float(err2.sum(axis=1).mean()), "n": n, "status": OK})
+                 "mse_sum": mse_sum(pred, truth), "n": n, "status": OK})
     return rows
 
 

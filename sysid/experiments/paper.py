@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from sysid.data.cartpole import TASK_NUMBERS
+from sysid.diagnostics.torque import mse_sum
 
 __all__ = ["fit_and_score", "reacher_curve_tasks", "cartpole_table_tasks", "cartpole_curve_tasks",
            "fit_on", "PAPER_TABLE1", "TYPE_NUMBER"]
@@ -113,12 +114,6 @@ def cartpole_curve_tasks(dataset: Any, data_path: str, levels: list[int], seeds:
                         per_kind=per_kind, experiment=experiment, rng_offset=100, sort_train=False)
 
 
-def _mse(pred: np.ndarray | None, truth: np.ndarray) -> float:
-    if pred is None:
-        return float("nan")
-    return float(np.mean(np.sum((pred - truth) ** 2, axis=-1)))
-
-
 def fit_on(task: dict[str, Any]) -> tuple[Any, Any, Any]:
     """Fit the task's model; return ``(model, train, test)`` datasets and model."""
     from sysid.data import Dataset
@@ -150,7 +145,7 @@ def fit_and_score(task: dict[str, Any]) -> dict[str, Any]:
     min_eig = float("nan")
     if model.has("mass_matrix"):
         min_eig = float(np.linalg.eigvalsh(model.mass_matrix(test.q)).min())
-    return {"mse_u": _mse(pred.u, test.u), "mse_tau": _mse(pred.tau, test.tau),
-            "train_mse_u": _mse(train_pred.u, train.u), "fit_s": fit_s, "min_eig_H": min_eig,
+    return {"mse_u": mse_sum(pred.u, test.u), "mse_tau": mse_sum(pred.tau, test.tau),
+            "train_mse_u": mse_sum(train_pred.u, train.u), "fit_s": fit_s, "min_eig_H": min_eig,
             "n_train": len(train), "n_test": len(test),
             "train": None, "test": None}  # the id lists stay in the task, not in every CSV row

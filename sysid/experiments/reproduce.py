@@ -134,56 +134,32 @@ def _tasks(paths: dict[str, Path], plan: Plan) -> list[dict[str, Any]]:
 
 
 # ---------------------------------------------------------------------------------------------- figures
-def _plot_traces(out: Path, name: str, fits: list[tuple[str, Any]], test: Any, kind: str, title: str) -> Path:
-    import matplotlib
+def _save_png(fig: Any, path: Path) -> Path:
+    from sysid._io import atomic_write_bytes
+    from sysid.report import figure_to_png
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    idx = np.flatnonzero(test.traj == test.trajectory_ids[0])
-    t, u = test.t[idx], test.u[idx]
-    nu = u.shape[1]
-    fig, axes = plt.subplots(nu, 1, figsize=(8, 2.6 * nu), squeeze=False)
-    for j in range(nu):
-        ax = axes[j, 0]
-        ax.plot(t, u[:, j], "k", lw=2.2, label="true (Pinocchio)")
-        for label, model in fits:
-            pred = model.predict(test.q[idx], test.qd[idx], test.qdd[idx]).u
-            ax.plot(t, pred[:, j], lw=1.2, label=label)
-        ax.set_ylabel(f"u{j + 1}")
-        ax.grid(alpha=0.3)
-    axes[-1, 0].set_xlabel("t [s]")
-    axes[0, 0].legend(fontsize=7, loc="best")
-    fig.suptitle(f"{title} (test: {kind})", fontsize=10)
-    fig.tight_layout()
-    path = out / f"{name}.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    atomic_write_bytes(path, figure_to_png(fig, dpi=110))
     return path
+
+
+def _plot_traces(out: Path, name: str, fits: list[tuple[str, Any]], test: Any, kind: str, title: str) -> Path:
+    """The report's torque figure of labelled fits on the first test trajectory, saved as ``out/name.png``."""
+    from sysid.report import torque_figure
+    from sysid.robot import load_robot
+
+    models = []
+    for label, model in fits:
+        model.name = label
+        models.append(model)
+    fig = torque_figure(models, test, load_robot(test.meta["robot"]))
+    fig.suptitle(f"{title} (test: {kind})", fontsize=10)
+    return _save_png(fig, out / f"{name}.png")
 
 
 def _plot_curve(out: Path, name: str, summary: pd.DataFrame, xlabel: str, title: str) -> Path:
-    import matplotlib
+    from sysid.report import learning_curve_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 3.6))
-    for model, g in summary.groupby("model", sort=False):
-        g = g.sort_values("level")
-        ax.plot(g["level"], g["mean"], marker="o", label=model)
-        ax.fill_between(g["level"], g["ci_low"].clip(lower=g["mean"] * 1e-3), g["ci_high"], alpha=0.2)
-    ax.set_yscale("log")
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel("test MSE of u (mean, 95% CI)")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
-    ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    path = out / f"{name}.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save_png(learning_curve_figure(summary, xlabel, title), out / f"{name}.png")
 
 
 def _trace_figures(out: Path, paths: dict[str, Path], plan: Plan) -> list[Path]:
