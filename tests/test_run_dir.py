@@ -73,10 +73,9 @@ def finished(tmp_path_factory, cartpole):
 
 
 def _check_after_kill(work: Path, before: dict[str, bytes]) -> str:
-    """After a killed overwrite: `sysid report` recovers; the run is the previous one or the complete new one."""
-    r = subprocess.run([sys.executable, "-m", "sysid.cli", "report", "run"], capture_output=True, text=True,
-                       cwd=work, env=ENV, timeout=600)
-    assert r.returncode == 0, r.stderr
+    """After a killed overwrite: opening the run (what `sysid report` does first) recovers it; it is the
+    previous run or the complete new one."""
+    RunDir.open(work / "run")
     after = _snapshot(work / "run")
     assert after["models/mine.txt"] == b"the user's"
     assert not [p for p in work.iterdir() if p.name.startswith(".run.sysid-")]  # leftovers cleaned
@@ -114,6 +113,9 @@ def test_killed_overwrite_never_leaves_a_partial_run(finished, tmp_path):
             assert RunDir(work / "run").manifest() is None
         seen.add(_check_after_kill(work, before))
     assert seen == {"previous", "new"}  # both sides of the commit point were hit
+    r = subprocess.run([sys.executable, "-m", "sysid.cli", "report", "run"], capture_output=True, text=True,
+                       cwd=work, env=ENV, timeout=600)
+    assert r.returncode == 0, r.stderr
 
 
 def test_an_incomplete_run_is_not_reported(tmp_path):

@@ -75,14 +75,6 @@ def _move(src: Path, dst: Path) -> None:
     os.replace(src, dst)
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def _files_under(root: Path) -> list[str]:
     """Relative POSIX paths of every file under ``root``, sorted."""
     return sorted(p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file())
@@ -161,7 +153,7 @@ class RunDir:
         for rel in rels:
             if rel != MANIFEST_NAME and (self.root / rel).is_file():
                 p = self.root / rel
-                entries[rel] = {"size": p.stat().st_size, "sha256": _sha256(p)}
+                entries[rel] = {"size": p.stat().st_size, "sha256": hashlib.sha256(p.read_bytes()).hexdigest()}
         text = json.dumps({"format": _FORMAT, "files": entries}, indent=1, default=json_default)
         atomic_write_bytes(self.manifest_path, text.encode())
 
