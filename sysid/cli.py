@@ -101,8 +101,10 @@ def generate(
 ) -> None:
     """Generate a dataset: characters (reacher), MPC tasks (cartpole), Fourier excitation (other URDFs)."""
     from sysid.experiments.defaults import default_dataset, parse_noise
+    from sysid.experiments.run_dir import check_writable_folder
     from sysid.robot import load_robot
 
+    check_writable_folder(out)  # first: names too long, unwritable places
     if out.exists() and (out.is_dir() or not overwrite):
         _fail(f"{out} exists" + (" and is a directory" if out.is_dir() else "; pass --overwrite to replace it"))
     if count < 1:
@@ -145,13 +147,14 @@ def identify(
     check_identify_options(data, epochs)
     r = load_robot(robot, passive=passive)
     out = out or Path("runs") / r.name
-    before = RunDir(out).manifest() if (out / "manifest.json").is_file() else None
+    RunDir(out).check_writable(overwrite)  # before any work (run_identify checks again, under the lock)
+    before = RunDir(out).manifest()
     try:
         result = run_identify(r, data=data, models=[m.strip() for m in models.split(",") if m.strip()],
                               epochs=epochs, seed=seed, out=out, test_kinds=test_kind, characters=characters,
                               overwrite=overwrite, progress=True, console=console)
     except KeyboardInterrupt:
-        after = RunDir(out).manifest() if (out / "manifest.json").is_file() else None
+        after = RunDir(out).manifest()
         _interrupted(f"nothing written to {out}" if after == before else f"the finished run is kept in {out}")
     _print_summary(result.summary)
     console.print(f"report: {result.report}")

@@ -56,7 +56,7 @@ if TYPE_CHECKING:
     from sysid.data import Dataset
     from sysid.identifiers import Model
 
-__all__ = ["RunDir", "RunWriter", "RunError", "MANIFEST_NAME", "CONFIG_NAME"]
+__all__ = ["RunDir", "RunWriter", "RunError", "check_writable_folder", "MANIFEST_NAME", "CONFIG_NAME"]
 
 MANIFEST_NAME = "manifest.json"
 CONFIG_NAME = "config.json"
@@ -91,6 +91,28 @@ def _sigint_deferred() -> Iterator[None]:
         yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def check_writable_folder(path: str | Path, option: str = "--out") -> None:
+    """Refuse (one line) a ``path`` whose nearest existing folder cannot take a new file: try one there.
+
+    Raises:
+        RunError: the nearest existing ancestor of ``path`` is not a folder, or creating a file in it fails
+            (read-only, full, ``/proc``, a name too long, ...).
+    """
+    import tempfile
+
+    path = Path(path).absolute()
+    if any(len(part.encode()) > 255 for part in path.parts):
+        raise RunError(f"{option} {path}: a name in the path is too long")
+    folder = path if path.is_dir() else next(p for p in path.parents if p.exists())
+    if not folder.is_dir():
+        raise RunError(f"{option} {path}: {folder} is not a directory")
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise RunError(f"{option} {path}: cannot write in {folder} ({exc.strerror or exc})") from None
 
 
 class RunDir:
@@ -236,13 +258,10 @@ class RunDir:
                 writes one.
         """
         root = self.root
+        check_writable_folder(root)  # first: names too long, unwritable places
         if root.exists() and not root.is_dir():
             raise RunError(f"--out {root} exists and is not a directory")
-        ancestor = root if root.exists() else next(p for p in root.parents if p.exists())
-        if not ancestor.is_dir() or not os.access(ancestor, os.W_OK | os.X_OK):
-            raise RunError(f"--out {root}: cannot write in {ancestor}")
-        if root.is_dir() and not os.access(root, os.W_OK | os.X_OK):
-            raise RunError(f"--out {root} is not writable")
+        check_writable_folder(root.absolute().parent)  # the lock and the temporary folder go beside it
         if root.is_dir() and any(root.iterdir()) and not overwrite:
             raise RunError(f"run directory {root} is not empty; pass --overwrite to replace the run sysid wrote there")
         ours = set(self.sysid_files())
