@@ -18,7 +18,7 @@ from matplotlib.figure import Figure
 from sysid.diagnostics import DEFAULT_THRESHOLD, REFERENCE_LABEL, SPLIT_TERMS, split_terms
 
 __all__ = ["torque_figure", "split_figure", "eigenvalue_figure", "energy_figure", "rollout_figure",
-           "learning_curve_figure", "make_figures", "new_figure"]
+           "make_figures", "new_figure"]
 
 _TRUTH = dict(color="black", lw=2.0, alpha=0.6, label="truth")
 _FLOOR = 1e-16  # log-scale floor for exactly-zero errors
@@ -244,27 +244,3 @@ def make_figures(models: Sequence[Any], dataset: Any, robot: Any, tables: dict[s
     if "rollout" in tables:
         figs["rollouts"] = rollout_figure(tables["rollout"], threshold)
     return figs
-
-
-def learning_curve_figure(summary: pd.DataFrame, xlabel: str, title: str,
-                          ylabel: str = "test MSE of u (mean, 95% CI)") -> Figure:
-    """A learning curve per model: the mean of a metric over seeds against a level, with its 95 % band (log y).
-
-    Args:
-        summary: :func:`sysid.experiments.sweep.summarize` rows with ``model``, ``level``, ``mean``, ``ci_low``
-            and ``ci_high`` (a lower bound below ``mean / 1000`` is drawn at ``mean / 1000``).
-        xlabel, title, ylabel: the axes' texts.
-    """
-    fig, axes = new_figure(1, 1, width=6.0, height=3.6)
-    ax = axes[0, 0]
-    for model, g in summary.groupby("model", sort=False):
-        g = g.sort_values("level")
-        ax.plot(g["level"], g["mean"], marker="o", label=model)
-        ax.fill_between(g["level"], g["ci_low"].clip(lower=g["mean"] * 1e-3), g["ci_high"], alpha=0.2)
-    ax.set_yscale("log")
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
-    ax.set_title(title, fontsize=10)
-    return fig
