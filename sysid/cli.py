@@ -121,9 +121,8 @@ def generate(
 
 
 def _interrupted(what: str) -> None:
-    """Ctrl-C: one line saying what was kept, exit status 130."""
-    Console(stderr=True).print(f"interrupted; {what}", highlight=False, soft_wrap=True)
-    raise typer.Exit(code=130)
+    """Ctrl-C: raise it on with the one line :func:`main` prints (what was kept); the exit status is 130."""
+    raise KeyboardInterrupt(f"interrupted; {what}")
 
 
 @app.command()

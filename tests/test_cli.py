@@ -202,6 +202,7 @@ def test_ctrl_c_during_cartpole_generation_stops_the_run(tmp_path):
     """Issue 14, case 4: Ctrl-C in CasADi's solves is not swallowed: one line, exit 130, nothing written."""
     r = _interrupt(["identify", "cartpole", "--models", "lr", "--out", "run"], tmp_path, "generating")
     assert r.returncode == 130, r.stdout + r.stderr
-    assert "Traceback" not in r.stderr and "interrupted; nothing written to run" in r.stderr
+    lines = [l for l in r.stderr.splitlines() if l.strip()]
+    assert lines == ["interrupted; nothing written to run"], r.stderr
     assert "fitting" not in r.stdout
     assert sorted(os.listdir(tmp_path)) == []
