@@ -250,12 +250,13 @@ class MpcCost(Protocol):
 
 
 class _SigintWatch:
-    """Remember a Ctrl-C (SIGINT) that arrives while CasADi runs.
+    """Hold a Ctrl-C (SIGINT) that arrives while CasADi runs until the solve has returned.
 
-    CasADi turns the ``KeyboardInterrupt`` its signal check raises into a failed solve (Ipopt's status
-    ``NonIpopt_Exception_Thrown``, a printed ``KeyboardInterruptException``) and returns; the run would go on.
-    While this context is active (main thread only) the SIGINT handler also sets a flag, which
-    :meth:`check` turns back into a ``KeyboardInterrupt``.
+    CasADi turns the ``KeyboardInterrupt`` its signal check would raise into a failed solve (Ipopt's status
+    ``NonIpopt_Exception_Thrown``, a printed ``KeyboardInterruptException`` warning) and returns, and the run
+    would go on. While this context is active (main thread only), SIGINT only sets a flag; :meth:`check`, after
+    the solve (a few milliseconds later), hands it to the previous handler, by default raising
+    ``KeyboardInterrupt``.
     """
 
     def __enter__(self) -> _SigintWatch:
@@ -265,7 +266,6 @@ class _SigintWatch:
             if callable(previous):
                 def handler(signum: int, frame: Any) -> None:
                     self.hit = True
-                    previous(signum, frame)
 
                 self._previous = previous
                 signal.signal(signal.SIGINT, handler)
@@ -276,8 +276,8 @@ class _SigintWatch:
             signal.signal(signal.SIGINT, self._previous)
 
     def check(self) -> None:
-        if self.hit:
-            raise KeyboardInterrupt
+        if self.hit and self._previous is not None:
+            self._previous(signal.SIGINT, None)
 
 
 def solve_mpc(mpc: MpcSolver, s: np.ndarray, task: MpcCost, lbw: np.ndarray, ubw: np.ndarray,
