@@ -190,7 +190,8 @@ def _interrupted(what: str) -> None:
 def identify(
     robot: Annotated[str, typer.Argument(help="robot name or .urdf path")],
     data: Annotated[Optional[Path], typer.Option(help="dataset (Parquet from `sysid generate`)")] = None,
-    models: Annotated[str, typer.Option(help="comma-separated identifiers")] = "delan,ffnn,lr",
+    models: Annotated[Optional[str], typer.Option(
+        help="comma-separated identifiers (default: delan,ffnn,lr; on measured data lr,lr-consistent)")] = None,
     epochs: Annotated[Optional[int], typer.Option(help="training epochs of the networks (>= 1)")] = None,
     seed: Annotated[int, typer.Option(help="random seed")] = 0,
     out: Annotated[Optional[Path], typer.Option(help="run directory")] = None,
@@ -198,26 +199,58 @@ def identify(
     characters: Annotated[Optional[Path], typer.Option(help="character data file (reacher)")] = None,
     passive: Annotated[Optional[list[str]], typer.Option(help="declare a joint passive (repeatable)")] = None,
     overwrite: Annotated[bool, typer.Option(help="replace the run sysid wrote in --out (other files are kept)")] = False,
+    split: Annotated[Optional[str], typer.Option(
+        help="held-out part: tail:F (last fraction of each trajectory), traj:F or auto (measured data's default)")] = None,
+    friction: Annotated[Optional[str], typer.Option(
+        help="friction of the drive model: none, viscous, coulomb, both (default: both on measured data)")] = None,
+    friction_eps: Annotated[Optional[float], typer.Option(
+        help="Coulomb smoothing tanh(qd/eps) [rad/s]; 0 for sign(qd) (default 0.01)")] = None,
+    offset: Annotated[Optional[bool], typer.Option(
+        "--offset/--no-offset", help="a torque offset per joint (default: on for measured data)")] = None,
+    rotor_inertia: Annotated[Optional[bool], typer.Option(
+        "--rotor-inertia/--no-rotor-inertia",
+        help="rotor inertia per motor through the drive's transmission (default: on when the data's drive has one)")] = None,
+    drive: Annotated[Optional[str], typer.Option(
+        help="drive file (TOML) whose transmission the drive model uses, or 'none' (default: the dataset's own)")] = None,
+    drive_joint: Annotated[Optional[list[str]], typer.Option(
+        "--drive-joint", help="give drive terms to these joints only (repeatable)")] = None,
+    lock: Annotated[Optional[list[str]], typer.Option(help="lock a joint, JOINT=POSITION (repeatable)")] = None,
 ) -> None:
-    """Fit every identifier, run the diagnostics against the exact model, write the report."""
+    """Fit every identifier, run the diagnostics, write the report (against the exact model on generated data;
+    on measured data the URDF is a baseline and the models are scored on the measured torques)."""
     from sysid.experiments.identify import check_identify_options, run_identify
     from sysid.experiments.run_dir import RunDir
     from sysid.robot import load_robot
 
+    from sysid.robot.reduce import parse_lock
+
     check_identify_options(data, epochs)
-    r = load_robot(robot, passive=passive)
+    r = load_robot(robot, passive=passive, lock=parse_lock(lock))
+    drive_options = {"friction": friction, "friction_eps": friction_eps, "offset": offset,
+                     "rotor_inertia": rotor_inertia, "drive_joints": drive_joint,
+                     "drive": _drive_option(drive, r)}
     out = out or Path("runs") / r.name
     RunDir(out).check_writable(overwrite)  # before any work (run_identify checks again, under the lock)
     before = RunDir(out).manifest()
     try:
-        result = run_identify(r, data=data, models=[m.strip() for m in models.split(",") if m.strip()],
-                              epochs=epochs, seed=seed, out=out, test_kinds=test_kind, characters=characters,
-                              overwrite=overwrite, progress=True, console=console)
+        names = [m.strip() for m in models.split(",") if m.strip()] if models is not None else None
+        result = run_identify(r, data=data, models=names, epochs=epochs, seed=seed, out=out, test_kinds=test_kind,
+                              characters=characters, overwrite=overwrite, progress=True, console=console,
+                              split=split, drive_options=drive_options)
     except KeyboardInterrupt:
         after = RunDir(out).manifest()
         _interrupted(f"nothing written to {out}" if after == before else f"the finished run is kept in {out}")
     _print_summary(result.summary)
     console.print(f"report: {result.report}")
+
+
+def _drive_option(drive: str | None, robot) -> object:
+    """``--drive``: None (the dataset's own drive record), ``"none"``, or a drive file read for ``robot``."""
+    if drive is None or drive == "none":
+        return drive
+    from sysid.data import Drive
+
+    return Drive.from_toml(drive, list(robot.joint_names)).to_meta()
 
 
 _SUMMARY_COLUMNS = {"rank": "rank", "model": "model", "u_mse": "u MSE", "tau_mse": "tau MSE",

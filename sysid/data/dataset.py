@@ -413,6 +413,33 @@ class Dataset:
             pq.write_table(table, tmp, use_dictionary=["traj", "kind"])
         return path
 
+    @staticmethod
+    def read_meta(path: str | Path) -> dict[str, Any]:
+        """The metadata of a dataset file written by :meth:`save` (its Parquet schema only: no samples are read).
+
+        Raises:
+            DatasetError: missing file, not a sysid Parquet file, malformed metadata.
+        """
+        import pyarrow.parquet as pq
+
+        path = Path(path)
+        if not path.is_file():
+            raise DatasetError(f"dataset file not found: {path}")
+        try:
+            schema = pq.read_schema(path)
+        except Exception as exc:  # pyarrow raises several types for corrupt files
+            raise DatasetError(f"{path} is not a readable Parquet file: {str(exc).splitlines()[0]}") from None
+        raw = (schema.metadata or {}).get(_META_KEY)
+        if raw is None:
+            raise DatasetError(f"{path} is a Parquet file but not a sysid dataset (no sysid metadata)")
+        try:
+            meta = json.loads(raw)
+        except json.JSONDecodeError:
+            raise DatasetError(f"{path}: its sysid metadata is not valid JSON") from None
+        if not isinstance(meta, dict):
+            raise DatasetError(f"{path}: its sysid metadata is not a JSON object")
+        return meta
+
     @classmethod
     def load(cls, path: str | Path, robot: Any = None) -> Dataset:
         """Read a dataset written by :meth:`save`; with ``robot``, check that it matches.
@@ -423,21 +450,11 @@ class Dataset:
         import pyarrow.parquet as pq
 
         path = Path(path)
-        if not path.is_file():
-            raise DatasetError(f"dataset file not found: {path}")
+        meta = cls.read_meta(path)
         try:
             table = pq.read_table(path)
         except Exception as exc:  # pyarrow raises several types for corrupt files
             raise DatasetError(f"{path} is not a readable Parquet file: {str(exc).splitlines()[0]}") from None
-        raw = (table.schema.metadata or {}).get(_META_KEY)
-        if raw is None:
-            raise DatasetError(f"{path} is a Parquet file but not a sysid dataset (no sysid metadata)")
-        try:
-            meta = json.loads(raw)
-        except json.JSONDecodeError:
-            raise DatasetError(f"{path}: its sysid metadata is not valid JSON") from None
-        if not isinstance(meta, dict):
-            raise DatasetError(f"{path}: its sysid metadata is not a JSON object")
         try:
             ds = cls(table.to_pandas(), meta)
         except DatasetError as exc:

@@ -18,6 +18,11 @@ import pandas as pd
 from sysid.errors import DatasetError, SysidError
 from sysid.experiments.run_dir import RunDir
 
+#: the identifiers ``sysid identify`` fits by default: on generated data, and on measured data (where the
+#: rigid-body + drive regressions are the baseline worth having; add networks with ``--models``).
+DEFAULT_MODELS = ("delan", "ffnn", "lr")
+MEASURED_MODELS = ("lr", "lr-consistent")
+
 __all__ = ["run_identify", "IdentifyResult", "default_split", "report_from_run_dir", "run_diagnostics",
            "check_identify_options"]
 
@@ -31,8 +36,11 @@ class IdentifyResult:
     report: Path
 
 
-def default_split(dataset: Any, test_kinds: list[str] | None = None, seed: int = 0) -> tuple[Any, Any]:
-    """``(train, test)``: the given kinds held out; else the reacher's reference split
+def default_split(dataset: Any, test_kinds: list[str] | None = None, seed: int = 0,
+                  split: str | None = None) -> tuple[Any, Any]:
+    """``(train, test)``: the given kinds held out; else ``split`` (:meth:`sysid.Dataset.split_spec`:
+    ``tail:F``, ``traj:F`` or ``auto``), which measured data take by default (``auto``: the last 30 % of a single
+    recording, else 30 % of the trajectories); else the reacher's reference split
     (:func:`sysid.data.characters.reference_split`); else a random 20 % of the trajectories.
 
     Raises:
@@ -44,6 +52,10 @@ def default_split(dataset: Any, test_kinds: list[str] | None = None, seed: int =
         if missing:
             raise DatasetError(f"held-out kinds {missing} not in the data (kinds: {kinds})")
         return dataset.exclude(test_kinds), dataset.select(kinds=test_kinds)
+    if split is not None or dataset.measured:
+        from sysid.data import MEASURED_SPLIT
+
+        return dataset.split_spec(split or MEASURED_SPLIT, seed)
     from sysid.data.characters import has_reference_split, reference_split
 
     if dataset.meta["robot"] == "reacher" and has_reference_split(dataset):
@@ -87,7 +99,8 @@ def run_diagnostics(models: list[Any], test: Any, robot: Any, train: Any = None,
 def run_identify(robot: Any, data: Path | None = None, models: list[str] | None = None,
                  epochs: int | None = None, seed: int = 0, out: Path = Path("runs/run"),
                  test_kinds: list[str] | None = None, characters: Path | None = None, overwrite: bool = False,
-                 progress: bool = False, console: Any = None, device: str = "cpu") -> IdentifyResult:
+                 progress: bool = False, console: Any = None, device: str = "cpu", split: str | None = None,
+                 drive_options: dict[str, Any] | None = None) -> IdentifyResult:
     """Identify ``robot`` with every model in ``models`` and write the run directory and report.
 
     The options are checked first (:func:`check_identify_options`, the identifiers, ``out``), then the run is
@@ -106,6 +119,10 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
         progress: show progress bars.
         console: a rich Console for messages (or None).
         device: torch device of the networks.
+        split: the held-out part (see :func:`default_split`); measured data default to ``auto``.
+        drive_options: options of the drive model (:data:`sysid.identifiers.registry.DRIVE_OPTIONS`:
+            friction, offsets, rotor inertia), passed to every identifier that models a drive; ``None`` values
+            keep the data-dependent defaults (on for measured data).
 
     Returns:
         The :class:`IdentifyResult`.
@@ -116,8 +133,11 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
     from sysid.report import build_report
 
     check_identify_options(data, epochs)
-    models = models or ["delan", "ffnn", "lr"]
-    identifiers = [make_identifier(name, robot, epochs=epochs, seed=seed, device=device) for name in models]
+    if data is not None and models is None:
+        models = list(MEASURED_MODELS) if Dataset.read_meta(data).get("source") == "measured" else None
+    models = models or list(DEFAULT_MODELS)
+    identifiers = [make_identifier(name, robot, epochs=epochs, seed=seed, device=device, **(drive_options or {}))
+                   for name in models]
     run = RunDir(out)
     say = console.print if console is not None else (lambda *a, **k: None)
     with run.writer(overwrite=overwrite, protect=[data], models=models) as w:
@@ -126,7 +146,7 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
         else:
             say(f"generating the default data of {robot.name} ...")
             dataset = default_dataset(robot, seed=seed, characters=characters, progress=progress)
-        train, test = default_split(dataset, test_kinds, seed)
+        train, test = default_split(dataset, test_kinds, seed, split)
         say(f"train: {train}\ntest:  {test}")
         w.save_dataset("train", train)
         w.save_dataset("test", test)
@@ -139,7 +159,8 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
             w.save_model(name, model)
             fitted.append(model)
         config = {"robot": robot.name, "urdf": str(robot.urdf_path), "models": models, "epochs": epochs,
-                  "seed": seed, "test_kinds": test.kinds, "train_kinds": train.kinds,
+                  "seed": seed, "test_kinds": test.kinds, "train_kinds": train.kinds, "split": split,
+                  "source": dataset.meta.get("source", "simulated"), "drive_options": drive_options or {},
                   "data_file": str(data) if data else None,
                   "dataset_meta": {k: v for k, v in dataset.meta.items() if k != "info"}, "fit_seconds": timing}
         w.save_config(config)

@@ -18,7 +18,7 @@ if TYPE_CHECKING:
     from sysid.identifiers.base import Identifier
     from sysid.robot import Robot
 
-__all__ = ["IdentifierEntry", "IDENTIFIERS", "TRAIN_DEFAULTS", "TORCH_DEFAULTS", "SHARED_OPTIONS",
+__all__ = ["IdentifierEntry", "IDENTIFIERS", "TRAIN_DEFAULTS", "TORCH_DEFAULTS", "SHARED_OPTIONS", "DRIVE_OPTIONS",
            "make_identifier", "identifier_names", "model_entry"]
 
 #: the training options of the torch identifiers and their defaults, defined here once:
@@ -33,9 +33,13 @@ TRAIN_DEFAULTS: Mapping[str, Any] = {
 #: held out for early stopping), ``dtype`` (``float32`` or ``float64``) and ``label`` (the model's name).
 TORCH_DEFAULTS: Mapping[str, Any] = {**TRAIN_DEFAULTS, "validation": 0.0, "dtype": "float32", "label": None}
 
+#: the drive-model options (friction, offsets, rotor inertia; see :class:`sysid.robot.regression.DriveModel`):
+#: the CLI passes them to every identifier, those that model no drive drop them.
+DRIVE_OPTIONS = ("friction", "friction_eps", "offset", "rotor_inertia", "drive", "drive_joints")
+
 #: options a caller may pass to every identifier (the CLI passes ``epochs``, ``seed``, ``device``); dropped
 #: for an identifier that does not take them (linear regression has no epochs).
-SHARED_OPTIONS = frozenset(TORCH_DEFAULTS) - {"label"} | {"progress"}
+SHARED_OPTIONS = frozenset(TORCH_DEFAULTS) - {"label"} | {"progress"} | frozenset(DRIVE_OPTIONS)
 
 
 @dataclass(frozen=True)
