@@ -85,13 +85,16 @@ def test_cli_import_then_identify(tx40, tx40_dir, tmp_path):
     assert again.returncode == 1 and "exists" in again.stderr
     ds = Dataset.load(out, tx40)
     assert ds.measured and ds.meta["rate"] == 500.0 and len(ds) == 4500
-    # identify on it: the measured default split, least squares, the diagnostics and the report
-    from sysid.identifiers.registry import make_identifier
-    from sysid.report import build_report
+    # identify on it as a user would: the measured default split (last 30 %), the drive model, the report
+    run = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "sysid.cli", "identify", str(tx40_dir / "tx40_mdh_modified.urdf"),
+                        "--data", str(out), "--models", "lr", "--out", str(run)],
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr
+    assert (run / "report.html").is_file() and (run / "models" / "lr").is_dir()
+    from sysid.identifiers import load_model
 
-    train, test = ds.split_spec()
-    model = make_identifier("lr", tx40).fit(train)
+    model = load_model(run / "models" / "lr")
+    _, test = ds.split_spec()
     rel = rel_rmse(model.predict(test.q, test.qd, test.qdd).tau, test)
-    assert np.all(np.isfinite(rel)) and rel[1] < README_NOMINAL[1]   # fitted beats the URDF on joint 2
-    report, tables = build_report(tmp_path / "run", [model], test, tx40, {"robot": tx40.name}, train=train)
-    assert report.is_file() and list(tables["summary"]["model"]) == ["lr"]
+    assert np.all(rel[:4] < 0.5 * np.asarray(README_NOMINAL[:4]))   # friction, offsets, rotor inertia: half the URDF's error
