@@ -5,7 +5,8 @@ Modules: :mod:`~sysid.identifiers.base` (``Identifier``, ``Model``, ``load_model
 :mod:`~sysid.identifiers.torch_base` (the template of the torch identifiers) over
 :mod:`~sysid.identifiers.training` (their training loop), :mod:`~sysid.identifiers.delan` (DeLaN, its network in
 :mod:`~sysid.identifiers.delan_net`), :mod:`~sysid.identifiers.ffnn` (feed-forward net),
-:mod:`~sysid.identifiers.linear` (regression on the rigid-body regressor), :mod:`~sysid.identifiers.exact`
+:mod:`~sysid.identifiers.linear` (regression on the rigid-body regressor), :mod:`~sysid.identifiers.grey`
+(the consistent model plus a gated learned residual), :mod:`~sysid.identifiers.exact`
 (the robot's own dynamics). The identifier classes are imported on first use, so ``import sysid.identifiers``
 does not import torch.
 """
@@ -21,12 +22,13 @@ from sysid.identifiers.registry import IDENTIFIERS, IdentifierEntry, identifier_
 
 __all__ = ["Identifier", "Model", "Prediction", "NotAvailable", "QUANTITIES", "load_model", "model_types",
            "register_model", "Exact", "ExactModel", "DeLaN", "DeLaNModel", "FeedForward", "FeedForwardModel",
-           "LinearRegression", "LinearModel", "IDENTIFIERS", "IdentifierEntry", "identifier_names", "make_identifier",
+           "LinearRegression", "LinearModel", "GreyBox", "GreyModel", "IDENTIFIERS", "IdentifierEntry", "identifier_names", "make_identifier",
            "export_model", "ExportResult"]
 
 #: public classes imported on first access: name -> module under ``sysid.identifiers``.
 _LAZY = {"Exact": "exact", "ExactModel": "exact", "DeLaN": "delan", "DeLaNModel": "delan",
          "FeedForward": "ffnn", "FeedForwardModel": "ffnn", "LinearRegression": "linear", "LinearModel": "linear",
+         "GreyBox": "grey", "GreyModel": "grey",
          "export_model": "export", "ExportResult": "export"}
 
 

@@ -40,10 +40,17 @@ from torch import nn
 
 from sysid.errors import ModelError
 from sysid.identifiers.base import Prediction, register_model
-from sysid.identifiers.delan_net import LagrangianNet
+from sysid.identifiers.delan_net import LagrangianNet, cholesky_solve
+from sysid.identifiers.drive_net import DriveTerms
+from sysid.identifiers.drive_options import (
+    DRIVE_DEFAULTS,
+    check_drive_options,
+    resolve_drive,
+)
 from sysid.identifiers.registry import TORCH_DEFAULTS
 from sysid.identifiers.torch_base import TorchIdentifier, TorchModel
 from sysid.identifiers.training import LossFn
+from sysid.robot.regression import DriveModel
 
 if TYPE_CHECKING:
     from sysid.data import Dataset
@@ -60,17 +67,18 @@ DELAN_DEFAULTS: Mapping[str, Any] = {
     "hidden": [64, 64], "activation": "tanh", "diag_offset": 1e-3, "potential": None,
     "angle_features": True, "init": "xavier_normal", "init_gain": 1.0, "diag_bias": 0.0,
     "mode": "principled", "w_inverse": None, "w_forward": None, "w_energy": None, "w_passive": None,
-    "passive_scale": 1.0, "normalize": True, **TORCH_DEFAULTS,
+    "passive_scale": 1.0, "normalize": True, **DRIVE_DEFAULTS, **TORCH_DEFAULTS,
 }
 
 
 class _DeLaNModule(nn.Module):
     """The network plus the robot's actuation and the normalization statistics (all saved as buffers)."""
 
-    def __init__(self, net: LagrangianNet, B: np.ndarray, mode: str):
+    def __init__(self, net: LagrangianNet, B: np.ndarray, mode: str, drive: DriveTerms | None = None):
         super().__init__()
         self.net = net
         self.mode = mode
+        self.drive = drive
         nv, nu = B.shape
         Bt = torch.tensor(np.array(B, dtype=np.float64))
         self.register_buffer("B", Bt.clone())
@@ -82,6 +90,35 @@ class _DeLaNModule(nn.Module):
         self.register_buffer("passive_basis", U[:, rank:].clone(), persistent=False)
         for name, size in (("tau_scale", nv), ("u_scale", nu), ("qdd_scale", nv), ("power_scale", 1)):
             self.register_buffer(name, torch.ones(size, dtype=torch.float64))
+
+    def add_drive(self, out: dict[str, torch.Tensor], qd: torch.Tensor, qdd: torch.Tensor | None,
+                  tau_in: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """The network's Euler-Lagrange terms ``out`` (of ``net(q, qd, qdd, tau_in, power)``) with the drive part
+        added, in place (nothing to add without one; see :mod:`sysid.identifiers.drive_net`):
+
+        * ``tau += tau_d(qd, qdd)`` (friction, offsets, rotor inertia ``H_r qdd``);
+        * ``power += qd^T tau_d`` (the rotor's kinetic energy rate, the offsets' and the dissipated power);
+        * ``qdd_fwd = (H + H_r)^-1 (tau_in - tau_f(qd) - c - g)`` (``tau_f``: friction and offsets).
+        """
+        if self.drive is None:
+            return out
+        if "tau" in out:
+            tau_d = self.drive(qd, qdd)
+            out["tau"] = out["tau"] + tau_d
+            if "power" in out:
+                out["power"] = out["power"] + (qd * tau_d).sum(-1)
+        if tau_in is not None:
+            rhs = tau_in - self.drive.velocity_torque(qd) - out["c"] - out["g"]
+            L = out["L"]
+            if "Ia" in self.drive.terms:
+                out["qdd_fwd"] = torch.linalg.solve(L @ L.transpose(1, 2) + self.drive.rotor_mass_matrix(), rhs)
+            else:
+                out["qdd_fwd"] = cholesky_solve(L, rhs)
+        return out
+
+    def inverse(self, q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor) -> torch.Tensor:
+        """``(N, nv)`` the inverse model's generalized forces: the network's, plus the drive part's."""
+        return self.add_drive(self.net(q, qd, qdd), qd, qdd)["tau"]
 
     def outputs(self, tau_hat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(u_hat, tau)`` reported for the network's generalized forces ``tau_hat``, by mode."""
@@ -96,13 +133,23 @@ class _DeLaNModule(nn.Module):
 @register_model
 class DeLaNModel(TorchModel):
     """A trained DeLaN: ``tau``, ``H``, analytic ``dH/dt``, ``c``, ``g``, forward dynamics (and energy with
-    ``potential=True``)."""
+    ``potential=True``).
+
+    With a drive part (:attr:`drive` not ``None``) the conventions are :class:`~sysid.identifiers.linear.LinearModel`'s:
+    ``mass_matrix`` is ``L L^T + H_r`` (the rotor inertia included), ``coriolis`` and ``gravity`` are the
+    network's alone, ``tau`` and the forward dynamics include friction and offsets (:meth:`drive_torque`), and
+    ``energy`` the rotor's kinetic energy.
+
+    Attributes:
+        drive: the :class:`~sysid.robot.regression.DriveModel` of the drive part, or ``None``.
+    """
 
     type_name = "delan"
     provides = frozenset({"tau", "mass_matrix", "coriolis", "gravity", "forward_dynamics", "energy"})
 
     def __init__(self, robot: Robot, config: dict[str, Any], module: _DeLaNModule | None = None):
         super().__init__(robot, resolve_config(robot, config), module)
+        self.drive = None if self.module.drive is None else self.module.drive.drive
         if not self.config["potential"]:  # without a potential there is no V: no energy, nothing faked
             self.provides = frozenset(self.provides - {"energy"})
 
@@ -119,15 +166,36 @@ class DeLaNModel(TorchModel):
     def predict(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> Prediction:
         """``u_hat`` ``(N, nu)`` and ``tau`` ``(N, nv)`` (by mode, see the module docstring)."""
         m = self.module
-        u, tau = self._eval(lambda *x: m.outputs(m.net(*x)["tau"]), *self.states(q, qd, qdd))
+        u, tau = self._eval(lambda *x: m.outputs(m.inverse(*x)), *self.states(q, qd, qdd))
         return Prediction(u=u, tau=tau)
+
+    # ------------------------------------------------------------------ drive part
+    @property
+    def drive_parameters(self) -> np.ndarray:
+        """``(k,)`` the drive part's coefficients in the order of ``drive.names`` (empty without one)."""
+        return np.zeros(0) if self.module.drive is None else self.module.drive.parameters_vector()
+
+    def drive_torque(self, qd: np.ndarray, qdd: np.ndarray | None = None) -> np.ndarray:
+        """``(N, nv)`` the drive part's forces: friction and offsets, plus ``H_r qdd`` when ``qdd`` is given."""
+        qd_t = self.tensor(qd, self.robot.nv, "qd")
+        if self.module.drive is None:
+            return np.zeros(tuple(qd_t.shape))
+        qdd_t = None if qdd is None else self.tensor(qdd, self.robot.nv, "qdd", qd_t.shape[0])
+        return self._eval(lambda *x: (self.module.drive(*x),), *([qd_t] if qdd_t is None else [qd_t, qdd_t]))[0]
+
+    def rotor_mass_matrix(self) -> np.ndarray:
+        """``(nv, nv)`` ``H_r = R^T diag(Ia) R`` (zero without rotor inertia)."""
+        if self.module.drive is None:
+            return np.zeros((self.robot.nv, self.robot.nv))
+        with torch.no_grad():
+            return self.module.drive.rotor_mass_matrix().to("cpu", torch.float64).numpy()
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """``H = L L^T`` ``(N, nv, nv)``, positive definite."""
         def fn(q):
             L = self.module.net.lower(q, need_grad=False)["L"]
             return (L @ L.transpose(1, 2),)
-        return self._eval(fn, *self.states(q))[0]
+        return self._eval(fn, *self.states(q))[0] + self.rotor_mass_matrix()
 
     def mass_matrix_dot(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``dH/dt = Ldot L^T + L Ldot^T`` with ``Ldot = sum_k dL/dq_k qd_k`` (analytic), ``(N, nv, nv)``.
@@ -150,20 +218,25 @@ class DeLaNModel(TorchModel):
         return self._eval(lambda q: (self.module.net.lower(q, need_grad=False)["g"],), *self.states(q))[0]
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """``qdd = H^-1 (B u - c - g)`` ``(N, nv)`` for actuator inputs ``u`` ``(N, nu)``."""
-        B = self.module.B
-        return self._eval(lambda q, qd, u: (self.module.net(q, qd, tau_in=u @ B.T)["qdd_fwd"],),
-                          *self.states(q, qd, None, u))[0]
+        """``qdd = (H + H_r)^-1 (B u - tau_f(qd) - c - g)`` ``(N, nv)`` for actuator inputs ``u`` ``(N, nu)``
+        (``H_r``, ``tau_f``: the drive part's rotor inertia, friction and offsets; zero without one)."""
+        m = self.module
+
+        def fn(q, qd, u):
+            Bu = u @ m.B.T
+            return (m.add_drive(m.net(q, qd, tau_in=Bu), qd, None, Bu)["qdd_fwd"],)
+        return self._eval(fn, *self.states(q, qd, None, u))[0]
 
     def energy(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """``E = 1/2 qd^T H qd + V(q)`` ``(N,)`` [J], up to a constant (only with ``potential=True``)."""
+        """``E = 1/2 qd^T (H + H_r) qd + V(q)`` ``(N,)`` [J], up to a constant (only with ``potential=True``)."""
         if not self.has("energy"):
             raise self._missing("energy (train with potential=True)")
 
         def fn(q, qd):
             out = self.module.net(q, qd)
             return (0.5 * (out["a"] * out["a"]).sum(-1) + out["V"],)
-        return self._eval(fn, *self.states(q, qd))[0]
+        qd = np.asarray(qd, dtype=float)
+        return self._eval(fn, *self.states(q, qd))[0] + 0.5 * np.einsum("ni,ij,nj->n", qd, self.rotor_mass_matrix(), qd)
 
 
 def _fully_actuated(robot: Robot) -> bool:
@@ -194,7 +267,21 @@ def _build_module(robot: Robot, cfg: Mapping[str, Any]) -> _DeLaNModule:
     except ValueError as exc:
         raise ModelError(str(exc)) from None
     B = np.asarray(robot.actuation, dtype=float)
-    return _DeLaNModule(net, B, "free" if _fully_actuated(robot) else cfg["mode"])
+    return _DeLaNModule(net, B, "free" if _fully_actuated(robot) else cfg["mode"], _build_drive(robot, cfg))
+
+
+def _build_drive(robot: Robot, cfg: Mapping[str, Any]) -> DriveTerms | None:
+    """The drive part of the resolved ``cfg["drive_model"]`` (``None``: none, or no drive term)."""
+    spec = cfg.get("drive_model")
+    if spec is None:
+        return None
+    drive = DriveModel.from_dict(spec)
+    if drive.empty:
+        return None
+    try:
+        return DriveTerms(drive, robot.nv)
+    except ModelError as exc:
+        raise ModelError(f"DeLaN cannot represent this drive on {robot.name!r}: {exc}") from None
 
 
 #: per mode, the default ``(w_inverse, w_forward, w_energy, w_passive)`` (see :class:`DeLaN`).
@@ -240,6 +327,8 @@ def _loss_fn(w_inv: float, w_fwd: float, w_en: float, w_pas: float = 0.0, passiv
     def loss(module: _DeLaNModule, b: dict[str, torch.Tensor]):
         Bu = b["u"] @ module.B.T if (w_fwd or w_en) else None
         out = module.net(b["q"], b["qd"], b["qdd"], tau_in=Bu if w_fwd else None, power=bool(w_en))
+        if module.drive is not None:
+            out = module.add_drive(out, b["qd"], b["qdd"], Bu if w_fwd else None)
         tau_hat = out["tau"]
         parts: dict[str, torch.Tensor] = {}
         if w_inv:
@@ -317,8 +406,31 @@ class DeLaN(TorchIdentifier):
     defaults = DELAN_DEFAULTS
     model_cls = DeLaNModel
 
+    def __init__(self, robot: Robot, **config: Any):
+        super().__init__(robot, **config)
+        drive = check_drive_options(robot, {**DRIVE_DEFAULTS, **{k: config[k] for k in DRIVE_DEFAULTS
+                                                                   if k in config}})
+        self.config.update({k: drive[k] for k in DRIVE_DEFAULTS if k in config})
+        self._dataset: Dataset | None = None
+
     def resolve_config(self) -> dict[str, Any]:
-        return resolve_config(self.robot, super().resolve_config())
+        """The options (see :meth:`TorchIdentifier.resolve_config`) with the robot-dependent ``potential`` and
+        the drive model resolved on the dataset being fitted (``drive_model``; none before a fit)."""
+        cfg = resolve_config(self.robot, super().resolve_config())
+        cfg["drive_model"] = resolve_drive(self.robot, cfg, self._dataset).to_dict()
+        return cfg
+
+    def drive_model(self, dataset: Dataset | None = None) -> DriveModel:
+        """The :class:`~sysid.robot.regression.DriveModel` a fit on ``dataset`` uses (defaults resolved)."""
+        return resolve_drive(self.robot, {**DELAN_DEFAULTS, **self.config}, dataset)
+
+    def fit(self, dataset: Dataset, progress: bool = False) -> DeLaNModel:
+        """Train on ``dataset`` (see :meth:`TorchIdentifier.fit`); the drive options resolve on it."""
+        self._dataset = dataset
+        try:
+            return super().fit(dataset, progress)
+        finally:
+            self._dataset = None
 
     def loss_fields(self, model: DeLaNModel) -> tuple[str, ...]:
         return _needed(model.module, _weights(model.module.mode, model.config))
@@ -338,6 +450,8 @@ class DeLaN(TorchIdentifier):
             module.qdd_scale.copy_(torch.as_tensor(_std(train_set.qdd)))
             power = (train_set.qd * (u @ self.robot.actuation.T)).sum(1)
             module.power_scale.copy_(torch.as_tensor(_std(power)))
+        if module.drive is not None:
+            module.drive.set_scales(train_set.qd, train_set.qdd, _std(train_set.tau))
 
     def loss(self, model: DeLaNModel) -> LossFn:
         return _loss_fn(*_weights(model.module.mode, model.config),

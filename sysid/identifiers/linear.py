@@ -56,10 +56,13 @@ from sysid.identifiers.consistent import (
     pseudo_inertia_eigenvalues,
     solve_consistent,
 )
+from sysid.identifiers.drive_options import (
+    DRIVE_DEFAULTS,
+    check_drive_options,
+    resolve_drive,
+    resolve_transmission,
+)
 from sysid.robot.regression import (
-    FRICTION,
-    FRICTION_EPS,
-    FRICTION_SIDES,
     RANK_TOL,
     BaseParameters,
     DriveModel,
@@ -76,7 +79,7 @@ if TYPE_CHECKING:
     from sysid.data.dataset import Dataset
     from sysid.robot.robot import Robot
 
-__all__ = ["LinearRegression", "LinearModel", "METHODS", "PRIOR_WEIGHT"]
+__all__ = ["LinearRegression", "LinearModel", "METHODS", "PRIOR_WEIGHT", "LINEAR_DEFAULTS"]
 
 #: the solve methods of :class:`LinearRegression`.
 METHODS = ("ols", "ridge", "consistent")
@@ -268,11 +271,12 @@ class LinearModel(Model):
 
 
 # ====================================================================== identifier
-_DEFAULTS: dict[str, Any] = {"method": "ols", "ridge": 1e-4, "friction": None, "friction_eps": FRICTION_EPS,
-                             "friction_side": "auto", "offset": None, "rotor_inertia": None, "drive": "auto",
-                             "drive_joints": None, "tol": RANK_TOL, "target": "u", "joint_weights": None,
-                             "prior": "urdf", "prior_weight": None, "epsilon": 1e-8, "solver": "CLARABEL",
-                             "mass_range": None, "total_mass": None, "com_box": None, "label": None}
+#: the options of :class:`LinearRegression` and their defaults (the drive ones:
+#: :data:`sysid.identifiers.drive_options.DRIVE_DEFAULTS`).
+LINEAR_DEFAULTS: dict[str, Any] = {"method": "ols", "ridge": 1e-4, **DRIVE_DEFAULTS, "tol": RANK_TOL, "target": "u",
+                                   "joint_weights": None, "prior": "urdf", "prior_weight": None, "epsilon": 1e-8,
+                                   "solver": "CLARABEL", "mass_range": None, "total_mass": None, "com_box": None,
+                                   "label": None}
 
 
 def _pairs(value: Any, n: int, what: str, width: int) -> np.ndarray | None:
@@ -345,23 +349,15 @@ class LinearRegression(Identifier):
 
     name = "lr"
     #: the options it takes (:func:`sysid.identifiers.registry.make_identifier` drops the others).
-    options = frozenset(_DEFAULTS)
+    options = frozenset(LINEAR_DEFAULTS)
 
     def __init__(self, robot: Robot, **config: Any):
-        cfg = {**_DEFAULTS, **config}  # unknown options are refused by Identifier.__init__ at the end
+        cfg = {**LINEAR_DEFAULTS, **config}  # unknown options are refused by Identifier.__init__ at the end
         if cfg["method"] not in METHODS:
             raise ModelError(f"unknown method {cfg['method']!r}; choose one of {', '.join(METHODS)}")
-        if cfg["friction"] is not None and cfg["friction"] not in FRICTION:
-            raise ModelError(f"unknown friction model {cfg['friction']!r}; choose one of {', '.join(FRICTION)}")
-        if cfg["friction_side"] not in FRICTION_SIDES:
-            raise ModelError(f"unknown friction side {cfg['friction_side']!r}; choose one of "
-                             f"{', '.join(FRICTION_SIDES)}")
         if cfg["target"] not in ("u", "tau"):
             raise ModelError(f"target must be 'u' or 'tau', got {cfg['target']!r}")
-        for key in ("offset", "rotor_inertia"):
-            if cfg[key] is not None and not isinstance(cfg[key], (bool, np.bool_)):
-                raise ModelError(f"{key} must be true, false or None (by the data), got {cfg[key]!r}")
-        for key in ("ridge", "tol", "epsilon", "friction_eps") + (("prior_weight",) if cfg["prior_weight"] is not None
+        for key in ("ridge", "tol", "epsilon") + (("prior_weight",) if cfg["prior_weight"] is not None
                                                                    else ()):
             try:
                 value = float(cfg[key])
@@ -372,23 +368,7 @@ class LinearRegression(Identifier):
             cfg[key] = value
         if cfg["prior_weight"] is not None and cfg["prior_weight"] <= 0:
             raise ModelError(f"prior_weight must be > 0, got {cfg['prior_weight']!r}")
-        drive = cfg["drive"]
-        if isinstance(drive, dict):
-            cfg["drive"] = dict(drive)
-            self._record_transmission(cfg["drive"], robot)           # checked now, one line if it does not fit
-        elif not (isinstance(drive, str) and drive in ("auto", "none")):
-            try:
-                R = np.array(drive, dtype=float)
-            except (TypeError, ValueError):
-                R = np.zeros(0)
-            if R.ndim != 2 or R.shape[1] != robot.nv or not np.all(np.isfinite(R)):
-                raise ModelError(f"drive must be 'auto', 'none' or a (motors x {robot.nv}) matrix, got {drive!r}")
-            cfg["drive"] = R.tolist()
-        if cfg["drive_joints"] is not None:
-            unknown = [j for j in cfg["drive_joints"] if j not in robot.joint_names]
-            if unknown:
-                raise ModelError(f"drive_joints {unknown} are not joints of {robot.name} {list(robot.joint_names)}")
-            cfg["drive_joints"] = list(cfg["drive_joints"])
+        check_drive_options(robot, cfg)
         try:
             if isinstance(cfg["prior"], (np.ndarray, list, tuple)):
                 cfg["prior"] = np.asarray(cfg["prior"], dtype=float).tolist()
@@ -418,54 +398,16 @@ class LinearRegression(Identifier):
 
         ``drive="auto"``: from ``dataset.meta["drive"]`` (the importer's :meth:`~sysid.data.logs.Drive.to_meta`)
         when it is motor side: ``theta = R_drive S (q + offsets)``, so ``R = R_drive S`` on the drive's joints
-        (the robot's other joints keep ``R = 1`` rows).
+        (the robot's other joints keep ``R = 1`` rows); see :func:`sysid.identifiers.drive_options.resolve_transmission`.
 
         Raises:
             ModelError: the dataset's drive names joints the robot does not have, or is malformed.
         """
-        drive = self.config["drive"]
-        if isinstance(drive, list):
-            return np.asarray(drive, dtype=float)
-        if isinstance(drive, dict):
-            return self._record_transmission(drive, self.robot)
-        meta = (dataset.meta.get("drive") if dataset is not None else None) if drive == "auto" else None
-        return self._record_transmission(meta, self.robot) if meta else None
-
-    @staticmethod
-    def _record_transmission(meta: dict[str, Any], robot: Robot) -> np.ndarray | None:
-        """``R S`` of a drive record on the robot's joints (``None`` for a joint-side drive)."""
-        if meta.get("side", "motor") != "motor":
-            return None
-        names = list(robot.joint_names)
-        try:
-            joints = list(meta["joints"])
-            Rd = np.asarray(meta["position_matrix"], dtype=float)
-            signs = np.asarray(meta.get("signs") or np.ones(len(joints)), dtype=float)
-        except (KeyError, TypeError, ValueError):
-            raise ModelError("the drive record is malformed (needs joints and position_matrix)") from None
-        missing = [j for j in joints if j not in names]
-        if missing or Rd.shape != (len(joints), len(joints)) or signs.shape != (len(joints),):
-            raise ModelError(f"the drive does not fit {robot.name}: joints {missing or joints}, matrix {Rd.shape}")
-        idx = [names.index(j) for j in joints]
-        R = np.eye(robot.nv)
-        R[idx, :] = 0.0
-        R[np.ix_(idx, idx)] = Rd * signs
-        return R
+        return resolve_transmission(self.robot, self.config, dataset)
 
     def drive_model(self, dataset: Dataset | None = None) -> DriveModel:
         """The :class:`~sysid.robot.regression.DriveModel` the fit on ``dataset`` uses (defaults resolved)."""
-        cfg = self.config
-        measured = dataset is not None and dataset.meta.get("source") == "measured"
-        R = self.transmission(dataset)
-        friction = cfg["friction"] if cfg["friction"] is not None else ("both" if measured else "none")
-        offset = bool(cfg["offset"]) if cfg["offset"] is not None else measured
-        rotor = bool(cfg["rotor_inertia"]) if cfg["rotor_inertia"] is not None else (measured and R is not None)
-        joints = None
-        if cfg["drive_joints"] is not None:
-            joints = tuple(list(self.robot.joint_names).index(j) for j in cfg["drive_joints"])
-        return DriveModel(friction=friction, friction_eps=float(cfg["friction_eps"]), offset=offset,
-                          rotor_inertia=rotor, transmission=None if R is None else tuple(map(tuple, R)),
-                          friction_side=cfg["friction_side"], joints=joints)
+        return resolve_drive(self.robot, self.config, dataset)
 
     def _prior(self, p: int) -> np.ndarray:
         prior = self.config["prior"]

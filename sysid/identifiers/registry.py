@@ -85,6 +85,8 @@ IDENTIFIERS: dict[str, IdentifierEntry] = {e.name: e for e in [
              ("lr", {"method": "ols"}, "least squares on Pinocchio's regressor (base parameters)"),
              ("lr-ridge", {"method": "ridge"}, "ridge least squares on the regressor"),
              ("lr-consistent", {"method": "consistent"}, "physically consistent least squares (pseudo-inertia LMI)")),
+    *_family("grey", "GreyBox", "grey",
+             ("grey", {}, "lr-consistent plus a small learned torque residual, kept where it helps on held-out data")),
     *_family("exact", "Exact", "exact",
              ("exact", {}, "the robot's exact model (a reference, not an identifier)")),
 ]}
