@@ -412,17 +412,26 @@ class DeLaN(TorchIdentifier):
                                                                    if k in config}})
         self.config.update({k: drive[k] for k in DRIVE_DEFAULTS if k in config})
         self._dataset: Dataset | None = None
+        self.drive_model()                   # an explicit drive that cannot be built fails now, in one line
 
     def resolve_config(self) -> dict[str, Any]:
         """The options (see :meth:`TorchIdentifier.resolve_config`) with the robot-dependent ``potential`` and
         the drive model resolved on the dataset being fitted (``drive_model``; none before a fit)."""
         cfg = resolve_config(self.robot, super().resolve_config())
-        cfg["drive_model"] = resolve_drive(self.robot, cfg, self._dataset).to_dict()
+        cfg["drive_model"] = self.drive_model(self._dataset).to_dict()
         return cfg
 
     def drive_model(self, dataset: Dataset | None = None) -> DriveModel:
-        """The :class:`~sysid.robot.regression.DriveModel` a fit on ``dataset`` uses (defaults resolved)."""
-        return resolve_drive(self.robot, {**DELAN_DEFAULTS, **self.config}, dataset)
+        """The :class:`~sysid.robot.regression.DriveModel` a fit on ``dataset`` uses (defaults resolved).
+
+        Raises:
+            ModelError: a drive the network cannot represent (a malformed transmission, a record that does not
+                fit the robot), in one line.
+        """
+        try:
+            return resolve_drive(self.robot, {**DELAN_DEFAULTS, **self.config}, dataset)
+        except ModelError as exc:
+            raise ModelError(f"DeLaN cannot represent this drive on {self.robot.name!r}: {exc}") from None
 
     def fit(self, dataset: Dataset, progress: bool = False) -> DeLaNModel:
         """Train on ``dataset`` (see :meth:`TorchIdentifier.fit`); the drive options resolve on it."""

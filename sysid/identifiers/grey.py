@@ -31,7 +31,9 @@ Adam's ``weight_decay`` (default 0) can add a ridge on the weights.
 :meth:`sysid.data.Dataset.split_tail`). Per joint the scale ``alpha_j in [0, 1]`` minimizing the held-out
 squared error of ``e_j - alpha_j r_j`` is taken (least squares, clipped), and kept only if it lowers that
 joint's held-out MSE by at least the fraction ``gate_gain`` (default :data:`GATE_GAIN` = 2 %); otherwise
-``alpha_j = 0``. A residual smaller than :data:`NEGLIGIBLE` of the target's scale is not trained at all. So on
+``alpha_j = 0``. A joint whose residual RMS is below :data:`NEGLIGIBLE` of its target's RMS gets ``alpha_j = 0``
+without a test (the consistent solve's own accuracy leaves residuals of about ``1e-8`` of the torque on exact
+data, which a net can learn, but which are no model error), and with every joint so, nothing is trained. So on
 data the rigid-body model explains the prediction *equals* ``lr-consistent``'s (bit for bit: the residual is not
 evaluated when every ``alpha_j`` is zero), and no joint gets a residual that did not help on held-out data.
 
@@ -70,8 +72,8 @@ __all__ = ["GreyBox", "GreyModel", "GREY_DEFAULTS", "RESIDUAL_WEIGHT", "GATE_GAI
 RESIDUAL_WEIGHT = 0.1
 #: default least relative lowering of a joint's held-out MSE for its residual to be kept.
 GATE_GAIN = 0.02
-#: a residual whose RMS is below this fraction of the target's RMS (every joint) is not trained.
-NEGLIGIBLE = 1e-9
+#: a joint whose residual RMS is below this fraction of its target's RMS gets no residual (see the module docstring).
+NEGLIGIBLE = 1e-6
 
 #: the linear part's options (:class:`~sysid.identifiers.linear.LinearRegression`'s, method fixed).
 _LINEAR_KEYS = tuple(k for k in LINEAR_DEFAULTS if k not in ("method", "label"))
@@ -283,12 +285,13 @@ class GreyBox(TorchIdentifier):
             return target(ds) - linear.predict(ds.q, ds.qd, ds.qdd).tau
 
         e_fit, e_val = error(fit_set), error(val_set)
-        target_rms = float(np.sqrt(np.mean(target(fit_set) ** 2)))
+        rms = np.sqrt(np.mean(e_fit ** 2, axis=0))
+        significant = rms > NEGLIGIBLE * np.sqrt(np.mean(target(fit_set) ** 2, axis=0))
         info: dict[str, Any] = {"linear_fit_seconds": linear.info.get("fit_seconds"), "trained": False,
-                                "residual_rms": np.sqrt(np.mean(e_fit ** 2, axis=0)).tolist(),
+                                "residual_rms": rms.tolist(),
                                 "validation_samples": len(val_set)}
         gate = np.zeros(robot.nv)
-        if np.sqrt(np.mean(e_fit ** 2)) > NEGLIGIBLE * max(target_rms, 1e-300):
+        if significant.any():
             data = {k: torch.tensor(getattr(fit_set, k), dtype=model.dtype, device=model.device)
                     for k in ("q", "qd", "qdd")}
             data["e"] = torch.tensor(e_fit, dtype=model.dtype, device=model.device)
@@ -299,6 +302,8 @@ class GreyBox(TorchIdentifier):
                 r_val = model.module.mlp(*model.states(val_set.q, val_set.qd, val_set.qdd)).to(
                     "cpu", torch.float64).numpy()
             gate, mse0, mse1 = _gate(e_val, r_val, float(cfg["gate_gain"]))
+            gate = np.where(significant, gate, 0.0)
+            mse1 = np.where(significant, mse1, mse0)
             info.update({"trained": True, "train_seconds": model.train_result.seconds,
                          "validation_mse_linear": mse0.tolist(), "validation_mse_grey": mse1.tolist()})
         model.module.gate.copy_(torch.as_tensor(gate))
