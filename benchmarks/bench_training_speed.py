@@ -1,22 +1,25 @@
-"""Training-step cost: a DeLaN step vs a feed-forward step, same width, batch 512, 1 and 2 threads.
+"""Training-step cost: a DeLaN step vs a feed-forward step, same width, batch 512, as the joints grow.
 
 One step = forward, loss, backward and Adam update (``zero_grad``, ``backward``, ``step``), through the same
-loss functions and optimizer the identifiers train with (reacher, 2 DoF, float32, fused Adam where
-available). Both nets have the same hidden widths. Each is warmed up, then timed in runs of ``steps`` steps,
-DeLaN and FFNN runs interleaved. Prints the best ms/step of each and the ratio DeLaN / FFNN, taken as the
-median over runs of the ratio of back-to-back runs: on a shared machine whose speed drifts during the
-benchmark, the two best runs can come from different moments (their ratio is printed too, for reference),
-while two runs measured back to back see the same machine. The target is DeLaN <= 2.5x FFNN.
+loss functions and optimizer the identifiers train with (float32, fused Adam where available, the identifiers'
+default options: DeLaN tanh, FFNN ReLU, both hidden ``[64, 64]``). Each is warmed up, then timed in runs of
+``steps`` steps, DeLaN and FFNN runs interleaved. Prints the best ms/step of each and the ratio DeLaN / FFNN,
+taken as the median over runs of the ratio of back-to-back runs: on a shared machine whose speed drifts during
+the benchmark, the two best runs can come from different moments (their ratio is printed too, for reference),
+while two runs measured back to back see the same machine.
+
+Robots: the reacher (2 joints), the UR5 (6) and the Panda (7), each with random batches of its size. Targets
+(issue 13): DeLaN / FFNN <= 2.0 at 2 joints and <= 2.5 at 6-7 joints, on the same number of threads.
 
 Usage::
 
-    python benchmarks/bench_training_speed.py [steps] [runs]
+    python benchmarks/bench_training_speed.py [steps] [runs] [--robots reacher,ur5,panda] [--threads 1,2]
 """
 
 from __future__ import annotations
 
+import argparse
 import statistics
-import sys
 import time
 
 import torch
@@ -26,7 +29,8 @@ from sysid.identifiers import DeLaN, FeedForward
 from sysid.identifiers.training import make_adam
 
 BATCH = 512
-TARGET = 2.5   #: DeLaN step / FFNN step
+#: DeLaN step / FFNN step, by number of joints (issue 13)
+TARGETS = {2: 2.0, 6: 2.5, 7: 2.5}
 
 
 def make_step(module: torch.nn.Module, loss_fn, batch: dict[str, torch.Tensor]):
@@ -59,12 +63,13 @@ def time_steps(steps_by_name: dict, steps: int, runs: int, warmup: int = 20):
     return {name: min(t) for name, t in per_run.items()}, per_run
 
 
-def main(argv: list[str]) -> None:
-    steps = int(argv[1]) if len(argv) > 1 else 50
-    runs = int(argv[2]) if len(argv) > 2 else 31
-    robot = sysid.load_robot("reacher")
+def measure(robot_name: str, threads: int, steps: int, runs: int) -> dict:
+    """Step times of the default DeLaN and FFNN of ``robot_name`` on ``threads`` threads: the best ms/step of
+    each (``best``), their ratio, and the median ratio of back-to-back runs (``paired``)."""
+    robot = sysid.load_robot(robot_name)
     g = torch.Generator().manual_seed(0)
-    batch = {k: torch.randn(BATCH, 2, generator=g) for k in ("q", "qd", "qdd", "tau", "u")}
+    n = robot.nv
+    batch = {k: torch.randn(BATCH, n, generator=g) for k in ("q", "qd", "qdd", "tau", "u")}
     # the identifiers' own untrained models (defaults, float32) and training losses
     identifiers = {"delan": DeLaN(robot), "ffnn": FeedForward(robot)}
     models = {name: ident.build_model() for name, ident in identifiers.items()}
@@ -72,24 +77,38 @@ def main(argv: list[str]) -> None:
     cfg = {name: m.config for name, m in models.items()}
     if cfg["delan"]["hidden"] != cfg["ffnn"]["hidden"]:
         raise SystemExit(f"unfair comparison: DeLaN hidden {cfg['delan']['hidden']} vs FFNN {cfg['ffnn']['hidden']}")
-    print(f"batch {BATCH}, hidden {cfg['delan']['hidden']} (DeLaN {cfg['delan']['activation']}, "
-          f"FFNN {cfg['ffnn']['activation']}), {cfg['delan']['dtype']}, DeLaN mode {models['delan'].module.mode!r}, "
-          f"{runs} interleaved runs x {steps} steps")
     previous = torch.get_num_threads()
     try:
-        for threads in (1, 2):
-            torch.set_num_threads(threads)
-            t, per_run = time_steps({name: make_step(m.module, losses[name], batch) for name, m in models.items()},
-                                    steps, runs)
-            ratio = t["delan"] / t["ffnn"]
-            paired = statistics.median(d / f for d, f in zip(per_run["delan"], per_run["ffnn"]))
-            verdict = "met" if paired <= TARGET else "NOT met"
-            print(f"threads={threads}: DeLaN {t['delan']:.3f} ms/step   FFNN {t['ffnn']:.3f} ms/step (best runs; "
-                  f"their ratio {ratio:.2f})   ratio {paired:.2f} (median of back-to-back runs; "
-                  f"target <= {TARGET}: {verdict})")
+        torch.set_num_threads(threads)
+        t, per_run = time_steps({name: make_step(m.module, losses[name], batch) for name, m in models.items()},
+                                steps, runs)
     finally:
         torch.set_num_threads(previous)
+    return {"n": n, "best": t, "ratio": t["delan"] / t["ffnn"], "cfg": cfg,
+            "paired": statistics.median(d / f for d, f in zip(per_run["delan"], per_run["ffnn"]))}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("steps", type=int, nargs="?", default=50)
+    ap.add_argument("runs", type=int, nargs="?", default=31)
+    ap.add_argument("--robots", default="reacher,ur5,panda")
+    ap.add_argument("--threads", default="1")
+    args = ap.parse_args()
+    robots, threads = args.robots.split(","), [int(t) for t in args.threads.split(",")]
+    print(f"batch {BATCH}, float32, identifiers' default options, {args.runs} interleaved runs x {args.steps} steps; "
+          f"robots {robots}, threads {threads}")
+    for th in threads:
+        for name in robots:
+            r = measure(name, th, args.steps, args.runs)
+            target = TARGETS.get(r["n"])
+            verdict = "" if target is None else f"; target <= {target}: {'met' if r['paired'] <= target else 'NOT met'}"
+            c = r["cfg"]
+            print(f"{name} ({r['n']} joints), threads={th}, hidden {c['delan']['hidden']} (DeLaN "
+                  f"{c['delan']['activation']}, FFNN {c['ffnn']['activation']}): DeLaN {r['best']['delan']:.3f} "
+                  f"ms/step   FFNN {r['best']['ffnn']:.3f} ms/step (best runs; their ratio {r['ratio']:.2f})   "
+                  f"ratio {r['paired']:.2f} (median of back-to-back runs{verdict})", flush=True)
 
 
 if __name__ == "__main__":
-    main(sys.argv)
+    main()

@@ -18,7 +18,7 @@ training time of each, and the targets of issue 13: DeLaN with drive terms <= 1.
 ``threads=1``).
 
     OMP_NUM_THREADS=1 python benchmarks/bench_tx40_networks.py [--cutoff 100] [--decimate 10]
-        [--delan-epochs 1000] [--grey-epochs 300] [--seed 0] [--data DIR]
+        [--delan-epochs 1000] [--grey-epochs 200] [--seed 0] [--data DIR]
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ def load(data: Path, cutoff: float, decimate: int):
 
 
 def run(data: Path = DATA, cutoff: float = 100.0, decimate: int = 10, delan_epochs: int = 1000,
-        grey_epochs: int = 300, seed: int = 0) -> dict:
+        grey_epochs: int = 200, seed: int = 0) -> dict:
     """Fit every model and score it; returns ``{name: {"test", "train", "seconds", "model"}}``."""
     from sysid.identifiers.registry import make_identifier
 
@@ -80,7 +80,7 @@ def main() -> None:
     ap.add_argument("--cutoff", type=float, default=100.0)
     ap.add_argument("--decimate", type=int, default=10)
     ap.add_argument("--delan-epochs", type=int, default=1000)
-    ap.add_argument("--grey-epochs", type=int, default=300)
+    ap.add_argument("--grey-epochs", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     import torch

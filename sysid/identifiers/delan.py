@@ -26,6 +26,23 @@ Underactuated modes (``mode``; a fully actuated robot always trains the plain in
 
 In the last three modes ``predict`` returns ``tau = B u_hat`` (the generalized forces the actuators apply;
 zero on passive joints).
+
+**Drive terms** (options ``friction``, ``friction_eps``, ``friction_side``, ``offset``, ``rotor_inertia``,
+``drive``, ``drive_joints``, the same as linear regression's, with the same measured-data defaults: see
+:mod:`sysid.identifiers.drive_options`). Real joint torques are dominated by friction, rotor inertia and offsets,
+which a Lagrangian network cannot represent (friction is not conservative; ``c`` is quadratic in ``qd``). A
+structured drive part (:class:`sysid.identifiers.drive_net.DriveTerms`, a plain autograd add-on beside the fused
+network node) adds, learned jointly with the network,
+
+    tau = H qdd + c + g + tau_d,   tau_d = A^T (f_v v + f_c tanh(v / eps)) + tau_0 + H_r qdd,   v = A qd,
+
+with ``f_v, f_c >= 0`` (friction per motor through the transmission ``R`` or per joint), ``H_r = R^T diag(I_a) R``
+with ``I_a >= 0`` (signs guaranteed by a softplus) and free offsets ``tau_0``. The forward model inverts all of it,
+``qdd = (H + H_r)^-1 (B u - tau_f(qd) - c - g)`` (``tau_f``: friction and offsets); the energy loss compares
+``qd^T tau`` of the whole model with the input power ``qd^T B u``: the rigid body's and rotor's energy rate, the
+offsets' (a linear potential) and the dissipated power ``v^T (f_v v + f_c tanh(v / eps)) >= 0``. On simulated data
+the defaults add nothing (no parameter, no change to training). Adam's ``weight_decay`` also pulls the drive part's
+raw parameters toward zero (the softplus' ``0.69`` of their scale).
 """
 
 from __future__ import annotations
@@ -400,6 +417,10 @@ class DeLaN(TorchIdentifier):
             cosine decay to 3e-5, one thread).
         validation (float): fraction of trajectories held out for early stopping (``0``: none).
         dtype (str): ``float32`` (fast) or ``float64``.
+        friction, friction_eps, friction_side, offset, rotor_inertia, drive, drive_joints: the drive part
+            (module docstring; :mod:`sysid.identifiers.drive_options`). Defaults: by the data (``None`` /
+            ``"auto"``): on measured data viscous + Coulomb friction (``eps`` 0.01 rad/s), offsets, and rotor
+            inertia when the dataset's drive record gives the transmission; on simulated data none.
     """
 
     name = "delan"

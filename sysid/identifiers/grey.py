@@ -30,8 +30,9 @@ Adam's ``weight_decay`` (default 0) can add a ridge on the weights.
 (``validation``: that fraction of the trajectories, or of the samples at the end of a single trajectory, as
 :meth:`sysid.data.Dataset.split_tail`). Per joint the scale ``alpha_j in [0, 1]`` minimizing the held-out
 squared error of ``e_j - alpha_j r_j`` is taken (least squares, clipped), and kept only if it lowers that
-joint's held-out MSE by at least the fraction ``gate_gain`` (default :data:`GATE_GAIN` = 2 %); otherwise
-``alpha_j = 0``. A joint whose residual RMS is below :data:`NEGLIGIBLE` of its target's RMS gets ``alpha_j = 0``
+joint's held-out MSE by at least the fraction ``gate_gain`` (default :data:`GATE_GAIN` = 5 %: the held-out part
+of a measured log is a short slice of a correlated time series, on which gains of a few percent are within its
+noise); otherwise ``alpha_j = 0``. A joint whose residual RMS is below :data:`NEGLIGIBLE` of its target's RMS gets ``alpha_j = 0``
 without a test (the consistent solve's own accuracy leaves residuals of about ``1e-8`` of the torque on exact
 data, which a net can learn, but which are no model error), and with every joint so, nothing is trained. So on
 data the rigid-body model explains the prediction *equals* ``lr-consistent``'s (bit for bit: the residual is not
@@ -70,8 +71,8 @@ __all__ = ["GreyBox", "GreyModel", "GREY_DEFAULTS", "RESIDUAL_WEIGHT", "GATE_GAI
 
 #: default weight ``lambda`` of the L2 penalty on the residual's output (see the module docstring).
 RESIDUAL_WEIGHT = 0.1
-#: default least relative lowering of a joint's held-out MSE for its residual to be kept.
-GATE_GAIN = 0.02
+#: default least relative lowering of a joint's held-out MSE for its residual to be kept (see the module docstring).
+GATE_GAIN = 0.05
 #: a joint whose residual RMS is below this fraction of its target's RMS gets no residual (see the module docstring).
 NEGLIGIBLE = 1e-6
 
@@ -80,9 +81,9 @@ _LINEAR_KEYS = tuple(k for k in LINEAR_DEFAULTS if k not in ("method", "label"))
 
 #: default options of :class:`GreyBox`: the residual's, the linear part's, the training ones.
 GREY_DEFAULTS: Mapping[str, Any] = {
-    "hidden": [64, 64], "activation": "tanh", "angle_features": True, "residual_weight": RESIDUAL_WEIGHT,
+    "hidden": [32, 32], "activation": "tanh", "angle_features": True, "residual_weight": RESIDUAL_WEIGHT,
     "gate_gain": GATE_GAIN, **{k: LINEAR_DEFAULTS[k] for k in _LINEAR_KEYS},
-    **TORCH_DEFAULTS, "epochs": 300, "validation": 0.2,
+    **TORCH_DEFAULTS, "epochs": 200, "validation": 0.2,
 }
 
 
@@ -222,18 +223,18 @@ class GreyBox(TorchIdentifier):
     """Grey-box identifier: ``lr-consistent`` plus a gated learned torque residual (module docstring).
 
     Options (defaults in :data:`GREY_DEFAULTS`):
-        hidden (list[int]): widths of the residual MLP, ``[64, 64]``.
+        hidden (list[int]): widths of the residual MLP, ``[32, 32]`` (a small net: a correction).
         activation (str): ``tanh`` (default; smooth), ``relu``, ``softplus`` or ``elu``.
         angle_features (bool): revolute angles fed as ``(cos q, sin q)`` (default ``True``).
         residual_weight (float): ``lambda >= 0`` of the L2 penalty on the residual's output, default
             :data:`RESIDUAL_WEIGHT` = 0.1 (the residual keeps at most ``1 / (1 + lambda)`` of what it fits).
         gate_gain (float): in ``[0, 1)``; a joint keeps its residual only if the held-out MSE drops by this
-            fraction, default :data:`GATE_GAIN` = 0.02.
+            fraction, default :data:`GATE_GAIN` = 0.05.
         validation (float): in ``(0, 1)``; the held-out fraction the gate judges on, default 0.2.
         friction, friction_eps, friction_side, offset, rotor_inertia, drive, drive_joints, tol, target,
         joint_weights, prior, prior_weight, epsilon, solver, mass_range, total_mass, com_box: the linear
             part's (:class:`~sysid.identifiers.linear.LinearRegression`, ``method="consistent"``).
-        epochs (default 300), batch_size, lr, lr_schedule, lr_final, weight_decay, seed, threads, device,
+        epochs (default 200), batch_size, lr, lr_schedule, lr_final, weight_decay, seed, threads, device,
         dtype: the residual's training (:class:`~sysid.identifiers.training.TrainConfig`).
 
     Raises:
