@@ -84,6 +84,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     import torch
+    torch.set_num_threads(1)
     r = run(args.data, args.cutoff, args.decimate, args.delan_epochs, args.grey_epochs, args.seed)
     print(f"TX40 log: cutoff {args.cutoff:g} Hz (torque the same), decimate {args.decimate}; train {r['samples'][0]}, "
           f"test {r['samples'][1]} samples; torch threads {torch.get_num_threads()} "
