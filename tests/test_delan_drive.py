@@ -139,6 +139,23 @@ def test_power_loss_counts_the_dissipated_power(reacher):
     torch.testing.assert_close(out["power"], (b["qd"] * out["tau"]).sum(-1))
 
 
+def test_power_balance_diagnostic_counts_the_drive_power(reacher):
+    """The power diagnostic's balance dE/dt + qd^T tau_drive = qd^T tau: ~0 for an exact fit with friction."""
+    from sysid.diagnostics import power_balance, power_residual_series
+    from sysid.identifiers.linear import LinearRegression
+
+    train, test = drive_data(reacher, 400, seed=7), drive_data(reacher, 100, seed=8)
+    model = LinearRegression(reacher, method="consistent", friction="viscous", offset=True, prior=None).fit(train)
+    series = power_residual_series(model, test, reacher)
+    analytic = series[series["method"] == "analytic"]
+    expected = (test.qd * (FV * test.qd + OFF)).sum(1)
+    np.testing.assert_allclose(analytic["drive_power"], expected, rtol=1e-4, atol=1e-6)
+    row = power_balance(model, test, reacher).set_index("method").loc["analytic"]
+    assert row["normalized"] < 1e-4, row
+    # without the drive power the residual would be the dissipated power itself
+    assert np.sqrt(np.mean(expected ** 2)) / row["rms_power"] > 0.1
+
+
 def test_simulated_data_keep_the_plain_delan(reacher):
     ident = DeLaN(reacher)
     model = ident.build_model()

@@ -19,6 +19,13 @@ computed by every method the model allows (the ``method`` column says which; the
 
 Reported: ``rms_residual = RMS_k r_k`` [W] and ``normalized = rms_residual / RMS_k(q̇_kᵀ τ_k)``.
 
+**Drive terms.** A model with a drive part (``model.drive_torque(qd)``: friction and torque offsets, as the linear
+models and DeLaN with drive terms have) spends part of the input power on them: the dissipated power
+``q̇ᵀ τ_f ≥ 0`` and the offsets' ``q̇ᵀ τ_0``. The balance is then ``dÊ/dt + q̇ᵀ τ_drive(q̇) = q̇ᵀ τ``, so
+``r_k = dÊ/dt + P_drive − q̇ᵀ τ`` with ``P_drive = q̇ᵀ τ_drive(q̇)`` (column ``drive_power``; zero without drive
+terms, e.g. on simulated data). The rotor inertia is in ``Ĥ`` and ``Ê`` already. The free-rollout drift below
+does not account for it: a model with friction loses energy in a free rollout by design.
+
 **Free-rollout drift.** From a few data states, the model's own forward dynamics is integrated with ``u = 0``
 (RK4, step ``dt``) for ``duration`` seconds; ``Ê`` should stay constant. Reported per start:
 ``drift_rel = |Ê(T) − Ê(0)| / scale`` and ``drift_max_rel = max_t |Ê(t) − Ê(0)| / scale`` with
@@ -53,23 +60,27 @@ def power_residual_series(model: Model, dataset: Dataset, robot: Robot) -> pd.Da
         robot: the exact robot (unused: the model's ``Ḣ`` is its own; kept for the common signature).
 
     Returns:
-        Long table ``model, method, traj, t, power, dEdt, residual, status``: ``power = q̇ᵀτ`` [W], ``dEdt`` the
-        model's ``dÊ/dt`` [W], ``residual = dEdt − power``. Rows of the ``"analytic"`` method (models with
+        Long table ``model, method, traj, t, power, dEdt, drive_power, residual, status``: ``power = q̇ᵀτ`` [W],
+        ``dEdt`` the model's ``dÊ/dt`` [W], ``drive_power`` its drive terms' ``q̇ᵀ τ_drive(q̇)`` [W] (module
+        docstring), ``residual = dEdt + drive_power − power``. Rows of the ``"analytic"`` method (models with
         ``mass_matrix`` and ``gravity``) come first, then ``"energy-fd"`` (models with ``energy``). A method
         that fails gives one row with its status; a model with neither gets one ``method = "none"`` row with
         status ``"not available"``.
     """
     q, qd, qdd, tau, t = dataset.q, dataset.qd, dataset.qdd, dataset.tau, dataset.t
     power = np.einsum("ni,ni->n", qd, tau)
+    drive = np.zeros(len(power))
+    if callable(getattr(model, "drive_torque", None)):
+        drive = np.einsum("ni,ni->n", qd, np.asarray(model.drive_torque(qd), dtype=float).reshape(qd.shape))
     frames = []
 
     def na(method: str, status: str) -> pd.DataFrame:
         return pd.DataFrame([{"model": model.name, "method": method, "traj": -1, "t": np.nan, "power": np.nan,
-                              "dEdt": np.nan, "residual": np.nan, "status": status}])
+                              "dEdt": np.nan, "drive_power": np.nan, "residual": np.nan, "status": status}])
 
     def rows(method: str, dEdt: np.ndarray) -> pd.DataFrame:
         return pd.DataFrame({"model": model.name, "method": method, "traj": dataset.traj, "t": t, "power": power,
-                             "dEdt": dEdt, "residual": dEdt - power, "status": OK})
+                             "dEdt": dEdt, "drive_power": drive, "residual": dEdt + drive - power, "status": OK})
 
     if model.has("mass_matrix") and model.has("gravity"):
         H, s1 = call(model.mass_matrix, q)
@@ -94,7 +105,8 @@ def power_residual_series(model: Model, dataset: Dataset, robot: Robot) -> pd.Da
             frames.append(na("energy-fd", status))
     if not frames:
         frames.append(na("none", NOT_AVAILABLE))
-    return pd.concat(frames, ignore_index=True)[["model", "method", "traj", "t", "power", "dEdt", "residual", "status"]]
+    return pd.concat(frames, ignore_index=True)[["model", "method", "traj", "t", "power", "dEdt", "drive_power",
+                                                 "residual", "status"]]
 
 
 def summarize_power(series: pd.DataFrame) -> pd.DataFrame:

@@ -158,6 +158,10 @@ class GreyModel(TorchModel):
         return Prediction(u=tau @ np.linalg.pinv(self.robot.actuation).T, tau=tau)
 
     # the structured quantities: the consistent model's (the residual is a torque correction only)
+    def drive_torque(self, qd: np.ndarray, qdd: np.ndarray | None = None) -> np.ndarray:
+        """``(N, nv)`` the consistent model's drive forces (friction, offsets; rotor inertia with ``qdd``)."""
+        return self.linear.drive_torque(qd, qdd)
+
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """``(N, nv, nv)`` the consistent model's ``H(q) + R^T diag(Ia) R``."""
         return self.linear.mass_matrix(q)
