@@ -31,10 +31,10 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_tx40 import DATA, DRIVE, rel_rmse  # noqa: E402
+from bench_tx40 import DATA, DRIVE, rel_rmse
 
 DELAN_RATIO = 1.1   #: target: DeLaN with drive terms <= 1.1 x lr's rel RMSE on joints 1-4
 NO_DRIVE = {"friction": "none", "offset": False, "rotor_inertia": False}

@@ -58,7 +58,8 @@ def test_grey_picks_up_an_unmodelled_smooth_torque(reacher, unexplained, tmp_pat
     train, test = unexplained
     cons = make_identifier("lr-consistent", reacher).fit(train)
     grey = make_identifier("grey", reacher, epochs=150, seed=0).fit(train)
-    err = lambda m: np.sqrt(((m.predict(test.q, test.qd, test.qdd).tau - test.tau) ** 2).mean(0))  # noqa: E731
+    def err(m):
+        return np.sqrt(((m.predict(test.q, test.qd, test.qdd).tau - test.tau) ** 2).mean(0))
     e_cons, e_grey = err(cons), err(grey)
     assert np.all(grey.gate > 0.5), grey.info
     assert np.all(e_grey < 0.5 * e_cons), (e_grey, e_cons)
@@ -100,3 +101,23 @@ def test_grey_bad_input_and_missing_linear_part(reacher, explained, tmp_path):
     with pytest.raises(ModelError, match="no linear part") as exc:
         load_model(path)
     assert "\n" not in str(exc.value)
+
+
+def test_grey_on_the_tx40_log_is_never_worse_than_lr_consistent(reference_data):
+    """The benchmark's TX40 split (bench_tx40_networks.py): on no joint does the gated residual lose."""
+    import importlib.util
+
+    from conftest import ROOT, skip_or_fail
+
+    path = reference_data / "real" / "staubli_tx40"
+    if not (path / "pos_read_data.csv").is_file():
+        skip_or_fail(f"TX40 log not found in {path}")
+    spec = importlib.util.spec_from_file_location("bench_tx40_networks", ROOT / "benchmarks" / "bench_tx40_networks.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    robot, train, test = bench.load(path, 100.0, 10)
+    cons = make_identifier("lr-consistent", robot).fit(train)
+    grey = make_identifier("grey", robot).fit(train)
+    rel = {m: bench.rel_rmse(m.predict(test.q, test.qd, test.qdd).tau, test.tau) for m in (cons, grey)}
+    assert np.all(rel[grey] <= rel[cons] + 1e-12), (rel[grey], rel[cons], grey.gate)
+    np.testing.assert_array_equal(grey.linear.theta, cons.theta)      # the linear part is lr-consistent's
