@@ -27,7 +27,8 @@ from sysid.diagnostics._common import NOT_AVAILABLE, OK, check_inputs, reference
 from sysid.diagnostics.definiteness import (definiteness, mass_matrix_eigenvalues, sample_positions,
                                             summarize_definiteness)
 from sysid.diagnostics.energy import free_energy_drift, power_balance, power_residual_series, summarize_power
-from sysid.diagnostics.rollout import DEFAULT_THRESHOLD, rollout_error, rollouts, summarize_rollouts
+from sysid.diagnostics.rollout import (DEFAULT_THRESHOLD, rollout_error, rollouts, summarize_rollouts,
+                                      with_reference_time)
 from sysid.diagnostics.split import SPLIT_TERMS, force_split_error, mass_matrix_error, split_terms
 from sysid.diagnostics.structure import skew_symmetry
 from sysid.diagnostics.torque import torque_error
@@ -40,7 +41,7 @@ if TYPE_CHECKING:
 __all__ = ["torque_error", "force_split_error", "mass_matrix_error", "split_terms", "SPLIT_TERMS",
            "mass_matrix_eigenvalues", "definiteness", "summarize_definiteness", "sample_positions",
            "power_residual_series", "power_balance", "summarize_power", "free_energy_drift", "skew_symmetry",
-           "rollout_error", "summarize_rollouts", "rollouts", "DEFAULT_THRESHOLD", "run_all", "summary_table",
+           "rollout_error", "summarize_rollouts", "rollouts", "with_reference_time", "DEFAULT_THRESHOLD", "run_all", "summary_table",
            "TABLES", "NOT_AVAILABLE", "OK", "REFERENCE_LABEL"]
 
 #: label of the exact robot's rows (rollouts and structure) added by :func:`run_all` with ``reference=True``.
@@ -58,16 +59,25 @@ TABLES = {
     "energy_drift": "energy drift of free (u = 0) rollouts (free_energy_drift)",
     "structure": "skew-symmetry of Hdot - 2C and the energy identity (skew_symmetry)",
     "rollout": "position error over time of input-driven rollouts (rollout_error)",
-    "rollout_summary": "time to threshold, final and max error per trajectory (summarize_rollouts)",
+    "rollout_summary": "time to threshold, final and max error per trajectory (summarize_rollouts), beside the "
+                       "exact reference's own time (reference_time_to_threshold)",
 }
 
 
 def run_all(models: Sequence[Model], dataset: Dataset, robot: Robot, *, train: Dataset | None = None,
             threshold: float = DEFAULT_THRESHOLD, reference: bool = True, n_limits: int = 1000,
-            max_samples: int | None = 5000, substeps: int = 10, max_trajectories: int | None = None,
+            max_samples: int | None = 5000, substeps: int = 10, max_trajectories: int | None = 5,
+            rollout_horizon: float | None = 3.0, power_samples: int | None = 5000,
             drift_states: int = 3, drift_duration: float = 1.0, drift_dt: float = 1e-3,
             seed: int = 0) -> dict[str, pd.DataFrame]:
     """Run every diagnostic on every model.
+
+    Statistics that do not need every sample are computed on a subset (each table's ``n``, ``horizon`` or
+    trajectory count says how many; the report prints "computed on N of M samples"): the split, eigenvalue
+    and structure diagnostics on a random ``max_samples``, the power balance on the first samples of every
+    trajectory (``power_samples`` in all, consecutive for the time derivative), the rollouts on the first
+    ``max_trajectories`` trajectories over their first ``rollout_horizon`` seconds. The torque error always
+    uses every sample. ``None`` for any of them: no subset.
 
     Args:
         models: fitted models (their names should be distinct).
@@ -80,6 +90,8 @@ def run_all(models: Sequence[Model], dataset: Dataset, robot: Robot, *, train: D
         max_samples: cap on the samples used by the split, eigenvalue and structure diagnostics.
         substeps: RK4 steps per sample interval in the rollouts.
         max_trajectories: roll out only the first this many test trajectories (None: all).
+        rollout_horizon: roll out each over its first this many seconds (None: all of it).
+        power_samples: cap on the samples of the power balance (None: all).
         drift_states, drift_duration, drift_dt: starts, length [s] and RK4 step [s] of the free rollouts.
         seed: seed of every random subset and draw.
 
@@ -101,15 +113,17 @@ def run_all(models: Sequence[Model], dataset: Dataset, robot: Robot, *, train: D
         out["split"].append(force_split_error(m, dataset, robot, max_samples, seed))
         out["mass_matrix"].append(mass_matrix_error(m, dataset, robot, max_samples, seed))
         out["eigenvalues"].append(mass_matrix_eigenvalues(m, dataset, robot, n_limits, max_samples, seed))
-        out["power_series"].append(power_residual_series(m, dataset, robot))
+        out["power_series"].append(power_residual_series(m, dataset, robot, power_samples))
         out["energy_drift"].append(free_energy_drift(m, dataset, robot, drift_states, drift_duration, drift_dt, seed))
     for m in models + ref:
         out["structure"].append(skew_symmetry(m, dataset, robot, max_samples, seed))
-        out["rollout"].append(rollout_error(m, dataset, robot, substeps, max_trajectories=max_trajectories))
+        out["rollout"].append(rollout_error(m, dataset, robot, substeps, max_trajectories=max_trajectories,
+                                            max_horizon=rollout_horizon))
     tables = {k: pd.concat(v, ignore_index=True) for k, v in out.items() if v}
     tables["definiteness"] = summarize_definiteness(tables["eigenvalues"])
     tables["power"] = summarize_power(tables["power_series"])
-    tables["rollout_summary"] = summarize_rollouts(tables["rollout"], threshold)
+    tables["rollout_summary"] = with_reference_time(summarize_rollouts(tables["rollout"], threshold),
+                                                    REFERENCE_LABEL)
     return {k: tables[k] for k in TABLES if k in tables}
 
 
@@ -134,11 +148,14 @@ def summary_table(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
     """One row per model, ranked by the overall test MSE of the actuator inputs ``u``.
 
     Columns: ``rank, model, u_mse, u_nmse, tau_mse, H_frob_rel, lambda_min, pd_violations, power_residual,
-    energy_drift, skew_residual, energy_identity, rollout_time_to_threshold, rollout_final_error`` — the overall
+    energy_drift, skew_residual, energy_identity, rollout_time_to_threshold, reference_rollout_time,
+    rollout_final_error`` — the overall
     test ``u`` MSE and nMSE and ``tau`` MSE; the mean relative Frobenius error of ``Ĥ``; the smallest ``λ_min``
     and the total count of ``λ_min ≤ 0`` over the data and the limits; the normalized power residual; the median
     free-rollout drift; the skew and energy-identity residuals; the median rollout time to threshold [s]
-    (``inf``: never exceeded) and final error. ``"n/a"`` where the diagnostic is not available for the model.
+    (``inf``: never exceeded), the exact reference's own median time on the same trajectories (an
+    open-loop-unstable arm leaves the threshold early even under its exact dynamics) and the final error.
+    ``"n/a"`` where the diagnostic is not available for the model.
     Models absent from the torque table (the exact reference rows) are left out.
     """
     torque = tables.get("torque")
@@ -164,6 +181,8 @@ def summary_table(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
             "energy_identity": _value(tables.get("structure"), name, "residual", check="energy-identity"),
             "rollout_time_to_threshold": _value(tables.get("rollout_summary"), name, "time_to_threshold", "median",
                                                         statuses=(OK, "diverged")),
+            "reference_rollout_time": _value(tables.get("rollout_summary"), REFERENCE_LABEL, "time_to_threshold",
+                                             "median", statuses=(OK, "diverged")),
             "rollout_final_error": _value(tables.get("rollout_summary"), name, "final_error", "median"),
         })
     frame = pd.DataFrame(rows)

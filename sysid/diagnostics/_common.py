@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from sysid.robot import Robot
 
 __all__ = ["OK", "NOT_AVAILABLE", "call", "failure", "subsample", "joint_names_u",
-           "trajectory_slices", "reference_model", "check_inputs", "simulate"]
+           "trajectory_slices", "trajectory_heads", "reference_model", "check_inputs", "simulate"]
 
 OK = "ok"
 NOT_AVAILABLE = "not available"
@@ -66,6 +66,18 @@ def trajectory_slices(dataset: Dataset) -> list[tuple[int, np.ndarray]]:
     """``[(traj id, sample indices)]`` in order of appearance."""
     traj = dataset.traj
     return [(int(tid), np.flatnonzero(traj == tid)) for tid in dataset.trajectory_ids]
+
+
+def trajectory_heads(dataset: Dataset, max_samples: int | None) -> np.ndarray:
+    """Sorted indices of at most about ``max_samples`` samples that keep consecutive samples together: the
+    first ``ceil(max_samples / n_trajectories)`` samples of every trajectory (all samples if ``max_samples`` is
+    None or not smaller than the dataset), for statistics that need time derivatives along the data."""
+    n = len(dataset)
+    if max_samples is None or n <= max_samples:
+        return np.arange(n)
+    slices = trajectory_slices(dataset)
+    per = max(3, int(np.ceil(max_samples / max(len(slices), 1))))
+    return np.sort(np.concatenate([idx[:per] for _, idx in slices]))
 
 
 def reference_model(robot: Robot, label: str = "reference (exact)") -> ExactModel:

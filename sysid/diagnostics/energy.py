@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from sysid.diagnostics._common import NOT_AVAILABLE, OK, call, simulate, subsample, trajectory_slices
+from sysid.diagnostics._common import NOT_AVAILABLE, OK, call, simulate, subsample, trajectory_heads
 from sysid.errors import NotAvailable
 
 if TYPE_CHECKING:
@@ -44,13 +44,19 @@ if TYPE_CHECKING:
 __all__ = ["power_residual_series", "power_balance", "summarize_power", "free_energy_drift"]
 
 
-def power_residual_series(model: Model, dataset: Dataset, robot: Robot) -> pd.DataFrame:
+def power_residual_series(model: Model, dataset: Dataset, robot: Robot, max_samples: int | None = None,
+                          drive: bool = False) -> pd.DataFrame:
     """The power-balance residual per sample, by every method the model allows.
 
     Args:
         model: the fitted model.
         dataset: trajectories (consecutive samples are needed for the time derivative).
         robot: the exact robot (unused: the model's ``Ḣ`` is its own; kept for the common signature).
+        max_samples: evaluate on about this many samples, the first ones of every trajectory
+            (:func:`~sysid.diagnostics._common.trajectory_heads`; None: all).
+        drive: take the model's own drive forces out of the input power: ``power = q̇ᵀ (τ − τ̂_f)`` with
+            ``τ̂_f = model.friction_torque(q̇)`` (friction and torque offsets, which do work without changing
+            the rigid body's energy) where the model has that method; models without it keep ``q̇ᵀ τ``.
 
     Returns:
         Long table ``model, method, traj, t, power, dEdt, residual, status``: ``power = q̇ᵀτ`` [W], ``dEdt`` the
@@ -59,7 +65,11 @@ def power_residual_series(model: Model, dataset: Dataset, robot: Robot) -> pd.Da
         that fails gives one row with its status; a model with neither gets one ``method = "none"`` row with
         status ``"not available"``.
     """
-    q, qd, qdd, tau, t = dataset.q, dataset.qd, dataset.qdd, dataset.tau, dataset.t
+    keep = trajectory_heads(dataset, max_samples)
+    q, qd, qdd, tau, t = dataset.q[keep], dataset.qd[keep], dataset.qdd[keep], dataset.tau[keep], dataset.t[keep]
+    traj = dataset.traj[keep]
+    if drive and callable(getattr(model, "friction_torque", None)):
+        tau = tau - np.asarray(model.friction_torque(qd), dtype=float)
     power = np.einsum("ni,ni->n", qd, tau)
     frames = []
 
@@ -68,7 +78,7 @@ def power_residual_series(model: Model, dataset: Dataset, robot: Robot) -> pd.Da
                               "dEdt": np.nan, "residual": np.nan, "status": status}])
 
     def rows(method: str, dEdt: np.ndarray) -> pd.DataFrame:
-        return pd.DataFrame({"model": model.name, "method": method, "traj": dataset.traj, "t": t, "power": power,
+        return pd.DataFrame({"model": model.name, "method": method, "traj": traj, "t": t, "power": power,
                              "dEdt": dEdt, "residual": dEdt - power, "status": OK})
 
     if model.has("mass_matrix") and model.has("gravity"):
@@ -85,8 +95,9 @@ def power_residual_series(model: Model, dataset: Dataset, robot: Robot) -> pd.Da
         E, status = call(model.energy, q, qd)
         if E is not None:
             E = E.reshape(-1)
-            dEdt = np.full(len(dataset), np.nan)
-            for _, idx in trajectory_slices(dataset):
+            dEdt = np.full(len(keep), np.nan)
+            for tid in dict.fromkeys(traj.tolist()):
+                idx = np.flatnonzero(traj == tid)
                 if len(idx) >= 3:
                     dEdt[idx] = np.gradient(E[idx], t[idx], edge_order=2)
             frames.append(rows("energy-fd", dEdt))

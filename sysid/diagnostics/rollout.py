@@ -27,7 +27,7 @@ if TYPE_CHECKING:
     from sysid.identifiers import Model
     from sysid.robot import Robot
 
-__all__ = ["rollout_error", "summarize_rollouts", "rollouts", "DEFAULT_THRESHOLD"]
+__all__ = ["rollout_error", "summarize_rollouts", "rollouts", "with_reference_time", "DEFAULT_THRESHOLD"]
 
 DEFAULT_THRESHOLD = 0.1
 SERIES_COLUMNS = ["model", "traj", "t", "error", "status"]
@@ -36,7 +36,7 @@ SUMMARY_COLUMNS = ["model", "traj", "horizon", "threshold", "time_to_threshold",
 
 
 def rollout_error(model: Model, dataset: Dataset, robot: Robot, substeps: int = 10, max_state: float = 1e6,
-                  max_trajectories: int | None = None) -> pd.DataFrame:
+                  max_trajectories: int | None = None, max_horizon: float | None = None) -> pd.DataFrame:
     """Position error over time of input-driven rollouts, one per trajectory.
 
     Args:
@@ -46,6 +46,8 @@ def rollout_error(model: Model, dataset: Dataset, robot: Robot, substeps: int = 
         substeps: RK4 steps per sample interval.
         max_state: runaway bound on ``|q|`` and ``|q̇|``.
         max_trajectories: roll out only the first this many trajectories (None: all).
+        max_horizon: roll out only each trajectory's first ``max_horizon`` seconds (None: all of it); the
+            time to threshold is then ``inf`` when the error stays below it over that horizon.
 
     Returns:
         Long table ``model, traj, t, error, status``: ``t`` [s] from the trajectory's start, ``error`` [rad or m]
@@ -55,6 +57,10 @@ def rollout_error(model: Model, dataset: Dataset, robot: Robot, substeps: int = 
     slices = [(tid, idx) for tid, idx in trajectory_slices(dataset) if len(idx) >= 2]
     if max_trajectories is not None:
         slices = slices[:max_trajectories]
+    if max_horizon is not None:
+        t0 = dataset.t
+        slices = [(tid, idx[t0[idx] - t0[idx[0]] <= max_horizon * (1 + 1e-12)]) for tid, idx in slices]
+        slices = [(tid, idx) for tid, idx in slices if len(idx) >= 2]
     if not model.has("forward_dynamics") or not slices:
         return pd.DataFrame([{"model": model.name, "traj": -1, "t": np.nan, "error": np.nan,
                               "status": NOT_AVAILABLE}], columns=SERIES_COLUMNS)
@@ -119,7 +125,22 @@ def summarize_rollouts(series: pd.DataFrame, threshold: float = DEFAULT_THRESHOL
 
 
 def rollouts(model: Model, dataset: Dataset, robot: Robot, threshold: float = DEFAULT_THRESHOLD, substeps: int = 10,
-             max_state: float = 1e6, max_trajectories: int | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+             max_state: float = 1e6, max_trajectories: int | None = None,
+             max_horizon: float | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
     """``(series, summary)``: :func:`rollout_error` and its :func:`summarize_rollouts`."""
-    series = rollout_error(model, dataset, robot, substeps, max_state, max_trajectories)
+    series = rollout_error(model, dataset, robot, substeps, max_state, max_trajectories, max_horizon)
     return series, summarize_rollouts(series, threshold)
+
+
+def with_reference_time(summary: pd.DataFrame, reference: str) -> pd.DataFrame:
+    """``summary`` with a ``reference_time_to_threshold`` column: the ``reference`` model's own time to threshold
+    on the same trajectory (NaN where the reference was not rolled out).
+
+    An open-loop-unstable arm leaves the threshold after a second or two even under its exact dynamics (the
+    recorded inputs are held constant between samples); a model's time reads against that time, not against
+    the trajectory's horizon.
+    """
+    ref = summary[summary["model"] == reference].drop_duplicates("traj").set_index("traj")["time_to_threshold"]
+    out = summary.copy()
+    out["reference_time_to_threshold"] = out["traj"].map(ref).astype(float)
+    return out
