@@ -12,7 +12,9 @@ Modules: :mod:`~sysid.diagnostics.torque` (prediction error), :mod:`~sysid.diagn
 (``H q̈ / c / g`` and ``Ĥ`` errors), :mod:`~sysid.diagnostics.definiteness` (eigenvalues of ``Ĥ``),
 :mod:`~sysid.diagnostics.energy` (power balance, free-rollout drift), :mod:`~sysid.diagnostics.structure`
 (skew-symmetry of ``Ḣ − 2C``), :mod:`~sysid.diagnostics.rollout` (input-driven rollouts).
-:func:`run_all` runs them all; :func:`summary_table` ranks the models.
+:func:`run_all` runs them all; :func:`summary_table` ranks the models. On measured data, where the URDF is a
+prior and not a truth, :func:`run_measured` (:mod:`~sysid.diagnostics.measured`) runs what needs no true model
+and :func:`measured_summary_table` ranks the models beside the URDF's nominal baseline.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from sysid.diagnostics._common import NOT_AVAILABLE, OK, check_inputs, reference
 from sysid.diagnostics.definiteness import (definiteness, mass_matrix_eigenvalues, sample_positions,
                                             summarize_definiteness)
 from sysid.diagnostics.energy import free_energy_drift, power_balance, power_residual_series, summarize_power
+from sysid.diagnostics.measured import NOMINAL_LABEL, NOT_CHECKABLE, measured_summary_table, run_measured
 from sysid.diagnostics.rollout import (DEFAULT_THRESHOLD, rollout_error, rollouts, summarize_rollouts,
                                       with_reference_time)
 from sysid.diagnostics.split import SPLIT_TERMS, force_split_error, mass_matrix_error, split_terms
@@ -42,7 +45,8 @@ __all__ = ["torque_error", "force_split_error", "mass_matrix_error", "split_term
            "mass_matrix_eigenvalues", "definiteness", "summarize_definiteness", "sample_positions",
            "power_residual_series", "power_balance", "summarize_power", "free_energy_drift", "skew_symmetry",
            "rollout_error", "summarize_rollouts", "rollouts", "with_reference_time", "DEFAULT_THRESHOLD", "run_all", "summary_table",
-           "TABLES", "NOT_AVAILABLE", "OK", "REFERENCE_LABEL"]
+           "TABLES", "NOT_AVAILABLE", "OK", "REFERENCE_LABEL",
+           "run_measured", "measured_summary_table", "NOMINAL_LABEL", "NOT_CHECKABLE"]
 
 #: label of the exact robot's rows (rollouts and structure) added by :func:`run_all` with ``reference=True``.
 REFERENCE_LABEL = "reference (exact)"

@@ -65,22 +65,35 @@ def check_identify_options(data: Path | None, epochs: int | None) -> None:
 
 def run_diagnostics(models: list[Any], test: Any, robot: Any, train: Any = None,
                     options: dict[str, Any] | None = None) -> dict[str, pd.DataFrame]:
-    """The diagnostics tables of ``models`` on ``test`` (:func:`sysid.diagnostics.run_all`), with the summary.
+    """The diagnostics tables of ``models`` on ``test``, with the summary.
+
+    Simulated data: :func:`sysid.diagnostics.run_all` against the exact model, summarized by
+    :func:`~sysid.diagnostics.summary_table`. Measured data (``test.meta["source"] == "measured"``):
+    :func:`sysid.diagnostics.measured.run_measured` (the URDF's nominal model a baseline row, every check from
+    the models themselves), summarized by :func:`~sysid.diagnostics.measured.measured_summary_table`; options
+    of ``run_all`` that ``run_measured`` does not take (rollouts, thresholds) are then ignored.
 
     Args:
-        options: keyword arguments of ``run_all`` (e.g. a run config's ``"diagnostics"``).
+        options: keyword arguments of ``run_all`` or ``run_measured`` (e.g. a run config's ``"diagnostics"``).
 
     Raises:
-        SysidError: an option ``run_all`` does not take.
+        SysidError: an option neither takes.
     """
     from sysid.diagnostics import run_all, summary_table
+    from sysid.diagnostics.measured import measured_summary_table, run_measured
 
     options = dict(options or {})
-    known = set(inspect.signature(run_all).parameters) - {"models", "dataset", "robot", "train"}
-    unknown = sorted(set(options) - known)
+    skip = {"models", "dataset", "robot", "train"}
+    known_all = set(inspect.signature(run_all).parameters) - skip
+    known_measured = set(inspect.signature(run_measured).parameters) - skip
+    unknown = sorted(set(options) - known_all - known_measured)
     if unknown:
-        raise SysidError(f"unknown diagnostics option(s) {unknown}; known: {sorted(known)}")
-    tables = run_all(models, test, robot, train=train, **options)
+        raise SysidError(f"unknown diagnostics option(s) {unknown}; known: {sorted(known_all | known_measured)}")
+    if test.meta.get("source") == "measured":
+        tables = run_measured(models, test, robot, train=train,
+                              **{k: v for k, v in options.items() if k in known_measured})
+        return {"summary": measured_summary_table(tables), **tables}
+    tables = run_all(models, test, robot, train=train, **{k: v for k, v in options.items() if k in known_all})
     return {"summary": summary_table(tables), **tables}
 
 

@@ -18,7 +18,8 @@ from matplotlib.figure import Figure
 from sysid.diagnostics import DEFAULT_THRESHOLD, REFERENCE_LABEL, SPLIT_TERMS, split_terms
 
 __all__ = ["torque_figure", "split_figure", "eigenvalue_figure", "energy_figure", "rollout_figure",
-           "make_figures", "new_figure", "plain_text"]
+           "residual_figure", "residual_spectrum_figure", "make_figures", "make_measured_figures", "new_figure",
+           "plain_text"]
 
 _TRUTH = dict(color="black", lw=2.0, alpha=0.6, label="truth")
 _FLOOR = 1e-16  # log-scale floor for exactly-zero errors
@@ -56,7 +57,8 @@ def _trajectory(dataset: Any, traj: int | None) -> tuple[int, np.ndarray]:
     return tid, np.flatnonzero(dataset.traj == tid)
 
 
-def torque_figure(models: Sequence[Any], dataset: Any, robot: Any, traj: int | None = None) -> Figure:
+def torque_figure(models: Sequence[Any], dataset: Any, robot: Any, traj: int | None = None,
+                  truth_label: str = "truth", max_points: int | None = None) -> Figure:
     """Predicted vs recorded actuator inputs ``u`` per actuated joint on one trajectory, models overlaid.
 
     Args:
@@ -64,8 +66,12 @@ def torque_figure(models: Sequence[Any], dataset: Any, robot: Any, traj: int | N
         dataset: the test dataset.
         robot: the exact robot (joint names).
         traj: trajectory id (default: the first).
+        truth_label: legend of the recorded inputs ("truth" for simulated data, "measured" for a log).
+        max_points: draw at most this many evenly spaced samples (None: all).
     """
     tid, idx = _trajectory(dataset, traj)
+    if max_points is not None:
+        idx = idx[:: max(1, int(np.ceil(len(idx) / max_points)))]
     t = dataset.t[idx]
     u = dataset.u[idx]
     names = list(robot.actuated_joints)
@@ -79,7 +85,7 @@ def torque_figure(models: Sequence[Any], dataset: Any, robot: Any, traj: int | N
             continue
     for j, name in enumerate(names):
         ax = axes[j, 0]
-        ax.plot(t, u[:, j], **_TRUTH)
+        ax.plot(t, u[:, j], **{**_TRUTH, "label": truth_label})
         for mname, p in preds.items():
             ax.plot(t, p[:, j], color=colors[mname], lw=1.2, label=plain_text(mname))
         ax.set_ylabel(f"u[{plain_text(name)}]")
@@ -126,11 +132,13 @@ def split_figure(models: Sequence[Any], dataset: Any, robot: Any, traj: int | No
 
 
 def eigenvalue_figure(eigenvalues: pd.DataFrame) -> Figure:
-    """Histograms of ``λ_min(Ĥ)`` per model, on the data and across the joint limits; the line marks 0."""
-    fig, axes = new_figure(1, 2, width=4.6, height=3.0)
+    """Histograms of ``λ_min(Ĥ)`` per model, on the data and across the joint limits (the sets the table has);
+    the line marks 0."""
+    sets = [w for w in ("data", "limits") if (eigenvalues["where"] == w).any()] or ["data", "limits"]
+    fig, axes = new_figure(1, len(sets), width=4.6, height=3.0)
     names = list(dict.fromkeys(eigenvalues["model"]))
     colors = _colors(names)
-    for k, where in enumerate(["data", "limits"]):
+    for k, where in enumerate(sets):
         ax = axes[0, k]
         sub = eigenvalues[(eigenvalues["where"] == where)]
         ok = sub[sub["status"] == "ok"]
@@ -256,4 +264,103 @@ def make_figures(models: Sequence[Any], dataset: Any, robot: Any, tables: dict[s
         figs["energy"] = energy_figure(tables)
     if "rollout" in tables:
         figs["rollouts"] = rollout_figure(tables["rollout"], threshold)
+    return figs
+
+
+def _residuals(models: Sequence[Any], dataset: Any, idx: np.ndarray) -> dict[str, np.ndarray]:
+    """``{model name: (len(idx), nu) measured u - predicted u}`` for the models that predict."""
+    out = {}
+    for m in models:
+        try:
+            p = np.asarray(m.predict(dataset.q[idx], dataset.qd[idx], dataset.qdd[idx]).u, dtype=float)
+        except Exception:  # a model that cannot predict is simply not drawn
+            continue
+        if p.shape == dataset.u[idx].shape and np.all(np.isfinite(p)):
+            out[m.name] = dataset.u[idx] - p
+    return out
+
+
+def residual_figure(models: Sequence[Any], dataset: Any, robot: Any, traj: int | None = None,
+                    max_points: int = 4000) -> Figure:
+    """The residual ``u − û`` (measured minus predicted input) over time per actuated joint, models overlaid.
+
+    Args:
+        models: the models, the nominal baseline included.
+        dataset: the measured test data; ``traj`` its trajectory (default: the first).
+        robot: the robot (joint names).
+        max_points: at most this many evenly spaced samples are drawn (a long log is thinned for the figure).
+    """
+    tid, idx = _trajectory(dataset, traj)
+    idx = idx[:: max(1, int(np.ceil(len(idx) / max_points)))]
+    t = dataset.t[idx]
+    res = _residuals(models, dataset, idx)
+    names = list(robot.actuated_joints)
+    colors = _colors([m.name for m in models])
+    fig, axes = new_figure(len(names), 1, width=8.0, height=1.9)
+    for j, name in enumerate(names):
+        ax = axes[j, 0]
+        for mname, r in res.items():
+            ax.plot(t, r[:, j], color=colors[mname], lw=0.8, alpha=0.8, label=plain_text(mname))
+        ax.axhline(0.0, color="black", lw=0.6)
+        ax.set_ylabel(f"u − û [{plain_text(name)}]", fontsize=7)
+        ax.grid(alpha=0.3)
+        ax.tick_params(labelsize=7)
+    axes[-1, 0].set_xlabel("t [s]")
+    axes[0, 0].legend(fontsize=7, ncol=min(4, max(1, len(res))), loc="upper right")
+    fig.suptitle(f"Residual (measured − predicted input), test trajectory {tid}")
+    return fig
+
+
+def residual_spectrum_figure(models: Sequence[Any], dataset: Any, robot: Any, traj: int | None = None) -> Figure:
+    """Power spectral density (Welch, :func:`scipy.signal.welch`) of the residual ``u − û`` per actuated joint.
+
+    A peak marks an unmodelled periodic effect (a transmission's ripple, a resonance); a flat floor is noise.
+    Needs a constant sample rate on the trajectory (the median interval is used).
+    """
+    from scipy.signal import welch
+
+    tid, idx = _trajectory(dataset, traj)
+    dt = float(np.median(np.diff(dataset.t[idx]))) if len(idx) > 1 else 1.0
+    res = _residuals(models, dataset, idx)
+    names = list(robot.actuated_joints)
+    colors = _colors([m.name for m in models])
+    ncols = min(3, len(names))
+    nrows = int(np.ceil(len(names) / ncols))
+    fig, axes = new_figure(nrows, ncols, width=3.4, height=2.4)
+    nper = int(min(len(idx), 1024))
+    for j, name in enumerate(names):
+        ax = axes[j // ncols, j % ncols]
+        for mname, r in res.items():
+            if nper >= 8:
+                f, pxx = welch(r[:, j], fs=1.0 / dt, nperseg=nper)
+                ax.semilogy(f[1:], np.maximum(pxx[1:], _FLOOR), color=colors[mname], lw=0.9, label=plain_text(mname))
+        ax.set_title(plain_text(name), fontsize=8)
+        ax.set_xlabel("f [Hz]", fontsize=7)
+        ax.grid(alpha=0.3)
+        ax.tick_params(labelsize=7)
+    for k in range(len(names), nrows * ncols):
+        axes[k // ncols, k % ncols].set_visible(False)
+    axes[0, 0].set_ylabel("PSD [(N m)²/Hz]", fontsize=7)
+    axes[0, 0].legend(fontsize=6)
+    fig.suptitle(f"Residual spectra (Welch), test trajectory {tid}")
+    return fig
+
+
+def make_measured_figures(models: Sequence[Any], dataset: Any, robot: Any,
+                          tables: dict[str, pd.DataFrame]) -> dict[str, Figure]:
+    """The figures of a report on measured data: ``{"torques", "residuals", "spectra", "eigenvalues", "energy"}``.
+
+    Args:
+        models: the models to draw, the nominal baseline first (see :mod:`sysid.diagnostics.measured`).
+        dataset: the measured test data.
+        robot: the robot.
+        tables: :func:`sysid.diagnostics.measured.run_measured`'s tables (those missing are skipped).
+    """
+    figs = {"torques": torque_figure(models, dataset, robot, truth_label="measured", max_points=4000),
+            "residuals": residual_figure(models, dataset, robot),
+            "spectra": residual_spectrum_figure(models, dataset, robot)}
+    if "eigenvalues" in tables:
+        figs["eigenvalues"] = eigenvalue_figure(tables["eigenvalues"])
+    if "power_series" in tables:
+        figs["energy"] = energy_figure(tables)
     return figs

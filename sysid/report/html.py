@@ -28,7 +28,7 @@ import pandas as pd
 
 from sysid._io import atomic_write_bytes
 
-__all__ = ["write_report", "build_report", "figure_to_png", "REPORT_NAME", "TABLES_DIR"]
+__all__ = ["write_report", "build_report", "sampling_notes", "figure_to_png", "REPORT_NAME", "TABLES_DIR"]
 
 REPORT_NAME = "report.html"
 TABLES_DIR = "tables"
@@ -60,6 +60,16 @@ _CAPTIONS = {
     "eigenvalues": "Smallest eigenvalue of Ĥ on the test data and across the joint limits (≤ 0: not positive definite).",
     "energy": "Power-balance residual dÊ/dt − q̇ᵀτ and free-rollout energy drift.",
     "rollouts": "Position error of rollouts from the test trajectories' initial states, driven by the recorded inputs.",
+    "residuals": "Residual u − û (measured minus predicted input) over time on the first test trajectory.",
+    "spectra": "Power spectral density (Welch) of the residual u − û per joint: peaks are unmodelled periodic effects.",
+}
+
+_MEASURED_CAPTIONS = {
+    "torques": "Predicted vs measured actuator inputs on the held-out test data (the URDF's nominal model is a baseline).",
+    "eigenvalues": "Smallest eigenvalue of each identified Ĥ at random positions within the joint limits "
+                   "(the model's own; ≤ 0: not positive definite).",
+    "energy": "Power balance of each model itself: dÊ/dt − q̇ᵀ(τ − τ̂_drive), with the model's own friction and offsets "
+              "taken out of the measured input power.",
 }
 
 
@@ -101,14 +111,21 @@ def _provenance_html(provenance: Mapping[str, Any]) -> str:
 
 
 def _render(tables: Mapping[str, pd.DataFrame], images: list[tuple[str, str, bytes]], config: Mapping[str, Any],
-            provenance: Mapping[str, Any], title: str) -> str:
+            provenance: Mapping[str, Any], title: str, sections: Sequence[tuple[str, str]] = (),
+            summary_title: str = "Summary (ranked by test MSE of u)", summary_note: str | None = None) -> str:
     body = [f"<h1>{html.escape(title)}</h1>",
             f"<p class='note'>generated {_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} by sysid; "
             f"tables as CSV in <code>{TABLES_DIR}/</code></p>"]
     if "summary" in tables:
-        body += ["<h2>Summary (ranked by test MSE of u)</h2>", _table_html(tables["summary"]),
-                 "<p class='note'>n/a: the model does not have the quantity this diagnostic needs. "
-                 "rollout_time_to_threshold = inf: the error never exceeded the threshold.</p>"]
+        note = summary_note if summary_note is not None else (
+            "n/a: the model does not have the quantity this diagnostic needs. rollout_time_to_threshold = inf: "
+            "the error never exceeded the threshold within the rolled-out horizon; reference_rollout_time: the "
+            "exact model's own median time to threshold on the same trajectories (an open-loop-unstable arm "
+            "leaves the threshold early even under its exact dynamics).")
+        body += [f"<h2>{html.escape(summary_title)}</h2>", _table_html(tables["summary"]),
+                 f"<p class='note'>{html.escape(note)}</p>"]
+    for heading, fragment in sections:
+        body += [f"<h2>{html.escape(heading)}</h2>", fragment]
     body += ["<h2>Figures</h2>"]
     for name, caption, png in images:
         b64 = base64.b64encode(png).decode("ascii")
@@ -128,7 +145,9 @@ def _render(tables: Mapping[str, pd.DataFrame], images: list[tuple[str, str, byt
 
 
 def write_report(run_dir: str | Path, tables: Mapping[str, pd.DataFrame], figures: Mapping[str, Any] | Sequence[Any],
-                 config: Mapping[str, Any], provenance: Mapping[str, Any]) -> Path:
+                 config: Mapping[str, Any], provenance: Mapping[str, Any], sections: Sequence[tuple[str, str]] = (),
+                 captions: Mapping[str, str] | None = None, summary_title: str | None = None,
+                 summary_note: str | None = None) -> Path:
     """Write ``run_dir/report.html`` and ``run_dir/tables/<name>.csv``.
 
     Args:
@@ -138,6 +157,10 @@ def write_report(run_dir: str | Path, tables: Mapping[str, pd.DataFrame], figure
         figures: ``{name: matplotlib Figure}`` (or a sequence of figures), embedded as PNG in this order.
         config: the run's configuration (shown as JSON).
         provenance: the data's provenance, e.g. ``{"train": train.meta, "test": test.meta}``.
+        sections: ``(heading, HTML fragment)`` pairs shown after the summary (already escaped HTML).
+        captions: figure captions that replace the default ones.
+        summary_title, summary_note: the summary's heading and the note under it (default: the simulated-data
+            report's).
 
     Returns:
         The path of ``report.html``.
@@ -149,16 +172,96 @@ def write_report(run_dir: str | Path, tables: Mapping[str, pd.DataFrame], figure
     if "summary" not in tables and "torque" in tables:
         tables = {"summary": summary_table(tables), **tables}
     items = figures.items() if isinstance(figures, Mapping) else ((f"figure{i + 1}", f) for i, f in enumerate(figures))
-    images = [(str(name), _CAPTIONS.get(str(name), str(name)), figure_to_png(fig)) for name, fig in items]
+    caps = {**_CAPTIONS, **(captions or {})}
+    images = [(str(name), caps.get(str(name), str(name)), figure_to_png(fig)) for name, fig in items]
     robot_name = config.get("robot") or next((m.get("robot") for m in provenance.values()
                                               if isinstance(m, Mapping) and m.get("robot")), "")
     title = f"sysid report — {robot_name}" if robot_name else "sysid report"
-    text = _render(tables, images, config, provenance, title)
+    text = _render(tables, images, config, provenance, title, sections,
+                   summary_title or "Summary (ranked by test MSE of u)", summary_note)
     for name, frame in tables.items():
         atomic_write_bytes(run_dir / TABLES_DIR / f"{name}.csv", frame.to_csv(index=False).encode())
     path = run_dir / REPORT_NAME
     atomic_write_bytes(path, text.encode("utf-8"))
     return path
+
+
+def sampling_notes(tables: Mapping[str, pd.DataFrame], n_test: int) -> list[str]:
+    """One line per diagnostic that ran on a subset of the ``n_test`` test samples ("computed on N of M samples"),
+    read from the tables' own ``n`` / ``horizon`` columns."""
+    lines = []
+
+    def first_n(name: str, **where: Any) -> int | None:
+        frame = tables.get(name)
+        if frame is None or frame.empty or "n" not in frame:
+            return None
+        g = frame[frame["status"] == "ok"] if "status" in frame else frame
+        for k, v in where.items():
+            g = g[g[k] == v]
+        n = pd.to_numeric(g["n"], errors="coerce").dropna()
+        return int(n.max()) if len(n) else None
+
+    checks = [("force split and inertia error", first_n("split")),
+              ("eigenvalues of Ĥ on the data", first_n("definiteness", where="data")),
+              ("structure (skew-symmetry, energy identity)", first_n("structure", check="energy-identity")),
+              ("power balance", first_n("power"))]
+    for what, n in checks:
+        if n is not None and n < n_test:
+            lines.append(f"{what}: computed on {n} of {n_test} samples")
+    roll = tables.get("rollout_summary")
+    if roll is not None and not roll.empty:
+        ok = roll[roll["horizon"].notna()]
+        if len(ok):
+            lines.append(f"rollouts: {ok['traj'].nunique()} test trajectories, each over its first "
+                         f"{float(ok['horizon'].max()):.3g} s at most")
+    lines.append(f"prediction error (torque table): all {n_test} samples")
+    return lines
+
+
+def _list_html(lines: Sequence[str]) -> str:
+    return "<ul>" + "".join(f"<li>{html.escape(x)}</li>" for x in lines) + "</ul>"
+
+
+def _measured_sections(tables: Mapping[str, pd.DataFrame], nominal: str, not_checkable: Sequence[str],
+                       n_test: int) -> list[tuple[str, str]]:
+    """The sections of a report on measured data (see :func:`build_report`)."""
+    out = []
+    jr = tables.get("joint_rmse")
+    if jr is not None and not jr.empty:
+        test = jr[jr["split"] == "test"]
+        wide = test.pivot_table(index="model", columns="joint", values="rel_rmse", sort=False).reset_index()
+        rmse = test.pivot_table(index="model", columns="joint", values="rmse", sort=False).reset_index()
+        out.append(("Held-out error per joint (against the measured torque)",
+                    "<p>rel RMSE = RMSE / std of the measured input on the held-out part (a constant prediction "
+                    "equal to the mean scores 1):</p>" + _table_html(wide) + "<p>RMSE [N m or N]:</p>"
+                    + _table_html(rmse) + f"<p class='note'>all {n_test} held-out samples; the row "
+                    f"<b>{html.escape(nominal)}</b> is the URDF's own dynamics, a baseline, not a truth.</p>"))
+    par = tables.get("parameters")
+    if par is not None and not par.empty:
+        out.append(("Identified parameters beside the URDF's",
+                    "<p>Base parameters of the linear fits with their relative standard deviation %σ (from the "
+                    "residual variance and (WᵀW)⁻¹; a large %σ means the data do not identify that combination) "
+                    "beside the URDF's value of the same combination (drive coefficients: none in the URDF).</p>"
+                    + _table_html(par)))
+    fit = tables.get("fit")
+    if fit is not None and not fit.empty:
+        out.append(("Fit facts", _table_html(fit)))
+    d = tables.get("definiteness")
+    if d is not None and not d.empty:
+        out.append(("Positive definiteness of each identified Ĥ (from the model itself)",
+                    "<p>Eigenvalues of each identified model's own Ĥ(q) at random positions within the bounded "
+                    "joint limits; violations = positions with λ_min ≤ 0. No reference model is involved.</p>"
+                    + _table_html(d)))
+    p = tables.get("power")
+    if p is not None and not p.empty:
+        out.append(("Power balance (from each model itself)",
+                    "<p>RMS of dÊ/dt − q̇ᵀ(τ − τ̂_drive), normalized by RMS(q̇ᵀ(τ − τ̂_drive)), with each model's "
+                    "own energy and drive forces; the measured τ is the only datum.</p>" + _table_html(p)
+                    + _list_html([x for x in sampling_notes(tables, n_test) if x.startswith("power")])))
+    out.append(("What cannot be checked without a true model",
+                "<p>These data were measured on a robot: there is no true model to compare with. Not computed:</p>"
+                + _list_html(list(not_checkable))))
+    return out
 
 
 def build_report(run_dir: str | Path, models: Sequence[Any], test: Any, robot: Any,
@@ -184,7 +287,34 @@ def build_report(run_dir: str | Path, models: Sequence[Any], test: Any, robot: A
     from sysid.diagnostics import DEFAULT_THRESHOLD
     from sysid.report.figures import make_figures
 
+    provenance = {"test": test.meta, **({"train": train.meta} if train is not None else {})}
+    if test.meta.get("source") == "measured":
+        return _build_measured(run_dir, models, test, robot, tables, config, provenance)
     figures = make_figures(models, test, robot, dict(tables), threshold=DEFAULT_THRESHOLD if threshold is None
                            else threshold)
-    provenance = {"test": test.meta, **({"train": train.meta} if train is not None else {})}
-    return write_report(run_dir, tables, figures, config, provenance)
+    sections = [("Subsets", "<p class='note'>Statistics that do not need every sample:</p>"
+                 + _list_html(sampling_notes(tables, len(test))))]
+    return write_report(run_dir, tables, figures, config, provenance, sections=sections)
+
+
+def _build_measured(run_dir: str | Path, models: Sequence[Any], test: Any, robot: Any,
+                    tables: Mapping[str, pd.DataFrame], config: Mapping[str, Any],
+                    provenance: Mapping[str, Any]) -> Path:
+    """:func:`build_report` for measured data: the URDF's nominal model drawn as a baseline row."""
+    from sysid.diagnostics._common import reference_model
+    from sysid.diagnostics.measured import NOMINAL_LABEL, NOT_CHECKABLE, measured_summary_table
+    from sysid.report.figures import make_measured_figures
+
+    tables = dict(tables)
+    if "summary" not in tables:
+        tables = {"summary": measured_summary_table(tables), **tables}
+    drawn = [reference_model(robot, NOMINAL_LABEL)] + list(models)
+    figures = make_measured_figures(drawn, test, robot, tables)
+    note = (f"Measured data: ranked by the mean held-out rel RMSE (RMSE / std of the measured input). "
+            f"{NOMINAL_LABEL} is the URDF's own dynamics, a baseline row, not the truth. lambda_min and "
+            "pd_violations are each identified model's own Ĥ within the joint limits (n/a for the baseline and "
+            "for models without Ĥ); power_residual is each model's own power balance.")
+    return write_report(run_dir, tables, figures, config, provenance,
+                        sections=_measured_sections(tables, NOMINAL_LABEL, NOT_CHECKABLE, len(test)),
+                        captions=_MEASURED_CAPTIONS, summary_title="Summary (measured data, ranked by held-out rel RMSE)",
+                        summary_note=note)

@@ -1,0 +1,259 @@
+"""Diagnostics of models identified from *measured* data, where no true model exists.
+
+On a real robot the URDF's nominal (CAD) dynamics is a prior, not the truth: it is scored as one more row, the
+*nominal* baseline (labelled :data:`NOMINAL_LABEL`), against the measured torque, like every identified model.
+What can be checked from the data and the identified model itself:
+
+* **Prediction error** per joint on the held-out part: ``RMSE_j = sqrt(mean_k (û_kj − u_kj)²)`` [N m or N] and
+  ``rel_RMSE_j = RMSE_j / std_k(u_kj)`` (a constant prediction equal to the mean scores 1);
+* **the identified parameters** of the linear models: each base parameter with its relative standard
+  deviation ``%σ`` (:meth:`sysid.identifiers.LinearModel.identifiability`) beside the URDF's value of the same
+  base combination ``θ_b = θ_1 + β θ_2`` (NaN for the drive coefficients, which the URDF's rigid body lacks);
+* **positive definiteness** of each identified ``Ĥ(q)`` at positions drawn uniformly within the bounded joint
+  limits (:func:`sysid.diagnostics.definiteness.sample_positions`): the model's own eigenvalues, no reference;
+* **power balance** of the identified model: ``dÊ/dt − q̇ᵀ (τ − τ̂_f)``, with the model's own drive forces
+  ``τ̂_f`` taken out of the measured input power (:func:`sysid.diagnostics.energy.power_residual_series` with
+  ``drive=True``);
+* **structure**: the energy identity and skew-symmetry of the model's own ``Ḣ − 2Ĉ``.
+
+What needs a true model and is therefore not computed is listed in :data:`NOT_CHECKABLE`. Pure numerics.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pandas as pd
+
+from sysid.diagnostics._common import OK, call, check_inputs, failure, joint_names_u, reference_model
+from sysid.diagnostics.definiteness import sample_positions, summarize_definiteness
+from sysid.diagnostics.energy import power_residual_series, summarize_power
+from sysid.diagnostics.structure import skew_symmetry
+from sysid.diagnostics.torque import torque_error
+from sysid.errors import NotAvailable
+
+if TYPE_CHECKING:
+    from sysid.data import Dataset
+    from sysid.identifiers import Model
+    from sysid.robot import Robot
+
+__all__ = ["run_measured", "joint_rmse", "parameter_table", "fit_facts", "limits_eigenvalues", "measured_summary_table",
+           "NOMINAL_LABEL", "MEASURED_TABLES", "NOT_CHECKABLE", "JOINT_RMSE_COLUMNS", "PARAMETER_COLUMNS"]
+
+#: label of the URDF's nominal model, scored as a baseline row.
+NOMINAL_LABEL = "URDF nominal (CAD prior)"
+
+#: what needs a true model, and so is not computed on measured data.
+NOT_CHECKABLE = (
+    "errors of Ĥ, ĉ, ĝ (the force split) and of the inertia matrix against the true dynamics",
+    "the identified parameters' errors against the true parameters (only their %σ and the URDF's values are shown)",
+    "rollouts and energy drift against the true motion (open-loop rollouts from measured torques compare to "
+    "noisy, friction-affected measurements, not to a true model)",
+    "positive definiteness of the true inertia matrix (the URDF's nominal H is a prior, not counted against)",
+)
+
+#: the tables :func:`run_measured` returns.
+MEASURED_TABLES = {
+    "torque": "MSE / nMSE of u and tau against the measured signals, per joint (torque_error), nominal row included",
+    "joint_rmse": "RMSE and rel RMSE (RMSE / std of the measured signal) of u per joint (joint_rmse)",
+    "parameters": "identified base parameters with %sigma beside the URDF's values (parameter_table)",
+    "eigenvalues": "lambda_min, lambda_max, cond of each identified H at positions within the joint limits",
+    "definiteness": "lambda_min, condition number, count of lambda_min <= 0 per identified model",
+    "power_series": "power-balance residual dE/dt - qd^T (tau - drive forces) per sample",
+    "power": "RMS power-balance residual, normalized, from each model itself",
+    "structure": "skew-symmetry of Hdot - 2C and the energy identity of each model itself",
+    "fit": "facts of each fit: condition number of the base regressor, rank, feasibility verified (fit_facts)",
+}
+
+JOINT_RMSE_COLUMNS = ["model", "split", "joint", "rmse", "std", "rel_rmse", "n", "status"]
+PARAMETER_COLUMNS = ["model", "name", "value", "sigma", "percent_sigma", "urdf_value"]
+
+
+def joint_rmse(model: Model, dataset: Dataset, robot: Robot, split: str = "test") -> pd.DataFrame:
+    """Per-joint RMSE and relative RMSE of the predicted actuator inputs against the recorded ones.
+
+    Args:
+        model: a fitted model (or the nominal :class:`~sysid.identifiers.ExactModel`).
+        dataset: the measured samples (every sample is used).
+        robot: the robot (joint names).
+        split: label of the ``split`` column.
+
+    Returns:
+        Columns :data:`JOINT_RMSE_COLUMNS`: one row per actuated joint plus ``joint = "mean"`` (the mean over
+        the joints of ``rmse`` and ``rel_rmse``); ``rel_rmse`` NaN where the measured signal is constant.
+    """
+    names = joint_names_u(robot)
+    u = dataset.u
+    try:
+        pred, status = np.asarray(model.predict(dataset.q, dataset.qd, dataset.qdd).u, dtype=float), OK
+        if pred.shape != u.shape or not np.all(np.isfinite(pred)):
+            pred, status = None, "failed: wrong shape or non-finite values"
+    except NotAvailable:
+        pred, status = None, "not available"
+    except Exception as exc:  # a broken model is reported, not propagated
+        pred, status = None, failure(exc)
+    std = u.std(axis=0)
+    if pred is None:
+        rmse = rel = np.full(len(names), np.nan)
+    else:
+        rmse = np.sqrt(((pred - u) ** 2).mean(axis=0))
+        ok = std > 1e-12 * max(1.0, float(np.abs(u).max(initial=0.0)))
+        rel = np.where(ok, rmse / np.where(ok, std, 1.0), np.nan)
+    rows = [{"model": model.name, "split": split, "joint": j, "rmse": float(rmse[i]), "std": float(std[i]),
+             "rel_rmse": float(rel[i]), "n": len(u), "status": status} for i, j in enumerate(names)]
+    finite = np.isfinite(rel)
+    rows.append({"model": model.name, "split": split, "joint": "mean", "rmse": float(np.mean(rmse)),
+                 "std": float(np.mean(std)), "rel_rmse": float(rel[finite].mean()) if finite.any() else np.nan,
+                 "n": len(u), "status": status})
+    return pd.DataFrame(rows, columns=JOINT_RMSE_COLUMNS)
+
+
+def parameter_table(model: Model, robot: Robot) -> pd.DataFrame:
+    """The identified base parameters with ``%σ`` beside the URDF's value of the same combination.
+
+    Only models with an ``identifiability()`` table and a base basis (the linear fits) have one; others give an
+    empty frame. The URDF's base value is ``θ_b = P θ_URDF`` (:meth:`BaseParameters.project`) with the drive
+    coefficients at zero; rows of drive coefficients get ``urdf_value`` NaN.
+
+    Returns:
+        Columns :data:`PARAMETER_COLUMNS`.
+    """
+    ident = getattr(model, "identifiability", None)
+    base = getattr(model, "base", None)
+    if not callable(ident) or base is None:
+        return pd.DataFrame(columns=PARAMETER_COLUMNS)
+    frame = ident().rename(columns={})
+    n_inertial = 10 * robot.nbodies
+    p = len(getattr(model, "theta", np.zeros(n_inertial)))
+    full = np.zeros(p)
+    full[:n_inertial] = robot.parameters
+    urdf = base.project(full)
+    drive_cols = np.asarray(base.base) >= n_inertial
+    urdf = np.where(drive_cols, np.nan, urdf)
+    frame.insert(0, "model", model.name)
+    frame["urdf_value"] = urdf[: len(frame)]
+    return frame[PARAMETER_COLUMNS].reset_index(drop=True)
+
+
+def fit_facts(model: Model) -> pd.DataFrame:
+    """One row ``model, condition_number, rank, verified, status`` from the model's ``info`` (linear fits: the
+    condition number of the base regressor, its rank and, for the consistent fit, whether every pseudo-inertia
+    was verified positive definite); NaN / None where the model has no such fact."""
+    info = getattr(model, "info", None) or {}
+    return pd.DataFrame([{"model": model.name, "condition_number": float(info.get("condition_number", np.nan)),
+                          "rank": float(info.get("rank", np.nan)), "verified": info.get("verified"),
+                          "status": OK if info else "not available"}])
+
+
+def limits_eigenvalues(model: Model, dataset: Dataset, robot: Robot, n_limits: int = 1000,
+                       seed: int = 0) -> pd.DataFrame:
+    """Extreme eigenvalues of the model's own ``Ĥ`` at ``n_limits`` positions within the bounded joint limits.
+
+    Same columns as :func:`sysid.diagnostics.mass_matrix_eigenvalues` (``where = "limits"``); the positions are
+    :func:`~sysid.diagnostics.definiteness.sample_positions` (capped by the data's range where a limit is
+    unbounded).
+    """
+    q = sample_positions(robot, n_limits, seed, dataset.q)
+    H, status = call(model.mass_matrix, q) if model.has("mass_matrix") else (None, "not available")
+    if H is not None and (H.shape != (len(q), robot.nv, robot.nv) or not np.all(np.isfinite(H))):
+        H, status = None, "failed: wrong shape or non-finite values"
+    if H is None:
+        return pd.DataFrame([{"model": model.name, "where": "limits", "sample": -1, "lambda_min": np.nan,
+                              "lambda_max": np.nan, "cond": np.nan, "status": status}])
+    lam = np.linalg.eigvalsh(0.5 * (H + np.swapaxes(H, 1, 2)))
+    lmin, lmax = lam[:, 0], lam[:, -1]
+    cond = np.where(lmin > 0, lmax / np.where(lmin > 0, lmin, 1.0), np.inf)
+    return pd.DataFrame({"model": model.name, "where": "limits", "sample": np.arange(len(q)), "lambda_min": lmin,
+                         "lambda_max": lmax, "cond": cond, "status": status})
+
+
+def run_measured(models: Sequence[Model], dataset: Dataset, robot: Robot, *, train: Dataset | None = None,
+                 nominal: bool = True, n_limits: int = 1000, max_samples: int | None = 2000,
+                 power_samples: int | None = 5000, seed: int = 0) -> dict[str, pd.DataFrame]:
+    """Every diagnostic that needs no true model, on measured data (see the module docstring).
+
+    Args:
+        models: fitted models.
+        dataset: the held-out measured data.
+        robot: the robot (its URDF gives the nominal row and the parameters' URDF values; never a truth).
+        train: optionally the training part: adds ``split = "train"`` rows to the error tables.
+        nominal: add the URDF's nominal model as the row :data:`NOMINAL_LABEL` (error, power and structure tables;
+            not the definiteness, which is asked of the identified models).
+        n_limits: positions drawn within the joint limits for the eigenvalues.
+        max_samples: cap on the samples of the structure check (None: all).
+        power_samples: cap on the samples of the power balance (None: all).
+        seed: seed of every random subset and draw.
+
+    Returns:
+        ``{name: DataFrame}`` for the names in :data:`MEASURED_TABLES`.
+
+    Raises:
+        ModelError: a model fitted for another robot. DatasetError: data of another robot.
+    """
+    models = list(models)
+    check_inputs(models, robot, dataset, train)
+    rows = ([reference_model(robot, NOMINAL_LABEL)] if nominal else []) + models
+    out: dict[str, list[pd.DataFrame]] = {k: [] for k in MEASURED_TABLES}
+    for m in rows:
+        for split, ds in ((("train", train),) if train is not None else ()) + (("test", dataset),):
+            out["torque"].append(torque_error(m, ds, robot, split=split))
+            out["joint_rmse"].append(joint_rmse(m, ds, robot, split=split))
+        out["power_series"].append(power_residual_series(m, dataset, robot, power_samples, drive=True))
+        out["structure"].append(skew_symmetry(m, dataset, robot, max_samples, seed))
+    for m in models:
+        out["parameters"].append(parameter_table(m, robot))
+        out["eigenvalues"].append(limits_eigenvalues(m, dataset, robot, n_limits, seed))
+        out["fit"].append(fit_facts(m))
+    tables = {k: pd.concat([f for f in v if not f.empty] or [pd.DataFrame(columns=PARAMETER_COLUMNS)],
+                           ignore_index=True) for k, v in out.items() if v}
+    tables.setdefault("parameters", pd.DataFrame(columns=PARAMETER_COLUMNS))
+    if "eigenvalues" in tables:
+        tables["definiteness"] = summarize_definiteness(tables["eigenvalues"])
+    tables["power"] = summarize_power(tables["power_series"])
+    return {k: tables[k] for k in MEASURED_TABLES if k in tables}
+
+
+def _pick(frame: pd.DataFrame | None, model: str, column: str, **where: object) -> float | str:
+    if frame is None or frame.empty:
+        return "n/a"
+    g = frame[(frame["model"] == model) & (frame["status"] == OK)]
+    for k, v in where.items():
+        g = g[g[k] == v]
+    vals = pd.to_numeric(g[column], errors="coerce").dropna()
+    return float(vals.iloc[0]) if len(vals) else "n/a"
+
+
+def measured_summary_table(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """One row per model (the nominal baseline included), ranked by the mean held-out rel RMSE of ``u``.
+
+    Columns: ``rank, model, rel_rmse_mean, rel_rmse_<joint>...`` (test, per actuated joint), ``u_mse``,
+    ``lambda_min`` (smallest eigenvalue of the model's own ``Ĥ`` within the limits), ``pd_violations`` (its count
+    of ``λ_min ≤ 0`` there; ``"n/a"`` for the nominal baseline and for models without ``Ĥ``),
+    ``power_residual`` (normalized, the model's own), ``condition_number`` (linear fits).
+    """
+    jr = tables.get("joint_rmse")
+    if jr is None or jr.empty:
+        return pd.DataFrame(columns=["rank", "model"])
+    test = jr[jr["split"] == "test"]
+    joints = [j for j in dict.fromkeys(test["joint"]) if j != "mean"]
+    rows = []
+    for name in dict.fromkeys(test["model"]):
+        row: dict[str, object] = {"model": name, "rel_rmse_mean": _pick(test, name, "rel_rmse", joint="mean")}
+        for j in joints:
+            row[f"rel_rmse_{j}"] = _pick(test, name, "rel_rmse", joint=j)
+        row["u_mse"] = _pick(tables.get("torque"), name, "mse", split="test", quantity="u", joint="all")
+        d = tables.get("definiteness")
+        row["lambda_min"] = _pick(d, name, "lambda_min")
+        v = _pick(d, name, "violations")
+        row["pd_violations"] = int(v) if isinstance(v, float) else v
+        row["power_residual"] = _pick(tables.get("power"), name, "normalized")
+        row["condition_number"] = _pick(tables.get("fit"), name, "condition_number")
+        rows.append(row)
+    frame = pd.DataFrame(rows)
+    key = pd.to_numeric(frame["rel_rmse_mean"], errors="coerce").fillna(np.inf).to_numpy()
+    frame = frame.iloc[np.argsort(key, kind="stable")].reset_index(drop=True)
+    frame.insert(0, "rank", np.arange(1, len(frame) + 1))
+    return frame
+
