@@ -1,0 +1,152 @@
+"""The report on measured data: the URDF's nominal model is a baseline row, the errors are against the measured
+torque, every physical check is asked of the identified models themselves, and what needs a true model is said;
+and the simulated report's rollout table shows the exact reference's own time to threshold."""
+
+from __future__ import annotations
+
+import html
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import sysid
+from sysid import diagnostics as D
+from sysid.data.dataset import Dataset
+from sysid.data.excitation import generate_excitation
+from sysid.diagnostics.measured import NOMINAL_LABEL, NOT_CHECKABLE, run_measured
+from sysid.experiments.identify import report_from_run_dir, run_diagnostics
+from sysid.experiments.run_dir import RunDir
+from sysid.identifiers import ExactModel
+from sysid.identifiers.registry import make_identifier
+from sysid.report import REPORT_NAME, TABLES_DIR, build_report
+
+
+def as_measured(ds: Dataset) -> Dataset:
+    return Dataset(ds.frame, {**ds.meta, "source": "measured"})
+
+
+@pytest.fixture(scope="module")
+def measured_case():
+    """A short reacher excitation saved as measured, its torque perturbed by friction the URDF does not have,
+    split first 70 % / last 30 %, fitted by lr and lr-consistent (the measured-data defaults: friction, offsets)."""
+    robot = sysid.load_robot("reacher")
+    ds = generate_excitation(robot, count=1, duration=6.0, rate=100.0, seed=1)
+    frame = ds.frame.copy()
+    qd = ds.qd
+    fric = 0.3 * qd + 0.2 * np.tanh(qd / 0.05)
+    for j in range(robot.nv):
+        frame[f"tau_{j}"] = frame[f"tau_{j}"] + fric[:, j]
+        frame[f"u_{j}"] = frame[f"u_{j}"] + fric[:, j]
+    ds = as_measured(Dataset(frame, ds.meta))
+    train, test = ds.split_tail(0.3)
+    models = [make_identifier(n, robot).fit(train) for n in ("lr", "lr-consistent")]
+    return robot, train, test, models
+
+
+def test_frame_columns_are_the_ones_perturbed(measured_case):
+    robot, train, test, models = measured_case
+    assert {f"tau_{j}" for j in range(robot.nv)} <= set(test.frame.columns)
+    assert test.measured and train.measured
+
+
+def test_run_measured_tables(measured_case):
+    robot, train, test, models = measured_case
+    t = run_measured(models, test, robot, train=train, n_limits=200)
+    assert set(t) == set(D.measured.MEASURED_TABLES)
+    jr = t["joint_rmse"]
+    nominal = jr[(jr["model"] == NOMINAL_LABEL) & (jr["split"] == "test")].set_index("joint")
+    lr = jr[(jr["model"] == "lr") & (jr["split"] == "test")].set_index("joint")
+    # rel RMSE is RMSE / std of the measured input, computed here independently
+    pred = ExactModel(robot, {"label": "n"}).predict(test.q, test.qd, test.qdd).u
+    rel = np.sqrt(((pred - test.u) ** 2).mean(0)) / test.u.std(0)
+    np.testing.assert_allclose(nominal.loc[list(robot.actuated_joints), "rel_rmse"], rel, rtol=1e-10)
+    joints = list(robot.actuated_joints)
+    assert (lr.loc[joints, "rel_rmse"] < 0.01).all()  # the fit has the friction (its own smoothing eps)
+    assert (nominal.loc[joints, "rel_rmse"] > 10 * lr.loc[joints, "rel_rmse"]).all()  # the URDF lacks it
+    # definiteness of the identified models only, at positions within the limits, never of the nominal
+    d = t["definiteness"]
+    assert set(d["model"]) == {"lr", "lr-consistent"} and set(d["where"]) == {"limits"}
+    assert (d["n"] == 200).all() and (d["violations"] == 0).all()
+    # parameters with %sigma beside the URDF's values of the same base combinations
+    par = t["parameters"]
+    assert set(par["model"]) == {"lr", "lr-consistent"}
+    rigid = par[par["urdf_value"].notna()]
+    assert len(rigid) and np.allclose(rigid["value"], rigid["urdf_value"], rtol=1e-3, atol=1e-4)
+    assert par[par["name"].str.endswith(".fv")]["urdf_value"].isna().all()
+    assert np.isfinite(par["percent_sigma"]).any()
+    # the power balance of each model itself: its own friction taken out of the input power, the fit balances;
+    # the nominal, without friction, leaves the friction's power as residual
+    p = t["power"][t["power"]["method"] == "analytic"].set_index("model")
+    assert p.loc["lr", "normalized"] < 1e-2 and p.loc[NOMINAL_LABEL, "normalized"] > 10 * p.loc["lr", "normalized"]
+    assert "split" not in t and "rollout" not in t and "mass_matrix" not in t
+
+
+def test_measured_report(measured_case, tmp_path):
+    robot, train, test, models = measured_case
+    tables = run_diagnostics(models, test, robot, train=train, options={"n_limits": 100})
+    s = tables["summary"].set_index("model")
+    assert NOMINAL_LABEL in s.index and {"rel_rmse_joint1", "rel_rmse_joint2"} <= set(s.columns)
+    assert s.loc[NOMINAL_LABEL, "pd_violations"] == "n/a"  # nothing counted against the CAD model
+    assert list(tables["summary"]["model"])[-1] == NOMINAL_LABEL  # the fits beat the baseline
+    path = build_report(tmp_path, models, test, robot, tables, {"robot": robot.name}, train=train)
+    text = path.read_text(encoding="utf-8")
+    assert NOMINAL_LABEL in text and "rel RMSE" in text
+    assert "What cannot be checked without a true model" in text
+    assert all(html.escape(line) in text for line in NOT_CHECKABLE)
+    from sysid.report.figures import make_measured_figures
+
+    figs = make_measured_figures([ExactModel(robot, {"label": NOMINAL_LABEL}), *models], test, robot, tables)
+    legend = [t.get_text() for t in figs["torques"].axes[0].get_legend().get_texts()]
+    assert legend[0] == "measured" and NOMINAL_LABEL in legend and "truth" not in legend
+    assert text.count("<img") == 5 and "fig-residuals" in text and "fig-spectra" in text
+    assert "fig-split" not in text and "fig-rollouts" not in text
+    assert {f.stem for f in (tmp_path / TABLES_DIR).glob("*.csv")} == set(tables)
+    d = pd.read_csv(tmp_path / TABLES_DIR / "definiteness.csv")
+    assert NOMINAL_LABEL not in set(d["model"])
+
+
+def test_measured_report_from_run_dir(measured_case, tmp_path):
+    """A finished measured run gets the measured report again; run_all's rollout options are ignored."""
+    robot, train, test, models = measured_case
+    run = tmp_path / "run"
+    with RunDir(run).writer() as w:
+        w.save_dataset("train", train)
+        w.save_dataset("test", test)
+        w.save_model("lr", models[0])
+        w.save_config({"robot": robot.name, "models": ["lr"], "diagnostics": {"n_limits": 50, "substeps": 4}})
+    path = report_from_run_dir(run)
+    assert path == run / REPORT_NAME and NOMINAL_LABEL in path.read_text(encoding="utf-8")
+    summary = pd.read_csv(run / TABLES_DIR / "summary.csv")
+    assert set(summary["model"]) == {"lr", NOMINAL_LABEL}
+
+
+def test_rollout_table_shows_the_references_own_time(tmp_path):
+    """Beside each model's time to threshold, the exact reference's own time on the same trajectory."""
+    robot = sysid.load_robot("reacher")
+    ds = generate_excitation(robot, count=2, duration=2.0, rate=50.0, seed=3)
+    pert = ExactModel(robot.with_parameters(robot.parameters * 1.3), {"label": "perturbed"})
+    tables = D.run_all([pert], ds, robot, n_limits=20, drift_duration=0.1, drift_dt=5e-3, threshold=0.01)
+    rs = tables["rollout_summary"]
+    ref = rs[rs["model"] == D.REFERENCE_LABEL].set_index("traj")["time_to_threshold"]
+    mine = rs[rs["model"] == "perturbed"].set_index("traj")
+    assert len(mine) == 2
+    np.testing.assert_array_equal(mine["reference_time_to_threshold"].to_numpy(), ref.loc[mine.index].to_numpy())
+    s = D.summary_table(tables).set_index("model")
+    assert s.loc["perturbed", "reference_rollout_time"] == float(np.median(ref))
+    path = build_report(tmp_path, [pert], ds, robot, tables, {"robot": robot.name})
+    text = path.read_text(encoding="utf-8")
+    assert "reference_rollout_time" in text and "reference_time_to_threshold" in text
+
+
+def test_simulated_report_says_what_was_subsampled(tmp_path):
+    robot = sysid.load_robot("reacher")
+    ds = generate_excitation(robot, count=2, duration=2.0, rate=50.0, seed=3)
+    m = ExactModel(robot, {"label": "exact"})
+    tables = D.run_all([m], ds, robot, n_limits=20, max_samples=50, power_samples=60, drift_duration=0.1,
+                       drift_dt=5e-3, rollout_horizon=0.5)
+    assert int(tables["power"]["n"].max()) == 60
+    assert tables["rollout_summary"]["horizon"].max() == pytest.approx(0.5)
+    path = build_report(tmp_path, [m], ds, robot, tables, {"robot": robot.name})
+    text = path.read_text(encoding="utf-8")
+    assert f"computed on 50 of {len(ds)} samples" in text and f"computed on 60 of {len(ds)} samples" in text
