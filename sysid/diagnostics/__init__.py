@@ -19,6 +19,7 @@ and :func:`measured_summary_table` ranks the models beside the URDF's nominal ba
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -73,7 +74,7 @@ def run_all(models: Sequence[Model], dataset: Dataset, robot: Robot, *, train: D
             max_samples: int | None = 5000, substeps: int = 10, max_trajectories: int | None = 5,
             rollout_horizon: float | None = 3.0, power_samples: int | None = 5000,
             drift_states: int = 3, drift_duration: float = 1.0, drift_dt: float = 1e-3,
-            seed: int = 0) -> dict[str, pd.DataFrame]:
+            seed: int = 0, timings: dict[str, float] | None = None) -> dict[str, pd.DataFrame]:
     """Run every diagnostic on every model.
 
     Statistics that do not need every sample are computed on a subset (each table's ``n``, ``horizon`` or
@@ -98,6 +99,8 @@ def run_all(models: Sequence[Model], dataset: Dataset, robot: Robot, *, train: D
         power_samples: cap on the samples of the power balance (None: all).
         drift_states, drift_duration, drift_dt: starts, length [s] and RK4 step [s] of the free rollouts.
         seed: seed of every random subset and draw.
+        timings: if given, filled with the wall time [s] of each diagnostic summed over the models
+            (``torque, split, mass_matrix, eigenvalues, power, energy_drift, structure, rollout``).
 
     Returns:
         ``{name: DataFrame}`` for the names in :data:`TABLES`, each the concatenation over the models.
@@ -110,19 +113,27 @@ def run_all(models: Sequence[Model], dataset: Dataset, robot: Robot, *, train: D
     check_inputs(models, robot, dataset, train)
     ref = [reference_model(robot, REFERENCE_LABEL)] if reference else []
     out: dict[str, list[pd.DataFrame]] = {k: [] for k in TABLES}
+    clock = timings if timings is not None else {}
+
+    def add(table: str, key: str, fn: Any, *args: Any, **kwargs: Any) -> None:
+        t0 = time.perf_counter()
+        out[table].append(fn(*args, **kwargs))
+        clock[key] = clock.get(key, 0.0) + time.perf_counter() - t0
+
     for m in models:
         if train is not None:
-            out["torque"].append(torque_error(m, train, robot, split="train"))
-        out["torque"].append(torque_error(m, dataset, robot, split="test"))
-        out["split"].append(force_split_error(m, dataset, robot, max_samples, seed))
-        out["mass_matrix"].append(mass_matrix_error(m, dataset, robot, max_samples, seed))
-        out["eigenvalues"].append(mass_matrix_eigenvalues(m, dataset, robot, n_limits, max_samples, seed))
-        out["power_series"].append(power_residual_series(m, dataset, robot, power_samples))
-        out["energy_drift"].append(free_energy_drift(m, dataset, robot, drift_states, drift_duration, drift_dt, seed))
+            add("torque", "torque", torque_error, m, train, robot, split="train")
+        add("torque", "torque", torque_error, m, dataset, robot, split="test")
+        add("split", "split", force_split_error, m, dataset, robot, max_samples, seed)
+        add("mass_matrix", "mass_matrix", mass_matrix_error, m, dataset, robot, max_samples, seed)
+        add("eigenvalues", "eigenvalues", mass_matrix_eigenvalues, m, dataset, robot, n_limits, max_samples, seed)
+        add("power_series", "power", power_residual_series, m, dataset, robot, power_samples)
+        add("energy_drift", "energy_drift", free_energy_drift, m, dataset, robot, drift_states, drift_duration,
+            drift_dt, seed)
     for m in models + ref:
-        out["structure"].append(skew_symmetry(m, dataset, robot, max_samples, seed))
-        out["rollout"].append(rollout_error(m, dataset, robot, substeps, max_trajectories=max_trajectories,
-                                            max_horizon=rollout_horizon))
+        add("structure", "structure", skew_symmetry, m, dataset, robot, max_samples, seed)
+        add("rollout", "rollout", rollout_error, m, dataset, robot, substeps, max_trajectories=max_trajectories,
+            max_horizon=rollout_horizon)
     tables = {k: pd.concat(v, ignore_index=True) for k, v in out.items() if v}
     tables["definiteness"] = summarize_definiteness(tables["eigenvalues"])
     tables["power"] = summarize_power(tables["power_series"])

@@ -219,21 +219,52 @@ class LinearModel(Model):
         self._need("mass_matrix", "mass matrix")
         if self._robot_hat is not None:
             return self._robot_hat.mass_matrix(q) + self._rotor
+        return self._regressor_terms(q)[0]
+
+    def _regressor_terms(self, q: np.ndarray, qd: np.ndarray | None = None
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """``(H + rotor, g, c or None)`` of the OLS / ridge realization from one batched regressor call.
+
+        ``g = Y(q, 0, 0) theta``, the columns ``H e_k = Y(q, 0, e_k) theta - g`` (symmetrized) and, given ``qd``,
+        ``c = Y(q, qd, 0) theta - g``: the ``nv + 1`` (or ``nv + 2``) evaluations per state stacked into one call
+        (the per-call overhead, not Pinocchio, dominates small batches such as a rollout's).
+        """
         q = self.robot.check_positions(q)
         lead, nv = q.shape[:-1], self.robot.nv
-        z = np.zeros(lead + (nv,))
-        g = self._inertial_torque(q, z, z)
-        cols = [self._inertial_torque(q, z, np.broadcast_to(np.eye(nv)[k], lead + (nv,))) - g for k in range(nv)]
-        H = np.stack(cols, axis=-1)
-        return 0.5 * (H + np.swapaxes(H, -1, -2)) + self._rotor
+        qf = q.reshape(-1, q.shape[-1])
+        vf = None if qd is None else np.broadcast_to(np.asarray(qd, dtype=float), lead + (nv,)).reshape(-1, nv)
+        n = qf.shape[0]
+        k = nv + 1 + (qd is not None)
+        H, g = np.empty((n, nv, nv)), np.empty((n, nv))
+        c = None if qd is None else np.empty((n, nv))
+        step = max(1, 4096 // k)  # bounds the regressor's memory: (k * step, nv, 10 nbodies)
+        for a in range(0, n, step):
+            qa = qf[a: a + step]
+            m = len(qa)
+            acc = np.zeros((k, m, nv))
+            acc[1: nv + 1] = np.eye(nv)[:, None, :]
+            vel = np.zeros((k, m, nv))
+            if vf is not None:
+                vel[-1] = vf[a: a + step]
+            tau = self._inertial_torque(np.broadcast_to(qa, (k,) + qa.shape), vel, acc)
+            g[a: a + m] = tau[0]
+            H[a: a + m] = np.moveaxis(tau[1: nv + 1] - tau[0], 0, -1)
+            if c is not None:
+                c[a: a + m] = tau[-1] - tau[0]
+        H = 0.5 * (H + np.swapaxes(H, -1, -2)) + self._rotor
+        return (H.reshape(lead + (nv, nv)), g.reshape(lead + (nv,)),
+                None if c is None else c.reshape(lead + (nv,)))
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
         self._need("forward_dynamics", "forward model")
         tau = np.asarray(u, dtype=float) @ self.robot.actuation.T - self.friction_torque(qd)
         if self._robot_hat is not None and not self._rotor.any():
             return self._robot_hat.forward_dynamics(q, qd, tau)
-        H = self.mass_matrix(q)
-        rhs = tau - self.coriolis(q, qd) - self.gravity(q)
+        if self._robot_hat is not None:
+            H, rhs = self.mass_matrix(q), tau - self.coriolis(q, qd) - self.gravity(q)
+        else:
+            H, g, c = self._regressor_terms(q, qd)
+            rhs = tau - c - g
         try:
             return np.linalg.solve(H, rhs[..., None])[..., 0]
         except np.linalg.LinAlgError:
