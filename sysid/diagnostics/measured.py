@@ -39,7 +39,7 @@ if TYPE_CHECKING:
     from sysid.identifiers import Model
     from sysid.robot import Robot
 
-__all__ = ["run_measured", "joint_rmse", "parameter_table", "fit_facts", "limits_eigenvalues", "measured_summary_table",
+__all__ = ["run_measured", "joint_rmse", "parameter_table", "link_masses", "fit_facts", "limits_eigenvalues", "measured_summary_table",
            "NOMINAL_LABEL", "MEASURED_TABLES", "NOT_CHECKABLE", "JOINT_RMSE_COLUMNS", "PARAMETER_COLUMNS"]
 
 #: label of the URDF's nominal model, scored as a baseline row.
@@ -64,6 +64,7 @@ MEASURED_TABLES = {
     "power_series": "power-balance residual dE/dt - qd^T (tau - drive forces) per sample",
     "power": "RMS power-balance residual, normalized, from each model itself",
     "structure": "skew-symmetry of Hdot - 2C and the energy identity of each model itself",
+    "masses": "link masses of the physically consistent fits beside the URDF's (link_masses)",
     "fit": "facts of each fit: condition number of the base regressor, rank, feasibility verified (fit_facts)",
 }
 
@@ -137,6 +138,19 @@ def parameter_table(model: Model, robot: Robot) -> pd.DataFrame:
     return frame[PARAMETER_COLUMNS].reset_index(drop=True)
 
 
+def link_masses(model: Model, robot: Robot) -> pd.DataFrame:
+    """``model, body, mass, urdf_mass, ratio`` [kg] per body (named by the joint that moves it) for a consistent fit (a model whose
+    ``method`` is ``"consistent"`` with standard parameters ``inertial``); empty for other models, whose full
+    parameter vector is one realization of the base parameters, not a set of bodies."""
+    inertial = getattr(model, "inertial", None)
+    if getattr(model, "method", None) != "consistent" or inertial is None:
+        return pd.DataFrame(columns=["model", "body", "mass", "urdf_mass", "ratio"])
+    names = [str(n) for n in list(robot.model.names)[1: robot.nbodies + 1]]
+    mass, urdf = np.asarray(inertial, dtype=float)[0::10], robot.parameters[0::10]
+    return pd.DataFrame({"model": model.name, "body": names, "mass": mass, "urdf_mass": urdf,
+                         "ratio": np.where(urdf > 0, mass / np.where(urdf > 0, urdf, 1.0), np.nan)})
+
+
 def fit_facts(model: Model) -> pd.DataFrame:
     """One row ``model, condition_number, rank, verified, status`` from the model's ``info`` (linear fits: the
     condition number of the base regressor, its rank and, for the consistent fit, whether every pseudo-inertia
@@ -206,9 +220,8 @@ def run_measured(models: Sequence[Model], dataset: Dataset, robot: Robot, *, tra
         out["parameters"].append(parameter_table(m, robot))
         out["eigenvalues"].append(limits_eigenvalues(m, dataset, robot, n_limits, seed))
         out["fit"].append(fit_facts(m))
-    tables = {k: pd.concat([f for f in v if not f.empty] or [pd.DataFrame(columns=PARAMETER_COLUMNS)],
-                           ignore_index=True) for k, v in out.items() if v}
-    tables.setdefault("parameters", pd.DataFrame(columns=PARAMETER_COLUMNS))
+        out["masses"].append(link_masses(m, robot))
+    tables = {k: pd.concat([f for f in v if not f.empty] or v[:1], ignore_index=True) for k, v in out.items() if v}
     if "eigenvalues" in tables:
         tables["definiteness"] = summarize_definiteness(tables["eigenvalues"])
     tables["power"] = summarize_power(tables["power_series"])

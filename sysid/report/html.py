@@ -243,6 +243,9 @@ def _measured_sections(tables: Mapping[str, pd.DataFrame], nominal: str, not_che
                     "residual variance and (WᵀW)⁻¹; a large %σ means the data do not identify that combination) "
                     "beside the URDF's value of the same combination (drive coefficients: none in the URDF).</p>"
                     + _table_html(par)))
+    masses = tables.get("masses")
+    if masses is not None and not masses.empty:
+        out.append(("Link masses of the physically consistent fits beside the URDF's", _table_html(masses)))
     fit = tables.get("fit")
     if fit is not None and not fit.empty:
         out.append(("Fit facts", _table_html(fit)))
