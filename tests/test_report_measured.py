@@ -150,3 +150,10 @@ def test_simulated_report_says_what_was_subsampled(tmp_path):
     path = build_report(tmp_path, [m], ds, robot, tables, {"robot": robot.name})
     text = path.read_text(encoding="utf-8")
     assert f"computed on 50 of {len(ds)} samples" in text and f"computed on 60 of {len(ds)} samples" in text
+
+
+def test_measured_report_says_what_was_subsampled(measured_case, tmp_path):
+    robot, train, test, models = measured_case
+    tables = run_diagnostics(models, test, robot, options={"n_limits": 30, "max_samples": 40, "power_samples": 50})
+    text = build_report(tmp_path, models, test, robot, tables, {"robot": robot.name}).read_text(encoding="utf-8")
+    assert f"computed on 40 of {len(test)} samples" in text and f"computed on 50 of {len(test)} samples" in text

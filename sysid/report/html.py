@@ -259,8 +259,9 @@ def _measured_sections(tables: Mapping[str, pd.DataFrame], nominal: str, not_che
     if p is not None and not p.empty:
         out.append(("Power balance (from each model itself)",
                     "<p>RMS of dÊ/dt − q̇ᵀ(τ − τ̂_drive), normalized by RMS(q̇ᵀ(τ − τ̂_drive)), with each model's "
-                    "own energy and drive forces; the measured τ is the only datum.</p>" + _table_html(p)
-                    + _list_html([x for x in sampling_notes(tables, n_test) if x.startswith("power")])))
+                    "own energy and drive forces; the measured τ is the only datum.</p>" + _table_html(p)))
+    out.append(("Subsets", "<p class='note'>Statistics that do not need every sample:</p>"
+                + _list_html(sampling_notes(tables, n_test))))
     out.append(("What cannot be checked without a true model",
                 "<p>These data were measured on a robot: there is no true model to compare with. Not computed:</p>"
                 + _list_html(list(not_checkable))))
