@@ -98,7 +98,8 @@ def test_auto_cutoff_lands_between_the_motion_and_the_noise():
     fc, info = auto_cutoff(q, rate)
     edges = info["per_joint_band_hz"]
     assert 1.5 <= edges[0] < 2.5 and 4.0 <= edges[1] < 5.0 and edges[2] is None
-    assert fc == pytest.approx(3.0 * edges[1]) and info["band_hz"] == edges[1]
+    median = (edges[0] + edges[1]) / 2                              # the median of the two moving joints
+    assert fc == pytest.approx(max(3.0 * median, 1.5 * edges[1])) and info["band_hz"] == pytest.approx(median)
     assert 4.0 * 2 < fc < rate / 5                                # passes the motion, far below the noise
     # the floor is the noise's: white noise of variance s^2 has a one-sided density 2 s^2 / f_s
     assert info["noise_floor"][0] == pytest.approx(2 * 1e-3 ** 2 / rate, rel=0.2)
@@ -248,3 +249,20 @@ def test_process_signals_deterministic_and_info_complete():
     np.testing.assert_allclose(np.diff(a.t), 1 / info["rate"], rtol=1e-9)
     with pytest.raises(AttributeError):
         a.q = None  # frozen
+
+
+def test_auto_cutoff_is_not_set_by_one_ringing_joint_but_passes_every_band():
+    """Five joints move below 2 Hz, a sixth (a light wrist) carries a small 20 Hz ringing: the cutoff follows
+    the typical joint (3 x the median band edge) but stays at least 1.5 x the highest edge."""
+    rate = 500.0
+    t = np.arange(int(20 * rate)) / rate
+    rng = np.random.default_rng(5)
+    slow = [multisine(t, freqs=(0.3, 1.5), amps=(1.0, 0.1)) for _ in range(5)]
+    ringing = multisine(t, freqs=(0.3, 1.5, 20.0), amps=(1.0, 0.1, 0.02))
+    q = np.stack(slow + [ringing], axis=1) + rng.normal(0.0, 1e-5, (len(t), 6))
+    fc, info = auto_cutoff(q, rate)
+    edges = info["per_joint_band_hz"]
+    assert max(edges[:5]) < 3.0 and edges[5] >= 20.0           # the wrist's band edge reaches its ringing
+    assert fc == pytest.approx(max(3.0 * np.median(edges), 1.5 * edges[5]))
+    assert fc < 3.0 * edges[5]                                   # the former rule (3 x the highest edge) is wider
+    assert "highest band edge" in info["how"]

@@ -25,10 +25,14 @@
    1e-4`` of the motion's velocity power ``sum (2 pi f)^2 P(f)`` lies (the RMS velocity beyond it is at
    most 1 % of the whole): a precise encoder also sees small vibrations well above its noise floor, up to
    hundreds of hertz on a real arm, which carry next to none of the motion. One cutoff serves all joints (the
-   regressor couples them):
-   ``f_c = margin * max_j f_j`` (``margin = 3``: the zero-phase order-4 Butterworth's gain at ``f_c / 3``
+   regressor couples them), set by the joints' *median* band edge, so that one joint whose edge lies far above
+   the others' (a light wrist that rings, an encoder whose quantization reads as motion: the TX40's joint 6 at
+   90 Hz against 9 Hz for the arm) does not open the filter to the noise of every joint's acceleration, while
+   no joint's band is cut: ``f_c = max(margin * median_j f_j, 1.5 max_j f_j)`` (at ``f_c / 1.5`` the zero-phase
+   order-4 Butterworth's gain is 0.96; ``margin = 3``: its gain at ``f_c / 3``
    is ``1 - 1.5e-4``), never above ``f_s / 5`` (sysid's former fixed default, used as is when no joint
-   rises above its noise floor or the motion reaches into the band the floor was read from).
+   rises above its noise floor or the motion reaches into the band the floor was read from). Every per-joint
+   edge is in ``info``; ``cutoff=`` overrides the rule.
    Given the excitation's highest frequency (``band=``, e.g. ``H * f_0`` of a Fourier excitation),
    ``f_c = margin * band`` instead.
 3. **Filter and differentiate** (:func:`lowpass`, :func:`estimate_derivatives`). Each signal is padded at
@@ -66,6 +70,8 @@ __all__ = ["SignalResult", "process_signals", "resample_uniform", "auto_cutoff",
            "estimate_derivatives", "rest_segments", "check_time"]
 
 _UNIFORM_RTOL = 1e-6
+#: the cutoff stays at least this many times above every joint's band edge (gain 0.96 there).
+_EDGE_MARGIN = 1.5
 _KAISER_BETA = 14.0
 _BAND_RATIO = 2.0 ** (1.0 / 6.0)     # a third-octave band, centred
 
@@ -226,7 +232,7 @@ def auto_cutoff(q: np.ndarray, rate: float, *, snr: float = 100.0, margin: float
     third-octave-smoothed periodogram stands ``snr`` times above the noise floor (the mean level of
     ``[f_s/4, f_s/2]``), ``f_j`` is the one below which all but ``energy`` of their velocity power
     ``sum (2 pi f)^2 P(f)`` lies;
-    ``f_c = min(margin * max_j f_j, f_s / 5)``; ``f_s / 5`` also when no joint rises above its floor or the
+    ``f_c = min(max(margin * median_j f_j, 1.5 max_j f_j), f_s / 5)`` (over the joints with motion); ``f_s / 5`` also when no joint rises above its floor or the
     motion reaches ``f_s / 4``. With ``band`` (the excitation's known highest frequency [Hz]) the spectrum
     is not read: ``f_c = margin * band``.
 
@@ -274,13 +280,15 @@ def auto_cutoff(q: np.ndarray, rate: float, *, snr: float = 100.0, margin: float
     info = {**base, "per_joint_band_hz": edges, "per_joint_top_hz": tops, "noise_floor": floors}
     if not seen:
         return cap, {**info, "band_hz": None, "how": "no joint's motion rises above its noise floor: f_s/5"}
-    edge = max(seen)
-    if edge >= rate / 4:
-        return cap, {**info, "band_hz": edge, "how": "motion reaches the noise-floor band f_s/4: f_s/5"}
-    fc = margin * edge
+    edge, top_edge = float(np.median(seen)), max(seen)  # the typical joint's edge, and the highest one
+    if top_edge >= rate / 4:
+        return cap, {**info, "band_hz": top_edge, "how": "motion reaches the noise-floor band f_s/4: f_s/5"}
+    fc, how = margin * edge, f"{margin:g} x median band edge {edge:.4g} Hz"
+    if _EDGE_MARGIN * top_edge > fc:
+        fc, how = _EDGE_MARGIN * top_edge, f"{_EDGE_MARGIN:g} x the highest band edge {top_edge:.4g} Hz"
     if fc > cap:
-        return cap, {**info, "band_hz": edge, "how": f"{margin:g} x band edge {edge:.4g} Hz, capped at f_s/5"}
-    return fc, {**info, "band_hz": edge, "how": f"{margin:g} x band edge {edge:.4g} Hz"}
+        return cap, {**info, "band_hz": edge, "how": how + ", capped at f_s/5"}
+    return fc, {**info, "band_hz": edge, "how": how}
 
 
 # ---------------------------------------------------------------------------------------------- filtering
