@@ -29,7 +29,8 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
 def _make_console() -> Console:
     """Rich's console on stdout; off a terminal (a pipe, a file, a CI log) and without ``COLUMNS`` set, made
     wide enough that no table truncates its numbers (rich would assume 80 columns). The global console is the
-    one reconfigured, so the library's progress bars (which print on it) keep their losses too."""
+    one reconfigured, so the library's progress bars (which print on it) keep their losses too.
+    """
     if not rich.get_console().is_terminal and "COLUMNS" not in os.environ:
         rich.reconfigure(width=200)
     return rich.get_console()
@@ -217,11 +218,11 @@ def identify(
     lock: Annotated[Optional[list[str]], typer.Option(help="lock a joint, JOINT=POSITION (repeatable)")] = None,
 ) -> None:
     """Fit every identifier, run the diagnostics, write the report (against the exact model on generated data;
-    on measured data the URDF is a baseline and the models are scored on the measured torques)."""
+    on measured data the URDF is a baseline and the models are scored on the measured torques).
+    """
     from sysid.experiments.identify import check_identify_options, run_identify
     from sysid.experiments.run_dir import RunDir
     from sysid.robot import load_robot
-
     from sysid.robot.reduce import parse_lock
 
     check_identify_options(data, epochs)

@@ -49,7 +49,8 @@ def random_states(robot: sysid.Robot, n: int, rng: np.random.Generator, bound: f
                   accelerations: bool = True) -> tuple[np.ndarray, ...]:
     """``n`` random states of ``robot``, drawn from ``rng`` in this order: ``q (n, nq)`` uniform within the
     position limits clipped to ``[-bound, bound]``, ``qd (n, nv)`` and (if ``accelerations``) ``qdd (n, nv)``
-    standard normal. Returns ``(q, qd, qdd)`` or ``(q, qd)``. (Robots without continuous joints only.)"""
+    standard normal. Returns ``(q, qd, qdd)`` or ``(q, qd)``. (Robots without continuous joints only.)
+    """
     assert robot.nq == robot.nv, "random_states draws q as angles or lengths"
     lo, hi = np.maximum(robot.position_limits[0], -bound), np.minimum(robot.position_limits[1], bound)
     q = rng.uniform(lo, hi, size=(n, robot.nq))

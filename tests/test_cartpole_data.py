@@ -7,8 +7,16 @@ import math
 import numpy as np
 import pytest
 
-from sysid.data.cartpole import (TASK_NUMBERS, TASK_TYPES, TaskDraw, check_goal, draw_task, generate_cartpole,
-                                 generate_cartpole_trajectory, run_cartpole_mpc)
+from sysid.data.cartpole import (
+    TASK_NUMBERS,
+    TASK_TYPES,
+    TaskDraw,
+    check_goal,
+    draw_task,
+    generate_cartpole,
+    generate_cartpole_trajectory,
+    run_cartpole_mpc,
+)
 from sysid.data.cartpole_mpc import build_cartpole_dynamics, cartpole_parameters
 from sysid.errors import DatasetError
 

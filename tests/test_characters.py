@@ -10,6 +10,7 @@ import pytest
 import scipy.io
 
 from sysid.data import Dataset
+from sysid.data.character_files import download_uci_characters, read_delan_characters, read_uci_mat, read_uci_npz
 from sysid.data.characters import (
     DEFAULT_SLOWDOWN,
     TwoLinkArm,
@@ -20,7 +21,6 @@ from sysid.data.characters import (
     reference_split,
     workspace_box,
 )
-from sysid.data.character_files import download_uci_characters, read_delan_characters, read_uci_mat, read_uci_npz
 from sysid.errors import DatasetError
 
 CHARS = "abcdeghlmnopqrsuvwyz"

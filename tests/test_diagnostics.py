@@ -1,5 +1,6 @@
 """Diagnostics against the exact model: exact ≈ 0, a perturbed physical model clearly wrong, a model without
-structure gets "not available" rows, broken or unphysical models are caught (and nothing raises)."""
+structure gets "not available" rows, broken or unphysical models are caught (and nothing raises).
+"""
 
 from __future__ import annotations
 
@@ -40,7 +41,8 @@ def sines_dataset(robot, n_traj=2, duration=0.6, rate=200.0, seed=0):
 
 def driven_dataset(robot, n_traj=2, duration=1.0, rate=100.0, substeps=10, seed=0):
     """Integrate the exact forward dynamics (RK4, zero-order-hold inputs) under a random smooth force, so that
-    τ = B u exactly and the recorded states are what a rollout should reproduce. nq == nv robots only."""
+    τ = B u exactly and the recorded states are what a rollout should reproduce. nq == nv robots only.
+    """
     assert robot.nq == robot.nv
     rng = np.random.default_rng(seed)
     t = np.arange(int(round(duration * rate)) + 1) / rate

@@ -1,5 +1,6 @@
 """The drive model in the regression (friction per joint or per motor, offsets, rotor inertia through a coupled
-transmission), the consistent fit's prior, bounds and verification, and the base parameters' %sigma."""
+transmission), the consistent fit's prior, bounds and verification, and the base parameters' %sigma.
+"""
 
 from __future__ import annotations
 

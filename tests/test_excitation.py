@@ -8,8 +8,13 @@ import numpy as np
 import pytest
 
 import sysid
-from sysid.data.excitation import (FourierCoefficients, fourier_series, generate_excitation,
-                                   generate_excitation_trajectory, joint_ranges)
+from sysid.data.excitation import (
+    FourierCoefficients,
+    fourier_series,
+    generate_excitation,
+    generate_excitation_trajectory,
+    joint_ranges,
+)
 from sysid.errors import DatasetError
 from sysid.robot.regression import build_base, stacked_regressor
 

@@ -3,22 +3,22 @@
 from __future__ import annotations
 
 import hashlib
-import tomllib
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+import tomllib
+from conftest import ROOT, random_states, skip_or_fail
+from test_cli import assert_clean_error, sysid_cli
 
 import sysid
-from conftest import ROOT, random_states, skip_or_fail
 from sysid.data import generate_excitation
 from sysid.errors import ModelError, RobotError, ShapeError
 from sysid.identifiers import make_identifier
 from sysid.identifiers.export import build_export, export_model, export_paths
 from sysid.robot.urdf_export import body_inertial, build_urdf, urdf_joint_dynamics, urdf_parameters
-from test_cli import assert_clean_error, sysid_cli
 
 EPS = 0.01  # Coulomb smoothing of the fits [rad/s]
 
@@ -197,7 +197,8 @@ def mujoco_mass_matrix_error(model, urdf: Path, q: np.ndarray) -> float:
     """Largest relative difference of MuJoCo's mass matrix of the exported ``urdf`` from the model's rigid-body
     ``H(q)`` over the states ``q``. MuJoCo reads a copy without geometry (it cannot resolve ``package://``
     meshes; geometry does not enter ``H`` when every link has an ``<inertial>``), with no static-body fusing
-    and no inertia balancing."""
+    and no inertia balancing.
+    """
     try:
         import mujoco
     except ImportError:
@@ -238,7 +239,8 @@ def test_export_loads_in_mujoco_with_the_same_mass_matrix(fits, tmp_path):
 
 def test_tx40_fit_on_its_real_log_exports_and_round_trips(reference_data, tmp_path):
     """The issue's target: the consistent fit of the TX40's real log with the measured-data defaults (friction,
-    offsets, rotor inertia through the coupled wrist) exports a URDF that sysid and MuJoCo read as the model."""
+    offsets, rotor inertia through the coupled wrist) exports a URDF that sysid and MuJoCo read as the model.
+    """
     from sysid.data import SignalOptions, import_logs
 
     folder = reference_data / "real" / "staubli_tx40"

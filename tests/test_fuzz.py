@@ -17,7 +17,6 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -179,7 +178,8 @@ BAD_VALUES = [np.nan, np.inf, -np.inf, 1e308, -1e308, 0.0, 1.5, -1, "abc", None,
 @st.composite
 def mutated_frame(draw) -> tuple[pd.DataFrame, dict]:
     """The base dataset's frame and metadata with 1-3 mutations: columns dropped, values corrupted, times
-    shuffled or repeated, trajectories cut short, metadata sizes changed."""
+    shuffled or repeated, trajectories cut short, metadata sizes changed.
+    """
     frame, meta = BASE.frame.copy(), json.loads(json.dumps(BASE.meta))
     for _ in range(draw(st.integers(1, 3))):
         kind = draw(st.sampled_from(["drop", "value", "shuffle", "repeat", "cut", "meta", "rows"]))

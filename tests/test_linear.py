@@ -16,8 +16,16 @@ from sysid.identifiers.base import NotAvailable, load_model
 from sysid.identifiers.consistent import pseudo_inertia, pseudo_inertia_eigenvalues, realizability_margin
 from sysid.identifiers.linear import LinearModel, LinearRegression
 from sysid.robot import check_inertia
-from sysid.robot.regression import (RANK_TOL, build_base, build_problem, build_regressor, friction_columns,
-                                   parameter_names, stacked_regressor, structural_rank)
+from sysid.robot.regression import (
+    RANK_TOL,
+    build_base,
+    build_problem,
+    build_regressor,
+    friction_columns,
+    parameter_names,
+    stacked_regressor,
+    structural_rank,
+)
 
 
 def inverse_data(robot, n, seed, friction=None):

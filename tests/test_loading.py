@@ -23,7 +23,8 @@ def test_every_listed_robot_loads():
 
 def test_mimic_joint_refused_unless_locked():
     """The Panda's second finger mimics the first: its registry entry locks both fingers (a 7-joint arm);
-    unlocked, the mimic joint is refused rather than silently made independent."""
+    unlocked, the mimic joint is refused rather than silently made independent.
+    """
     panda = sysid.load_robot("panda")
     assert panda.nv == 7 and not any("finger" in j for j in panda.joint_names)
     path = sysid.robot.loading.resolve_urdf("panda")[1]
@@ -145,7 +146,8 @@ def test_a_non_unit_axis_is_normalized(tmp_path):
 
 def test_urdfdom_errors_are_not_ignored(tmp_path, monkeypatch):
     """An error urdfdom prints but then ignores (here: an unparsable inertial the XML checks let pass,
-    simulated by skipping them) is raised, with urdfdom's line."""
+    simulated by skipping them) is raised, with urdfdom's line.
+    """
     from sysid.robot import loading
 
     monkeypatch.setattr(loading, "_check_link", lambda path, link: None)
@@ -180,7 +182,8 @@ def test_unknown_name_missing_file_and_floating_base(tmp_path):
 
 def test_a_joint_that_moves_no_mass_is_accepted():
     """A link whose mass sits on its joint's axis with no rotational inertia (the TX40's CAD link 6) is a valid
-    model: H(q) is singular along that joint, and identification (rotor inertia, friction) still applies."""
+    model: H(q) is singular along that joint, and identification (rotor inertia, friction) still applies.
+    """
     from sysid.robot.registry import bundled_dir
 
     cart = (bundled_dir() / "cartpole.urdf").read_text()

@@ -1,5 +1,6 @@
 """The report: one self-contained HTML file (figures embedded as PNG data URIs, no network references) plus the
-tables as CSV, written directly or rebuilt from a run directory."""
+tables as CSV, written directly or rebuilt from a run directory.
+"""
 
 from __future__ import annotations
 
@@ -16,9 +17,9 @@ from matplotlib.figure import Figure
 import sysid
 from sysid import diagnostics as D
 from sysid.data.dataset import Dataset, Trajectory
-from sysid.identifiers import ExactModel, Model, Prediction, register_model
 from sysid.experiments.identify import report_from_run_dir
 from sysid.experiments.run_dir import RunDir
+from sysid.identifiers import ExactModel, Model, Prediction, register_model
 from sysid.report import REPORT_NAME, TABLES_DIR, build_report, make_figures, write_report
 
 PNG = b"\x89PNG\r\n\x1a\n"

@@ -7,8 +7,14 @@ import json
 import numpy as np
 import pytest
 
-from sysid.data.signals import (auto_cutoff, estimate_derivatives, lowpass, process_signals, resample_uniform,
-                                rest_segments)
+from sysid.data.signals import (
+    auto_cutoff,
+    estimate_derivatives,
+    lowpass,
+    process_signals,
+    resample_uniform,
+    rest_segments,
+)
 from sysid.errors import DatasetError
 
 

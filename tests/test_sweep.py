@@ -12,8 +12,16 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from sysid.experiments.sweep import (SweepError, SweepWarning, _demo_task, read_results, results_paths, run_sweep,
-                                     summarize, task_key)
+from sysid.experiments.sweep import (
+    SweepError,
+    SweepWarning,
+    _demo_task,
+    read_results,
+    results_paths,
+    run_sweep,
+    summarize,
+    task_key,
+)
 
 VALUE_COLS = ["key", "status", "x", "seed", "value", "neg", "error"]
 

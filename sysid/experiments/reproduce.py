@@ -18,8 +18,15 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from sysid.experiments.paper import (PAPER_TABLE1, TYPE_NUMBER, cartpole_curve_tasks, cartpole_table_tasks,
-                                     fit_and_score, fit_on, reacher_curve_tasks)
+from sysid.experiments.paper import (
+    PAPER_TABLE1,
+    TYPE_NUMBER,
+    cartpole_curve_tasks,
+    cartpole_table_tasks,
+    fit_and_score,
+    fit_on,
+    reacher_curve_tasks,
+)
 
 __all__ = ["Plan", "FULL", "QUICK", "reproduce"]
 
@@ -57,8 +64,14 @@ QUICK = Plan(seeds=2, reacher_levels=(1, 5), reacher_pipeline=False, cartpole_po
 def _prepare_data(out: Path, reference: Path, plan: Plan, progress: bool) -> dict[str, Path]:
     """Build (or reuse) the data sets; return their paths."""
     import sysid
-    from sysid.data import (Dataset, add_noise, characters_to_dataset, generate_cartpole, read_delan_characters,
-                            read_uci_npz)
+    from sysid.data import (
+        Dataset,
+        add_noise,
+        characters_to_dataset,
+        generate_cartpole,
+        read_delan_characters,
+        read_uci_npz,
+    )
 
     data = out / "data"
     data.mkdir(parents=True, exist_ok=True)

@@ -169,7 +169,8 @@ class RunDir:
 
     def write_manifest(self, files: Iterable[str] | None = None) -> None:
         """(Re)write the manifest listing ``files`` (relative paths; default: every file under ``root``, for
-        the fresh folder a run is written into), with their sizes and SHA-256."""
+        the fresh folder a run is written into), with their sizes and SHA-256.
+        """
         rels = _files_under(self.root) if files is None else sorted(set(files))
         entries = {}
         for rel in rels:

@@ -92,8 +92,19 @@ from typing import Any
 import pandas as pd
 
 from sysid._io import json_default
-from sysid.experiments.sweep_results import (RUNNER_FIELDS, SweepError, SweepWarning, _frame, _latest, _Log,
-                                             _read_log, _write_csv, read_results, results_paths, summarize)
+from sysid.experiments.sweep_results import (
+    RUNNER_FIELDS,
+    SweepError,
+    SweepWarning,
+    _frame,
+    _latest,
+    _Log,
+    _read_log,
+    _write_csv,
+    read_results,
+    results_paths,
+    summarize,
+)
 
 __all__ = ["run_sweep", "summarize", "task_key", "read_results", "results_paths", "SweepError",
            "SweepWarning", "RUNNER_FIELDS", "EXECUTORS"]

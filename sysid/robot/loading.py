@@ -35,9 +35,15 @@ import numpy as np
 import pinocchio as pin
 
 from sysid.errors import RobotError
-from sysid.robot.registry import (BUNDLED, EXAMPLE_ROBOT_DATA, FLOATING_BASE, bundled_dir,
-                                  example_robot_data_dir, robot_names)
 from sysid.robot.reduce import declared_locks, reduce_robot
+from sysid.robot.registry import (
+    BUNDLED,
+    EXAMPLE_ROBOT_DATA,
+    FLOATING_BASE,
+    bundled_dir,
+    example_robot_data_dir,
+    robot_names,
+)
 from sysid.robot.robot import Robot
 
 __all__ = ["load_robot", "resolve_urdf", "urdf_hash", "check_inertia"]
@@ -281,7 +287,8 @@ def _validate(path: Path, root: ET.Element, locked: frozenset[str] = frozenset()
 @contextmanager
 def _stderr_lines() -> Iterator[list[str]]:
     """Capture what C++ code prints on file descriptor 2; the list is filled on exit (left empty where
-    descriptor 2 or a temporary file is unavailable: then nothing is captured)."""
+    descriptor 2 or a temporary file is unavailable: then nothing is captured).
+    """
     lines: list[str] = []
     try:
         log, saved = tempfile.TemporaryFile(), os.dup(2)
@@ -301,7 +308,8 @@ def _stderr_lines() -> Iterator[list[str]]:
 
 def _build(path: Path, text: str) -> pin.Model:
     """Pinocchio's model of ``text``; urdfdom's errors (printed on stderr, some of them then ignored) are
-    captured and raised as a :class:`RobotError`."""
+    captured and raised as a :class:`RobotError`.
+    """
     with _stderr_lines() as printed:
         try:
             model, failure = pin.buildModelFromXML(text), None

@@ -293,7 +293,8 @@ class DriveModel:
 
     def names(self, joint_names: list[str]) -> list[str]:
         """Names of :meth:`columns`: ``<joint>.fv|fc`` (joint side) or ``motor_<k>.fv|fc`` (motor side, from
-        1), ``<joint>.off``, ``motor_<k>.Ia``."""
+        1), ``<joint>.off``, ``motor_<k>.Ia``.
+        """
         nv = len(joint_names)
         joints = [joint_names[j] for j in self.selected_joints(nv)]
         motors = [f"motor_{k + 1}" for k in self.selected_motors(nv)]
@@ -349,7 +350,8 @@ class DriveModel:
 
 def as_drive(drive: DriveModel | str = "none", friction_eps: float = 0.0) -> DriveModel:
     """A :class:`DriveModel` from one, or from a friction model's name (joint-side friction only, ``eps``
-    ``friction_eps``: the plain friction columns of :func:`friction_columns`)."""
+    ``friction_eps``: the plain friction columns of :func:`friction_columns`).
+    """
     if isinstance(drive, DriveModel):
         return drive
     return DriveModel(friction=drive, friction_eps=friction_eps, friction_side="joint")
