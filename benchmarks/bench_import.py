@@ -79,8 +79,8 @@ def child_import(path: Path, out: Path, threads: int) -> dict:
     ds.save(out, overwrite=True)
     t2 = time.perf_counter()
     sig = ds.meta["info"]["0"]["signals"]
-    return {"seconds": t2 - t0, "import_s": t1 - t0, "threads": pa.cpu_count(), "save_s": t2 - t1, "rows": len(ds), "peak_gib": _peak_gib(),
-            "cutoff_hz": sig["cutoff_hz"], "tau_cutoff_hz": sig.get("tau_cutoff_hz")}
+    return {"seconds": t2 - t0, "import_s": t1 - t0, "threads": pa.cpu_count(), "save_s": t2 - t1, "rows": len(ds),
+            "peak_gib": _peak_gib(), "cutoff_hz": sig["cutoff_hz"], "tau_cutoff_hz": sig.get("tau_cutoff_hz")}
 
 
 def child_pandas(path: Path) -> dict:
@@ -142,7 +142,8 @@ def main() -> None:
     print(f"pyarrow.csv.read_csv:   {arrow['seconds']:7.2f} s   peak {arrow['peak_gib']:.2f} GiB   "
           f"({args.threads} threads)")
     print(f"sysid import_logs+save: {imp['seconds']:7.2f} s   peak {imp['peak_gib']:.2f} GiB   "
-          f"(Arrow threads {imp['threads']}, import {imp['import_s']:.2f} s, save {imp['save_s']:.2f} s; cutoff {imp['cutoff_hz']:.3g} Hz, "
+          f"(Arrow threads {imp['threads']}, import {imp['import_s']:.2f} s, save {imp['save_s']:.2f} s; "
+          f"cutoff {imp['cutoff_hz']:.3g} Hz, "
           f"torque cutoff {imp['tau_cutoff_hz']:.3g} Hz)")
     print(f"ratio to pandas.read_csv: {imp['seconds'] / base['seconds']:.2f} x time, "
           f"{imp['peak_gib'] / base['peak_gib']:.2f} x memory")

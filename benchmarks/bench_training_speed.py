@@ -44,8 +44,10 @@ def make_step(module: torch.nn.Module, loss_fn, batch: dict[str, torch.Tensor]):
 
 
 def time_steps(steps_by_name: dict, steps: int, runs: int, warmup: int = 20):
-    """Per name, the best wall time of one step [ms] over ``runs`` interleaved runs of ``steps`` steps, and the
-    per-run times (run ``r`` of every name is measured back to back, so their ratio sees the same machine).
+    """Per name, the best wall time of one step [ms] over ``runs`` interleaved runs, and the per-run times.
+
+    Each run has ``steps`` steps; run ``r`` of every name is measured back to back, so their ratio sees the same
+    machine.
     """
     for step in steps_by_name.values():
         for _ in range(warmup):

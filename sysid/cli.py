@@ -27,9 +27,10 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
 
 
 def _make_console() -> Console:
-    """Rich's console on stdout; off a terminal (a pipe, a file, a CI log) and without ``COLUMNS`` set, made
-    wide enough that no table truncates its numbers (rich would assume 80 columns). The global console is the
-    one reconfigured, so the library's progress bars (which print on it) keep their losses too.
+    """Rich's console on stdout, wide enough off a terminal that no table truncates its numbers.
+
+    Off a terminal (a pipe, a file, a CI log) and without ``COLUMNS`` set, rich would assume 80 columns. The global
+    console is the one reconfigured, so the library's progress bars (which print on it) keep their losses too.
     """
     if not rich.get_console().is_terminal and "COLUMNS" not in os.environ:
         rich.reconfigure(width=200)
@@ -133,19 +134,26 @@ def import_(
              "i_*), ROS bags or MCAP (sensor_msgs/JointState)")] = None,
     out: Annotated[Path, typer.Option("--out", help="output dataset (Parquet)")] = Path("data.parquet"),
     positions: Annotated[Optional[list[Path]], typer.Option(
-        "--positions", help="file of positions only, one column per joint in order (repeatable, per trajectory)")] = None,
+        "--positions",
+        help="file of positions only, one column per joint in order (repeatable, per trajectory)")] = None,
     torques: Annotated[Optional[list[Path]], typer.Option(
         "--torques", help="file of torques only, one column per joint in order (repeatable)")] = None,
     currents: Annotated[Optional[list[Path]], typer.Option(
         "--currents", help="file of motor currents only, one column per joint in order (repeatable)")] = None,
-    label: Annotated[Optional[list[str]], typer.Option("--label", help="trajectory kind (repeatable; default: file stem)")] = None,
+    label: Annotated[Optional[list[str]], typer.Option(
+        "--label", help="trajectory kind (repeatable; default: file stem)")] = None,
     columns: Annotated[Optional[str], typer.Option(help="column mapping TARGET=SOURCE,... or a .toml file")] = None,
-    drive: Annotated[Optional[Path], typer.Option(help="drive file (TOML): reductions, coupling, signs, offsets, gains")] = None,
+    drive: Annotated[Optional[Path], typer.Option(
+        help="drive file (TOML): reductions, coupling, signs, offsets, gains")] = None,
     topic: Annotated[Optional[str], typer.Option(help="JointState topic of a bag")] = None,
-    rate: Annotated[Optional[float], typer.Option(help="sample rate [Hz] of logs without a t column; else the rate to resample to")] = None,
-    cutoff: Annotated[Optional[float], typer.Option(help="low-pass cutoff [Hz] (default: from the positions' spectrum)")] = None,
-    tau_cutoff: Annotated[Optional[str], typer.Option(help="the torque's cutoff [Hz], or 'same' as the positions'")] = None,
-    band: Annotated[Optional[float], typer.Option(help="the excitation's highest frequency [Hz], for the automatic cutoff")] = None,
+    rate: Annotated[Optional[float], typer.Option(
+        help="sample rate [Hz] of logs without a t column; else the rate to resample to")] = None,
+    cutoff: Annotated[Optional[float], typer.Option(
+        help="low-pass cutoff [Hz] (default: from the positions' spectrum)")] = None,
+    tau_cutoff: Annotated[Optional[str], typer.Option(
+        help="the torque's cutoff [Hz], or 'same' as the positions'")] = None,
+    band: Annotated[Optional[float], typer.Option(
+        help="the excitation's highest frequency [Hz], for the automatic cutoff")] = None,
     decimate: Annotated[int, typer.Option(help="keep every n-th sample after filtering")] = 1,
     rest: Annotated[str, typer.Option(help="rest segments: keep or trim")] = "keep",
     drop_nonfinite: Annotated[bool, typer.Option("--drop-nonfinite", help="drop samples with NaN/inf values")] = False,
@@ -199,9 +207,11 @@ def identify(
     test_kind: Annotated[Optional[list[str]], typer.Option("--test-kind", help="held-out kind (repeatable)")] = None,
     characters: Annotated[Optional[Path], typer.Option(help="character data file (reacher)")] = None,
     passive: Annotated[Optional[list[str]], typer.Option(help="declare a joint passive (repeatable)")] = None,
-    overwrite: Annotated[bool, typer.Option(help="replace the run sysid wrote in --out (other files are kept)")] = False,
+    overwrite: Annotated[bool, typer.Option(
+        help="replace the run sysid wrote in --out (other files are kept)")] = False,
     split: Annotated[Optional[str], typer.Option(
-        help="held-out part: tail:F (last fraction of each trajectory), traj:F or auto (measured data's default)")] = None,
+        help="held-out part: tail:F (last fraction of each trajectory), traj:F or auto "
+             "(measured data's default)")] = None,
     friction: Annotated[Optional[str], typer.Option(
         help="friction of the drive model: none, viscous, coulomb, both (default: both on measured data)")] = None,
     friction_eps: Annotated[Optional[float], typer.Option(
@@ -210,15 +220,19 @@ def identify(
         "--offset/--no-offset", help="a torque offset per joint (default: on for measured data)")] = None,
     rotor_inertia: Annotated[Optional[bool], typer.Option(
         "--rotor-inertia/--no-rotor-inertia",
-        help="rotor inertia per motor through the drive's transmission (default: on when the data's drive has one)")] = None,
+        help="rotor inertia per motor through the drive's transmission "
+             "(default: on when the data's drive has one)")] = None,
     drive: Annotated[Optional[str], typer.Option(
-        help="drive file (TOML) whose transmission the drive model uses, or 'none' (default: the dataset's own)")] = None,
+        help="drive file (TOML) whose transmission the drive model uses, or 'none' "
+             "(default: the dataset's own)")] = None,
     drive_joint: Annotated[Optional[list[str]], typer.Option(
         "--drive-joint", help="give drive terms to these joints only (repeatable)")] = None,
     lock: Annotated[Optional[list[str]], typer.Option(help="lock a joint, JOINT=POSITION (repeatable)")] = None,
 ) -> None:
-    """Fit every identifier, run the diagnostics, write the report (against the exact model on generated data;
-    on measured data the URDF is a baseline and the models are scored on the measured torques).
+    """Fit every identifier, run the diagnostics, write the report.
+
+    On generated data the models are compared with the exact model; on measured data the URDF is a baseline and the
+    models are scored on the measured torques.
     """
     from sysid.experiments.identify import check_identify_options, run_identify
     from sysid.experiments.run_dir import RunDir
@@ -284,7 +298,8 @@ def report(run_dir: Annotated[Path, typer.Argument(help="a run directory written
 @app.command()
 def export(
     model_dir: Annotated[Path, typer.Argument(help="a saved model, e.g. RUN_DIR/models/lr-consistent")],
-    urdf: Annotated[Path, typer.Option("--urdf", help="the URDF to write (OUT.sysid.toml, OUT.parameters.csv beside it)")],
+    urdf: Annotated[Path, typer.Option(
+        "--urdf", help="the URDF to write (OUT.sysid.toml, OUT.parameters.csv beside it)")],
     overwrite: Annotated[bool, typer.Option(help="replace existing output files")] = False,
 ) -> None:
     """Write an identified model as a URDF, a sidecar (drive terms, fit) and a table of its parameters."""

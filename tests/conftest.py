@@ -47,9 +47,10 @@ def reference_data() -> Path:
 
 def random_states(robot: sysid.Robot, n: int, rng: np.random.Generator, bound: float = np.pi,
                   accelerations: bool = True) -> tuple[np.ndarray, ...]:
-    """``n`` random states of ``robot``, drawn from ``rng`` in this order: ``q (n, nq)`` uniform within the
-    position limits clipped to ``[-bound, bound]``, ``qd (n, nv)`` and (if ``accelerations``) ``qdd (n, nv)``
-    standard normal. Returns ``(q, qd, qdd)`` or ``(q, qd)``. (Robots without continuous joints only.)
+    """``n`` random states of ``robot``, drawn from ``rng``: ``(q, qd, qdd)`` or ``(q, qd)``.
+
+    In this order: ``q (n, nq)`` uniform within the position limits clipped to ``[-bound, bound]``, ``qd (n, nv)`` and
+    (if ``accelerations``) ``qdd (n, nv)`` standard normal. (Robots without continuous joints only.)
     """
     assert robot.nq == robot.nv, "random_states draws q as angles or lengths"
     lo, hi = np.maximum(robot.position_limits[0], -bound), np.minimum(robot.position_limits[1], bound)

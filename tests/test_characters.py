@@ -210,7 +210,7 @@ def test_bad_npz(tmp_path, reacher):
 def synthetic_mat(path, n_per: int = 2) -> list[tuple[str, np.ndarray]]:
     key = list(CHARS)
     labels, mixout = [], []
-    for i, c in enumerate(key[:3]):
+    for i, _ in enumerate(key[:3]):
         for j in range(n_per):
             labels.append(i + 1)
             mixout.append(circle_velocity(radius=10.0 + j, n=40 + j))

@@ -9,8 +9,9 @@ from sysid.identifiers.delan_net import ACTIVATIONS, LagrangianNet
 
 
 def _reference_terms(net: LagrangianNet, q):
-    """``L`` ``(N, n, n)``, ``dL`` ``(N, n, n, n)`` (``[b, i, j, k] = dL_ij/dq_k``) and ``g`` by plain autograd
-    through the layers (``create_graph``, so their parameter gradients are autograd's too).
+    """``L`` ``(N, n, n)``, ``dL`` ``(N, n, n, n)`` and ``g`` by plain autograd through the layers.
+
+    ``dL[b, i, j, k] = dL_ij/dq_k``; with ``create_graph``, so their parameter gradients are autograd's too.
     """
     n, k = net.n, net.n * net.n
     x, _ = net.features(q)
@@ -111,8 +112,9 @@ def _node_inputs(n, N, d, widths, potential, seed):
 @pytest.mark.parametrize("activation", sorted(ACTIVATIONS))
 @pytest.mark.parametrize("potential", [False, True])
 def test_fused_node_gradcheck(activation, potential):
-    """Every output of the fused node (network, Jacobian, Euler-Lagrange terms) back to its stacked input rows
-    and every weight and bias, against finite differences (float64).
+    """Every output of the fused node back to its stacked input rows and every weight and bias.
+
+    The outputs (network, Jacobian, Euler-Lagrange terms) are checked against finite differences (float64).
     """
     n, N = 2, 4
     S0, v, w, diag, lower, params = _node_inputs(n, N, 3, (4, 5), potential, seed=2)

@@ -1,5 +1,7 @@
-"""Diagnostics against the exact model: exact ≈ 0, a perturbed physical model clearly wrong, a model without
-structure gets "not available" rows, broken or unphysical models are caught (and nothing raises).
+"""Diagnostics against the exact model.
+
+Exact ≈ 0, a perturbed physical model clearly wrong, a model without structure gets "not available" rows, broken or
+unphysical models are caught (and nothing raises).
 """
 
 from __future__ import annotations
@@ -40,8 +42,9 @@ def sines_dataset(robot, n_traj=2, duration=0.6, rate=200.0, seed=0):
 
 
 def driven_dataset(robot, n_traj=2, duration=1.0, rate=100.0, substeps=10, seed=0):
-    """Integrate the exact forward dynamics (RK4, zero-order-hold inputs) under a random smooth force, so that
-    τ = B u exactly and the recorded states are what a rollout should reproduce. nq == nv robots only.
+    """Integrate the exact forward dynamics (RK4, zero-order-hold inputs) under a random smooth force.
+
+    So τ = B u exactly and the recorded states are what a rollout should reproduce. nq == nv robots only.
     """
     assert robot.nq == robot.nv
     rng = np.random.default_rng(seed)
@@ -285,7 +288,8 @@ def test_run_all_and_summary(cartpole_case):
     assert list(tables) == list(D.TABLES)
     assert all(isinstance(t, pd.DataFrame) and "model" in t and "status" in t for t in tables.values())
     assert set(tables["torque"]["split"]) == {"train", "test"}
-    assert D.REFERENCE_LABEL in set(tables["rollout"]["model"]) and D.REFERENCE_LABEL in set(tables["structure"]["model"])
+    assert D.REFERENCE_LABEL in set(tables["rollout"]["model"])
+    assert D.REFERENCE_LABEL in set(tables["structure"]["model"])
     s = D.summary_table(tables)
     assert list(s["model"]) == ["exact", "perturbed", "ff"] and list(s["rank"]) == [1, 2, 3]
     ff = s.set_index("model").loc["ff"]
@@ -386,7 +390,8 @@ def test_declared_quantities_match_what_models_do(reacher_case):
         else:
             with pytest.raises(NotAvailable):
                 m.mass_matrix_dot(q, qd)
-    assert models[0].has("coriolis_matrix") and not models[2].has("coriolis_matrix") and models[3].has("coriolis_matrix")
+    assert models[0].has("coriolis_matrix") and models[3].has("coriolis_matrix")
+    assert not models[2].has("coriolis_matrix")
 
 
 def test_importing_the_diagnostics_does_not_import_torch():

@@ -1,5 +1,7 @@
-"""The drive model in the regression (friction per joint or per motor, offsets, rotor inertia through a coupled
-transmission), the consistent fit's prior, bounds and verification, and the base parameters' %sigma.
+"""The drive model in the regression, and the consistent fit with it.
+
+Friction per joint or per motor, offsets, rotor inertia through a coupled transmission; the consistent fit's prior,
+bounds and verification, and the base parameters' %sigma.
 """
 
 from __future__ import annotations

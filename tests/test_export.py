@@ -67,7 +67,8 @@ def test_composite_goes_onto_the_moving_link_and_fixed_children_are_cleared(tmp_
         <origin xyz="0 0 0.1" rpy="0 0.2 0"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/>
       </joint>
       <link name="link1"><visual><geometry><box size="0.1 0.1 0.1"/></geometry></visual></link>
-      <joint name="fix" type="fixed"><parent link="link1"/><child link="tip"/><origin xyz="0.3 0.1 0" rpy="0.1 0 0.4"/></joint>
+      <joint name="fix" type="fixed"><parent link="link1"/><child link="tip"/>
+        <origin xyz="0.3 0.1 0" rpy="0.1 0 0.4"/></joint>
       <link name="tip"><inertial><origin xyz="0.05 0 0.02" rpy="0.3 0.2 0.1"/><mass value="2"/>
         <inertia ixx="0.02" ixy="0.001" ixz="0" iyy="0.03" iyz="0.002" izz="0.04"/></inertial></link>
       <joint name="j2" type="revolute"><parent link="tip"/><child link="link2"/>
@@ -194,10 +195,10 @@ def test_drive_terms_go_into_the_urdf_where_it_can_say_them(reacher, fits, tmp_p
 
 
 def mujoco_mass_matrix_error(model, urdf: Path, q: np.ndarray) -> float:
-    """Largest relative difference of MuJoCo's mass matrix of the exported ``urdf`` from the model's rigid-body
-    ``H(q)`` over the states ``q``. MuJoCo reads a copy without geometry (it cannot resolve ``package://``
-    meshes; geometry does not enter ``H`` when every link has an ``<inertial>``), with no static-body fusing
-    and no inertia balancing.
+    """Largest relative difference of MuJoCo's mass matrix of ``urdf`` from the model's ``H(q)`` over ``q``.
+
+    MuJoCo reads a copy without geometry (it cannot resolve ``package://`` meshes; geometry does not enter ``H`` when
+    every link has an ``<inertial>``), with no static-body fusing and no inertia balancing.
     """
     try:
         import mujoco
@@ -238,8 +239,10 @@ def test_export_loads_in_mujoco_with_the_same_mass_matrix(fits, tmp_path):
 
 
 def test_tx40_fit_on_its_real_log_exports_and_round_trips(reference_data, tmp_path):
-    """The issue's target: the consistent fit of the TX40's real log with the measured-data defaults (friction,
-    offsets, rotor inertia through the coupled wrist) exports a URDF that sysid and MuJoCo read as the model.
+    """The issue's target: the TX40's consistent fit exports a URDF that sysid and MuJoCo read as the model.
+
+    The consistent fit of the TX40's real log with the measured-data defaults (friction, offsets, rotor inertia through
+    the coupled wrist).
     """
     from sysid.data import SignalOptions, import_logs
 
@@ -307,7 +310,8 @@ def test_cli_export(fits, tmp_path):
     out = tmp_path / "out" / "reacher.urdf"
     assert "wrote" in r.stdout and out.is_file()
     side = tomllib.loads(export_paths(out)[1].read_text())
-    assert side["source"]["dataset_hash"] == hashlib.sha256((run / "data" / "train.parquet").read_bytes()).hexdigest()[:16]
+    train_bytes = (run / "data" / "train.parquet").read_bytes()
+    assert side["source"]["dataset_hash"] == hashlib.sha256(train_bytes).hexdigest()[:16]
     before = out.read_bytes()
     assert_clean_error(sysid_cli("export", "run/models/lr-consistent", "--urdf", "out/reacher.urdf", cwd=tmp_path),
                        "overwrite")

@@ -133,7 +133,7 @@ def test_the_bundled_urdfs_are_valid():
 
 
 def test_figures_render_with_markup_in_names(tmp_path):
-    """A joint, a model and a kind named with mathtext markup (``$\\frac{$`` crashed the report)."""
+    r"""A joint, a model and a kind named with mathtext markup (``$\frac{$`` crashed the report)."""
     from sysid.diagnostics import run_all
     from sysid.identifiers import ExactModel
     from sysid.report.figures import make_figures, plain_text
@@ -177,8 +177,9 @@ BAD_VALUES = [np.nan, np.inf, -np.inf, 1e308, -1e308, 0.0, 1.5, -1, "abc", None,
 
 @st.composite
 def mutated_frame(draw) -> tuple[pd.DataFrame, dict]:
-    """The base dataset's frame and metadata with 1-3 mutations: columns dropped, values corrupted, times
-    shuffled or repeated, trajectories cut short, metadata sizes changed.
+    """The base dataset's frame and metadata with 1-3 mutations.
+
+    Columns dropped, values corrupted, times shuffled or repeated, trajectories cut short, metadata sizes changed.
     """
     frame, meta = BASE.frame.copy(), json.loads(json.dumps(BASE.meta))
     for _ in range(draw(st.integers(1, 3))):

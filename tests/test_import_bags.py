@@ -43,7 +43,8 @@ def write_bag(path: Path, robot, kind: str = "ros2", storage: str = "sqlite3", m
 
     if kind == "ros2":
         from rosbags.rosbag2 import StoragePlugin, Writer
-        writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3)
+        plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+        writer = Writer(path, version=9, storage_plugin=plugin)
         serialize = store.serialize_cdr
         Time = store.types["builtin_interfaces/msg/Time"]
         header = lambda k: Header(stamp=Time(sec=stamp(t[k])[0], nanosec=stamp(t[k])[1]), frame_id="")

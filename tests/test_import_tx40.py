@@ -1,5 +1,6 @@
-"""The Stäubli TX40's real log (../shared/data/real/staubli_tx40): motor-side positions and currents at 5 kHz,
-no time column, a coupled wrist. Imported with robots/drives/tx40.toml, then identified.
+"""The Stäubli TX40's real log (../shared/data/real/staubli_tx40), imported then identified.
+
+Motor-side positions and currents at 5 kHz, no time column, a coupled wrist. Imported with robots/drives/tx40.toml.
 """
 
 from __future__ import annotations

@@ -22,8 +22,9 @@ def test_every_listed_robot_loads():
 
 
 def test_mimic_joint_refused_unless_locked():
-    """The Panda's second finger mimics the first: its registry entry locks both fingers (a 7-joint arm);
-    unlocked, the mimic joint is refused rather than silently made independent.
+    """The Panda's second finger mimics the first: its registry entry locks both fingers (a 7-joint arm).
+
+    Unlocked, the mimic joint is refused rather than silently made independent.
     """
     panda = sysid.load_robot("panda")
     assert panda.nv == 7 and not any("finger" in j for j in panda.joint_names)
@@ -145,8 +146,9 @@ def test_a_non_unit_axis_is_normalized(tmp_path):
 
 
 def test_urdfdom_errors_are_not_ignored(tmp_path, monkeypatch):
-    """An error urdfdom prints but then ignores (here: an unparsable inertial the XML checks let pass,
-    simulated by skipping them) is raised, with urdfdom's line.
+    """An error urdfdom prints but then ignores is raised, with urdfdom's line.
+
+    Here: an unparsable inertial the XML checks let pass, simulated by skipping them.
     """
     from sysid.robot import loading
 
@@ -164,8 +166,9 @@ def test_a_directory_is_not_called_missing(tmp_path):
 
 
 def test_massless_frames_are_fine(tmp_path):
-    text = REACHER.replace('<link name="pen"/>', '<link name="pen"><inertial><mass value="0"/>'
-                                                 '<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>')
+    text = REACHER.replace('<link name="pen"/>',
+                           '<link name="pen"><inertial><mass value="0"/>'
+                           '<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>')
     assert sysid.load_robot(_write(tmp_path, text)).nv == 2
 
 
@@ -181,8 +184,10 @@ def test_unknown_name_missing_file_and_floating_base(tmp_path):
 
 
 def test_a_joint_that_moves_no_mass_is_accepted():
-    """A link whose mass sits on its joint's axis with no rotational inertia (the TX40's CAD link 6) is a valid
-    model: H(q) is singular along that joint, and identification (rotor inertia, friction) still applies.
+    """A link whose mass sits on its joint's axis with no rotational inertia is a valid model.
+
+    Like the TX40's CAD link 6: H(q) is singular along that joint, and identification (rotor inertia, friction) still
+    applies.
     """
     from sysid.robot.registry import bundled_dir
 

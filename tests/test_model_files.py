@@ -1,5 +1,6 @@
-"""Saved model folders that are corrupt, edited or mismatched: one ModelError line naming the file, never a
-traceback (or click's bare "Aborted." for the EOFError of an empty weights file).
+"""Saved model folders that are corrupt, edited or mismatched: one ModelError line naming the file.
+
+Never a traceback (or click's bare "Aborted." for the EOFError of an empty weights file).
 """
 
 from __future__ import annotations

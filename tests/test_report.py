@@ -1,5 +1,6 @@
-"""The report: one self-contained HTML file (figures embedded as PNG data URIs, no network references) plus the
-tables as CSV, written directly or rebuilt from a run directory.
+"""The report: one self-contained HTML file plus the tables as CSV.
+
+Figures are embedded as PNG data URIs, no network references; written directly or rebuilt from a run directory.
 """
 
 from __future__ import annotations
@@ -116,7 +117,8 @@ def test_write_report(setup, tmp_path):
     assert set(figs) == {"torques", "split", "eigenvalues", "energy", "rollouts"}
     assert all(isinstance(f, Figure) for f in figs.values())
     (tmp_path / "keep.txt").write_text("not the report's")
-    path = write_report(tmp_path, tables, figs, {"robot": robot.name, "seed": 0}, {"test": test.meta, "train": train.meta})
+    path = write_report(tmp_path, tables, figs, {"robot": robot.name, "seed": 0},
+                        {"test": test.meta, "train": train.meta})
     assert path == tmp_path / REPORT_NAME and path.is_file()
     p = check_self_contained(path, len(figs))
     assert p.tables >= 3

@@ -1,6 +1,7 @@
-"""The report opens in a real browser with no server and no network: headless Chromium renders report.html
-from a file:// URL and every embedded figure decodes (the report's inline script records
-``data-images-loaded="<loaded>/<total>"`` on <body>, which we read back from the dumped DOM).
+"""The report opens in a real browser with no server and no network.
+
+Headless Chromium renders report.html from a file:// URL and every embedded figure decodes (the report's inline script
+records ``data-images-loaded="<loaded>/<total>"`` on <body>, which we read back from the dumped DOM).
 
 Without Chromium the test skips outside CI and fails under ``CI=true``.
 """

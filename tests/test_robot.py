@@ -74,7 +74,10 @@ def test_energy_balance_along_integrated_trajectory(robot, rng):
     for _ in range(steps + 1):
         energy.append(robot.kinetic_energy(x[:robot.nv], x[robot.nv:]) + robot.potential_energy(x[:robot.nv]))
         power.append(x[robot.nv:] @ tau_of(t))
-        k1 = f(t, x); k2 = f(t + dt / 2, x + dt / 2 * k1); k3 = f(t + dt / 2, x + dt / 2 * k2); k4 = f(t + dt, x + dt * k3)
+        k1 = f(t, x)
+        k2 = f(t + dt / 2, x + dt / 2 * k1)
+        k3 = f(t + dt / 2, x + dt / 2 * k2)
+        k4 = f(t + dt, x + dt * k3)
         x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         t += dt
     energy, power = np.array(energy), np.array(power)
@@ -183,7 +186,8 @@ def test_cartpole_matches_textbook_equations(cartpole, rng):
     F = rng.normal(size=40) * 10
     th, thd = q[:, 1], qd[:, 1]
     H = np.empty((40, 2, 2))
-    H[:, 0, 0], H[:, 0, 1], H[:, 1, 0], H[:, 1, 1] = M + m, m * lc * np.cos(th), m * lc * np.cos(th), inertia + m * lc**2
+    coupling = m * lc * np.cos(th)
+    H[:, 0, 0], H[:, 0, 1], H[:, 1, 0], H[:, 1, 1] = M + m, coupling, coupling, inertia + m * lc**2
     rhs = np.stack([F + m * lc * np.sin(th) * thd**2, m * g0 * lc * np.sin(th)], axis=-1)
     qdd_textbook = np.linalg.solve(H, rhs[..., None])[..., 0]
     np.testing.assert_allclose(cartpole.mass_matrix(q), H, atol=1e-12)

@@ -1,5 +1,7 @@
-"""The run directory as one transaction: killed at any point, a rerun into a finished run leaves it intact
-(or, past the commit point, the new run complete), and nothing partial is ever reported as a finished run.
+"""The run directory as one transaction.
+
+Killed at any point, a rerun into a finished run leaves it intact (or, past the commit point, the new run complete), and
+nothing partial is ever reported as a finished run.
 """
 
 from __future__ import annotations
@@ -74,8 +76,9 @@ def finished(tmp_path_factory, cartpole):
 
 
 def _check_after_kill(work: Path, before: dict[str, bytes]) -> str:
-    """After a killed overwrite: opening the run (what `sysid report` does first) recovers it; it is the
-    previous run or the complete new one.
+    """After a killed overwrite, opening the run recovers it.
+
+    Opening is what `sysid report` does first; the run is the previous one or the complete new one.
     """
     RunDir.open(work / "run")
     after = _snapshot(work / "run")

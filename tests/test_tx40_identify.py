@@ -1,7 +1,8 @@
-"""The Stäubli TX40's real log identified with the drive model (benchmarks/bench_tx40.py's pipeline): held-out
-accuracy, plausible consistent masses, verified pseudo-inertias. The bounds are looser than the benchmark's
-targets (which the benchmark prints), so that the check is stable yet fails if the drive model breaks: the
-rigid body alone scores 0.7-1.0 per joint, and without the wrist coupling joint 5 scores about 3.
+"""The Stäubli TX40's real log identified with the drive model (benchmarks/bench_tx40.py's pipeline).
+
+Held-out accuracy, plausible consistent masses, verified pseudo-inertias. The bounds are looser than the benchmark's
+targets (which the benchmark prints), so that the check is stable yet fails if the drive model breaks: the rigid body
+alone scores 0.7-1.0 per joint, and without the wrist coupling joint 5 scores about 3.
 """
 
 from __future__ import annotations

@@ -288,7 +288,8 @@ def solve_mpc(mpc: MpcSolver, s: np.ndarray, task: MpcCost, lbw: np.ndarray, ubw
         mpc: the compiled problem (:func:`build_mpc_solver`).
         s: current state ``(4,)``.
         task: weights and reference.
-        lbw, ubw: bounds on the decision vector ``(n_w,)``.
+        lbw: lower bounds on the decision vector ``(n_w,)``.
+        ubw: upper bounds on the decision vector ``(n_w,)``.
         warm: the previous step's solution (shifted by one interval when all intervals are equal) or ``None``.
 
     Returns:

@@ -1,5 +1,6 @@
-"""The handwritten-character data files: the UCI Character Trajectories records, their download, and the
-DeLaN paper's joint-space reference data.
+"""The handwritten-character data files.
+
+The UCI Character Trajectories records, their download, and the DeLaN paper's joint-space reference data.
 
 * **UCI Character Trajectories** (Williams, 2008; CC BY 4.0): 2858 pen-tip velocity recordings of 20
   characters, from a WACOM tablet at 200 Hz. Read the original ``mixoutALL_shifted.mat``

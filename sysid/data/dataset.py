@@ -253,10 +253,12 @@ class Dataset:
 
     @property
     def trajectory_ids(self) -> list[int]:
+        """The distinct trajectory ids, in order of first appearance."""
         return list(dict.fromkeys(self.frame["traj"].tolist()))
 
     @property
     def n_trajectories(self) -> int:
+        """The number of trajectories."""
         return int(self.frame["traj"].nunique())
 
     def trajectories(self) -> Iterator[Trajectory]:
@@ -348,7 +350,8 @@ class Dataset:
             rows = np.flatnonzero(traj == tid)
             n_test = int(np.ceil(fraction * len(rows)))
             if n_test >= len(rows):
-                raise DatasetError(f"trajectory {tid} has {len(rows)} samples, too few to hold out {fraction:g} of them")
+                raise DatasetError(f"trajectory {tid} has {len(rows)} samples, "
+                                   f"too few to hold out {fraction:g} of them")
             test[rows[len(rows) - n_test:]] = True
         return self._subset(~test, f"first {1 - fraction:g}"), self._subset(test, f"last {fraction:g}")
 

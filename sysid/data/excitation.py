@@ -68,6 +68,7 @@ class FourierCoefficients:
 
     @property
     def harmonics(self) -> int:
+        """The number of harmonics per joint (columns of ``a`` and ``b``)."""
         return int(self.a.shape[1])
 
     def scaled(self, s: np.ndarray | float) -> FourierCoefficients:
@@ -76,6 +77,7 @@ class FourierCoefficients:
         return FourierCoefficients(self.q0.copy(), self.a * s, self.b * s, self.omega_f)
 
     def to_dict(self) -> dict[str, Any]:
+        """JSON-ready fields (lists of floats)."""
         return {"q0": self.q0.tolist(), "a": self.a.tolist(), "b": self.b.tolist(), "omega_f": self.omega_f}
 
 

@@ -386,7 +386,8 @@ def _tau_cutoff(tau: np.ndarray | None, rate: float, fc: float, choice: float | 
         own, info = auto_cutoff(tau, rate)
         if own > fc:
             return own, {**info, "rule": "torque spectrum", "how": f"the torque's own: {info['how']}"}
-        return fc, {**info, "rule": "torque spectrum", "how": f"the positions' (the torque's own, {own:.4g} Hz, is lower)"}
+        how = f"the positions' (the torque's own, {own:.4g} Hz, is lower)"
+        return fc, {**info, "rule": "torque spectrum", "how": how}
     if isinstance(choice, str):
         if choice != "same":
             raise DatasetError(f"tau_cutoff must be None, 'same' or a number of Hz, got {choice!r}")

@@ -62,7 +62,7 @@ def _sample(ids: dict[str, list[int]], kinds: list[str], per_kind: int, rng: np.
 def _curve_tasks(dataset: Any, data_path: str, robot: str, kinds: list[str], levels: list[int], seeds: list[int],
                  models: list[str], epochs: int, per_kind: int, experiment: str, rng_offset: int,
                  sort_train: bool) -> list[dict[str, Any]]:
-    """A learning curve: ``per_kind`` samples of ``n`` random kinds to train on, every trajectory of the others to test."""
+    """A learning curve: ``per_kind`` samples of ``n`` random kinds to train on, the others' trajectories to test."""
     ids = _ids_by_kind(dataset)
     tasks = []
     for n, seed in itertools.product(levels, seeds):

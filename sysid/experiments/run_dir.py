@@ -128,14 +128,17 @@ class RunDir:
     # ------------------------------------------------------------------------------------ paths
     @property
     def manifest_path(self) -> Path:
+        """``RUN/manifest.json``: the files of a finished run, with sizes and SHA-256."""
         return self.root / MANIFEST_NAME
 
     @property
     def config_path(self) -> Path:
+        """``RUN/config.json``: the options the run was made with."""
         return self.root / CONFIG_NAME
 
     @property
     def report_path(self) -> Path:
+        """``RUN/report.html``."""
         from sysid.report import REPORT_NAME
 
         return self.root / REPORT_NAME
@@ -146,6 +149,7 @@ class RunDir:
 
     @property
     def models_dir(self) -> Path:
+        """``RUN/models``: one saved model folder per identifier."""
         return self.root / MODELS_DIR
 
     def _sibling(self, kind: str, token: str = "") -> Path:
@@ -153,6 +157,7 @@ class RunDir:
 
     @property
     def lock_path(self) -> Path:
+        """The lock file beside the run (``.<name>.sysid-lock``), held while the run is written or recovered."""
         return self._sibling("lock")
 
     # ------------------------------------------------------------------------------------ manifest
@@ -168,8 +173,10 @@ class RunDir:
         return sorted([*m.get("files", {}), MANIFEST_NAME]) if m else []
 
     def write_manifest(self, files: Iterable[str] | None = None) -> None:
-        """(Re)write the manifest listing ``files`` (relative paths; default: every file under ``root``, for
-        the fresh folder a run is written into), with their sizes and SHA-256.
+        """(Re)write the manifest listing ``files``, with their sizes and SHA-256.
+
+        ``files`` are relative paths; the default is every file under ``root``, for the fresh folder a run is written
+        into.
         """
         rels = _files_under(self.root) if files is None else sorted(set(files))
         entries = {}
@@ -284,8 +291,10 @@ class RunDir:
     @contextlib.contextmanager
     def writer(self, overwrite: bool = False, protect: Sequence[str | Path | None] = (),
                models: Sequence[str] = ()) -> Iterator[RunWriter]:
-        """Write a new run as one transaction: checks and lock first, the files into a temporary folder, then
-        the commit (see the module docstring). On an exception (or Ctrl-C) nothing in ``root`` has changed.
+        """Write a new run as one transaction.
+
+        Checks and lock first, the files into a temporary folder, then the commit (see the module docstring). On an
+        exception (or Ctrl-C) nothing in ``root`` has changed.
 
         Yields:
             A :class:`RunWriter` whose paths lie in the temporary folder.
@@ -362,8 +371,9 @@ class RunDir:
         return read_json_object(self.config_path, RunError, f"{self.root} is not a run directory (config.json missing)")
 
     def load_models(self, order: Sequence[str] | None = None) -> list[Model]:
-        """The saved models, in ``order`` (default: the config's ``models``), renamed after their folder when
-        their names collide.
+        """The saved models, in ``order`` (default: the config's ``models``).
+
+        Models whose names collide are renamed after their folder.
 
         Raises:
             ModelError: none (of ``order``) is saved, or one cannot be loaded.
@@ -405,11 +415,14 @@ class RunWriter(RunDir):
     """The run being written (its root is the transaction's temporary folder): save data, models, config."""
 
     def save_dataset(self, split: str, dataset: Dataset) -> Path:
+        """Save ``dataset`` as the ``split`` data (``"train"`` or ``"test"``); return its path."""
         return dataset.save(self.data_path(split))
 
     def save_model(self, name: str, model: Model) -> Path:
+        """Save ``model`` into ``RUN/models/<name>``; return its folder."""
         return model.save(self.models_dir / name)
 
     def save_config(self, config: dict[str, Any]) -> Path:
+        """Write ``config`` (JSON, atomically) as the run's configuration; return its path."""
         atomic_write_bytes(self.config_path, json.dumps(config, indent=2, default=str).encode())
         return self.config_path

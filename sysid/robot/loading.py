@@ -286,8 +286,9 @@ def _validate(path: Path, root: ET.Element, locked: frozenset[str] = frozenset()
 
 @contextmanager
 def _stderr_lines() -> Iterator[list[str]]:
-    """Capture what C++ code prints on file descriptor 2; the list is filled on exit (left empty where
-    descriptor 2 or a temporary file is unavailable: then nothing is captured).
+    """Capture what C++ code prints on file descriptor 2; the list is filled on exit.
+
+    It is left empty where descriptor 2 or a temporary file is unavailable: then nothing is captured.
     """
     lines: list[str] = []
     try:
@@ -307,8 +308,10 @@ def _stderr_lines() -> Iterator[list[str]]:
 
 
 def _build(path: Path, text: str) -> pin.Model:
-    """Pinocchio's model of ``text``; urdfdom's errors (printed on stderr, some of them then ignored) are
-    captured and raised as a :class:`RobotError`.
+    """Pinocchio's model of ``text``.
+
+    urdfdom's errors (printed on stderr, some of them then ignored) are captured and raised as a
+    :class:`RobotError`.
     """
     with _stderr_lines() as printed:
         try:

@@ -233,7 +233,8 @@ class Robot:
         """Coriolis and centrifugal forces ``c(q, qd) = C(q, qd) qd``, ``(..., nv)`` [N m or N]."""
         lead, flat = self._inputs((q, self.nq, "q"), (qd, self.nv, "qd"))
         zero = np.zeros_like(flat[1])
-        return self._parallel("rnea", lead, [flat[0], flat[1], zero]) - self._parallel("rnea", lead, [flat[0], zero, zero])
+        with_velocity = self._parallel("rnea", lead, [flat[0], flat[1], zero])
+        return with_velocity - self._parallel("rnea", lead, [flat[0], zero, zero])
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """Gravity forces ``g(q) = dV/dq``, ``(..., nv)`` [N m or N]."""

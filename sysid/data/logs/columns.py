@@ -72,8 +72,9 @@ def rename_columns(frame: pd.DataFrame, mapping: dict[str, str], source: str) ->
 
 
 def role_columns(frame: pd.DataFrame, role: str, n: int, source: str) -> pd.DataFrame:
-    """A file holding one signal only (``--currents FILE``): its columns but ``t``, in order, become
-    ``<role>_0 .. <role>_{n-1}``.
+    """A file holding one signal only (``--currents FILE``): its columns become the role's.
+
+    Its columns but ``t``, in order, become ``<role>_0 .. <role>_{n-1}``.
 
     Raises:
         DatasetError: the file does not have ``n`` such columns.

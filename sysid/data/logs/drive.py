@@ -174,6 +174,7 @@ class Drive:
 
     @property
     def n(self) -> int:
+        """The number of joints."""
         return len(self.joints)
 
     # ------------------------------------------------------------------ motor side -> joint side

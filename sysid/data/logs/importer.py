@@ -287,9 +287,10 @@ def import_logs(robot: Any, files: Sequence[str | Path] = (), *, positions: Sequ
         robot: the :class:`sysid.Robot` the logs were recorded on.
         files: log files (CSV, Parquet, ``.npz``, ROS bag, MCAP) with columns by the convention of
             :mod:`sysid.data.logs.columns` (after ``columns``).
-        positions, torques, currents: single-signal files (one column per joint, in joint order), the
-            ``k``-th joined to the ``k``-th trajectory; e.g. the Stäubli TX40's ``pos_read_data.csv`` and
-            ``curr_data.csv``.
+        positions: single-signal position files (one column per joint, in joint order), the ``k``-th joined
+            to the ``k``-th trajectory; e.g. the Stäubli TX40's ``pos_read_data.csv``.
+        torques: single-signal torque files, likewise.
+        currents: single-signal motor-current files, likewise; e.g. the TX40's ``curr_data.csv``.
         labels: the trajectories' kinds; default each first file's stem.
         columns: ``{convention name: log column}``, or its ``"t=stamp,q_0=pos1"`` / TOML-file form.
         drive: a :class:`Drive` or a drive TOML file, for motor-side logs, signs, offsets, current gains.
