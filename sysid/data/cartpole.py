@@ -33,13 +33,16 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from sysid.data.cartpole_mpc import CartpoleParameters, cartpole_parameters, solve_mpc, solver_for
 from sysid.data.dataset import Dataset, Trajectory
 from sysid.errors import DatasetError
+
+if TYPE_CHECKING:
+    from sysid.robot import Robot
 
 __all__ = [
     "TASK_TYPES",
@@ -172,7 +175,7 @@ def draw_task(kind: str | int, rng: np.random.Generator, u_limit: float = 20.0, 
 
 
 # ---------------------------------------------------------------------------------------------- closed loop
-def _rk4_plant(robot: Any, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, dt: float,
+def _rk4_plant(robot: Robot, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, dt: float,
                substeps: int) -> tuple[np.ndarray, np.ndarray]:
     h = dt / substeps
     for _ in range(substeps):
@@ -180,7 +183,7 @@ def _rk4_plant(robot: Any, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, dt: f
     return q, qd
 
 
-def run_cartpole_mpc(robot: Any, task: TaskDraw, rate: float = 20.0,
+def run_cartpole_mpc(robot: Robot, task: TaskDraw, rate: float = 20.0,
                      params: CartpoleParameters | None = None, method: str = "ipopt",
                      control_rate: float | None = None) -> Trajectory:
     """Simulate one closed-loop MPC trajectory of ``task`` on the robot.
@@ -278,7 +281,7 @@ def check_goal(traj: Trajectory, task: TaskDraw, tol: GoalTolerance | None = Non
     return bool(ok), err
 
 
-def generate_cartpole_trajectory(robot: Any, kind: str | int, seed: int | Sequence[int] = 0, rate: float = 20.0,
+def generate_cartpole_trajectory(robot: Robot, kind: str | int, seed: int | Sequence[int] = 0, rate: float = 20.0,
                                  duration: float | None = None, max_attempts: int = 6,
                                  tol: GoalTolerance | None = None, control_rate: float | None = None) -> Trajectory:
     """One cartpole trajectory of a task type that reaches its goal.
@@ -331,7 +334,7 @@ def _check_args(rate: float, duration: float | None) -> None:
         raise DatasetError(f"duration must be >= 1 s, got {duration!r}")
 
 
-def generate_cartpole(robot: Any, kinds: Sequence[str | int] | str | None = None, count: int = 5,
+def generate_cartpole(robot: Robot, kinds: Sequence[str | int] | str | None = None, count: int = 5,
                       rate: float = 20.0, seed: int = 0, duration: float | None = None, progress: bool = False,
                       callback: Callable[[int, int], None] | None = None, workers: int = 1,
                       control_rate: float | None = None) -> Dataset:

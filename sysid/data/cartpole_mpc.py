@@ -20,12 +20,15 @@ import signal
 import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import casadi as ca
 import numpy as np
 
 from sysid.errors import DatasetError
+
+if TYPE_CHECKING:
+    from sysid.robot import Robot
 
 __all__ = ["CartpoleParameters", "MpcSolver", "MpcCost", "WarmStart", "cartpole_parameters",
            "build_cartpole_dynamics", "build_mpc_solver", "solver_for", "solve_mpc"]
@@ -58,7 +61,7 @@ class CartpoleParameters:
         return float(self.c[2])
 
 
-def cartpole_parameters(robot: Any) -> CartpoleParameters:
+def cartpole_parameters(robot: Robot) -> CartpoleParameters:
     """Read the cartpole's inertial parameters from ``robot.model.inertias``.
 
     Args:

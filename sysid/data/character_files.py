@@ -22,13 +22,16 @@ import shutil
 import urllib.request
 import zipfile
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from sysid._io import atomic_path
 from sysid.data.dataset import Dataset, Trajectory
 from sysid.errors import DatasetError
+
+if TYPE_CHECKING:
+    from sysid.robot import Robot
 
 __all__ = ["UCI_URL", "UCI_SHA256", "CharacterRecord", "read_uci_mat", "read_uci_npz", "read_delan_characters",
            "uci_cache_path", "download_uci_characters"]
@@ -141,7 +144,7 @@ def read_uci_mat(path: str | Path) -> list[CharacterRecord]:
     return _check_records(records, str(path))
 
 
-def read_delan_characters(path: str | Path, robot: Any) -> Dataset:
+def read_delan_characters(path: str | Path, robot: Robot) -> Dataset:
     """Read ``delan_characters.npz`` (the DeLaN paper's reacher data) as a :class:`Dataset`, values unchanged.
 
     One trajectory per character, ``kind`` its letter, in the file's ``labels`` order: ``t`` = ``<c>/t``,

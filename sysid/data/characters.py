@@ -35,7 +35,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.interpolate import make_interp_spline
@@ -43,6 +43,9 @@ from scipy.interpolate import make_interp_spline
 from sysid.data.character_files import CharacterRecord
 from sysid.data.dataset import Dataset, Trajectory
 from sysid.errors import DatasetError
+
+if TYPE_CHECKING:
+    from sysid.robot import Robot
 
 __all__ = [
     "UCI_RATE",
@@ -96,7 +99,7 @@ class TwoLinkArm:
     upper: tuple[float, float] = (np.pi, np.pi)
 
     @classmethod
-    def from_robot(cls, robot: Any, frame: str = "pen") -> TwoLinkArm:
+    def from_robot(cls, robot: Robot, frame: str = "pen") -> TwoLinkArm:
         """Read the link lengths and shoulder from ``robot``'s Pinocchio model, and check them.
 
         ``l1`` is the distance from joint 1 to joint 2, ``l2`` from joint 2 to ``frame``; the result is
@@ -323,7 +326,7 @@ def _choose(records: Sequence[CharacterRecord], per_character: int | None, seed:
     return sorted(chosen)
 
 
-def characters_to_dataset(records: Sequence[CharacterRecord], robot: Any, rate: float = 25.0,
+def characters_to_dataset(records: Sequence[CharacterRecord], robot: Robot, rate: float = 25.0,
                           per_character: int | None = None, seed: int = 0, slowdown: float = DEFAULT_SLOWDOWN,
                           scale: float | None = None, elbow: str = "down", frame: str = "pen",
                           skip_invalid: bool = False) -> Dataset:

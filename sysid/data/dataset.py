@@ -22,13 +22,16 @@ import json
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 
 from sysid._io import atomic_path, json_default
 from sysid.errors import DatasetError
+
+if TYPE_CHECKING:
+    from sysid.robot import Robot
 
 __all__ = ["Dataset", "Trajectory", "FIELDS", "MEASURED_SPLIT", "parse_split"]
 
@@ -114,7 +117,7 @@ class Dataset:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_trajectories(cls, trajectories: Sequence[Trajectory], robot: Any, **meta: Any) -> Dataset:
+    def from_trajectories(cls, trajectories: Sequence[Trajectory], robot: Robot, **meta: Any) -> Dataset:
         """Build a dataset from trajectories of ``robot`` (a :class:`sysid.Robot`).
 
         Keyword arguments go into :attr:`meta` (``rate``, ``generator``, ``seed``, ``noise``, ...).
@@ -204,7 +207,7 @@ class Dataset:
             raise DatasetError(f"trajectory {tr[k]}: time t is not strictly increasing at sample {k - start} "
                                f"(t = {t[k - 1]:.6g} then {t[k]:.6g} s)")
 
-    def check_robot(self, robot: Any) -> None:
+    def check_robot(self, robot: Robot) -> None:
         """Raise :class:`DatasetError` unless this dataset was made for ``robot`` (name, sizes, URDF hash)."""
         from sysid.robot import urdf_hash
 
@@ -444,7 +447,7 @@ class Dataset:
         return meta
 
     @classmethod
-    def load(cls, path: str | Path, robot: Any = None) -> Dataset:
+    def load(cls, path: str | Path, robot: Robot | None = None) -> Dataset:
         """Read a dataset written by :meth:`save`; with ``robot``, check that it matches.
 
         Raises:

@@ -17,13 +17,16 @@ The stored ``q`` is the noisy measurement ``q~``; the clean ``qd``/``qdd`` are n
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from sysid.data.dataset import Dataset, Trajectory
 from sysid.data.signals import estimate_derivatives
 from sysid.errors import DatasetError
+
+if TYPE_CHECKING:
+    from sysid.robot import Robot
 
 __all__ = ["add_noise", "estimate_derivatives"]
 
@@ -35,7 +38,7 @@ def _std(value: Any, n: int, what: str) -> np.ndarray:
     return np.array(s)
 
 
-def add_noise(dataset: Dataset, robot: Any, q_std: float | np.ndarray = 1e-3, tau_std: float | np.ndarray = 0.05,
+def add_noise(dataset: Dataset, robot: Robot, q_std: float | np.ndarray = 1e-3, tau_std: float | np.ndarray = 0.05,
               seed: int = 0, cutoff_hz: float | None = None, order: int = 4) -> Dataset:
     """A noisy copy of ``dataset``: Gaussian noise on ``q`` and ``u`` (hence ``tau``), ``qd``/``qdd`` re-estimated.
 

@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sysid.errors import DatasetError
+
+if TYPE_CHECKING:
+    from sysid.robot import Robot
 
 __all__ = ["default_dataset", "parse_noise", "find_characters"]
 
@@ -49,7 +52,7 @@ def find_characters(path: Path | None = None) -> Path:
                        "`python -c 'import sysid.data as d; d.download_uci_characters()'`")
 
 
-def _is_cartpole(robot: Any) -> bool:
+def _is_cartpole(robot: Robot) -> bool:
     """Whether ``robot`` has the cartpole's structure (a driven prismatic cart, a passive revolute pole)."""
     from sysid.data.cartpole_mpc import cartpole_parameters
 
@@ -71,7 +74,7 @@ def _is_joint_space(path: Path) -> bool:
         raise DatasetError(f"{path} is not a readable .npz file") from None
 
 
-def default_dataset(robot: Any, kinds: list[str] | None = None, count: int = 5, rate: float | None = None,
+def default_dataset(robot: Robot, kinds: list[str] | None = None, count: int = 5, rate: float | None = None,
                     seed: int = 0, noise: dict[str, float] | None = None, characters: Path | None = None,
                     progress: bool = False) -> Any:
     """Generate the default dataset of ``robot``.

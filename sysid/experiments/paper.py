@@ -21,12 +21,15 @@ from __future__ import annotations
 
 import itertools
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from sysid.data.cartpole import TASK_NUMBERS
 from sysid.diagnostics.torque import mse_sum
+
+if TYPE_CHECKING:
+    from sysid.data import Dataset
 
 __all__ = ["fit_and_score", "reacher_curve_tasks", "cartpole_table_tasks", "cartpole_curve_tasks",
            "fit_on", "PAPER_TABLE1", "TYPE_NUMBER"]
@@ -41,7 +44,7 @@ PAPER_TABLE1 = {
 TYPE_NUMBER = TASK_NUMBERS  # task name -> the paper's type number
 
 
-def _ids_by_kind(dataset: Any) -> dict[str, list[int]]:
+def _ids_by_kind(dataset: Dataset) -> dict[str, list[int]]:
     out: dict[str, list[int]] = {}
     for tid, kind in dataset.frame.groupby("traj", sort=False)["kind"].first().items():
         out.setdefault(str(kind), []).append(int(tid))
@@ -59,7 +62,7 @@ def _sample(ids: dict[str, list[int]], kinds: list[str], per_kind: int, rng: np.
     return chosen
 
 
-def _curve_tasks(dataset: Any, data_path: str, robot: str, kinds: list[str], levels: list[int], seeds: list[int],
+def _curve_tasks(dataset: Dataset, data_path: str, robot: str, kinds: list[str], levels: list[int], seeds: list[int],
                  models: list[str], epochs: int, per_kind: int, experiment: str, rng_offset: int,
                  sort_train: bool) -> list[dict[str, Any]]:
     """A learning curve: ``per_kind`` samples of ``n`` random kinds to train on, the others' trajectories to test."""
@@ -78,14 +81,14 @@ def _curve_tasks(dataset: Any, data_path: str, robot: str, kinds: list[str], lev
     return tasks
 
 
-def reacher_curve_tasks(dataset: Any, data_path: str, levels: list[int], seeds: list[int], models: list[str],
+def reacher_curve_tasks(dataset: Dataset, data_path: str, levels: list[int], seeds: list[int], models: list[str],
                         epochs: int, experiment: str = "reacher_curve") -> list[dict[str, Any]]:
     """Figure 5: one sample of ``n`` random characters to train, all trajectories of the others to test."""
     return _curve_tasks(dataset, data_path, "reacher", sorted(_ids_by_kind(dataset)), levels, seeds, models, epochs,
                         per_kind=1, experiment=experiment, rng_offset=0, sort_train=True)
 
 
-def cartpole_table_tasks(dataset: Any, data_path: str, seeds: list[int], models: list[str], epochs: int,
+def cartpole_table_tasks(dataset: Dataset, data_path: str, seeds: list[int], models: list[str], epochs: int,
                          per_kind: int = 5, held_out: list[str] | None = None, experiment: str = "cartpole_table",
                          test_data: str | None = None) -> list[dict[str, Any]]:
     """Table 1: for each held-out type, ``per_kind`` random samples of every other type to train on.
@@ -107,7 +110,7 @@ def cartpole_table_tasks(dataset: Any, data_path: str, seeds: list[int], models:
     return tasks
 
 
-def cartpole_curve_tasks(dataset: Any, data_path: str, levels: list[int], seeds: list[int], models: list[str],
+def cartpole_curve_tasks(dataset: Dataset, data_path: str, levels: list[int], seeds: list[int], models: list[str],
                          epochs: int, per_kind: int = 5, experiment: str = "cartpole_curve") -> list[dict[str, Any]]:
     """Figure 8: ``per_kind`` samples of ``n`` random types to train on, the other types to test."""
     return _curve_tasks(dataset, data_path, "cartpole", list(_ids_by_kind(dataset)), levels, seeds, models, epochs,

@@ -13,7 +13,7 @@ import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -27,6 +27,9 @@ from sysid.experiments.paper import (
     fit_on,
     reacher_curve_tasks,
 )
+
+if TYPE_CHECKING:
+    from sysid.data import Dataset
 
 __all__ = ["Plan", "FULL", "QUICK", "reproduce"]
 
@@ -155,7 +158,7 @@ def _save_png(fig: Any, path: Path) -> Path:
     return path
 
 
-def _plot_traces(out: Path, name: str, fits: list[tuple[str, Any]], test: Any, kind: str, title: str) -> Path:
+def _plot_traces(out: Path, name: str, fits: list[tuple[str, Any]], test: Dataset, kind: str, title: str) -> Path:
     """The report's torque figure of labelled fits on the first test trajectory, saved as ``out/name.png``."""
     from sysid.report import torque_figure
     from sysid.robot import load_robot

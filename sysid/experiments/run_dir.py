@@ -55,6 +55,7 @@ from sysid.errors import ModelError, SysidError
 if TYPE_CHECKING:
     from sysid.data import Dataset
     from sysid.identifiers import Model
+    from sysid.robot import Robot
 
 __all__ = ["RunDir", "RunWriter", "RunError", "check_writable_folder", "MANIFEST_NAME", "CONFIG_NAME"]
 
@@ -397,7 +398,7 @@ class RunDir:
                 m.name = p.name
         return models
 
-    def load_data(self, robot: Any) -> tuple[Dataset, Dataset | None]:
+    def load_data(self, robot: Robot) -> tuple[Dataset, Dataset | None]:
         """``(test, train)``; ``train`` is None when the run has no training set saved.
 
         Raises:

@@ -24,7 +24,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -34,6 +34,9 @@ from sysid.data.logs.columns import find_signals, parse_columns, rename_columns,
 from sysid.data.logs.drive import Drive
 from sysid.data.logs.tables import read_table
 from sysid.errors import DatasetError
+
+if TYPE_CHECKING:
+    from sysid.robot import Robot
 
 __all__ = ["SignalOptions", "read_log", "build_trajectory", "import_logs"]
 
@@ -119,13 +122,13 @@ def read_log(path: str | Path | None, *, columns: Mapping[str, str] | None = Non
     return frame, name
 
 
-def _locked_joints(robot: Any) -> set[str]:
+def _locked_joints(robot: Robot) -> set[str]:
     from sysid.robot.reduce import declared_locks
 
     return set(declared_locks(ET.fromstring(robot.urdf_text)))
 
 
-def _gather(frame: pd.DataFrame, robot: Any, source: str) -> dict[str, np.ndarray | None]:
+def _gather(frame: pd.DataFrame, robot: Robot, source: str) -> dict[str, np.ndarray | None]:
     """The log's per-joint signals as ``(T, nv)`` arrays in the robot's joint order (``None`` if absent)."""
     joints = list(robot.joint_names)
     locked = _locked_joints(robot)
@@ -179,7 +182,7 @@ def _finite_rows(arrays: dict[str, np.ndarray | None], source: str, drop: bool) 
     return {k: None if v is None else v[~bad_rows] for k, v in arrays.items()}
 
 
-def _through_drive(arrays: dict[str, np.ndarray | None], robot: Any, drive: Drive | None,
+def _through_drive(arrays: dict[str, np.ndarray | None], robot: Robot, drive: Drive | None,
                    source: str) -> dict[str, np.ndarray | None]:
     """Motor side to joint side on the drive's joints; currents to torques."""
     if arrays["i"] is not None and drive is None:
@@ -208,7 +211,7 @@ def _through_drive(arrays: dict[str, np.ndarray | None], robot: Any, drive: Driv
     return out
 
 
-def _to_configuration(robot: Any, z: np.ndarray) -> np.ndarray:
+def _to_configuration(robot: Robot, z: np.ndarray) -> np.ndarray:
     """Velocity-coordinate positions ``(T, nv)`` to configurations ``(T, nq)`` (continuous joints as cos, sin)."""
     if robot.nq == robot.nv:
         return z
@@ -222,7 +225,7 @@ def _to_configuration(robot: Any, z: np.ndarray) -> np.ndarray:
     return q
 
 
-def build_trajectory(frame: pd.DataFrame, robot: Any, *, drive: Drive | None = None,
+def build_trajectory(frame: pd.DataFrame, robot: Robot, *, drive: Drive | None = None,
                      options: SignalOptions = SignalOptions(), kind: str = "log", source: str = "log") -> Trajectory:
     """One log table to one :class:`Trajectory` of ``robot`` (steps 2-6 of the module docstring).
 
@@ -276,7 +279,7 @@ def _sources(files: Sequence[str | Path], roles: Mapping[str, Sequence[str | Pat
     return [(files[k] if files else None, {r: v[k] for r, v in roles.items() if v}) for k in range(n)]
 
 
-def import_logs(robot: Any, files: Sequence[str | Path] = (), *, positions: Sequence[str | Path] = (),
+def import_logs(robot: Robot, files: Sequence[str | Path] = (), *, positions: Sequence[str | Path] = (),
                 torques: Sequence[str | Path] = (), currents: Sequence[str | Path] = (),
                 labels: Sequence[str] | None = None, columns: str | Path | Mapping[str, str] | None = None,
                 drive: Drive | str | Path | None = None, topic: str | None = None,
