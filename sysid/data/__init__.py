@@ -7,6 +7,8 @@
   :mod:`~sysid.data.cartpole_mpc` (CasADi + Ipopt: the model, the NLP, its solver cache);
 * :mod:`~sysid.data.excitation` — finite Fourier series excitation for any fully actuated URDF;
 * :mod:`~sysid.data.noise` — sensor noise with re-estimated velocities and accelerations;
+* :mod:`~sysid.data.signals` — measured signals to identification data (uniform time, filtering, derivatives,
+  rest), with the spectrum-based cutoff of :mod:`~sysid.data.cutoff`;
 * :mod:`~sysid.data.logs` — measured logs (CSV, Parquet, ``.npz``, ROS bags, MCAP) and drives: :func:`import_logs`.
 
 A new generator goes in its own module here and returns a :class:`Dataset`.
