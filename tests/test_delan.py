@@ -318,7 +318,7 @@ def test_mass_matrix_dot_is_the_time_derivative_of_mass_matrix(reacher):
     from sysid.identifiers import make_identifier
 
     rng = np.random.default_rng(3)
-    q, qd, qdd = rng.uniform(-1, 1, (40, 2)), rng.normal(size=(40, 2)), rng.normal(size=(40, 2))
+    q, qd, qdd = random_states(reacher, 40, rng, 1.0)
     tau = reacher.inverse_dynamics(q, qd, qdd)
     ds = Dataset.from_trajectories([Trajectory("a", np.arange(40) * 0.04, q, qd, qdd, tau, tau)], reacher)
     model = make_identifier("delan", reacher, epochs=2, dtype="float64").fit(ds)

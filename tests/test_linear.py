@@ -287,7 +287,7 @@ def test_consistent_model_exposes_a_skew_coriolis_matrix(reacher):
     from sysid.identifiers import make_identifier
 
     rng = np.random.default_rng(5)
-    q, qd, qdd = rng.uniform(-1, 1, (200, 2)), rng.normal(size=(200, 2)), rng.normal(size=(200, 2))
+    q, qd, qdd = random_states(reacher, 200, rng, 1.0)
     tau = reacher.inverse_dynamics(q, qd, qdd)
     ds = Dataset.from_trajectories([Trajectory("a", np.arange(200) * 0.04, q, qd, qdd, tau, tau)], reacher)
     consistent, ols = make_identifier("lr-consistent", reacher).fit(ds), make_identifier("lr", reacher).fit(ds)
