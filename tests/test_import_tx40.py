@@ -87,6 +87,7 @@ def test_cli_import_then_identify(tx40, tx40_dir, tmp_path):
     ds = Dataset.load(out, tx40)
     assert ds.measured and ds.meta["rate"] == 500.0 and len(ds) == 4500
     # identify on it: the measured default split, least squares, the diagnostics and the report
+    from sysid.diagnostics import run_all, summary_table
     from sysid.identifiers.registry import make_identifier
     from sysid.report import build_report
 
@@ -94,5 +95,6 @@ def test_cli_import_then_identify(tx40, tx40_dir, tmp_path):
     model = make_identifier("lr", tx40).fit(train)
     rel = rel_rmse(model.predict(test.q, test.qd, test.qdd).tau, test)
     assert np.all(np.isfinite(rel)) and rel[1] < README_NOMINAL[1]   # fitted beats the URDF on joint 2
-    report, tables = build_report(tmp_path / "run", [model], test, tx40, {"robot": tx40.name}, train=train)
-    assert report.is_file() and list(tables["summary"]["model"]) == ["lr"]
+    tables = run_all([model], test, tx40, train=train)
+    report = build_report(tmp_path / "run", [model], test, tx40, tables, {"robot": tx40.name}, train=train)
+    assert report.is_file() and list(summary_table(tables)["model"]) == ["lr"]
