@@ -129,10 +129,10 @@ def _one_error_line(proc: subprocess.CompletedProcess) -> str:
 
 
 @pytest.mark.parametrize("out, expected", [
-    ("/proc/sysid-nowhere/d.parquet", "error: cannot access /proc/sysid-nowhere: No such file or directory"),
-    ("afile/d.parquet", "error: cannot access afile: Not a directory"),  # a folder that is a file
-    ("n" * 300 + ".parquet", "File name too long"),
-    ("/sys/d.parquet", "error: cannot access /sys/d.parquet: "),  # read-only sysfs (EACCES or EROFS), even as root
+    ("/proc/sysid-nowhere/d.parquet", "d.parquet: cannot write in /proc (No such file or directory)"),
+    ("afile/d.parquet", "afile is not a directory"),  # a folder that is a file
+    ("n" * 300 + ".parquet", "a name in the path is too long"),
+    ("/sys/d.parquet", "error: --out /sys/d.parquet: cannot write in /sys ("),  # read-only sysfs, even as root
 ])
 def test_os_errors_are_one_line(tmp_path, out, expected):
     (tmp_path / "afile").write_text("x")
@@ -174,7 +174,7 @@ def test_ctrl_c_prints_interrupted_and_exits_130(tmp_path):
     assert proc.stdout.readline().strip() == "generating"
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and err == "interrupted\n"
+    assert proc.returncode == 130 and err == "interrupted; nothing written to d.parquet\n"
     assert os.listdir(tmp_path) == []
 
 
