@@ -10,6 +10,7 @@ import pytest
 import scipy.io
 
 from sysid.data import Dataset
+from sysid.data.character_files import download_uci_characters, read_delan_characters, read_uci_mat, read_uci_npz
 from sysid.data.characters import (
     DEFAULT_SLOWDOWN,
     TwoLinkArm,
@@ -20,7 +21,6 @@ from sysid.data.characters import (
     reference_split,
     workspace_box,
 )
-from sysid.data.character_files import download_uci_characters, read_delan_characters, read_uci_mat, read_uci_npz
 from sysid.errors import DatasetError
 
 CHARS = "abcdeghlmnopqrsuvwyz"
@@ -210,7 +210,7 @@ def test_bad_npz(tmp_path, reacher):
 def synthetic_mat(path, n_per: int = 2) -> list[tuple[str, np.ndarray]]:
     key = list(CHARS)
     labels, mixout = [], []
-    for i, c in enumerate(key[:3]):
+    for i, _ in enumerate(key[:3]):
         for j in range(n_per):
             labels.append(i + 1)
             mixout.append(circle_velocity(radius=10.0 + j, n=40 + j))

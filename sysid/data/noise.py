@@ -8,7 +8,8 @@ Per trajectory of ``T`` samples at rate ``f_s`` (from the time stamps):
    holds and a passive joint's generalized force stays exactly 0;
 3. ``qd^``, ``qdd^`` are re-estimated from ``q~`` alone: the positions (unwrapped to velocity coordinates)
    are padded at both ends by cubic extrapolation, low-pass filtered with a zero-phase Butterworth filter
-   (``scipy.signal.butter`` + ``filtfilt``, cutoff ``cutoff_hz``) and differentiated twice by second-order central differences (``numpy.gradient``).
+   (``scipy.signal.butter`` + ``filtfilt``, cutoff ``cutoff_hz``) and differentiated twice by second-order
+   central differences (``numpy.gradient``).
 
 The stored ``q`` is the noisy measurement ``q~``; the clean ``qd``/``qdd`` are never read.
 ``meta["noise"]`` records the settings.
@@ -16,13 +17,16 @@ The stored ``q`` is the noisy measurement ``q~``; the clean ``qd``/``qdd`` are n
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from sysid.data.dataset import Dataset, Trajectory
 from sysid.data.signals import estimate_derivatives
 from sysid.errors import DatasetError
+
+if TYPE_CHECKING:
+    from sysid.robot import Robot
 
 __all__ = ["add_noise", "estimate_derivatives"]
 
@@ -34,7 +38,7 @@ def _std(value: Any, n: int, what: str) -> np.ndarray:
     return np.array(s)
 
 
-def add_noise(dataset: Dataset, robot: Any, q_std: float | np.ndarray = 1e-3, tau_std: float | np.ndarray = 0.05,
+def add_noise(dataset: Dataset, robot: Robot, q_std: float | np.ndarray = 1e-3, tau_std: float | np.ndarray = 0.05,
               seed: int = 0, cutoff_hz: float | None = None, order: int = 4) -> Dataset:
     """A noisy copy of ``dataset``: Gaussian noise on ``q`` and ``u`` (hence ``tau``), ``qd``/``qdd`` re-estimated.
 
@@ -93,7 +97,8 @@ def add_noise(dataset: Dataset, robot: Any, q_std: float | np.ndarray = 1e-3, ta
                                 u=u_noisy, info=tr.info))
     noise = {"q_std": qs.tolist(), "tau_std": ts.tolist(), "seed": int(seed),
              "cutoff_hz": float(cutoffs[0]) if len(set(cutoffs)) == 1 else cutoffs,
-             "filter": "butterworth-filtfilt, cubic-extrapolation padding", "order": int(order), "derivatives": "central-difference"}
+             "filter": "butterworth-filtfilt, cubic-extrapolation padding", "order": int(order),
+             "derivatives": "central-difference"}
     keep = {k: v for k, v in dataset.meta.items()
             if k not in ("format", "robot", "urdf_hash", "joint_names", "nq", "nv", "nu", "info", "noise")}
     return Dataset.from_trajectories(trajs, robot, **keep, noise=noise)
