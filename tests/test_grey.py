@@ -1,5 +1,6 @@
 """The grey-box identifier: lr-consistent exactly where the rigid body explains the data (the validation gate),
-better where it does not (an unmodelled smooth torque), the consistent model's structure, save/load, bad input."""
+better where it does not (an unmodelled smooth torque), the consistent model's structure, save/load, bad input.
+"""
 
 from __future__ import annotations
 

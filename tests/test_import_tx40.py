@@ -1,5 +1,6 @@
 """The Stäubli TX40's real log (../shared/data/real/staubli_tx40): motor-side positions and currents at 5 kHz,
-no time column, a coupled wrist. Imported with robots/drives/tx40.toml, then identified."""
+no time column, a coupled wrist. Imported with robots/drives/tx40.toml, then identified.
+"""
 
 from __future__ import annotations
 
@@ -10,12 +11,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import ROOT, skip_or_fail
 
 import sysid
 from sysid.data import Dataset, Drive, SignalOptions, import_logs
 from sysid.data.signals import lowpass
-
-from conftest import ROOT, skip_or_fail
 
 DRIVE = ROOT / "robots" / "drives" / "tx40.toml"
 R_RATIOS = [32.0, 32.0, 45.0, -48.0, 45.0, 32.0]

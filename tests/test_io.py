@@ -12,8 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from sysid._io import (STALE_AFTER, TMP_MARK, atomic_path, atomic_write_bytes, clean_stale_temporaries,
-                       is_temporary)
+from sysid._io import STALE_AFTER, TMP_MARK, atomic_path, atomic_write_bytes, clean_stale_temporaries, is_temporary
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -186,6 +185,6 @@ def test_an_interrupt_with_a_message_prints_it(tmp_path):
 
 
 def test_error_messages_are_printed_as_is(tmp_path):
-    """rich would read ``[bold]`` in a path as markup and drop it."""
+    """Rich would read ``[bold]`` in a path as markup and drop it."""
     line = _one_error_line(_sysid(tmp_path, "inspect", "[bold]arm.urdf"))
     assert line == "error: URDF file not found: [bold]arm.urdf"

@@ -27,12 +27,21 @@ import numpy as np
 import pandas as pd
 
 from sysid.diagnostics._common import NOT_AVAILABLE, OK, check_inputs, reference_model
-from sysid.diagnostics.definiteness import (definiteness, mass_matrix_eigenvalues, sample_positions,
-                                            summarize_definiteness)
+from sysid.diagnostics.definiteness import (
+    definiteness,
+    mass_matrix_eigenvalues,
+    sample_positions,
+    summarize_definiteness,
+)
 from sysid.diagnostics.energy import free_energy_drift, power_balance, power_residual_series, summarize_power
 from sysid.diagnostics.measured import NOMINAL_LABEL, NOT_CHECKABLE, measured_summary_table, run_measured
-from sysid.diagnostics.rollout import (DEFAULT_THRESHOLD, rollout_error, rollouts, summarize_rollouts,
-                                      with_reference_time)
+from sysid.diagnostics.rollout import (
+    DEFAULT_THRESHOLD,
+    rollout_error,
+    rollouts,
+    summarize_rollouts,
+    with_reference_time,
+)
 from sysid.diagnostics.split import SPLIT_TERMS, force_split_error, mass_matrix_error, split_terms
 from sysid.diagnostics.structure import skew_symmetry
 from sysid.diagnostics.torque import torque_error

@@ -71,7 +71,8 @@ def trajectory_slices(dataset: Dataset) -> list[tuple[int, np.ndarray]]:
 def trajectory_heads(dataset: Dataset, max_samples: int | None) -> np.ndarray:
     """Sorted indices of at most about ``max_samples`` samples that keep consecutive samples together: the
     first ``ceil(max_samples / n_trajectories)`` samples of every trajectory (all samples if ``max_samples`` is
-    None or not smaller than the dataset), for statistics that need time derivatives along the data."""
+    None or not smaller than the dataset), for statistics that need time derivatives along the data.
+    """
     n = len(dataset)
     if max_samples is None or n <= max_samples:
         return np.arange(n)

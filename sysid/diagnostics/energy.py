@@ -121,7 +121,8 @@ def power_residual_series(model: Model, dataset: Dataset, robot: Robot, max_samp
 
 def summarize_power(series: pd.DataFrame) -> pd.DataFrame:
     """Per model and method: ``model, method, n, rms_residual, rms_power, normalized, status`` from
-    :func:`power_residual_series` (samples with an undefined derivative are left out)."""
+    :func:`power_residual_series` (samples with an undefined derivative are left out).
+    """
     rows = []
     for (name, _), g in series.groupby(["model", "method"], sort=False):
         status = g["status"].iloc[0]
@@ -142,7 +143,8 @@ def summarize_power(series: pd.DataFrame) -> pd.DataFrame:
 
 def power_balance(model: Model, dataset: Dataset, robot: Robot) -> pd.DataFrame:
     """RMS power-balance residual and its normalized value, one row per method (``"analytic"`` first);
-    :func:`summarize_power` of :func:`power_residual_series`."""
+    :func:`summarize_power` of :func:`power_residual_series`.
+    """
     return summarize_power(power_residual_series(model, dataset, robot))
 
 

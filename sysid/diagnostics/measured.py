@@ -141,7 +141,8 @@ def parameter_table(model: Model, robot: Robot) -> pd.DataFrame:
 def link_masses(model: Model, robot: Robot) -> pd.DataFrame:
     """``model, body, mass, urdf_mass, ratio`` [kg] per body (named by the joint that moves it) for a consistent fit (a model whose
     ``method`` is ``"consistent"`` with standard parameters ``inertial``); empty for other models, whose full
-    parameter vector is one realization of the base parameters, not a set of bodies."""
+    parameter vector is one realization of the base parameters, not a set of bodies.
+    """
     inertial = getattr(model, "inertial", None)
     if getattr(model, "method", None) != "consistent" or inertial is None:
         return pd.DataFrame(columns=["model", "body", "mass", "urdf_mass", "ratio"])
@@ -154,7 +155,8 @@ def link_masses(model: Model, robot: Robot) -> pd.DataFrame:
 def fit_facts(model: Model) -> pd.DataFrame:
     """One row ``model, condition_number, rank, verified, status`` from the model's ``info`` (linear fits: the
     condition number of the base regressor, its rank and, for the consistent fit, whether every pseudo-inertia
-    was verified positive definite); NaN / None where the model has no such fact."""
+    was verified positive definite); NaN / None where the model has no such fact.
+    """
     info = getattr(model, "info", None) or {}
     return pd.DataFrame([{"model": model.name, "condition_number": float(info.get("condition_number", np.nan)),
                           "rank": float(info.get("rank", np.nan)), "verified": info.get("verified"),

@@ -174,7 +174,7 @@ class Bounds:
         return out
 
     def constraints(self, x, nbodies: int) -> list:
-        """cvxpy constraints on the variable ``x`` (inertial part first)."""
+        """Cvxpy constraints on the variable ``x`` (inertial part first)."""
         cons = []
         m = [x[10 * i] for i in range(nbodies)]
         if self.mass is not None:

@@ -236,7 +236,8 @@ class DeLaNModel(TorchModel):
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
         """``qdd = (H + H_r)^-1 (B u - tau_f(qd) - c - g)`` ``(N, nv)`` for actuator inputs ``u`` ``(N, nu)``
-        (``H_r``, ``tau_f``: the drive part's rotor inertia, friction and offsets; zero without one)."""
+        (``H_r``, ``tau_f``: the drive part's rotor inertia, friction and offsets; zero without one).
+        """
         m = self.module
 
         def fn(q, qd, u):
@@ -263,7 +264,8 @@ def _fully_actuated(robot: Robot) -> bool:
 
 def resolve_config(robot: Robot, cfg: Mapping[str, Any]) -> dict[str, Any]:
     """``cfg`` over :data:`DELAN_DEFAULTS`, with the robot-dependent default filled in: ``potential=None``
-    becomes ``True`` for the ``principled`` mode on an underactuated robot, else ``False`` (see :class:`DeLaN`)."""
+    becomes ``True`` for the ``principled`` mode on an underactuated robot, else ``False`` (see :class:`DeLaN`).
+    """
     cfg = {**DELAN_DEFAULTS, **cfg}
     if cfg.get("potential") is None:
         cfg["potential"] = bool(cfg["mode"] == "principled" and not _fully_actuated(robot))
@@ -312,7 +314,8 @@ def _weights(mode: str, cfg: Mapping[str, Any]) -> tuple[float, float, float, fl
     """``(w_inverse, w_forward, w_energy, w_passive)``: the configured ones, else the mode's defaults.
 
     ``w_passive`` only acts in the ``principled`` mode (the other modes' inverse losses already decide what
-    the passive rows get)."""
+    the passive rows get).
+    """
     default = MODE_WEIGHTS[mode]
     w = [float(d if cfg.get(k) is None else cfg[k])
          for k, d in zip(("w_inverse", "w_forward", "w_energy", "w_passive"), default)]
@@ -336,7 +339,8 @@ def _mse(pred: torch.Tensor, target: torch.Tensor | None, scale) -> torch.Tensor
 def _loss_fn(w_inv: float, w_fwd: float, w_en: float, w_pas: float = 0.0, passive_scale: float = 1.0):
     """The training loss of a :class:`_DeLaNModule`: ``w_inv * inverse + w_fwd * forward + w_en * energy
     + w_pas * passive`` (``passive``: the mean square of ``N^T tau_hat / passive_scale``, ``N`` a basis of
-    ``null(B^T)``, whose true value is ``N^T B u = 0``)."""
+    ``null(B^T)``, whose true value is ``N^T B u = 0``).
+    """
     if not (w_inv or w_fwd or w_en):   # the passive loss alone never sees a measured input
         raise ModelError("every DeLaN loss weight on the measurements (w_inverse, w_forward, w_energy) is "
                          "zero; nothing to train")
@@ -437,7 +441,8 @@ class DeLaN(TorchIdentifier):
 
     def resolve_config(self) -> dict[str, Any]:
         """The options (see :meth:`TorchIdentifier.resolve_config`) with the robot-dependent ``potential`` and
-        the drive model resolved on the dataset being fitted (``drive_model``; none before a fit)."""
+        the drive model resolved on the dataset being fitted (``drive_model``; none before a fit).
+        """
         cfg = resolve_config(self.robot, super().resolve_config())
         cfg["drive_model"] = self.drive_model(self._dataset).to_dict()
         return cfg
@@ -467,7 +472,8 @@ class DeLaN(TorchIdentifier):
 
     def prepare(self, model: DeLaNModel, train_set: Dataset, data: Mapping[str, torch.Tensor]) -> None:
         """Position normalization of the net's input, and (``normalize``) the loss scales: the training
-        targets' standard deviations, all saved with the weights."""
+        targets' standard deviations, all saved with the weights.
+        """
         module, net = model.module, model.module.net
         q = train_set.q
         rev = net.revolute.cpu().numpy()

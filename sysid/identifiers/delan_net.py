@@ -134,7 +134,8 @@ class LagrangianNet(nn.Module):
     def inputs(self, q: torch.Tensor) -> torch.Tensor:
         """Input features ``x = phi(q)`` ``(N, d)``: ``(cos q_i | (q_i - mean_i) / std_i, then sin q_i)``, the
         cosine for an angle fed as (cos, sin), the standardized coordinate otherwise; the sines of the angles
-        follow."""
+        follow.
+        """
         rev = self.revolute
         return torch.cat([torch.where(rev, torch.cos(q), (q - self.q_mean) / self.q_std),
                           torch.sin(q.index_select(1, self.rev_index))], dim=1)
@@ -155,7 +156,8 @@ class LagrangianNet(nn.Module):
 
     def trunk(self, q: torch.Tensor) -> torch.Tensor:
         """Last hidden layer ``h`` ``(N, w)``, without its Jacobian (which only the training path's
-        :func:`~sysid.identifiers.jacobian_mlp.mlp_forward` carries)."""
+        :func:`~sysid.identifiers.jacobian_mlp.mlp_forward` carries).
+        """
         h = self.inputs(q)
         for lin in self.layers:
             h = self._act(lin(h))[0]
@@ -180,7 +182,8 @@ class LagrangianNet(nn.Module):
                   need_cg: bool = False):
         """The network and the Euler-Lagrange terms at ``q`` ``(N, n)`` and component-major ``v``, ``w``
         ``(n, N)``, as one autograd node (:class:`_Lagrangian`): the sample-major dict of :meth:`lower`, and
-        ``a``, ``cg``, ``tau`` ``(n, N)`` (``None`` if not asked)."""
+        ``a``, ``cg``, ``tau`` ``(n, N)`` (``None`` if not asked).
+        """
         L, dL, g, a, cg, tau, V = _Lagrangian.apply(
             self.stacked_features(q), q.shape[0], v, w, self.diag_mask[:, None], self.lower_mask[:, None],
             self.diag_offset, self.potential, need_cg, self.activation, *mlp_parameters(self.layers, self.head))

@@ -86,7 +86,8 @@ class DriveTerms(nn.Module):
     # ------------------------------------------------------------------ coefficients
     def coefficient(self, term: str) -> torch.Tensor:
         """The physical coefficients of ``term`` (``fv``, ``fc``, ``off``, ``Ia``): ``s softplus(phi)``, or
-        ``s phi`` for the offsets."""
+        ``s phi`` for the offsets.
+        """
         phi, scale = getattr(self, f"phi_{term}"), getattr(self, f"scale_{term}")
         return scale * (phi if term == "off" else F.softplus(phi))
 

@@ -108,7 +108,8 @@ class FeedForward(TorchIdentifier):
 
     def prepare(self, model: FeedForwardModel, train_set: Dataset, data: Mapping[str, torch.Tensor]) -> None:
         """Standardization of the net's input ``x`` and output ``u`` by the training data's mean and standard
-        deviation (in the model's dtype; saved with the weights)."""
+        deviation (in the model's dtype; saved with the weights).
+        """
         m = model.module
         with torch.no_grad():
             x = m.features(data["q"], data["qd"], data["qdd"])

@@ -321,7 +321,8 @@ class GreyBox(TorchIdentifier):
     @staticmethod
     def _standardize(model: GreyModel, data: Mapping[str, torch.Tensor]) -> None:
         """Input standardization by the fit part's mean and std; output scale ``s_j`` = the residual's std
-        (mean zero: the residual is a correction around the linear model)."""
+        (mean zero: the residual is a correction around the linear model).
+        """
         m = model.module.mlp
         with torch.no_grad():
             x = m.features(data["q"], data["qd"], data["qdd"])
@@ -335,7 +336,8 @@ class GreyBox(TorchIdentifier):
 
 def _gate(e: np.ndarray, r: np.ndarray, gain: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per joint ``alpha = clip(<e, r> / <r, r>, 0, 1)`` on the held-out part, zeroed unless
-    ``MSE(e - alpha r) <= (1 - gain) MSE(e)``; returns ``(alpha, MSE without, MSE with)``."""
+    ``MSE(e - alpha r) <= (1 - gain) MSE(e)``; returns ``(alpha, MSE without, MSE with)``.
+    """
     rr = (r * r).sum(0)
     alpha = np.clip(np.divide((e * r).sum(0), rr, out=np.zeros_like(rr), where=rr > 0), 0.0, 1.0)
     mse0 = (e ** 2).mean(0)

@@ -148,7 +148,8 @@ class LinearModel(Model):
     # ------------------------------------------------------------------ predictions
     def drive_torque(self, qd: np.ndarray, qdd: np.ndarray | None = None) -> np.ndarray:
         """``(N, nv)`` drive forces ``D(qd, qdd) phi`` [N m or N]: friction and offsets, plus the rotor inertia's
-        ``R^T diag(Ia) R qdd`` when ``qdd`` is given (zero without drive columns)."""
+        ``R^T diag(Ia) R qdd`` when ``qdd`` is given (zero without drive columns).
+        """
         qd = self.robot.check_velocities(qd)
         qdd = np.zeros(qd.shape) if qdd is None else np.asarray(qdd, dtype=float)
         D = self.drive.columns(qd, qdd)
@@ -168,7 +169,8 @@ class LinearModel(Model):
 
     def identifiability(self):
         """The base parameters as a :class:`pandas.DataFrame`: ``name``, ``value``, ``sigma``, ``percent_sigma``
-        (see :func:`sysid.robot.regression.parameter_uncertainty`)."""
+        (see :func:`sysid.robot.regression.parameter_uncertainty`).
+        """
         import pandas as pd
 
         n = len(self.theta_base)

@@ -171,7 +171,8 @@ class TorchIdentifier(Identifier):
 
     def resolve_config(self) -> dict[str, Any]:
         """The options the model is fitted with: :attr:`defaults` with the caller's over them, ``hidden`` as
-        ints and ``label`` defaulting to :attr:`name`."""
+        ints and ``label`` defaulting to :attr:`name`.
+        """
         cfg = {**self.defaults, **self.config}
         if "hidden" in cfg:
             cfg["hidden"] = [int(h) for h in cfg["hidden"]]

@@ -5,8 +5,14 @@ Knows nothing of training or of run directories: it draws fitted models and the 
 """
 
 from sysid.report.curves import learning_curve_figure
-from sysid.report.figures import (eigenvalue_figure, energy_figure, make_figures, rollout_figure, split_figure,
-                                  torque_figure)
+from sysid.report.figures import (
+                                  eigenvalue_figure,
+                                  energy_figure,
+                                  make_figures,
+                                  rollout_figure,
+                                  split_figure,
+                                  torque_figure,
+)
 from sysid.report.html import REPORT_NAME, TABLES_DIR, build_report, figure_to_png, write_report
 
 __all__ = ["write_report", "build_report", "make_figures", "torque_figure", "split_figure",

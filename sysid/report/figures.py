@@ -27,7 +27,8 @@ _FLOOR = 1e-16  # log-scale floor for exactly-zero errors
 
 def plain_text(text: Any) -> str:
     """``text`` as matplotlib draws it literally: ``$`` escaped (no mathtext, so a joint named ``$\\frac{$``
-    cannot crash the figure) and a leading ``_`` protected (a legend would hide such a label)."""
+    cannot crash the figure) and a leading ``_`` protected (a legend would hide such a label).
+    """
     text = str(text).replace("$", r"\$")
     return "\u200b" + text if text.startswith("_") else text
 
@@ -133,7 +134,8 @@ def split_figure(models: Sequence[Any], dataset: Any, robot: Any, traj: int | No
 
 def eigenvalue_figure(eigenvalues: pd.DataFrame) -> Figure:
     """Histograms of ``λ_min(Ĥ)`` per model, on the data and across the joint limits (the sets the table has);
-    the line marks 0."""
+    the line marks 0.
+    """
     sets = [w for w in ("data", "limits") if (eigenvalues["where"] == w).any()] or ["data", "limits"]
     fig, axes = new_figure(1, len(sets), width=4.6, height=3.0)
     names = list(dict.fromkeys(eigenvalues["model"]))
@@ -161,7 +163,8 @@ def eigenvalue_figure(eigenvalues: pd.DataFrame) -> Figure:
 
 def energy_figure(tables: dict[str, pd.DataFrame]) -> Figure:
     """Left: the power-balance residual ``dÊ/dt − q̇ᵀτ`` on the first test trajectory, with ``q̇ᵀτ`` for scale;
-    right: the normalized RMS residual and the free-rollout energy drift per model (log scale)."""
+    right: the normalized RMS residual and the free-rollout energy drift per model (log scale).
+    """
     fig, axes = new_figure(1, 2, width=5.0, height=3.2)
     series = tables.get("power_series", pd.DataFrame(columns=["model", "traj", "t", "power", "residual", "status"]))
     ok = series[series["status"] == "ok"]

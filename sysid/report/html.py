@@ -188,7 +188,8 @@ def write_report(run_dir: str | Path, tables: Mapping[str, pd.DataFrame], figure
 
 def sampling_notes(tables: Mapping[str, pd.DataFrame], n_test: int) -> list[str]:
     """One line per diagnostic that ran on a subset of the ``n_test`` test samples ("computed on N of M samples"),
-    read from the tables' own ``n`` / ``horizon`` columns."""
+    read from the tables' own ``n`` / ``horizon`` columns.
+    """
     lines = []
 
     def first_n(name: str, **where: Any) -> int | None:
