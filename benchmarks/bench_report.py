@@ -1,5 +1,7 @@
-"""Time of the whole report (diagnostics + figures + HTML) for a 7-DoF arm: the Panda, 20 000 test samples, four
-models (exact, lr, lr-consistent, ffnn with 2 epochs; fitting excluded).
+"""Time of the whole report (diagnostics + figures + HTML) for a 7-DoF arm.
+
+The arm is the Panda: 20 000 test samples, four models (exact, lr, lr-consistent, ffnn with 2 epochs; fitting
+excluded).
 
 The test data are ``--trajectories`` Fourier excitations of 10 s at 100 Hz (20 x 1000 samples), the training
 data 4 more. The diagnostics run with :func:`sysid.diagnostics.run_all`'s defaults (the split, eigenvalues and

@@ -67,8 +67,9 @@ def time_steps(steps_by_name: dict, steps: int, runs: int, warmup: int = 20):
 
 
 def measure(robot_name: str, threads: int, steps: int, runs: int) -> dict:
-    """Step times of the default DeLaN and FFNN of ``robot_name`` on ``threads`` threads: the best ms/step of
-    each (``best``), their ratio, and the median ratio of back-to-back runs (``paired``).
+    """Step times of the default DeLaN and FFNN of ``robot_name`` on ``threads`` threads.
+
+    The best ms/step of each (``best``), their ratio, and the median ratio of back-to-back runs (``paired``).
     """
     robot = sysid.load_robot(robot_name)
     g = torch.Generator().manual_seed(0)

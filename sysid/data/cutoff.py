@@ -89,9 +89,9 @@ def auto_cutoff(q: np.ndarray, rate: float, *, snr: float = 100.0, margin: float
     third-octave-smoothed periodogram stands ``snr`` times above the noise floor (the mean level of
     ``[f_s/4, f_s/2]``), ``f_j`` is the one below which all but ``energy`` of their velocity power
     ``sum (2 pi f)^2 P(f)`` lies;
-    ``f_c = min(max(margin * median_j f_j, 1.5 max_j f_j), f_s / 5)`` (over the joints with motion); ``f_s / 5`` also when no joint rises above its floor or the
-    motion reaches ``f_s / 4``. With ``band`` (the excitation's known highest frequency [Hz]) the spectrum
-    is not read: ``f_c = margin * band``.
+    ``f_c = min(max(margin * median_j f_j, 1.5 max_j f_j), f_s / 5)`` (over the joints with motion);
+    ``f_s / 5`` also when no joint rises above its floor or the motion reaches ``f_s / 4``. With ``band`` (the
+    excitation's known highest frequency [Hz]) the spectrum is not read: ``f_c = margin * band``.
 
     Args:
         q: ``(T, n)`` positions on a uniform grid.

@@ -14,7 +14,8 @@
    the log's own rate here and reduce it with ``decimate`` after filtering.
 2. **Cutoff** (:func:`~sysid.data.cutoff.auto_cutoff`, the rule in :mod:`sysid.data.cutoff`), unless given:
    ``margin`` (3) times the joints' median band edge of the positions' motion above their noise floor, at
-   least 1.5 times the highest edge, one cutoff for all joints, never above ``f_s / 5``; given the excitation's highest frequency ``band``, ``margin * band``.
+   least 1.5 times the highest edge, one cutoff for all joints, never above ``f_s / 5``; given the excitation's
+   highest frequency ``band``, ``margin * band``.
 3. **Filter and differentiate** (:func:`lowpass`, :func:`estimate_derivatives`). Each signal is padded at
    both ends by cubic extrapolation of its last ``1/f_c`` seconds (over ``3/f_c`` seconds), filtered by a
    zero-phase Butterworth filter (``scipy.signal.butter`` in second-order sections + ``sosfiltfilt``,

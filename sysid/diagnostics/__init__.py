@@ -54,7 +54,8 @@ if TYPE_CHECKING:
 __all__ = ["torque_error", "force_split_error", "mass_matrix_error", "split_terms", "SPLIT_TERMS",
            "mass_matrix_eigenvalues", "definiteness", "summarize_definiteness", "sample_positions",
            "power_residual_series", "power_balance", "summarize_power", "free_energy_drift", "skew_symmetry",
-           "rollout_error", "summarize_rollouts", "rollouts", "with_reference_time", "DEFAULT_THRESHOLD", "run_all", "summary_table",
+           "rollout_error", "summarize_rollouts", "rollouts", "with_reference_time", "DEFAULT_THRESHOLD", "run_all",
+           "summary_table",
            "TABLES", "NOT_AVAILABLE", "OK", "REFERENCE_LABEL",
            "run_measured", "measured_summary_table", "NOMINAL_LABEL", "NOT_CHECKABLE"]
 
@@ -106,7 +107,9 @@ def run_all(models: Sequence[Model], dataset: Dataset, robot: Robot, *, train: D
         max_trajectories: roll out only the first this many test trajectories (None: all).
         rollout_horizon: roll out each over its first this many seconds (None: all of it).
         power_samples: cap on the samples of the power balance (None: all).
-        drift_states, drift_duration, drift_dt: starts, length [s] and RK4 step [s] of the free rollouts.
+        drift_states: number of starting states of the free (``u = 0``) rollouts.
+        drift_duration: length of each free rollout [s].
+        drift_dt: RK4 step of the free rollouts [s].
         seed: seed of every random subset and draw.
         timings: if given, filled with the wall time [s] of each diagnostic summed over the models
             (``torque, split, mass_matrix, eigenvalues, power, energy_drift, structure, rollout``).

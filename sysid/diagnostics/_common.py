@@ -69,8 +69,9 @@ def trajectory_slices(dataset: Dataset) -> list[tuple[int, np.ndarray]]:
 
 
 def trajectory_heads(dataset: Dataset, max_samples: int | None) -> np.ndarray:
-    """Sorted indices of at most about ``max_samples`` samples that keep consecutive samples together: the
-    first ``ceil(max_samples / n_trajectories)`` samples of every trajectory (all samples if ``max_samples`` is
+    """Sorted indices of at most about ``max_samples`` samples that keep consecutive samples together.
+
+    The first ``ceil(max_samples / n_trajectories)`` samples of every trajectory (all samples if ``max_samples`` is
     None or not smaller than the dataset), for statistics that need time derivatives along the data.
     """
     n = len(dataset)
@@ -154,7 +155,7 @@ def simulate(forward: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
             u = inputs[k]
             try:
                 for _ in range(substeps):
-                    q, v = robot.rk4_step(q, v, lambda qq, vv: f(qq, vv, u), h)
+                    q, v = robot.rk4_step(q, v, lambda qq, vv, u=u: f(qq, vv, u), h)
                     dead = live & (bad_rows(q) | bad_rows(v))
                     for b in np.flatnonzero(dead):
                         status[b] = "diverged"

@@ -97,7 +97,8 @@ def power_residual_series(model: Model, dataset: Dataset, robot: Robot, max_samp
         Hd, s3 = call(model.mass_matrix_dot, q, qd) if s1 == OK else (None, s1)
         status = next((s for s in (s1, s2, s3) if s != OK), OK)
         if status == OK:
-            dEdt = np.einsum("ni,ni->n", qd, np.einsum("nij,nj->ni", H, qdd) + 0.5 * np.einsum("nij,nj->ni", Hd, qd) + g)
+            dEdt = np.einsum("ni,ni->n", qd,
+                             np.einsum("nij,nj->ni", H, qdd) + 0.5 * np.einsum("nij,nj->ni", Hd, qd) + g)
             frames.append(rows("analytic", dEdt))
         else:
             frames.append(na("analytic", status))
@@ -120,8 +121,9 @@ def power_residual_series(model: Model, dataset: Dataset, robot: Robot, max_samp
 
 
 def summarize_power(series: pd.DataFrame) -> pd.DataFrame:
-    """Per model and method: ``model, method, n, rms_residual, rms_power, normalized, status`` from
-    :func:`power_residual_series` (samples with an undefined derivative are left out).
+    """Per model and method: ``model, method, n, rms_residual, rms_power, normalized, status``.
+
+    Summarizes :func:`power_residual_series` (samples with an undefined derivative are left out).
     """
     rows = []
     for (name, _), g in series.groupby(["model", "method"], sort=False):
@@ -142,7 +144,8 @@ def summarize_power(series: pd.DataFrame) -> pd.DataFrame:
 
 
 def power_balance(model: Model, dataset: Dataset, robot: Robot) -> pd.DataFrame:
-    """RMS power-balance residual and its normalized value, one row per method (``"analytic"`` first);
+    """RMS power-balance residual and its normalized value, one row per method (``"analytic"`` first).
+
     :func:`summarize_power` of :func:`power_residual_series`.
     """
     return summarize_power(power_residual_series(model, dataset, robot))

@@ -39,7 +39,8 @@ if TYPE_CHECKING:
     from sysid.identifiers import Model
     from sysid.robot import Robot
 
-__all__ = ["run_measured", "joint_rmse", "parameter_table", "link_masses", "fit_facts", "limits_eigenvalues", "measured_summary_table",
+__all__ = ["run_measured", "joint_rmse", "parameter_table", "link_masses", "fit_facts", "limits_eigenvalues",
+           "measured_summary_table",
            "NOMINAL_LABEL", "MEASURED_TABLES", "NOT_CHECKABLE", "JOINT_RMSE_COLUMNS", "PARAMETER_COLUMNS"]
 
 #: label of the URDF's nominal model, scored as a baseline row.
@@ -139,9 +140,11 @@ def parameter_table(model: Model, robot: Robot) -> pd.DataFrame:
 
 
 def link_masses(model: Model, robot: Robot) -> pd.DataFrame:
-    """``model, body, mass, urdf_mass, ratio`` [kg] per body (named by the joint that moves it) for a consistent fit (a model whose
-    ``method`` is ``"consistent"`` with standard parameters ``inertial``); empty for other models, whose full
-    parameter vector is one realization of the base parameters, not a set of bodies.
+    """``model, body, mass, urdf_mass, ratio`` [kg] per body (named by the joint that moves it).
+
+    For a consistent fit (a model whose ``method`` is ``"consistent"`` with standard parameters ``inertial``);
+    empty for other models, whose full parameter vector is one realization of the base parameters, not a set of
+    bodies.
     """
     inertial = getattr(model, "inertial", None)
     if getattr(model, "method", None) != "consistent" or inertial is None:
@@ -153,9 +156,10 @@ def link_masses(model: Model, robot: Robot) -> pd.DataFrame:
 
 
 def fit_facts(model: Model) -> pd.DataFrame:
-    """One row ``model, condition_number, rank, verified, status`` from the model's ``info`` (linear fits: the
-    condition number of the base regressor, its rank and, for the consistent fit, whether every pseudo-inertia
-    was verified positive definite); NaN / None where the model has no such fact.
+    """One row ``model, condition_number, rank, verified, status`` from the model's ``info``.
+
+    Linear fits: the condition number of the base regressor, its rank and, for the consistent fit, whether every
+    pseudo-inertia was verified positive definite. NaN / None where the model has no such fact.
     """
     info = getattr(model, "info", None) or {}
     return pd.DataFrame([{"model": model.name, "condition_number": float(info.get("condition_number", np.nan)),

@@ -133,8 +133,10 @@ def rollouts(model: Model, dataset: Dataset, robot: Robot, threshold: float = DE
 
 
 def with_reference_time(summary: pd.DataFrame, reference: str) -> pd.DataFrame:
-    """``summary`` with a ``reference_time_to_threshold`` column: the ``reference`` model's own time to threshold
-    on the same trajectory (NaN where the reference was not rolled out).
+    """``summary`` with a ``reference_time_to_threshold`` column.
+
+    The column is the ``reference`` model's own time to threshold on the same trajectory (NaN where the
+    reference was not rolled out).
 
     An open-loop-unstable arm leaves the threshold after a second or two even under its exact dynamics (the
     recorded inputs are held constant between samples); a model's time reads against that time, not against

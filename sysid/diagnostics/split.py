@@ -1,5 +1,7 @@
-"""The force split: the model's inertial ``Ĥ q̈``, Coriolis/centrifugal ``ĉ`` and gravity ``ĝ`` terms against
-the exact ``H q̈``, ``c`` and ``g`` of the robot, and the error of ``Ĥ`` itself.
+"""The force split: the model's inertial, Coriolis/centrifugal and gravity terms against the exact ones.
+
+The model's ``Ĥ q̈``, ``ĉ`` and ``ĝ`` against the exact ``H q̈``, ``c`` and ``g`` of the robot, and the error of
+``Ĥ`` itself.
 
 Per term ``x ∈ {H q̈, c, g}`` and joint ``j`` over the samples ``k``:
 ``MSE_j = mean_k (x̂_kj − x_kj)²`` [(N m)² or N²] and ``nMSE_j = MSE_j / mean_k x_kj²`` (NaN when the exact term is
@@ -28,12 +30,15 @@ __all__ = ["force_split_error", "mass_matrix_error", "split_terms", "SPLIT_TERMS
 SPLIT_TERMS = {"inertial": "H(q) qdd", "coriolis": "c(q, qd) = C(q, qd) qd", "gravity": "g(q)"}
 
 
-def split_terms(model: Model | Robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> dict[str, tuple[np.ndarray | None, str]]:
+def split_terms(model: Model | Robot, q: np.ndarray, qd: np.ndarray,
+                qdd: np.ndarray) -> dict[str, tuple[np.ndarray | None, str]]:
     """The model's three terms at the given states: ``{term: (array (N, nv) or None, status)}``.
 
     Args:
         model: a :class:`sysid.identifiers.Model` (or anything with ``mass_matrix``, ``coriolis``, ``gravity``).
-        q: ``(N, nq)``; qd, qdd: ``(N, nv)``.
+        q: ``(N, nq)`` positions.
+        qd: ``(N, nv)`` velocities.
+        qdd: ``(N, nv)`` accelerations.
     """
     H, sH = call(model.mass_matrix, q)
     inertial = None if H is None else np.einsum("nij,nj->ni", H, qdd)

@@ -34,11 +34,14 @@ TORQUE_COLUMNS = ["model", "split", "quantity", "joint", "mse", "nmse", "mse_sum
 
 
 def mse_sum(pred: np.ndarray | None, truth: np.ndarray) -> float:
-    """``mean_k sum_j (pred_kj - truth_kj)^2``: the squared error summed over the joints (or inputs) of each
-    sample, averaged over the ``N`` samples (the DeLaN paper's metric); NaN when ``pred`` is None.
+    """``mean_k sum_j (pred_kj - truth_kj)^2``: the squared error summed over joints, averaged over samples.
+
+    The squared error is summed over the joints (or inputs) of each sample and averaged over the ``N`` samples
+    (the DeLaN paper's metric); NaN when ``pred`` is None.
 
     Args:
-        pred, truth: ``(N, n)`` arrays (``pred`` may be None).
+        pred: ``(N, n)`` prediction (may be None).
+        truth: ``(N, n)`` reference values.
     """
     if pred is None:
         return float("nan")
