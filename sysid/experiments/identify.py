@@ -1,4 +1,6 @@
-"""``sysid identify``: data → every identifier → diagnostics against the exact model → report; and
+"""``sysid identify`` (data → identifiers → diagnostics → report) and ``sysid report``.
+
+``sysid identify``: data → every identifier → diagnostics against the exact model → report; and
 ``sysid report``: the diagnostics and report of a finished run again.
 
 What is written where, and how a run is written as one transaction, is :mod:`sysid.experiments.run_dir`'s.
@@ -38,10 +40,12 @@ class IdentifyResult:
 
 def default_split(dataset: Any, test_kinds: list[str] | None = None, seed: int = 0,
                   split: str | None = None) -> tuple[Any, Any]:
-    """``(train, test)``: the given kinds held out; else ``split`` (:meth:`sysid.Dataset.split_spec`:
-    ``tail:F``, ``traj:F`` or ``auto``), which measured data take by default (``auto``: the last 30 % of a single
-    recording, else 30 % of the trajectories); else the reacher's reference split
-    (:func:`sysid.data.characters.reference_split`); else a random 20 % of the trajectories.
+    """``(train, test)``: the given kinds held out, else ``split``, else a default split.
+
+    The given kinds held out; else ``split`` (:meth:`sysid.Dataset.split_spec`: ``tail:F``, ``traj:F`` or
+    ``auto``), which measured data take by default (``auto``: the last 30 % of a single recording, else 30 % of
+    the trajectories); else the reacher's reference split (:func:`sysid.data.characters.reference_split`); else a
+    random 20 % of the trajectories.
 
     Raises:
         DatasetError: a held-out kind is absent, or nothing would be left to train on.
@@ -86,6 +90,10 @@ def run_diagnostics(models: list[Any], test: Any, robot: Any, train: Any = None,
     of ``run_all`` that ``run_measured`` does not take (rollouts, thresholds) are then ignored.
 
     Args:
+        models: the fitted models to diagnose.
+        test: the evaluation :class:`sysid.data.Dataset`.
+        robot: the :class:`sysid.Robot` the models were fitted for.
+        train: optionally the training dataset (adds training rows to the torque table).
         options: keyword arguments of ``run_all`` or ``run_measured`` (e.g. a run config's ``"diagnostics"``).
 
     Raises:

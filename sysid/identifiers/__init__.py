@@ -22,7 +22,8 @@ from sysid.identifiers.registry import IDENTIFIERS, IdentifierEntry, identifier_
 
 __all__ = ["Identifier", "Model", "Prediction", "NotAvailable", "QUANTITIES", "load_model", "model_types",
            "register_model", "Exact", "ExactModel", "DeLaN", "DeLaNModel", "FeedForward", "FeedForwardModel",
-           "LinearRegression", "LinearModel", "GreyBox", "GreyModel", "IDENTIFIERS", "IdentifierEntry", "identifier_names", "make_identifier",
+           "LinearRegression", "LinearModel", "GreyBox", "GreyModel", "IDENTIFIERS", "IdentifierEntry",
+           "identifier_names", "make_identifier",
            "export_model", "ExportResult"]
 
 #: public classes imported on first access: name -> module under ``sysid.identifiers``.

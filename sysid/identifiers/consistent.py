@@ -143,6 +143,7 @@ class Bounds:
 
     @property
     def empty(self) -> bool:
+        """True when no bound is set (``mass``, ``total_mass`` and ``com`` all ``None``)."""
         return self.mass is None and self.total_mass is None and self.com is None
 
     def violations(self, theta: np.ndarray, names: list[str], rtol: float = 0.0) -> list[str]:
@@ -336,8 +337,9 @@ def solve_consistent(R: np.ndarray, z: np.ndarray, n_rows: int, nbodies: int, fr
 
 def realizability_margin(projection: np.ndarray, theta_base: np.ndarray, nbodies: int, cap: float = 1.0,
                          solver: str = "CLARABEL") -> float:
-    r"""How physically realizable base parameters are: ``max t`` s.t. some full ``x`` has ``P x = theta_b``
-    and ``J(x_i) >= t 1_4`` for every body (``t <= cap``).
+    r"""How physically realizable base parameters are: the largest pseudo-inertia margin ``t`` they allow.
+
+    ``max t`` s.t. some full ``x`` has ``P x = theta_b`` and ``J(x_i) >= t 1_4`` for every body (``t <= cap``).
 
     A negative margin means *no* physically consistent set of standard parameters reproduces these base
     parameters (so no choice of the unidentifiable parameters can make them physical), which is stronger
@@ -348,6 +350,7 @@ def realizability_margin(projection: np.ndarray, theta_base: np.ndarray, nbodies
         theta_base: ``(r,)``.
         nbodies: number of bodies (the first ``10 nbodies`` columns are inertial; friction is free).
         cap: upper bound on ``t`` [kg m^2] (the margin is unbounded when a body is unconstrained).
+        solver: the cvxpy solver's name (default ``"CLARABEL"``).
 
     Returns:
         The margin ``t`` [kg m^2].

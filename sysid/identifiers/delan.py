@@ -110,8 +110,10 @@ class _DeLaNModule(nn.Module):
 
     def add_drive(self, out: dict[str, torch.Tensor], qd: torch.Tensor, qdd: torch.Tensor | None,
                   tau_in: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
-        """The network's Euler-Lagrange terms ``out`` (of ``net(q, qd, qdd, tau_in, power)``) with the drive part
-        added, in place (nothing to add without one; see :mod:`sysid.identifiers.drive_net`):
+        """The network's Euler-Lagrange terms ``out`` with the drive part added, in place.
+
+        ``out`` is the result of ``net(q, qd, qdd, tau_in, power)``; nothing is added without a drive part (see
+        :mod:`sysid.identifiers.drive_net`):
 
         * ``tau += tau_d(qd, qdd)`` (friction, offsets, rotor inertia ``H_r qdd``);
         * ``power += qd^T tau_d`` (the rotor's kinetic energy rate, the offsets' and the dissipated power);
@@ -149,13 +151,15 @@ class _DeLaNModule(nn.Module):
 
 @register_model
 class DeLaNModel(TorchModel):
-    """A trained DeLaN: ``tau``, ``H``, analytic ``dH/dt``, ``c``, ``g``, forward dynamics (and energy with
+    """A trained DeLaN.
+
+    It provides ``tau``, ``H``, analytic ``dH/dt``, ``c``, ``g``, forward dynamics (and energy with
     ``potential=True``).
 
-    With a drive part (:attr:`drive` not ``None``) the conventions are :class:`~sysid.identifiers.linear.LinearModel`'s:
-    ``mass_matrix`` is ``L L^T + H_r`` (the rotor inertia included), ``coriolis`` and ``gravity`` are the
-    network's alone, ``tau`` and the forward dynamics include friction and offsets (:meth:`drive_torque`), and
-    ``energy`` the rotor's kinetic energy.
+    With a drive part (:attr:`drive` not ``None``) the conventions are
+    :class:`~sysid.identifiers.linear.LinearModel`'s: ``mass_matrix`` is ``L L^T + H_r`` (the rotor inertia included),
+    ``coriolis`` and ``gravity`` are the network's alone, ``tau`` and the forward dynamics include friction and offsets
+    (:meth:`drive_torque`), and ``energy`` the rotor's kinetic energy.
 
     Attributes:
         drive: the :class:`~sysid.robot.regression.DriveModel` of the drive part, or ``None``.
@@ -171,6 +175,7 @@ class DeLaNModel(TorchModel):
             self.provides = frozenset(self.provides - {"energy"})
 
     def build_module(self) -> _DeLaNModule:
+        """The untrained DeLaN network (and drive part) for :attr:`robot` and :attr:`config`."""
         return _build_module(self.robot, self.config)
 
     @torch.no_grad()
@@ -235,8 +240,9 @@ class DeLaNModel(TorchModel):
         return self._eval(lambda q: (self.module.net.lower(q, need_grad=False)["g"],), *self.states(q))[0]
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """``qdd = (H + H_r)^-1 (B u - tau_f(qd) - c - g)`` ``(N, nv)`` for actuator inputs ``u`` ``(N, nu)``
-        (``H_r``, ``tau_f``: the drive part's rotor inertia, friction and offsets; zero without one).
+        """``qdd = (H + H_r)^-1 (B u - tau_f(qd) - c - g)`` ``(N, nv)`` for actuator inputs ``u`` ``(N, nu)``.
+
+        ``H_r``, ``tau_f``: the drive part's rotor inertia, friction and offsets; zero without one.
         """
         m = self.module
 
@@ -263,8 +269,10 @@ def _fully_actuated(robot: Robot) -> bool:
 
 
 def resolve_config(robot: Robot, cfg: Mapping[str, Any]) -> dict[str, Any]:
-    """``cfg`` over :data:`DELAN_DEFAULTS`, with the robot-dependent default filled in: ``potential=None``
-    becomes ``True`` for the ``principled`` mode on an underactuated robot, else ``False`` (see :class:`DeLaN`).
+    """``cfg`` over :data:`DELAN_DEFAULTS`, with the robot-dependent default filled in.
+
+    ``potential=None`` becomes ``True`` for the ``principled`` mode on an underactuated robot, else ``False`` (see
+    :class:`DeLaN`).
     """
     cfg = {**DELAN_DEFAULTS, **cfg}
     if cfg.get("potential") is None:
@@ -337,9 +345,10 @@ def _mse(pred: torch.Tensor, target: torch.Tensor | None, scale) -> torch.Tensor
 
 
 def _loss_fn(w_inv: float, w_fwd: float, w_en: float, w_pas: float = 0.0, passive_scale: float = 1.0):
-    """The training loss of a :class:`_DeLaNModule`: ``w_inv * inverse + w_fwd * forward + w_en * energy
-    + w_pas * passive`` (``passive``: the mean square of ``N^T tau_hat / passive_scale``, ``N`` a basis of
-    ``null(B^T)``, whose true value is ``N^T B u = 0``).
+    """The training loss of a :class:`_DeLaNModule`.
+
+    ``w_inv * inverse + w_fwd * forward + w_en * energy + w_pas * passive`` (``passive``: the mean square of
+    ``N^T tau_hat / passive_scale``, ``N`` a basis of ``null(B^T)``, whose true value is ``N^T B u = 0``).
     """
     if not (w_inv or w_fwd or w_en):   # the passive loss alone never sees a measured input
         raise ModelError("every DeLaN loss weight on the measurements (w_inverse, w_forward, w_energy) is "
@@ -440,8 +449,10 @@ class DeLaN(TorchIdentifier):
         self.drive_model()                   # an explicit drive that cannot be built fails now, in one line
 
     def resolve_config(self) -> dict[str, Any]:
-        """The options (see :meth:`TorchIdentifier.resolve_config`) with the robot-dependent ``potential`` and
-        the drive model resolved on the dataset being fitted (``drive_model``; none before a fit).
+        """The options (see :meth:`TorchIdentifier.resolve_config`) with ``potential`` and the drive resolved.
+
+        The robot-dependent ``potential`` and the drive model are resolved on the dataset being fitted
+        (``drive_model``; none before a fit).
         """
         cfg = resolve_config(self.robot, super().resolve_config())
         cfg["drive_model"] = self.drive_model(self._dataset).to_dict()
@@ -468,11 +479,13 @@ class DeLaN(TorchIdentifier):
             self._dataset = None
 
     def loss_fields(self, model: DeLaNModel) -> tuple[str, ...]:
+        """The dataset fields the loss reads: ``q, qd, qdd``, plus ``tau`` and/or ``u`` as its weights and mode need."""
         return _needed(model.module, _weights(model.module.mode, model.config))
 
     def prepare(self, model: DeLaNModel, train_set: Dataset, data: Mapping[str, torch.Tensor]) -> None:
-        """Position normalization of the net's input, and (``normalize``) the loss scales: the training
-        targets' standard deviations, all saved with the weights.
+        """Position normalization of the net's input, and (``normalize``) the loss scales.
+
+        The loss scales are the training targets' standard deviations; all are saved with the weights.
         """
         module, net = model.module, model.module.net
         q = train_set.q
@@ -490,5 +503,6 @@ class DeLaN(TorchIdentifier):
             module.drive.set_scales(train_set.qd, train_set.qdd, _std(train_set.tau))
 
     def loss(self, model: DeLaNModel) -> LossFn:
+        """The weighted DeLaN loss (inverse, forward, energy, passive) of ``model.module`` (see :func:`_loss_fn`)."""
         return _loss_fn(*_weights(model.module.mode, model.config),
                         passive_scale=float(model.config["passive_scale"]))

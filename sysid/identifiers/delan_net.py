@@ -132,8 +132,9 @@ class LagrangianNet(nn.Module):
 
     # ------------------------------------------------------------------ pieces
     def inputs(self, q: torch.Tensor) -> torch.Tensor:
-        """Input features ``x = phi(q)`` ``(N, d)``: ``(cos q_i | (q_i - mean_i) / std_i, then sin q_i)``, the
-        cosine for an angle fed as (cos, sin), the standardized coordinate otherwise; the sines of the angles
+        """Input features ``x = phi(q)`` ``(N, d)``: ``(cos q_i | (q_i - mean_i) / std_i, then sin q_i)``.
+
+        The cosine for an angle fed as (cos, sin), the standardized coordinate otherwise; the sines of the angles
         follow.
         """
         rev = self.revolute
@@ -155,8 +156,9 @@ class LagrangianNet(nn.Module):
         return stack_rows(*self.features(q))
 
     def trunk(self, q: torch.Tensor) -> torch.Tensor:
-        """Last hidden layer ``h`` ``(N, w)``, without its Jacobian (which only the training path's
-        :func:`~sysid.identifiers.jacobian_mlp.mlp_forward` carries).
+        """Last hidden layer ``h`` ``(N, w)``, without its Jacobian.
+
+        Only the training path's :func:`~sysid.identifiers.jacobian_mlp.mlp_forward` carries the Jacobian.
         """
         h = self.inputs(q)
         for lin in self.layers:
@@ -164,9 +166,11 @@ class LagrangianNet(nn.Module):
         return h
 
     def lower(self, q: torch.Tensor, need_grad: bool = True) -> dict[str, torch.Tensor]:
-        """``L`` ``(N, n, n)``, ``g`` ``(N, n)``; with ``need_grad`` (always with ``potential``) ``dL``
-        ``(n, N, n, n)`` (``dL[k] = dL/dq_k``); with ``potential`` ``V`` ``(N,)``. With ``dL`` these are views
-        of the component-major terms (not copies; do not modify them in place).
+        """``L`` ``(N, n, n)`` and ``g`` ``(N, n)``, with ``dL`` and ``V`` when asked.
+
+        With ``need_grad`` (always with ``potential``) ``dL`` ``(n, N, n, n)`` (``dL[k] = dL/dq_k``); with ``potential``
+        ``V`` ``(N,)``. With ``dL`` these are views of the component-major terms (not copies; do not modify them in
+        place).
 
         ``L_ii = softplus(z_ii) + offset``, ``L_ij = z_ij`` for ``i > j``, ``0`` above the diagonal, from the
         head's outputs ``z``; ``g`` from its own outputs, or ``g = dV/dq`` with ``potential``.
@@ -180,8 +184,9 @@ class LagrangianNet(nn.Module):
 
     def _dynamics(self, q: torch.Tensor, v: torch.Tensor | None = None, w: torch.Tensor | None = None,
                   need_cg: bool = False):
-        """The network and the Euler-Lagrange terms at ``q`` ``(N, n)`` and component-major ``v``, ``w``
-        ``(n, N)``, as one autograd node (:class:`_Lagrangian`): the sample-major dict of :meth:`lower`, and
+        """The network and the Euler-Lagrange terms at ``q`` ``(N, n)`` and component-major ``v``, ``w`` ``(n, N)``.
+
+        They are computed as one autograd node (:class:`_Lagrangian`): the sample-major dict of :meth:`lower`, and
         ``a``, ``cg``, ``tau`` ``(n, N)`` (``None`` if not asked).
         """
         L, dL, g, a, cg, tau, V = _Lagrangian.apply(
@@ -239,9 +244,11 @@ class LagrangianNet(nn.Module):
 
 
 class _Lagrangian(torch.autograd.Function):
-    """The network with its Jacobian (:func:`~sysid.identifiers.jacobian_mlp.mlp_forward`) and the
-    Euler-Lagrange terms (:func:`~sysid.identifiers.euler_lagrange.el_forward`) as one autograd node, whose
-    backward runs their hand-written reverse passes.
+    """The network with its Jacobian and the Euler-Lagrange terms as one autograd node.
+
+    The network's :func:`~sysid.identifiers.jacobian_mlp.mlp_forward` and the Euler-Lagrange terms'
+    :func:`~sysid.identifiers.euler_lagrange.el_forward`; the node's backward runs their hand-written reverse
+    passes.
 
     ``apply(S0, N, v, w, diag, lower, offset, potential, need_cg, activation, *params)`` returns
     ``(L, dL, g, a, cg, tau, V)`` as :func:`el_forward` does. Gradients flow to ``S0`` and the parameters

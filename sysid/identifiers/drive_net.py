@@ -85,8 +85,9 @@ class DriveTerms(nn.Module):
 
     # ------------------------------------------------------------------ coefficients
     def coefficient(self, term: str) -> torch.Tensor:
-        """The physical coefficients of ``term`` (``fv``, ``fc``, ``off``, ``Ia``): ``s softplus(phi)``, or
-        ``s phi`` for the offsets.
+        """The physical coefficients of ``term`` (``fv``, ``fc``, ``off``, ``Ia``).
+
+        ``s softplus(phi)``, or ``s phi`` for the offsets.
         """
         phi, scale = getattr(self, f"phi_{term}"), getattr(self, f"scale_{term}")
         return scale * (phi if term == "off" else F.softplus(phi))
@@ -129,11 +130,13 @@ class DriveTerms(nn.Module):
     # ------------------------------------------------------------------ scales
     @torch.no_grad()
     def set_scales(self, qd: np.ndarray, qdd: np.ndarray, tau_scale: np.ndarray) -> None:
-        """Scale each coefficient so that a unit raw value moves the torque by about its standard deviation:
+        """Scale each coefficient so that a unit raw value moves the torque by about its standard deviation.
+
         ``s_k = 1 / rms_n,j(D_jk(qd_n, qdd_n) / tau_scale_j)`` of its column ``D_k`` (``1`` for an unexcited one).
 
         Args:
-            qd, qdd: ``(N, nv)`` training velocities and accelerations.
+            qd: ``(N, nv)`` training velocities.
+            qdd: ``(N, nv)`` training accelerations.
             tau_scale: ``(nv,)`` the torques' standard deviations per joint.
         """
         D = self.drive.columns(qd, qdd) / np.asarray(tau_scale, dtype=float)[:, None]     # (N, nv, k)

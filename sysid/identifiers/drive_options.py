@@ -111,8 +111,9 @@ def record_transmission(meta: Mapping[str, Any], robot: Robot) -> np.ndarray | N
 
 
 def resolve_transmission(robot: Robot, cfg: Mapping[str, Any], dataset: Dataset | None = None) -> np.ndarray | None:
-    """The transmission ``R`` ``(nm, nv)`` of the ``drive`` option (``None``: none, ``R = 1``); ``"auto"`` reads
-    ``dataset.meta["drive"]`` (the importer's record) when it is motor side.
+    """The transmission ``R`` ``(nm, nv)`` of the ``drive`` option (``None``: none, ``R = 1``).
+
+    ``"auto"`` reads ``dataset.meta["drive"]`` (the importer's record) when it is motor side.
     """
     drive = cfg["drive"]
     if isinstance(drive, list):
@@ -124,8 +125,9 @@ def resolve_transmission(robot: Robot, cfg: Mapping[str, Any], dataset: Dataset 
 
 
 def resolve_drive(robot: Robot, cfg: Mapping[str, Any], dataset: Dataset | None = None) -> DriveModel:
-    """The :class:`~sysid.robot.regression.DriveModel` of the (checked) drive options ``cfg`` on ``dataset``:
-    the options left at ``None`` by the data (module docstring; no dataset: simulated, no drive terms).
+    """The :class:`~sysid.robot.regression.DriveModel` of the (checked) drive options ``cfg`` on ``dataset``.
+
+    The options left at ``None`` by the data (module docstring; no dataset: simulated, no drive terms).
     """
     measured = dataset is not None and dataset.meta.get("source") == "measured"
     R = resolve_transmission(robot, cfg, dataset)

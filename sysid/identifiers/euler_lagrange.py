@@ -42,8 +42,10 @@ __all__ = ["cholesky_rows", "el_forward", "el_backward"]
 
 
 def cholesky_rows(z: torch.Tensor, diag: torch.Tensor, lower: torch.Tensor, offset: float) -> torch.Tensor:
-    """``L`` row-major ``(n^2, N)`` from head outputs ``z`` ``(n^2, N)``: ``softplus(z) + offset`` on the
-    diagonal (``diag``: ``(n^2, 1)`` bool), ``z`` below (``lower``: ``(n^2, 1)`` 0/1), ``0`` above.
+    """``L`` row-major ``(n^2, N)`` from head outputs ``z`` ``(n^2, N)``.
+
+    ``softplus(z) + offset`` on the diagonal (``diag``: ``(n^2, 1)`` bool), ``z`` below (``lower``: ``(n^2, 1)`` 0/1),
+    ``0`` above.
     """
     return torch.where(diag, F.softplus(z) + offset, z * lower)
 
@@ -89,8 +91,9 @@ def el_forward(Y: torch.Tensor, v: torch.Tensor | None, w: torch.Tensor | None, 
 
 def el_backward(grads: Sequence[torch.Tensor | None], saved: Sequence[torch.Tensor | None],
                 potential: bool) -> torch.Tensor:
-    """The reverse pass of :func:`el_forward`: ``dl/dY`` from the gradients of ``(L, dL, g, a, cg, tau, V)``
-    (``None`` where an output is unused; ``qd`` and ``qdd`` are data and get none).
+    """The reverse pass of :func:`el_forward`: ``dl/dY`` from the gradients of ``(L, dL, g, a, cg, tau, V)``.
+
+    ``None`` where an output is unused; ``qd`` and ``qdd`` are data and get none.
     """
     g_L, g_dL, g_g, g_a, K, G, g_V = grads
     Y, v, w, scale, L, dL, Ldot, a, va, Ldtv, r = saved

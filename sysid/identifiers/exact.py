@@ -32,27 +32,34 @@ class ExactModel(Model):
                           "energy"})
 
     def predict(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> Prediction:
+        """The robot's ``tau = rnea(q, qd, qdd)`` ``(N, nv)`` and ``u = (B^T B)^-1 B^T tau`` ``(N, nu)`` [N m or N]."""
         tau = self.robot.inverse_dynamics(q, qd, qdd)
         B = self.robot.actuation
         u = np.linalg.lstsq(B, tau.T, rcond=None)[0].T  # (B^T B)^-1 B^T tau
         return Prediction(u=u, tau=tau)
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """``(N, nv, nv)`` the robot's inertia matrix ``H(q)``."""
         return self.robot.mass_matrix(q)
 
     def coriolis(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """``(N, nv)`` the robot's Coriolis and centrifugal forces ``c(q, qd)`` [N m or N]."""
         return self.robot.coriolis(q, qd)
 
     def coriolis_matrix(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """``(N, nv, nv)`` Pinocchio's Coriolis matrix ``C(q, qd)`` of the robot (``c = C qd``)."""
         return self.robot.coriolis_matrix(q, qd)
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
+        """``(N, nv)`` the robot's gravity torque ``g(q)`` [N m or N]."""
         return self.robot.gravity(q)
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """``(N, nv)`` accelerations ``aba(q, qd, B u)`` under actuator inputs ``u`` ``(N, nu)``."""
         return self.robot.forward_dynamics(q, qd, np.asarray(u) @ self.robot.actuation.T)
 
     def energy(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """``(N,)`` the robot's total energy ``T(q, qd) + V(q)`` [J]."""
         return self.robot.kinetic_energy(q, qd) + self.robot.potential_energy(q)
 
     def _save(self, directory: Path) -> None:
@@ -69,5 +76,6 @@ class Exact(Identifier):
     name = "exact"
 
     def fit(self, dataset: Dataset, progress: bool = False) -> ExactModel:
+        """The exact model of :attr:`robot` (nothing is fitted; ``dataset`` is only checked against the robot)."""
         dataset.check_robot(self.robot)
         return ExactModel(self.robot, {"label": "exact", **self.config})

@@ -10,10 +10,10 @@ r"""The identified model out: a URDF, a sidecar for what URDF cannot say, and a 
 tensor; the composite of the links it carries rigidly) and ``<dynamics damping="fv" friction="fc">`` from the
 per-joint viscous (``<joint>.fv``) and Coulomb (``<joint>.fc``) columns, and from the motor-side friction of a
 motor that turns one joint only (``r^2 fv`` and ``|r| fc`` on that joint, ``r`` its ratio; a coupled motor's
-friction stays in the sidecar). A friction term the model does not have is written as ``0``, so that the URDF states the identified model and not the source URDF's guesses. The
-URDF's Coulomb friction is a plain ``fc sign(qd)``: when the fit used ``tanh(qd / eps)``, ``eps`` is in the
-sidecar. The text is read back by Pinocchio before anything is written, and its bodies must equal the
-model's to ``1e-9`` (relative).
+friction stays in the sidecar). A friction term the model does not have is written as ``0``, so that the URDF states the
+identified model and not the source URDF's guesses. The URDF's Coulomb friction is a plain ``fc sign(qd)``: when the fit
+used ``tanh(qd / eps)``, ``eps`` is in the sidecar. The text is read back by Pinocchio before anything is written, and
+its bodies must equal the model's to ``1e-9`` (relative).
 
 **Which models.** The physically consistent fit (``lr-consistent``) has a physically valid body per joint.
 OLS and ridge store *one realization* of their base parameters (``theta_1 = theta_b``, zeros for the dependent

@@ -78,12 +78,14 @@ class FeedForwardModel(TorchModel):
             self.provides = frozenset()
 
     def build_module(self) -> _MLP:
+        """The untrained MLP ``(q, qd, qdd) -> u`` for :attr:`robot` and :attr:`config`."""
         r, cfg = self.robot, self.config
         flags = r.revolute if cfg["angle_features"] and r.nq == r.nv else [False] * r.nq
         return _MLP(flags, r.nv, r.nu, [int(h) for h in cfg["hidden"]], cfg["activation"])
 
     @torch.no_grad()
     def predict(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> Prediction:
+        """The net's ``u`` ``(N, nu)``, and ``tau = B u`` ``(N, nv)`` on a fully actuated robot (else ``None``)."""
         u = self.module(*self.states(q, qd, qdd)).to("cpu", torch.float64).numpy()
         return Prediction(u=u, tau=u @ self.robot.actuation.T if self.fully_actuated else None)
 
@@ -107,8 +109,9 @@ class FeedForward(TorchIdentifier):
     model_cls = FeedForwardModel
 
     def prepare(self, model: FeedForwardModel, train_set: Dataset, data: Mapping[str, torch.Tensor]) -> None:
-        """Standardization of the net's input ``x`` and output ``u`` by the training data's mean and standard
-        deviation (in the model's dtype; saved with the weights).
+        """Standardization of the net's input ``x`` and output ``u`` by the training data's mean and std.
+
+        The mean and standard deviation are in the model's dtype and saved with the weights.
         """
         m = model.module
         with torch.no_grad():
@@ -121,4 +124,5 @@ class FeedForward(TorchIdentifier):
             m.u_std.copy_(torch.where(su > 1e-8, su, torch.ones_like(su)))
 
     def loss(self, model: FeedForwardModel) -> LossFn:
+        """The training loss ``mean(((u_hat - u) / u_std)^2)``: the inverse-model error over the training std."""
         return _loss

@@ -32,9 +32,9 @@ Adam's ``weight_decay`` (default 0) can add a ridge on the weights.
 squared error of ``e_j - alpha_j r_j`` is taken (least squares, clipped), and kept only if it lowers that
 joint's held-out MSE by at least the fraction ``gate_gain`` (default :data:`GATE_GAIN` = 5 %: the held-out part
 of a measured log is a short slice of a correlated time series, on which gains of a few percent are within its
-noise); otherwise ``alpha_j = 0``. A joint whose residual RMS is below :data:`NEGLIGIBLE` of its target's RMS gets ``alpha_j = 0``
-without a test (the consistent solve's own accuracy leaves residuals of about ``1e-8`` of the torque on exact
-data, which a net can learn, but which are no model error), and with every joint so, nothing is trained. So on
+noise); otherwise ``alpha_j = 0``. A joint whose residual RMS is below :data:`NEGLIGIBLE` of its target's RMS gets
+``alpha_j = 0`` without a test (the consistent solve's own accuracy leaves residuals of about ``1e-8`` of the torque on
+exact data, which a net can learn, but which are no model error), and with every joint so, nothing is trained. So on
 data the rigid-body model explains the prediction *equals* ``lr-consistent``'s (bit for bit: the residual is not
 evaluated when every ``alpha_j`` is zero), and no joint gets a residual that did not help on held-out data.
 
@@ -130,6 +130,7 @@ class GreyModel(TorchModel):
         self.provides = linear.provides
 
     def build_module(self) -> _Residual:
+        """The untrained gated residual net ``(q, qd, qdd) -> r`` ``(N, nv)`` for :attr:`robot` and :attr:`config`."""
         r, cfg = self.robot, self.config
         if cfg["activation"] not in ("relu", "tanh", "softplus", "elu"):
             raise ModelError(f"unknown grey activation {cfg['activation']!r}; choose relu, tanh, softplus or elu")
@@ -138,6 +139,7 @@ class GreyModel(TorchModel):
 
     @property
     def gate(self) -> np.ndarray:
+        """``(nv,)`` the residual's scale ``alpha_j`` per joint (zero: that joint is the linear model's)."""
         return self.module.gate.to("cpu", torch.float64).numpy().copy()
 
     # ------------------------------------------------------------------ predictions
@@ -264,6 +266,7 @@ class GreyBox(TorchIdentifier):
         self._linear = LinearRegression(robot, method="consistent", **{k: cfg[k] for k in _LINEAR_KEYS})
 
     def loss(self, model: GreyModel):
+        """The residual's loss ``mean(((r - e) / s)^2) + residual_weight * mean((r / s)^2)`` (ungated net)."""
         return _residual_loss(float(model.config["residual_weight"]))
 
     def fit(self, dataset: Dataset, progress: bool = False) -> GreyModel:
@@ -320,8 +323,9 @@ class GreyBox(TorchIdentifier):
 
     @staticmethod
     def _standardize(model: GreyModel, data: Mapping[str, torch.Tensor]) -> None:
-        """Input standardization by the fit part's mean and std; output scale ``s_j`` = the residual's std
-        (mean zero: the residual is a correction around the linear model).
+        """Input standardization by the fit part's mean and std; output scale ``s_j`` = the residual's std.
+
+        The output mean is zero: the residual is a correction around the linear model.
         """
         m = model.module.mlp
         with torch.no_grad():
@@ -335,8 +339,9 @@ class GreyBox(TorchIdentifier):
 
 
 def _gate(e: np.ndarray, r: np.ndarray, gain: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per joint ``alpha = clip(<e, r> / <r, r>, 0, 1)`` on the held-out part, zeroed unless
-    ``MSE(e - alpha r) <= (1 - gain) MSE(e)``; returns ``(alpha, MSE without, MSE with)``.
+    """Per joint ``alpha = clip(<e, r> / <r, r>, 0, 1)`` on the held-out part, and the MSEs without and with it.
+
+    ``alpha`` is zeroed unless ``MSE(e - alpha r) <= (1 - gain) MSE(e)``; returns ``(alpha, MSE without, MSE with)``.
     """
     rr = (r * r).sum(0)
     alpha = np.clip(np.divide((e * r).sum(0), rr, out=np.zeros_like(rr), where=rr > 0), 0.0, 1.0)

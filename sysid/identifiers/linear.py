@@ -147,8 +147,10 @@ class LinearModel(Model):
 
     # ------------------------------------------------------------------ predictions
     def drive_torque(self, qd: np.ndarray, qdd: np.ndarray | None = None) -> np.ndarray:
-        """``(N, nv)`` drive forces ``D(qd, qdd) phi`` [N m or N]: friction and offsets, plus the rotor inertia's
-        ``R^T diag(Ia) R qdd`` when ``qdd`` is given (zero without drive columns).
+        """``(N, nv)`` drive forces ``D(qd, qdd) phi`` [N m or N].
+
+        Friction and offsets, plus the rotor inertia's ``R^T diag(Ia) R qdd`` when ``qdd`` is given (zero without drive
+        columns).
         """
         qd = self.robot.check_velocities(qd)
         qdd = np.zeros(qd.shape) if qdd is None else np.asarray(qdd, dtype=float)
@@ -168,8 +170,9 @@ class LinearModel(Model):
         return self.mass_matrix(q) - self._rotor
 
     def identifiability(self):
-        """The base parameters as a :class:`pandas.DataFrame`: ``name``, ``value``, ``sigma``, ``percent_sigma``
-        (see :func:`sysid.robot.regression.parameter_uncertainty`).
+        """The base parameters as a :class:`pandas.DataFrame`: ``name``, ``value``, ``sigma``, ``percent_sigma``.
+
+        See :func:`sysid.robot.regression.parameter_uncertainty`.
         """
         import pandas as pd
 
@@ -181,6 +184,7 @@ class LinearModel(Model):
                              "percent_sigma": np.asarray(pct, dtype=float)})
 
     def predict(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> Prediction:
+        """``tau = Y_b(q, qd, qdd) theta_b`` ``(N, nv)`` (drive forces included) and ``u = B^+ tau`` ``(N, nu)``."""
         if self._robot_hat is not None:
             tau = self._robot_hat.inverse_dynamics(q, qd, qdd) + self.drive_torque(qd, qdd)
         else:
@@ -200,6 +204,7 @@ class LinearModel(Model):
         return self.robot.regressor(q, qd, qdd) @ self.inertial
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
+        """``(N, nv)`` gravity torque ``g(q)`` of the identified bodies [N m or N]."""
         self._need("gravity", "gravity term")
         if self._robot_hat is not None:
             return self._robot_hat.gravity(q)
@@ -207,6 +212,7 @@ class LinearModel(Model):
         return self._inertial_torque(q, z, z)
 
     def coriolis(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """``(N, nv)`` Coriolis and centrifugal forces ``c(q, qd)`` of the identified bodies [N m or N]."""
         self._need("coriolis", "Coriolis term")
         if self._robot_hat is not None:
             return self._robot_hat.coriolis(q, qd)
@@ -261,6 +267,7 @@ class LinearModel(Model):
                 None if c is None else c.reshape(lead + (nv,)))
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """``(N, nv)`` ``qdd = (H + R^T diag(Ia) R)^-1 (B u - tau_f(qd) - c - g)`` for inputs ``u`` ``(N, nu)``."""
         self._need("forward_dynamics", "forward model")
         tau = np.asarray(u, dtype=float) @ self.robot.actuation.T - self.friction_torque(qd)
         if self._robot_hat is not None and not self._rotor.any():
@@ -276,6 +283,7 @@ class LinearModel(Model):
             raise ModelError(f"model {self.name!r}: identified mass matrix is singular") from None
 
     def energy(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """``(N,)`` total energy ``T + V`` of the identified bodies plus the rotors' kinetic energy [J]."""
         self._need("energy", "energy")
         if self._robot_hat is not None:
             rigid = self._robot_hat.kinetic_energy(q, qd) + self._robot_hat.potential_energy(q)
@@ -431,7 +439,8 @@ class LinearRegression(Identifier):
 
         ``drive="auto"``: from ``dataset.meta["drive"]`` (the importer's :meth:`~sysid.data.logs.Drive.to_meta`)
         when it is motor side: ``theta = R_drive S (q + offsets)``, so ``R = R_drive S`` on the drive's joints
-        (the robot's other joints keep ``R = 1`` rows); see :func:`sysid.identifiers.drive_options.resolve_transmission`.
+        (the robot's other joints keep ``R = 1`` rows); see
+        :func:`sysid.identifiers.drive_options.resolve_transmission`.
 
         Raises:
             ModelError: the dataset's drive names joints the robot does not have, or is malformed.

@@ -170,8 +170,9 @@ class TorchIdentifier(Identifier):
             raise ModelError(f"validation must be a fraction in [0, 1), got {fraction!r}")
 
     def resolve_config(self) -> dict[str, Any]:
-        """The options the model is fitted with: :attr:`defaults` with the caller's over them, ``hidden`` as
-        ints and ``label`` defaulting to :attr:`name`.
+        """The options the model is fitted with.
+
+        :attr:`defaults` with the caller's over them, ``hidden`` as ints and ``label`` defaulting to :attr:`name`.
         """
         cfg = {**self.defaults, **self.config}
         if "hidden" in cfg:
