@@ -1,5 +1,6 @@
-"""DeLaN's drive part: signed friction, offsets and rotor inertia learned jointly with the network, the forward
-model and the power balance that account for them, the measured-data defaults, save/load and bad input.
+"""DeLaN's drive part: signed friction, offsets and rotor inertia learned jointly with the network.
+
+Also the forward model and the power balance that account for them, the measured-data defaults, save/load and bad input.
 """
 
 from __future__ import annotations

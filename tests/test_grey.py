@@ -1,5 +1,7 @@
-"""The grey-box identifier: lr-consistent exactly where the rigid body explains the data (the validation gate),
-better where it does not (an unmodelled smooth torque), the consistent model's structure, save/load, bad input.
+"""The grey-box identifier: lr-consistent where the rigid body explains the data, better where it does not.
+
+Exactly lr-consistent where the rigid body explains the data (the validation gate), better where it does not (an
+unmodelled smooth torque), the consistent model's structure, save/load, bad input.
 """
 
 from __future__ import annotations

@@ -1,5 +1,7 @@
-"""The Stäubli TX40's real log (../shared/data/real/staubli_tx40): motor-side positions and currents at 5 kHz,
-no time column, a coupled wrist. Imported with robots/drives/tx40.toml, then identified.
+"""The Stäubli TX40's real log (../shared/data/real/staubli_tx40), imported and identified.
+
+Motor-side positions and currents at 5 kHz, no time column, a coupled wrist. Imported with
+robots/drives/tx40.toml, then identified.
 """
 
 from __future__ import annotations
@@ -97,4 +99,5 @@ def test_cli_import_then_identify(tx40, tx40_dir, tmp_path):
     model = load_model(run / "models" / "lr")
     _, test = ds.split_spec()
     rel = rel_rmse(model.predict(test.q, test.qd, test.qdd).tau, test)
-    assert np.all(rel[:4] < 0.5 * np.asarray(README_NOMINAL[:4]))   # friction, offsets, rotor inertia: half the URDF's error
+    # friction, offsets, rotor inertia: half the URDF's error
+    assert np.all(rel[:4] < 0.5 * np.asarray(README_NOMINAL[:4]))

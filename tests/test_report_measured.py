@@ -1,6 +1,8 @@
-"""The report on measured data: the URDF's nominal model is a baseline row, the errors are against the measured
-torque, every physical check is asked of the identified models themselves, and what needs a true model is said;
-and the simulated report's rollout table shows the exact reference's own time to threshold.
+"""The report on measured data, and the simulated report's rollout reference.
+
+On measured data the URDF's nominal model is a baseline row, the errors are against the measured torque, every physical
+check is asked of the identified models themselves, and what needs a true model is said; and the simulated report's
+rollout table shows the exact reference's own time to threshold.
 """
 
 from __future__ import annotations
@@ -29,8 +31,9 @@ def as_measured(ds: Dataset) -> Dataset:
 
 @pytest.fixture(scope="module")
 def measured_case():
-    """A short reacher excitation saved as measured, its torque perturbed by friction the URDF does not have,
-    split first 70 % / last 30 %, fitted by lr and lr-consistent (the measured-data defaults: friction, offsets).
+    """A short reacher excitation saved as measured, its torque perturbed by friction the URDF does not have.
+
+    It is split first 70 % / last 30 %, fitted by lr and lr-consistent (the measured-data defaults: friction, offsets).
     """
     robot = sysid.load_robot("reacher")
     ds = generate_excitation(robot, count=1, duration=6.0, rate=100.0, seed=1)

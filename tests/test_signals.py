@@ -258,8 +258,9 @@ def test_process_signals_deterministic_and_info_complete():
 
 
 def test_auto_cutoff_is_not_set_by_one_ringing_joint_but_passes_every_band():
-    """Five joints move below 2 Hz, a sixth (a light wrist) carries a small 20 Hz ringing: the cutoff follows
-    the typical joint (3 x the median band edge) but stays at least 1.5 x the highest edge.
+    """Five joints move below 2 Hz, a sixth (a light wrist) carries a small 20 Hz ringing.
+
+    The cutoff follows the typical joint (3 x the median band edge) but stays at least 1.5 x the highest edge.
     """
     rate = 500.0
     t = np.arange(int(20 * rate)) / rate

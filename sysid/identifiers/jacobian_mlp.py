@@ -100,8 +100,8 @@ def _dot0(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 def mlp_forward(S0: torch.Tensor, N: int, activation: str, params: Sequence[torch.Tensor]):
     """``Y`` ``(m, n+1, N)`` of the MLP ``params`` from stacked rows ``S0`` ``((n+1) N, d)``, and the saved state.
 
-    The saved state is what its reverse pass needs. ``Y`` is output-major (each output's samples contiguous): ``Y[:,
-    0]`` is ``y^T``, ``Y[:, 1 + k]`` is ``(dy/dq_k)^T``; ``params`` is ``[W_1, b_1, ..., W_out, b_out]``
+    The saved state is what its reverse pass needs. ``Y`` is output-major (each output's samples contiguous):
+    ``Y[:, 0]`` is ``y^T``, ``Y[:, 1 + k]`` is ``(dy/dq_k)^T``; ``params`` is ``[W_1, b_1, ..., W_out, b_out]``
     (:func:`mlp_parameters`).
 
     Each hidden layer keeps its input ``S`` and ``sigma'`` (and, for :data:`CURVATURES` activations, its

@@ -16,4 +16,5 @@ from sysid.report.figures import (
 from sysid.report.html import REPORT_NAME, TABLES_DIR, build_report, figure_to_png, write_report
 
 __all__ = ["write_report", "build_report", "make_figures", "torque_figure", "split_figure",
-           "eigenvalue_figure", "energy_figure", "rollout_figure", "learning_curve_figure", "figure_to_png", "REPORT_NAME", "TABLES_DIR"]
+           "eigenvalue_figure", "energy_figure", "rollout_figure", "learning_curve_figure", "figure_to_png",
+           "REPORT_NAME", "TABLES_DIR"]

@@ -21,7 +21,9 @@ def learning_curve_figure(summary: pd.DataFrame, xlabel: str, title: str,
     Args:
         summary: :func:`sysid.experiments.sweep.summarize` rows with ``model``, ``level``, ``mean``, ``ci_low``
             and ``ci_high`` (a lower bound below ``mean / 1000`` is drawn at ``mean / 1000``).
-        xlabel, title, ylabel: the axes' texts.
+        xlabel: the x axis's label (the level swept).
+        title: the figure's title.
+        ylabel: the y axis's label.
     """
     fig, axes = new_figure(1, 1, width=6.0, height=3.6)
     ax = axes[0, 0]

@@ -26,8 +26,10 @@ _FLOOR = 1e-16  # log-scale floor for exactly-zero errors
 
 
 def plain_text(text: Any) -> str:
-    """``text`` as matplotlib draws it literally: ``$`` escaped (no mathtext, so a joint named ``$\\frac{$``
-    cannot crash the figure) and a leading ``_`` protected (a legend would hide such a label).
+    r"""``text`` as matplotlib draws it literally.
+
+    ``$`` escaped (no mathtext, so a joint named ``$\frac{$`` cannot crash the figure) and a leading ``_`` protected
+    (a legend would hide such a label).
     """
     text = str(text).replace("$", r"\$")
     return "\u200b" + text if text.startswith("_") else text
@@ -133,8 +135,9 @@ def split_figure(models: Sequence[Any], dataset: Any, robot: Any, traj: int | No
 
 
 def eigenvalue_figure(eigenvalues: pd.DataFrame) -> Figure:
-    """Histograms of ``λ_min(Ĥ)`` per model, on the data and across the joint limits (the sets the table has);
-    the line marks 0.
+    """Histograms of ``λ_min(Ĥ)`` per model, on the data and across the joint limits (the sets the table has).
+
+    The line marks 0.
     """
     sets = [w for w in ("data", "limits") if (eigenvalues["where"] == w).any()] or ["data", "limits"]
     fig, axes = new_figure(1, len(sets), width=4.6, height=3.0)
@@ -162,7 +165,9 @@ def eigenvalue_figure(eigenvalues: pd.DataFrame) -> Figure:
 
 
 def energy_figure(tables: dict[str, pd.DataFrame]) -> Figure:
-    """Left: the power-balance residual ``dÊ/dt − q̇ᵀτ`` on the first test trajectory, with ``q̇ᵀτ`` for scale;
+    """The power balance: the residual on the first test trajectory, and its RMS and the energy drift per model.
+
+    Left: the power-balance residual ``dÊ/dt − q̇ᵀτ`` on the first test trajectory, with ``q̇ᵀτ`` for scale;
     right: the normalized RMS residual and the free-rollout energy drift per model (log scale).
     """
     fig, axes = new_figure(1, 2, width=5.0, height=3.2)
@@ -231,7 +236,7 @@ def rollout_figure(rollout: pd.DataFrame, threshold: float = DEFAULT_THRESHOLD) 
             continue
         style = (dict(color="black", ls="--", lw=0.9, alpha=0.7) if n == REFERENCE_LABEL
                  else dict(color=colors[n], lw=1.0, alpha=0.8))
-        for k, (tid, gt) in enumerate(g.groupby("traj", sort=False)):
+        for k, (_tid, gt) in enumerate(g.groupby("traj", sort=False)):
             e = np.maximum(gt["error"].to_numpy(dtype=float), _FLOOR)
             ax.plot(gt["t"], e, label=plain_text(n) if k == 0 else None, **style)
             if gt["status"].iloc[0] == "diverged":
@@ -289,7 +294,8 @@ def residual_figure(models: Sequence[Any], dataset: Any, robot: Any, traj: int |
 
     Args:
         models: the models, the nominal baseline included.
-        dataset: the measured test data; ``traj`` its trajectory (default: the first).
+        dataset: the measured test data.
+        traj: the trajectory id drawn (default: the first).
         robot: the robot (joint names).
         max_points: at most this many evenly spaced samples are drawn (a long log is thinned for the figure).
     """

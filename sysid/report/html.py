@@ -57,7 +57,8 @@ window.addEventListener("load", function () {
 _CAPTIONS = {
     "torques": "Predicted vs recorded actuator inputs on a test trajectory.",
     "split": "Inertial H q̈, Coriolis/centrifugal c and gravity g terms of each model vs the exact ones.",
-    "eigenvalues": "Smallest eigenvalue of Ĥ on the test data and across the joint limits (≤ 0: not positive definite).",
+    "eigenvalues": "Smallest eigenvalue of Ĥ on the test data and across the joint limits "
+                   "(≤ 0: not positive definite).",
     "energy": "Power-balance residual dÊ/dt − q̇ᵀτ and free-rollout energy drift.",
     "rollouts": "Position error of rollouts from the test trajectories' initial states, driven by the recorded inputs.",
     "residuals": "Residual u − û (measured minus predicted input) over time on the first test trajectory.",
@@ -65,7 +66,8 @@ _CAPTIONS = {
 }
 
 _MEASURED_CAPTIONS = {
-    "torques": "Predicted vs measured actuator inputs on the held-out test data (the URDF's nominal model is a baseline).",
+    "torques": "Predicted vs measured actuator inputs on the held-out test data "
+               "(the URDF's nominal model is a baseline).",
     "eigenvalues": "Smallest eigenvalue of each identified Ĥ at random positions within the joint limits "
                    "(the model's own; ≤ 0: not positive definite).",
     "energy": "Power balance of each model itself: dÊ/dt − q̇ᵀ(τ − τ̂_drive), with the model's own friction and offsets "
@@ -103,7 +105,8 @@ def _provenance_html(provenance: Mapping[str, Any]) -> str:
                     v = f"{len(v)} trajectories (per-trajectory facts in the dataset file)"
                 elif isinstance(v, (Mapping, list, tuple)):
                     v = json.dumps(v, default=str)
-                rows.append(f"<tr><th>{html.escape(str(k))}</th><td style='text-align:left'>{html.escape(str(v))}</td></tr>")
+                rows.append(f"<tr><th>{html.escape(str(k))}</th>"
+                            f"<td style='text-align:left'>{html.escape(str(v))}</td></tr>")
             parts.append(f"<h3>{html.escape(str(key))}</h3><table class='df'>{''.join(rows)}</table>")
         else:
             parts.append(f"<p><b>{html.escape(str(key))}</b>: {html.escape(str(meta))}</p>")
@@ -159,8 +162,8 @@ def write_report(run_dir: str | Path, tables: Mapping[str, pd.DataFrame], figure
         provenance: the data's provenance, e.g. ``{"train": train.meta, "test": test.meta}``.
         sections: ``(heading, HTML fragment)`` pairs shown after the summary (already escaped HTML).
         captions: figure captions that replace the default ones.
-        summary_title, summary_note: the summary's heading and the note under it (default: the simulated-data
-            report's).
+        summary_title: the summary's heading (default: the simulated-data report's).
+        summary_note: the note under the summary's heading (default: the simulated-data report's).
 
     Returns:
         The path of ``report.html``.
@@ -187,8 +190,9 @@ def write_report(run_dir: str | Path, tables: Mapping[str, pd.DataFrame], figure
 
 
 def sampling_notes(tables: Mapping[str, pd.DataFrame], n_test: int) -> list[str]:
-    """One line per diagnostic that ran on a subset of the ``n_test`` test samples ("computed on N of M samples"),
-    read from the tables' own ``n`` / ``horizon`` columns.
+    """One line per diagnostic that ran on a subset of the ``n_test`` test samples.
+
+    Each line reads "computed on N of M samples", from the tables' own ``n`` / ``horizon`` columns.
     """
     lines = []
 
@@ -280,10 +284,11 @@ def build_report(run_dir: str | Path, models: Sequence[Any], test: Any, robot: A
     Args:
         run_dir: where ``report.html`` and ``tables/`` go.
         models: fitted models (the torque and split figures evaluate them on the first test trajectory).
-        test: the evaluation dataset; ``train`` (optional) is listed in the provenance.
+        test: the evaluation dataset.
         robot: the exact robot.
         tables: the diagnostics' tables (a ``"summary"`` is added if absent, see :func:`write_report`).
         config: the run's configuration, shown in the report.
+        train: optionally the training dataset, listed in the provenance.
         threshold: the rollout threshold drawn in the rollout figure (default: the diagnostics' default).
 
     Returns:
@@ -321,5 +326,6 @@ def _build_measured(run_dir: str | Path, models: Sequence[Any], test: Any, robot
             "for models without Ĥ); power_residual is each model's own power balance.")
     return write_report(run_dir, tables, figures, config, provenance,
                         sections=_measured_sections(tables, NOMINAL_LABEL, NOT_CHECKABLE, len(test)),
-                        captions=_MEASURED_CAPTIONS, summary_title="Summary (measured data, ranked by held-out rel RMSE)",
+                        captions=_MEASURED_CAPTIONS,
+                        summary_title="Summary (measured data, ranked by held-out rel RMSE)",
                         summary_note=note)
