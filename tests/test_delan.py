@@ -10,7 +10,8 @@ from conftest import random_states
 from sysid.data.dataset import Dataset, Trajectory
 from sysid.errors import ModelError, ShapeError
 from sysid.identifiers.base import NotAvailable, load_model
-from sysid.identifiers.delan import DELAN_DEFAULTS, MODES, DeLaN, DeLaNModel, _build_module, _loss_fn
+from sysid.identifiers.delan import DELAN_DEFAULTS, MODES, DeLaN, DeLaNModel, _loss_fn
+from sysid.identifiers.delan_model import _build_module
 from sysid.identifiers.delan_net import ACTIVATIONS, LagrangianNet
 
 SMOOTH = ["tanh", "softplus", "elu", "sin"]
@@ -256,14 +257,14 @@ def test_save_load_bit_identical(tmp_path, cartpole, cart_sets, potential):
 
 
 def test_validation_and_large_predictions(reacher, rng, monkeypatch):
-    import sysid.identifiers.delan as delan
+    import sysid.identifiers.delan_model as delan_model
 
     data = reacher_data(reacher, 400, rng, parts=4)
     model = DeLaN(reacher, epochs=30, batch_size=50, validation=0.25, patience=2).fit(data)
     res = model.train_result
     assert len(res.val_history) == res.epochs_run and 0 <= res.best_epoch < res.epochs_run
     whole = model.predict(data.q, data.qd, data.qdd)
-    monkeypatch.setattr(delan, "CHUNK", 7)  # chunked evaluation gives the same numbers
+    monkeypatch.setattr(delan_model, "CHUNK", 7)  # chunked evaluation gives the same numbers
     chunked = model.predict(data.q, data.qd, data.qdd)
     assert np.allclose(whole.u, chunked.u, rtol=1e-6, atol=1e-6)
     assert model.mass_matrix(data.q).shape == (400, 2, 2)

@@ -1,14 +1,21 @@
 """Identifiers: each in its own module behind the interface of :mod:`sysid.identifiers.base`.
 
-Modules: :mod:`~sysid.identifiers.base` (``Identifier``, ``Model``, ``load_model``),
-:mod:`~sysid.identifiers.registry` (the names ``make_identifier`` knows, as :class:`IdentifierEntry` records),
-:mod:`~sysid.identifiers.torch_base` (the template of the torch identifiers) over
-:mod:`~sysid.identifiers.training` (their training loop), :mod:`~sysid.identifiers.delan` (DeLaN, its network in
-:mod:`~sysid.identifiers.delan_net`), :mod:`~sysid.identifiers.ffnn` (feed-forward net),
-:mod:`~sysid.identifiers.linear` (regression on the rigid-body regressor), :mod:`~sysid.identifiers.grey`
-(the consistent model plus a gated learned residual), :mod:`~sysid.identifiers.exact`
-(the robot's own dynamics). The identifier classes are imported on first use, so ``import sysid.identifiers``
-does not import torch.
+Modules:
+
+* :mod:`~sysid.identifiers.base` (``Identifier``, ``Model``, ``load_model``) and
+  :mod:`~sysid.identifiers.registry` (the names ``make_identifier`` knows, as :class:`IdentifierEntry` records);
+* :mod:`~sysid.identifiers.torch_base` (the template of the torch identifiers) over
+  :mod:`~sysid.identifiers.training` (their training loop);
+* :mod:`~sysid.identifiers.delan` (DeLaN; its model in :mod:`~sysid.identifiers.delan_model`, its network in
+  :mod:`~sysid.identifiers.delan_net`, its drive part in :mod:`~sysid.identifiers.drive_net`);
+* :mod:`~sysid.identifiers.ffnn` (feed-forward net);
+* :mod:`~sysid.identifiers.linear` (regression on the rigid-body + drive regressor; its model in
+  :mod:`~sysid.identifiers.linear_model`, the LMI in :mod:`~sysid.identifiers.consistent`);
+* :mod:`~sysid.identifiers.grey` (the consistent model plus a gated learned residual);
+* :mod:`~sysid.identifiers.exact` (the robot's own dynamics);
+* :mod:`~sysid.identifiers.export` (a fitted model out as a URDF, a sidecar and a parameter table).
+
+The identifier classes are imported on first use, so ``import sysid.identifiers`` does not import torch.
 """
 
 from __future__ import annotations

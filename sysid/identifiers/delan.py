@@ -53,19 +53,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 import torch.nn.functional as F
-from torch import nn
 
 from sysid.errors import ModelError
-from sysid.identifiers.base import Prediction, register_model
-from sysid.identifiers.delan_net import LagrangianNet, cholesky_solve
-from sysid.identifiers.drive_net import DriveTerms
 from sysid.identifiers.drive_options import (
     DRIVE_DEFAULTS,
     check_drive_options,
     resolve_drive,
 )
-from sysid.identifiers.registry import TORCH_DEFAULTS
-from sysid.identifiers.torch_base import TorchIdentifier, TorchModel
+from sysid.identifiers.torch_base import TorchIdentifier
 from sysid.identifiers.training import LossFn
 from sysid.robot.regression import DriveModel
 
@@ -73,243 +68,15 @@ if TYPE_CHECKING:
     from sysid.data import Dataset
     from sysid.robot import Robot
 
+from sysid.identifiers.delan_model import (
+    DELAN_DEFAULTS,
+    MODES,
+    DeLaNModel,
+    DeLaNModule,
+    resolve_config,
+)
+
 __all__ = ["DeLaN", "DeLaNModel", "DELAN_DEFAULTS", "MODES", "MODE_WEIGHTS"]
-
-MODES = ("free", "passive_zero", "projected", "principled")
-CHUNK = 16384  #: samples per forward pass when predicting (bounds the (n, N, width) Jacobians' memory)
-
-#: default options of :class:`DeLaN` (see the class docstring): the network's and the loss's, then the
-#: training options every torch identifier shares (:data:`sysid.identifiers.registry.TORCH_DEFAULTS`).
-DELAN_DEFAULTS: Mapping[str, Any] = {
-    "hidden": [64, 64], "activation": "tanh", "diag_offset": 1e-3, "potential": None,
-    "angle_features": True, "init": "xavier_normal", "init_gain": 1.0, "diag_bias": 0.0,
-    "mode": "principled", "w_inverse": None, "w_forward": None, "w_energy": None, "w_passive": None,
-    "passive_scale": 1.0, "normalize": True, **DRIVE_DEFAULTS, **TORCH_DEFAULTS,
-}
-
-
-class _DeLaNModule(nn.Module):
-    """The network plus the robot's actuation and the normalization statistics (all saved as buffers)."""
-
-    def __init__(self, net: LagrangianNet, B: np.ndarray, mode: str, drive: DriveTerms | None = None):
-        super().__init__()
-        self.net = net
-        self.mode = mode
-        self.drive = drive
-        nv, nu = B.shape
-        Bt = torch.tensor(np.array(B, dtype=np.float64))
-        self.register_buffer("B", Bt.clone())
-        self.register_buffer("B_pinv", torch.linalg.pinv(Bt))
-        self.register_buffer("actuated", (Bt.abs().sum(1) > 0).to(torch.float64))
-        # orthonormal basis N of null(B^T) (nv, nv - nu): N^T (H qdd + c + g) = N^T B u = 0, the passive rows
-        U = torch.linalg.svd(Bt, full_matrices=True)[0]
-        rank = int(torch.linalg.matrix_rank(Bt))
-        self.register_buffer("passive_basis", U[:, rank:].clone(), persistent=False)
-        for name, size in (("tau_scale", nv), ("u_scale", nu), ("qdd_scale", nv), ("power_scale", 1)):
-            self.register_buffer(name, torch.ones(size, dtype=torch.float64))
-
-    def add_drive(self, out: dict[str, torch.Tensor], qd: torch.Tensor, qdd: torch.Tensor | None,
-                  tau_in: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
-        """The network's Euler-Lagrange terms ``out`` with the drive part added, in place.
-
-        ``out`` is the result of ``net(q, qd, qdd, tau_in, power)``; nothing is added without a drive part (see
-        :mod:`sysid.identifiers.drive_net`):
-
-        * ``tau += tau_d(qd, qdd)`` (friction, offsets, rotor inertia ``H_r qdd``);
-        * ``power += qd^T tau_d`` (the rotor's kinetic energy rate, the offsets' and the dissipated power);
-        * ``qdd_fwd = (H + H_r)^-1 (tau_in - tau_f(qd) - c - g)`` (``tau_f``: friction and offsets).
-        """
-        if self.drive is None:
-            return out
-        if "tau" in out:
-            tau_d = self.drive(qd, qdd)
-            out["tau"] = out["tau"] + tau_d
-            if "power" in out:
-                out["power"] = out["power"] + (qd * tau_d).sum(-1)
-        if tau_in is not None:
-            rhs = tau_in - self.drive.velocity_torque(qd) - out["c"] - out["g"]
-            L = out["L"]
-            if "Ia" in self.drive.terms:
-                out["qdd_fwd"] = torch.linalg.solve(L @ L.transpose(1, 2) + self.drive.rotor_mass_matrix(), rhs)
-            else:
-                out["qdd_fwd"] = cholesky_solve(L, rhs)
-        return out
-
-    def inverse(self, q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor) -> torch.Tensor:
-        """``(N, nv)`` the inverse model's generalized forces: the network's, plus the drive part's."""
-        return self.add_drive(self.net(q, qd, qdd), qd, qdd)["tau"]
-
-    def outputs(self, tau_hat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(u_hat, tau)`` reported for the network's generalized forces ``tau_hat``, by mode."""
-        if self.mode == "passive_zero":
-            tau_hat = tau_hat * self.actuated
-        u = tau_hat @ self.B_pinv.T
-        if self.mode in ("projected", "principled"):
-            return u, u @ self.B.T
-        return u, tau_hat
-
-
-@register_model
-class DeLaNModel(TorchModel):
-    """A trained DeLaN.
-
-    It provides ``tau``, ``H``, analytic ``dH/dt``, ``c``, ``g``, forward dynamics (and energy with
-    ``potential=True``).
-
-    With a drive part (:attr:`drive` not ``None``) the conventions are
-    :class:`~sysid.identifiers.linear.LinearModel`'s: ``mass_matrix`` is ``L L^T + H_r`` (the rotor inertia included),
-    ``coriolis`` and ``gravity`` are the network's alone, ``tau`` and the forward dynamics include friction and offsets
-    (:meth:`drive_torque`), and ``energy`` the rotor's kinetic energy.
-
-    Attributes:
-        drive: the :class:`~sysid.robot.regression.DriveModel` of the drive part, or ``None``.
-    """
-
-    type_name = "delan"
-    provides = frozenset({"tau", "mass_matrix", "coriolis", "gravity", "forward_dynamics", "energy"})
-
-    def __init__(self, robot: Robot, config: dict[str, Any], module: _DeLaNModule | None = None):
-        super().__init__(robot, resolve_config(robot, config), module)
-        self.drive = None if self.module.drive is None else self.module.drive.drive
-        if not self.config["potential"]:  # without a potential there is no V: no energy, nothing faked
-            self.provides = frozenset(self.provides - {"energy"})
-
-    def build_module(self) -> _DeLaNModule:
-        """The untrained DeLaN network (and drive part) for :attr:`robot` and :attr:`config`."""
-        return _build_module(self.robot, self.config)
-
-    @torch.no_grad()
-    def _eval(self, fn, *xs: torch.Tensor) -> list[np.ndarray]:
-        """``fn(*chunk) -> tuple of tensors`` over chunks of :data:`CHUNK` samples, as float64 arrays."""
-        parts = [fn(*(x[i:i + CHUNK] for x in xs)) for i in range(0, max(len(xs[0]), 1), CHUNK)]
-        return [torch.cat([p[k] for p in parts]).to("cpu", torch.float64).numpy() for k in range(len(parts[0]))]
-
-    # ------------------------------------------------------------------ quantities
-    def predict(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> Prediction:
-        """``u_hat`` ``(N, nu)`` and ``tau`` ``(N, nv)`` (by mode, see the module docstring)."""
-        m = self.module
-        u, tau = self._eval(lambda *x: m.outputs(m.inverse(*x)), *self.states(q, qd, qdd))
-        return Prediction(u=u, tau=tau)
-
-    # ------------------------------------------------------------------ drive part
-    @property
-    def drive_parameters(self) -> np.ndarray:
-        """``(k,)`` the drive part's coefficients in the order of ``drive.names`` (empty without one)."""
-        return np.zeros(0) if self.module.drive is None else self.module.drive.parameters_vector()
-
-    def drive_torque(self, qd: np.ndarray, qdd: np.ndarray | None = None) -> np.ndarray:
-        """``(N, nv)`` the drive part's forces: friction and offsets, plus ``H_r qdd`` when ``qdd`` is given."""
-        qd_t = self.tensor(qd, self.robot.nv, "qd")
-        if self.module.drive is None:
-            return np.zeros(tuple(qd_t.shape))
-        qdd_t = None if qdd is None else self.tensor(qdd, self.robot.nv, "qdd", qd_t.shape[0])
-        return self._eval(lambda *x: (self.module.drive(*x),), *([qd_t] if qdd_t is None else [qd_t, qdd_t]))[0]
-
-    def rotor_mass_matrix(self) -> np.ndarray:
-        """``(nv, nv)`` ``H_r = R^T diag(Ia) R`` (zero without rotor inertia)."""
-        if self.module.drive is None:
-            return np.zeros((self.robot.nv, self.robot.nv))
-        with torch.no_grad():
-            return self.module.drive.rotor_mass_matrix().to("cpu", torch.float64).numpy()
-
-    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        """``H = L L^T`` ``(N, nv, nv)``, positive definite."""
-        def fn(q):
-            L = self.module.net.lower(q, need_grad=False)["L"]
-            return (L @ L.transpose(1, 2),)
-        return self._eval(fn, *self.states(q))[0] + self.rotor_mass_matrix()
-
-    def mass_matrix_dot(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """``dH/dt = Ldot L^T + L Ldot^T`` with ``Ldot = sum_k dL/dq_k qd_k`` (analytic), ``(N, nv, nv)``.
-
-        The diagnostics use this instead of finite differences, which float32 rounding would swamp.
-        """
-        def fn(q, qd):
-            out = self.module.net.lower(q)
-            Ldot = (out["dL"] * qd.T[:, :, None, None]).sum(0)
-            LLd = out["L"] @ Ldot.transpose(1, 2)
-            return (LLd + LLd.transpose(1, 2),)
-        return self._eval(fn, *self.states(q, qd))[0]
-
-    def coriolis(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """``c = Hdot qd - 1/2 d(qd^T H qd)/dq`` ``(N, nv)``."""
-        return self._eval(lambda q, qd: (self.module.net(q, qd)["c"],), *self.states(q, qd))[0]
-
-    def gravity(self, q: np.ndarray) -> np.ndarray:
-        """``g`` ``(N, nv)`` (``dV/dq`` with ``potential``)."""
-        return self._eval(lambda q: (self.module.net.lower(q, need_grad=False)["g"],), *self.states(q))[0]
-
-    def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """``qdd = (H + H_r)^-1 (B u - tau_f(qd) - c - g)`` ``(N, nv)`` for actuator inputs ``u`` ``(N, nu)``.
-
-        ``H_r``, ``tau_f``: the drive part's rotor inertia, friction and offsets; zero without one.
-        """
-        m = self.module
-
-        def fn(q, qd, u):
-            Bu = u @ m.B.T
-            return (m.add_drive(m.net(q, qd, tau_in=Bu), qd, None, Bu)["qdd_fwd"],)
-        return self._eval(fn, *self.states(q, qd, None, u))[0]
-
-    def energy(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """``E = 1/2 qd^T (H + H_r) qd + V(q)`` ``(N,)`` [J], up to a constant (only with ``potential=True``)."""
-        if not self.has("energy"):
-            raise self._missing("energy (train with potential=True)")
-
-        def fn(q, qd):
-            out = self.module.net(q, qd)
-            return (0.5 * (out["a"] * out["a"]).sum(-1) + out["V"],)
-        qd = np.asarray(qd, dtype=float)
-        return self._eval(fn, *self.states(q, qd))[0] + 0.5 * np.einsum("ni,ij,nj->n", qd, self.rotor_mass_matrix(), qd)
-
-
-def _fully_actuated(robot: Robot) -> bool:
-    B = np.asarray(robot.actuation, dtype=float)
-    return B.shape[0] == B.shape[1] and np.linalg.matrix_rank(B) == B.shape[0]
-
-
-def resolve_config(robot: Robot, cfg: Mapping[str, Any]) -> dict[str, Any]:
-    """``cfg`` over :data:`DELAN_DEFAULTS`, with the robot-dependent default filled in.
-
-    ``potential=None`` becomes ``True`` for the ``principled`` mode on an underactuated robot, else ``False`` (see
-    :class:`DeLaN`).
-    """
-    cfg = {**DELAN_DEFAULTS, **cfg}
-    if cfg.get("potential") is None:
-        cfg["potential"] = bool(cfg["mode"] == "principled" and not _fully_actuated(robot))
-    return cfg
-
-
-def _build_module(robot: Robot, cfg: Mapping[str, Any]) -> _DeLaNModule:
-    if robot.nq != robot.nv:
-        raise ModelError(f"DeLaN needs nq == nv (no continuous joints); robot {robot.name!r} has "
-                         f"nq={robot.nq}, nv={robot.nv}")
-    if cfg["mode"] not in MODES:
-        raise ModelError(f"unknown DeLaN mode {cfg['mode']!r}; choose from {MODES}")
-    try:
-        net = LagrangianNet(robot.nv, robot.revolute, hidden=cfg["hidden"], activation=cfg["activation"],
-                            diag_offset=cfg["diag_offset"], potential=cfg["potential"],
-                            angle_features=cfg["angle_features"], init=cfg["init"], init_gain=cfg["init_gain"],
-                            diag_bias=cfg["diag_bias"])
-    except ValueError as exc:
-        raise ModelError(str(exc)) from None
-    B = np.asarray(robot.actuation, dtype=float)
-    return _DeLaNModule(net, B, "free" if _fully_actuated(robot) else cfg["mode"], _build_drive(robot, cfg))
-
-
-def _build_drive(robot: Robot, cfg: Mapping[str, Any]) -> DriveTerms | None:
-    """The drive part of the resolved ``cfg["drive_model"]`` (``None``: none, or no drive term)."""
-    spec = cfg.get("drive_model")
-    if spec is None:
-        return None
-    drive = DriveModel.from_dict(spec)
-    if drive.empty:
-        return None
-    try:
-        return DriveTerms(drive, robot.nv)
-    except ModelError as exc:
-        raise ModelError(f"DeLaN cannot represent this drive on {robot.name!r}: {exc}") from None
-
 
 #: per mode, the default ``(w_inverse, w_forward, w_energy, w_passive)`` (see :class:`DeLaN`).
 MODE_WEIGHTS: dict[str, tuple[float, float, float, float]] = {
@@ -345,7 +112,7 @@ def _mse(pred: torch.Tensor, target: torch.Tensor | None, scale) -> torch.Tensor
 
 
 def _loss_fn(w_inv: float, w_fwd: float, w_en: float, w_pas: float = 0.0, passive_scale: float = 1.0):
-    """The training loss of a :class:`_DeLaNModule`.
+    """The training loss of a :class:`DeLaNModule`.
 
     ``w_inv * inverse + w_fwd * forward + w_en * energy + w_pas * passive`` (``passive``: the mean square of
     ``N^T tau_hat / passive_scale``, ``N`` a basis of ``null(B^T)``, whose true value is ``N^T B u = 0``).
@@ -354,7 +121,7 @@ def _loss_fn(w_inv: float, w_fwd: float, w_en: float, w_pas: float = 0.0, passiv
         raise ModelError("every DeLaN loss weight on the measurements (w_inverse, w_forward, w_energy) is "
                          "zero; nothing to train")
 
-    def loss(module: _DeLaNModule, b: dict[str, torch.Tensor]):
+    def loss(module: DeLaNModule, b: dict[str, torch.Tensor]):
         Bu = b["u"] @ module.B.T if (w_fwd or w_en) else None
         out = module.net(b["q"], b["qd"], b["qdd"], tau_in=Bu if w_fwd else None, power=bool(w_en))
         if module.drive is not None:
@@ -384,7 +151,7 @@ def _loss_fn(w_inv: float, w_fwd: float, w_en: float, w_pas: float = 0.0, passiv
     return loss
 
 
-def _needed(module: _DeLaNModule, w: tuple[float, ...]) -> tuple[str, ...]:
+def _needed(module: DeLaNModule, w: tuple[float, ...]) -> tuple[str, ...]:
     """The dataset fields the loss reads."""
     keys = ["q", "qd", "qdd"]
     if w[0] and module.mode in ("free", "passive_zero"):

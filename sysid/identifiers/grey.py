@@ -160,37 +160,41 @@ class GreyModel(TorchModel):
         return Prediction(u=tau @ np.linalg.pinv(self.robot.actuation).T, tau=tau)
 
     # the structured quantities: the consistent model's (the residual is a torque correction only)
+    def _structured(self, quantity: str, *args: np.ndarray | None) -> np.ndarray:
+        """The consistent model's ``quantity`` at ``args`` (H, c, C, g, their derivatives, energy, drive)."""
+        return getattr(self.linear, quantity)(*args)
+
     def drive_torque(self, qd: np.ndarray, qdd: np.ndarray | None = None) -> np.ndarray:
         """``(N, nv)`` the consistent model's drive forces (friction, offsets; rotor inertia with ``qdd``)."""
-        return self.linear.drive_torque(qd, qdd)
+        return self._structured("drive_torque", qd, qdd)
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """``(N, nv, nv)`` the consistent model's ``H(q) + R^T diag(Ia) R``."""
-        return self.linear.mass_matrix(q)
+        return self._structured("mass_matrix", q)
 
     def mass_matrix_dot(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``(N, nv, nv)`` the consistent model's ``dH/dt``."""
-        return self.linear.mass_matrix_dot(q, qd)
+        return self._structured("mass_matrix_dot", q, qd)
 
     def coriolis(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``(N, nv)`` the consistent model's ``c``."""
-        return self.linear.coriolis(q, qd)
+        return self._structured("coriolis", q, qd)
 
     def coriolis_matrix(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``(N, nv, nv)`` the consistent model's ``C``."""
-        return self.linear.coriolis_matrix(q, qd)
+        return self._structured("coriolis_matrix", q, qd)
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """``(N, nv)`` the consistent model's ``g``."""
-        return self.linear.gravity(q)
+        return self._structured("gravity", q)
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
         """``(N, nv)`` the consistent model's forward dynamics (without the residual)."""
-        return self.linear.forward_dynamics(q, qd, u)
+        return self._structured("forward_dynamics", q, qd, u)
 
     def energy(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``(N,)`` the consistent model's energy [J]."""
-        return self.linear.energy(q, qd)
+        return self._structured("energy", q, qd)
 
     # ------------------------------------------------------------------ persistence
     def _save(self, directory: Path) -> None:

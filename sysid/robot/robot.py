@@ -269,13 +269,17 @@ class Robot:
     def regressor(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """Joint-torque regressor ``Y(q, qd, qdd)`` with ``Y @ parameters = inverse_dynamics(q, qd, qdd)``.
 
+        The equation of motion is linear in the standard inertial parameters (Pinocchio's
+        ``computeJointTorqueRegressor``); every sample gives ``nv`` rows.
+
         Args:
-            q: positions, ``(..., nq)``.
-            qd: velocities, ``(..., nv)``.
-            qdd: accelerations, ``(..., nv)``.
+            q: ``(..., nq)`` positions [rad or m].
+            qd: ``(..., nv)`` velocities [rad/s or m/s].
+            qdd: ``(..., nv)`` accelerations [rad/s^2 or m/s^2].
 
         Returns:
-            ``(..., nv, 10 * nbodies)``; columns ordered as :attr:`parameters`.
+            ``(..., nv, 10 * nbodies)``: columns ordered as :attr:`parameters` (per body ``m``, ``m c``
+            [kg m], rotational inertia at the joint frame [kg m^2]).
         """
         lead, flat = self._inputs((q, self.nq, "q"), (qd, self.nv, "qd"), (qdd, self.nv, "qdd"))
         return self._loop(lambda m, d, *a: pin.computeJointTorqueRegressor(m, d, *a).copy(), lead, flat,
