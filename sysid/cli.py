@@ -270,14 +270,31 @@ def _drive_option(drive: str | None, robot) -> object:
 
 _SUMMARY_COLUMNS = {"rank": "rank", "model": "model", "u_mse": "u MSE", "tau_mse": "tau MSE",
                     "H_frob_rel": "H rel. err", "lambda_min": "min eig H", "pd_violations": "PD viol.",
-                    "power_residual": "power resid.", "rollout_time_to_threshold": "rollout ok [s]"}
+                    "power_residual": "power resid.", "rollout_time_to_threshold": "rollout ok [s]",
+                    "reference_rollout_time": "exact's rollout ok [s]"}
+_MEASURED_COLUMNS = {"rank": "rank", "model": "model", "rel_rmse_mean": "rel RMSE (mean)", "lambda_min": "min eig H",
+                     "pd_violations": "PD viol.", "power_residual": "power resid.", "condition_number": "cond"}
 
 
 def _print_summary(summary) -> None:
-    table = Table(*_SUMMARY_COLUMNS.values(), title="models ranked by test u MSE (n/a: the model has no such quantity)")
+    """Print the run's summary table.
+
+    Against the exact model; on measured data (``rel_rmse_*`` columns) per joint against the measured torque,
+    the URDF's nominal model a baseline row.
+    """
+    measured = "rel_rmse_mean" in summary.columns
+    if measured:
+        joints = [c for c in summary.columns if c.startswith("rel_rmse_") and c != "rel_rmse_mean"]
+        columns = {**_MEASURED_COLUMNS, **{c: c[len("rel_rmse_"):] for c in joints}}
+        title = ("measured data: held-out RMSE / std of the measured torque per joint (no exact model; the URDF "
+                 "is a baseline)")
+    else:
+        columns = _SUMMARY_COLUMNS
+        title = "models ranked by test u MSE (n/a: the model has no such quantity)"
+    table = Table(*columns.values(), title=title)
     for _, row in summary.iterrows():
         cells = []
-        for key in _SUMMARY_COLUMNS:
+        for key in columns:
             v = row.get(key, "n/a")
             cells.append(f"{v:.3g}" if isinstance(v, float) else str(v))
         table.add_row(*cells)
