@@ -169,8 +169,11 @@ cli.main()
 def test_ctrl_c_prints_interrupted_and_exits_130(tmp_path):
     code = _SLOW_GENERATE.format(body="time.sleep(60)")
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
+    # SIGINT at its default in the child: a shell that starts the suite in the background ignores it, and a
+    # Python started with SIGINT ignored keeps ignoring it (as a user's nohup run should)
     proc = subprocess.Popen([sys.executable, "-c", code], cwd=tmp_path, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env)
+                            stderr=subprocess.PIPE, text=True, env=env,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     assert proc.stdout.readline().strip() == "generating"
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
