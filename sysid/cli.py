@@ -245,7 +245,9 @@ def identify(
                      "rotor_inertia": rotor_inertia, "drive_joints": drive_joint,
                      "drive": _drive_option(drive, r)}
     out = out or Path("runs") / r.name
-    RunDir(out).check_writable(overwrite)  # before any work (run_identify checks again, under the lock)
+    run = RunDir(out)
+    with run.lock():  # before any work, after recovering what a killed run left (run_identify checks again)
+        run.check_writable(overwrite)
     before = RunDir(out).manifest()
     try:
         names = [m.strip() for m in models.split(",") if m.strip()] if models is not None else None

@@ -321,3 +321,18 @@ def test_cli_export(fits, tmp_path):
     assert_clean_error(sysid_cli("export", "run/models/ffnn", "--urdf", "f.urdf", cwd=tmp_path),
                        "no physical parameters")
     assert not (tmp_path / "f.urdf").exists()
+
+
+def test_base_parameters_keep_their_urdf_value_beside_drive_terms(reacher):
+    """A base parameter's URDF value is NaN only where it combines a drive term (which a URDF does not have)."""
+    from sysid.data import generate_excitation
+    from sysid.identifiers import make_identifier
+    from sysid.identifiers.export import build_export
+
+    data = generate_excitation(reacher, count=1, duration=4.0, rate=50.0, seed=3)
+    model = make_identifier("lr-consistent", reacher, friction="both", rotor_inertia=True, offset=True,
+                            drive=(0.5 * np.eye(2)).tolist()).fit(data)
+    table = build_export(model).table
+    base = table[table["kind"] == "base"]
+    rigid = base[~base["definition"].str.contains(r"\.(?:fv|fc|off|Ia)\b", regex=True)]
+    assert len(rigid) and rigid["urdf"].notna().all()

@@ -316,3 +316,20 @@ def test_cli_import_errors_write_nothing(reacher, tmp_path):
     r = run_cli("inspect", "panda", "--lock", "panda_finger_joint1=0", "--lock", "panda_finger_joint2=0")
     assert r.returncode == 0 and "nq = 7, nv = 7, nu = 7" in r.stdout
     assert_one_line(run_cli("inspect", "panda", "--lock", "panda_finger_joint1"), "JOINT=POSITION")
+
+
+def test_dropped_rows_keep_the_time_of_the_rows_around_them(reacher):
+    """A log without a time column and with NaN rows: dropping them leaves a gap in time, not a shifted log."""
+    from sysid.data.logs.importer import build_trajectory
+
+    rate, n = 100.0, 400
+    t = np.arange(n) / rate
+    q = np.column_stack([np.sin(np.pi * t), np.cos(np.pi * t)])
+    frame = pd.DataFrame({f"q_{j}": q[:, k] for k, j in enumerate(reacher.joint_names)})
+    for j in reacher.joint_names:
+        frame[f"tau_{j}"] = 0.0
+    frame.loc[100:149, f"tau_{reacher.joint_names[0]}"] = np.nan   # 0.5 s of bad samples
+    tr = build_trajectory(frame, reacher, options=SignalOptions(rate=rate, cutoff=10.0, drop_nonfinite=True))
+    assert tr.t[-1] == pytest.approx(t[-1])                          # the last sample keeps its stamp
+    away = (tr.t < 0.9) | (tr.t > 1.6)                               # the gap itself is interpolated
+    np.testing.assert_allclose(tr.q[away, 0], np.sin(np.pi * tr.t[away]), atol=1e-3)

@@ -140,3 +140,63 @@ def test_leftover_temporary_folders_are_hidden_and_cleaned(tmp_path):
     with run.lock():
         assert not stale.exists()
     assert not run.lock_path.exists() and sorted(os.listdir(tmp_path)) == []
+
+
+def test_a_commit_cut_short_is_recovered_by_the_next_overwrite(tmp_path):
+    """A writer killed inside its commit is recovered by the next ``--overwrite``.
+
+    The previous run's manifest moved out and a new file moved in: the half-moved file is not taken for the user's.
+    """
+    root = tmp_path / "RUN"
+    with RunDir(root).writer() as w:
+        w.save_config({"a": 1})
+    old = tmp_path / ".RUN.sysid-old-deadbeef0000"
+    old.mkdir()
+    os.replace(root / MANIFEST_NAME, old / MANIFEST_NAME)
+    os.replace(root / "config.json", old / "config.json")
+    (root / "config.json").write_text('{"a": 2}')
+    with RunDir(root).writer(overwrite=True) as w:
+        w.save_config({"a": 3})
+    assert json.loads((root / "config.json").read_text()) == {"a": 3}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["RUN"]
+
+
+def test_a_users_file_where_a_sysid_folder_goes_is_refused_before_anything_moves(tmp_path):
+    root = tmp_path / "RUN"
+    with RunDir(root).writer() as w:
+        w.save_config({"a": 1})
+    (root / "tables").write_text("user's notes\n")
+    before = _snapshot(root)
+    with pytest.raises(RunError, match="tables"):
+        with RunDir(root).writer(overwrite=True) as w:
+            w.save_config({"a": 2})
+            (w.root / "tables").mkdir()
+            (w.root / "tables" / "summary.csv").write_text("x\n")
+    assert _snapshot(root) == before and RunDir(root).manifest() is not None
+
+
+def test_the_report_never_replaces_or_adopts_a_users_table(tmp_path, monkeypatch):
+    """``sysid report`` writing a table the run did not have, where a file of the user's lies, is refused."""
+    import pandas as pd
+
+    import sysid.experiments.identify as ide
+
+    root = tmp_path / "RUN"
+    (root / "tables").mkdir(parents=True)
+    (root / "config.json").write_text(json.dumps({"models": ["lr"]}))
+    (root / "tables" / "summary.csv").write_text("a\n1\n")
+    RunDir(root).write_manifest(["config.json", "tables/summary.csv"])
+    (root / "tables" / "extra.csv").write_text("MY OWN NOTES\n")
+
+    class _Model:
+        robot = None
+
+    monkeypatch.setattr(RunDir, "open", classmethod(lambda cls, r: cls(r)))
+    monkeypatch.setattr(RunDir, "load_models", lambda self, order=None: [_Model()])
+    monkeypatch.setattr(RunDir, "load_data", lambda self, robot: (None, None))
+    monkeypatch.setattr(ide, "run_diagnostics", lambda *a, **k: {"summary": pd.DataFrame({"a": [2]}),
+                                                                  "extra": pd.DataFrame({"b": [3]})})
+    with pytest.raises(sysid.SysidError, match="extra.csv was not written by sysid"):
+        ide.report_from_run_dir(root)
+    assert (root / "tables" / "extra.csv").read_text() == "MY OWN NOTES\n"
+    assert "tables/extra.csv" not in RunDir(root).manifest()["files"]

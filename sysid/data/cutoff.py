@@ -14,11 +14,12 @@ this with probability ``e^-100``; a component this close to the noise is not wor
 in). The motion's band edge ``f_j`` is the frequency below which all but ``energy = 1e-4`` of the motion's
 velocity power ``sum (2 pi f)^2 P(f)`` lies (the RMS velocity beyond it is at most 1 % of the whole): a
 precise encoder also sees small vibrations well above its noise floor, up to hundreds of hertz on a real arm,
-which carry next to none of the motion. One cutoff serves all joints (the regressor couples them), set by the
-joints' *median* band edge, so that one joint whose edge lies far above the others' (a light wrist that rings,
-an encoder whose quantization reads as motion: the TX40's joint 6 at 90 Hz against 9 Hz for the arm) does not
-open the filter to the noise of every joint's acceleration, while no joint's band is cut:
-``f_c = max(margin * median_j f_j, 1.5 max_j f_j)`` (``margin = 3``: the zero-phase order-4 Butterworth's gain
+which carry next to none of the motion. One cutoff serves all joints (the regressor couples them):
+``f_c = max(margin * median_j f_j, 1.5 max_j f_j)``: the typical joint's edge with the full margin, and no
+joint's band cut. One joint whose edge lies far above the others' (a light wrist that rings, an encoder whose
+quantization reads as motion: the TX40's joint 6 at 90 Hz against 9 Hz for the arm) then sets the cutoff with
+the smaller margin only (TX40: 135 Hz, where ``margin * max_j f_j`` gave 271 Hz and let every joint's
+acceleration noise in) (``margin = 3``: the zero-phase order-4 Butterworth's gain
 at ``f_c / 3`` is ``1 - 1.5e-4``, at ``f_c / 1.5`` 0.96), never above ``f_s / 5`` (sysid's former fixed
 default, used as is when no joint rises above its noise floor or the motion reaches into the band the floor
 was read from). Every per-joint edge is in ``info``; ``cutoff=`` overrides the rule. Given the excitation's

@@ -219,8 +219,13 @@ def report_from_run_dir(run_dir: str | Path, **options: Any) -> Path:
     opts = {**diag, **options}
     tables = run_diagnostics(models, test, robot, train=train, options=opts)
     with run.lock():
-        stale = [rel for rel in run.sysid_files() if rel.startswith(f"{TABLES_DIR}/")
-                 and Path(rel).stem not in tables]
+        ours = set(run.sysid_files())
+        theirs = [f"{TABLES_DIR}/{name}.csv" for name in tables if f"{TABLES_DIR}/{name}.csv" not in ours
+                  and (run.root / TABLES_DIR / f"{name}.csv").exists()]
+        if theirs:  # a table this report adds, where a file of the user's lies: never replaced, never adopted
+            raise SysidError(f"{run.root / theirs[0]} was not written by sysid and the report would replace it; "
+                             "move it away first")
+        stale = [rel for rel in ours if rel.startswith(f"{TABLES_DIR}/") and Path(rel).stem not in tables]
         path = build_report(run.root, models, test, robot, tables, config, train=train,
                             threshold=opts.get("threshold"))
         for rel in stale:

@@ -280,13 +280,17 @@ class RunDir:
             if p is not None and Path(p).resolve() in replaced:
                 raise RunError(f"{p} is a file the new run in {root} would replace; copy it out of the run first")
         if root.is_dir():
-            from sysid.report import REPORT_NAME
+            from sysid.report import REPORT_NAME, TABLES_DIR
 
             fixed = [MANIFEST_NAME, CONFIG_NAME, REPORT_NAME, f"{DATA_DIR}/train.parquet", f"{DATA_DIR}/test.parquet"]
             mine = [root / rel for rel in fixed] + [p for m in models for p in (self.models_dir / m).rglob("*")]
             for p in mine:
                 if p.is_file() and p.relative_to(root).as_posix() not in ours:
                     raise RunError(f"{p} was not written by sysid and would be replaced; move it away or "
+                                   "choose another --out")
+            for folder in (DATA_DIR, self.models_dir.relative_to(root).as_posix(), TABLES_DIR):
+                if (root / folder).exists() and not (root / folder).is_dir():
+                    raise RunError(f"{root / folder} is a file where sysid writes a folder; move it away or "
                                    "choose another --out")
 
     @contextlib.contextmanager
@@ -300,9 +304,8 @@ class RunDir:
         Yields:
             A :class:`RunWriter` whose paths lie in the temporary folder.
         """
-        self.check_writable(overwrite, protect, models)
-        with self.lock():
-            self.check_writable(overwrite, protect, models)  # again: recovery may have restored a run
+        with self.lock():  # recovers what a killed writer left first, so the checks see the restored run
+            self.check_writable(overwrite, protect, models)
             token = uuid.uuid4().hex[:12]
             stage = self._sibling("tmp", token)
             stage.mkdir()
@@ -314,6 +317,16 @@ class RunDir:
             finally:
                 shutil.rmtree(stage, ignore_errors=True)
 
+    def _occupied(self, rel: str) -> bool:
+        """Whether something of the user's stands where the run writes ``rel``.
+
+        That is the path itself, or a file where one of its folders would go (``tables`` a file, say).
+        """
+        if (self.root / rel).exists():
+            return True
+        return any((self.root / up).exists() and not (self.root / up).is_dir()
+                   for up in Path(rel).parents if up != Path("."))
+
     def _commit(self, stage: Path, token: str) -> None:
         new_files = _files_under(stage)
         with _sigint_deferred():
@@ -321,7 +334,7 @@ class RunDir:
                 os.rename(stage, self.root)
                 return
             previous = self.sysid_files()
-            taken = [rel for rel in new_files if (self.root / rel).exists() and rel not in previous]
+            taken = [rel for rel in new_files if rel not in previous and self._occupied(rel)]
             if taken:
                 raise RunError(f"{self.root / taken[0]} was not written by sysid and would be replaced; "
                                "move it away or choose another --out")

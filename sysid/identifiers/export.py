@@ -267,7 +267,12 @@ def _parameter_table(model: LinearModel, names: list[str], back: np.ndarray, in_
     rows = [{"kind": "standard", "name": n, "value": theta[k], "sigma_percent": own.get(k, np.nan),
              "urdf": nominal[k], "exported": exported[k], "stored_in": "urdf" if n in in_urdf else "sidecar",
              "definition": ""} for k, n in enumerate(names)]
-    nominal_b, exported_b = basis.project(nominal), basis.project(exported)
+    # a base parameter's URDF value: NaN only where it combines a parameter the URDF does not have (drive terms)
+    dep = nominal[basis.dependent]
+    unknown = np.isnan(dep)
+    nominal_b = nominal[basis.base] + basis.beta @ np.where(unknown, 0.0, dep)
+    nominal_b[(np.abs(basis.beta[:, unknown]) > 1e-12).any(axis=1)] = np.nan  # as the definitions read
+    exported_b = basis.project(exported)
     for i, b in enumerate(basis.base):
         terms = [names[b]] + [names[j] for j, c in zip(basis.dependent, basis.beta[i]) if abs(c) > 1e-12]
         rows.append({"kind": "base", "name": f"base.{names[b]}", "value": model.theta_base[i],

@@ -238,8 +238,8 @@ def build_trajectory(frame: pd.DataFrame, robot: Robot, *, drive: Drive | None =
         source: the log's name, for messages and ``info["files"]``.
 
     Returns:
-        The trajectory, ``t`` from 0; ``info = {"files", "t0", "signals"}`` (``t0``: the absolute time of its
-        first sample [s]).
+        The trajectory, ``t`` relative to the log's first stamp (from 0 unless rest was trimmed at the start);
+        ``info = {"files", "t0", "signals"}`` (``t0``: the log's first stamp [s], so ``t0 + t`` is absolute).
 
     Raises:
         DatasetError: unmatched or missing columns, NaN/inf samples, no time column and no rate, currents
@@ -247,14 +247,15 @@ def build_trajectory(frame: pd.DataFrame, robot: Robot, *, drive: Drive | None =
     """
     from sysid.data.signals import process_signals
 
-    arrays = _finite_rows(_gather(frame, robot, source), source, options.drop_nonfinite)
-    t = arrays.pop("t")
-    if t is None:
+    arrays = _gather(frame, robot, source)
+    if arrays["t"] is None:  # the stamps of a uniform log, before any row is dropped (a gap keeps its time)
         if options.rate is None:
             raise DatasetError(f"{source} has no time column 't'; give the sample rate (--rate HZ)")
         if not (np.isfinite(options.rate) and options.rate > 0):
             raise DatasetError(f"rate must be a positive number of Hz, got {options.rate!r}")
-        t = np.arange(len(arrays["q"])) / float(options.rate)
+        arrays["t"] = np.arange(len(arrays["q"])) / float(options.rate)
+    arrays = _finite_rows(arrays, source, options.drop_nonfinite)
+    t = arrays.pop("t")
     arrays = _through_drive(arrays, robot, drive, source)
     try:
         res = process_signals(t, arrays["q"], arrays["tau"], qd=arrays["qd"], qdd=arrays["qdd"], rate=options.rate,
