@@ -218,3 +218,11 @@ def test_bounded_position_limits_replace_only_the_unbounded():
         assert bhi[i] == (hi[i] if bounded else 7.0)
     tight_lo, _ = robot.bounded_position_limits((np.zeros(robot.nq), np.ones(robot.nq)), big=1.0)
     assert np.all(tight_lo == 0.0)                                # |limit| >= big: every one replaced
+
+
+def test_actuator_inputs_solve_B_u_equals_tau(cartpole, rng):
+    """``u = B^+ tau``: exact for forces the actuators can produce, the passive rows dropped."""
+    u = rng.normal(size=(4, 3, cartpole.nu))
+    tau = u @ cartpole.actuation.T
+    np.testing.assert_allclose(cartpole.actuator_inputs(tau), u, atol=1e-14)
+    assert cartpole.actuator_inputs(tau[0, 0]).shape == (cartpole.nu,)

@@ -361,8 +361,7 @@ def generate_excitation_trajectory(robot: Robot, seed: int | list[int] = 0, dura
     say(f"final base columns and condition number ({nw})")
     cond, columns = regressor_condition(robot, q, zd, zdd)
     tau = robot.inverse_dynamics(q, zd, zdd)
-    B = np.asarray(robot.actuation, dtype=float)
-    u = np.linalg.lstsq(B, tau.T, rcond=None)[0].T
+    u = robot.actuator_inputs(tau)
     info = {"coefficients": c.to_dict(), "harmonics": int(harmonics), "duration": float(duration),
             "condition_number": cond, "initial_condition_number": cond0, "base_columns": columns.tolist(),
             "optimized": bool(optimize), "evaluations": int(evals),

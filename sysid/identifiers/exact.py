@@ -34,9 +34,7 @@ class ExactModel(Model):
     def predict(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> Prediction:
         """The robot's ``tau = rnea(q, qd, qdd)`` ``(N, nv)`` and ``u = (B^T B)^-1 B^T tau`` ``(N, nu)`` [N m or N]."""
         tau = self.robot.inverse_dynamics(q, qd, qdd)
-        B = self.robot.actuation
-        u = np.linalg.lstsq(B, tau.T, rcond=None)[0].T  # (B^T B)^-1 B^T tau
-        return Prediction(u=u, tau=tau)
+        return Prediction(u=self.robot.actuator_inputs(tau), tau=tau)
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """``(N, nv, nv)`` the robot's inertia matrix ``H(q)``."""

@@ -157,7 +157,7 @@ class GreyModel(TorchModel):
         if not self.module.gate.any():
             return lin
         tau = lin.tau + self.residual_torque(q, qd, qdd)
-        return Prediction(u=tau @ np.linalg.pinv(self.robot.actuation).T, tau=tau)
+        return Prediction(u=self.robot.actuator_inputs(tau), tau=tau)
 
     # the structured quantities: the consistent model's (the residual is a torque correction only)
     def _structured(self, quantity: str, *args: np.ndarray | None) -> np.ndarray:

@@ -137,8 +137,7 @@ class LinearModel(Model):
         else:
             A = build_regressor(self.robot, q, qd, qdd, self.drive)
             tau = A[..., self.base.base] @ self.theta_base
-        u = np.linalg.lstsq(self.robot.actuation, tau.reshape(-1, self.robot.nv).T, rcond=None)[0].T
-        return Prediction(u=u.reshape(tau.shape[:-1] + (self.robot.nu,)), tau=tau)
+        return Prediction(u=self.robot.actuator_inputs(tau), tau=tau)
 
     def _need(self, quantity: str, what: str) -> None:
         if not self.has(quantity):

@@ -416,6 +416,19 @@ class Robot:
         return (np.where(np.isfinite(lo) & (lo > -big), lo, flo),
                 np.where(np.isfinite(hi) & (hi < big), hi, fhi))
 
+    def actuator_inputs(self, tau: np.ndarray) -> np.ndarray:
+        """The actuator inputs ``u = (B^T B)^-1 B^T tau`` that best produce ``tau`` (least squares).
+
+        Args:
+            tau: ``(..., nv)`` generalized forces [N m or N].
+
+        Returns:
+            ``(..., nu)``; exact where ``tau`` lies in the range of ``B`` (zero on the passive joints).
+        """
+        tau = np.asarray(tau, dtype=float)
+        u = np.linalg.lstsq(self.actuation, tau.reshape(-1, self.nv).T, rcond=None)[0].T
+        return u.reshape(tau.shape[:-1] + (self.nu,))
+
     def neutral(self) -> np.ndarray:
         """The neutral configuration, ``(nq,)``."""
         return np.array(pin.neutral(self.model))
