@@ -69,14 +69,14 @@ def inspect(
     from sysid.robot.reduce import parse_lock
 
     r = load_robot(robot, passive=passive, lock=parse_lock(lock))
-    console.print(f"[bold]{r.name}[/]  ({r.urdf_path})")
-    console.print(f"nq = {r.nq}, nv = {r.nv}, nu = {r.nu}   passive: {', '.join(r.passive_joints) or 'none'}")
+    console.print(f"[bold]{escape(r.name)}[/]  ({escape(str(r.urdf_path))})")
+    console.print(f"nq = {r.nq}, nv = {r.nv}, nu = {r.nu}   passive: {escape(', '.join(r.passive_joints) or 'none')}")
     joints = Table("joint", "type", "lower", "upper", "velocity", "effort", "actuated")
     lo, hi = r.position_limits
     for k, name in enumerate(r.joint_names):
         jid = r.model.getJointId(name)
         iq = r.model.joints[jid].idx_q
-        joints.add_row(name, r.model.joints[jid].shortname(), f"{lo[iq]:.4g}", f"{hi[iq]:.4g}",
+        joints.add_row(escape(name), r.model.joints[jid].shortname(), f"{lo[iq]:.4g}", f"{hi[iq]:.4g}",
                        f"{r.velocity_limits[k]:.4g}", f"{r.effort_limits[k]:.4g}",
                        "yes" if name in r.actuated_joints else "no")
     console.print(joints)
@@ -85,7 +85,7 @@ def inspect(
     params = Table("body", "m [kg]", "m c [kg m]", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz  [kg m^2, at joint]")
     for k, name in enumerate(r.joint_names):
         p = r.parameters[10 * k: 10 * k + 10]
-        params.add_row(name, f"{p[0]:.5g}", np.array2string(p[1:4], precision=4), *(f"{x:.4g}" for x in p[4:]))
+        params.add_row(escape(name), f"{p[0]:.5g}", np.array2string(p[1:4], precision=4), *(f"{x:.4g}" for x in p[4:]))
     console.print(params)
     q = r.neutral()
     console.print(f"at q = neutral: H =\n{np.array2string(r.mass_matrix(q), precision=4)}\n"

@@ -55,6 +55,19 @@ def test_robots_and_inspect():
     assert r.returncode == 0 and "pole_hinge" in r.stdout and "passive: pole_hinge" in r.stdout
 
 
+def test_inspect_prints_names_as_they_are(tmp_path):
+    """A joint name that looks like rich markup is printed verbatim, not styled or swallowed."""
+    from sysid.robot.loading import resolve_urdf
+
+    text = resolve_urdf("cartpole")[1].read_text().replace('"pole_hinge"', '"[bold]pole_hinge[/bold]"')
+    urdf = tmp_path / "cartpole.urdf"
+    urdf.write_text(text)
+    r = sysid_cli("inspect", str(urdf), "--passive", "[bold]pole_hinge[/bold]")
+    assert r.returncode == 0, r.stderr
+    assert "passive: [bold]pole_hinge[/bold]" in r.stdout
+    assert r.stdout.count("[bold]pole_hinge[/bold]") >= 2     # the passive line and the joints table
+
+
 def test_help_of_every_command():
     for cmd in ("robots", "inspect", "generate", "identify", "report"):
         r = sysid_cli(cmd, "--help")
