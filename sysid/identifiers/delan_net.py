@@ -46,6 +46,7 @@ from torch.autograd.function import once_differentiable
 
 from sysid.identifiers.euler_lagrange import cholesky_rows, el_backward, el_forward
 from sysid.identifiers.jacobian_mlp import ACTIVATIONS, mlp_backward, mlp_forward, mlp_parameters, stack_rows
+from sysid.identifiers.lagrangian_tangent import tangent_terms
 
 __all__ = ["LagrangianNet", "ACTIVATIONS", "cholesky_solve"]
 
@@ -94,6 +95,9 @@ class LagrangianNet(nn.Module):
         # feature_of[k, i] = 1 if input feature i depends on coordinate k (features: n firsts, then sines)
         feature_of = torch.cat([torch.eye(n), torch.eye(n)[:, rev]], dim=1)
         self.register_buffer("feature_of", feature_of, persistent=False)
+        # feature_coord[i]: the coordinate input feature i depends on
+        self.register_buffer("feature_coord", torch.cat([torch.arange(n), torch.nonzero(rev).flatten()]),
+                             persistent=False)
         self.register_buffer("q_mean", torch.zeros(n))
         self.register_buffer("q_std", torch.ones(n))
         n_in = int(n + rev.sum().item())
@@ -199,7 +203,8 @@ class LagrangianNet(nn.Module):
 
     # ------------------------------------------------------------------ dynamics
     def forward(self, q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor | None = None,
-                tau_in: torch.Tensor | None = None, power: bool = False) -> dict[str, torch.Tensor]:
+                tau_in: torch.Tensor | None = None, power: bool = False,
+                jacobian: bool = False) -> dict[str, torch.Tensor]:
         """The Euler-Lagrange terms at ``(q, qd)``.
 
         With ``Ldot = sum_k (dL/dq_k) qd_k`` and ``a = L^T qd``::
@@ -223,6 +228,43 @@ class LagrangianNet(nn.Module):
             dict with ``L`` ``(N, n, n)``, ``dL`` ``(n, N, n, n)``, ``g`` ``(N, n)``, ``a = L^T qd``, and
             ``c`` (when ``qdd`` is not given, or with ``tau_in``), ``tau``, ``power``, ``qdd_fwd`` as asked.
         """
+        if jacobian:
+            return self._forward_jacobian(q, qd, qdd, tau_in, power)
+        rev, n = self.revolute, self.n
+        if self._all_angles:
+            cq, sq = torch.cos(q), torch.sin(q)
+            x, xdot = torch.cat([cq, sq], 1), torch.cat([-sq * qd, cq * qd], 1)
+
+            def back(gb):                                                      # phi'(q)^T gbar
+                return torch.addcmul(cq * gb[..., n:], sq, gb[..., :n], value=-1.0)
+        else:
+            x = self.inputs(q)
+            dfeat = torch.cat([torch.where(rev, -torch.sin(q), 1.0 / self.q_std),
+                               torch.cos(q.index_select(1, self.rev_index))], dim=1)   # dx_i / dq_(coord i)
+            xdot = dfeat * qd.index_select(1, self.feature_coord)
+
+            def back(gb):
+                p = gb * dfeat
+                return p[..., :n].index_add(-1, self.rev_index, p[..., n:]) if p.shape[-1] > n else p
+        need_cg = qdd is None or tau_in is not None
+        t = tangent_terms(x, xdot, back, qd, qdd, self.layers, self.head, self.activation, self.diag_mask,
+                          self.lower_mask, self.diag_offset, self.potential, need_cg)
+        out = _Terms(self, q, {"L": t["L"], "g": t["g"]})
+        if self.potential:
+            out["V"] = t["V"]
+        out["a"] = t["a"]
+        if need_cg:
+            out["c"] = t["cg"] - t["g"]
+            if tau_in is not None:
+                out["qdd_fwd"] = cholesky_solve(t["L"], tau_in - t["cg"])
+        if qdd is not None:
+            out["tau"] = t["tau"]
+            if power:
+                out["power"] = (qd * t["tau"]).sum(-1)                               # dE/dt = qd^T tau
+        return out
+
+    def _forward_jacobian(self, q, qd, qdd, tau_in, power):
+        """:meth:`forward` by the full Jacobian ``dL/dq`` (:class:`_Lagrangian`), ``dL`` included."""
         if torch.is_grad_enabled() and (qd.requires_grad or (qdd is not None and qdd.requires_grad)):
             raise ValueError("LagrangianNet: qd / qdd are data; gradients with respect to them are not "
                              "implemented (pass detached tensors)")
@@ -241,6 +283,21 @@ class LagrangianNet(nn.Module):
             if power:
                 out["power"] = (v * tau).sum(0)                                        # dE/dt = qd^T tau
         return out
+
+
+class _Terms(dict):
+    """:meth:`LagrangianNet.forward`'s dict: ``dL`` ``(n, N, n, n)`` is computed on first access (by
+    :meth:`LagrangianNet.lower`, the full Jacobian), so that the training path never builds it."""
+
+    def __init__(self, net: LagrangianNet, q: torch.Tensor, terms: dict):
+        super().__init__(terms)
+        self._net, self._q = net, q
+
+    def __missing__(self, key):
+        if key != "dL":
+            raise KeyError(key)
+        self["dL"] = dL = self._net.lower(self._q)["dL"]
+        return dL
 
 
 class _Lagrangian(torch.autograd.Function):
