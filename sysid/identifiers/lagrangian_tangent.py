@@ -75,36 +75,40 @@ def tangent_terms(x: torch.Tensor, xdot: torch.Tensor, back, v: torch.Tensor, w:
         d = slope(z, h)
         t = d * F.linear(t, lin.weight)
         slopes.append(d)
-    y = F.linear(h, head.weight, head.bias)                 # (N, m)
+    # the head and the Euler-Lagrange terms component-major (samples last: contractions over n are vector ops)
     W_L = head.weight[:k]
-    zL = y[:, :k]
+    yT = torch.addmm(head.bias.unsqueeze(1), head.weight, h.t())          # (m, N)
+    zL = yT[:k]
     s = torch.sigmoid(zL)
-    scale = torch.where(diag, s, lower)                     # dL/dz
-    L = torch.where(diag, F.softplus(zL) + offset, zL * lower).view(N, n, n)
-    Ldot = (scale * F.linear(t, W_L)).view(N, n, n)
-    a = torch.bmm(v.unsqueeze(1), L).squeeze(1)             # L^T qd
+    scale = torch.where(diag.unsqueeze(1), s, lower.unsqueeze(1))          # dL/dz
+    L = torch.where(diag.unsqueeze(1), F.softplus(zL) + offset, zL * lower.unsqueeze(1)).view(n, n, N)
+    Ldot = (scale * torch.mm(W_L, t.t())).view(n, n, N)
+    vT = v.t().contiguous()
+    v1 = vT.unsqueeze(1)                                                    # (n, 1, N): qd_i along the first index
+    a = (L * v1).sum(0)                                                     # L^T qd  (n, N)
     # cotangent of T at the last hidden layer; with a potential, T's and V's stacked (R = 2 rows)
-    gT = torch.mm((scale * (v.unsqueeze(2) * a.unsqueeze(1)).view(N, k)), W_L)          # (N, w)
+    gT = torch.mm((scale * (v1 * a).view(k, N)).t(), W_L)                  # (N, w)
     if potential:
         gbar = torch.stack([gT, head.weight[k].expand_as(gT)])
     else:
         gbar = gT.unsqueeze(0)
     for lin, d in zip(reversed(layers), reversed(slopes)):
         gbar = torch.matmul(gbar * d, lin.weight)
-    back_q = back(gbar)                                      # (R, N, n): dT/dq [, dV/dq]
-    hT = back_q[0]
+    back_q = back(gbar)                                                     # (R, N, n): dT/dq [, dV/dq]
     if potential:
-        g, V = back_q[1], y[:, k]
+        g, V = back_q[1], yT[k]
+        base_g = g.t()
     else:
-        g, V = y[:, k:], None
-    Ldtv = torch.bmm(v.unsqueeze(1), Ldot).squeeze(1)        # Ldot^T qd
-    base = torch.bmm(Ldot, a.unsqueeze(2)).squeeze(2) - hT + g   # Ldot a - dT/dq + g
-    out = {"L": L, "g": g, "a": a}
+        base_g, V = yT[k:], None
+        g = base_g.t()
+    Ldtv = (Ldot * v1).sum(0)                                               # Ldot^T qd
+    base = (Ldot * a).sum(1) - back_q[0].t() + base_g                       # Ldot a - dT/dq + g
+    out = {"L": L.permute(2, 0, 1), "g": g, "a": a.t()}
     if need_cg:
-        out["cg"] = torch.bmm(L, Ldtv.unsqueeze(2)).squeeze(2) + base
+        out["cg"] = ((L * Ldtv).sum(1) + base).t()
     if w is not None:
-        r = torch.bmm(w.unsqueeze(1), L).squeeze(1) + Ldtv   # L^T qdd + Ldot^T qd
-        out["tau"] = torch.bmm(L, r.unsqueeze(2)).squeeze(2) + base
+        r = (L * w.t().contiguous().unsqueeze(1)).sum(0) + Ldtv                          # L^T qdd + Ldot^T qd
+        out["tau"] = ((L * r).sum(1) + base).t()
     if potential:
         out["V"] = V
     return out
