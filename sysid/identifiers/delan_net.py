@@ -46,7 +46,7 @@ from torch.autograd.function import once_differentiable
 
 from sysid.identifiers.euler_lagrange import cholesky_rows, el_backward, el_forward
 from sysid.identifiers.jacobian_mlp import ACTIVATIONS, mlp_backward, mlp_forward, mlp_parameters, stack_rows
-from sysid.identifiers.lagrangian_tangent import tangent_terms
+from sysid.identifiers.lagrangian_tangent import tangent_terms, tangent_terms_fused
 
 __all__ = ["LagrangianNet", "ACTIVATIONS", "cholesky_solve"]
 
@@ -204,7 +204,7 @@ class LagrangianNet(nn.Module):
     # ------------------------------------------------------------------ dynamics
     def forward(self, q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor | None = None,
                 tau_in: torch.Tensor | None = None, power: bool = False,
-                jacobian: bool = False) -> dict[str, torch.Tensor]:
+                jacobian: bool = False, fused: bool = True) -> dict[str, torch.Tensor]:
         """The Euler-Lagrange terms at ``(q, qd)``.
 
         With ``Ldot = sum_k (dL/dq_k) qd_k`` and ``a = L^T qd``::
@@ -247,8 +247,13 @@ class LagrangianNet(nn.Module):
                 p = gb * dfeat
                 return p[..., :n].index_add(-1, self.rev_index, p[..., n:]) if p.shape[-1] > n else p
         need_cg = qdd is None or tau_in is not None
-        t = tangent_terms(x, xdot, back, qd, qdd, self.layers, self.head, self.activation, self.diag_mask,
-                          self.lower_mask, self.diag_offset, self.potential, need_cg)
+        if fused:
+            t = tangent_terms_fused(x, xdot, back, qd, qdd, mlp_parameters(self.layers, self.head), self.activation,
+                                    self.diag_mask[:, None], self.lower_mask[:, None], self.diag_offset,
+                                    self.potential, need_cg)
+        else:
+            t = tangent_terms(x, xdot, back, qd, qdd, self.layers, self.head, self.activation, self.diag_mask,
+                              self.lower_mask, self.diag_offset, self.potential, need_cg)
         out = _Terms(self, q, {"L": t["L"], "g": t["g"]})
         if self.potential:
             out["V"] = t["V"]

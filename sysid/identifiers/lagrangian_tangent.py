@@ -29,6 +29,9 @@ from collections.abc import Sequence
 
 import torch
 import torch.nn.functional as F
+from torch.autograd.function import once_differentiable
+
+from sysid.identifiers.jacobian_mlp import ACTIVATIONS
 
 __all__ = ["SLOPES", "tangent_terms"]
 
@@ -109,6 +112,252 @@ def tangent_terms(x: torch.Tensor, xdot: torch.Tensor, back, v: torch.Tensor, w:
     if w is not None:
         r = (L * w.t().contiguous().unsqueeze(1)).sum(0) + Ldtv                          # L^T qdd + Ldot^T qd
         out["tau"] = ((L * r).sum(1) + base).t()
+    if potential:
+        out["V"] = V
+    return out
+
+
+# ---------------------------------------------------------------------------------------------- hand-written
+#: ``sigma''(z)`` from ``(sigma(z), sigma'(z))``; ``None`` where it is zero.
+_CURVATURE = {
+    "tanh": lambda h, d: -2.0 * h * d,
+    "softplus": lambda h, d: d * (1.0 - d),
+    "relu": None,
+    "elu": lambda h, d: (h < 0).to(h.dtype) * d,
+    "sin": lambda h, d: -h,
+}
+
+
+class TangentNet(torch.autograd.Function):
+    """The network part of :func:`tangent_terms` as one autograd node, with its reverse pass written out.
+
+    ``apply(x, xdot, v, diag, lower, offset, potential, activation, *params)`` with ``x``, ``xdot`` ``(N, d)``,
+    ``v = qd^T`` ``(n, N)`` (data), the ``(n^2, 1)`` masks and ``params = [W_1, b_1, ..., W_head, b_head]``.
+    Returns, component-major, ``L`` and ``Ldot`` ``(n^2, N)`` (row-major), ``a = L^T qd`` ``(n, N)``, the head's
+    other outputs ``(n or 1, N)`` (``g`` or ``V``) and ``gbar_0`` ``(R, N, d)``: the cotangent of ``T`` (and,
+    with a potential, of ``-V``'s ... see below) at the input features, so that ``phi'(q)^T gbar_0[0] = -dT/dq``
+    ... (sign conventions in :func:`_reverse_rows`).
+
+    Reverse pass (``X~ = d loss / d X``), for the reverse rows ``c_{l-1} = (c_l * d_l) W_l`` first::
+
+        e~_l = c~_{l-1} W_l^T,   W~_l += e_l^T c~_{l-1},   d~_l += sum_R e~_l * c_l,   c~_l = e~_l * d_l
+        c_L[0] = (s * qd a^T)^T W_L:   (s * qd a^T)~ = W_L c~_L[0]^T,  W~_L += (s * qd a^T) c~_L[0]
+        c_L[1] = W_V (potential):      W~_V += sum_N c~_L[1]
+        a = L^T qd:  L~ += qd a~^T;    Ldot = s * P:  P~ = s * Ldot~,  s~ += P * Ldot~
+        z~ = s * L~ + s (1 - s) [diagonal] * s~,   Y~ = [z~; other outputs~]
+        W~_head += Y~ h_L,  h~_L = Y~^T W_head,    P = W_L hdot_L^T:  W~_L += P~ hdot_L,  hdot~_L = P~^T W_L
+
+    then down the trunk (``hdot_l = d_l * u_l``, ``u_l = hdot_{l-1} W_l^T``)::
+
+        u~ = hdot~ * d,   d~ += hdot~ * u,   z~ = h~ * d + d~ * sigma''(z)
+        W~_l += z~^T h_{l-1} + u~^T hdot_{l-1},  b~_l = sum z~,  h~_{l-1} = z~ W_l,  hdot~_{l-1} = u~ W_l
+    """
+
+    @staticmethod
+    def forward(ctx, x, xdot, v, diag, lower, offset, potential, activation, *params):
+        act = ACTIVATIONS[activation]
+        n, N = v.shape
+        k = n * n
+        hs, ts, ds, us = [x], [xdot], [], []
+        h, t = x, xdot
+        for W, b in zip(params[0:-2:2], params[1:-2:2]):
+            h, d = act(torch.addmm(b, h, W.t()))
+            u = torch.mm(t, W.t())
+            t = d * u
+            hs.append(h), ts.append(t), ds.append(d), us.append(u)
+        WH, bH = params[-2:]
+        W_L = WH[:k]
+        Y = torch.addmm(bH.unsqueeze(1), WH, h.t())                         # (m, N)
+        zL = Y[:k]
+        P = torch.mm(W_L, t.t())                                            # (k, N): the L entries' tangent
+        scale = torch.where(diag, torch.sigmoid(zL), lower)                  # dL/dz
+        L = torch.where(diag, F.softplus(zL) + offset, zL * lower)
+        Ld = scale * P
+        a = (L.view(n, n, N) * v.unsqueeze(1)).sum(0)                       # L^T qd
+        va = (v.unsqueeze(1) * a).view(k, N)                                # qd_i a_j
+        Gs = scale * va
+        cT = torch.mm(Gs.t(), W_L)                                          # (N, w): dT/dh_L
+        c = torch.stack([cT, WH[k].expand_as(cT)]) if potential else cT.unsqueeze(0)
+        cs, es = [c], []
+        for W, d in zip(reversed(params[0:-2:2]), reversed(ds)):
+            e = c * d
+            c = torch.matmul(e, W)
+            es.insert(0, e)
+            cs.insert(0, c)
+        ctx.set_materialize_grads(False)
+        ctx.meta = (n, N, k, potential, activation, len(ds))
+        ctx.save_for_backward(*hs, *ts, *ds, *us, *cs, *es, scale, L, P, a, va, Gs, v, *params)
+        return L, Ld, a, Y[k:], cs[0]
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, gL, gLd, ga, gY, gc0):
+        n, N, k, potential, activation, nl = ctx.meta
+        sv = ctx.saved_tensors
+        hs, ts, ds, us = sv[:nl + 1], sv[nl + 1:2 * nl + 2], sv[2 * nl + 2:3 * nl + 2], sv[3 * nl + 2:4 * nl + 2]
+        cs, es = sv[4 * nl + 2:5 * nl + 3], sv[5 * nl + 3:6 * nl + 3]
+        scale, L, P, a, va, Gs, v = sv[6 * nl + 3:6 * nl + 10]
+        params = sv[6 * nl + 10:]
+        Ws = params[0:-2:2]
+        WH = params[-2]
+        W_L = WH[:k]
+        need_in = ctx.needs_input_grad[0] or ctx.needs_input_grad[1]
+        gW = [None] * nl
+        dbar = [None] * nl
+        # the reverse rows, from c_0 up to c_L
+        cbar = gc0
+        if cbar is not None:
+            for i in range(nl):
+                e_bar = torch.matmul(cbar, Ws[i].t())                            # (R, N, w_i)
+                gW[i] = torch.mm(es[i].reshape(-1, es[i].shape[-1]).t(), cbar.reshape(-1, cbar.shape[-1]))
+                dbar[i] = _dot0(e_bar, cs[i + 1])
+                cbar = e_bar * ds[i]
+        gWH = torch.zeros_like(WH)
+        a_bar = ga
+        scale_bar = None
+        if cbar is not None:
+            Gs_bar = torch.mm(W_L, cbar[0].t())                                  # (k, N)
+            gWH[:k] = torch.mm(Gs, cbar[0])
+            if potential:
+                gWH[k] = cbar[1].sum(0)
+            scale_bar = Gs_bar * va
+            ag = ((scale * Gs_bar).view(n, n, N) * v.unsqueeze(1)).sum(0)
+            a_bar = ag if a_bar is None else a_bar + ag
+        L_bar = None if gL is None else gL.reshape(n, n, N)
+        if a_bar is not None:
+            la = v.unsqueeze(1) * a_bar                                          # (n, n, N): qd_i a~_j
+            L_bar = la if L_bar is None else L_bar + la
+        P_bar = None
+        if gLd is not None:
+            P_bar = scale * gLd
+            sb = P * gLd
+            scale_bar = sb if scale_bar is None else scale_bar + sb
+        Y_bar = torch.zeros(WH.shape[0], N, dtype=WH.dtype, device=WH.device)
+        zb = Y_bar[:k]
+        if L_bar is not None:
+            torch.mul(L_bar.reshape(k, N), scale, out=zb)
+        if scale_bar is not None:
+            zb.addcmul_(scale_bar, scale - scale * scale)                         # s (1 - s) on the diagonal
+        if gY is not None:
+            Y_bar[k:] = gY
+        gWH.addmm_(Y_bar, hs[-1])
+        gbH = Y_bar.sum(1)
+        hbar = torch.mm(Y_bar.t(), WH)                                          # (N, w)
+        tbar = None
+        if P_bar is not None:
+            gWH[:k].addmm_(P_bar, ts[-1])
+            tbar = torch.mm(P_bar.t(), W_L)
+        curv = _CURVATURE[activation]
+        grads = [None] * len(params)
+        for i in reversed(range(nl)):
+            d = ds[i]
+            db = dbar[i]
+            ubar = None
+            if tbar is not None:
+                ubar = tbar * d
+                db = tbar * us[i] if db is None else db.addcmul_(tbar, us[i])
+            zbar = hbar * d
+            if curv is not None and db is not None:
+                zbar.addcmul_(db, curv(hs[i + 1], d))
+            g = torch.mm(zbar.t(), hs[i])
+            if ubar is not None:
+                g.addmm_(ubar.t(), ts[i])
+            if gW[i] is not None:
+                g.add_(gW[i])
+            grads[2 * i], grads[2 * i + 1] = g, zbar.sum(0)
+            if i or need_in:
+                hbar = torch.mm(zbar, Ws[i])
+                tbar = None if ubar is None else torch.mm(ubar, Ws[i])
+        grads[-2], grads[-1] = gWH, gbH
+        g_x = hbar if need_in else None
+        g_xdot = tbar if need_in else None
+        if ctx.needs_input_grad[2]:
+            raise RuntimeError("LagrangianNet: gradients with respect to qd / qdd are not implemented on the "
+                               "hand-written path")
+        return (g_x, g_xdot, None, None, None, None, None, None, *grads)
+
+
+class TangentEL(torch.autograd.Function):
+    """The Euler-Lagrange terms of :func:`tangent_terms` from the network's, as one autograd node.
+
+    ``apply(L, Ld, a, hT, g, v, w, need_cg)``: ``L``, ``Ld`` ``(n^2, N)``, ``a``, ``v = qd^T``, ``w = qdd^T``
+    ``(n, N)`` (``w`` may be ``None``), ``hT = dT/dq`` and ``g`` ``(N, n)``. Returns ``(cg, tau)`` ``(n, N)``
+    (``None`` where not asked)::
+
+        Ldtv = Ldot^T qd,   base = Ldot a - hT + g,   cg = L Ldtv + base,   r = L^T qdd + Ldtv,   tau = L r + base
+
+    Reverse pass (``G = tau~``, ``K = cg~``, ``B = G + K``)::
+
+        r~ = L^T G,   Ldtv~ = r~ + L^T K,   L~ = G r^T + qdd r~^T + K Ldtv^T,   Ldot~ = B a^T + qd Ldtv~^T
+        a~ = Ldot^T B,   hT~ = -B,   g~ = B
+    """
+
+    @staticmethod
+    def forward(ctx, L, Ld, a, hT, g, v, w, need_cg):
+        n, N = v.shape
+        L3, Ld3 = L.view(n, n, N), Ld.view(n, n, N)
+        Ldtv = (Ld3 * v.unsqueeze(1)).sum(0)
+        base = (Ld3 * a).sum(1).add_((g - hT).t())
+        cg = (L3 * Ldtv).sum(1).add_(base) if need_cg else None
+        r = tau = None
+        if w is not None:
+            r = (L3 * w.unsqueeze(1)).sum(0).add_(Ldtv)
+            tau = (L3 * r).sum(1).add_(base)
+        ctx.set_materialize_grads(False)
+        ctx.save_for_backward(L, Ld, a, v, w, Ldtv, r)
+        return cg, tau
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, K, G):
+        L, Ld, a, v, w, Ldtv, r = ctx.saved_tensors
+        n, N = v.shape
+        L3, Ld3 = L.view(n, n, N), Ld.view(n, n, N)
+        G = None if G is None else G.contiguous()
+        K = None if K is None else K.contiguous()
+        B = G if K is None else K if G is None else G + K
+        if B is None:
+            return (None,) * 8
+        L_bar = Ldtv_bar = None
+        if G is not None:
+            r_bar = (L3 * G.unsqueeze(1)).sum(0)
+            L_bar = torch.addcmul(G.unsqueeze(1) * r, w.unsqueeze(1), r_bar)
+            Ldtv_bar = r_bar
+        if K is not None:
+            kb = (L3 * K.unsqueeze(1)).sum(0)
+            Ldtv_bar = kb if Ldtv_bar is None else Ldtv_bar.add_(kb)
+            lk = K.unsqueeze(1) * Ldtv
+            L_bar = lk if L_bar is None else L_bar.add_(lk)
+        Ld_bar = torch.addcmul(B.unsqueeze(1) * a, v.unsqueeze(1), Ldtv_bar)
+        a_bar = (Ld3 * B.unsqueeze(1)).sum(0)
+        Bt = B.t()
+        return L_bar.view(n * n, N), Ld_bar.view(n * n, N), a_bar, -Bt, Bt, None, None, None
+
+
+def _dot0(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """``sum_r a[r] * b[r]`` over the first dimension."""
+    p = a[0] * b[0]
+    for r in range(1, a.shape[0]):
+        p.addcmul_(a[r], b[r])
+    return p
+
+
+def tangent_terms_fused(x, xdot, back, v, w, params, activation, diag, lower, offset, potential, need_cg):
+    """:func:`tangent_terms` through :class:`TangentNet` and :class:`TangentEL` (the same values, sample-major).
+
+    ``params = [W_1, b_1, ..., W_head, b_head]``; ``diag``, ``lower`` ``(n^2, 1)``; ``v``, ``w`` ``(N, n)``.
+    """
+    N, n = v.shape
+    vT = v.t().contiguous()
+    L, Ld, a, Yg, c0 = TangentNet.apply(x, xdot, vT, diag, lower, offset, potential, activation, *params)
+    hq = back(c0)                                                           # (R, N, n)
+    g, V = (hq[1], Yg[0]) if potential else (Yg.t(), None)
+    cg, tau = TangentEL.apply(L, Ld, a, hq[0], g, vT, None if w is None else w.t().contiguous(), need_cg)
+    out = {"L": L.view(n, n, N).permute(2, 0, 1), "g": g, "a": a.t()}
+    if cg is not None:
+        out["cg"] = cg.t()
+    if tau is not None:
+        out["tau"] = tau.t()
     if potential:
         out["V"] = V
     return out
