@@ -110,6 +110,12 @@ class LagrangianNet(nn.Module):
         diag[torch.arange(n) * (n + 1)] = True
         self.register_buffer("diag_mask", diag, persistent=False)
         self.register_buffer("lower_mask", torch.ones(n, n).tril(-1).flatten(), persistent=False)
+        # the lower triangle's row-major indices (the head rows the tangent path evaluates, then g / V's)
+        tri = torch.nonzero(torch.ones(n, n).tril().flatten()).flatten()
+        self.register_buffer("tri_index", tri, persistent=False)
+        self.register_buffer("head_rows", torch.cat([tri, torch.arange(nn_, self.head.out_features)]),
+                             persistent=False)
+        self.register_buffer("tri_diag", diag[tri].unsqueeze(1), persistent=False)
         self._init(init, init_gain, diag_bias)
 
     def _init(self, init: str, gain: float, diag_bias: float) -> None:
@@ -249,7 +255,7 @@ class LagrangianNet(nn.Module):
         need_cg = qdd is None or tau_in is not None
         if fused:
             t = tangent_terms_fused(x, xdot, back, qd, qdd, mlp_parameters(self.layers, self.head), self.activation,
-                                    self.diag_mask[:, None], self.lower_mask[:, None], self.diag_offset,
+                                    self.tri_index, self.head_rows, self.tri_diag, self.diag_offset,
                                     self.potential, need_cg)
         else:
             t = tangent_terms(x, xdot, back, qd, qdd, self.layers, self.head, self.activation, self.diag_mask,

@@ -31,7 +31,7 @@ import torch
 import torch.nn.functional as F
 from torch.autograd.function import once_differentiable
 
-from sysid.identifiers.jacobian_mlp import ACTIVATIONS
+from sysid.identifiers.jacobian_mlp import _INPLACE, ACTIVATIONS, CURVATURES, SLOPE_RATIOS
 
 __all__ = ["SLOPES", "tangent_terms"]
 
@@ -131,150 +131,177 @@ _CURVATURE = {
 class TangentNet(torch.autograd.Function):
     """The network part of :func:`tangent_terms` as one autograd node, with its reverse pass written out.
 
-    ``apply(x, xdot, v, diag, lower, offset, potential, activation, *params)`` with ``x``, ``xdot`` ``(N, d)``,
-    ``v = qd^T`` ``(n, N)`` (data), the ``(n^2, 1)`` masks and ``params = [W_1, b_1, ..., W_head, b_head]``.
-    Returns, component-major, ``L`` and ``Ldot`` ``(n^2, N)`` (row-major), ``a = L^T qd`` ``(n, N)``, the head's
-    other outputs ``(n or 1, N)`` (``g`` or ``V``) and ``gbar_0`` ``(R, N, d)``: the cotangent of ``T`` (and,
-    with a potential, of ``-V``'s ... see below) at the input features, so that ``phi'(q)^T gbar_0[0] = -dT/dq``
-    ... (sign conventions in :func:`_reverse_rows`).
+    ``apply(x, xdot, v, tri, rows, diag_t, offset, potential, activation, *params)``: features ``x`` and their
+    tangent ``xdot`` ``(N, d)``, ``v = qd^T`` ``(n, N)`` (data), ``tri`` the row-major indices of ``L``'s lower
+    triangle (``n (n + 1) / 2``; the head rows above the diagonal are never evaluated: those ``L`` entries are 0),
+    ``rows`` = ``tri`` and the head's ``g`` / ``V`` rows, ``diag_t`` ``(n (n+1)/2, 1)`` the triangle's diagonal,
+    ``params = [W_1, b_1, ..., W_head, b_head]``. Returns, component-major, ``L`` and ``Ldot`` ``(n^2, N)``
+    (row-major), ``a = L^T qd`` ``(n, N)``, the head's ``g`` or ``V`` rows ``(n or 1, N)`` and the reverse rows at
+    the features ``gbar_0`` ``(R, N, d)`` (``dT/dq = phi'(q)^T gbar_0[0]``, with a potential
+    ``dV/dq = phi'(q)^T gbar_0[1]``).
 
-    Reverse pass (``X~ = d loss / d X``), for the reverse rows ``c_{l-1} = (c_l * d_l) W_l`` first::
+    The trunk pushes value and tangent rows as one stacked ``(2N, w)`` product per layer; the reverse rows
+    (``gbar_L = [W_L^T (s * qd a^T); W_V]``, ``gbar_{l-1} = W_l^T (d_l * gbar_l)``, ``d_l = sigma'(z_l)``) follow.
+    Reverse pass (``X~ = d loss / d X``), for the reverse rows first (``e_l = d_l * gbar_l``)::
 
-        e~_l = c~_{l-1} W_l^T,   W~_l += e_l^T c~_{l-1},   d~_l += sum_R e~_l * c_l,   c~_l = e~_l * d_l
-        c_L[0] = (s * qd a^T)^T W_L:   (s * qd a^T)~ = W_L c~_L[0]^T,  W~_L += (s * qd a^T) c~_L[0]
-        c_L[1] = W_V (potential):      W~_V += sum_N c~_L[1]
+        e~_l = gbar~_{l-1} W_l^T,  W~_l += e_l^T gbar~_{l-1},  d~_l = sum_R e~_l * gbar_l,  gbar~_l = e~_l * d_l
+        (s * qd a^T)~ = W_L gbar~_L[0]^T,  W~_L += (s * qd a^T) gbar~_L[0],  W~_V += sum_N gbar~_L[1]
         a = L^T qd:  L~ += qd a~^T;    Ldot = s * P:  P~ = s * Ldot~,  s~ += P * Ldot~
-        z~ = s * L~ + s (1 - s) [diagonal] * s~,   Y~ = [z~; other outputs~]
-        W~_head += Y~ h_L,  h~_L = Y~^T W_head,    P = W_L hdot_L^T:  W~_L += P~ hdot_L,  hdot~_L = P~^T W_L
+        z~ = s * L~ + s (1 - s) [diagonal] * s~,   [Y~ | P~] = [z~, other outputs~ | P~, 0]
+        W~_head += [Y~ | P~] [h_L; hdot_L],   [h~_L; hdot~_L] = [Y~ | P~]^T W_head
 
-    then down the trunk (``hdot_l = d_l * u_l``, ``u_l = hdot_{l-1} W_l^T``)::
+    then down the trunk (``hdot_l = d_l * u_l``, ``u_l = hdot_{l-1} W_l^T``; ``sigma'' = c rho sigma'`` as in
+    :data:`~sysid.identifiers.jacobian_mlp.SLOPE_RATIOS`)::
 
-        u~ = hdot~ * d,   d~ += hdot~ * u,   z~ = h~ * d + d~ * sigma''(z)
-        W~_l += z~^T h_{l-1} + u~^T hdot_{l-1},  b~_l = sum z~,  h~_{l-1} = z~ W_l,  hdot~_{l-1} = u~ W_l
+        u~ = hdot~ * d,   z~ = h~ * d + sigma''(z) (hdot~ * u + d~)
+        W~_l += [z~; u~]^T [h_{l-1}; hdot_{l-1}],  b~_l = sum z~,  [h~_{l-1}; hdot~_{l-1}] = [z~; u~] W_l
     """
 
     @staticmethod
-    def forward(ctx, x, xdot, v, diag, lower, offset, potential, activation, *params):
+    def forward(ctx, x, xdot, v, tri, rows, diag_t, offset, potential, activation, *params):
         act = ACTIVATIONS[activation]
+        keep_u = activation in CURVATURES
         n, N = v.shape
-        k = n * n
-        hs, ts, ds, us = [x], [xdot], [], []
-        h, t = x, xdot
-        for W, b in zip(params[0:-2:2], params[1:-2:2]):
-            h, d = act(torch.addmm(b, h, W.t()))
-            u = torch.mm(t, W.t())
-            t = d * u
-            hs.append(h), ts.append(t), ds.append(d), us.append(u)
+        k, nt = n * n, tri.shape[0]
+        Ws = params[0:-2:2]
+        S, Ss, ds, us = torch.cat([x, xdot]), [], [], []
+        for W, b in zip(Ws, params[1:-2:2]):
+            Z = torch.mm(S, W.t())                               # (2N, w): value and tangent rows at once
+            z = Z[:N]
+            z.add_(b)
+            if activation in _INPLACE:
+                d = _INPLACE[activation](z)
+            else:
+                h, d = act(z)
+                if keep_u:
+                    us.append(Z[N:].clone())
+                Z[:N] = h
+            Z[N:].mul_(d)
+            Ss.append(S), ds.append(d)
+            S = Z
         WH, bH = params[-2:]
-        W_L = WH[:k]
-        Y = torch.addmm(bH.unsqueeze(1), WH, h.t())                         # (m, N)
-        zL = Y[:k]
-        P = torch.mm(W_L, t.t())                                            # (k, N): the L entries' tangent
-        scale = torch.where(diag, torch.sigmoid(zL), lower)                  # dL/dz
-        L = torch.where(diag, F.softplus(zL) + offset, zL * lower)
-        Ld = scale * P
-        a = (L.view(n, n, N) * v.unsqueeze(1)).sum(0)                       # L^T qd
-        va = (v.unsqueeze(1) * a).view(k, N)                                # qd_i a_j
+        W_u = WH.index_select(0, rows)
+        W_t = W_u[:nt]
+        YP = torch.mm(W_u, S.t())                                # (r, 2N): head values | tangents
+        Y = YP[:, :N]
+        Y.add_(bH.index_select(0, rows).unsqueeze(1))
+        zt, P = Y[:nt], YP[:nt, N:]
+        s = torch.sigmoid(zt)
+        scale = torch.where(diag_t, s, 1.0)                       # dL/dz on the triangle
+        dscale = torch.where(diag_t, s - s * s, 0.0)              # its derivative
+        L = torch.zeros(k, N, dtype=x.dtype, device=x.device)
+        L.index_copy_(0, tri, torch.where(diag_t, F.softplus(zt) + offset, zt))
+        Ld = torch.zeros_like(L)
+        Ld.index_copy_(0, tri, scale * P)
+        a = (L.view(n, n, N) * v.unsqueeze(1)).sum(0)             # L^T qd
+        va = (v.unsqueeze(1) * a).view(k, N).index_select(0, tri)  # qd_i a_j on the triangle
         Gs = scale * va
-        cT = torch.mm(Gs.t(), W_L)                                          # (N, w): dT/dh_L
+        cT = torch.mm(Gs.t(), W_t)                                # (N, w): dT/dh_L
         c = torch.stack([cT, WH[k].expand_as(cT)]) if potential else cT.unsqueeze(0)
         cs, es = [c], []
-        for W, d in zip(reversed(params[0:-2:2]), reversed(ds)):
+        for W, d in zip(reversed(Ws), reversed(ds)):
             e = c * d
             c = torch.matmul(e, W)
             es.insert(0, e)
             cs.insert(0, c)
         ctx.set_materialize_grads(False)
-        ctx.meta = (n, N, k, potential, activation, len(ds))
-        ctx.save_for_backward(*hs, *ts, *ds, *us, *cs, *es, scale, L, P, a, va, Gs, v, *params)
-        return L, Ld, a, Y[k:], cs[0]
+        nl = len(ds)
+        ctx.meta = (n, N, k, nt, potential, activation, nl, len(us))
+        ctx.save_for_backward(*Ss, S, *ds, *us, *cs, *es, scale, dscale, P, a, va, Gs, v, tri, rows, W_u, *params)
+        return L, Ld, a, Y[nt:], cs[0]
 
     @staticmethod
     @once_differentiable
     def backward(ctx, gL, gLd, ga, gY, gc0):
-        n, N, k, potential, activation, nl = ctx.meta
-        sv = ctx.saved_tensors
-        hs, ts, ds, us = sv[:nl + 1], sv[nl + 1:2 * nl + 2], sv[2 * nl + 2:3 * nl + 2], sv[3 * nl + 2:4 * nl + 2]
-        cs, es = sv[4 * nl + 2:5 * nl + 3], sv[5 * nl + 3:6 * nl + 3]
-        scale, L, P, a, va, Gs, v = sv[6 * nl + 3:6 * nl + 10]
-        params = sv[6 * nl + 10:]
+        n, N, k, nt, potential, activation, nl, nu = ctx.meta
+        sv = list(ctx.saved_tensors)
+        Ss, sv = sv[:nl + 1], sv[nl + 1:]
+        ds, sv = sv[:nl], sv[nl:]
+        us, sv = sv[:nu], sv[nu:]
+        cs, sv = sv[:nl + 1], sv[nl + 1:]
+        es, sv = sv[:nl], sv[nl:]
+        scale, dscale, P, a, va, Gs, v, tri, rows, W_u, *params = sv
         Ws = params[0:-2:2]
-        WH = params[-2]
-        W_L = WH[:k]
+        W_t = W_u[:nt]
         need_in = ctx.needs_input_grad[0] or ctx.needs_input_grad[1]
-        gW = [None] * nl
-        dbar = [None] * nl
-        # the reverse rows, from c_0 up to c_L
-        cbar = gc0
-        if cbar is not None:
-            for i in range(nl):
-                e_bar = torch.matmul(cbar, Ws[i].t())                            # (R, N, w_i)
-                gW[i] = torch.mm(es[i].reshape(-1, es[i].shape[-1]).t(), cbar.reshape(-1, cbar.shape[-1]))
-                dbar[i] = _dot0(e_bar, cs[i + 1])
-                cbar = e_bar * ds[i]
-        gWH = torch.zeros_like(WH)
-        a_bar = ga
-        scale_bar = None
-        if cbar is not None:
-            Gs_bar = torch.mm(W_L, cbar[0].t())                                  # (k, N)
-            gWH[:k] = torch.mm(Gs, cbar[0])
-            if potential:
-                gWH[k] = cbar[1].sum(0)
-            scale_bar = Gs_bar * va
-            ag = ((scale * Gs_bar).view(n, n, N) * v.unsqueeze(1)).sum(0)
-            a_bar = ag if a_bar is None else a_bar + ag
-        L_bar = None if gL is None else gL.reshape(n, n, N)
-        if a_bar is not None:
-            la = v.unsqueeze(1) * a_bar                                          # (n, n, N): qd_i a~_j
-            L_bar = la if L_bar is None else L_bar + la
-        P_bar = None
-        if gLd is not None:
-            P_bar = scale * gLd
-            sb = P * gLd
-            scale_bar = sb if scale_bar is None else scale_bar + sb
-        Y_bar = torch.zeros(WH.shape[0], N, dtype=WH.dtype, device=WH.device)
-        zb = Y_bar[:k]
-        if L_bar is not None:
-            torch.mul(L_bar.reshape(k, N), scale, out=zb)
-        if scale_bar is not None:
-            zb.addcmul_(scale_bar, scale - scale * scale)                         # s (1 - s) on the diagonal
-        if gY is not None:
-            Y_bar[k:] = gY
-        gWH.addmm_(Y_bar, hs[-1])
-        gbH = Y_bar.sum(1)
-        hbar = torch.mm(Y_bar.t(), WH)                                          # (N, w)
-        tbar = None
-        if P_bar is not None:
-            gWH[:k].addmm_(P_bar, ts[-1])
-            tbar = torch.mm(P_bar.t(), W_L)
-        curv = _CURVATURE[activation]
-        grads = [None] * len(params)
-        for i in reversed(range(nl)):
-            d = ds[i]
-            db = dbar[i]
-            ubar = None
-            if tbar is not None:
-                ubar = tbar * d
-                db = tbar * us[i] if db is None else db.addcmul_(tbar, us[i])
-            zbar = hbar * d
-            if curv is not None and db is not None:
-                zbar.addcmul_(db, curv(hs[i + 1], d))
-            g = torch.mm(zbar.t(), hs[i])
-            if ubar is not None:
-                g.addmm_(ubar.t(), ts[i])
-            if gW[i] is not None:
-                g.add_(gW[i])
-            grads[2 * i], grads[2 * i + 1] = g, zbar.sum(0)
-            if i or need_in:
-                hbar = torch.mm(zbar, Ws[i])
-                tbar = None if ubar is None else torch.mm(ubar, Ws[i])
-        grads[-2], grads[-1] = gWH, gbH
-        g_x = hbar if need_in else None
-        g_xdot = tbar if need_in else None
         if ctx.needs_input_grad[2]:
             raise RuntimeError("LagrangianNet: gradients with respect to qd / qdd are not implemented on the "
                                "hand-written path")
-        return (g_x, g_xdot, None, None, None, None, None, None, *grads)
+        gW = [None] * nl
+        dbar = [None] * nl
+        cbar = gc0                                                # the reverse rows, from gbar_0 up to gbar_L
+        if cbar is not None:
+            for i in range(nl):
+                e_bar = torch.matmul(cbar, Ws[i].t())              # (R, N, w_i)
+                gW[i] = torch.mm(es[i].reshape(-1, es[i].shape[-1]).t(), cbar.reshape(-1, cbar.shape[-1]))
+                dbar[i] = _dot0(e_bar, cs[i + 1])
+                cbar = e_bar * ds[i]
+        a_bar, scale_bar, gW_t = ga, None, None
+        if cbar is not None:
+            Gs_bar = torch.mm(W_t, cbar[0].t())                    # (nt, N)
+            gW_t = torch.mm(Gs, cbar[0])
+            scale_bar = Gs_bar * va
+            X = torch.zeros(k, N, dtype=v.dtype, device=v.device)
+            X.index_copy_(0, tri, scale * Gs_bar)
+            ag = (X.view(n, n, N) * v.unsqueeze(1)).sum(0)         # sum_i qd_i (s * (qd a^T)~)_ij
+            a_bar = ag if a_bar is None else a_bar + ag
+        L_bar = None if gL is None else gL.reshape(n, n, N)
+        if a_bar is not None:
+            la = v.unsqueeze(1) * a_bar                            # qd_i a~_j
+            L_bar = la if L_bar is None else L_bar + la
+        YPb = torch.zeros(W_u.shape[0], 2 * N, dtype=v.dtype, device=v.device)
+        zb = YPb[:nt, :N]
+        if L_bar is not None:
+            torch.mul(L_bar.reshape(k, N).index_select(0, tri), scale, out=zb)
+        if gLd is not None:
+            gLd_t = gLd.reshape(k, N).index_select(0, tri)
+            torch.mul(gLd_t, scale, out=YPb[:nt, N:])
+            sb = P * gLd_t
+            scale_bar = sb if scale_bar is None else scale_bar + sb
+        if scale_bar is not None:
+            zb.addcmul_(scale_bar, dscale)
+        if gY is not None:
+            YPb[nt:, :N] = gY
+        S = Ss[-1]
+        gW_u = torch.mm(YPb, S)                                   # (r, w)
+        if gW_t is not None:
+            gW_u[:nt].add_(gW_t)
+            if potential:
+                gW_u[nt].add_(cbar[1].sum(0))
+        gWH = torch.zeros_like(params[-2]).index_copy_(0, rows, gW_u)
+        gbH = torch.zeros_like(params[-1]).index_copy_(0, rows, YPb[:, :N].sum(1))
+        gS = torch.mm(YPb.t(), W_u)                               # (2N, w): [h~_L; hdot~_L]
+        ratio = SLOPE_RATIOS.get(activation)
+        curv = CURVATURES.get(activation)
+        grads = [None] * len(params)
+        for i in reversed(range(nl)):
+            d, out = ds[i], Ss[i + 1]
+            g_t = gS[N:]
+            if ratio is not None:                                  # sigma'' = c rho sigma'
+                p = g_t * out[N:]                                 # hdot~ * hdot = hdot~ * u * sigma'
+                if dbar[i] is not None:
+                    p.addcmul_(dbar[i], d)
+                rho, c = ratio(out[:N], d)
+            elif curv is not None:
+                p = g_t * us[i]
+                if dbar[i] is not None:
+                    p.add_(dbar[i])
+                rho, c = curv(out[:N], d), 1.0
+            else:
+                p = None
+            gS.view(2, N, -1).mul_(d)                              # [h~ * d; u~]
+            if p is not None:
+                gS[:N].addcmul_(p, rho, value=c)
+            Sin = Ss[i]
+            g = torch.mm(Sin.t(), gS).t() if Sin.shape[1] < gS.shape[1] else torch.mm(gS.t(), Sin)
+            if gW[i] is not None:
+                g = g + gW[i]
+            grads[2 * i], grads[2 * i + 1] = g, gS[:N].sum(0)
+            if i or need_in:
+                gS = torch.mm(gS, Ws[i])
+        grads[-2], grads[-1] = gWH, gbH
+        g_x, g_xdot = (gS[:N], gS[N:]) if need_in else (None, None)
+        return (g_x, g_xdot, None, None, None, None, None, None, None, *grads)
 
 
 class TangentEL(torch.autograd.Function):
@@ -342,14 +369,14 @@ def _dot0(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return p
 
 
-def tangent_terms_fused(x, xdot, back, v, w, params, activation, diag, lower, offset, potential, need_cg):
+def tangent_terms_fused(x, xdot, back, v, w, params, activation, tri, rows, diag_t, offset, potential, need_cg):
     """:func:`tangent_terms` through :class:`TangentNet` and :class:`TangentEL` (the same values, sample-major).
 
     ``params = [W_1, b_1, ..., W_head, b_head]``; ``diag``, ``lower`` ``(n^2, 1)``; ``v``, ``w`` ``(N, n)``.
     """
     N, n = v.shape
     vT = v.t().contiguous()
-    L, Ld, a, Yg, c0 = TangentNet.apply(x, xdot, vT, diag, lower, offset, potential, activation, *params)
+    L, Ld, a, Yg, c0 = TangentNet.apply(x, xdot, vT, tri, rows, diag_t, offset, potential, activation, *params)
     hq = back(c0)                                                           # (R, N, n)
     g, V = (hq[1], Yg[0]) if potential else (Yg.t(), None)
     cg, tau = TangentEL.apply(L, Ld, a, hq[0], g, vT, None if w is None else w.t().contiguous(), need_cg)
