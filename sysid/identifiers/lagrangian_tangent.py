@@ -31,7 +31,7 @@ import torch
 import torch.nn.functional as F
 from torch.autograd.function import once_differentiable
 
-from sysid.identifiers.jacobian_mlp import _INPLACE, ACTIVATIONS, CURVATURES, SLOPE_RATIOS
+from sysid.identifiers.tangent_kernels import scripted
 
 __all__ = ["SLOPES", "tangent_terms"]
 
@@ -159,149 +159,27 @@ class TangentNet(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, x, xdot, v, tri, rows, diag_t, offset, potential, activation, *params):
-        act = ACTIVATIONS[activation]
-        keep_u = activation in CURVATURES
-        n, N = v.shape
-        k, nt = n * n, tri.shape[0]
-        Ws = params[0:-2:2]
-        S, Ss, ds, us = torch.cat([x, xdot]), [], [], []
-        for W, b in zip(Ws, params[1:-2:2]):
-            Z = torch.mm(S, W.t())                               # (2N, w): value and tangent rows at once
-            z = Z[:N]
-            z.add_(b)
-            if activation in _INPLACE:
-                d = _INPLACE[activation](z)
-            else:
-                h, d = act(z)
-                if keep_u:
-                    us.append(Z[N:].clone())
-                Z[:N] = h
-            Z[N:].mul_(d)
-            Ss.append(S), ds.append(d)
-            S = Z
-        WH, bH = params[-2:]
-        W_u = WH.index_select(0, rows)
-        W_t = W_u[:nt]
-        YP = torch.mm(W_u, S.t())                                # (r, 2N): head values | tangents
-        Y = YP[:, :N]
-        Y.add_(bH.index_select(0, rows).unsqueeze(1))
-        zt, P = Y[:nt], YP[:nt, N:]
-        s = torch.sigmoid(zt)
-        scale = torch.where(diag_t, s, 1.0)                       # dL/dz on the triangle
-        dscale = torch.where(diag_t, s - s * s, 0.0)              # its derivative
-        L = torch.zeros(k, N, dtype=x.dtype, device=x.device)
-        L.index_copy_(0, tri, torch.where(diag_t, F.softplus(zt) + offset, zt))
-        Ld = torch.zeros_like(L)
-        Ld.index_copy_(0, tri, scale * P)
-        a = (L.view(n, n, N) * v.unsqueeze(1)).sum(0)             # L^T qd
-        va = (v.unsqueeze(1) * a).view(k, N).index_select(0, tri)  # qd_i a_j on the triangle
-        Gs = scale * va
-        cT = torch.mm(Gs.t(), W_t)                                # (N, w): dT/dh_L
-        c = torch.stack([cT, WH[k].expand_as(cT)]) if potential else cT.unsqueeze(0)
-        cs, es = [c], []
-        for W, d in zip(reversed(Ws), reversed(ds)):
-            e = c * d
-            c = torch.matmul(e, W)
-            es.insert(0, e)
-            cs.insert(0, c)
+        Ws, bs = list(params[0:-2:2]), list(params[1:-2:2])
+        res = scripted("net_forward")(x, xdot, v, tri, rows, diag_t, float(offset), bool(potential), activation,
+                                      Ws, bs, params[-2], params[-1])
         ctx.set_materialize_grads(False)
-        nl = len(ds)
-        ctx.meta = (n, N, k, nt, potential, activation, nl, len(us))
-        ctx.save_for_backward(*Ss, S, *ds, *us, *cs, *es, scale, dscale, P, a, va, Gs, v, tri, rows, W_u, *params)
-        return L, Ld, a, Y[nt:], cs[0]
+        ctx.meta = (potential, activation, len(res) - 5)
+        ctx.save_for_backward(*res[5:], v, tri, rows, *params)
+        return tuple(res[:5])
 
     @staticmethod
     @once_differentiable
     def backward(ctx, gL, gLd, ga, gY, gc0):
-        n, N, k, nt, potential, activation, nl, nu = ctx.meta
-        sv = list(ctx.saved_tensors)
-        Ss, sv = sv[:nl + 1], sv[nl + 1:]
-        ds, sv = sv[:nl], sv[nl:]
-        us, sv = sv[:nu], sv[nu:]
-        cs, sv = sv[:nl + 1], sv[nl + 1:]
-        es, sv = sv[:nl], sv[nl:]
-        scale, dscale, P, a, va, Gs, v, tri, rows, W_u, *params = sv
-        Ws = params[0:-2:2]
-        W_t = W_u[:nt]
-        need_in = ctx.needs_input_grad[0] or ctx.needs_input_grad[1]
+        potential, activation, n_saved = ctx.meta
+        sv = ctx.saved_tensors
+        saved, (v, tri, rows), params = list(sv[:n_saved]), sv[n_saved:n_saved + 3], sv[n_saved + 3:]
         if ctx.needs_input_grad[2]:
             raise RuntimeError("LagrangianNet: gradients with respect to qd / qdd are not implemented on the "
                                "hand-written path")
-        gW = [None] * nl
-        dbar = [None] * nl
-        cbar = gc0                                                # the reverse rows, from gbar_0 up to gbar_L
-        if cbar is not None:
-            for i in range(nl):
-                e_bar = torch.matmul(cbar, Ws[i].t())              # (R, N, w_i)
-                gW[i] = torch.mm(es[i].reshape(-1, es[i].shape[-1]).t(), cbar.reshape(-1, cbar.shape[-1]))
-                dbar[i] = _dot0(e_bar, cs[i + 1])
-                cbar = e_bar * ds[i]
-        a_bar, scale_bar, gW_t = ga, None, None
-        if cbar is not None:
-            Gs_bar = torch.mm(W_t, cbar[0].t())                    # (nt, N)
-            gW_t = torch.mm(Gs, cbar[0])
-            scale_bar = Gs_bar * va
-            X = torch.zeros(k, N, dtype=v.dtype, device=v.device)
-            X.index_copy_(0, tri, scale * Gs_bar)
-            ag = (X.view(n, n, N) * v.unsqueeze(1)).sum(0)         # sum_i qd_i (s * (qd a^T)~)_ij
-            a_bar = ag if a_bar is None else a_bar + ag
-        L_bar = None if gL is None else gL.reshape(n, n, N)
-        if a_bar is not None:
-            la = v.unsqueeze(1) * a_bar                            # qd_i a~_j
-            L_bar = la if L_bar is None else L_bar + la
-        YPb = torch.zeros(W_u.shape[0], 2 * N, dtype=v.dtype, device=v.device)
-        zb = YPb[:nt, :N]
-        if L_bar is not None:
-            torch.mul(L_bar.reshape(k, N).index_select(0, tri), scale, out=zb)
-        if gLd is not None:
-            gLd_t = gLd.reshape(k, N).index_select(0, tri)
-            torch.mul(gLd_t, scale, out=YPb[:nt, N:])
-            sb = P * gLd_t
-            scale_bar = sb if scale_bar is None else scale_bar + sb
-        if scale_bar is not None:
-            zb.addcmul_(scale_bar, dscale)
-        if gY is not None:
-            YPb[nt:, :N] = gY
-        S = Ss[-1]
-        gW_u = torch.mm(YPb, S)                                   # (r, w)
-        if gW_t is not None:
-            gW_u[:nt].add_(gW_t)
-            if potential:
-                gW_u[nt].add_(cbar[1].sum(0))
-        gWH = torch.zeros_like(params[-2]).index_copy_(0, rows, gW_u)
-        gbH = torch.zeros_like(params[-1]).index_copy_(0, rows, YPb[:, :N].sum(1))
-        gS = torch.mm(YPb.t(), W_u)                               # (2N, w): [h~_L; hdot~_L]
-        ratio = SLOPE_RATIOS.get(activation)
-        curv = CURVATURES.get(activation)
-        grads = [None] * len(params)
-        for i in reversed(range(nl)):
-            d, out = ds[i], Ss[i + 1]
-            g_t = gS[N:]
-            if ratio is not None:                                  # sigma'' = c rho sigma'
-                p = g_t * out[N:]                                 # hdot~ * hdot = hdot~ * u * sigma'
-                if dbar[i] is not None:
-                    p.addcmul_(dbar[i], d)
-                rho, c = ratio(out[:N], d)
-            elif curv is not None:
-                p = g_t * us[i]
-                if dbar[i] is not None:
-                    p.add_(dbar[i])
-                rho, c = curv(out[:N], d), 1.0
-            else:
-                p = None
-            gS.view(2, N, -1).mul_(d)                              # [h~ * d; u~]
-            if p is not None:
-                gS[:N].addcmul_(p, rho, value=c)
-            Sin = Ss[i]
-            g = torch.mm(Sin.t(), gS).t() if Sin.shape[1] < gS.shape[1] else torch.mm(gS.t(), Sin)
-            if gW[i] is not None:
-                g = g + gW[i]
-            grads[2 * i], grads[2 * i + 1] = g, gS[:N].sum(0)
-            if i or need_in:
-                gS = torch.mm(gS, Ws[i])
-        grads[-2], grads[-1] = gWH, gbH
-        g_x, g_xdot = (gS[:N], gS[N:]) if need_in else (None, None)
-        return (g_x, g_xdot, None, None, None, None, None, None, None, *grads)
+        need_in = ctx.needs_input_grad[0] or ctx.needs_input_grad[1]
+        grads = scripted("net_backward")(gL, gLd, ga, gY, gc0, saved, v, tri, rows, bool(potential), activation,
+                                         list(params[0:-2:2]), params[-2], need_in)
+        return (grads[0], grads[1], None, None, None, None, None, None, None, *grads[2:])
 
 
 class TangentEL(torch.autograd.Function):
@@ -321,15 +199,7 @@ class TangentEL(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, L, Ld, a, hT, g, v, w, need_cg):
-        n, N = v.shape
-        L3, Ld3 = L.view(n, n, N), Ld.view(n, n, N)
-        Ldtv = (Ld3 * v.unsqueeze(1)).sum(0)
-        base = (Ld3 * a).sum(1).add_((g - hT).t())
-        cg = (L3 * Ldtv).sum(1).add_(base) if need_cg else None
-        r = tau = None
-        if w is not None:
-            r = (L3 * w.unsqueeze(1)).sum(0).add_(Ldtv)
-            tau = (L3 * r).sum(1).add_(base)
+        cg, tau, Ldtv, r = scripted("el_forward")(L, Ld, a, hT, g, v, w, bool(need_cg))
         ctx.set_materialize_grads(False)
         ctx.save_for_backward(L, Ld, a, v, w, Ldtv, r)
         return cg, tau
@@ -337,28 +207,10 @@ class TangentEL(torch.autograd.Function):
     @staticmethod
     @once_differentiable
     def backward(ctx, K, G):
-        L, Ld, a, v, w, Ldtv, r = ctx.saved_tensors
-        n, N = v.shape
-        L3, Ld3 = L.view(n, n, N), Ld.view(n, n, N)
-        G = None if G is None else G.contiguous()
-        K = None if K is None else K.contiguous()
-        B = G if K is None else K if G is None else G + K
-        if B is None:
+        if K is None and G is None:
             return (None,) * 8
-        L_bar = Ldtv_bar = None
-        if G is not None:
-            r_bar = (L3 * G.unsqueeze(1)).sum(0)
-            L_bar = torch.addcmul(G.unsqueeze(1) * r, w.unsqueeze(1), r_bar)
-            Ldtv_bar = r_bar
-        if K is not None:
-            kb = (L3 * K.unsqueeze(1)).sum(0)
-            Ldtv_bar = kb if Ldtv_bar is None else Ldtv_bar.add_(kb)
-            lk = K.unsqueeze(1) * Ldtv
-            L_bar = lk if L_bar is None else L_bar.add_(lk)
-        Ld_bar = torch.addcmul(B.unsqueeze(1) * a, v.unsqueeze(1), Ldtv_bar)
-        a_bar = (Ld3 * B.unsqueeze(1)).sum(0)
-        Bt = B.t()
-        return L_bar.view(n * n, N), Ld_bar.view(n * n, N), a_bar, -Bt, Bt, None, None, None
+        L, Ld, a, v, w, Ldtv, r = ctx.saved_tensors
+        return (*scripted("el_backward")(K, G, L, Ld, a, v, w, Ldtv, r), None, None, None)
 
 
 def _dot0(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:

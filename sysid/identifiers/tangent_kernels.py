@@ -1,0 +1,275 @@
+"""The forward and reverse passes of :mod:`sysid.identifiers.lagrangian_tangent`'s nodes, as TorchScript.
+
+The maths is in :class:`~sysid.identifiers.lagrangian_tangent.TangentNet` and
+:class:`~sysid.identifiers.lagrangian_tangent.TangentEL`. At batch 512 and width 64 a DeLaN step is some 250
+small tensor operations; run one by one from Python, their dispatch costs more than their arithmetic, so the
+bodies are compiled (``torch.jit.script``, on first use) and run as one call each.
+
+Activations: ``tanh``, ``softplus``, ``relu``, ``elu``, ``sin`` (``sigma'`` and ``sigma''`` written out below).
+"""
+
+from __future__ import annotations
+
+from typing import List, Optional, Tuple
+
+import torch
+import torch.nn.functional as F
+
+__all__ = ["net_forward", "net_backward", "el_forward", "el_backward"]
+
+
+def _act(z: torch.Tensor, activation: str) -> Tuple[torch.Tensor, torch.Tensor]:
+    """``(sigma(z), sigma'(z))``."""
+    if activation == "tanh":
+        h = torch.tanh(z)
+        return h, 1.0 - h * h
+    if activation == "softplus":
+        return F.softplus(z), torch.sigmoid(z)
+    if activation == "relu":
+        return torch.relu(z), (z > 0).to(z.dtype)
+    if activation == "elu":
+        h = F.elu(z)
+        return h, torch.where(z > 0, torch.ones_like(z), h + 1.0)
+    return torch.sin(z), torch.cos(z)
+
+
+def _curvature(h: torch.Tensor, d: torch.Tensor, activation: str) -> Optional[torch.Tensor]:
+    """``sigma''(z)`` from ``(sigma(z), sigma'(z))``; ``None`` for ``relu`` (zero)."""
+    if activation == "tanh":
+        return -2.0 * h * d
+    if activation == "softplus":
+        return d * (1.0 - d)
+    if activation == "relu":
+        return None
+    if activation == "elu":
+        return (h < 0).to(h.dtype) * d
+    return -h
+
+
+def _dot0(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """``sum_r a[r] * b[r]`` over the first dimension."""
+    p = a[0] * b[0]
+    for r in range(1, a.shape[0]):
+        p = p + a[r] * b[r]
+    return p
+
+
+def net_forward(x: torch.Tensor, xdot: torch.Tensor, v: torch.Tensor, tri: torch.Tensor, rows: torch.Tensor,
+                diag_t: torch.Tensor, offset: float, potential: bool, activation: str, Ws: List[torch.Tensor],
+                bs: List[torch.Tensor], WH: torch.Tensor, bH: torch.Tensor) -> List[torch.Tensor]:
+    """``[L, Ld, a, Yg, gbar_0]`` and then what :func:`net_backward` needs (see ``TangentNet``)."""
+    n, N = v.shape[0], v.shape[1]
+    k, nt = n * n, tri.shape[0]
+    hs: List[torch.Tensor] = [x]
+    ts: List[torch.Tensor] = [xdot]
+    ds: List[torch.Tensor] = []
+    us: List[torch.Tensor] = []
+    h, t = x, xdot
+    for i in range(len(Ws)):
+        W = Ws[i]
+        h, d = _act(torch.addmm(bs[i], h, W.t()), activation)
+        u = torch.mm(t, W.t())
+        t = d * u
+        hs.append(h)
+        ts.append(t)
+        ds.append(d)
+        us.append(u)
+    W_u = WH.index_select(0, rows)
+    W_t = W_u[:nt]
+    Y = torch.addmm(bH.index_select(0, rows).unsqueeze(1), W_u, h.t())        # (r, N)
+    zt = Y[:nt]
+    P = torch.mm(W_t, t.t())                                                 # (nt, N)
+    s = torch.sigmoid(zt)
+    scale = torch.where(diag_t, s, torch.ones_like(s))                       # dL/dz on the triangle
+    dscale = torch.where(diag_t, s - s * s, torch.zeros_like(s))
+    L = torch.zeros(k, N, dtype=x.dtype, device=x.device)
+    L.index_copy_(0, tri, torch.where(diag_t, F.softplus(zt) + offset, zt))
+    Ld = torch.zeros_like(L)
+    Ld.index_copy_(0, tri, scale * P)
+    a = (L.view(n, n, N) * v.unsqueeze(1)).sum(0)                            # L^T qd
+    va = (v.unsqueeze(1) * a).reshape(k, N).index_select(0, tri)             # qd_i a_j on the triangle
+    Gs = scale * va
+    cT = torch.mm(Gs.t(), W_t)                                               # (N, w): dT/dh_L
+    if potential:
+        c = torch.stack([cT, WH[k].expand_as(cT)])
+    else:
+        c = cT.unsqueeze(0)
+    cs: List[torch.Tensor] = [c]
+    es: List[torch.Tensor] = []
+    for j in range(len(Ws)):
+        i = len(Ws) - 1 - j
+        e = c * ds[i]
+        c = torch.matmul(e, Ws[i])
+        es.insert(0, e)
+        cs.insert(0, c)
+    return [L, Ld, a, Y[nt:], cs[0], scale, dscale, P, a, va, Gs, W_u] + hs + ts + ds + us + cs + es
+
+
+def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Optional[torch.Tensor],
+                 gY: Optional[torch.Tensor], gc0: Optional[torch.Tensor], saved: List[torch.Tensor],
+                 v: torch.Tensor, tri: torch.Tensor, rows: torch.Tensor, potential: bool, activation: str,
+                 Ws: List[torch.Tensor], WH: torch.Tensor, need_in: bool) -> List[Optional[torch.Tensor]]:
+    """``[x~, xdot~, W_1~, b_1~, ..., W_head~, b_head~]`` from the output gradients (see ``TangentNet``)."""
+    nl = len(Ws)
+    n, N = v.shape[0], v.shape[1]
+    k, nt = n * n, tri.shape[0]
+    scale, dscale, P, a, va, Gs, W_u = saved[0], saved[1], saved[2], saved[3], saved[4], saved[5], saved[6]
+    hs = saved[7:8 + nl]
+    ts = saved[8 + nl:9 + 2 * nl]
+    ds = saved[9 + 2 * nl:9 + 3 * nl]
+    us = saved[9 + 3 * nl:9 + 4 * nl]
+    cs = saved[9 + 4 * nl:10 + 5 * nl]
+    es = saved[10 + 5 * nl:10 + 6 * nl]
+    W_t = W_u[:nt]
+    gW: List[Optional[torch.Tensor]] = []
+    dbar: List[Optional[torch.Tensor]] = []
+    grads: List[Optional[torch.Tensor]] = []
+    for _ in range(nl):
+        gW.append(None)
+        dbar.append(None)
+        grads.append(None)
+        grads.append(None)
+    a_bar = ga
+    scale_bar: Optional[torch.Tensor] = None
+    gW_t: Optional[torch.Tensor] = None
+    gW_V: Optional[torch.Tensor] = None
+    if gc0 is not None:
+        cbar = gc0                                                           # the reverse rows, upwards
+        for i in range(nl):
+            e_bar = torch.matmul(cbar, Ws[i].t())
+            gW[i] = torch.mm(es[i].reshape(-1, es[i].shape[-1]).t(), cbar.reshape(-1, cbar.shape[-1]))
+            dbar[i] = _dot0(e_bar, cs[i + 1])
+            cbar = e_bar * ds[i]
+        Gs_bar = torch.mm(W_t, cbar[0].t())                                  # (nt, N)
+        gW_t = torch.mm(Gs, cbar[0])
+        if potential:
+            gW_V = cbar[1].sum(0)
+        scale_bar = Gs_bar * va
+        X = torch.zeros(k, N, dtype=v.dtype, device=v.device)
+        X.index_copy_(0, tri, scale * Gs_bar)
+        ag = (X.view(n, n, N) * v.unsqueeze(1)).sum(0)
+        a_bar = ag if a_bar is None else a_bar + ag
+    L_bar: Optional[torch.Tensor] = None
+    if gL is not None:
+        L_bar = gL.reshape(n, n, N)
+    if a_bar is not None:
+        la = v.unsqueeze(1) * a_bar                                          # qd_i a~_j
+        L_bar = la if L_bar is None else L_bar + la
+    Yb = torch.zeros(W_u.shape[0], N, dtype=v.dtype, device=v.device)
+    if L_bar is not None:
+        Yb[:nt] = L_bar.reshape(k, N).index_select(0, tri) * scale
+    P_bar: Optional[torch.Tensor] = None
+    if gLd is not None:
+        gLd_t = gLd.reshape(k, N).index_select(0, tri)
+        P_bar = gLd_t * scale
+        sb = P * gLd_t
+        scale_bar = sb if scale_bar is None else scale_bar + sb
+    if scale_bar is not None:
+        Yb[:nt] += scale_bar * dscale
+    if gY is not None:
+        Yb[nt:] = gY
+    gW_u = torch.mm(Yb, hs[nl])                                              # (r, w)
+    hbar = torch.mm(Yb.t(), W_u)                                             # (N, w)
+    tbar: Optional[torch.Tensor] = None
+    if P_bar is not None:
+        gW_u[:nt] += torch.mm(P_bar, ts[nl])
+        tbar = torch.mm(P_bar.t(), W_t)
+    if gW_t is not None:
+        gW_u[:nt] += gW_t
+    if gW_V is not None:
+        gW_u[nt] += gW_V
+    gWH = torch.zeros_like(WH).index_copy_(0, rows, gW_u)
+    gbH = torch.zeros(WH.shape[0], dtype=WH.dtype, device=WH.device).index_copy_(0, rows, Yb.sum(1))
+    for j in range(nl):
+        i = nl - 1 - j
+        d = ds[i]
+        db = dbar[i]
+        zbar = hbar * d
+        ubar: Optional[torch.Tensor] = None
+        if tbar is not None:
+            ubar = tbar * d
+            db = tbar * us[i] if db is None else db + tbar * us[i]
+        if db is not None:
+            curv = _curvature(hs[i + 1], d, activation)
+            if curv is not None:
+                zbar = zbar + db * curv
+        g = torch.mm(zbar.t(), hs[i])
+        if ubar is not None:
+            g = g + torch.mm(ubar.t(), ts[i])
+        gWi = gW[i]
+        if gWi is not None:
+            g = g + gWi
+        grads[2 * i] = g
+        grads[2 * i + 1] = zbar.sum(0)
+        if i > 0 or need_in:
+            hbar = torch.mm(zbar, Ws[i])
+            if ubar is not None:
+                tbar = torch.mm(ubar, Ws[i])
+    out: List[Optional[torch.Tensor]] = []
+    if need_in:
+        out.append(hbar)
+        out.append(tbar)
+    else:
+        out.append(None)
+        out.append(None)
+    for g_ in grads:
+        out.append(g_)
+    out.append(gWH)
+    out.append(gbH)
+    return out
+
+
+def el_forward(L: torch.Tensor, Ld: torch.Tensor, a: torch.Tensor, hT: torch.Tensor, g: torch.Tensor,
+               v: torch.Tensor, w: Optional[torch.Tensor], need_cg: bool) -> List[Optional[torch.Tensor]]:
+    """``[cg, tau, Ldtv, r]`` (see ``TangentEL``)."""
+    n, N = v.shape[0], v.shape[1]
+    L3, Ld3 = L.view(n, n, N), Ld.view(n, n, N)
+    Ldtv = (Ld3 * v.unsqueeze(1)).sum(0)
+    base = (Ld3 * a).sum(1) + (g - hT).t()
+    cg: Optional[torch.Tensor] = None
+    if need_cg:
+        cg = (L3 * Ldtv).sum(1) + base
+    r: Optional[torch.Tensor] = None
+    tau: Optional[torch.Tensor] = None
+    if w is not None:
+        r = (L3 * w.unsqueeze(1)).sum(0) + Ldtv
+        tau = (L3 * r).sum(1) + base
+    return [cg, tau, Ldtv, r]
+
+
+def el_backward(K: Optional[torch.Tensor], G: Optional[torch.Tensor], L: torch.Tensor, Ld: torch.Tensor,
+                a: torch.Tensor, v: torch.Tensor, w: Optional[torch.Tensor], Ldtv: torch.Tensor,
+                r: Optional[torch.Tensor]) -> List[torch.Tensor]:
+    """``[L~, Ld~, a~, hT~, g~]`` (see ``TangentEL``); ``K`` or ``G`` is not ``None``."""
+    n, N = v.shape[0], v.shape[1]
+    L3, Ld3 = L.view(n, n, N), Ld.view(n, n, N)
+    L_bar = torch.zeros_like(L3)
+    Ldtv_bar = torch.zeros_like(Ldtv)
+    B = torch.zeros_like(Ldtv)
+    if G is not None:
+        G = G.contiguous()
+        B = B + G
+        r_bar = (L3 * G.unsqueeze(1)).sum(0)
+        if r is not None and w is not None:
+            L_bar = L_bar + G.unsqueeze(1) * r + w.unsqueeze(1) * r_bar
+        Ldtv_bar = Ldtv_bar + r_bar
+    if K is not None:
+        K = K.contiguous()
+        B = B + K
+        Ldtv_bar = Ldtv_bar + (L3 * K.unsqueeze(1)).sum(0)
+        L_bar = L_bar + K.unsqueeze(1) * Ldtv
+    Ld_bar = B.unsqueeze(1) * a + v.unsqueeze(1) * Ldtv_bar
+    a_bar = (Ld3 * B.unsqueeze(1)).sum(0)
+    Bt = B.t()
+    return [L_bar.view(n * n, N), Ld_bar.view(n * n, N), a_bar, -Bt, Bt]
+
+
+_SCRIPTED: dict = {}
+
+
+def scripted(name: str):
+    """The TorchScript version of one of this module's passes (compiled on first use)."""
+    fn = _SCRIPTED.get(name)
+    if fn is None:
+        fn = _SCRIPTED[name] = torch.jit.script(globals()[name])
+    return fn
