@@ -33,17 +33,16 @@ def _act(z: torch.Tensor, activation: str) -> Tuple[torch.Tensor, torch.Tensor]:
     return torch.sin(z), torch.cos(z)
 
 
-def _curvature(h: torch.Tensor, d: torch.Tensor, activation: str) -> Optional[torch.Tensor]:
-    """``sigma''(z)`` from ``(sigma(z), sigma'(z))``; ``None`` for ``relu`` (zero)."""
+def _slope_ratio(h: torch.Tensor, d: torch.Tensor, activation: str) -> Tuple[torch.Tensor, float]:
+    """``(rho, c)`` with ``sigma''(z) = c rho sigma'(z)``, from ``(sigma(z), sigma'(z))``.
+
+    For ``tanh``, ``softplus``, ``elu`` (``relu``: ``sigma'' = 0``; ``sin``: ``sigma'' = -sigma``, handled apart).
+    """
     if activation == "tanh":
-        return -2.0 * h * d
+        return h, -2.0
     if activation == "softplus":
-        return d * (1.0 - d)
-    if activation == "relu":
-        return None
-    if activation == "elu":
-        return (h < 0).to(h.dtype) * d
-    return -h
+        return 1.0 - d, 1.0
+    return (h < 0).to(h.dtype), 1.0
 
 
 def _dot0(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -80,8 +79,7 @@ def net_forward(x: torch.Tensor, xdot: torch.Tensor, v: torch.Tensor, tri: torch
     zt = Y[:nt]
     P = torch.mm(W_t, t.t())                                                 # (nt, N)
     s = torch.sigmoid(zt)
-    scale = torch.where(diag_t, s, torch.ones_like(s))                       # dL/dz on the triangle
-    dscale = torch.where(diag_t, s - s * s, torch.zeros_like(s))
+    scale = torch.where(diag_t, s, 1.0)                                       # dL/dz on the triangle
     L = torch.zeros(k, N, dtype=x.dtype, device=x.device)
     L.index_copy_(0, tri, torch.where(diag_t, F.softplus(zt) + offset, zt))
     Ld = torch.zeros_like(L)
@@ -102,7 +100,7 @@ def net_forward(x: torch.Tensor, xdot: torch.Tensor, v: torch.Tensor, tri: torch
         c = torch.matmul(e, Ws[i])
         es.insert(0, e)
         cs.insert(0, c)
-    return [L, Ld, a, Y[nt:], cs[0], scale, dscale, P, a, va, Gs, W_u] + hs + ts + ds + us + cs + es
+    return [L, Ld, a, Y[nt:], cs[0], scale, diag_t, P, a, va, Gs, W_u] + hs + ts + ds + us + cs + es
 
 
 def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Optional[torch.Tensor],
@@ -113,7 +111,7 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
     nl = len(Ws)
     n, N = v.shape[0], v.shape[1]
     k, nt = n * n, tri.shape[0]
-    scale, dscale, P, a, va, Gs, W_u = saved[0], saved[1], saved[2], saved[3], saved[4], saved[5], saved[6]
+    scale, diag_t, P, a, va, Gs, W_u = saved[0], saved[1], saved[2], saved[3], saved[4], saved[5], saved[6]
     hs = saved[7:8 + nl]
     ts = saved[8 + nl:9 + 2 * nl]
     ds = saved[9 + 2 * nl:9 + 3 * nl]
@@ -137,7 +135,7 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
         cbar = gc0                                                           # the reverse rows, upwards
         for i in range(nl):
             e_bar = torch.matmul(cbar, Ws[i].t())
-            gW[i] = torch.mm(es[i].reshape(-1, es[i].shape[-1]).t(), cbar.reshape(-1, cbar.shape[-1]))
+            gW[i] = cbar
             dbar[i] = _dot0(e_bar, cs[i + 1])
             cbar = e_bar * ds[i]
         Gs_bar = torch.mm(W_t, cbar[0].t())                                  # (nt, N)
@@ -164,8 +162,8 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
         P_bar = gLd_t * scale
         sb = P * gLd_t
         scale_bar = sb if scale_bar is None else scale_bar + sb
-    if scale_bar is not None:
-        Yb[:nt] += scale_bar * dscale
+    if scale_bar is not None:                                                # d scale / dz = s (1 - s) on the diagonal
+        Yb[:nt] += torch.where(diag_t, scale_bar * (scale - scale * scale), 0.0)
     if gY is not None:
         Yb[nt:] = gY
     gW_u = torch.mm(Yb, hs[nl])                                              # (r, w)
@@ -184,21 +182,24 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
         i = nl - 1 - j
         d = ds[i]
         db = dbar[i]
-        zbar = hbar * d
         ubar: Optional[torch.Tensor] = None
         if tbar is not None:
             ubar = tbar * d
-            db = tbar * us[i] if db is None else db + tbar * us[i]
-        if db is not None:
-            curv = _curvature(hs[i + 1], d, activation)
-            if curv is not None:
-                zbar = zbar + db * curv
+            db = tbar * us[i] if db is None else db.addcmul_(tbar, us[i])
+        # z~ = h~ * sigma' + d~ * sigma'' = sigma' * (h~ + c rho d~)   (sigma'' = c rho sigma')
+        if db is not None and activation == "sin":                               # sigma'' = -sin z = -h
+            zbar = torch.addcmul(hbar * d, db, hs[i + 1], value=-1.0)
+        elif db is not None and activation != "relu":
+            rho, c = _slope_ratio(hs[i + 1], d, activation)
+            zbar = torch.addcmul(hbar, db, rho, value=c).mul_(d)
+        else:
+            zbar = hbar * d
         g = torch.mm(zbar.t(), hs[i])
         if ubar is not None:
-            g = g + torch.mm(ubar.t(), ts[i])
-        gWi = gW[i]
-        if gWi is not None:
-            g = g + gWi
+            g.addmm_(ubar.t(), ts[i])
+        cb = gW[i]
+        if cb is not None:
+            g.addmm_(es[i].reshape(-1, es[i].shape[-1]).t(), cb.reshape(-1, cb.shape[-1]))
         grads[2 * i] = g
         grads[2 * i + 1] = zbar.sum(0)
         if i > 0 or need_in:
@@ -243,33 +244,27 @@ def el_backward(K: Optional[torch.Tensor], G: Optional[torch.Tensor], L: torch.T
     """``[L~, Ld~, a~, hT~, g~]`` (see ``TangentEL``); ``K`` or ``G`` is not ``None``."""
     n, N = v.shape[0], v.shape[1]
     L3, Ld3 = L.view(n, n, N), Ld.view(n, n, N)
-    L_bar = torch.zeros_like(L3)
-    Ldtv_bar = torch.zeros_like(Ldtv)
-    B = torch.zeros_like(Ldtv)
     if G is not None:
         G = G.contiguous()
-        B = B + G
         r_bar = (L3 * G.unsqueeze(1)).sum(0)
-        if r is not None and w is not None:
-            L_bar = L_bar + G.unsqueeze(1) * r + w.unsqueeze(1) * r_bar
-        Ldtv_bar = Ldtv_bar + r_bar
-    if K is not None:
+        L_bar = torch.addcmul(G.unsqueeze(1) * r, w.unsqueeze(1), r_bar)
+        Ldtv_bar, B = r_bar, G
+        if K is not None:
+            K = K.contiguous()
+            Ldtv_bar = Ldtv_bar + (L3 * K.unsqueeze(1)).sum(0)
+            L_bar.addcmul_(K.unsqueeze(1), Ldtv)
+            B = G + K
+    else:
         K = K.contiguous()
-        B = B + K
-        Ldtv_bar = Ldtv_bar + (L3 * K.unsqueeze(1)).sum(0)
-        L_bar = L_bar + K.unsqueeze(1) * Ldtv
-    Ld_bar = B.unsqueeze(1) * a + v.unsqueeze(1) * Ldtv_bar
+        Ldtv_bar = (L3 * K.unsqueeze(1)).sum(0)
+        L_bar = K.unsqueeze(1) * Ldtv
+        B = K
+    Ld_bar = torch.addcmul(B.unsqueeze(1) * a, v.unsqueeze(1), Ldtv_bar)
     a_bar = (Ld3 * B.unsqueeze(1)).sum(0)
     Bt = B.t()
     return [L_bar.view(n * n, N), Ld_bar.view(n * n, N), a_bar, -Bt, Bt]
 
 
-_SCRIPTED: dict = {}
-
-
 def scripted(name: str):
-    """The TorchScript version of one of this module's passes (compiled on first use)."""
-    fn = _SCRIPTED.get(name)
-    if fn is None:
-        fn = _SCRIPTED[name] = torch.jit.script(globals()[name])
-    return fn
+    """One of this module's passes by name (plain Python: compiling them with TorchScript measured no faster)."""
+    return globals()[name]
