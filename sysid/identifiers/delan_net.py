@@ -239,25 +239,23 @@ class LagrangianNet(nn.Module):
         rev, n = self.revolute, self.n
         if self._all_angles:
             cq, sq = torch.cos(q), torch.sin(q)
-            x, xdot = torch.cat([cq, sq], 1), torch.cat([-sq * qd, cq * qd], 1)
-
-            def back(gb):                                                      # phi'(q)^T gbar
-                return torch.addcmul(cq * gb[..., n:], sq, gb[..., :n], value=-1.0)
+            x, dfeat = torch.cat([cq, sq], 1), torch.cat([-sq, cq], 1)
         else:
             x = self.inputs(q)
             dfeat = torch.cat([torch.where(rev, -torch.sin(q), 1.0 / self.q_std),
-                               torch.cos(q.index_select(1, self.rev_index))], dim=1)   # dx_i / dq_(coord i)
-            xdot = dfeat * qd.index_select(1, self.feature_coord)
-
-            def back(gb):
-                p = gb * dfeat
-                return p[..., :n].index_add(-1, self.rev_index, p[..., n:]) if p.shape[-1] > n else p
+                               torch.cos(q.index_select(1, self.rev_index))], dim=1)   # dx_f / dq_(coord f)
+        xdot = dfeat * qd.index_select(1, self.feature_coord)                       # phi'(q) qd
         need_cg = qdd is None or tau_in is not None
         if fused:
-            t = tangent_terms_fused(x, xdot, back, qd, qdd, mlp_parameters(self.layers, self.head), self.activation,
-                                    self.tri_index, self.head_rows, self.tri_diag, self.diag_offset,
-                                    self.potential, need_cg)
+            t = tangent_terms_fused(x, xdot, dfeat, self.feature_coord, qd, qdd,
+                                    mlp_parameters(self.layers, self.head), self.activation, self.tri_index,
+                                    self.head_rows, self.tri_diag, self.diag_offset, self.potential, need_cg)
         else:
+            def back(gb):                                                          # phi'(q)^T gbar
+                p = gb * dfeat
+                return torch.zeros(*p.shape[:-1], n, dtype=p.dtype, device=p.device).index_add_(
+                    -1, self.feature_coord, p)
+
             t = tangent_terms(x, xdot, back, qd, qdd, self.layers, self.head, self.activation, self.diag_mask,
                               self.lower_mask, self.diag_offset, self.potential, need_cg)
         out = _Terms(self, q, {"L": t["L"], "g": t["g"]})

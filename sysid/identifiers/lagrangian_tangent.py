@@ -185,32 +185,44 @@ class TangentNet(torch.autograd.Function):
 class TangentEL(torch.autograd.Function):
     """The Euler-Lagrange terms of :func:`tangent_terms` from the network's, as one autograd node.
 
-    ``apply(L, Ld, a, hT, g, v, w, need_cg)``: ``L``, ``Ld`` ``(n^2, N)``, ``a``, ``v = qd^T``, ``w = qdd^T``
-    ``(n, N)`` (``w`` may be ``None``), ``hT = dT/dq`` and ``g`` ``(N, n)``. Returns ``(cg, tau)`` ``(n, N)``
-    (``None`` where not asked)::
+    ``apply(L, Ld, a, c0, dfeat, coord, Yg, v, w, need_cg, potential)``: ``L``, ``Ld`` ``(n^2, N)``, ``a``,
+    ``v = qd^T``, ``w = qdd^T`` ``(n, N)`` (``w`` may be ``None``), the reverse rows at the features ``c0``
+    ``(R, N, d)``, the features' derivatives ``dfeat`` ``(N, d)`` (``dx_f / dq_coord[f]``), the head's ``g`` rows
+    ``Yg`` ``(n, N)`` (without a potential). Returns ``(cg, tau, g)`` ``(n, N)`` (``None`` where not asked; ``g``
+    only with a potential)::
 
-        Ldtv = Ldot^T qd,   base = Ldot a - hT + g,   cg = L Ldtv + base,   r = L^T qdd + Ldtv,   tau = L r + base
+        hq = phi'(q)^T c0:  hq[r, :, i] = sum_(f: coord f = i) dfeat[:, f] c0[r, :, f]
+        dT/dq = hq[0],   g = hq[1] (potential) or Yg
+        Ldtv = Ldot^T qd,   base = Ldot a - dT/dq + g,   cg = L Ldtv + base,   r = L^T qdd + Ldtv,   tau = L r + base
 
     Reverse pass (``G = tau~``, ``K = cg~``, ``B = G + K``)::
 
         r~ = L^T G,   Ldtv~ = r~ + L^T K,   L~ = G r^T + qdd r~^T + K Ldtv^T,   Ldot~ = B a^T + qd Ldtv~^T
-        a~ = Ldot^T B,   hT~ = -B,   g~ = B
+        a~ = Ldot^T B,   (dT/dq)~ = -B,   g~ = B (+ g's own gradient),   c0~ = dfeat * hq~[coord],
+        dfeat~ = sum_r c0 * hq~[coord]
     """
 
     @staticmethod
-    def forward(ctx, L, Ld, a, hT, g, v, w, need_cg):
-        cg, tau, Ldtv, r = scripted("el_forward")(L, Ld, a, hT, g, v, w, bool(need_cg))
+    def forward(ctx, L, Ld, a, c0, dfeat, coord, Yg, v, w, need_cg, potential):
+        cg, tau, g, Ldtv, r, hq = scripted("el_forward")(L, Ld, a, c0, dfeat, coord, Yg, v, w, bool(need_cg),
+                                                         bool(potential))
         ctx.set_materialize_grads(False)
-        ctx.save_for_backward(L, Ld, a, v, w, Ldtv, r)
-        return cg, tau
+        ctx.potential = bool(potential)
+        ctx.save_for_backward(L, Ld, a, c0, dfeat, coord, v, w, Ldtv, r)
+        return cg, tau, g
 
     @staticmethod
     @once_differentiable
-    def backward(ctx, K, G):
-        if K is None and G is None:
-            return (None,) * 8
-        L, Ld, a, v, w, Ldtv, r = ctx.saved_tensors
-        return (*scripted("el_backward")(K, G, L, Ld, a, v, w, Ldtv, r), None, None, None)
+    def backward(ctx, K, G, gg):
+        if K is None and G is None and gg is None:
+            return (None,) * 11
+        if ctx.needs_input_grad[7] or ctx.needs_input_grad[8]:
+            raise RuntimeError("LagrangianNet: gradients with respect to qd / qdd are not implemented on the "
+                               "hand-written path")
+        L, Ld, a, c0, dfeat, coord, v, w, Ldtv, r = ctx.saved_tensors
+        L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, Yg_bar = scripted("el_backward")(
+            K, G, gg, L, Ld, a, c0, dfeat, coord, v, w, Ldtv, r, ctx.potential, ctx.needs_input_grad[4])
+        return L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, None, Yg_bar, None, None, None, None
 
 
 def _dot0(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -221,22 +233,24 @@ def _dot0(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return p
 
 
-def tangent_terms_fused(x, xdot, back, v, w, params, activation, tri, rows, diag_t, offset, potential, need_cg):
+def tangent_terms_fused(x, xdot, dfeat, coord, v, w, params, activation, tri, rows, diag_t, offset, potential,
+                        need_cg):
     """:func:`tangent_terms` through :class:`TangentNet` and :class:`TangentEL` (the same values, sample-major).
 
-    ``params = [W_1, b_1, ..., W_head, b_head]``; ``diag``, ``lower`` ``(n^2, 1)``; ``v``, ``w`` ``(N, n)``.
+    ``x``, ``xdot``, ``dfeat`` ``(N, d)``: features, their tangent along ``qd`` and their derivatives
+    ``dx_f / dq_coord[f]``; ``params = [W_1, b_1, ..., W_head, b_head]``; ``tri``, ``rows``, ``diag_t`` as
+    :class:`TangentNet` takes them; ``v``, ``w`` ``(N, n)``.
     """
     N, n = v.shape
     vT = v.t().contiguous()
     L, Ld, a, Yg, c0 = TangentNet.apply(x, xdot, vT, tri, rows, diag_t, offset, potential, activation, *params)
-    hq = back(c0)                                                           # (R, N, n)
-    g, V = (hq[1], Yg[0]) if potential else (Yg.t(), None)
-    cg, tau = TangentEL.apply(L, Ld, a, hq[0], g, vT, None if w is None else w.t().contiguous(), need_cg)
-    out = {"L": L.view(n, n, N).permute(2, 0, 1), "g": g, "a": a.t()}
+    cg, tau, g = TangentEL.apply(L, Ld, a, c0, dfeat, coord, Yg, vT, None if w is None else w.t().contiguous(),
+                                 need_cg, potential)
+    out = {"L": L.view(n, n, N).permute(2, 0, 1), "g": (g if potential else Yg).t(), "a": a.t()}
     if cg is not None:
         out["cg"] = cg.t()
     if tau is not None:
         out["tau"] = tau.t()
     if potential:
-        out["V"] = V
+        out["V"] = Yg[0]
     return out

@@ -220,49 +220,75 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
     return out
 
 
-def el_forward(L: torch.Tensor, Ld: torch.Tensor, a: torch.Tensor, hT: torch.Tensor, g: torch.Tensor,
-               v: torch.Tensor, w: Optional[torch.Tensor], need_cg: bool) -> List[Optional[torch.Tensor]]:
-    """``[cg, tau, Ldtv, r]`` (see ``TangentEL``)."""
+def el_forward(L: torch.Tensor, Ld: torch.Tensor, a: torch.Tensor, c0: torch.Tensor, dfeat: torch.Tensor,
+               coord: torch.Tensor, Yg: torch.Tensor, v: torch.Tensor, w: Optional[torch.Tensor], need_cg: bool,
+               potential: bool) -> List[Optional[torch.Tensor]]:
+    """``[cg, tau, g, Ldtv, r, hq]`` (see ``TangentEL``); all ``(n, N)`` but ``hq`` ``(R, N, n)``."""
     n, N = v.shape[0], v.shape[1]
     L3, Ld3 = L.view(n, n, N), Ld.view(n, n, N)
+    hq = torch.zeros(c0.shape[0], N, n, dtype=c0.dtype, device=c0.device).index_add_(2, coord, c0 * dfeat)
+    g = hq[1].t() if potential else Yg
     Ldtv = (Ld3 * v.unsqueeze(1)).sum(0)
-    base = (Ld3 * a).sum(1) + (g - hT).t()
+    base = (Ld3 * a).sum(1).add_(g).sub_(hq[0].t())                        # Ldot a + g - dT/dq
     cg: Optional[torch.Tensor] = None
     if need_cg:
-        cg = (L3 * Ldtv).sum(1) + base
+        cg = (L3 * Ldtv).sum(1).add_(base)
     r: Optional[torch.Tensor] = None
     tau: Optional[torch.Tensor] = None
     if w is not None:
-        r = (L3 * w.unsqueeze(1)).sum(0) + Ldtv
-        tau = (L3 * r).sum(1) + base
-    return [cg, tau, Ldtv, r]
+        r = (L3 * w.unsqueeze(1)).sum(0).add_(Ldtv)
+        tau = (L3 * r).sum(1).add_(base)
+    return [cg, tau, g if potential else None, Ldtv, r, hq]
 
 
-def el_backward(K: Optional[torch.Tensor], G: Optional[torch.Tensor], L: torch.Tensor, Ld: torch.Tensor,
-                a: torch.Tensor, v: torch.Tensor, w: Optional[torch.Tensor], Ldtv: torch.Tensor,
-                r: Optional[torch.Tensor]) -> List[torch.Tensor]:
-    """``[L~, Ld~, a~, hT~, g~]`` (see ``TangentEL``); ``K`` or ``G`` is not ``None``."""
+def el_backward(K: Optional[torch.Tensor], G: Optional[torch.Tensor], gg: Optional[torch.Tensor], L: torch.Tensor,
+                Ld: torch.Tensor, a: torch.Tensor, c0: torch.Tensor, dfeat: torch.Tensor, coord: torch.Tensor,
+                v: torch.Tensor, w: Optional[torch.Tensor], Ldtv: torch.Tensor, r: Optional[torch.Tensor],
+                potential: bool, need_dfeat: bool) -> List[Optional[torch.Tensor]]:
+    """``[L~, Ld~, a~, c0~, dfeat~, Yg~]`` (see ``TangentEL``)."""
     n, N = v.shape[0], v.shape[1]
     L3, Ld3 = L.view(n, n, N), Ld.view(n, n, N)
-    if G is not None:
-        G = G.contiguous()
-        r_bar = (L3 * G.unsqueeze(1)).sum(0)
-        L_bar = torch.addcmul(G.unsqueeze(1) * r, w.unsqueeze(1), r_bar)
-        Ldtv_bar, B = r_bar, G
-        if K is not None:
+    L_bar: Optional[torch.Tensor] = None
+    Ld_bar: Optional[torch.Tensor] = None
+    a_bar: Optional[torch.Tensor] = None
+    B: Optional[torch.Tensor] = None
+    if G is not None or K is not None:
+        if G is not None:
+            G = G.contiguous()
+            r_bar = (L3 * G.unsqueeze(1)).sum(0)
+            L_bar = torch.addcmul(G.unsqueeze(1) * r, w.unsqueeze(1), r_bar)
+            Ldtv_bar, B = r_bar, G
+            if K is not None:
+                K = K.contiguous()
+                Ldtv_bar = Ldtv_bar + (L3 * K.unsqueeze(1)).sum(0)
+                L_bar.addcmul_(K.unsqueeze(1), Ldtv)
+                B = G + K
+        else:
             K = K.contiguous()
-            Ldtv_bar = Ldtv_bar + (L3 * K.unsqueeze(1)).sum(0)
-            L_bar.addcmul_(K.unsqueeze(1), Ldtv)
-            B = G + K
+            Ldtv_bar = (L3 * K.unsqueeze(1)).sum(0)
+            L_bar = K.unsqueeze(1) * Ldtv
+            B = K
+        Ld_bar = torch.addcmul(B.unsqueeze(1) * a, v.unsqueeze(1), Ldtv_bar).view(n * n, N)
+        a_bar = (Ld3 * B.unsqueeze(1)).sum(0)
+        L_bar = L_bar.view(n * n, N)
+    # d/dhq: -B for dT/dq; B (+ g's own gradient) for g = dV/dq with a potential, else g is the head's
+    Yg_bar: Optional[torch.Tensor] = None
+    rows: List[torch.Tensor] = []
+    if B is not None:
+        rows.append(-B.t())
     else:
-        K = K.contiguous()
-        Ldtv_bar = (L3 * K.unsqueeze(1)).sum(0)
-        L_bar = K.unsqueeze(1) * Ldtv
-        B = K
-    Ld_bar = torch.addcmul(B.unsqueeze(1) * a, v.unsqueeze(1), Ldtv_bar)
-    a_bar = (Ld3 * B.unsqueeze(1)).sum(0)
-    Bt = B.t()
-    return [L_bar.view(n * n, N), Ld_bar.view(n * n, N), a_bar, -Bt, Bt]
+        rows.append(torch.zeros(N, n, dtype=c0.dtype, device=c0.device))
+    if potential:
+        gb = B if gg is None else (gg if B is None else B + gg)
+        rows.append(torch.zeros(N, n, dtype=c0.dtype, device=c0.device) if gb is None else gb.t())
+    else:
+        Yg_bar = B
+    hq_bar = torch.stack(rows).index_select(2, coord)                      # (R, N, d)
+    c0_bar = hq_bar * dfeat
+    dfeat_bar: Optional[torch.Tensor] = None
+    if need_dfeat:
+        dfeat_bar = (hq_bar * c0).sum(0)
+    return [L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, Yg_bar]
 
 
 def scripted(name: str):
