@@ -169,3 +169,111 @@ def test_gradients_of_the_data_are_refused():
     out = _Lagrangian.apply(S0, 3, qd.t(), w, diag, lower, 1e-3, False, False, "tanh", *params)
     with pytest.raises(RuntimeError, match="qd / qdd"):
         out[5].sum().backward()
+
+
+# ---------------------------------------------------------------- the tangent path (no dL/dq in training)
+_ALL_OUTPUTS = ("L", "g", "a", "c", "tau", "power", "qdd_fwd")
+
+
+def _revolute(n, kind):
+    return [True] * n if kind == "revolute" else [i % 3 != 1 for i in range(n)]     # mixed: some prismatic
+
+
+def _tangent_net(n, kind, activation, potential, seed=0):
+    torch.manual_seed(seed)
+    net = LagrangianNet(n, _revolute(n, kind), hidden=(16, 12), activation=activation,
+                        potential=potential).double()
+    net.q_mean.fill_(0.3)
+    net.q_std.fill_(0.7)
+    with torch.no_grad():                        # a nonzero bias everywhere, so every term is exercised
+        for p in net.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    return net
+
+
+@pytest.mark.parametrize("n", [2, 6, 7])
+@pytest.mark.parametrize("kind", ["revolute", "mixed"])
+@pytest.mark.parametrize("potential", [False, True])
+@pytest.mark.parametrize("activation", ["tanh", "softplus", "relu", "elu", "sin"])
+def test_tangent_path_matches_jacobian_path_and_autograd(n, kind, potential, activation):
+    """Every output and every gradient (``q`` and the parameters) of ``method="tangent"``.
+
+    Values against the full-Jacobian path; the gradients of a loss on all outputs against the Jacobian path's,
+    and of a loss on ``tau`` against plain autograd through the layers (``create_graph``).
+    """
+    net = _tangent_net(n, kind, activation, potential)
+    g = torch.Generator().manual_seed(7)
+    q0, qd, qdd, tau_in = (torch.randn(9, n, generator=g, dtype=torch.float64) for _ in range(4))
+    R = {k: torch.randn(9, n, generator=g, dtype=torch.float64) for k in _ALL_OUTPUTS}
+    R["L"] = torch.randn(9, n, n, generator=g, dtype=torch.float64)
+    R["power"] = torch.randn(9, generator=g, dtype=torch.float64)
+    params = list(net.parameters())
+    outs, grads = [], []
+    for method in ("tangent", "jacobian"):
+        q = q0.clone().requires_grad_(True)
+        out = net(q, qd, qdd, tau_in=tau_in, power=True, method=method)
+        keys = [*_ALL_OUTPUTS, *(["V"] if potential else [])]
+        loss = sum((out[k] * R.get(k, 1.0)).sum() for k in keys) + (out["tau"] ** 2).sum()
+        outs.append({k: out[k].detach() for k in keys})
+        grads.append(torch.autograd.grad(loss, [q, *params]))
+    for k in outs[1]:
+        assert float((outs[0][k] - outs[1][k]).abs().max() / outs[1][k].abs().max().clamp_min(1e-30)) < 1e-12, k
+    for a, b in zip(*grads):
+        assert float((a - b).abs().max() / b.abs().max().clamp_min(1e-30)) < 1e-10
+    # tau's gradients against plain autograd
+    w = R["tau"]
+    got = []
+    for fn in (lambda q: net(q, qd, qdd, method="tangent")["tau"], lambda q: _reference_tau(net, q, qd, qdd)):
+        q = q0.clone().requires_grad_(True)
+        tau = fn(q)
+        got.append(torch.autograd.grad((tau * w).sum() + (tau * tau).sum(), [q, *params]))
+    for a, b in zip(*got):
+        assert float((a - b).abs().max() / b.abs().max().clamp_min(1e-30)) < 1e-10
+
+
+@pytest.mark.parametrize("potential", [False, True])
+@pytest.mark.parametrize("kind", ["revolute", "mixed"])
+@pytest.mark.parametrize("asked", ["tau", "c", "tau_in", "all"])
+def test_tangent_path_gradcheck(potential, kind, asked):
+    """The tangent path's two hand-written nodes against finite differences, for each set of outputs."""
+    n = 3
+    torch.manual_seed(3)
+    net = LagrangianNet(n, _revolute(n, kind), hidden=(5, 4), potential=potential).double()
+    net.q_std.fill_(0.7)
+    g = torch.Generator().manual_seed(8)
+    q0, qd, qdd, tau_in = (torch.randn(4, n, generator=g, dtype=torch.float64) for _ in range(4))
+    kw = {"tau": dict(qdd=qdd), "c": {}, "tau_in": dict(tau_in=tau_in),
+          "all": dict(qdd=qdd, tau_in=tau_in, power=True)}[asked]
+    names = [k for k, _ in net.named_parameters()]
+
+    def outputs(q, *p):
+        out = torch.func.functional_call(net, dict(zip(names, p)), (q, qd), dict(method="tangent", **kw))
+        return tuple(out[k] for k in sorted(out))
+
+    assert torch.autograd.gradcheck(outputs, (q0.clone().requires_grad_(True),
+                                              *[p.detach().clone().requires_grad_(True) for p in net.parameters()]))
+
+
+def test_dL_is_computed_on_demand():
+    """The tangent path never forms ``dL/dq``; reading ``out["dL"]`` computes it (the Jacobian path's)."""
+    net = _tangent_net(4, "mixed", "tanh", True)
+    g = torch.Generator().manual_seed(9)
+    q, qd, qdd = (torch.randn(5, 4, generator=g, dtype=torch.float64) for _ in range(3))
+    out = net(q, qd, qdd, method="tangent")
+    assert "dL" not in out
+    ref = net(q, qd, qdd, method="jacobian")
+    assert "dL" in ref
+    assert torch.allclose(out["dL"], ref["dL"], rtol=0, atol=1e-13) and "dL" in out
+    with pytest.raises(KeyError):
+        out["nothing"]
+
+
+def test_method_by_number_of_coordinates():
+    """The default takes the Jacobian path up to ``JACOBIAN_MAX_N`` coordinates, the tangent path above."""
+    small = LagrangianNet(LagrangianNet.JACOBIAN_MAX_N, [True] * LagrangianNet.JACOBIAN_MAX_N, hidden=(4,))
+    big = LagrangianNet(LagrangianNet.JACOBIAN_MAX_N + 1, [True] * (LagrangianNet.JACOBIAN_MAX_N + 1), hidden=(4,))
+    for net, has_dL in ((small, True), (big, False)):
+        q = torch.zeros(2, net.n)
+        assert ("dL" in net(q, q, q)) == has_dL
+    with pytest.raises(ValueError, match="unknown method"):
+        big(torch.zeros(2, big.n), torch.zeros(2, big.n), method="autograd")

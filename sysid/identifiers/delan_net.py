@@ -46,7 +46,7 @@ from torch.autograd.function import once_differentiable
 
 from sysid.identifiers.euler_lagrange import cholesky_rows, el_backward, el_forward
 from sysid.identifiers.jacobian_mlp import ACTIVATIONS, mlp_backward, mlp_forward, mlp_parameters, stack_rows
-from sysid.identifiers.lagrangian_tangent import tangent_terms, tangent_terms_fused
+from sysid.identifiers.lagrangian_tangent import tangent_terms_fused
 
 __all__ = ["LagrangianNet", "ACTIVATIONS", "cholesky_solve"]
 
@@ -68,6 +68,9 @@ class LagrangianNet(nn.Module):
         init_gain: gain of the weight initialization.
         diag_bias: initial bias of the diagonal head (``softplus(diag_bias) + offset`` is the initial ``L_ii``).
     """
+
+    #: :meth:`forward` takes the full Jacobian path up to this many coordinates, the tangent path above
+    JACOBIAN_MAX_N = 3
 
     def __init__(self, n: int, revolute: Sequence[bool], hidden: Sequence[int] = (64, 64),
                  activation: str = "tanh", diag_offset: float = 1e-3, potential: bool = False,
@@ -210,18 +213,26 @@ class LagrangianNet(nn.Module):
     # ------------------------------------------------------------------ dynamics
     def forward(self, q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor | None = None,
                 tau_in: torch.Tensor | None = None, power: bool = False,
-                jacobian: bool = False, fused: bool = True) -> dict[str, torch.Tensor]:
+                method: str | None = None) -> dict[str, torch.Tensor]:
         """The Euler-Lagrange terms at ``(q, qd)``.
 
         With ``Ldot = sum_k (dL/dq_k) qd_k`` and ``a = L^T qd``::
 
-            1/2 d(qd^T H qd)/dq_k = qd^T (dL/dq_k) a
-            c = Hdot qd - 1/2 d(qd^T H qd)/dq = Ldot a + L Ldot^T qd - (qd^T (dL/dq_k) a)_k
-            tau = L (L^T qdd + Ldot^T qd) + Ldot a - (qd^T (dL/dq_k) a)_k + g
+            1/2 d(qd^T H qd)/dq_k = qd^T (dL/dq_k) a  = dT/dq_k,   T = 1/2 |a|^2
+            c = Hdot qd - 1/2 d(qd^T H qd)/dq = Ldot a + L Ldot^T qd - dT/dq
+            tau = L (L^T qdd + Ldot^T qd) + Ldot a - dT/dq + g
             dE/dt = qd^T (H qdd + 1/2 Hdot qd + g) = qd^T tau
 
-        (computed component-major by :func:`~sysid.identifiers.euler_lagrange.el_forward`, in one autograd
-        node with the network; ``qd`` and ``qdd`` are data: they must not require gradients).
+        Two ways to the same values (``qd`` and ``qdd`` are data: they must not require gradients):
+
+        * ``"tangent"``: ``Ldot`` from one tangent row pushed forward along ``qd`` and ``dT/dq`` from one
+          reverse pass (:mod:`sysid.identifiers.lagrangian_tangent`); ``dL/dq`` is not formed (the result's
+          ``dL`` is computed on first access). Its cost barely grows with ``n``.
+        * ``"jacobian"``: the full Jacobian ``dL/dq`` through the trunk and head
+          (:func:`~sysid.identifiers.euler_lagrange.el_forward`, one autograd node with the network),
+          ``(n + 1)`` rows per sample and ``n^2 (n + 1)`` head outputs: fewer operations at small ``n``.
+        * ``None`` (default): ``"jacobian"`` for ``n <= JACOBIAN_MAX_N``, else ``"tangent"`` (the measured
+          crossover, ``benchmarks/results/tx40_networks.md``).
 
         Args:
             q: ``(N, n)`` positions [rad or m].
@@ -229,35 +240,27 @@ class LagrangianNet(nn.Module):
             qdd: ``(N, n)`` accelerations; gives ``tau`` [N m or N] (and ``power`` [W] if asked).
             tau_in: ``(N, n)`` applied generalized forces ``B u``; gives the forward model ``qdd_fwd``.
             power: also return ``power = dE/dt`` ``(N,)`` (needs ``qdd``).
+            method: ``"tangent"``, ``"jacobian"`` or ``None`` (by ``n``; see above).
 
         Returns:
             dict with ``L`` ``(N, n, n)``, ``dL`` ``(n, N, n, n)``, ``g`` ``(N, n)``, ``a = L^T qd``, and
-            ``c`` (when ``qdd`` is not given, or with ``tau_in``), ``tau``, ``power``, ``qdd_fwd`` as asked.
+            ``c`` (when ``qdd`` is not given, or with ``tau_in``), ``tau``, ``power``, ``qdd_fwd`` as asked
+            (and ``V`` ``(N,)`` with a potential).
         """
-        if jacobian:
+        if torch.is_grad_enabled() and (qd.requires_grad or (qdd is not None and qdd.requires_grad)):
+            raise ValueError("LagrangianNet: qd / qdd are data; gradients with respect to them are not "
+                             "implemented (pass detached tensors)")
+        if method is None:
+            method = "jacobian" if self.n <= self.JACOBIAN_MAX_N else "tangent"
+        if method == "jacobian":
             return self._forward_jacobian(q, qd, qdd, tau_in, power)
-        rev, n = self.revolute, self.n
-        if self._all_angles:
-            cq, sq = torch.cos(q), torch.sin(q)
-            x, dfeat = torch.cat([cq, sq], 1), torch.cat([-sq, cq], 1)
-        else:
-            x = self.inputs(q)
-            dfeat = torch.cat([torch.where(rev, -torch.sin(q), 1.0 / self.q_std),
-                               torch.cos(q.index_select(1, self.rev_index))], dim=1)   # dx_f / dq_(coord f)
-        xdot = dfeat * qd.index_select(1, self.feature_coord)                       # phi'(q) qd
+        if method != "tangent":
+            raise ValueError(f"unknown method {method!r}; choose 'tangent', 'jacobian' or None")
+        x, xdot, dfeat = self.tangent_features(q, qd)
         need_cg = qdd is None or tau_in is not None
-        if fused:
-            t = tangent_terms_fused(x, xdot, dfeat, self.feature_coord, qd, qdd,
-                                    mlp_parameters(self.layers, self.head), self.activation, self.tri_index,
-                                    self.head_rows, self.tri_diag, self.diag_offset, self.potential, need_cg)
-        else:
-            def back(gb):                                                          # phi'(q)^T gbar
-                p = gb * dfeat
-                return torch.zeros(*p.shape[:-1], n, dtype=p.dtype, device=p.device).index_add_(
-                    -1, self.feature_coord, p)
-
-            t = tangent_terms(x, xdot, back, qd, qdd, self.layers, self.head, self.activation, self.diag_mask,
-                              self.lower_mask, self.diag_offset, self.potential, need_cg)
+        t = tangent_terms_fused(x, xdot, dfeat, self.feature_coord, qd, qdd, mlp_parameters(self.layers, self.head),
+                                self.activation, self.tri_index, self.head_rows, self.tri_diag, self.diag_offset,
+                                self.potential, need_cg)
         out = _Terms(self, q, {"L": t["L"], "g": t["g"]})
         if self.potential:
             out["V"] = t["V"]
@@ -272,11 +275,20 @@ class LagrangianNet(nn.Module):
                 out["power"] = (qd * t["tau"]).sum(-1)                               # dE/dt = qd^T tau
         return out
 
+    def tangent_features(self, q: torch.Tensor, qd: torch.Tensor):
+        """``(x, xdot, dfeat)`` ``(N, d)`` each: features ``phi(q)``, their tangent ``phi'(q) qd`` and their
+        derivatives ``dx_f / dq_c(f)`` (feature ``f`` depends on coordinate ``c(f) = feature_coord[f]`` only)."""
+        if self._all_angles:
+            cq, sq = torch.cos(q), torch.sin(q)
+            x, dfeat = torch.cat([cq, sq], 1), torch.cat([-sq, cq], 1)
+        else:
+            x = self.inputs(q)
+            dfeat = torch.cat([torch.where(self.revolute, -torch.sin(q), 1.0 / self.q_std),
+                               torch.cos(q.index_select(1, self.rev_index))], dim=1)
+        return x, dfeat * qd.index_select(1, self.feature_coord), dfeat
+
     def _forward_jacobian(self, q, qd, qdd, tau_in, power):
         """:meth:`forward` by the full Jacobian ``dL/dq`` (:class:`_Lagrangian`), ``dL`` included."""
-        if torch.is_grad_enabled() and (qd.requires_grad or (qdd is not None and qdd.requires_grad)):
-            raise ValueError("LagrangianNet: qd / qdd are data; gradients with respect to them are not "
-                             "implemented (pass detached tensors)")
         if qdd is None:
             v, w = qd.t().contiguous(), None                                            # (n, N)
         else:
