@@ -59,25 +59,32 @@ def net_forward(x: torch.Tensor, xdot: torch.Tensor, v: torch.Tensor, tri: torch
     """``[L, Ld, a, Yg, gbar_0]`` and then what :func:`net_backward` needs (see ``TangentNet``)."""
     n, N = v.shape[0], v.shape[1]
     k, nt = n * n, tri.shape[0]
-    hs: List[torch.Tensor] = [x]
-    ts: List[torch.Tensor] = [xdot]
+    S = torch.cat([x, xdot])                                                 # (2N, d): value and tangent rows
+    Ss: List[torch.Tensor] = [S]
     ds: List[torch.Tensor] = []
     us: List[torch.Tensor] = []
-    h, t = x, xdot
     for i in range(len(Ws)):
-        W = Ws[i]
-        h, d = _act(torch.addmm(bs[i], h, W.t()), activation)
-        u = torch.mm(t, W.t())
-        t = d * u
-        hs.append(h)
-        ts.append(t)
+        Z = torch.mm(S, Ws[i].t())                                           # both rows in one product
+        z = Z[:N]
+        z.add_(bs[i])
+        if activation == "tanh":
+            z.tanh_()
+            d = 1.0 - z * z
+        else:
+            h, d = _act(z, activation)
+            z.copy_(h)
+        if activation == "sin":
+            us.append(Z[N:].clone())                                         # W hdot, before the scaling
+        Z[N:].mul_(d)                                                        # hdot = sigma'(z) * (W hdot)
+        Ss.append(Z)
         ds.append(d)
-        us.append(u)
+        S = Z
     W_u = WH.index_select(0, rows)
     W_t = W_u[:nt]
-    Y = torch.addmm(bH.index_select(0, rows).unsqueeze(1), W_u, h.t())        # (r, N)
-    zt = Y[:nt]
-    P = torch.mm(W_t, t.t())                                                 # (nt, N)
+    YP = torch.mm(W_u, S.t())                                                # (r, 2N): head values | tangents
+    Y = YP[:, :N]
+    Y.add_(bH.index_select(0, rows).unsqueeze(1))
+    zt, P = Y[:nt], YP[:nt, N:]
     s = torch.sigmoid(zt)
     scale = torch.where(diag_t, s, 1.0)                                       # dL/dz on the triangle
     L = torch.zeros(k, N, dtype=x.dtype, device=x.device)
@@ -100,7 +107,7 @@ def net_forward(x: torch.Tensor, xdot: torch.Tensor, v: torch.Tensor, tri: torch
         c = torch.matmul(e, Ws[i])
         es.insert(0, e)
         cs.insert(0, c)
-    return [L, Ld, a, Y[nt:], cs[0], scale, diag_t, P, a, va, Gs, W_u] + hs + ts + ds + us + cs + es
+    return [L, Ld, a, Y[nt:], cs[0], scale, diag_t, P, a, va, Gs, W_u] + Ss + ds + us + cs + es
 
 
 def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Optional[torch.Tensor],
@@ -112,12 +119,12 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
     n, N = v.shape[0], v.shape[1]
     k, nt = n * n, tri.shape[0]
     scale, diag_t, P, a, va, Gs, W_u = saved[0], saved[1], saved[2], saved[3], saved[4], saved[5], saved[6]
-    hs = saved[7:8 + nl]
-    ts = saved[8 + nl:9 + 2 * nl]
-    ds = saved[9 + 2 * nl:9 + 3 * nl]
-    us = saved[9 + 3 * nl:9 + 4 * nl]
-    cs = saved[9 + 4 * nl:10 + 5 * nl]
-    es = saved[10 + 5 * nl:10 + 6 * nl]
+    nu = nl if activation == "sin" else 0
+    Ss = saved[7:8 + nl]
+    ds = saved[8 + nl:8 + 2 * nl]
+    us = saved[8 + 2 * nl:8 + 2 * nl + nu]
+    cs = saved[8 + 2 * nl + nu:9 + 3 * nl + nu]
+    es = saved[9 + 3 * nl + nu:9 + 4 * nl + nu]
     W_t = W_u[:nt]
     gW: List[Optional[torch.Tensor]] = []
     dbar: List[Optional[torch.Tensor]] = []
@@ -153,59 +160,60 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
     if a_bar is not None:
         la = v.unsqueeze(1) * a_bar                                          # qd_i a~_j
         L_bar = la if L_bar is None else L_bar + la
-    Yb = torch.zeros(W_u.shape[0], N, dtype=v.dtype, device=v.device)
+    YPb = torch.zeros(W_u.shape[0], 2 * N, dtype=v.dtype, device=v.device)  # [Y~ | P~]
+    zb = YPb[:nt, :N]
     if L_bar is not None:
-        Yb[:nt] = L_bar.reshape(k, N).index_select(0, tri) * scale
-    P_bar: Optional[torch.Tensor] = None
+        torch.mul(L_bar.reshape(k, N).index_select(0, tri), scale, out=zb)
     if gLd is not None:
         gLd_t = gLd.reshape(k, N).index_select(0, tri)
-        P_bar = gLd_t * scale
+        torch.mul(gLd_t, scale, out=YPb[:nt, N:])
         sb = P * gLd_t
         scale_bar = sb if scale_bar is None else scale_bar + sb
     if scale_bar is not None:                                                # d scale / dz = s (1 - s) on the diagonal
-        Yb[:nt] += torch.where(diag_t, scale_bar * (scale - scale * scale), 0.0)
+        zb.add_(torch.where(diag_t, scale_bar * (scale - scale * scale), 0.0))
     if gY is not None:
-        Yb[nt:] = gY
-    gW_u = torch.mm(Yb, hs[nl])                                              # (r, w)
-    hbar = torch.mm(Yb.t(), W_u)                                             # (N, w)
-    tbar: Optional[torch.Tensor] = None
-    if P_bar is not None:
-        gW_u[:nt] += torch.mm(P_bar, ts[nl])
-        tbar = torch.mm(P_bar.t(), W_t)
+        YPb[nt:, :N] = gY
+    gW_u = torch.mm(YPb, Ss[nl])                                             # (r, w)
     if gW_t is not None:
         gW_u[:nt] += gW_t
     if gW_V is not None:
         gW_u[nt] += gW_V
     gWH = torch.zeros_like(WH).index_copy_(0, rows, gW_u)
-    gbH = torch.zeros(WH.shape[0], dtype=WH.dtype, device=WH.device).index_copy_(0, rows, Yb.sum(1))
+    gbH = torch.zeros(WH.shape[0], dtype=WH.dtype, device=WH.device).index_copy_(0, rows, YPb[:, :N].sum(1))
+    gS = torch.mm(YPb.t(), W_u)                                              # (2N, w): [h~_L; hdot~_L]
     for j in range(nl):
         i = nl - 1 - j
-        d = ds[i]
+        d, out = ds[i], Ss[i + 1]
         db = dbar[i]
-        ubar: Optional[torch.Tensor] = None
-        if tbar is not None:
-            ubar = tbar * d
-            db = tbar * us[i] if db is None else db.addcmul_(tbar, us[i])
-        # z~ = h~ * sigma' + d~ * sigma'' = sigma' * (h~ + c rho d~)   (sigma'' = c rho sigma')
-        if db is not None and activation == "sin":                               # sigma'' = -sin z = -h
-            zbar = torch.addcmul(hbar * d, db, hs[i + 1], value=-1.0)
-        elif db is not None and activation != "relu":
-            rho, c = _slope_ratio(hs[i + 1], d, activation)
-            zbar = torch.addcmul(hbar, db, rho, value=c).mul_(d)
+        g_t = gS[N:]
+        # z~ = h~ sigma' + (hdot~ * u + d~) sigma'',  with sigma'' = c rho sigma' and hdot = sigma' u
+        p: Optional[torch.Tensor] = None
+        if activation == "sin":                                              # sigma'' = -sin z = -h
+            p = g_t * us[i] if db is None else torch.addcmul(db, g_t, us[i])
+        elif activation != "relu":
+            p = g_t * out[N:]
+            if db is not None:
+                p.addcmul_(db, d)
+        gS.view(2, N, -1).mul_(d)                                            # [h~ * sigma'; u~]
+        if p is not None:
+            if activation == "sin":
+                gS[:N].addcmul_(p, out[:N], value=-1.0)
+            else:
+                rho, c = _slope_ratio(out[:N], d, activation)
+                gS[:N].addcmul_(p, rho, value=c)
+        Sin = Ss[i]
+        if Sin.shape[1] < gS.shape[1]:
+            g = torch.mm(Sin.t(), gS).t()
         else:
-            zbar = hbar * d
-        g = torch.mm(zbar.t(), hs[i])
-        if ubar is not None:
-            g.addmm_(ubar.t(), ts[i])
+            g = torch.mm(gS.t(), Sin)
         cb = gW[i]
         if cb is not None:
-            g.addmm_(es[i].reshape(-1, es[i].shape[-1]).t(), cb.reshape(-1, cb.shape[-1]))
+            g = g.addmm(es[i].reshape(-1, es[i].shape[-1]).t(), cb.reshape(-1, cb.shape[-1]))
         grads[2 * i] = g
-        grads[2 * i + 1] = zbar.sum(0)
+        grads[2 * i + 1] = gS[:N].sum(0)
         if i > 0 or need_in:
-            hbar = torch.mm(zbar, Ws[i])
-            if ubar is not None:
-                tbar = torch.mm(ubar, Ws[i])
+            gS = torch.mm(gS, Ws[i])
+    hbar, tbar = gS[:N], gS[N:]
     out: List[Optional[torch.Tensor]] = []
     if need_in:
         out.append(hbar)
