@@ -11,14 +11,21 @@ while two runs measured back to back see the same machine.
 Robots: the reacher (2 joints), the UR5 (6) and the Panda (7), each with random batches of its size. Targets
 (issue 13): DeLaN / FFNN <= 2.0 at 2 joints and <= 2.5 at 6-7 joints, on the same number of threads.
 
+DeLaN's network has two ways to its Euler-Lagrange terms (:meth:`sysid.identifiers.delan_net.LagrangianNet.forward`):
+the full Jacobian ``dL/dq`` (``jacobian``) and one tangent row plus one reverse pass (``tangent``); by default it
+takes the first up to ``LagrangianNet.JACOBIAN_MAX_N`` joints. The ratio is the default's; the other path is
+timed in the same interleaved runs and printed beside it.
+
 Usage::
 
     python benchmarks/bench_training_speed.py [steps] [runs] [--robots reacher,ur5,panda] [--threads 1,2]
+        [--clock wall|cpu]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 
@@ -47,11 +54,12 @@ def make_step(module: torch.nn.Module, loss_fn, batch: dict[str, torch.Tensor]):
     return step
 
 
-def time_steps(steps_by_name: dict, steps: int, runs: int, warmup: int = 20):
-    """Per name, the best wall time of one step [ms] over ``runs`` interleaved runs, and the per-run times.
+def time_steps(steps_by_name: dict, steps: int, runs: int, warmup: int = 20, clock=time.perf_counter):
+    """Per name, the best time of one step [ms] over ``runs`` interleaved runs, and the per-run times.
 
     Each run has ``steps`` steps; run ``r`` of every name is measured back to back, so their ratio sees the same
-    machine.
+    machine. ``clock``: ``time.perf_counter`` (wall) or ``time.thread_time`` (this thread's CPU time, which
+    leaves out the time the thread waits for a core on a loaded machine).
     """
     for step in steps_by_name.values():
         for _ in range(warmup):
@@ -59,14 +67,14 @@ def time_steps(steps_by_name: dict, steps: int, runs: int, warmup: int = 20):
     per_run: dict[str, list[float]] = {name: [] for name in steps_by_name}
     for _ in range(runs):
         for name, step in steps_by_name.items():
-            t0 = time.perf_counter()
+            t0 = clock()
             for _ in range(steps):
                 step()
-            per_run[name].append((time.perf_counter() - t0) / steps * 1e3)
+            per_run[name].append((clock() - t0) / steps * 1e3)
     return {name: min(t) for name, t in per_run.items()}, per_run
 
 
-def measure(robot_name: str, threads: int, steps: int, runs: int) -> dict:
+def measure(robot_name: str, threads: int, steps: int, runs: int, clock=time.perf_counter) -> dict:
     """Step times of the default DeLaN and FFNN of ``robot_name`` on ``threads`` threads.
 
     The best ms/step of each (``best``), their ratio, and the median ratio of back-to-back runs (``paired``).
@@ -76,21 +84,26 @@ def measure(robot_name: str, threads: int, steps: int, runs: int) -> dict:
     n = robot.nv
     batch = {k: torch.randn(BATCH, n, generator=g) for k in ("q", "qd", "qdd", "tau", "u")}
     # the identifiers' own untrained models (defaults, float32) and training losses
-    identifiers = {"delan": DeLaN(robot), "ffnn": FeedForward(robot)}
+    identifiers = {"delan": DeLaN(robot), "ffnn": FeedForward(robot), "delan_other": DeLaN(robot)}
     models = {name: ident.build_model() for name, ident in identifiers.items()}
     losses = {name: ident.loss(models[name]) for name, ident in identifiers.items()}
     cfg = {name: m.config for name, m in models.items()}
+    net = models["delan"].module.net
+    method = "jacobian" if n <= net.JACOBIAN_MAX_N else "tangent"
+    other = models["delan_other"].module.net
+    other.JACOBIAN_MAX_N = n if method == "tangent" else n - 1              # this instance takes the other path
     if cfg["delan"]["hidden"] != cfg["ffnn"]["hidden"]:
         raise SystemExit(f"unfair comparison: DeLaN hidden {cfg['delan']['hidden']} vs FFNN {cfg['ffnn']['hidden']}")
     previous = torch.get_num_threads()
     try:
         torch.set_num_threads(threads)
         t, per_run = time_steps({name: make_step(m.module, losses[name], batch) for name, m in models.items()},
-                                steps, runs)
+                                steps, runs, clock=clock)
     finally:
         torch.set_num_threads(previous)
-    return {"n": n, "best": t, "ratio": t["delan"] / t["ffnn"], "cfg": cfg,
-            "paired": statistics.median(d / f for d, f in zip(per_run["delan"], per_run["ffnn"]))}
+    return {"n": n, "best": t, "ratio": t["delan"] / t["ffnn"], "cfg": cfg, "method": method,
+            "paired": statistics.median(d / f for d, f in zip(per_run["delan"], per_run["ffnn"])),
+            "paired_other": statistics.median(d / f for d, f in zip(per_run["delan_other"], per_run["ffnn"]))}
 
 
 def main() -> None:
@@ -99,20 +112,29 @@ def main() -> None:
     ap.add_argument("runs", type=int, nargs="?", default=31)
     ap.add_argument("--robots", default="reacher,ur5,panda")
     ap.add_argument("--threads", default="1")
+    ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                    help="wall time, or the thread's CPU time (steadier on a loaded machine)")
     args = ap.parse_args()
+    clock = time.perf_counter if args.clock == "wall" else time.thread_time
     robots, threads = args.robots.split(","), [int(t) for t in args.threads.split(",")]
-    print(f"batch {BATCH}, float32, identifiers' default options, {args.runs} interleaved runs x {args.steps} steps; "
-          f"robots {robots}, threads {threads}")
+    env = {k: os.environ.get(k, "unset") for k in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
+    print(f"batch {BATCH}, float32, identifiers' default options, {args.runs} interleaved runs x {args.steps} steps "
+          f"({args.clock} clock); "
+          f"robots {robots}; torch threads {threads} (torch.set_num_threads; interop "
+          f"{torch.get_num_interop_threads()}; " + ", ".join(f"{k}={v}" for k, v in env.items()) + f"); torch "
+          f"{torch.__version__}; load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     for th in threads:
         for name in robots:
-            r = measure(name, th, args.steps, args.runs)
+            r = measure(name, th, args.steps, args.runs, clock)
             target = TARGETS.get(r["n"])
             verdict = "" if target is None else f"; target <= {target}: {'met' if r['paired'] <= target else 'NOT met'}"
             c = r["cfg"]
+            other = "jacobian" if r["method"] == "tangent" else "tangent"
             print(f"{name} ({r['n']} joints), threads={th}, hidden {c['delan']['hidden']} (DeLaN "
-                  f"{c['delan']['activation']}, FFNN {c['ffnn']['activation']}): DeLaN {r['best']['delan']:.3f} "
-                  f"ms/step   FFNN {r['best']['ffnn']:.3f} ms/step (best runs; their ratio {r['ratio']:.2f})   "
-                  f"ratio {r['paired']:.2f} (median of back-to-back runs{verdict})", flush=True)
+                  f"{c['delan']['activation']}, FFNN {c['ffnn']['activation']}): DeLaN ({r['method']}) "
+                  f"{r['best']['delan']:.3f} ms/step   FFNN {r['best']['ffnn']:.3f} ms/step (best runs; their ratio "
+                  f"{r['ratio']:.2f})   ratio {r['paired']:.2f} (median of back-to-back runs{verdict}); "
+                  f"DeLaN ({other}) {r['best']['delan_other']:.3f} ms/step, ratio {r['paired_other']:.2f}", flush=True)
 
 
 if __name__ == "__main__":
