@@ -46,7 +46,7 @@ from torch.autograd.function import once_differentiable
 
 from sysid.identifiers.euler_lagrange import cholesky_rows, el_backward, el_forward
 from sysid.identifiers.jacobian_mlp import ACTIVATIONS, mlp_backward, mlp_forward, mlp_parameters, stack_rows
-from sysid.identifiers.lagrangian_tangent import tangent_terms_fused
+from sysid.identifiers.lagrangian_tangent import tangent_terms
 
 __all__ = ["LagrangianNet", "ACTIVATIONS", "cholesky_solve"]
 
@@ -258,7 +258,7 @@ class LagrangianNet(nn.Module):
             raise ValueError(f"unknown method {method!r}; choose 'tangent', 'jacobian' or None")
         x, xdot, dfeat = self.tangent_features(q, qd)
         need_cg = qdd is None or tau_in is not None
-        t = tangent_terms_fused(x, xdot, dfeat, self.feature_coord, qd, qdd, mlp_parameters(self.layers, self.head),
+        t = tangent_terms(x, xdot, dfeat, self.feature_coord, qd, qdd, mlp_parameters(self.layers, self.head),
                                 self.activation, self.tri_index, self.head_rows, self.tri_diag, self.diag_offset,
                                 self.potential, need_cg)
         out = _Terms(self, q, {"L": t["L"], "g": t["g"]})
@@ -276,8 +276,11 @@ class LagrangianNet(nn.Module):
         return out
 
     def tangent_features(self, q: torch.Tensor, qd: torch.Tensor):
-        """``(x, xdot, dfeat)`` ``(N, d)`` each: features ``phi(q)``, their tangent ``phi'(q) qd`` and their
-        derivatives ``dx_f / dq_c(f)`` (feature ``f`` depends on coordinate ``c(f) = feature_coord[f]`` only)."""
+        """``(x, xdot, dfeat)`` ``(N, d)`` each: features, their tangent along ``qd``, their derivatives.
+
+        ``x = phi(q)``, ``xdot = phi'(q) qd`` and ``dfeat[:, f] = dx_f / dq_c(f)`` (feature ``f`` depends on
+        coordinate ``c(f) = feature_coord[f]`` only).
+        """
         if self._all_angles:
             cq, sq = torch.cos(q), torch.sin(q)
             x, dfeat = torch.cat([cq, sq], 1), torch.cat([-sq, cq], 1)
@@ -307,8 +310,11 @@ class LagrangianNet(nn.Module):
 
 
 class _Terms(dict):
-    """:meth:`LagrangianNet.forward`'s dict: ``dL`` ``(n, N, n, n)`` is computed on first access (by
-    :meth:`LagrangianNet.lower`, the full Jacobian), so that the training path never builds it."""
+    """:meth:`LagrangianNet.forward`'s dict on the tangent path: ``dL`` is computed on first access.
+
+    ``dL`` ``(n, N, n, n)`` comes from :meth:`LagrangianNet.lower` (the full Jacobian), so that training never
+    builds it.
+    """
 
     def __init__(self, net: LagrangianNet, q: torch.Tensor, terms: dict):
         super().__init__(terms)

@@ -9,126 +9,37 @@ derivative: one tangent row pushed forward through the network, a JVP) and ``h =
     y = W h_L + b,  zdot = W_L hdot_L                    head (L entries, g or V) and the L entries' tangent
     L = chol(z),  Ldot = s * zdot                         s = dL/dz: sigmoid(z) on the diagonal, 1 below, 0 above
     dT/dz_ij = s_ij qd_i a_j                              the cotangent of T at the head's L entries
-    gbar_L = W_L^T (s * qd a^T) [- W_V^T]                 at the last hidden layer (with a potential: of T - V)
-    gbar_{l-1} = W_l^T (sigma'(z_l) * gbar_l)             down the trunk,   dT/dq [- dV/dq] = phi'(q)^T gbar_0
+    gbar_L = [W_L^T (s * qd a^T); W_V^T]                  reverse rows at the last hidden layer: T's (and V's)
+    gbar_{l-1} = W_l^T (sigma'(z_l) * gbar_l)             down the trunk,   [dT/dq; dV/dq] = phi'(q)^T gbar_0
     c + g = L (Ldot^T qd) + Ldot a - dT/dq + g
     tau = L (L^T qdd + Ldot^T qd) + Ldot a - dT/dq + g
 
-(``g = dV/dq`` with a potential: its own reverse row, stacked with ``T``'s.) Per sample and ``[64, 64]`` this
+(``g = dV/dq`` with a potential: its own reverse row, stacked with ``T``'s.) The result is the same as the full
+Jacobian path's to float rounding. Per sample and ``[64, 64]`` this
 pushes 2 rows forward and 1-2 rows back through the trunk, against ``n + 1`` rows forward through trunk and head
-for the full Jacobian (:mod:`sysid.identifiers.jacobian_mlp`); the cost analysis is in
-``benchmarks/results/tx40_networks.md``. Everything above is written with ordinary differentiable torch
-operations, so autograd takes the parameters' gradients (the second-order terms included) without double
-backward; ``tests/test_delan_net_tangent.py`` checks values and gradients against the Jacobian path and plain
-autograd.
+for the full Jacobian (:mod:`sysid.identifiers.jacobian_mlp`); the head is evaluated on ``L``'s lower triangle
+only (``n (n + 1) / 2`` of its ``n^2`` rows: the others are zero). The cost analysis is in
+``benchmarks/results/tx40_networks.md``.
+
+The parameters' gradients need the second derivatives through the trunk (``Ldot`` and ``dT/dq`` are first
+derivatives). They are written out as the reverse passes of two autograd nodes (:class:`_TangentNet`: the
+network, its tangent and reverse rows; :class:`_TangentEL`: ``phi'(q)^T`` and the Euler-Lagrange terms; the
+bodies are in :mod:`sysid.identifiers.tangent_kernels`), first order only like the Jacobian path's;
+``tests/test_delan_net_grads.py`` checks values and gradients (``q`` and every parameter) against the Jacobian
+path, plain autograd through the layers and finite differences.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import torch
-import torch.nn.functional as F
 from torch.autograd.function import once_differentiable
 
-from sysid.identifiers.tangent_kernels import scripted
+from sysid.identifiers.tangent_kernels import el_backward, el_forward, net_backward, net_forward
 
-__all__ = ["SLOPES", "tangent_terms"]
-
-
-def _d_tanh(z, h):
-    return 1.0 - h * h
+__all__ = ["tangent_terms"]
 
 
-#: activation name -> ``(sigma, sigma')`` with ``sigma'`` from ``(z, sigma(z))``, differentiable (autograd takes
-#: ``sigma''`` through it).
-SLOPES = {
-    "tanh": (torch.tanh, _d_tanh),
-    "softplus": (F.softplus, lambda z, h: torch.sigmoid(z)),
-    "relu": (torch.relu, lambda z, h: (z > 0).to(z.dtype)),
-    "elu": (F.elu, lambda z, h: torch.where(z > 0, torch.ones_like(z), h + 1.0)),
-    "sin": (torch.sin, lambda z, h: torch.cos(z)),
-}
-
-
-def tangent_terms(x: torch.Tensor, xdot: torch.Tensor, back, v: torch.Tensor, w: torch.Tensor | None,
-                  layers: Sequence[torch.nn.Linear], head: torch.nn.Linear, activation: str, diag: torch.Tensor,
-                  lower: torch.Tensor, offset: float, potential: bool, need_cg: bool) -> dict[str, torch.Tensor]:
-    """``L``, ``g``, ``a``, ``cg = c + g``, ``tau``, ``V`` at the samples' features (sample-major).
-
-    Args:
-        x: ``(N, d)`` input features ``phi(q)``; ``xdot`` ``(N, d)`` their tangent ``phi'(q) qd``.
-        back: ``gbar_x (R, N, d) -> (R, N, n)``, the transpose ``phi'(q)^T`` applied to stacked cotangents.
-        v, w: ``qd``, ``qdd`` ``(N, n)`` (``w`` may be ``None``: no ``tau``).
-        layers, head: the trunk's ``nn.Linear`` layers and the head (``[L row-major (n^2) | g (n) or V (1)]``).
-        diag, lower: ``(n^2,)`` masks, the diagonal (bool) and the strict lower triangle (0/1).
-        need_cg: also return ``cg = c + g``.
-
-    Returns:
-        dict with ``L`` ``(N, n, n)``, ``g``, ``a = L^T qd`` ``(N, n)``, ``cg`` (``need_cg``), ``tau`` (with ``w``),
-        ``V`` ``(N,)`` (``potential``).
-    """
-    act, slope = SLOPES[activation]
-    N, n = v.shape
-    k = n * n
-    h, t, slopes = x, xdot, []
-    for lin in layers:
-        z = F.linear(h, lin.weight, lin.bias)
-        h = act(z)
-        d = slope(z, h)
-        t = d * F.linear(t, lin.weight)
-        slopes.append(d)
-    # the head and the Euler-Lagrange terms component-major (samples last: contractions over n are vector ops)
-    W_L = head.weight[:k]
-    yT = torch.addmm(head.bias.unsqueeze(1), head.weight, h.t())          # (m, N)
-    zL = yT[:k]
-    s = torch.sigmoid(zL)
-    scale = torch.where(diag.unsqueeze(1), s, lower.unsqueeze(1))          # dL/dz
-    L = torch.where(diag.unsqueeze(1), F.softplus(zL) + offset, zL * lower.unsqueeze(1)).view(n, n, N)
-    Ldot = (scale * torch.mm(W_L, t.t())).view(n, n, N)
-    vT = v.t().contiguous()
-    v1 = vT.unsqueeze(1)                                                    # (n, 1, N): qd_i along the first index
-    a = (L * v1).sum(0)                                                     # L^T qd  (n, N)
-    # cotangent of T at the last hidden layer; with a potential, T's and V's stacked (R = 2 rows)
-    gT = torch.mm((scale * (v1 * a).view(k, N)).t(), W_L)                  # (N, w)
-    if potential:
-        gbar = torch.stack([gT, head.weight[k].expand_as(gT)])
-    else:
-        gbar = gT.unsqueeze(0)
-    for lin, d in zip(reversed(layers), reversed(slopes)):
-        gbar = torch.matmul(gbar * d, lin.weight)
-    back_q = back(gbar)                                                     # (R, N, n): dT/dq [, dV/dq]
-    if potential:
-        g, V = back_q[1], yT[k]
-        base_g = g.t()
-    else:
-        base_g, V = yT[k:], None
-        g = base_g.t()
-    Ldtv = (Ldot * v1).sum(0)                                               # Ldot^T qd
-    base = (Ldot * a).sum(1) - back_q[0].t() + base_g                       # Ldot a - dT/dq + g
-    out = {"L": L.permute(2, 0, 1), "g": g, "a": a.t()}
-    if need_cg:
-        out["cg"] = ((L * Ldtv).sum(1) + base).t()
-    if w is not None:
-        r = (L * w.t().contiguous().unsqueeze(1)).sum(0) + Ldtv                          # L^T qdd + Ldot^T qd
-        out["tau"] = ((L * r).sum(1) + base).t()
-    if potential:
-        out["V"] = V
-    return out
-
-
-# ---------------------------------------------------------------------------------------------- hand-written
-#: ``sigma''(z)`` from ``(sigma(z), sigma'(z))``; ``None`` where it is zero.
-_CURVATURE = {
-    "tanh": lambda h, d: -2.0 * h * d,
-    "softplus": lambda h, d: d * (1.0 - d),
-    "relu": None,
-    "elu": lambda h, d: (h < 0).to(h.dtype) * d,
-    "sin": lambda h, d: -h,
-}
-
-
-class TangentNet(torch.autograd.Function):
+class _TangentNet(torch.autograd.Function):
     """The network part of :func:`tangent_terms` as one autograd node, with its reverse pass written out.
 
     ``apply(x, xdot, v, tri, rows, diag_t, offset, potential, activation, *params)``: features ``x`` and their
@@ -160,7 +71,7 @@ class TangentNet(torch.autograd.Function):
     @staticmethod
     def forward(ctx, x, xdot, v, tri, rows, diag_t, offset, potential, activation, *params):
         Ws, bs = list(params[0:-2:2]), list(params[1:-2:2])
-        res = scripted("net_forward")(x, xdot, v, tri, rows, diag_t, float(offset), bool(potential), activation,
+        res = net_forward(x, xdot, v, tri, rows, diag_t, float(offset), bool(potential), activation,
                                       Ws, bs, params[-2], params[-1])
         ctx.set_materialize_grads(False)
         ctx.meta = (potential, activation, len(res) - 5)
@@ -177,12 +88,12 @@ class TangentNet(torch.autograd.Function):
             raise RuntimeError("LagrangianNet: gradients with respect to qd / qdd are not implemented on the "
                                "hand-written path")
         need_in = ctx.needs_input_grad[0] or ctx.needs_input_grad[1]
-        grads = scripted("net_backward")(gL, gLd, ga, gY, gc0, saved, v, tri, rows, bool(potential), activation,
+        grads = net_backward(gL, gLd, ga, gY, gc0, saved, v, tri, rows, bool(potential), activation,
                                          list(params[0:-2:2]), params[-2], need_in)
         return (grads[0], grads[1], None, None, None, None, None, None, None, *grads[2:])
 
 
-class TangentEL(torch.autograd.Function):
+class _TangentEL(torch.autograd.Function):
     """The Euler-Lagrange terms of :func:`tangent_terms` from the network's, as one autograd node.
 
     ``apply(L, Ld, a, c0, dfeat, coord, Yg, v, w, need_cg, potential)``: ``L``, ``Ld`` ``(n^2, N)``, ``a``,
@@ -204,7 +115,7 @@ class TangentEL(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, L, Ld, a, c0, dfeat, coord, Yg, v, w, need_cg, potential):
-        cg, tau, g, Ldtv, r, hq = scripted("el_forward")(L, Ld, a, c0, dfeat, coord, Yg, v, w, bool(need_cg),
+        cg, tau, g, Ldtv, r, hq = el_forward(L, Ld, a, c0, dfeat, coord, Yg, v, w, bool(need_cg),
                                                          bool(potential))
         ctx.set_materialize_grads(False)
         ctx.potential = bool(potential)
@@ -220,7 +131,7 @@ class TangentEL(torch.autograd.Function):
             raise RuntimeError("LagrangianNet: gradients with respect to qd / qdd are not implemented on the "
                                "hand-written path")
         L, Ld, a, c0, dfeat, coord, v, w, Ldtv, r = ctx.saved_tensors
-        L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, Yg_bar = scripted("el_backward")(
+        L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, Yg_bar = el_backward(
             K, G, gg, L, Ld, a, c0, dfeat, coord, v, w, Ldtv, r, ctx.potential, ctx.needs_input_grad[4])
         return L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, None, Yg_bar, None, None, None, None
 
@@ -233,18 +144,17 @@ def _dot0(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return p
 
 
-def tangent_terms_fused(x, xdot, dfeat, coord, v, w, params, activation, tri, rows, diag_t, offset, potential,
-                        need_cg):
-    """:func:`tangent_terms` through :class:`TangentNet` and :class:`TangentEL` (the same values, sample-major).
+def tangent_terms(x, xdot, dfeat, coord, v, w, params, activation, tri, rows, diag_t, offset, potential, need_cg):
+    """``L``, ``g``, ``a``, ``cg = c + g``, ``tau``, ``V`` (sample-major) by the two nodes of this module.
 
     ``x``, ``xdot``, ``dfeat`` ``(N, d)``: features, their tangent along ``qd`` and their derivatives
     ``dx_f / dq_coord[f]``; ``params = [W_1, b_1, ..., W_head, b_head]``; ``tri``, ``rows``, ``diag_t`` as
-    :class:`TangentNet` takes them; ``v``, ``w`` ``(N, n)``.
+    :class:`_TangentNet` takes them; ``v``, ``w`` ``(N, n)``.
     """
     N, n = v.shape
     vT = v.t().contiguous()
-    L, Ld, a, Yg, c0 = TangentNet.apply(x, xdot, vT, tri, rows, diag_t, offset, potential, activation, *params)
-    cg, tau, g = TangentEL.apply(L, Ld, a, c0, dfeat, coord, Yg, vT, None if w is None else w.t().contiguous(),
+    L, Ld, a, Yg, c0 = _TangentNet.apply(x, xdot, vT, tri, rows, diag_t, offset, potential, activation, *params)
+    cg, tau, g = _TangentEL.apply(L, Ld, a, c0, dfeat, coord, Yg, vT, None if w is None else w.t().contiguous(),
                                  need_cg, potential)
     out = {"L": L.view(n, n, N).permute(2, 0, 1), "g": (g if potential else Yg).t(), "a": a.t()}
     if cg is not None:

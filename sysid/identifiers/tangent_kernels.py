@@ -1,16 +1,15 @@
-"""The forward and reverse passes of :mod:`sysid.identifiers.lagrangian_tangent`'s nodes, as TorchScript.
+"""The forward and reverse passes of :mod:`sysid.identifiers.lagrangian_tangent`'s two autograd nodes.
 
-The maths is in :class:`~sysid.identifiers.lagrangian_tangent.TangentNet` and
-:class:`~sysid.identifiers.lagrangian_tangent.TangentEL`. At batch 512 and width 64 a DeLaN step is some 250
-small tensor operations; run one by one from Python, their dispatch costs more than their arithmetic, so the
-bodies are compiled (``torch.jit.script``, on first use) and run as one call each.
-
-Activations: ``tanh``, ``softplus``, ``relu``, ``elu``, ``sin`` (``sigma'`` and ``sigma''`` written out below).
+The maths is in :class:`~sysid.identifiers.lagrangian_tangent._TangentNet` and
+:class:`~sysid.identifiers.lagrangian_tangent._TangentEL`; these are their bodies, on plain tensors (no
+autograd inside). Activations: ``tanh``, ``softplus``, ``relu``, ``elu``, ``sin`` (``sigma'`` and
+``sigma''`` written out below). (Compiled with ``torch.jit.script`` they measured no faster: the time goes to
+the kernels, not to Python.)
 """
 
 from __future__ import annotations
 
-from typing import List, Optional, Tuple
+from typing import Optional
 
 import torch
 import torch.nn.functional as F
@@ -18,7 +17,7 @@ import torch.nn.functional as F
 __all__ = ["net_forward", "net_backward", "el_forward", "el_backward"]
 
 
-def _act(z: torch.Tensor, activation: str) -> Tuple[torch.Tensor, torch.Tensor]:
+def _act(z: torch.Tensor, activation: str) -> tuple[torch.Tensor, torch.Tensor]:
     """``(sigma(z), sigma'(z))``."""
     if activation == "tanh":
         h = torch.tanh(z)
@@ -33,7 +32,7 @@ def _act(z: torch.Tensor, activation: str) -> Tuple[torch.Tensor, torch.Tensor]:
     return torch.sin(z), torch.cos(z)
 
 
-def _slope_ratio(h: torch.Tensor, d: torch.Tensor, activation: str) -> Tuple[torch.Tensor, float]:
+def _slope_ratio(h: torch.Tensor, d: torch.Tensor, activation: str) -> tuple[torch.Tensor, float]:
     """``(rho, c)`` with ``sigma''(z) = c rho sigma'(z)``, from ``(sigma(z), sigma'(z))``.
 
     For ``tanh``, ``softplus``, ``elu`` (``relu``: ``sigma'' = 0``; ``sin``: ``sigma'' = -sigma``, handled apart).
@@ -54,15 +53,15 @@ def _dot0(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 
 
 def net_forward(x: torch.Tensor, xdot: torch.Tensor, v: torch.Tensor, tri: torch.Tensor, rows: torch.Tensor,
-                diag_t: torch.Tensor, offset: float, potential: bool, activation: str, Ws: List[torch.Tensor],
-                bs: List[torch.Tensor], WH: torch.Tensor, bH: torch.Tensor) -> List[torch.Tensor]:
-    """``[L, Ld, a, Yg, gbar_0]`` and then what :func:`net_backward` needs (see ``TangentNet``)."""
+                diag_t: torch.Tensor, offset: float, potential: bool, activation: str, Ws: list[torch.Tensor],
+                bs: list[torch.Tensor], WH: torch.Tensor, bH: torch.Tensor) -> list[torch.Tensor]:
+    """``[L, Ld, a, Yg, gbar_0]`` and then what :func:`net_backward` needs (see ``_TangentNet``)."""
     n, N = v.shape[0], v.shape[1]
     k, nt = n * n, tri.shape[0]
     S = torch.cat([x, xdot])                                                 # (2N, d): value and tangent rows
-    Ss: List[torch.Tensor] = [S]
-    ds: List[torch.Tensor] = []
-    us: List[torch.Tensor] = []
+    Ss: list[torch.Tensor] = [S]
+    ds: list[torch.Tensor] = []
+    us: list[torch.Tensor] = []
     for i in range(len(Ws)):
         Z = torch.mm(S, Ws[i].t())                                           # both rows in one product
         z = Z[:N]
@@ -99,8 +98,8 @@ def net_forward(x: torch.Tensor, xdot: torch.Tensor, v: torch.Tensor, tri: torch
         c = torch.stack([cT, WH[k].expand_as(cT)])
     else:
         c = cT.unsqueeze(0)
-    cs: List[torch.Tensor] = [c]
-    es: List[torch.Tensor] = []
+    cs: list[torch.Tensor] = [c]
+    es: list[torch.Tensor] = []
     for j in range(len(Ws)):
         i = len(Ws) - 1 - j
         e = c * ds[i]
@@ -111,14 +110,14 @@ def net_forward(x: torch.Tensor, xdot: torch.Tensor, v: torch.Tensor, tri: torch
 
 
 def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Optional[torch.Tensor],
-                 gY: Optional[torch.Tensor], gc0: Optional[torch.Tensor], saved: List[torch.Tensor],
+                 gY: Optional[torch.Tensor], gc0: Optional[torch.Tensor], saved: list[torch.Tensor],
                  v: torch.Tensor, tri: torch.Tensor, rows: torch.Tensor, potential: bool, activation: str,
-                 Ws: List[torch.Tensor], WH: torch.Tensor, need_in: bool) -> List[Optional[torch.Tensor]]:
-    """``[x~, xdot~, W_1~, b_1~, ..., W_head~, b_head~]`` from the output gradients (see ``TangentNet``)."""
+                 Ws: list[torch.Tensor], WH: torch.Tensor, need_in: bool) -> list[Optional[torch.Tensor]]:
+    """``[x~, xdot~, W_1~, b_1~, ..., W_head~, b_head~]`` from the output gradients (see ``_TangentNet``)."""
     nl = len(Ws)
     n, N = v.shape[0], v.shape[1]
     k, nt = n * n, tri.shape[0]
-    scale, diag_t, P, a, va, Gs, W_u = saved[0], saved[1], saved[2], saved[3], saved[4], saved[5], saved[6]
+    scale, diag_t, P, _a, va, Gs, W_u = saved[0], saved[1], saved[2], saved[3], saved[4], saved[5], saved[6]
     nu = nl if activation == "sin" else 0
     Ss = saved[7:8 + nl]
     ds = saved[8 + nl:8 + 2 * nl]
@@ -126,9 +125,9 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
     cs = saved[8 + 2 * nl + nu:9 + 3 * nl + nu]
     es = saved[9 + 3 * nl + nu:9 + 4 * nl + nu]
     W_t = W_u[:nt]
-    gW: List[Optional[torch.Tensor]] = []
-    dbar: List[Optional[torch.Tensor]] = []
-    grads: List[Optional[torch.Tensor]] = []
+    gW: list[Optional[torch.Tensor]] = []
+    dbar: list[Optional[torch.Tensor]] = []
+    grads: list[Optional[torch.Tensor]] = []
     for _ in range(nl):
         gW.append(None)
         dbar.append(None)
@@ -214,7 +213,7 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
         if i > 0 or need_in:
             gS = torch.mm(gS, Ws[i])
     hbar, tbar = gS[:N], gS[N:]
-    out: List[Optional[torch.Tensor]] = []
+    out: list[Optional[torch.Tensor]] = []
     if need_in:
         out.append(hbar)
         out.append(tbar)
@@ -230,8 +229,8 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
 
 def el_forward(L: torch.Tensor, Ld: torch.Tensor, a: torch.Tensor, c0: torch.Tensor, dfeat: torch.Tensor,
                coord: torch.Tensor, Yg: torch.Tensor, v: torch.Tensor, w: Optional[torch.Tensor], need_cg: bool,
-               potential: bool) -> List[Optional[torch.Tensor]]:
-    """``[cg, tau, g, Ldtv, r, hq]`` (see ``TangentEL``); all ``(n, N)`` but ``hq`` ``(R, N, n)``."""
+               potential: bool) -> list[Optional[torch.Tensor]]:
+    """``[cg, tau, g, Ldtv, r, hq]`` (see ``_TangentEL``); all ``(n, N)`` but ``hq`` ``(R, N, n)``."""
     n, N = v.shape[0], v.shape[1]
     L3, Ld3 = L.view(n, n, N), Ld.view(n, n, N)
     hq = torch.zeros(c0.shape[0], N, n, dtype=c0.dtype, device=c0.device).index_add_(2, coord, c0 * dfeat)
@@ -252,8 +251,8 @@ def el_forward(L: torch.Tensor, Ld: torch.Tensor, a: torch.Tensor, c0: torch.Ten
 def el_backward(K: Optional[torch.Tensor], G: Optional[torch.Tensor], gg: Optional[torch.Tensor], L: torch.Tensor,
                 Ld: torch.Tensor, a: torch.Tensor, c0: torch.Tensor, dfeat: torch.Tensor, coord: torch.Tensor,
                 v: torch.Tensor, w: Optional[torch.Tensor], Ldtv: torch.Tensor, r: Optional[torch.Tensor],
-                potential: bool, need_dfeat: bool) -> List[Optional[torch.Tensor]]:
-    """``[L~, Ld~, a~, c0~, dfeat~, Yg~]`` (see ``TangentEL``)."""
+                potential: bool, need_dfeat: bool) -> list[Optional[torch.Tensor]]:
+    """``[L~, Ld~, a~, c0~, dfeat~, Yg~]`` (see ``_TangentEL``)."""
     n, N = v.shape[0], v.shape[1]
     L3, Ld3 = L.view(n, n, N), Ld.view(n, n, N)
     L_bar: Optional[torch.Tensor] = None
@@ -281,7 +280,7 @@ def el_backward(K: Optional[torch.Tensor], G: Optional[torch.Tensor], gg: Option
         L_bar = L_bar.view(n * n, N)
     # d/dhq: -B for dT/dq; B (+ g's own gradient) for g = dV/dq with a potential, else g is the head's
     Yg_bar: Optional[torch.Tensor] = None
-    rows: List[torch.Tensor] = []
+    rows: list[torch.Tensor] = []
     if B is not None:
         rows.append(-B.t())
     else:
@@ -297,8 +296,3 @@ def el_backward(K: Optional[torch.Tensor], G: Optional[torch.Tensor], gg: Option
     if need_dfeat:
         dfeat_bar = (hq_bar * c0).sum(0)
     return [L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, Yg_bar]
-
-
-def scripted(name: str):
-    """One of this module's passes by name (plain Python: compiling them with TorchScript measured no faster)."""
-    return globals()[name]
