@@ -71,25 +71,32 @@ class _TangentNet(torch.autograd.Function):
     @staticmethod
     def forward(ctx, x, xdot, v, tri, rows, diag_t, offset, potential, activation, *params):
         Ws, bs = list(params[0:-2:2]), list(params[1:-2:2])
-        res = net_forward(x, xdot, v, tri, rows, diag_t, float(offset), bool(potential), activation,
-                                      Ws, bs, params[-2], params[-1])
+        res = net_forward(x, xdot, v, tri, rows, diag_t, float(offset), bool(potential), activation, Ws, bs,
+                          params[-2], params[-1])
         ctx.set_materialize_grads(False)
-        ctx.meta = (potential, activation, len(res) - 5)
-        ctx.save_for_backward(*res[5:], v, tri, rows, *params)
+        ctx.meta = (potential, activation)
+        # the intermediates on ctx (cheaper than save_for_backward; none of them is an input or an output, so no
+        # reference cycle), the inputs through save_for_backward
+        saved = res[5:]
+        saved[3] = None                                         # a, an output: unused
+        nl = len(Ws)
+        saved[8 + 2 * nl + (nl if activation == "sin" else 0)] = None      # cs[0], the output gbar_0: unused
+        ctx.intermediates = saved
+        ctx.save_for_backward(v, tri, rows, *params)
         return tuple(res[:5])
 
     @staticmethod
     @once_differentiable
     def backward(ctx, gL, gLd, ga, gY, gc0):
-        potential, activation, n_saved = ctx.meta
-        sv = ctx.saved_tensors
-        saved, (v, tri, rows), params = list(sv[:n_saved]), sv[n_saved:n_saved + 3], sv[n_saved + 3:]
+        potential, activation = ctx.meta
+        v, tri, rows, *params = ctx.saved_tensors
+        saved, ctx.intermediates = ctx.intermediates, None
         if ctx.needs_input_grad[2]:
             raise RuntimeError("LagrangianNet: gradients with respect to qd / qdd are not implemented on the "
                                "hand-written path")
         need_in = ctx.needs_input_grad[0] or ctx.needs_input_grad[1]
         grads = net_backward(gL, gLd, ga, gY, gc0, saved, v, tri, rows, bool(potential), activation,
-                                         list(params[0:-2:2]), params[-2], need_in)
+                             list(params[0:-2:2]), params[-2], need_in)
         return (grads[0], grads[1], None, None, None, None, None, None, None, *grads[2:])
 
 
@@ -119,7 +126,8 @@ class _TangentEL(torch.autograd.Function):
                                                          bool(potential))
         ctx.set_materialize_grads(False)
         ctx.potential = bool(potential)
-        ctx.save_for_backward(L, Ld, a, c0, dfeat, coord, v, w, Ldtv, r)
+        ctx.intermediates = (Ldtv, r)                           # not inputs or outputs: kept on ctx
+        ctx.save_for_backward(L, Ld, a, c0, dfeat, coord, v, w)
         return cg, tau, g
 
     @staticmethod
@@ -130,7 +138,8 @@ class _TangentEL(torch.autograd.Function):
         if ctx.needs_input_grad[7] or ctx.needs_input_grad[8]:
             raise RuntimeError("LagrangianNet: gradients with respect to qd / qdd are not implemented on the "
                                "hand-written path")
-        L, Ld, a, c0, dfeat, coord, v, w, Ldtv, r = ctx.saved_tensors
+        L, Ld, a, c0, dfeat, coord, v, w = ctx.saved_tensors
+        (Ldtv, r), ctx.intermediates = ctx.intermediates, None
         L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, Yg_bar = el_backward(
             K, G, gg, L, Ld, a, c0, dfeat, coord, v, w, Ldtv, r, ctx.potential, ctx.needs_input_grad[4])
         return L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, None, Yg_bar, None, None, None, None
