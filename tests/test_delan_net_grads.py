@@ -277,3 +277,15 @@ def test_method_by_number_of_coordinates():
         assert ("dL" in net(q, q, q)) == has_dL
     with pytest.raises(ValueError, match="unknown method"):
         big(torch.zeros(2, big.n), torch.zeros(2, big.n), method="autograd")
+
+
+def test_tangent_path_backward_twice_with_retained_graph():
+    """``retain_graph=True``: a second backward through the tangent path gives the same gradients again."""
+    net = _tangent_net(5, "mixed", "tanh", True)
+    g = torch.Generator().manual_seed(10)
+    q, qd, qdd = (torch.randn(6, 5, generator=g, dtype=torch.float64) for _ in range(3))
+    loss = (net(q, qd, qdd, method="tangent")["tau"] ** 2).sum()
+    first = torch.autograd.grad(loss, list(net.parameters()), retain_graph=True)
+    second = torch.autograd.grad(loss, list(net.parameters()))
+    for a, b in zip(first, second):
+        assert torch.equal(a, b)

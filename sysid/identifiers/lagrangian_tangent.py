@@ -75,8 +75,8 @@ class _TangentNet(torch.autograd.Function):
                           params[-2], params[-1])
         ctx.set_materialize_grads(False)
         ctx.meta = (potential, activation)
-        # the intermediates on ctx (cheaper than save_for_backward; none of them is an input or an output, so no
-        # reference cycle), the inputs through save_for_backward
+        # the intermediates on ctx (no output among them, so no reference cycle; besides them only the buffer
+        # diag_t, never modified), the inputs through save_for_backward
         saved = res[5:]
         saved[3] = None                                         # a, an output: unused
         nl = len(Ws)
@@ -90,7 +90,7 @@ class _TangentNet(torch.autograd.Function):
     def backward(ctx, gL, gLd, ga, gY, gc0):
         potential, activation = ctx.meta
         v, tri, rows, *params = ctx.saved_tensors
-        saved, ctx.intermediates = ctx.intermediates, None
+        saved = ctx.intermediates
         if ctx.needs_input_grad[2]:
             raise RuntimeError("LagrangianNet: gradients with respect to qd / qdd are not implemented on the "
                                "hand-written path")
@@ -139,7 +139,7 @@ class _TangentEL(torch.autograd.Function):
             raise RuntimeError("LagrangianNet: gradients with respect to qd / qdd are not implemented on the "
                                "hand-written path")
         L, Ld, a, c0, dfeat, coord, v, w = ctx.saved_tensors
-        (Ldtv, r), ctx.intermediates = ctx.intermediates, None
+        Ldtv, r = ctx.intermediates
         L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, Yg_bar = el_backward(
             K, G, gg, L, Ld, a, c0, dfeat, coord, v, w, Ldtv, r, ctx.potential, ctx.needs_input_grad[4])
         return L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, None, Yg_bar, None, None, None, None
