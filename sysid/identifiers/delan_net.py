@@ -113,12 +113,6 @@ class LagrangianNet(nn.Module):
         diag[torch.arange(n) * (n + 1)] = True
         self.register_buffer("diag_mask", diag, persistent=False)
         self.register_buffer("lower_mask", torch.ones(n, n).tril(-1).flatten(), persistent=False)
-        # the lower triangle's row-major indices (the head rows the tangent path evaluates, then g / V's)
-        tri = torch.nonzero(torch.ones(n, n).tril().flatten()).flatten()
-        self.register_buffer("tri_index", tri, persistent=False)
-        self.register_buffer("head_rows", torch.cat([tri, torch.arange(nn_, self.head.out_features)]),
-                             persistent=False)
-        self.register_buffer("tri_diag", diag[tri].unsqueeze(1), persistent=False)
         self._init(init, init_gain, diag_bias)
 
     def _init(self, init: str, gain: float, diag_bias: float) -> None:
@@ -259,8 +253,8 @@ class LagrangianNet(nn.Module):
         x, xdot, dfeat = self.tangent_features(q, qd)
         need_cg = qdd is None or tau_in is not None
         t = tangent_terms(x, xdot, dfeat, self.feature_coord, qd, qdd, mlp_parameters(self.layers, self.head),
-                                self.activation, self.tri_index, self.head_rows, self.tri_diag, self.diag_offset,
-                                self.potential, need_cg)
+                          self.activation, self.diag_mask[:, None], self.lower_mask[:, None], self.diag_offset,
+                          self.potential, need_cg)
         out = _Terms(self, q, {"L": t["L"], "g": t["g"]})
         if self.potential:
             out["V"] = t["V"]

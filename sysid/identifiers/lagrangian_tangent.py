@@ -17,8 +17,9 @@ derivative: one tangent row pushed forward through the network, a JVP) and ``h =
 (``g = dV/dq`` with a potential: its own reverse row, stacked with ``T``'s.) The result is the same as the full
 Jacobian path's to float rounding. Per sample and ``[64, 64]`` this
 pushes 2 rows forward and 1-2 rows back through the trunk, against ``n + 1`` rows forward through trunk and head
-for the full Jacobian (:mod:`sysid.identifiers.jacobian_mlp`); the head is evaluated on ``L``'s lower triangle
-only (``n (n + 1) / 2`` of its ``n^2`` rows: the others are zero). The cost analysis is in
+for the full Jacobian (:mod:`sysid.identifiers.jacobian_mlp`). (Evaluating the head on ``L``'s lower triangle
+only, ``n (n + 1) / 2`` of its ``n^2`` rows, saves a few multiply-adds but costs more in gathers and scatters than
+it saves at these sizes.) The cost analysis is in
 ``benchmarks/results/tx40_networks.md``.
 
 The parameters' gradients need the second derivatives through the trunk (``Ldot`` and ``dT/dq`` are first
@@ -42,11 +43,10 @@ __all__ = ["tangent_terms"]
 class _TangentNet(torch.autograd.Function):
     """The network part of :func:`tangent_terms` as one autograd node, with its reverse pass written out.
 
-    ``apply(x, xdot, v, tri, rows, diag_t, offset, potential, activation, *params)``: features ``x`` and their
-    tangent ``xdot`` ``(N, d)``, ``v = qd^T`` ``(n, N)`` (data), ``tri`` the row-major indices of ``L``'s lower
-    triangle (``n (n + 1) / 2``; the head rows above the diagonal are never evaluated: those ``L`` entries are 0),
-    ``rows`` = ``tri`` and the head's ``g`` / ``V`` rows, ``diag_t`` ``(n (n+1)/2, 1)`` the triangle's diagonal,
-    ``params = [W_1, b_1, ..., W_head, b_head]``. Returns, component-major, ``L`` and ``Ldot`` ``(n^2, N)``
+    ``apply(x, xdot, v, diag, lower, offset, potential, activation, *params)``: features ``x`` and their
+    tangent ``xdot`` ``(N, d)``, ``v = qd^T`` ``(n, N)`` (data), the ``(n^2, 1)`` masks of ``L``'s diagonal (bool)
+    and strict lower triangle (0/1), ``params = [W_1, b_1, ..., W_head, b_head]``. Returns, component-major,
+    ``L`` and ``Ldot`` ``(n^2, N)``
     (row-major), ``a = L^T qd`` ``(n, N)``, the head's ``g`` or ``V`` rows ``(n or 1, N)`` and the reverse rows at
     the features ``gbar_0`` ``(R, N, d)`` (``dT/dq = phi'(q)^T gbar_0[0]``, with a potential
     ``dV/dq = phi'(q)^T gbar_0[1]``).
@@ -69,35 +69,35 @@ class _TangentNet(torch.autograd.Function):
     """
 
     @staticmethod
-    def forward(ctx, x, xdot, v, tri, rows, diag_t, offset, potential, activation, *params):
+    def forward(ctx, x, xdot, v, diag, lower, offset, potential, activation, *params):
         Ws, bs = list(params[0:-2:2]), list(params[1:-2:2])
-        res = net_forward(x, xdot, v, tri, rows, diag_t, float(offset), bool(potential), activation, Ws, bs,
+        res = net_forward(x, xdot, v, diag, lower, float(offset), bool(potential), activation, Ws, bs,
                           params[-2], params[-1])
         ctx.set_materialize_grads(False)
         ctx.meta = (potential, activation)
-        # the intermediates on ctx (no output among them, so no reference cycle; besides them only the buffer
-        # diag_t, never modified), the inputs through save_for_backward
+        # the intermediates on ctx (no output among them, so no reference cycle), the inputs through
+        # save_for_backward
         saved = res[5:]
-        saved[3] = None                                         # a, an output: unused
+        saved[2] = None                                         # a, an output: unused
         nl = len(Ws)
-        saved[8 + 2 * nl + (nl if activation == "sin" else 0)] = None      # cs[0], the output gbar_0: unused
+        saved[6 + 2 * nl + (nl if activation == "sin" else 0)] = None      # cs[0], the output gbar_0: unused
         ctx.intermediates = saved
-        ctx.save_for_backward(v, tri, rows, *params)
+        ctx.save_for_backward(v, *params)
         return tuple(res[:5])
 
     @staticmethod
     @once_differentiable
     def backward(ctx, gL, gLd, ga, gY, gc0):
         potential, activation = ctx.meta
-        v, tri, rows, *params = ctx.saved_tensors
+        v, *params = ctx.saved_tensors
         saved = ctx.intermediates
         if ctx.needs_input_grad[2]:
             raise RuntimeError("LagrangianNet: gradients with respect to qd / qdd are not implemented on the "
                                "hand-written path")
         need_in = ctx.needs_input_grad[0] or ctx.needs_input_grad[1]
-        grads = net_backward(gL, gLd, ga, gY, gc0, saved, v, tri, rows, bool(potential), activation,
+        grads = net_backward(gL, gLd, ga, gY, gc0, saved, v, bool(potential), activation,
                              list(params[0:-2:2]), params[-2], need_in)
-        return (grads[0], grads[1], None, None, None, None, None, None, None, *grads[2:])
+        return (grads[0], grads[1], None, None, None, None, None, None, *grads[2:])
 
 
 class _TangentEL(torch.autograd.Function):
@@ -145,24 +145,16 @@ class _TangentEL(torch.autograd.Function):
         return L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, None, Yg_bar, None, None, None, None
 
 
-def _dot0(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """``sum_r a[r] * b[r]`` over the first dimension."""
-    p = a[0] * b[0]
-    for r in range(1, a.shape[0]):
-        p.addcmul_(a[r], b[r])
-    return p
-
-
-def tangent_terms(x, xdot, dfeat, coord, v, w, params, activation, tri, rows, diag_t, offset, potential, need_cg):
+def tangent_terms(x, xdot, dfeat, coord, v, w, params, activation, diag, lower, offset, potential, need_cg):
     """``L``, ``g``, ``a``, ``cg = c + g``, ``tau``, ``V`` (sample-major) by the two nodes of this module.
 
     ``x``, ``xdot``, ``dfeat`` ``(N, d)``: features, their tangent along ``qd`` and their derivatives
-    ``dx_f / dq_coord[f]``; ``params = [W_1, b_1, ..., W_head, b_head]``; ``tri``, ``rows``, ``diag_t`` as
+    ``dx_f / dq_coord[f]``; ``params = [W_1, b_1, ..., W_head, b_head]``; ``diag``, ``lower`` as
     :class:`_TangentNet` takes them; ``v``, ``w`` ``(N, n)``.
     """
     N, n = v.shape
     vT = v.t().contiguous()
-    L, Ld, a, Yg, c0 = _TangentNet.apply(x, xdot, vT, tri, rows, diag_t, offset, potential, activation, *params)
+    L, Ld, a, Yg, c0 = _TangentNet.apply(x, xdot, vT, diag, lower, offset, potential, activation, *params)
     cg, tau, g = _TangentEL.apply(L, Ld, a, c0, dfeat, coord, Yg, vT, None if w is None else w.t().contiguous(),
                                  need_cg, potential)
     out = {"L": L.view(n, n, N).permute(2, 0, 1), "g": (g if potential else Yg).t(), "a": a.t()}

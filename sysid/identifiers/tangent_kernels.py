@@ -52,12 +52,12 @@ def _dot0(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return p
 
 
-def net_forward(x: torch.Tensor, xdot: torch.Tensor, v: torch.Tensor, tri: torch.Tensor, rows: torch.Tensor,
-                diag_t: torch.Tensor, offset: float, potential: bool, activation: str, Ws: list[torch.Tensor],
-                bs: list[torch.Tensor], WH: torch.Tensor, bH: torch.Tensor) -> list[torch.Tensor]:
+def net_forward(x: torch.Tensor, xdot: torch.Tensor, v: torch.Tensor, diag: torch.Tensor, lower: torch.Tensor,
+                offset: float, potential: bool, activation: str, Ws: list[torch.Tensor], bs: list[torch.Tensor],
+                WH: torch.Tensor, bH: torch.Tensor) -> list[torch.Tensor]:
     """``[L, Ld, a, Yg, gbar_0]`` and then what :func:`net_backward` needs (see ``_TangentNet``)."""
     n, N = v.shape[0], v.shape[1]
-    k, nt = n * n, tri.shape[0]
+    k = n * n
     S = torch.cat([x, xdot])                                                 # (2N, d): value and tangent rows
     Ss: list[torch.Tensor] = [S]
     ds: list[torch.Tensor] = []
@@ -78,22 +78,19 @@ def net_forward(x: torch.Tensor, xdot: torch.Tensor, v: torch.Tensor, tri: torch
         Ss.append(Z)
         ds.append(d)
         S = Z
-    W_u = WH.index_select(0, rows)
-    W_t = W_u[:nt]
-    YP = torch.mm(W_u, S.t())                                                # (r, 2N): head values | tangents
+    W_L = WH[:k]
+    YP = torch.mm(WH, S.t())                                                 # (m, 2N): head values | tangents
     Y = YP[:, :N]
-    Y.add_(bH.index_select(0, rows).unsqueeze(1))
-    zt, P = Y[:nt], YP[:nt, N:]
-    s = torch.sigmoid(zt)
-    scale = torch.where(diag_t, s, 1.0)                                       # dL/dz on the triangle
-    L = torch.zeros(k, N, dtype=x.dtype, device=x.device)
-    L.index_copy_(0, tri, torch.where(diag_t, F.softplus(zt) + offset, zt))
-    Ld = torch.zeros_like(L)
-    Ld.index_copy_(0, tri, scale * P)
+    Y.add_(bH.unsqueeze(1))
+    zL, P = Y[:k], YP[:k, N:]
+    s = torch.sigmoid(zL)
+    scale = torch.where(diag, s, lower)                                      # dL/dz: s, 1 below, 0 above
+    L = torch.where(diag, F.softplus(zL) + offset, zL * lower)
+    Ld = scale * P
     a = (L.view(n, n, N) * v.unsqueeze(1)).sum(0)                            # L^T qd
-    va = (v.unsqueeze(1) * a).reshape(k, N).index_select(0, tri)             # qd_i a_j on the triangle
+    va = (v.unsqueeze(1) * a).view(k, N)                                     # qd_i a_j
     Gs = scale * va
-    cT = torch.mm(Gs.t(), W_t)                                               # (N, w): dT/dh_L
+    cT = torch.mm(Gs.t(), W_L)                                               # (N, w): dT/dh_L
     if potential:
         c = torch.stack([cT, WH[k].expand_as(cT)])
     else:
@@ -106,25 +103,25 @@ def net_forward(x: torch.Tensor, xdot: torch.Tensor, v: torch.Tensor, tri: torch
         c = torch.matmul(e, Ws[i])
         es.insert(0, e)
         cs.insert(0, c)
-    return [L, Ld, a, Y[nt:], cs[0], scale, diag_t, P, a, va, Gs, W_u] + Ss + ds + us + cs + es
+    return [L, Ld, a, Y[k:], cs[0], scale, P, a, va, Gs] + Ss + ds + us + cs + es
 
 
 def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Optional[torch.Tensor],
                  gY: Optional[torch.Tensor], gc0: Optional[torch.Tensor], saved: list[torch.Tensor],
-                 v: torch.Tensor, tri: torch.Tensor, rows: torch.Tensor, potential: bool, activation: str,
+                 v: torch.Tensor, potential: bool, activation: str,
                  Ws: list[torch.Tensor], WH: torch.Tensor, need_in: bool) -> list[Optional[torch.Tensor]]:
     """``[x~, xdot~, W_1~, b_1~, ..., W_head~, b_head~]`` from the output gradients (see ``_TangentNet``)."""
     nl = len(Ws)
     n, N = v.shape[0], v.shape[1]
-    k, nt = n * n, tri.shape[0]
-    scale, diag_t, P, _a, va, Gs, W_u = saved[0], saved[1], saved[2], saved[3], saved[4], saved[5], saved[6]
+    k = n * n
+    scale, P, va, Gs = saved[0], saved[1], saved[3], saved[4]
     nu = nl if activation == "sin" else 0
-    Ss = saved[7:8 + nl]
-    ds = saved[8 + nl:8 + 2 * nl]
-    us = saved[8 + 2 * nl:8 + 2 * nl + nu]
-    cs = saved[8 + 2 * nl + nu:9 + 3 * nl + nu]
-    es = saved[9 + 3 * nl + nu:9 + 4 * nl + nu]
-    W_t = W_u[:nt]
+    Ss = saved[5:6 + nl]
+    ds = saved[6 + nl:6 + 2 * nl]
+    us = saved[6 + 2 * nl:6 + 2 * nl + nu]
+    cs = saved[6 + 2 * nl + nu:7 + 3 * nl + nu]
+    es = saved[7 + 3 * nl + nu:7 + 4 * nl + nu]
+    W_L = WH[:k]
     gW: list[Optional[torch.Tensor]] = []
     dbar: list[Optional[torch.Tensor]] = []
     grads: list[Optional[torch.Tensor]] = []
@@ -144,14 +141,12 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
             gW[i] = cbar
             dbar[i] = _dot0(e_bar, cs[i + 1])
             cbar = e_bar * ds[i]
-        Gs_bar = torch.mm(W_t, cbar[0].t())                                  # (nt, N)
+        Gs_bar = torch.mm(W_L, cbar[0].t())                                  # (k, N)
         gW_t = torch.mm(Gs, cbar[0])
         if potential:
             gW_V = cbar[1].sum(0)
         scale_bar = Gs_bar * va
-        X = torch.zeros(k, N, dtype=v.dtype, device=v.device)
-        X.index_copy_(0, tri, scale * Gs_bar)
-        ag = (X.view(n, n, N) * v.unsqueeze(1)).sum(0)
+        ag = ((scale * Gs_bar).view(n, n, N) * v.unsqueeze(1)).sum(0)
         a_bar = ag if a_bar is None else a_bar + ag
     L_bar: Optional[torch.Tensor] = None
     if gL is not None:
@@ -159,27 +154,26 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
     if a_bar is not None:
         la = v.unsqueeze(1) * a_bar                                          # qd_i a~_j
         L_bar = la if L_bar is None else L_bar + la
-    YPb = torch.zeros(W_u.shape[0], 2 * N, dtype=v.dtype, device=v.device)  # [Y~ | P~]
-    zb = YPb[:nt, :N]
+    YPb = torch.zeros(WH.shape[0], 2 * N, dtype=v.dtype, device=v.device)   # [Y~ | P~]
+    zb = YPb[:k, :N]
     if L_bar is not None:
-        torch.mul(L_bar.reshape(k, N).index_select(0, tri), scale, out=zb)
+        torch.mul(L_bar.reshape(k, N), scale, out=zb)
     if gLd is not None:
-        gLd_t = gLd.reshape(k, N).index_select(0, tri)
-        torch.mul(gLd_t, scale, out=YPb[:nt, N:])
-        sb = P * gLd_t
+        gLd2 = gLd.reshape(k, N)
+        torch.mul(gLd2, scale, out=YPb[:k, N:])
+        sb = P * gLd2
         scale_bar = sb if scale_bar is None else scale_bar + sb
-    if scale_bar is not None:                                                # d scale / dz = s (1 - s) on the diagonal
-        zb.add_(torch.where(diag_t, scale_bar * (scale - scale * scale), 0.0))
+    if scale_bar is not None:                           # d scale / dz = s (1 - s) on the diagonal, 0 elsewhere
+        zb.addcmul_(scale_bar, scale - scale * scale)
     if gY is not None:
-        YPb[nt:, :N] = gY
-    gW_u = torch.mm(YPb, Ss[nl])                                             # (r, w)
+        YPb[k:, :N] = gY
+    gWH = torch.mm(YPb, Ss[nl])                                              # (m, w)
     if gW_t is not None:
-        gW_u[:nt] += gW_t
+        gWH[:k] += gW_t
     if gW_V is not None:
-        gW_u[nt] += gW_V
-    gWH = torch.zeros_like(WH).index_copy_(0, rows, gW_u)
-    gbH = torch.zeros(WH.shape[0], dtype=WH.dtype, device=WH.device).index_copy_(0, rows, YPb[:, :N].sum(1))
-    gS = torch.mm(YPb.t(), W_u)                                              # (2N, w): [h~_L; hdot~_L]
+        gWH[k] += gW_V
+    gbH = YPb[:, :N].sum(1)
+    gS = torch.mm(YPb.t(), WH)                                              # (2N, w): [h~_L; hdot~_L]
     for j in range(nl):
         i = nl - 1 - j
         d, out = ds[i], Ss[i + 1]
