@@ -13,25 +13,33 @@ Structure (Lutter et al., ICLR 2019; paper sections 3.2-3.2.4)::
 (the diagonal, lower and g heads share one ``nn.Linear`` for speed; each part is initialized as a layer of
 its own).
 
-Every layer also propagates the Jacobian of its output with respect to ``q`` (``J_{k+1} = sigma'(z_k) W_k J_k``,
-batched), so ``dL/dq`` is known in closed form and the Euler-Lagrange terms follow without autograd::
+The Euler-Lagrange terms::
 
     Ldot = sum_k dL/dq_k qd_k,   Hdot = Ldot L^T + L Ldot^T
-    d(qd^T H qd)/dq_k = 2 (L^T qd) . (dL/dq_k^T qd)
+    d(qd^T H qd)/dq_k = 2 (L^T qd) . (dL/dq_k^T qd) = 2 dT/dq_k,   T = 1/2 |L^T qd|^2
     c = Hdot qd - 1/2 d(qd^T H qd)/dq
     tau = H qdd + c + g
     dE/dt = qd^T (H qdd + 1/2 Hdot qd + g)            (= qd^T tau identically)
     qdd = H^-1 (B u - c - g)                           (forward model, via the Cholesky factor L)
 
+come from the network in closed form, by one of two paths (:meth:`LagrangianNet.forward`'s ``method``):
+
+* the full Jacobian: every layer also propagates the Jacobian of its output with respect to ``q``
+  (``J_{k+1} = sigma'(z_k) W_k J_k``, batched, :mod:`sysid.identifiers.jacobian_mlp`), so ``dL/dq`` is known and
+  the terms follow (:mod:`sysid.identifiers.euler_lagrange`); ``n + 1`` rows per sample through trunk and head;
+* the tangent path: ``Ldot`` from one tangent row along ``qd`` and ``dT/dq`` from one reverse pass
+  (:mod:`sysid.identifiers.lagrangian_tangent`), without ``dL/dq``; its cost barely grows with ``n``.
+
+The default takes the first up to ``LagrangianNet.JACOBIAN_MAX_N`` coordinates (fewer kernels at equal
+arithmetic), the second above; :meth:`LagrangianNet.lower` (and ``dL``) always takes the first.
+
 Shapes: ``q``, ``qd``, ``qdd`` are ``(N, n)``; ``L``, ``H`` are ``(N, n, n)``; ``dL/dq`` is ``(n, N, n, n)``
-with the derivative index first (``dL[k] = dL/dq_k``). There is no double backward: the second-derivative
-terms reach the parameters' gradients through reverse passes written out by hand, for the trunk and head
-with their Jacobians (:mod:`sysid.identifiers.jacobian_mlp`) and for the Euler-Lagrange terms
-(:mod:`sysid.identifiers.euler_lagrange`, computed component-major, samples last), run as one autograd node
-per call. Both are checked against plain autograd (``tests/test_delan_net_grads.py``). Why: a training step
-launches far fewer kernels than under autograd and takes less time (figures:
-``benchmarks/results/delan_defaults.md``; ``benchmarks/bench_training_speed.py`` prints the current cost
-against the feed-forward net). The price: gradients are first order only (no double backward, no ``torch.func``
+with the derivative index first (``dL[k] = dL/dq_k``). There is no double backward: on both paths the
+second-derivative terms reach the parameters' gradients through reverse passes written out by hand, run as one
+or two autograd nodes per call, and checked against plain autograd (``tests/test_delan_net_grads.py``). Why: a
+training step launches far fewer kernels than under autograd and takes less time (figures:
+``benchmarks/results/delan_defaults.md``, ``benchmarks/results/tx40_networks.md``;
+``benchmarks/bench_training_speed.py`` prints the current cost against the feed-forward net). The price: gradients are first order only (no double backward, no ``torch.func``
 transforms through the net), ``qd`` and ``qdd`` are data (no gradients with respect to them), and the
 sample-major outputs are views of component-major tensors (read them; do not modify them in place).
 """
