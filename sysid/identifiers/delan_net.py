@@ -39,9 +39,10 @@ second-derivative terms reach the parameters' gradients through reverse passes w
 or two autograd nodes per call, and checked against plain autograd (``tests/test_delan_net_grads.py``). Why: a
 training step launches far fewer kernels than under autograd and takes less time (figures:
 ``benchmarks/results/delan_defaults.md``, ``benchmarks/results/tx40_networks.md``;
-``benchmarks/bench_training_speed.py`` prints the current cost against the feed-forward net). The price: gradients are first order only (no double backward, no ``torch.func``
-transforms through the net), ``qd`` and ``qdd`` are data (no gradients with respect to them), and the
-sample-major outputs are views of component-major tensors (read them; do not modify them in place).
+``benchmarks/bench_training_speed.py`` prints the current cost against the feed-forward net). The price:
+gradients are first order only (no double backward, no ``torch.func`` transforms through the net), ``qd`` and
+``qdd`` are data (no gradients with respect to them), and the sample-major outputs are views of component-major
+tensors (read them; do not modify them in place).
 """
 
 from __future__ import annotations

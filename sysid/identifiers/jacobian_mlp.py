@@ -2,7 +2,8 @@
 
 DeLaN's full-Jacobian path (:meth:`sysid.identifiers.delan_net.LagrangianNet.forward` up to a few coordinates,
 and :meth:`~sysid.identifiers.delan_net.LagrangianNet.lower`) needs ``dL/dq``. Forward-mode differentiation
-through the layers gives it in closed form: for ``h_{l+1} = sigma(z_l)``, ``z_l = W_l h_l + b_l`` and an input Jacobian ``J_0[k] = dx/dq_k``::
+through the layers gives it in closed form: for ``h_{l+1} = sigma(z_l)``, ``z_l = W_l h_l + b_l`` and an input
+Jacobian ``J_0[k] = dx/dq_k``::
 
     J_{l+1}[k] = sigma'(z_l) * (J_l[k] W_l^T)        k = 0 .. n-1
     y = W_out h_L + b_out,    dy/dq_k = J_L[k] W_out^T
