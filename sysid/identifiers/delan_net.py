@@ -248,7 +248,9 @@ class LagrangianNet(nn.Module):
         Returns:
             dict with ``L`` ``(N, n, n)``, ``dL`` ``(n, N, n, n)``, ``g`` ``(N, n)``, ``a = L^T qd``, and
             ``c`` (when ``qdd`` is not given, or with ``tau_in``), ``tau``, ``power``, ``qdd_fwd`` as asked
-            (and ``V`` ``(N,)`` with a potential).
+            (and ``V`` ``(N,)`` with a potential). On the tangent path ``dL`` is computed when first read as
+            ``out["dL"]`` (by :meth:`lower`); until then it is not among the dict's keys (``out.get("dL")`` is
+            ``None``).
         """
         if torch.is_grad_enabled() and (qd.requires_grad or (qdd is not None and qdd.requires_grad)):
             raise ValueError("LagrangianNet: qd / qdd are data; gradients with respect to them are not "
