@@ -2,9 +2,9 @@
 
 The maths is in :class:`~sysid.identifiers.lagrangian_tangent._TangentNet` and
 :class:`~sysid.identifiers.lagrangian_tangent._TangentEL`; these are their bodies, on plain tensors (no
-autograd inside). Activations: ``tanh``, ``softplus``, ``relu``, ``elu``, ``sin`` (``sigma'`` and
-``sigma''`` written out below). (Compiled with ``torch.jit.script`` they measured no faster: the time goes to
-the kernels, not to Python.)
+autograd inside). Activations: those of :data:`~sysid.identifiers.jacobian_mlp.ACTIVATIONS` (``sigma''`` from
+:data:`~sysid.identifiers.jacobian_mlp.SLOPE_RATIOS`, and ``-sin`` for ``sin``). (Compiled with
+``torch.jit.script`` they measured no faster: the time goes to the kernels, not to Python.)
 """
 
 from __future__ import annotations
@@ -14,34 +14,9 @@ from typing import Optional
 import torch
 import torch.nn.functional as F
 
+from sysid.identifiers.jacobian_mlp import ACTIVATIONS, SLOPE_RATIOS
+
 __all__ = ["net_forward", "net_backward", "el_forward", "el_backward"]
-
-
-def _act(z: torch.Tensor, activation: str) -> tuple[torch.Tensor, torch.Tensor]:
-    """``(sigma(z), sigma'(z))``."""
-    if activation == "tanh":
-        h = torch.tanh(z)
-        return h, 1.0 - h * h
-    if activation == "softplus":
-        return F.softplus(z), torch.sigmoid(z)
-    if activation == "relu":
-        return torch.relu(z), (z > 0).to(z.dtype)
-    if activation == "elu":
-        h = F.elu(z)
-        return h, torch.where(z > 0, torch.ones_like(z), h + 1.0)
-    return torch.sin(z), torch.cos(z)
-
-
-def _slope_ratio(h: torch.Tensor, d: torch.Tensor, activation: str) -> tuple[torch.Tensor, float]:
-    """``(rho, c)`` with ``sigma''(z) = c rho sigma'(z)``, from ``(sigma(z), sigma'(z))``.
-
-    For ``tanh``, ``softplus``, ``elu`` (``relu``: ``sigma'' = 0``; ``sin``: ``sigma'' = -sigma``, handled apart).
-    """
-    if activation == "tanh":
-        return h, -2.0
-    if activation == "softplus":
-        return 1.0 - d, 1.0
-    return (h < 0).to(h.dtype), 1.0
 
 
 def _dot0(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -70,7 +45,7 @@ def net_forward(x: torch.Tensor, xdot: torch.Tensor, v: torch.Tensor, diag: torc
             z.tanh_()
             d = 1.0 - z * z
         else:
-            h, d = _act(z, activation)
+            h, d = ACTIVATIONS[activation](z)
             z.copy_(h)
         if activation == "sin":
             us.append(Z[N:].clone())                                         # W hdot, before the scaling
@@ -192,7 +167,7 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
             if activation == "sin":
                 gS[:N].addcmul_(p, out[:N], value=-1.0)
             else:
-                rho, c = _slope_ratio(out[:N], d, activation)
+                rho, c = SLOPE_RATIOS[activation](out[:N], d)     # sigma'' = c rho sigma'
                 gS[:N].addcmul_(p, rho, value=c)
         Sin = Ss[i]
         if Sin.shape[1] < gS.shape[1]:
