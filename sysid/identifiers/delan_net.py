@@ -13,27 +13,36 @@ Structure (Lutter et al., ICLR 2019; paper sections 3.2-3.2.4)::
 (the diagonal, lower and g heads share one ``nn.Linear`` for speed; each part is initialized as a layer of
 its own).
 
-Every layer also propagates the Jacobian of its output with respect to ``q`` (``J_{k+1} = sigma'(z_k) W_k J_k``,
-batched), so ``dL/dq`` is known in closed form and the Euler-Lagrange terms follow without autograd::
+The Euler-Lagrange terms::
 
     Ldot = sum_k dL/dq_k qd_k,   Hdot = Ldot L^T + L Ldot^T
-    d(qd^T H qd)/dq_k = 2 (L^T qd) . (dL/dq_k^T qd)
+    d(qd^T H qd)/dq_k = 2 (L^T qd) . (dL/dq_k^T qd) = 2 dT/dq_k,   T = 1/2 |L^T qd|^2
     c = Hdot qd - 1/2 d(qd^T H qd)/dq
     tau = H qdd + c + g
     dE/dt = qd^T (H qdd + 1/2 Hdot qd + g)            (= qd^T tau identically)
     qdd = H^-1 (B u - c - g)                           (forward model, via the Cholesky factor L)
 
+come from the network in closed form, by one of two paths (:meth:`LagrangianNet.forward`'s ``method``):
+
+* the full Jacobian: every layer also propagates the Jacobian of its output with respect to ``q``
+  (``J_{k+1} = sigma'(z_k) W_k J_k``, batched, :mod:`sysid.identifiers.jacobian_mlp`), so ``dL/dq`` is known and
+  the terms follow (:mod:`sysid.identifiers.euler_lagrange`); ``n + 1`` rows per sample through trunk and head;
+* the tangent path: ``Ldot`` from one tangent row along ``qd`` and ``dT/dq`` from one reverse pass
+  (:mod:`sysid.identifiers.lagrangian_tangent`), without ``dL/dq``; its cost barely grows with ``n``.
+
+The default takes the first up to ``LagrangianNet.JACOBIAN_MAX_N`` coordinates (fewer kernels at equal
+arithmetic), the second above; :meth:`LagrangianNet.lower` (and ``dL``) always takes the first.
+
 Shapes: ``q``, ``qd``, ``qdd`` are ``(N, n)``; ``L``, ``H`` are ``(N, n, n)``; ``dL/dq`` is ``(n, N, n, n)``
-with the derivative index first (``dL[k] = dL/dq_k``). There is no double backward: the second-derivative
-terms reach the parameters' gradients through reverse passes written out by hand, for the trunk and head
-with their Jacobians (:mod:`sysid.identifiers.jacobian_mlp`) and for the Euler-Lagrange terms
-(:mod:`sysid.identifiers.euler_lagrange`, computed component-major, samples last), run as one autograd node
-per call. Both are checked against plain autograd (``tests/test_delan_net_grads.py``). Why: a training step
-launches far fewer kernels than under autograd and takes less time (figures:
-``benchmarks/results/delan_defaults.md``; ``benchmarks/bench_training_speed.py`` prints the current cost
-against the feed-forward net). The price: gradients are first order only (no double backward, no ``torch.func``
-transforms through the net), ``qd`` and ``qdd`` are data (no gradients with respect to them), and the
-sample-major outputs are views of component-major tensors (read them; do not modify them in place).
+with the derivative index first (``dL[k] = dL/dq_k``). There is no double backward: on both paths the
+second-derivative terms reach the parameters' gradients through reverse passes written out by hand, run as one
+or two autograd nodes per call, and checked against plain autograd (``tests/test_delan_net_grads.py``). Why: a
+training step launches far fewer kernels than under autograd and takes less time (figures:
+``benchmarks/results/delan_defaults.md``, ``benchmarks/results/tx40_networks.md``;
+``benchmarks/bench_training_speed.py`` prints the current cost against the feed-forward net). The price:
+gradients are first order only (no double backward, no ``torch.func`` transforms through the net), ``qd`` and
+``qdd`` are data (no gradients with respect to them), and the sample-major outputs are views of component-major
+tensors (read them; do not modify them in place).
 """
 
 from __future__ import annotations
@@ -46,6 +55,7 @@ from torch.autograd.function import once_differentiable
 
 from sysid.identifiers.euler_lagrange import cholesky_rows, el_backward, el_forward
 from sysid.identifiers.jacobian_mlp import ACTIVATIONS, mlp_backward, mlp_forward, mlp_parameters, stack_rows
+from sysid.identifiers.lagrangian_tangent import tangent_terms
 
 __all__ = ["LagrangianNet", "ACTIVATIONS", "cholesky_solve"]
 
@@ -67,6 +77,9 @@ class LagrangianNet(nn.Module):
         init_gain: gain of the weight initialization.
         diag_bias: initial bias of the diagonal head (``softplus(diag_bias) + offset`` is the initial ``L_ii``).
     """
+
+    #: :meth:`forward` takes the full Jacobian path up to this many coordinates, the tangent path above
+    JACOBIAN_MAX_N = 3
 
     def __init__(self, n: int, revolute: Sequence[bool], hidden: Sequence[int] = (64, 64),
                  activation: str = "tanh", diag_offset: float = 1e-3, potential: bool = False,
@@ -94,6 +107,9 @@ class LagrangianNet(nn.Module):
         # feature_of[k, i] = 1 if input feature i depends on coordinate k (features: n firsts, then sines)
         feature_of = torch.cat([torch.eye(n), torch.eye(n)[:, rev]], dim=1)
         self.register_buffer("feature_of", feature_of, persistent=False)
+        # feature_coord[i]: the coordinate input feature i depends on
+        self.register_buffer("feature_coord", torch.cat([torch.arange(n), torch.nonzero(rev).flatten()]),
+                             persistent=False)
         self.register_buffer("q_mean", torch.zeros(n))
         self.register_buffer("q_std", torch.ones(n))
         n_in = int(n + rev.sum().item())
@@ -199,18 +215,27 @@ class LagrangianNet(nn.Module):
 
     # ------------------------------------------------------------------ dynamics
     def forward(self, q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor | None = None,
-                tau_in: torch.Tensor | None = None, power: bool = False) -> dict[str, torch.Tensor]:
+                tau_in: torch.Tensor | None = None, power: bool = False,
+                method: str | None = None) -> dict[str, torch.Tensor]:
         """The Euler-Lagrange terms at ``(q, qd)``.
 
         With ``Ldot = sum_k (dL/dq_k) qd_k`` and ``a = L^T qd``::
 
-            1/2 d(qd^T H qd)/dq_k = qd^T (dL/dq_k) a
-            c = Hdot qd - 1/2 d(qd^T H qd)/dq = Ldot a + L Ldot^T qd - (qd^T (dL/dq_k) a)_k
-            tau = L (L^T qdd + Ldot^T qd) + Ldot a - (qd^T (dL/dq_k) a)_k + g
+            1/2 d(qd^T H qd)/dq_k = qd^T (dL/dq_k) a  = dT/dq_k,   T = 1/2 |a|^2
+            c = Hdot qd - 1/2 d(qd^T H qd)/dq = Ldot a + L Ldot^T qd - dT/dq
+            tau = L (L^T qdd + Ldot^T qd) + Ldot a - dT/dq + g
             dE/dt = qd^T (H qdd + 1/2 Hdot qd + g) = qd^T tau
 
-        (computed component-major by :func:`~sysid.identifiers.euler_lagrange.el_forward`, in one autograd
-        node with the network; ``qd`` and ``qdd`` are data: they must not require gradients).
+        Two ways to the same values (``qd`` and ``qdd`` are data: they must not require gradients):
+
+        * ``"tangent"``: ``Ldot`` from one tangent row pushed forward along ``qd`` and ``dT/dq`` from one
+          reverse pass (:mod:`sysid.identifiers.lagrangian_tangent`); ``dL/dq`` is not formed (the result's
+          ``dL`` is computed on first access). Its cost barely grows with ``n``.
+        * ``"jacobian"``: the full Jacobian ``dL/dq`` through the trunk and head
+          (:func:`~sysid.identifiers.euler_lagrange.el_forward`, one autograd node with the network),
+          ``(n + 1)`` rows per sample and ``n^2 (n + 1)`` head outputs: fewer operations at small ``n``.
+        * ``None`` (default): ``"jacobian"`` for ``n <= JACOBIAN_MAX_N``, else ``"tangent"`` (the measured
+          crossover, ``benchmarks/results/tx40_networks.md``).
 
         Args:
             q: ``(N, n)`` positions [rad or m].
@@ -218,14 +243,60 @@ class LagrangianNet(nn.Module):
             qdd: ``(N, n)`` accelerations; gives ``tau`` [N m or N] (and ``power`` [W] if asked).
             tau_in: ``(N, n)`` applied generalized forces ``B u``; gives the forward model ``qdd_fwd``.
             power: also return ``power = dE/dt`` ``(N,)`` (needs ``qdd``).
+            method: ``"tangent"``, ``"jacobian"`` or ``None`` (by ``n``; see above).
 
         Returns:
             dict with ``L`` ``(N, n, n)``, ``dL`` ``(n, N, n, n)``, ``g`` ``(N, n)``, ``a = L^T qd``, and
-            ``c`` (when ``qdd`` is not given, or with ``tau_in``), ``tau``, ``power``, ``qdd_fwd`` as asked.
+            ``c`` (when ``qdd`` is not given, or with ``tau_in``), ``tau``, ``power``, ``qdd_fwd`` as asked
+            (and ``V`` ``(N,)`` with a potential). On the tangent path ``dL`` is computed when first read as
+            ``out["dL"]`` (by :meth:`lower`); until then it is not among the dict's keys (``out.get("dL")`` is
+            ``None``).
         """
         if torch.is_grad_enabled() and (qd.requires_grad or (qdd is not None and qdd.requires_grad)):
             raise ValueError("LagrangianNet: qd / qdd are data; gradients with respect to them are not "
                              "implemented (pass detached tensors)")
+        if method is None:
+            method = "jacobian" if self.n <= self.JACOBIAN_MAX_N else "tangent"
+        if method == "jacobian":
+            return self._forward_jacobian(q, qd, qdd, tau_in, power)
+        if method != "tangent":
+            raise ValueError(f"unknown method {method!r}; choose 'tangent', 'jacobian' or None")
+        x, xdot, dfeat = self.tangent_features(q, qd)
+        need_cg = qdd is None or tau_in is not None
+        t = tangent_terms(x, xdot, dfeat, self.feature_coord, qd, qdd, mlp_parameters(self.layers, self.head),
+                          self.activation, self.diag_mask[:, None], self.lower_mask[:, None], self.diag_offset,
+                          self.potential, need_cg)
+        out = _Terms(self, q, {"L": t["L"], "g": t["g"]})
+        if self.potential:
+            out["V"] = t["V"]
+        out["a"] = t["a"]
+        if need_cg:
+            out["c"] = t["cg"] - t["g"]
+            if tau_in is not None:
+                out["qdd_fwd"] = cholesky_solve(t["L"], tau_in - t["cg"])
+        if qdd is not None:
+            out["tau"] = t["tau"]
+            if power:
+                out["power"] = (qd * t["tau"]).sum(-1)                               # dE/dt = qd^T tau
+        return out
+
+    def tangent_features(self, q: torch.Tensor, qd: torch.Tensor):
+        """``(x, xdot, dfeat)`` ``(N, d)`` each: features, their tangent along ``qd``, their derivatives.
+
+        ``x = phi(q)``, ``xdot = phi'(q) qd`` and ``dfeat[:, f] = dx_f / dq_c(f)`` (feature ``f`` depends on
+        coordinate ``c(f) = feature_coord[f]`` only).
+        """
+        if self._all_angles:
+            cq, sq = torch.cos(q), torch.sin(q)
+            x, dfeat = torch.cat([cq, sq], 1), torch.cat([-sq, cq], 1)
+        else:
+            x = self.inputs(q)
+            dfeat = torch.cat([torch.where(self.revolute, -torch.sin(q), 1.0 / self.q_std),
+                               torch.cos(q.index_select(1, self.rev_index))], dim=1)
+        return x, dfeat * qd.index_select(1, self.feature_coord), dfeat
+
+    def _forward_jacobian(self, q, qd, qdd, tau_in, power):
+        """:meth:`forward` by the full Jacobian ``dL/dq`` (:class:`_Lagrangian`), ``dL`` included."""
         if qdd is None:
             v, w = qd.t().contiguous(), None                                            # (n, N)
         else:
@@ -241,6 +312,24 @@ class LagrangianNet(nn.Module):
             if power:
                 out["power"] = (v * tau).sum(0)                                        # dE/dt = qd^T tau
         return out
+
+
+class _Terms(dict):
+    """:meth:`LagrangianNet.forward`'s dict on the tangent path: ``dL`` is computed on first access.
+
+    ``dL`` ``(n, N, n, n)`` comes from :meth:`LagrangianNet.lower` (the full Jacobian), so that training never
+    builds it.
+    """
+
+    def __init__(self, net: LagrangianNet, q: torch.Tensor, terms: dict):
+        super().__init__(terms)
+        self._net, self._q = net, q
+
+    def __missing__(self, key):
+        if key != "dL":
+            raise KeyError(key)
+        self["dL"] = dL = self._net.lower(self._q)["dL"]
+        return dL
 
 
 class _Lagrangian(torch.autograd.Function):

@@ -1,0 +1,167 @@
+"""DeLaN's Euler-Lagrange terms from one tangent and one reverse pass, without the Jacobian ``dL/dq``.
+
+The inverse, forward and energy losses need only ``L``, ``Ldot = sum_k (dL/dq_k) qd_k`` (a directional
+derivative: one tangent row pushed forward through the network, a JVP) and ``h = dT/dq`` with
+``T = 1/2 |L^T qd|^2`` (the gradient of one scalar: one reverse pass, a VJP). With ``a = L^T qd``::
+
+    x = phi(q),   xdot = phi'(q) qd                      features and their tangent      (N, d)
+    z_l = W_l h_{l-1} + b_l,  h_l = sigma(z_l),  hdot_l = sigma'(z_l) (W_l hdot_{l-1})   value and tangent rows
+    y = W h_L + b,  zdot = W_L hdot_L                    head (L entries, g or V) and the L entries' tangent
+    L = chol(z),  Ldot = s * zdot                         s = dL/dz: sigmoid(z) on the diagonal, 1 below, 0 above
+    dT/dz_ij = s_ij qd_i a_j                              the cotangent of T at the head's L entries
+    gbar_L = [W_L^T (s * qd a^T); W_V^T]                  reverse rows at the last hidden layer: T's (and V's)
+    gbar_{l-1} = W_l^T (sigma'(z_l) * gbar_l)             down the trunk,   [dT/dq; dV/dq] = phi'(q)^T gbar_0
+    c + g = L (Ldot^T qd) + Ldot a - dT/dq + g
+    tau = L (L^T qdd + Ldot^T qd) + Ldot a - dT/dq + g
+
+(``g = dV/dq`` with a potential: its own reverse row, stacked with ``T``'s.) The result is the same as the full
+Jacobian path's to float rounding. Per sample and ``[64, 64]`` this
+pushes 2 rows forward and 1-2 rows back through the trunk, against ``n + 1`` rows forward through trunk and head
+for the full Jacobian (:mod:`sysid.identifiers.jacobian_mlp`). (Evaluating the head on ``L``'s lower triangle
+only, ``n (n + 1) / 2`` of its ``n^2`` rows, saves a few multiply-adds but costs more in gathers and scatters than
+it saves at these sizes.) The cost analysis is in
+``benchmarks/results/tx40_networks.md``.
+
+The parameters' gradients need the second derivatives through the trunk (``Ldot`` and ``dT/dq`` are first
+derivatives). They are written out as the reverse passes of two autograd nodes (:class:`_TangentNet`: the
+network, its tangent and reverse rows; :class:`_TangentEL`: ``phi'(q)^T`` and the Euler-Lagrange terms; the
+bodies are in :mod:`sysid.identifiers.tangent_kernels`), first order only like the Jacobian path's;
+``tests/test_delan_net_grads.py`` checks values and gradients (``q`` and every parameter) against the Jacobian
+path, plain autograd through the layers and finite differences.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch.autograd.function import once_differentiable
+
+from sysid.identifiers.tangent_kernels import el_backward, el_forward, net_backward, net_forward
+
+__all__ = ["tangent_terms"]
+
+
+class _TangentNet(torch.autograd.Function):
+    """The network part of :func:`tangent_terms` as one autograd node, with its reverse pass written out.
+
+    ``apply(x, xdot, v, diag, lower, offset, potential, activation, *params)``: features ``x`` and their
+    tangent ``xdot`` ``(N, d)``, ``v = qd^T`` ``(n, N)`` (data), the ``(n^2, 1)`` masks of ``L``'s diagonal (bool)
+    and strict lower triangle (0/1), ``params = [W_1, b_1, ..., W_head, b_head]``. Returns, component-major,
+    ``L`` and ``Ldot`` ``(n^2, N)``
+    (row-major), ``a = L^T qd`` ``(n, N)``, the head's ``g`` or ``V`` rows ``(n or 1, N)`` and the reverse rows at
+    the features ``gbar_0`` ``(R, N, d)`` (``dT/dq = phi'(q)^T gbar_0[0]``, with a potential
+    ``dV/dq = phi'(q)^T gbar_0[1]``).
+
+    The trunk pushes value and tangent rows as one stacked ``(2N, w)`` product per layer; the reverse rows
+    (``gbar_L = [W_L^T (s * qd a^T); W_V]``, ``gbar_{l-1} = W_l^T (d_l * gbar_l)``, ``d_l = sigma'(z_l)``) follow.
+    Reverse pass (``X~ = d loss / d X``), for the reverse rows first (``e_l = d_l * gbar_l``)::
+
+        e~_l = gbar~_{l-1} W_l^T,  W~_l += e_l^T gbar~_{l-1},  d~_l = sum_R e~_l * gbar_l,  gbar~_l = e~_l * d_l
+        (s * qd a^T)~ = W_L gbar~_L[0]^T,  W~_L += (s * qd a^T) gbar~_L[0],  W~_V += sum_N gbar~_L[1]
+        a = L^T qd:  L~ += qd a~^T;    Ldot = s * P:  P~ = s * Ldot~,  s~ += P * Ldot~
+        z~ = s * L~ + s (1 - s) [diagonal] * s~,   [Y~ | P~] = [z~, other outputs~ | P~, 0]
+        W~_head += [Y~ | P~] [h_L; hdot_L],   [h~_L; hdot~_L] = [Y~ | P~]^T W_head
+
+    then down the trunk (``hdot_l = d_l * u_l``, ``u_l = hdot_{l-1} W_l^T``; ``sigma'' = c rho sigma'`` as in
+    :data:`~sysid.identifiers.jacobian_mlp.SLOPE_RATIOS`)::
+
+        u~ = hdot~ * d,   z~ = h~ * d + sigma''(z) (hdot~ * u + d~)
+        W~_l += [z~; u~]^T [h_{l-1}; hdot_{l-1}],  b~_l = sum z~,  [h~_{l-1}; hdot~_{l-1}] = [z~; u~] W_l
+    """
+
+    @staticmethod
+    def forward(ctx, x, xdot, v, diag, lower, offset, potential, activation, *params):
+        Ws, bs = list(params[0:-2:2]), list(params[1:-2:2])
+        res = net_forward(x, xdot, v, diag, lower, float(offset), bool(potential), activation, Ws, bs,
+                          params[-2], params[-1])
+        ctx.set_materialize_grads(False)
+        ctx.meta = (potential, activation)
+        # the intermediates on ctx (no output among them, so no reference cycle), the inputs through
+        # save_for_backward
+        saved = res[5:]
+        saved[2] = None                                         # a, an output: unused
+        nl = len(Ws)
+        saved[6 + 2 * nl + (nl if activation == "sin" else 0)] = None      # cs[0], the output gbar_0: unused
+        ctx.intermediates = saved
+        ctx.save_for_backward(v, *params)
+        return tuple(res[:5])
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, gL, gLd, ga, gY, gc0):
+        potential, activation = ctx.meta
+        v, *params = ctx.saved_tensors
+        saved = ctx.intermediates
+        if ctx.needs_input_grad[2]:
+            raise RuntimeError("LagrangianNet: gradients with respect to qd / qdd are not implemented on the "
+                               "hand-written path")
+        need_in = ctx.needs_input_grad[0] or ctx.needs_input_grad[1]
+        grads = net_backward(gL, gLd, ga, gY, gc0, saved, v, bool(potential), activation,
+                             list(params[0:-2:2]), params[-2], need_in)
+        return (grads[0], grads[1], None, None, None, None, None, None, *grads[2:])
+
+
+class _TangentEL(torch.autograd.Function):
+    """The Euler-Lagrange terms of :func:`tangent_terms` from the network's, as one autograd node.
+
+    ``apply(L, Ld, a, c0, dfeat, coord, Yg, v, w, need_cg, potential)``: ``L``, ``Ld`` ``(n^2, N)``, ``a``,
+    ``v = qd^T``, ``w = qdd^T`` ``(n, N)`` (``w`` may be ``None``), the reverse rows at the features ``c0``
+    ``(R, N, d)``, the features' derivatives ``dfeat`` ``(N, d)`` (``dx_f / dq_coord[f]``), the head's ``g`` rows
+    ``Yg`` ``(n, N)`` (without a potential). Returns ``(cg, tau, g)`` ``(n, N)`` (``None`` where not asked; ``g``
+    only with a potential)::
+
+        hq = phi'(q)^T c0:  hq[r, :, i] = sum_(f: coord f = i) dfeat[:, f] c0[r, :, f]
+        dT/dq = hq[0],   g = hq[1] (potential) or Yg
+        Ldtv = Ldot^T qd,   base = Ldot a - dT/dq + g,   cg = L Ldtv + base,   r = L^T qdd + Ldtv,   tau = L r + base
+
+    Reverse pass (``G = tau~``, ``K = cg~``, ``B = G + K``)::
+
+        r~ = L^T G,   Ldtv~ = r~ + L^T K,   L~ = G r^T + qdd r~^T + K Ldtv^T,   Ldot~ = B a^T + qd Ldtv~^T
+        a~ = Ldot^T B,   (dT/dq)~ = -B,   g~ = B (+ g's own gradient),   c0~ = dfeat * hq~[coord],
+        dfeat~ = sum_r c0 * hq~[coord]
+    """
+
+    @staticmethod
+    def forward(ctx, L, Ld, a, c0, dfeat, coord, Yg, v, w, need_cg, potential):
+        cg, tau, g, Ldtv, r, hq = el_forward(L, Ld, a, c0, dfeat, coord, Yg, v, w, bool(need_cg),
+                                                         bool(potential))
+        ctx.set_materialize_grads(False)
+        ctx.potential = bool(potential)
+        ctx.intermediates = (Ldtv, r)                           # not inputs or outputs: kept on ctx
+        ctx.save_for_backward(L, Ld, a, c0, dfeat, coord, v, w)
+        return cg, tau, g
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, K, G, gg):
+        if K is None and G is None and gg is None:
+            return (None,) * 11
+        if ctx.needs_input_grad[7] or ctx.needs_input_grad[8]:
+            raise RuntimeError("LagrangianNet: gradients with respect to qd / qdd are not implemented on the "
+                               "hand-written path")
+        L, Ld, a, c0, dfeat, coord, v, w = ctx.saved_tensors
+        Ldtv, r = ctx.intermediates
+        L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, Yg_bar = el_backward(
+            K, G, gg, L, Ld, a, c0, dfeat, coord, v, w, Ldtv, r, ctx.potential, ctx.needs_input_grad[4])
+        return L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, None, Yg_bar, None, None, None, None
+
+
+def tangent_terms(x, xdot, dfeat, coord, v, w, params, activation, diag, lower, offset, potential, need_cg):
+    """``L``, ``g``, ``a``, ``cg = c + g``, ``tau``, ``V`` (sample-major) by the two nodes of this module.
+
+    ``x``, ``xdot``, ``dfeat`` ``(N, d)``: features, their tangent along ``qd`` and their derivatives
+    ``dx_f / dq_coord[f]``; ``params = [W_1, b_1, ..., W_head, b_head]``; ``diag``, ``lower`` as
+    :class:`_TangentNet` takes them; ``v``, ``w`` ``(N, n)``.
+    """
+    N, n = v.shape
+    vT = v.t().contiguous()
+    L, Ld, a, Yg, c0 = _TangentNet.apply(x, xdot, vT, diag, lower, offset, potential, activation, *params)
+    cg, tau, g = _TangentEL.apply(L, Ld, a, c0, dfeat, coord, Yg, vT, None if w is None else w.t().contiguous(),
+                                 need_cg, potential)
+    out = {"L": L.view(n, n, N).permute(2, 0, 1), "g": (g if potential else Yg).t(), "a": a.t()}
+    if cg is not None:
+        out["cg"] = cg.t()
+    if tau is not None:
+        out["tau"] = tau.t()
+    if potential:
+        out["V"] = Yg[0]
+    return out

@@ -1,0 +1,267 @@
+"""The forward and reverse passes of :mod:`sysid.identifiers.lagrangian_tangent`'s two autograd nodes.
+
+The maths is in :class:`~sysid.identifiers.lagrangian_tangent._TangentNet` and
+:class:`~sysid.identifiers.lagrangian_tangent._TangentEL`; these are their bodies, on plain tensors (no
+autograd inside). Activations: those of :data:`~sysid.identifiers.jacobian_mlp.ACTIVATIONS` (``sigma''`` from
+:data:`~sysid.identifiers.jacobian_mlp.SLOPE_RATIOS`, and ``-sin`` for ``sin``). (Compiled with
+``torch.jit.script`` they measured no faster: the time goes to the kernels, not to Python.)
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import torch
+import torch.nn.functional as F
+
+from sysid.identifiers.jacobian_mlp import ACTIVATIONS, SLOPE_RATIOS
+
+__all__ = ["net_forward", "net_backward", "el_forward", "el_backward"]
+
+
+def _dot0(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """``sum_r a[r] * b[r]`` over the first dimension."""
+    p = a[0] * b[0]
+    for r in range(1, a.shape[0]):
+        p = p + a[r] * b[r]
+    return p
+
+
+def net_forward(x: torch.Tensor, xdot: torch.Tensor, v: torch.Tensor, diag: torch.Tensor, lower: torch.Tensor,
+                offset: float, potential: bool, activation: str, Ws: list[torch.Tensor], bs: list[torch.Tensor],
+                WH: torch.Tensor, bH: torch.Tensor) -> list[torch.Tensor]:
+    """``[L, Ld, a, Yg, gbar_0]`` and then what :func:`net_backward` needs (see ``_TangentNet``)."""
+    n, N = v.shape[0], v.shape[1]
+    k = n * n
+    S = torch.cat([x, xdot])                                                 # (2N, d): value and tangent rows
+    Ss: list[torch.Tensor] = [S]
+    ds: list[torch.Tensor] = []
+    us: list[torch.Tensor] = []
+    for i in range(len(Ws)):
+        Z = torch.mm(S, Ws[i].t())                                           # both rows in one product
+        z = Z[:N]
+        z.add_(bs[i])
+        if activation == "tanh":
+            z.tanh_()
+            d = 1.0 - z * z
+        else:
+            h, d = ACTIVATIONS[activation](z)
+            z.copy_(h)
+        if activation == "sin":
+            us.append(Z[N:].clone())                                         # W hdot, before the scaling
+        Z[N:].mul_(d)                                                        # hdot = sigma'(z) * (W hdot)
+        Ss.append(Z)
+        ds.append(d)
+        S = Z
+    W_L = WH[:k]
+    YP = torch.mm(WH, S.t())                                                 # (m, 2N): head values | tangents
+    Y = YP[:, :N]
+    Y.add_(bH.unsqueeze(1))
+    zL, P = Y[:k], YP[:k, N:]
+    s = torch.sigmoid(zL)
+    scale = torch.where(diag, s, lower)                                      # dL/dz: s, 1 below, 0 above
+    L = torch.where(diag, F.softplus(zL) + offset, zL * lower)
+    Ld = scale * P
+    a = (L.view(n, n, N) * v.unsqueeze(1)).sum(0)                            # L^T qd
+    va = (v.unsqueeze(1) * a).view(k, N)                                     # qd_i a_j
+    Gs = scale * va
+    cT = torch.mm(Gs.t(), W_L)                                               # (N, w): dT/dh_L
+    if potential:
+        c = torch.stack([cT, WH[k].expand_as(cT)])
+    else:
+        c = cT.unsqueeze(0)
+    cs: list[torch.Tensor] = [c]
+    es: list[torch.Tensor] = []
+    for j in range(len(Ws)):
+        i = len(Ws) - 1 - j
+        e = c * ds[i]
+        c = torch.matmul(e, Ws[i])
+        es.insert(0, e)
+        cs.insert(0, c)
+    return [L, Ld, a, Y[k:], cs[0], scale, P, a, va, Gs] + Ss + ds + us + cs + es
+
+
+def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Optional[torch.Tensor],
+                 gY: Optional[torch.Tensor], gc0: Optional[torch.Tensor], saved: list[torch.Tensor],
+                 v: torch.Tensor, potential: bool, activation: str,
+                 Ws: list[torch.Tensor], WH: torch.Tensor, need_in: bool) -> list[Optional[torch.Tensor]]:
+    """``[x~, xdot~, W_1~, b_1~, ..., W_head~, b_head~]`` from the output gradients (see ``_TangentNet``)."""
+    nl = len(Ws)
+    n, N = v.shape[0], v.shape[1]
+    k = n * n
+    scale, P, va, Gs = saved[0], saved[1], saved[3], saved[4]
+    nu = nl if activation == "sin" else 0
+    Ss = saved[5:6 + nl]
+    ds = saved[6 + nl:6 + 2 * nl]
+    us = saved[6 + 2 * nl:6 + 2 * nl + nu]
+    cs = saved[6 + 2 * nl + nu:7 + 3 * nl + nu]
+    es = saved[7 + 3 * nl + nu:7 + 4 * nl + nu]
+    W_L = WH[:k]
+    gW: list[Optional[torch.Tensor]] = []
+    dbar: list[Optional[torch.Tensor]] = []
+    grads: list[Optional[torch.Tensor]] = []
+    for _ in range(nl):
+        gW.append(None)
+        dbar.append(None)
+        grads.append(None)
+        grads.append(None)
+    a_bar = ga
+    scale_bar: Optional[torch.Tensor] = None
+    gW_t: Optional[torch.Tensor] = None
+    gW_V: Optional[torch.Tensor] = None
+    if gc0 is not None:
+        cbar = gc0                                                           # the reverse rows, upwards
+        for i in range(nl):
+            e_bar = torch.matmul(cbar, Ws[i].t())
+            gW[i] = cbar
+            dbar[i] = _dot0(e_bar, cs[i + 1])
+            cbar = e_bar * ds[i]
+        Gs_bar = torch.mm(W_L, cbar[0].t())                                  # (k, N)
+        gW_t = torch.mm(Gs, cbar[0])
+        if potential:
+            gW_V = cbar[1].sum(0)
+        scale_bar = Gs_bar * va
+        ag = ((scale * Gs_bar).view(n, n, N) * v.unsqueeze(1)).sum(0)
+        a_bar = ag if a_bar is None else a_bar + ag
+    L_bar: Optional[torch.Tensor] = None
+    if gL is not None:
+        L_bar = gL.reshape(n, n, N)
+    if a_bar is not None:
+        la = v.unsqueeze(1) * a_bar                                          # qd_i a~_j
+        L_bar = la if L_bar is None else L_bar + la
+    YPb = torch.zeros(WH.shape[0], 2 * N, dtype=v.dtype, device=v.device)   # [Y~ | P~]
+    zb = YPb[:k, :N]
+    if L_bar is not None:
+        torch.mul(L_bar.reshape(k, N), scale, out=zb)
+    if gLd is not None:
+        gLd2 = gLd.reshape(k, N)
+        torch.mul(gLd2, scale, out=YPb[:k, N:])
+        sb = P * gLd2
+        scale_bar = sb if scale_bar is None else scale_bar + sb
+    if scale_bar is not None:                           # d scale / dz = s (1 - s) on the diagonal, 0 elsewhere
+        zb.addcmul_(scale_bar, scale - scale * scale)
+    if gY is not None:
+        YPb[k:, :N] = gY
+    gWH = torch.mm(YPb, Ss[nl])                                              # (m, w)
+    if gW_t is not None:
+        gWH[:k] += gW_t
+    if gW_V is not None:
+        gWH[k] += gW_V
+    gbH = YPb[:, :N].sum(1)
+    gS = torch.mm(YPb.t(), WH)                                              # (2N, w): [h~_L; hdot~_L]
+    for j in range(nl):
+        i = nl - 1 - j
+        d, out = ds[i], Ss[i + 1]
+        db = dbar[i]
+        g_t = gS[N:]
+        # z~ = h~ sigma' + (hdot~ * u + d~) sigma'',  with sigma'' = c rho sigma' and hdot = sigma' u
+        p: Optional[torch.Tensor] = None
+        if activation == "sin":                                              # sigma'' = -sin z = -h
+            p = g_t * us[i] if db is None else torch.addcmul(db, g_t, us[i])
+        elif activation != "relu":
+            p = g_t * out[N:]
+            if db is not None:
+                p.addcmul_(db, d)
+        gS.view(2, N, -1).mul_(d)                                            # [h~ * sigma'; u~]
+        if p is not None:
+            if activation == "sin":
+                gS[:N].addcmul_(p, out[:N], value=-1.0)
+            else:
+                rho, c = SLOPE_RATIOS[activation](out[:N], d)     # sigma'' = c rho sigma'
+                gS[:N].addcmul_(p, rho, value=c)
+        Sin = Ss[i]
+        if Sin.shape[1] < gS.shape[1]:
+            g = torch.mm(Sin.t(), gS).t()
+        else:
+            g = torch.mm(gS.t(), Sin)
+        cb = gW[i]
+        if cb is not None:
+            g = g.addmm(es[i].reshape(-1, es[i].shape[-1]).t(), cb.reshape(-1, cb.shape[-1]))
+        grads[2 * i] = g
+        grads[2 * i + 1] = gS[:N].sum(0)
+        if i > 0 or need_in:
+            gS = torch.mm(gS, Ws[i])
+    hbar, tbar = gS[:N], gS[N:]
+    out: list[Optional[torch.Tensor]] = []
+    if need_in:
+        out.append(hbar)
+        out.append(tbar)
+    else:
+        out.append(None)
+        out.append(None)
+    for g_ in grads:
+        out.append(g_)
+    out.append(gWH)
+    out.append(gbH)
+    return out
+
+
+def el_forward(L: torch.Tensor, Ld: torch.Tensor, a: torch.Tensor, c0: torch.Tensor, dfeat: torch.Tensor,
+               coord: torch.Tensor, Yg: torch.Tensor, v: torch.Tensor, w: Optional[torch.Tensor], need_cg: bool,
+               potential: bool) -> list[Optional[torch.Tensor]]:
+    """``[cg, tau, g, Ldtv, r, hq]`` (see ``_TangentEL``); all ``(n, N)`` but ``hq`` ``(R, N, n)``."""
+    n, N = v.shape[0], v.shape[1]
+    L3, Ld3 = L.view(n, n, N), Ld.view(n, n, N)
+    hq = torch.zeros(c0.shape[0], N, n, dtype=c0.dtype, device=c0.device).index_add_(2, coord, c0 * dfeat)
+    g = hq[1].t() if potential else Yg
+    Ldtv = (Ld3 * v.unsqueeze(1)).sum(0)
+    base = (Ld3 * a).sum(1).add_(g).sub_(hq[0].t())                        # Ldot a + g - dT/dq
+    cg: Optional[torch.Tensor] = None
+    if need_cg:
+        cg = (L3 * Ldtv).sum(1).add_(base)
+    r: Optional[torch.Tensor] = None
+    tau: Optional[torch.Tensor] = None
+    if w is not None:
+        r = (L3 * w.unsqueeze(1)).sum(0).add_(Ldtv)
+        tau = (L3 * r).sum(1).add_(base)
+    return [cg, tau, g if potential else None, Ldtv, r, hq]
+
+
+def el_backward(K: Optional[torch.Tensor], G: Optional[torch.Tensor], gg: Optional[torch.Tensor], L: torch.Tensor,
+                Ld: torch.Tensor, a: torch.Tensor, c0: torch.Tensor, dfeat: torch.Tensor, coord: torch.Tensor,
+                v: torch.Tensor, w: Optional[torch.Tensor], Ldtv: torch.Tensor, r: Optional[torch.Tensor],
+                potential: bool, need_dfeat: bool) -> list[Optional[torch.Tensor]]:
+    """``[L~, Ld~, a~, c0~, dfeat~, Yg~]`` (see ``_TangentEL``)."""
+    n, N = v.shape[0], v.shape[1]
+    L3, Ld3 = L.view(n, n, N), Ld.view(n, n, N)
+    L_bar: Optional[torch.Tensor] = None
+    Ld_bar: Optional[torch.Tensor] = None
+    a_bar: Optional[torch.Tensor] = None
+    B: Optional[torch.Tensor] = None
+    if G is not None or K is not None:
+        if G is not None:
+            G = G.contiguous()
+            r_bar = (L3 * G.unsqueeze(1)).sum(0)
+            L_bar = torch.addcmul(G.unsqueeze(1) * r, w.unsqueeze(1), r_bar)
+            Ldtv_bar, B = r_bar, G
+            if K is not None:
+                K = K.contiguous()
+                Ldtv_bar = Ldtv_bar + (L3 * K.unsqueeze(1)).sum(0)
+                L_bar.addcmul_(K.unsqueeze(1), Ldtv)
+                B = G + K
+        else:
+            K = K.contiguous()
+            Ldtv_bar = (L3 * K.unsqueeze(1)).sum(0)
+            L_bar = K.unsqueeze(1) * Ldtv
+            B = K
+        Ld_bar = torch.addcmul(B.unsqueeze(1) * a, v.unsqueeze(1), Ldtv_bar).view(n * n, N)
+        a_bar = (Ld3 * B.unsqueeze(1)).sum(0)
+        L_bar = L_bar.view(n * n, N)
+    # d/dhq: -B for dT/dq; B (+ g's own gradient) for g = dV/dq with a potential, else g is the head's
+    Yg_bar: Optional[torch.Tensor] = None
+    rows: list[torch.Tensor] = []
+    if B is not None:
+        rows.append(-B.t())
+    else:
+        rows.append(torch.zeros(N, n, dtype=c0.dtype, device=c0.device))
+    if potential:
+        gb = B if gg is None else (gg if B is None else B + gg)
+        rows.append(torch.zeros(N, n, dtype=c0.dtype, device=c0.device) if gb is None else gb.t())
+    else:
+        Yg_bar = B
+    hq_bar = torch.stack(rows).index_select(2, coord)                      # (R, N, d)
+    c0_bar = hq_bar * dfeat
+    dfeat_bar: Optional[torch.Tensor] = None
+    if need_dfeat:
+        dfeat_bar = (hq_bar * c0).sum(0)
+    return [L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, Yg_bar]
