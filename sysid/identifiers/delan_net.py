@@ -216,7 +216,8 @@ class LagrangianNet(nn.Module):
     # ------------------------------------------------------------------ dynamics
     def forward(self, q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor | None = None,
                 tau_in: torch.Tensor | None = None, power: bool = False,
-                method: str | None = None) -> dict[str, torch.Tensor]:
+                method: str | None = None, row_scale: torch.Tensor | None = None,
+                g_scale: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """The Euler-Lagrange terms at ``(q, qd)``.
 
         With ``Ldot = sum_k (dL/dq_k) qd_k`` and ``a = L^T qd``::
@@ -244,6 +245,9 @@ class LagrangianNet(nn.Module):
             tau_in: ``(N, n)`` applied generalized forces ``B u``; gives the forward model ``qdd_fwd``.
             power: also return ``power = dE/dt`` ``(N,)`` (needs ``qdd``).
             method: ``"tangent"``, ``"jacobian"`` or ``None`` (by ``n``; see above).
+            row_scale: ``(n,)`` positive scales ``s`` of ``L``'s rows (``L = diag(s) L~``, so ``H = S H~ S``), or
+                ``None``; differentiable. Tangent path only, without a potential (a ``ValueError`` else).
+            g_scale: ``(n,)`` scales of ``g`` (``g = diag(s_g) g~``), with ``row_scale``.
 
         Returns:
             dict with ``L`` ``(N, n, n)``, ``dL`` ``(n, N, n, n)``, ``g`` ``(N, n)``, ``a = L^T qd``, and
@@ -257,6 +261,9 @@ class LagrangianNet(nn.Module):
                              "implemented (pass detached tensors)")
         if method is None:
             method = "jacobian" if self.n <= self.JACOBIAN_MAX_N else "tangent"
+        scaled = row_scale is not None or g_scale is not None
+        if scaled and (method != "tangent" or self.potential):
+            raise ValueError("LagrangianNet: row_scale / g_scale need the tangent path and no potential")
         if method == "jacobian":
             return self._forward_jacobian(q, qd, qdd, tau_in, power)
         if method != "tangent":
@@ -265,8 +272,8 @@ class LagrangianNet(nn.Module):
         need_cg = qdd is None or tau_in is not None
         t = tangent_terms(x, xdot, dfeat, self.feature_coord, qd, qdd, mlp_parameters(self.layers, self.head),
                           self.activation, self.diag_mask[:, None], self.lower_mask[:, None], self.diag_offset,
-                          self.potential, need_cg)
-        out = _Terms(self, q, {"L": t["L"], "g": t["g"]})
+                          self.potential, need_cg, row_scale, g_scale)
+        out = _Terms(self, q, {"L": t["L"], "g": t["g"]}, row_scale)
         if self.potential:
             out["V"] = t["V"]
         out["a"] = t["a"]
@@ -321,14 +328,17 @@ class _Terms(dict):
     builds it.
     """
 
-    def __init__(self, net: LagrangianNet, q: torch.Tensor, terms: dict):
+    def __init__(self, net: LagrangianNet, q: torch.Tensor, terms: dict, row_scale: torch.Tensor | None = None):
         super().__init__(terms)
-        self._net, self._q = net, q
+        self._net, self._q, self._row_scale = net, q, row_scale
 
     def __missing__(self, key):
         if key != "dL":
             raise KeyError(key)
-        self["dL"] = dL = self._net.lower(self._q)["dL"]
+        dL = self._net.lower(self._q)["dL"]                                   # (n, N, n, n)
+        if self._row_scale is not None:
+            dL = dL * self._row_scale[:, None]
+        self["dL"] = dL
         return dL
 
 

@@ -82,7 +82,9 @@ class _TangentNet(torch.autograd.Function):
         nl = len(Ws)
         saved[6 + 2 * nl + (nl if activation == "sin" else 0)] = None      # cs[0], the output gbar_0: unused
         ctx.intermediates = saved
-        ctx.save_for_backward(v, *params)
+        ctx.v_grad = bool(ctx.needs_input_grad[2])
+        # the outputs L and a through save_for_backward (no cycle), for the velocities' gradient only
+        ctx.save_for_backward(v, *((res[0], res[2]) if ctx.v_grad else ()), *params)
         return tuple(res[:5])
 
     @staticmethod
@@ -90,14 +92,14 @@ class _TangentNet(torch.autograd.Function):
     def backward(ctx, gL, gLd, ga, gY, gc0):
         potential, activation = ctx.meta
         v, *params = ctx.saved_tensors
+        L = a = None
+        if ctx.v_grad:
+            L, a, *params = params
         saved = ctx.intermediates
-        if ctx.needs_input_grad[2]:
-            raise RuntimeError("LagrangianNet: gradients with respect to qd / qdd are not implemented on the "
-                               "hand-written path")
         need_in = ctx.needs_input_grad[0] or ctx.needs_input_grad[1]
         grads = net_backward(gL, gLd, ga, gY, gc0, saved, v, bool(potential), activation,
-                             list(params[0:-2:2]), params[-2], need_in)
-        return (grads[0], grads[1], None, None, None, None, None, None, *grads[2:])
+                             list(params[0:-2:2]), params[-2], need_in, L, a)
+        return (grads[0], grads[1], grads[-1], None, None, None, None, None, *grads[2:-1])
 
 
 class _TangentEL(torch.autograd.Function):
@@ -145,16 +147,31 @@ class _TangentEL(torch.autograd.Function):
         return L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, None, Yg_bar, None, None, None, None
 
 
-def tangent_terms(x, xdot, dfeat, coord, v, w, params, activation, diag, lower, offset, potential, need_cg):
+def tangent_terms(x, xdot, dfeat, coord, v, w, params, activation, diag, lower, offset, potential, need_cg,
+                  row_scale=None, g_scale=None):
     """``L``, ``g``, ``a``, ``cg = c + g``, ``tau``, ``V`` (sample-major) by the two nodes of this module.
 
     ``x``, ``xdot``, ``dfeat`` ``(N, d)``: features, their tangent along ``qd`` and their derivatives
     ``dx_f / dq_coord[f]``; ``params = [W_1, b_1, ..., W_head, b_head]``; ``diag``, ``lower`` as
     :class:`_TangentNet` takes them; ``v``, ``w`` ``(N, n)``.
+
+    ``row_scale`` ``(n,)`` and ``g_scale`` ``(n,)`` (no potential), optional and differentiable: the terms of
+    ``L = S L~``, ``g = G g~`` (``S``, ``G`` their diagonal matrices, ``L~``, ``g~`` the network's). With
+    ``a = L^T qd = L~^T (S qd)``, ``T = 1/2 |a|^2`` is the network's kinetic term at the velocity ``S qd`` (the
+    net node gets ``S qd`` for ``a`` and ``T``'s cotangent, ``qd`` itself for the tangent row), and
+    ``Ldot = S Ldot~`` (the tangent is along ``qd``); the Euler-Lagrange node then takes ``S L~``, ``S Ldot~``.
     """
     N, n = v.shape
     vT = v.t().contiguous()
-    L, Ld, a, Yg, c0 = _TangentNet.apply(x, xdot, vT, diag, lower, offset, potential, activation, *params)
+    v_net = vT if row_scale is None else vT * row_scale[:, None]
+    L, Ld, a, Yg, c0 = _TangentNet.apply(x, xdot, v_net, diag, lower, offset, potential, activation, *params)
+    if row_scale is not None:
+        L = (L.view(n, n, N) * row_scale[:, None, None]).view(n * n, N)
+        Ld = (Ld.view(n, n, N) * row_scale[:, None, None]).view(n * n, N)
+    if g_scale is not None:
+        if potential:
+            raise ValueError("tangent_terms: g_scale with a potential is not supported")
+        Yg = Yg * g_scale[:, None]
     cg, tau, g = _TangentEL.apply(L, Ld, a, c0, dfeat, coord, Yg, vT, None if w is None else w.t().contiguous(),
                                  need_cg, potential)
     out = {"L": L.view(n, n, N).permute(2, 0, 1), "g": (g if potential else Yg).t(), "a": a.t()}

@@ -84,8 +84,14 @@ def net_forward(x: torch.Tensor, xdot: torch.Tensor, v: torch.Tensor, diag: torc
 def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Optional[torch.Tensor],
                  gY: Optional[torch.Tensor], gc0: Optional[torch.Tensor], saved: list[torch.Tensor],
                  v: torch.Tensor, potential: bool, activation: str,
-                 Ws: list[torch.Tensor], WH: torch.Tensor, need_in: bool) -> list[Optional[torch.Tensor]]:
-    """``[x~, xdot~, W_1~, b_1~, ..., W_head~, b_head~]`` from the output gradients (see ``_TangentNet``)."""
+                 Ws: list[torch.Tensor], WH: torch.Tensor, need_in: bool, L: Optional[torch.Tensor] = None,
+                 a: Optional[torch.Tensor] = None) -> list[Optional[torch.Tensor]]:
+    """``[x~, xdot~, W_1~, b_1~, ..., W_head~, b_head~, v~]`` from the output gradients (see ``_TangentNet``).
+
+    ``v~`` (the velocities' gradient) only when ``L`` and ``a`` (the node's outputs) are given, else ``None``:
+    ``a = L^T v`` gives ``v~_i = sum_j L_ij a~_j`` and the cotangent ``s * v a^T`` gives
+    ``v~_i += sum_j s_ij M~_ij a_j`` (``M~`` the gradient of that cotangent).
+    """
     nl = len(Ws)
     n, N = v.shape[0], v.shape[1]
     k = n * n
@@ -106,6 +112,7 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
         grads.append(None)
         grads.append(None)
     a_bar = ga
+    v_bar: Optional[torch.Tensor] = None
     scale_bar: Optional[torch.Tensor] = None
     gW_t: Optional[torch.Tensor] = None
     gW_V: Optional[torch.Tensor] = None
@@ -121,14 +128,20 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
         if potential:
             gW_V = cbar[1].sum(0)
         scale_bar = Gs_bar * va
-        ag = ((scale * Gs_bar).view(n, n, N) * v.unsqueeze(1)).sum(0)
+        sG = (scale * Gs_bar).view(n, n, N)
+        ag = (sG * v.unsqueeze(1)).sum(0)
         a_bar = ag if a_bar is None else a_bar + ag
+        if a is not None:
+            v_bar = (sG * a.unsqueeze(0)).sum(1)
     L_bar: Optional[torch.Tensor] = None
     if gL is not None:
         L_bar = gL.reshape(n, n, N)
     if a_bar is not None:
         la = v.unsqueeze(1) * a_bar                                          # qd_i a~_j
         L_bar = la if L_bar is None else L_bar + la
+        if L is not None:
+            vl = (L.view(n, n, N) * a_bar.unsqueeze(0)).sum(1)               # sum_j L_ij a~_j
+            v_bar = vl if v_bar is None else v_bar + vl
     YPb = torch.zeros(WH.shape[0], 2 * N, dtype=v.dtype, device=v.device)   # [Y~ | P~]
     zb = YPb[:k, :N]
     if L_bar is not None:
@@ -193,6 +206,7 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
         out.append(g_)
     out.append(gWH)
     out.append(gbH)
+    out.append(v_bar)
     return out
 
 
