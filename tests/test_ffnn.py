@@ -6,11 +6,15 @@ import numpy as np
 import pytest
 import torch
 from conftest import random_states
+from torch import nn
 
 from sysid.data.dataset import Dataset, Trajectory
 from sysid.errors import ModelError, ShapeError
 from sysid.identifiers.base import NotAvailable, load_model
 from sysid.identifiers.ffnn import FFNN_DEFAULTS, FeedForward, FeedForwardModel
+
+#: the feed-forward net's defaults before the study of ``benchmarks/results/ffnn_baseline.md``.
+OLD_DEFAULTS = {"activation": "relu", "batch_size": 512}
 
 
 def _data(robot, n, rng, underactuated=False):
@@ -91,3 +95,43 @@ def test_bad_input(reacher):
         FeedForwardModel(reacher, {**FFNN_DEFAULTS, "activation": "gelu2"})
     with pytest.raises(ModelError):
         load_model(reacher.urdf_path.parent / "nowhere")
+
+
+def _rel_err(model, test) -> float:
+    """Test ``u`` MSE over the test ``u``'s variance (both summed over the joints)."""
+    p = model.predict(test.q, test.qd, test.qdd)
+    return float(((p.u - test.u) ** 2).sum(1).mean() / ((test.u - test.u.mean(0)) ** 2).sum(1).mean())
+
+
+def test_defaults_fit_a_small_reacher_set_the_old_ones_do_not(reacher):
+    """60 epochs on 600 random states: tanh in batches of 64 below 0.1 of the variance, ReLU/512 above 0.2."""
+    rng = np.random.default_rng(0)
+    train, test = reacher_data(reacher, 600, rng), reacher_data(reacher, 500, rng)
+    new = _rel_err(FeedForward(reacher, epochs=60).fit(train), test)
+    old = _rel_err(FeedForward(reacher, epochs=60, **OLD_DEFAULTS).fit(train), test)
+    assert new < 0.1 < 0.2 < old
+
+
+def test_defaults_reach_the_reference_ffnn_on_the_character_split(reacher, reference_data):
+    """The reference split at the defaults (200 epochs, seed 0): below the reference JAX net's 6.2e-4 (mean
+    of its seeds) within a margin; the old defaults stay above 2e-3 (they plateau at 3.5e-3 to 1.2e-2)."""
+    from sysid.data import read_delan_characters, reference_split
+
+    train, test = reference_split(read_delan_characters(reference_data / "delan_characters.npz", reacher))
+
+    def mse(model) -> float:
+        return float(((model.predict(test.q, test.qd, test.qdd).u - test.u) ** 2).sum(1).mean())
+
+    assert mse(FeedForward(reacher).fit(train)) < 8e-4
+    assert mse(FeedForward(reacher, **OLD_DEFAULTS).fit(train)) > 2e-3
+
+
+def test_a_model_saved_with_other_options_keeps_them(tmp_path, reacher):
+    """A model fitted with the old defaults (ReLU, batch 512) loads as ReLU, whatever the defaults are now."""
+    data = reacher_data(reacher, 200, np.random.default_rng(3))
+    model = FeedForward(reacher, epochs=2, **OLD_DEFAULTS).fit(data)
+    back = load_model(model.save(tmp_path / "old"))
+    assert back.config["activation"] == "relu" and back.config["batch_size"] == 512
+    assert any(isinstance(m, nn.ReLU) for m in back.module.modules())
+    assert not any(isinstance(m, nn.Tanh) for m in back.module.modules())
+    assert np.array_equal(model.predict(data.q, data.qd, data.qdd).u, back.predict(data.q, data.qd, data.qdd).u)
