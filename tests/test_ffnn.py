@@ -113,8 +113,11 @@ def test_defaults_fit_a_small_reacher_set_the_old_ones_do_not(reacher):
 
 
 def test_defaults_reach_the_reference_ffnn_on_the_character_split(reacher, reference_data):
-    """The reference split at the defaults (200 epochs, seed 0): below the reference JAX net's 6.2e-4 (mean
-    of its seeds) within a margin; the old defaults stay above 2e-3 (they plateau at 3.5e-3 to 1.2e-2)."""
+    """The reference split at the defaults (200 epochs, seed 0): near the reference JAX net's 6.2e-4.
+
+    Below 8e-4 (the mean of the reference net's seeds is 6.2e-4); the old defaults stay above 2e-3 (they
+    plateau at 3.5e-3 to 1.2e-2).
+    """
     from sysid.data import read_delan_characters, reference_split
 
     train, test = reference_split(read_delan_characters(reference_data / "delan_characters.npz", reacher))

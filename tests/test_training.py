@@ -84,16 +84,20 @@ def test_progress_bar_runs():
 
 
 def test_defaults_are_the_identifiers_defaults():
-    """One table of training defaults: TrainConfig's, and every torch identifier's (numbers unchanged)."""
+    """One table of training defaults: TrainConfig's, and every torch identifier's (numbers unchanged).
+
+    The feed-forward net departs from it only where it declares so (``FFNN_TRAIN_DEFAULTS``: its batch size).
+    """
     from sysid.identifiers.delan import DELAN_DEFAULTS
-    from sysid.identifiers.ffnn import FFNN_DEFAULTS
+    from sysid.identifiers.ffnn import FFNN_DEFAULTS, FFNN_TRAIN_DEFAULTS
     from sysid.identifiers.registry import SHARED_OPTIONS, TRAIN_DEFAULTS
 
     cfg = TrainConfig()
     assert {k: getattr(cfg, k) for k in TRAIN_DEFAULTS} == dict(TRAIN_DEFAULTS)
     assert (cfg.epochs, cfg.batch_size, cfg.lr, cfg.lr_schedule, cfg.lr_final) == (200, 512, 3e-3, "cosine", 0.01)
-    for defaults in (DELAN_DEFAULTS, FFNN_DEFAULTS):
-        assert {k: defaults[k] for k in TRAIN_DEFAULTS} == dict(TRAIN_DEFAULTS)
+    assert set(FFNN_TRAIN_DEFAULTS) <= set(TRAIN_DEFAULTS)
+    for defaults, own in ((DELAN_DEFAULTS, {}), (FFNN_DEFAULTS, FFNN_TRAIN_DEFAULTS)):
+        assert {k: defaults[k] for k in TRAIN_DEFAULTS} == {**TRAIN_DEFAULTS, **own}
         assert (defaults["dtype"], defaults["validation"], defaults["threads"]) == ("float32", 0.0, 1)
     assert {"epochs", "seed", "device", "threads", "batch_size", "lr", "dtype", "progress"} <= SHARED_OPTIONS
 
