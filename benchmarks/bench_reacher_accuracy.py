@@ -1,7 +1,10 @@
 """Accuracy and time-to-accuracy of DeLaN, the feed-forward net and linear regression on the character split.
 
 Train on 17 characters of ``delan_characters.npz``, test on ``e``, ``q``, ``v``; the test torque MSE is the
-per-sample squared error summed over the joints, averaged over samples [N^2 m^2].
+per-sample squared error summed over the joints, averaged over samples [N^2 m^2]. The feed-forward net is also
+run with its former defaults (ReLU, batch 512) as the baseline of its ratio, and held against the reference
+implementation's JAX feed-forward net (6.2e-4, mean of its 10 shipped seeds;
+``benchmarks/results/ffnn_baseline.md``).
 
 Usage::
 
@@ -20,6 +23,9 @@ from pathlib import Path
 import sysid
 from sysid.data import Dataset, read_delan_characters, reference_split
 from sysid.identifiers import DeLaN, FeedForward, LinearRegression
+
+#: test torque MSE of the reference implementation's JAX feed-forward net on this split (mean of its 10 seeds).
+REFERENCE_FFNN = 6.2e-4
 
 
 def data_path(arg: str | None) -> Path:
@@ -59,6 +65,9 @@ def main(argv: list[str]) -> None:
     print(f"train {len(train)} samples ({len(train.kinds)} characters), test {len(test)} samples {test.kinds}; "
           f"training threads: 1 (identifier default); wall includes data conversion, not the test prediction")
     ff = run("FFNN (defaults, 200 ep)", FeedForward(robot), train, test)
+    ff_old = run("FFNN (old: ReLU, batch 512)", FeedForward(robot, activation="relu", batch_size=512), train, test)
+    print(f"FFNN defaults vs the old ones: {ff_old / ff:.1f}x lower test MSE; <= {REFERENCE_FFNN:.1e} (the "
+          f"reference JAX feed-forward net, mean of its 10 seeds): {ff <= REFERENCE_FFNN}")
     de = run("DeLaN (defaults, 200 ep)", DeLaN(robot), train, test)
     print(f"DeLaN beats FFNN at 200 epochs: {de < ff}")
     long_epochs = int(os.environ.get("SYSID_LONG_EPOCHS", "600"))
