@@ -104,19 +104,23 @@ def _rel_err(model, test) -> float:
 
 
 def test_defaults_fit_a_small_reacher_set_the_old_ones_do_not(reacher):
-    """60 epochs on 600 random states: tanh in batches of 64 below 0.1 of the variance, ReLU/512 above 0.2."""
+    """60 epochs on 600 random states: the defaults beat ReLU in batches of 512 (the old defaults).
+
+    SiLU in batches of 64 leaves below 0.15 of the test variance and under half of what the old defaults
+    leave (measured 0.10 and 0.26).
+    """
     rng = np.random.default_rng(0)
     train, test = reacher_data(reacher, 600, rng), reacher_data(reacher, 500, rng)
     new = _rel_err(FeedForward(reacher, epochs=60).fit(train), test)
     old = _rel_err(FeedForward(reacher, epochs=60, **OLD_DEFAULTS).fit(train), test)
-    assert new < 0.1 < 0.2 < old
+    assert new < 0.15 and new < 0.5 * old
 
 
 def test_defaults_reach_the_reference_ffnn_on_the_character_split(reacher, reference_data):
-    """The reference split at the defaults (200 epochs, seed 0): near the reference JAX net's 6.2e-4.
+    """The reference split at the defaults (200 epochs, seed 0): below the reference JAX net's 6.2e-4.
 
-    Below 8e-4 (the mean of the reference net's seeds is 6.2e-4); the old defaults stay above 2e-3 (they
-    plateau at 3.5e-3 to 1.2e-2).
+    6.2e-4 is the mean over the reference net's 10 seeds (the defaults' seed 0 gives 1.7e-4); the old
+    defaults stay above 2e-3 (they plateau at 3.5e-3 to 1.2e-2).
     """
     from sysid.data import read_delan_characters, reference_split
 
@@ -125,7 +129,7 @@ def test_defaults_reach_the_reference_ffnn_on_the_character_split(reacher, refer
     def mse(model) -> float:
         return float(((model.predict(test.q, test.qd, test.qdd).u - test.u) ** 2).sum(1).mean())
 
-    assert mse(FeedForward(reacher).fit(train)) < 8e-4
+    assert mse(FeedForward(reacher).fit(train)) < 6.2e-4
     assert mse(FeedForward(reacher, **OLD_DEFAULTS).fit(train)) > 2e-3
 
 

@@ -1,7 +1,7 @@
 """The feed-forward baseline of the paper: a plain MLP from ``(q, qd, qdd)`` to the actuator inputs ``u``.
 
 ``u_hat = u_mean + u_std * MLP((x - x_mean) / x_std)`` with ``x = (phi(q), qd, qdd)``, ``phi`` optionally
-``(cos q, sin q)`` for revolute joints; two hidden layers of 64 tanh by default, trained in batches of 64.
+``(cos q, sin q)`` for revolute joints; two hidden layers of 64 SiLU by default, trained in batches of 64.
 It knows no physics: it provides ``tau = B u`` only when the robot is fully actuated, and no ``H``, ``c``,
 ``g`` or energy. Why the defaults are what they are: ``benchmarks/results/ffnn_baseline.md``.
 """
@@ -34,7 +34,7 @@ FFNN_TRAIN_DEFAULTS: Mapping[str, Any] = {"batch_size": 64}
 #: default options of :class:`FeedForward`: the network's, then the training options every torch identifier
 #: shares (:data:`sysid.identifiers.registry.TORCH_DEFAULTS`) with :data:`FFNN_TRAIN_DEFAULTS` over them.
 #: A saved model keeps the options it was fitted with (``config.json``), whatever these become.
-FFNN_DEFAULTS: Mapping[str, Any] = {"hidden": [64, 64], "activation": "tanh", "angle_features": False,
+FFNN_DEFAULTS: Mapping[str, Any] = {"hidden": [64, 64], "activation": "silu", "angle_features": False,
                                     **TORCH_DEFAULTS, **FFNN_TRAIN_DEFAULTS}
 _ACT = {"relu": nn.ReLU, "tanh": nn.Tanh, "softplus": nn.Softplus, "elu": nn.ELU, "silu": nn.SiLU,
         "gelu": nn.GELU}
@@ -106,11 +106,12 @@ def _loss(module: _MLP, b: Mapping[str, torch.Tensor]):
 class FeedForward(TorchIdentifier):
     """Feed-forward baseline identifier.
 
-    Options (defaults in :data:`FFNN_DEFAULTS`): ``hidden`` (widths, ``[64, 64]``), ``activation`` (``tanh``
-    (default), ``relu``, ``softplus``, ``elu``, ``silu``, ``gelu``), ``angle_features`` (revolute angles as
-    ``(cos q, sin q)``), and the training options of every torch identifier (as for
-    :class:`~sysid.identifiers.delan.DeLaN`), except ``batch_size``: 64 (:data:`FFNN_TRAIN_DEFAULTS`).
-    A model saved with the earlier defaults (ReLU, batches of 512) keeps them: they are in its ``config.json``.
+    Options (defaults in :data:`FFNN_DEFAULTS`): ``hidden`` (widths, ``[64, 64]``), ``activation``
+    (``silu``, i.e. ``x sigmoid(x)``, the default; ``tanh``, ``relu``, ``softplus``, ``elu``, ``gelu``),
+    ``angle_features`` (revolute angles as ``(cos q, sin q)``), and the training options of every torch
+    identifier (as for :class:`~sysid.identifiers.delan.DeLaN`), except ``batch_size``: 64
+    (:data:`FFNN_TRAIN_DEFAULTS`). A model saved with the earlier defaults (ReLU, batches of 512) keeps them:
+    they are in its ``config.json``.
     """
 
     name = "ffnn"
