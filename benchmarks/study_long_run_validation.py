@@ -97,7 +97,8 @@ def main(argv: list[str]) -> None:
     running_min = np.minimum.accumulate(t)
     jump = t[1:] / running_min[:-1]                      # test MSE over the best seen before it
     print(f"{args.model}, {args.epochs} epochs, validation {args.validation} (seed {args.seed}), "
-          f"{len(train)} training samples, wall {wall:.0f} s ({1e3 * wall / args.epochs:.1f} ms/epoch)")
+          f"{len(train)} samples before the validation split, wall {wall:.0f} s "
+          f"({1e3 * wall / args.epochs:.1f} ms/epoch)")
     print("largest test-MSE jumps (test MSE / lowest test MSE before it):")
     for i in np.argsort(jump)[::-1][:5]:
         e = i + 1
