@@ -187,46 +187,66 @@ def build_tasks(data: Any, data_path: Path, plan: list[tuple[str, list[str]]], s
     return sorted(tasks, key=lambda t: (t["seed"], HELD_OUT.index(t["held_out"])))
 
 
-def summary(rows: list[dict[str, Any]], configs: list[str], held_out: list[str]) -> Any:
-    """``DataFrame``: per configuration and held-out type the mean, std (ddof 1) and count of ``mse_u``."""
+def summary(rows: list[dict[str, Any]], configs: list[str], held_out: list[str],
+            ffnn: tuple[str, ...] = ("ffnn-paper", "ffnn-sysid")) -> Any:
+    """``DataFrame``: per configuration and held-out type the mean, std (ddof 1), median and count of ``mse_u``.
+
+    ``wins <f>``: on how many seeds the configuration's error is below the feed-forward net ``f``'s on the same
+    split (the splits depend on the seed and the held-out type only, so the pairs share training data).
+    """
     import pandas as pd
 
     df = pd.DataFrame([r for r in rows if r.get("status") == "ok"])
+    cols = ["config", "held_out", "mean", "std", "median", "n", *[f"wins {f}" for f in ffnn]]
     recs = []
     for c in configs:
         for h in held_out:
-            x = df.loc[(df["config"] == c) & (df["held_out"] == h), "mse_u"].to_numpy(float) if len(df) else []
-            if len(x):
-                recs.append({"config": c, "held_out": h, "mean": float(np.mean(x)),
-                             "std": float(np.std(x, ddof=1)) if len(x) > 1 else 0.0,
-                             "median": float(np.median(x)), "n": int(len(x))})
-    return pd.DataFrame(recs, columns=["config", "held_out", "mean", "std", "median", "n"])
+            sel = df[(df["config"] == c) & (df["held_out"] == h)] if len(df) else df
+            if not len(sel):
+                continue
+            x = sel["mse_u"].to_numpy(float)
+            rec = {"config": c, "held_out": h, "mean": float(np.mean(x)),
+                   "std": float(np.std(x, ddof=1)) if len(x) > 1 else 0.0, "median": float(np.median(x)),
+                   "n": int(len(x))}
+            mine = dict(zip(sel["seed"], x))
+            for f in ffnn:
+                ref = df[(df["config"] == f) & (df["held_out"] == h)]
+                theirs = dict(zip(ref["seed"], ref["mse_u"]))
+                both = sorted(set(mine) & set(theirs))
+                rec[f"wins {f}"] = f"{sum(mine[k] < theirs[k] for k in both)}/{len(both)}" if both else ""
+            recs.append(rec)
+    return pd.DataFrame(recs, columns=cols)
+
+
+def _get(s: Any, c: str, h: str) -> Any:
+    r = s[(s["config"] == c) & (s["held_out"] == h)]
+    return r.iloc[0] if len(r) else None
 
 
 def _cell(s: Any, c: str, h: str) -> str:
-    r = s[(s["config"] == c) & (s["held_out"] == h)]
-    if not len(r):
-        return ""
-    r = r.iloc[0]
-    return f"{r['mean']:.3g} ± {r['std']:.2g}"
+    r = _get(s, c, h)
+    return "" if r is None else f"{r['mean']:.3g} ± {r['std']:.2g}"
+
+
+def _ratio(s: Any, a: str, b: str, h: str) -> str:
+    ra, rb = _get(s, a, h), _get(s, b, h)
+    return "" if ra is None or rb is None else f"{ra['mean'] / rb['mean']:.3g}"
 
 
 def table(s: Any, configs: list[str], held_out: list[str], ffnn: str = "ffnn-paper") -> str:
-    """Markdown: one row per configuration, per held-out type ``mean ± std`` and the ratio to ``ffnn``'s mean."""
+    """Markdown: per configuration and held-out type ``mean ± std``, then the ratio of the means to ``ffnn``'s.
+
+    The paper's Table 1 follows, with its own ratios to its FF-NN.
+    """
     from sysid.data import TASK_NUMBERS
     from sysid.experiments.paper import PAPER_TABLE1
 
     head = "| configuration | " + " | ".join(f"{TASK_NUMBERS[h]} {h}" for h in held_out)
     head += " | " + " | ".join(f"{TASK_NUMBERS[h]} ÷ {ffnn}" for h in held_out) + " |"
     lines = [head, "|---|" + "---|" * (2 * len(held_out))]
-    ref = {h: s[(s["config"] == ffnn) & (s["held_out"] == h)]["mean"] for h in held_out}
     for c in configs:
-        cells = [_cell(s, c, h) for h in held_out]
-        ratios = []
-        for h in held_out:
-            m = s[(s["config"] == c) & (s["held_out"] == h)]["mean"]
-            ratios.append(f"{float(m.iloc[0]) / float(ref[h].iloc[0]):.3g}" if len(m) and len(ref[h]) else "")
-        lines.append(f"| {c} | " + " | ".join(cells) + " | " + " | ".join(ratios) + " |")
+        lines.append(f"| {c} | " + " | ".join(_cell(s, c, h) for h in held_out) + " | "
+                     + " | ".join(_ratio(s, c, ffnn, h) for h in held_out) + " |")
     for col, label in (("delan-free", "paper Table 1: DeLaN"), ("delan-zero", "paper Table 1: DeLaN (τ2 := 0)"),
                        ("ffnn", "paper Table 1: FF-NN")):
         cells = [f"{PAPER_TABLE1[TASK_NUMBERS[h]][col][0]:.3g} ± {PAPER_TABLE1[TASK_NUMBERS[h]][col][1]:.2g}"
@@ -234,6 +254,25 @@ def table(s: Any, configs: list[str], held_out: list[str], ffnn: str = "ffnn-pap
         ratios = [f"{PAPER_TABLE1[TASK_NUMBERS[h]][col][0] / PAPER_TABLE1[TASK_NUMBERS[h]]['ffnn'][0]:.3g}"
                   for h in held_out]
         lines.append(f"| {label} | " + " | ".join(cells) + " | " + " | ".join(ratios) + " |")
+    return "\n".join(lines)
+
+
+def factor_table(s: Any, configs: list[str], held_out: str) -> str:
+    """Markdown: the one-factor configurations on one held-out type.
+
+    Per row ``mean ± std``, median, the ratio of its mean to its base configuration's (``paper`` or ``sysid``)
+    and to each feed-forward net's, and the paired wins against each feed-forward net.
+    """
+    lines = ["| configuration | mean ± std | median | ÷ its base | ÷ ffnn-paper | ÷ ffnn-sysid | "
+             "wins vs ffnn-paper | wins vs ffnn-sysid |", "|---|---|---|---|---|---|---|---|"]
+    for c in configs:
+        r = _get(s, c, held_out)
+        if r is None:
+            continue
+        base = c.split("+")[0]
+        lines.append(f"| {c} | {r['mean']:.3g} ± {r['std']:.2g} | {r['median']:.3g} | "
+                     f"{_ratio(s, c, base, held_out) if base != c else '1'} | {_ratio(s, c, 'ffnn-paper', held_out)} | "
+                     f"{_ratio(s, c, 'ffnn-sysid', held_out)} | {r['wins ffnn-paper']} | {r['wins ffnn-sysid']} |")
     return "\n".join(lines)
 
 
@@ -296,8 +335,17 @@ def main(argv: list[str] | None = None) -> int:
     print(f"test u-MSE [N^2], mean ± std over {args.seeds} seed(s), {args.epochs} epochs, {per_kind} sample(s) per "
           f"training type; {len(rows)} fits ({len(bad)} failed), {fit_s:.0f} s of fitting, this call "
           f"{time.perf_counter() - t0:.0f} s")
-    print()
-    print(table(s, configs, held))
+    base = [c for c in configs if "+" not in c]
+    factors = [c for c in configs if "+" in c]
+    if base:
+        print()
+        print(table(s, base, [h for h in held if len(s[(s["held_out"] == h) & s["config"].isin(base)])]))
+    for h in held if factors else []:
+        rows_h = [c for c in configs if _get(s, c, h) is not None]
+        order = [c for side in ("paper", "sysid") for c in rows_h if c.split(":")[-1].split("+")[0] == side]
+        print()
+        print(f"one factor at a time, held-out {h} (configuration+F: F switched to the other side's value)")
+        print(factor_table(s, [c for c in rows_h if c.startswith("ffnn")] + order, h))
     for r in bad[:5]:
         print(f"failed: {r['key']}: {r.get('error')}", file=sys.stderr)
     return 0 if not bad else 2

@@ -1,5 +1,8 @@
-"""benchmarks/study_paper_settings.py: its smallest run gives the expected table, and its configurations are
-what they claim (one factor switched at a time; raw inputs really unstandardized)."""
+"""benchmarks/study_paper_settings.py, the paper's settings study.
+
+Its smallest run gives the expected tables, and its configurations are what they claim (one factor switched
+at a time; raw inputs really unstandardized).
+"""
 
 from __future__ import annotations
 
@@ -13,16 +16,30 @@ import study_paper_settings as study  # noqa: E402  (benchmarks/study_paper_sett
 QUICK = ["ffnn-paper", "ffnn-sysid", "free:paper", "free:sysid", "free:paper+angles", "free:sysid+angles"]
 
 
-def _rows(text: str) -> dict[str, list[str]]:
-    lines = [ln for ln in text.splitlines() if ln.startswith("| ")]
-    return {ln.split("|")[1].strip(): [c.strip() for c in ln.split("|")[2:-1]] for ln in lines}
+def _tables(text: str) -> list[dict[str, list[str]]]:
+    """The Markdown tables of ``text``: per table, first cell -> the other cells."""
+    tables: list[dict[str, list[str]]] = []
+    inside = False
+    for ln in text.splitlines():
+        if ln.startswith("| "):
+            if not inside:
+                tables.append({})
+            tables[-1][ln.split("|")[1].strip()] = [c.strip() for c in ln.split("|")[2:-1]]
+        inside = ln.startswith("|")
+    return tables
 
 
 def test_quick_run_prints_the_table(tmp_path, capsys):
     assert study.main(["--quick", "--executor", "serial", "--out", str(tmp_path / "runs.jsonl")]) == 0
-    rows = _rows(capsys.readouterr().out)
+    rows, factors = _tables(capsys.readouterr().out)
     assert rows["configuration"] == ["2 swingup", "2 ÷ ffnn-paper"]
-    for name in QUICK:
+    assert set(rows) == {"configuration", *QUICK[:4], "paper Table 1: DeLaN", "paper Table 1: DeLaN (τ2 := 0)",
+                         "paper Table 1: FF-NN"}
+    assert set(factors) == {"configuration", *QUICK}
+    assert factors["configuration"][:4] == ["mean ± std", "median", "÷ its base", "÷ ffnn-paper"]
+    for name in QUICK[4:]:
+        assert math.isfinite(float(factors[name][2])) and factors[name][5] in ("0/1", "1/1")
+    for name in QUICK[:4]:
         mean, std = (float(x) for x in rows[name][0].split(" ± "))
         ratio = float(rows[name][1])
         assert math.isfinite(mean) and mean > 0 and std == 0.0 and math.isfinite(ratio) and ratio > 0
