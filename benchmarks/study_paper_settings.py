@@ -146,7 +146,13 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
     model = make_model(task["config"], robot, task["epochs"], task["seed"]).fit(train)
     fit_s = time.perf_counter() - t0
     pred = model.predict(test.q, test.qd, test.qdd)
-    return {"mse_u": mse_sum(pred.u, test.u), "mse_tau": mse_sum(pred.tau, test.tau),
+    # the test samples whose raw pole angle lies outside the training range (extrapolation for raw inputs)
+    theta, seen = test.q[:, 1], train.q[:, 1]
+    out = (theta < seen.min()) | (theta > seen.max())
+    parts = {f"mse_u_{k}": mse_sum(pred.u[m], test.u[m]) if m.any() else float("nan")
+             for k, m in (("theta_seen", ~out), ("theta_unseen", out))}
+    return {"mse_u": mse_sum(pred.u, test.u), "mse_tau": mse_sum(pred.tau, test.tau), **parts,
+            "frac_theta_unseen": float(out.mean()),
             "train_mse_u": mse_sum(model.predict(train.q, train.qd, train.qdd).u, train.u), "fit_s": fit_s,
             "train": None, "test": None}
 
@@ -276,6 +282,37 @@ def factor_table(s: Any, configs: list[str], held_out: str) -> str:
     return "\n".join(lines)
 
 
+def coverage(data: Any, seeds: list[int], per_kind: int, held_out: list[str]) -> str:
+    """Markdown: how much of each held-out type lies outside the training data's range of the raw pole angle.
+
+    Per held-out type, over the Table 1 splits of ``seeds``: the range of ``theta`` [rad] (``0`` upright) in the
+    training and test trajectories, and the fraction of test samples with ``theta`` outside the training range
+    (what a net fed raw angles must extrapolate to; ``(cos, sin)`` features map every angle into the range
+    seen); the same for ``|theta_d|`` beyond the training maximum.
+    """
+    from sysid.data import TASK_NUMBERS
+    from sysid.experiments.paper import cartpole_table_tasks
+
+    lines = ["| held-out type | training theta range [rad] | test theta range [rad] | test samples with theta "
+             "outside the training range | test samples with abs(theta_d) beyond the training max |",
+             "|---|---|---|---|---|"]
+    for h in held_out:
+        splits = cartpole_table_tasks(data, "", seeds, ["x"], 1, per_kind=per_kind, held_out=[h])
+        lo, hi, out, fast = [], [], [], []
+        test = data.select(trajectories=splits[0]["test"])
+        th = test.q[:, 1]
+        for sp in splits:
+            train = data.select(trajectories=sp["train"])
+            a, b = train.q[:, 1].min(), train.q[:, 1].max()
+            lo.append(a)
+            hi.append(b)
+            out.append(np.mean((th < a) | (th > b)))
+            fast.append(np.mean(np.abs(test.qd[:, 1]) > np.abs(train.qd[:, 1]).max()))
+        lines.append(f"| {TASK_NUMBERS[h]} {h} | [{min(lo):.2f}, {max(hi):.2f}] | [{th.min():.2f}, {th.max():.2f}] | "
+                     f"{np.mean(out):.3f} (per split {min(out):.3f}-{max(out):.3f}) | {np.mean(fast):.3f} |")
+    return "\n".join(lines)
+
+
 def plan_for(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
     """``(config, held-out types)`` to run: the base configurations on every type, the factors on ``--held-out``."""
     held = args.held_out.split(",")
@@ -302,6 +339,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--executor", default="local", choices=["local", "serial", "dask"])
     ap.add_argument("--quick", action="store_true", help="1 seed, 5 epochs, tiny data: a smoke test")
+    ap.add_argument("--coverage", action="store_true", help="also print the held-out types' angle coverage")
     args = ap.parse_args(argv)
     from sysid.errors import SysidError
     from sysid.experiments.sweep import run_sweep
@@ -316,6 +354,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         data = pool(pool_path, count)
         plan = plan_for(args)
+        if args.coverage:
+            print(coverage(data, list(range(args.seeds)), per_kind, HELD_OUT))
+            print()
         unknown = [c for c, _ in plan if c not in CONFIGS]
         if unknown:
             raise SystemExit(f"error: unknown configuration(s) {unknown}; known: {', '.join(CONFIGS)}")
