@@ -79,6 +79,8 @@ SYSID_FFNN: dict[str, Any] = {
     "hidden": [64, 64], "activation": "relu", "angle_features": False,
     "lr": 3e-3, "lr_schedule": "cosine", "lr_final": 0.01, "weight_decay": 0.0, "batch_size": 512,
 }
+#: pairs of factors also switched together (the two that matter most, measured)
+PAIRS: list[tuple[str, str]] = [("activation", "angles")]
 HELD_OUT = ["move_pos", "swingup", "revolution", "move_neg"]
 BASE = ["ffnn-paper", "ffnn-sysid", "free:paper", "free:sysid", "zero:paper", "zero:sysid"]
 MODES = {"free": "delan-free", "zero": "delan-zero"}
@@ -88,8 +90,8 @@ def configurations() -> dict[str, tuple[str, dict[str, Any]]]:
     """Every configuration: name -> (registry identifier, options).
 
     ``<mode>:paper``, ``<mode>:sysid``, ``<mode>:paper+<factor>`` (the factor at sysid's value) and
-    ``<mode>:sysid+<factor>`` (at the paper's), for the modes ``free`` and ``zero``; ``ffnn-paper``,
-    ``ffnn-sysid``.
+    ``<mode>:sysid+<factor>`` (at the paper's), the same with both factors of each of :data:`PAIRS`
+    (``<mode>:sysid+activation+angles``), for the modes ``free`` and ``zero``; ``ffnn-paper``, ``ffnn-sysid``.
     """
     out: dict[str, tuple[str, dict[str, Any]]] = {"ffnn-paper": ("ffnn", dict(PAPER_FFNN)),
                                                   "ffnn-sysid": ("ffnn", dict(SYSID_FFNN))}
@@ -99,6 +101,11 @@ def configurations() -> dict[str, tuple[str, dict[str, Any]]]:
         for factor, keys in FACTORS.items():
             out[f"{mode}:paper+{factor}"] = (model, {**PAPER_DELAN, **{k: SYSID_DELAN[k] for k in keys}})
             out[f"{mode}:sysid+{factor}"] = (model, {**SYSID_DELAN, **{k: PAPER_DELAN[k] for k in keys}})
+        for pair in PAIRS:
+            keys = [k for f in pair for k in FACTORS[f]]
+            tail = "+".join(pair)
+            out[f"{mode}:paper+{tail}"] = (model, {**PAPER_DELAN, **{k: SYSID_DELAN[k] for k in keys}})
+            out[f"{mode}:sysid+{tail}"] = (model, {**SYSID_DELAN, **{k: PAPER_DELAN[k] for k in keys}})
     return out
 
 
@@ -322,7 +329,7 @@ def plan_for(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
     plan = [(c, list(HELD_OUT)) for c in BASE if c.split(":")[0] in modes or c.startswith("ffnn")]
     for mode in modes:
         for side in ("paper", "sysid"):
-            plan += [(f"{mode}:{side}+{f}", held) for f in FACTORS]
+            plan += [(f"{mode}:{side}+{f}", held) for f in [*FACTORS, *("+".join(p) for p in PAIRS)]]
     return plan
 
 
