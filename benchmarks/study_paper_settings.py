@@ -19,8 +19,12 @@ DeLaN and feed-forward scripts) where the paper's text gives none; see :data:`PA
 Usage::
 
     python benchmarks/study_paper_settings.py [--seeds 10] [--epochs 200] [--out /tmp/paper_settings/runs.jsonl]
-        [--pool PATH] [--held-out swingup,revolution] [--configs a,b,...] [--workers 1] [--quick]
+        [--pool PATH] [--held-out revolution] [--modes free] [--configs a,b,...] [--workers 1]
+        [--executor local|serial|dask] [--coverage] [--quick]
 
+Without ``--configs``: the base configurations (both FFNNs, ``free:paper``, ``free:sysid``) on every held-out
+type, and every one-factor switch (and :data:`PAIRS`) on ``--held-out``. ``--coverage`` also prints how much of
+each held-out type's pole angle lies outside the training range.
 ``--quick``: 1 seed, 5 epochs, a pool of 1 trajectory per type (1 training sample per type), held-out
 swing-up, the two base configurations, one factor each way and both feed-forward nets.
 """
