@@ -104,6 +104,30 @@ def _std(x: np.ndarray) -> np.ndarray:
     return np.where(s > 1e-8 * max(1.0, float(s.max(initial=0.0))), s, 1.0)
 
 
+SCALE_SPREAD = 10.0  #: ``scale="auto"`` turns scaling on above this spread of the per-joint torque std
+
+
+def torque_spread(tau: np.ndarray) -> float:
+    """``max_j std(tau_j) / min_j std(tau_j)`` over the joints whose torque varies (1 if fewer than two do)."""
+    s = np.atleast_1d(np.asarray(tau, dtype=float).std(axis=0))
+    s = s[s > 1e-8 * max(1.0, float(s.max(initial=0.0)))]
+    return float(s.max() / s.min()) if len(s) > 1 else 1.0
+
+
+def resolve_scale(value: Any, tau: np.ndarray | None) -> bool:
+    """The ``scale`` option as a bool: ``"auto"`` is on when :func:`torque_spread` of ``tau`` exceeds
+    :data:`SCALE_SPREAD` (off without data).
+
+    Raises:
+        ModelError: a value other than ``True``, ``False`` or ``"auto"``.
+    """
+    if isinstance(value, bool):
+        return value
+    if value != "auto":
+        raise ModelError(f"DeLaN scale must be true, false or 'auto', got {value!r}")
+    return tau is not None and torque_spread(tau) > SCALE_SPREAD
+
+
 def _mse(pred: torch.Tensor, target: torch.Tensor | None, scale) -> torch.Tensor:
     """``mean(((pred - target) / scale)^2)`` (``target`` ``None``: zero)."""
     if target is None:
@@ -123,7 +147,7 @@ def _loss_fn(w_inv: float, w_fwd: float, w_en: float, w_pas: float = 0.0, passiv
 
     def loss(module: DeLaNModule, b: dict[str, torch.Tensor]):
         Bu = b["u"] @ module.B.T if (w_fwd or w_en) else None
-        out = module.net(b["q"], b["qd"], b["qdd"], tau_in=Bu if w_fwd else None, power=bool(w_en))
+        out = module.terms(b["q"], b["qd"], b["qdd"], tau_in=Bu if w_fwd else None, power=bool(w_en))
         if module.drive is not None:
             out = module.add_drive(out, b["qd"], b["qdd"], Bu if w_fwd else None)
         tau_hat = out["tau"]
@@ -212,6 +236,7 @@ class DeLaN(TorchIdentifier):
         drive = check_drive_options(robot, {**DRIVE_DEFAULTS, **{k: config[k] for k in DRIVE_DEFAULTS
                                                                    if k in config}})
         self.config.update({k: drive[k] for k in DRIVE_DEFAULTS if k in config})
+        resolve_scale(self.config.get("scale", DELAN_DEFAULTS["scale"]), None)   # a bad value fails now
         self._dataset: Dataset | None = None
         self.drive_model()                   # an explicit drive that cannot be built fails now, in one line
 
@@ -223,6 +248,7 @@ class DeLaN(TorchIdentifier):
         """
         cfg = resolve_config(self.robot, super().resolve_config())
         cfg["drive_model"] = self.drive_model(self._dataset).to_dict()
+        cfg["scale"] = resolve_scale(cfg["scale"], None if self._dataset is None else self._dataset.tau)
         return cfg
 
     def drive_model(self, dataset: Dataset | None = None) -> DriveModel:
@@ -266,6 +292,13 @@ class DeLaN(TorchIdentifier):
             module.qdd_scale.copy_(torch.as_tensor(_std(train_set.qdd)))
             power = (train_set.qd * (u @ self.robot.actuation.T)).sum(1)
             module.power_scale.copy_(torch.as_tensor(_std(power)))
+        if module.scaled:   # L's row scales start at 1, g's at the training torque's std (both learned)
+            g = _std(train_set.tau)
+            if net.potential:
+                g = np.sqrt(np.mean(g ** 2, keepdims=True))
+            with torch.no_grad():
+                module.log_h.zero_()
+                module.log_g.copy_(torch.as_tensor(np.log(g)))
         if module.drive is not None:
             module.drive.set_scales(train_set.qd, train_set.qdd, _std(train_set.tau))
 

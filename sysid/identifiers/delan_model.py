@@ -39,16 +39,18 @@ DELAN_DEFAULTS: Mapping[str, Any] = {
     "hidden": [64, 64], "activation": "tanh", "diag_offset": 1e-3, "potential": None,
     "angle_features": True, "init": "xavier_normal", "init_gain": 1.0, "diag_bias": 0.0,
     "mode": "principled", "w_inverse": None, "w_forward": None, "w_energy": None, "w_passive": None,
-    "passive_scale": 1.0, "normalize": True, **DRIVE_DEFAULTS, **TORCH_DEFAULTS,
+    "passive_scale": 1.0, "normalize": True, "scale": "auto", **DRIVE_DEFAULTS, **TORCH_DEFAULTS,
 }
 
 
 class DeLaNModule(nn.Module):
     """The network plus the robot's actuation and the normalization statistics (all saved as buffers)."""
 
-    def __init__(self, net: LagrangianNet, B: np.ndarray, mode: str, drive: DriveTerms | None = None):
+    def __init__(self, net: LagrangianNet, B: np.ndarray, mode: str, drive: DriveTerms | None = None,
+                 scaled: bool = False):
         super().__init__()
         self.net = net
+        self.scaled = bool(scaled)
         self.mode = mode
         self.drive = drive
         nv, nu = B.shape
@@ -62,6 +64,71 @@ class DeLaNModule(nn.Module):
         self.register_buffer("passive_basis", U[:, rank:].clone(), persistent=False)
         for name, size in (("tau_scale", nv), ("u_scale", nu), ("qdd_scale", nv), ("power_scale", 1)):
             self.register_buffer(name, torch.ones(size, dtype=torch.float64))
+        if self.scaled:   # only then (a model saved without scaling loads as before)
+            self.log_h = nn.Parameter(torch.zeros(nv, dtype=torch.float64))
+            self.log_g = nn.Parameter(torch.zeros(1 if net.potential else nv, dtype=torch.float64))
+
+    @property
+    def h_scale(self) -> torch.Tensor:
+        """``(n,)`` the learned per-joint scale of ``L``'s rows, ``exp(log_h)`` (scaled modules only)."""
+        return torch.exp(self.log_h)
+
+    @property
+    def g_scale(self) -> torch.Tensor:
+        """``(n,)`` or ``(1,)`` the learned scale of ``g``, ``exp(log_g)`` (scaled modules only)."""
+        return torch.exp(self.log_g)
+
+    # ------------------------------------------------------------------ the scaled Euler-Lagrange terms
+    def lower(self, q: torch.Tensor, need_grad: bool = True) -> dict[str, torch.Tensor]:
+        """The network's :meth:`~LagrangianNet.lower` (``L``, ``g``, ``dL``, ``V``), scaled when :attr:`scaled`.
+
+        Scaled: ``L = S L~``, ``dL/dq_k = S dL~/dq_k`` (``S = diag(h_scale)``, so ``H = S H~ S``), ``g = diag(g_scale) g~``
+        and ``V = g_scale[0] V~`` (with a potential ``g_scale`` is uniform, so ``g = dV/dq`` still holds).
+        """
+        out = self.net.lower(q, need_grad)
+        if not self.scaled:
+            return out
+        s = self.h_scale
+        out = dict(out, L=s[:, None] * out["L"], g=self.g_scale * out["g"])
+        if "dL" in out:
+            out["dL"] = s[:, None] * out["dL"]
+        if "V" in out:
+            out["V"] = self.g_scale[0] * out["V"]
+        return out
+
+    def terms(self, q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor | None = None,
+              tau_in: torch.Tensor | None = None, power: bool = False) -> dict[str, torch.Tensor]:
+        """The Euler-Lagrange terms, as :meth:`LagrangianNet.forward` returns them (same arguments and keys).
+
+        Without scaling the network's fused forward pass. Scaled, they are computed here from the scaled ``L``,
+        ``dL/dq`` and ``g`` of :meth:`lower` (``H = L L^T``, ``Ldot = sum_k dL/dq_k qd_k``, ``a = L^T qd``)::
+
+            c = Ldot a + L Ldot^T qd - (qd^T dL/dq_k a)_k           (= Hdot qd - 1/2 d(qd^T H qd)/dq)
+            tau = L L^T qdd + c + g,   power = qd^T tau,   qdd_fwd = (L L^T)^-1 (tau_in - c - g)
+
+        A diagonal ``S`` cannot be moved onto the network's inputs: ``c`` of ``S H~ S`` is not ``S c~(q, S qd)``
+        (``Hdot`` differentiates along ``qd``, the gradient term is not multiplied by ``S``), so the terms are
+        written out for the scaled factor. Only a uniform ``S = s I`` would pass through (``c`` is quadratic in
+        ``qd``).
+        """
+        if not self.scaled:
+            return self.net(q, qd, qdd, tau_in=tau_in, power=power)
+        out = self.lower(q)
+        L, dL, g = out["L"], out["dL"], out["g"]
+        a = torch.einsum("nji,nj->ni", L, qd)                                     # L^T qd
+        Ld = torch.einsum("knij,nk->nij", dL, qd)                                 # Ldot
+        grad = torch.einsum("ni,knij,nj->nk", qd, dL, a)                          # 1/2 d(qd^T H qd)/dq
+        c = torch.einsum("nij,nj->ni", Ld, a) + torch.einsum("nij,nj->ni", L, torch.einsum("nji,nj->ni", Ld, qd)) - grad
+        out["a"] = a
+        if qdd is None or tau_in is not None:
+            out["c"] = c
+            if tau_in is not None:
+                out["qdd_fwd"] = cholesky_solve(L, tau_in - c - g)
+        if qdd is not None:
+            out["tau"] = torch.einsum("nij,nj->ni", L, torch.einsum("nji,nj->ni", L, qdd)) + c + g
+            if power:
+                out["power"] = (qd * out["tau"]).sum(-1)
+        return out
 
     def add_drive(self, out: dict[str, torch.Tensor], qd: torch.Tensor, qdd: torch.Tensor | None,
                   tau_in: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
@@ -92,7 +159,7 @@ class DeLaNModule(nn.Module):
 
     def inverse(self, q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor) -> torch.Tensor:
         """``(N, nv)`` the inverse model's generalized forces: the network's, plus the drive part's."""
-        return self.add_drive(self.net(q, qd, qdd), qd, qdd)["tau"]
+        return self.add_drive(self.terms(q, qd, qdd), qd, qdd)["tau"]
 
     def outputs(self, tau_hat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(u_hat, tau)`` reported for the network's generalized forces ``tau_hat``, by mode."""
@@ -170,7 +237,7 @@ class DeLaNModel(TorchModel):
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """``H = L L^T`` ``(N, nv, nv)``, positive definite."""
         def fn(q):
-            L = self.module.net.lower(q, need_grad=False)["L"]
+            L = self.module.lower(q, need_grad=False)["L"]
             return (L @ L.transpose(1, 2),)
         return self._eval(fn, *self.states(q))[0] + self.rotor_mass_matrix()
 
@@ -180,7 +247,7 @@ class DeLaNModel(TorchModel):
         The diagnostics use this instead of finite differences, which float32 rounding would swamp.
         """
         def fn(q, qd):
-            out = self.module.net.lower(q)
+            out = self.module.lower(q)
             Ldot = (out["dL"] * qd.T[:, :, None, None]).sum(0)
             LLd = out["L"] @ Ldot.transpose(1, 2)
             return (LLd + LLd.transpose(1, 2),)
@@ -188,11 +255,11 @@ class DeLaNModel(TorchModel):
 
     def coriolis(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``c = Hdot qd - 1/2 d(qd^T H qd)/dq`` ``(N, nv)``."""
-        return self._eval(lambda q, qd: (self.module.net(q, qd)["c"],), *self.states(q, qd))[0]
+        return self._eval(lambda q, qd: (self.module.terms(q, qd)["c"],), *self.states(q, qd))[0]
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """``g`` ``(N, nv)`` (``dV/dq`` with ``potential``)."""
-        return self._eval(lambda q: (self.module.net.lower(q, need_grad=False)["g"],), *self.states(q))[0]
+        return self._eval(lambda q: (self.module.lower(q, need_grad=False)["g"],), *self.states(q))[0]
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
         """``qdd = (H + H_r)^-1 (B u - tau_f(qd) - c - g)`` ``(N, nv)`` for actuator inputs ``u`` ``(N, nu)``.
@@ -203,7 +270,7 @@ class DeLaNModel(TorchModel):
 
         def fn(q, qd, u):
             Bu = u @ m.B.T
-            return (m.add_drive(m.net(q, qd, tau_in=Bu), qd, None, Bu)["qdd_fwd"],)
+            return (m.add_drive(m.terms(q, qd, tau_in=Bu), qd, None, Bu)["qdd_fwd"],)
         return self._eval(fn, *self.states(q, qd, None, u))[0]
 
     def energy(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
@@ -212,7 +279,7 @@ class DeLaNModel(TorchModel):
             raise self._missing("energy (train with potential=True)")
 
         def fn(q, qd):
-            out = self.module.net(q, qd)
+            out = self.module.terms(q, qd)
             return (0.5 * (out["a"] * out["a"]).sum(-1) + out["V"],)
         qd = np.asarray(qd, dtype=float)
         return self._eval(fn, *self.states(q, qd))[0] + 0.5 * np.einsum("ni,ij,nj->n", qd, self.rotor_mass_matrix(), qd)
@@ -249,7 +316,8 @@ def _build_module(robot: Robot, cfg: Mapping[str, Any]) -> DeLaNModule:
     except ValueError as exc:
         raise ModelError(str(exc)) from None
     B = np.asarray(robot.actuation, dtype=float)
-    return DeLaNModule(net, B, "free" if _fully_actuated(robot) else cfg["mode"], _build_drive(robot, cfg))
+    return DeLaNModule(net, B, "free" if _fully_actuated(robot) else cfg["mode"], _build_drive(robot, cfg),
+                       scaled=cfg.get("scale") is True)
 
 
 def _build_drive(robot: Robot, cfg: Mapping[str, Any]) -> DriveTerms | None:

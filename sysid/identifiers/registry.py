@@ -26,7 +26,7 @@ __all__ = ["IdentifierEntry", "IDENTIFIERS", "TRAIN_DEFAULTS", "TORCH_DEFAULTS",
 TRAIN_DEFAULTS: Mapping[str, Any] = {
     "epochs": 200, "batch_size": 512, "lr": 3e-3, "lr_schedule": "cosine", "lr_final": 0.01,
     "weight_decay": 0.0, "seed": 0, "patience": None, "checkpoint": None, "checkpoint_every": 50,
-    "device": "cpu", "threads": 1,
+    "device": "cpu", "threads": 1, "time_budget": None,
 }
 
 #: the options every torch identifier takes: the training ones, plus ``validation`` (fraction of trajectories

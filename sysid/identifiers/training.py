@@ -54,6 +54,13 @@ class TrainConfig:
         threads: CPU threads torch uses while training (restored afterwards); ``None`` leaves torch's
             setting. Default 1: the nets are small, and a shared machine's cores are better left to other work
             (``benchmarks/results/delan_defaults.md``).
+        time_budget: wall-clock seconds of training (``None``: no budget). Training stops after the epoch in
+            which the budget is used up, or after ``epochs`` epochs, whichever comes first (pass a large
+            ``epochs`` to let the budget decide). The schedule's progress is then the larger of the two
+            fractions, ``t = max(epoch / (epochs - 1), elapsed / time_budget)``, read at the start of each
+            epoch: the cosine or exponential decay runs over the budget when the budget ends training, and
+            over the epochs when they do. The clock starts when the loop starts (after the data are on the
+            device) and includes validation.
     """
 
     epochs: int = TRAIN_DEFAULTS["epochs"]
@@ -69,6 +76,7 @@ class TrainConfig:
     progress: bool = False
     device: str = TRAIN_DEFAULTS["device"]
     threads: int | None = TRAIN_DEFAULTS["threads"]
+    time_budget: float | None = TRAIN_DEFAULTS["time_budget"]
 
     def __post_init__(self) -> None:
         for name in ("epochs", "batch_size", "checkpoint_every"):
@@ -85,6 +93,10 @@ class TrainConfig:
                     value <= 0 if name == "lr" else value < 0):
                 raise ModelError(f"{name} must be a finite number {'> 0' if name == 'lr' else '>= 0'}, "
                                  f"got {value!r}")
+        budget = self.time_budget
+        if budget is not None and (not isinstance(budget, numbers.Real) or isinstance(budget, bool)
+                                   or not math.isfinite(budget) or budget <= 0):
+            raise ModelError(f"time_budget must be a finite number of seconds > 0 (or None), got {budget!r}")
         if self.lr_schedule not in (None, "cosine", "exp"):
             raise ModelError(f"unknown lr_schedule {self.lr_schedule!r}; choose None, 'cosine' or 'exp'")
 
@@ -137,10 +149,20 @@ def make_adam(module: nn.Module, lr: float, weight_decay: float = 0.0) -> torch.
         return torch.optim.Adam(module.parameters(), lr=lr, weight_decay=weight_decay)
 
 
-def _lr_factor(cfg: TrainConfig, epoch: int) -> float:
-    if cfg.lr_schedule is None or cfg.epochs <= 1:
+def _lr_factor(cfg: TrainConfig, epoch: int, elapsed: float = 0.0) -> float:
+    """The learning rate's factor at the start of ``epoch``, ``elapsed`` seconds into training.
+
+    The schedule's progress is ``t = epoch / (epochs - 1)``, or with a ``time_budget`` the larger of that and
+    ``elapsed / time_budget`` (capped at 1).
+    """
+    if cfg.lr_schedule is None:
         return 1.0
-    t = epoch / (cfg.epochs - 1)
+    t = epoch / (cfg.epochs - 1) if cfg.epochs > 1 else 0.0
+    if cfg.time_budget is not None:
+        t = max(t, elapsed / cfg.time_budget)
+    elif cfg.epochs <= 1:
+        return 1.0
+    t = min(t, 1.0)
     if cfg.lr_schedule == "cosine":
         return cfg.lr_final + (1.0 - cfg.lr_final) * 0.5 * (1.0 + math.cos(math.pi * t))
     return cfg.lr_final ** t
@@ -148,7 +170,7 @@ def _lr_factor(cfg: TrainConfig, epoch: int) -> float:
 
 def train(module: nn.Module, loss_fn: LossFn, data: Mapping[str, torch.Tensor], cfg: TrainConfig,
           val_data: Mapping[str, torch.Tensor] | None = None) -> TrainResult:
-    """Train ``module`` in place by mini-batch Adam on ``loss_fn``.
+    """Train ``module`` in place by mini-batch Adam on ``loss_fn``, for ``cfg.epochs`` or ``cfg.time_budget``.
 
     Args:
         module: the network, already on ``cfg.device``.
@@ -195,7 +217,7 @@ def _train(module: nn.Module, loss_fn: LossFn, data: Mapping[str, torch.Tensor],
     try:
         for epoch in range(cfg.epochs):
             for group in opt.param_groups:
-                group["lr"] = cfg.lr * _lr_factor(cfg, epoch)
+                group["lr"] = cfg.lr * _lr_factor(cfg, epoch, time.perf_counter() - start)
             module.train()
             perm = torch.randperm(N, generator=gen).to(device)
             sums: dict[str, float] = {}
@@ -233,6 +255,8 @@ def _train(module: nn.Module, loss_fn: LossFn, data: Mapping[str, torch.Tensor],
                 save_atomic({"epoch": epoch + 1, "model": module.state_dict(), "optimizer": opt.state_dict()},
                             cfg.checkpoint)
             if cfg.patience is not None and val_data is not None and stale > cfg.patience:
+                break
+            if cfg.time_budget is not None and time.perf_counter() - start >= cfg.time_budget:
                 break
     finally:
         if bar is not None:
