@@ -118,8 +118,8 @@ def test_scaled_delan_fits_a_6_joint_arm(ur5_small):
     """The defaults (scaling on: the UR5's torque std spans 1000x) fit what the unscaled network does not.
 
     400 samples of one excitation, 150 epochs: joints 2-6 below 0.3 of their torque's std with the scales, while
-    without them the gravity-loaded shoulder and elbow stay above 0.5 (measured 0.13-0.27 against 0.69 and 0.64).
-    The base joint (no gravity, a strongly configuration-dependent inertia) is not asserted: both stay near 0.6-0.8.
+    without them the gravity-loaded shoulder and elbow stay above 0.5 (measured 0.12-0.16 against 0.69 and 0.64).
+    The base joint (no gravity, a strongly configuration-dependent inertia) is not asserted (0.43 against 0.80).
     """
     robot, data = ur5_small
     model, rel = _train_rel(robot, data)

@@ -114,6 +114,27 @@ def torque_spread(tau: np.ndarray) -> float:
     return float(s.max() / s.min()) if len(s) > 1 else 1.0
 
 
+def initial_scales(qdd: np.ndarray, tau: np.ndarray, potential: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """The scales ``(h, g)`` a scaled DeLaN starts from (both are then learned), from the training data.
+
+    ``h_j = min(1, sqrt(std(tau_j) / std(qdd_j)))``: the square root of the inertia joint ``j`` would have if its
+    torque were all inertial (an upper bound on the scale of ``H_jj``; gravity-loaded joints overestimate it, hence
+    the cap at the unscaled network's 1). ``g_j = std(tau_j)`` (with a potential one value for all joints, their
+    root mean square, so that ``g = dV/dq`` holds).
+
+    Args:
+        qdd, tau: ``(N, n)`` training accelerations and generalized forces.
+        potential: the network learns a potential.
+
+    Returns:
+        ``(h, g)``: ``(n,)`` each, or ``g`` ``(1,)`` with a potential; positive.
+    """
+    st = _std(tau)
+    h = np.minimum(1.0, np.sqrt(st / _std(qdd)))
+    g = np.sqrt(np.mean(st ** 2, keepdims=True)) if potential else st
+    return h, g
+
+
 def resolve_scale(value: Any, tau: np.ndarray | None) -> bool:
     """The ``scale`` option as a bool: ``"auto"`` is on when :func:`torque_spread` of ``tau`` exceeds
     :data:`SCALE_SPREAD` (off without data).
@@ -292,12 +313,10 @@ class DeLaN(TorchIdentifier):
             module.qdd_scale.copy_(torch.as_tensor(_std(train_set.qdd)))
             power = (train_set.qd * (u @ self.robot.actuation.T)).sum(1)
             module.power_scale.copy_(torch.as_tensor(_std(power)))
-        if module.scaled:   # L's row scales start at 1, g's at the training torque's std (both learned)
-            g = _std(train_set.tau)
-            if net.potential:
-                g = np.sqrt(np.mean(g ** 2, keepdims=True))
+        if module.scaled:
+            h, g = initial_scales(train_set.qdd, train_set.tau, bool(net.potential))
             with torch.no_grad():
-                module.log_h.zero_()
+                module.log_h.copy_(torch.as_tensor(np.log(h)))
                 module.log_g.copy_(torch.as_tensor(np.log(g)))
         if module.drive is not None:
             module.drive.set_scales(train_set.qd, train_set.qdd, _std(train_set.tau))
