@@ -13,6 +13,10 @@ standard deviation when ``normalize`` is on:
 * energy balance: ``dE/dt = qd^T (H qdd + 1/2 Hdot qd + g)`` against the input power ``qd^T B u``;
 * ridge ``lambda (theta^T theta + phi^T phi)`` through Adam's ``weight_decay = 2 lambda``.
 
+**Per-joint scales** (option ``scale``): ``H = S L~ L~^T S`` and ``g = G g~`` with learned constant diagonals ``S``,
+``G``; the inertia and gravity of a 6- or 7-joint arm span three orders of magnitude between the base and the
+wrist, which the network's order-1 outputs then need not.
+
 Underactuated modes (``mode``; a fully actuated robot always trains the plain inverse model on ``tau``):
 
 * ``"free"``: targets ``tau`` with zeros for the passive joints; the net must learn to output zero there
@@ -76,7 +80,8 @@ from sysid.identifiers.delan_model import (
     resolve_config,
 )
 
-__all__ = ["DeLaN", "DeLaNModel", "DELAN_DEFAULTS", "MODES", "MODE_WEIGHTS"]
+__all__ = ["DeLaN", "DeLaNModel", "DELAN_DEFAULTS", "MODES", "MODE_WEIGHTS", "SCALE_SPREAD", "initial_scales",
+           "resolve_scale", "torque_spread"]
 
 #: per mode, the default ``(w_inverse, w_forward, w_energy, w_passive)`` (see :class:`DeLaN`).
 MODE_WEIGHTS: dict[str, tuple[float, float, float, float]] = {
@@ -123,7 +128,8 @@ def initial_scales(qdd: np.ndarray, tau: np.ndarray, potential: bool = False) ->
     root mean square, so that ``g = dV/dq`` holds).
 
     Args:
-        qdd, tau: ``(N, n)`` training accelerations and generalized forces.
+        qdd: ``(N, n)`` training accelerations.
+        tau: ``(N, n)`` training generalized forces.
         potential: the network learns a potential.
 
     Returns:
@@ -136,8 +142,9 @@ def initial_scales(qdd: np.ndarray, tau: np.ndarray, potential: bool = False) ->
 
 
 def resolve_scale(value: Any, tau: np.ndarray | None) -> bool:
-    """The ``scale`` option as a bool: ``"auto"`` is on when :func:`torque_spread` of ``tau`` exceeds
-    :data:`SCALE_SPREAD` (off without data).
+    """The ``scale`` option as a bool.
+
+    ``"auto"`` is on when :func:`torque_spread` of ``tau`` exceeds :data:`SCALE_SPREAD` (off without data).
 
     Raises:
         ModelError: a value other than ``True``, ``False`` or ``"auto"``.
@@ -236,8 +243,18 @@ class DeLaN(TorchIdentifier):
         passive_scale (float): the passive residual is divided by this [N or N m] (it has no training
             target to take a standard deviation of); ``1``.
         normalize (bool): divide each loss component by the training targets' standard deviation.
+        scale (bool | str): per-joint scales of the network's outputs, ``H = S H~ S`` (``S = diag(h)``, the rows of
+            ``L`` scaled) and ``g = diag(g_s) g~``, with ``log h`` and ``log g_s`` learned beside the weights
+            (started by :func:`initial_scales` from the training data). ``H`` stays positive definite and the
+            Euler-Lagrange terms are those of the scaled ``H`` (:meth:`DeLaNModule.terms`, written out from ``L``
+            and ``dL/dq`` since a diagonal ``S`` cannot be moved onto the network's inputs). ``"auto"`` (default):
+            on when the training torques' per-joint standard deviations span more than :data:`SCALE_SPREAD`
+            (a 6- or 7-joint arm: 1000x; the reacher 1.3x and the cartpole's single actuated joint stay on the
+            fused unscaled network); ``True`` / ``False`` force it. The unscaled network must learn entries of
+            ``L`` and ``g`` three orders of magnitude apart from an initialization of order 1, and underfits the
+            gravity-loaded joints (``benchmarks/results/delan_arms.md``).
         epochs, batch_size, lr, lr_schedule, lr_final, weight_decay, seed, patience, checkpoint,
-        checkpoint_every, device, threads: see :class:`sysid.identifiers.training.TrainConfig`; defaults
+        checkpoint_every, device, threads, time_budget: see :class:`sysid.identifiers.training.TrainConfig`; defaults
             :data:`sysid.identifiers.registry.TRAIN_DEFAULTS` (200 epochs of batch 512, Adam lr 3e-3 with a
             cosine decay to 3e-5, one thread).
         validation (float): fraction of trajectories held out for early stopping (``0``: none).

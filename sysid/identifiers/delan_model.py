@@ -82,8 +82,9 @@ class DeLaNModule(nn.Module):
     def lower(self, q: torch.Tensor, need_grad: bool = True) -> dict[str, torch.Tensor]:
         """The network's :meth:`~LagrangianNet.lower` (``L``, ``g``, ``dL``, ``V``), scaled when :attr:`scaled`.
 
-        Scaled: ``L = S L~``, ``dL/dq_k = S dL~/dq_k`` (``S = diag(h_scale)``, so ``H = S H~ S``), ``g = diag(g_scale) g~``
-        and ``V = g_scale[0] V~`` (with a potential ``g_scale`` is uniform, so ``g = dV/dq`` still holds).
+        Scaled: ``L = S L~``, ``dL/dq_k = S dL~/dq_k`` (``S = diag(h_scale)``, so ``H = S H~ S``),
+        ``g = diag(g_scale) g~`` and ``V = g_scale[0] V~`` (with a potential ``g_scale`` is uniform, so
+        ``g = dV/dq`` still holds).
         """
         out = self.net.lower(q, need_grad)
         if not self.scaled:
