@@ -80,8 +80,8 @@ from sysid.identifiers.delan_model import (
     resolve_config,
 )
 
-__all__ = ["DeLaN", "DeLaNModel", "DELAN_DEFAULTS", "MODES", "MODE_WEIGHTS", "SCALE_SPREAD", "initial_scales",
-           "resolve_scale", "torque_spread"]
+__all__ = ["DeLaN", "DeLaNModel", "DELAN_DEFAULTS", "MODES", "MODE_WEIGHTS", "SCALE_SPREAD", "SCALED_LR",
+           "initial_scales", "resolve_scale", "torque_spread"]
 
 #: per mode, the default ``(w_inverse, w_forward, w_energy, w_passive)`` (see :class:`DeLaN`).
 MODE_WEIGHTS: dict[str, tuple[float, float, float, float]] = {
@@ -110,6 +110,7 @@ def _std(x: np.ndarray) -> np.ndarray:
 
 
 SCALE_SPREAD = 10.0  #: ``scale="auto"`` turns scaling on above this spread of the per-joint torque std
+SCALED_LR = 1e-2     #: a scaled DeLaN's learning rate when ``lr`` is not given (benchmarks/results/delan_arms.md)
 
 
 def torque_spread(tau: np.ndarray) -> float:
@@ -252,7 +253,8 @@ class DeLaN(TorchIdentifier):
             (a 6- or 7-joint arm: 1000x; the reacher 1.3x and the cartpole's single actuated joint stay on the
             fused unscaled network); ``True`` / ``False`` force it. The unscaled network must learn entries of
             ``L`` and ``g`` three orders of magnitude apart from an initialization of order 1, and underfits the
-            gravity-loaded joints (``benchmarks/results/delan_arms.md``).
+            gravity-loaded joints (``benchmarks/results/delan_arms.md``). A scaled DeLaN trains with
+            ``lr`` :data:`SCALED_LR` (``1e-2``) unless ``lr`` is given.
         epochs, batch_size, lr, lr_schedule, lr_final, weight_decay, seed, patience, checkpoint,
         checkpoint_every, device, threads, time_budget: see :class:`sysid.identifiers.training.TrainConfig`; defaults
             :data:`sysid.identifiers.registry.TRAIN_DEFAULTS` (200 epochs of batch 512, Adam lr 3e-3 with a
@@ -287,6 +289,8 @@ class DeLaN(TorchIdentifier):
         cfg = resolve_config(self.robot, super().resolve_config())
         cfg["drive_model"] = self.drive_model(self._dataset).to_dict()
         cfg["scale"] = resolve_scale(cfg["scale"], None if self._dataset is None else self._dataset.tau)
+        if cfg["scale"] and "lr" not in self.config:
+            cfg["lr"] = SCALED_LR
         return cfg
 
     def drive_model(self, dataset: Dataset | None = None) -> DriveModel:
