@@ -10,7 +10,7 @@ import sysid
 from sysid.data import generate_excitation
 from sysid.errors import ModelError
 from sysid.identifiers import load_model
-from sysid.identifiers.delan import SCALE_SPREAD, DeLaN, resolve_scale, torque_spread
+from sysid.identifiers.delan import SCALE_SPREAD, SCALED_LR, DeLaN, resolve_scale, torque_spread
 from sysid.identifiers.delan_model import DeLaNModule
 from sysid.identifiers.delan_net import LagrangianNet
 
@@ -138,3 +138,5 @@ def test_scaled_model_saves_and_loads(ur5_small, tmp_path):
     a = model.predict(data.q[:20], data.qd[:20], data.qdd[:20]).tau
     b = loaded.predict(data.q[:20], data.qd[:20], data.qdd[:20]).tau
     assert loaded.config["scale"] is True and np.array_equal(a, b)
+    assert model.config["lr"] == SCALED_LR                          # a scaled net's lr unless one is given
+    assert DeLaN(robot, epochs=1, lr=3e-3).fit(data).config["lr"] == 3e-3

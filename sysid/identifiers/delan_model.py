@@ -115,18 +115,20 @@ class DeLaNModule(nn.Module):
         if not self.scaled:
             return self.net(q, qd, qdd, tau_in=tau_in, power=power)
         out = self.lower(q)
-        L, dL, g = out["L"], out["dL"], out["g"]
-        a = torch.einsum("nji,nj->ni", L, qd)                                     # L^T qd
-        Ld = torch.einsum("knij,nk->nij", dL, qd)                                 # Ldot
-        grad = torch.einsum("ni,knij,nj->nk", qd, dL, a)                          # 1/2 d(qd^T H qd)/dq
-        c = torch.einsum("nij,nj->ni", Ld, a) + torch.einsum("nij,nj->ni", L, torch.einsum("nji,nj->ni", Ld, qd)) - grad
-        out["a"] = a
+        # component-major, samples last (the network's own layout: these permutes are views of it)
+        L, dL, g = out["L"].permute(1, 2, 0), out["dL"].permute(2, 3, 0, 1), out["g"]     # (i, j, N), (i, j, k, N)
+        v = qd.t()
+        a = (L * v[:, None]).sum(0)                                               # a_j = sum_i L_ij qd_i
+        Ld = (dL * v).sum(2)                                                      # Ldot_ij = sum_k dL_ijk qd_k
+        grad = (dL * (v[:, None, None] * a[None, :, None])).sum((0, 1))           # qd^T dL_k a
+        c = ((Ld * a).sum(1) + (L * (Ld * v[:, None]).sum(0)).sum(1) - grad).t()  # (N, n)
+        out["a"] = a.t()
         if qdd is None or tau_in is not None:
             out["c"] = c
             if tau_in is not None:
-                out["qdd_fwd"] = cholesky_solve(L, tau_in - c - g)
+                out["qdd_fwd"] = cholesky_solve(out["L"], tau_in - c - g)
         if qdd is not None:
-            out["tau"] = torch.einsum("nij,nj->ni", L, torch.einsum("nji,nj->ni", L, qdd)) + c + g
+            out["tau"] = (L * (L * qdd.t()[:, None]).sum(0)).sum(1).t() + c + g
             if power:
                 out["power"] = (qd * out["tau"]).sum(-1)
         return out
