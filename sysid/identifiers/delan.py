@@ -258,7 +258,7 @@ class DeLaN(TorchIdentifier):
         epochs, batch_size, lr, lr_schedule, lr_final, weight_decay, seed, patience, checkpoint,
         checkpoint_every, device, threads, time_budget: see :class:`sysid.identifiers.training.TrainConfig`; defaults
             :data:`sysid.identifiers.registry.TRAIN_DEFAULTS` (200 epochs of batch 512, Adam lr 3e-3 with a
-            cosine decay to 3e-5, one thread).
+            cosine decay to 3e-5, one thread, no time budget), except ``lr`` 1e-2 for a scaled network.
         validation (float): fraction of trajectories held out for early stopping (``0``: none).
         dtype (str): ``float32`` (fast) or ``float64``.
         friction, friction_eps, friction_side, offset, rotor_inertia, drive, drive_joints: the drive part

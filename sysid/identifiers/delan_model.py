@@ -238,11 +238,15 @@ class DeLaNModel(TorchModel):
             return self.module.drive.rotor_mass_matrix().to("cpu", torch.float64).numpy()
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        """``H = L L^T`` ``(N, nv, nv)``, positive definite."""
+        """``H = L L^T`` ``(N, nv, nv)``, positive definite.
+
+        The product is formed in float64 from the network's ``L`` (of the model's dtype): a float32 product of a
+        nearly singular ``L`` can round to a matrix with an eigenvalue of ``-1e-8``, the float64 one cannot.
+        """
         def fn(q):
-            L = self.module.lower(q, need_grad=False)["L"]
-            return (L @ L.transpose(1, 2),)
-        return self._eval(fn, *self.states(q))[0] + self.rotor_mass_matrix()
+            return (self.module.lower(q, need_grad=False)["L"],)
+        L = self._eval(fn, *self.states(q))[0]
+        return L @ L.transpose(0, 2, 1) + self.rotor_mass_matrix()
 
     def mass_matrix_dot(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``dH/dt = Ldot L^T + L Ldot^T`` with ``Ldot = sum_k dL/dq_k qd_k`` (analytic), ``(N, nv, nv)``.
