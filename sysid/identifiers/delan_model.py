@@ -44,7 +44,12 @@ DELAN_DEFAULTS: Mapping[str, Any] = {
 
 
 class DeLaNModule(nn.Module):
-    """The network plus the robot's actuation and the normalization statistics (all saved as buffers)."""
+    """The network plus the robot's actuation and the normalization statistics (saved as buffers).
+
+    With ``scaled`` also the learned per-joint scales ``log_h`` ``(n,)`` and ``log_g`` ``(n,)`` (``(1,)`` with a
+    potential), parameters beside the network's: ``H = S H~ S`` and ``g = G g~`` with ``S = diag(exp(log_h))``,
+    ``G = diag(exp(log_g))`` (see :meth:`terms`). A ``weight_decay`` pulls them toward 1.
+    """
 
     def __init__(self, net: LagrangianNet, B: np.ndarray, mode: str, drive: DriveTerms | None = None,
                  scaled: bool = False):
