@@ -13,6 +13,10 @@ standard deviation when ``normalize`` is on:
 * energy balance: ``dE/dt = qd^T (H qdd + 1/2 Hdot qd + g)`` against the input power ``qd^T B u``;
 * ridge ``lambda (theta^T theta + phi^T phi)`` through Adam's ``weight_decay = 2 lambda``.
 
+**Per-joint scales** (option ``scale``): ``H = S L~ L~^T S`` and ``g = G g~`` with learned constant diagonals ``S``,
+``G``; the inertia and gravity of a 6- or 7-joint arm span three orders of magnitude between the base and the
+wrist, which the network's order-1 outputs then need not.
+
 Underactuated modes (``mode``; a fully actuated robot always trains the plain inverse model on ``tau``):
 
 * ``"free"``: targets ``tau`` with zeros for the passive joints; the net must learn to output zero there
@@ -76,7 +80,8 @@ from sysid.identifiers.delan_model import (
     resolve_config,
 )
 
-__all__ = ["DeLaN", "DeLaNModel", "DELAN_DEFAULTS", "MODES", "MODE_WEIGHTS"]
+__all__ = ["DeLaN", "DeLaNModel", "DELAN_DEFAULTS", "MODES", "MODE_WEIGHTS", "SCALE_SPREAD", "SCALED_LR",
+           "initial_scales", "resolve_scale", "torque_spread"]
 
 #: per mode, the default ``(w_inverse, w_forward, w_energy, w_passive)`` (see :class:`DeLaN`).
 MODE_WEIGHTS: dict[str, tuple[float, float, float, float]] = {
@@ -104,6 +109,54 @@ def _std(x: np.ndarray) -> np.ndarray:
     return np.where(s > 1e-8 * max(1.0, float(s.max(initial=0.0))), s, 1.0)
 
 
+SCALE_SPREAD = 10.0  #: ``scale="auto"`` turns scaling on above this spread of the per-joint torque std
+SCALED_LR = 1e-2     #: a scaled DeLaN's learning rate when ``lr`` is not given (benchmarks/results/delan_arms.md)
+
+
+def torque_spread(tau: np.ndarray) -> float:
+    """``max_j std(tau_j) / min_j std(tau_j)`` over the joints whose torque varies (1 if fewer than two do)."""
+    s = np.atleast_1d(np.asarray(tau, dtype=float).std(axis=0))
+    s = s[s > 1e-8 * max(1.0, float(s.max(initial=0.0)))]
+    return float(s.max() / s.min()) if len(s) > 1 else 1.0
+
+
+def initial_scales(qdd: np.ndarray, tau: np.ndarray, potential: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """The scales ``(h, g)`` a scaled DeLaN starts from (both are then learned), from the training data.
+
+    ``h_j = min(1, sqrt(std(tau_j) / std(qdd_j)))``: the square root of the inertia joint ``j`` would have if its
+    torque were all inertial (an upper bound on the scale of ``H_jj``; gravity-loaded joints overestimate it, hence
+    the cap at the unscaled network's 1). ``g_j = std(tau_j)`` (with a potential one value for all joints, their
+    root mean square, so that ``g = dV/dq`` holds).
+
+    Args:
+        qdd: ``(N, n)`` training accelerations.
+        tau: ``(N, n)`` training generalized forces.
+        potential: the network learns a potential.
+
+    Returns:
+        ``(h, g)``: ``(n,)`` each, or ``g`` ``(1,)`` with a potential; positive.
+    """
+    st = _std(tau)
+    h = np.minimum(1.0, np.sqrt(st / _std(qdd)))
+    g = np.sqrt(np.mean(st ** 2, keepdims=True)) if potential else st
+    return h, g
+
+
+def resolve_scale(value: Any, tau: np.ndarray | None) -> bool:
+    """The ``scale`` option as a bool.
+
+    ``"auto"`` is on when :func:`torque_spread` of ``tau`` exceeds :data:`SCALE_SPREAD` (off without data).
+
+    Raises:
+        ModelError: a value other than ``True``, ``False`` or ``"auto"``.
+    """
+    if isinstance(value, bool):
+        return value
+    if value != "auto":
+        raise ModelError(f"DeLaN scale must be true, false or 'auto', got {value!r}")
+    return tau is not None and torque_spread(tau) > SCALE_SPREAD
+
+
 def _mse(pred: torch.Tensor, target: torch.Tensor | None, scale) -> torch.Tensor:
     """``mean(((pred - target) / scale)^2)`` (``target`` ``None``: zero)."""
     if target is None:
@@ -123,7 +176,7 @@ def _loss_fn(w_inv: float, w_fwd: float, w_en: float, w_pas: float = 0.0, passiv
 
     def loss(module: DeLaNModule, b: dict[str, torch.Tensor]):
         Bu = b["u"] @ module.B.T if (w_fwd or w_en) else None
-        out = module.net(b["q"], b["qd"], b["qdd"], tau_in=Bu if w_fwd else None, power=bool(w_en))
+        out = module.terms(b["q"], b["qd"], b["qdd"], tau_in=Bu if w_fwd else None, power=bool(w_en))
         if module.drive is not None:
             out = module.add_drive(out, b["qd"], b["qdd"], Bu if w_fwd else None)
         tau_hat = out["tau"]
@@ -191,10 +244,21 @@ class DeLaN(TorchIdentifier):
         passive_scale (float): the passive residual is divided by this [N or N m] (it has no training
             target to take a standard deviation of); ``1``.
         normalize (bool): divide each loss component by the training targets' standard deviation.
+        scale (bool | str): per-joint scales of the network's outputs, ``H = S H~ S`` (``S = diag(h)``, the rows of
+            ``L`` scaled) and ``g = diag(g_s) g~``, with ``log h`` and ``log g_s`` learned beside the weights
+            (started by :func:`initial_scales` from the training data). ``H`` stays positive definite and the
+            Euler-Lagrange terms are those of the scaled ``H`` (:meth:`DeLaNModule.terms`, written out from ``L``
+            and ``dL/dq`` since a diagonal ``S`` cannot be moved onto the network's inputs). ``"auto"`` (default):
+            on when the training torques' per-joint standard deviations span more than :data:`SCALE_SPREAD`
+            (a 6- or 7-joint arm: 1000x; the reacher 1.3x and the cartpole's single actuated joint stay on the
+            fused unscaled network); ``True`` / ``False`` force it. The unscaled network must learn entries of
+            ``L`` and ``g`` three orders of magnitude apart from an initialization of order 1, and underfits the
+            gravity-loaded joints (``benchmarks/results/delan_arms.md``). A scaled DeLaN trains with
+            ``lr`` :data:`SCALED_LR` (``1e-2``) unless ``lr`` is given.
         epochs, batch_size, lr, lr_schedule, lr_final, weight_decay, seed, patience, checkpoint,
-        checkpoint_every, device, threads: see :class:`sysid.identifiers.training.TrainConfig`; defaults
+        checkpoint_every, device, threads, time_budget: see :class:`sysid.identifiers.training.TrainConfig`; defaults
             :data:`sysid.identifiers.registry.TRAIN_DEFAULTS` (200 epochs of batch 512, Adam lr 3e-3 with a
-            cosine decay to 3e-5, one thread).
+            cosine decay to 3e-5, one thread, no time budget), except ``lr`` 1e-2 for a scaled network.
         validation (float): fraction of trajectories held out for early stopping (``0``: none).
         dtype (str): ``float32`` (fast) or ``float64``.
         friction, friction_eps, friction_side, offset, rotor_inertia, drive, drive_joints: the drive part
@@ -212,6 +276,7 @@ class DeLaN(TorchIdentifier):
         drive = check_drive_options(robot, {**DRIVE_DEFAULTS, **{k: config[k] for k in DRIVE_DEFAULTS
                                                                    if k in config}})
         self.config.update({k: drive[k] for k in DRIVE_DEFAULTS if k in config})
+        resolve_scale(self.config.get("scale", DELAN_DEFAULTS["scale"]), None)   # a bad value fails now
         self._dataset: Dataset | None = None
         self.drive_model()                   # an explicit drive that cannot be built fails now, in one line
 
@@ -223,6 +288,9 @@ class DeLaN(TorchIdentifier):
         """
         cfg = resolve_config(self.robot, super().resolve_config())
         cfg["drive_model"] = self.drive_model(self._dataset).to_dict()
+        cfg["scale"] = resolve_scale(cfg["scale"], None if self._dataset is None else self._dataset.tau)
+        if cfg["scale"] and "lr" not in self.config:
+            cfg["lr"] = SCALED_LR
         return cfg
 
     def drive_model(self, dataset: Dataset | None = None) -> DriveModel:
@@ -266,6 +334,11 @@ class DeLaN(TorchIdentifier):
             module.qdd_scale.copy_(torch.as_tensor(_std(train_set.qdd)))
             power = (train_set.qd * (u @ self.robot.actuation.T)).sum(1)
             module.power_scale.copy_(torch.as_tensor(_std(power)))
+        if module.scaled:
+            h, g = initial_scales(train_set.qdd, train_set.tau, bool(net.potential))
+            with torch.no_grad():
+                module.log_h.copy_(torch.as_tensor(np.log(h)))
+                module.log_g.copy_(torch.as_tensor(np.log(g)))
         if module.drive is not None:
             module.drive.set_scales(train_set.qd, train_set.qdd, _std(train_set.tau))
 
