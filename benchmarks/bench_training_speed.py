@@ -2,7 +2,9 @@
 
 One step = forward, loss, backward and Adam update (``zero_grad``, ``backward``, ``step``), through the same
 loss functions and optimizer the identifiers train with (float32, fused Adam where available, the identifiers'
-default options: DeLaN tanh, FFNN ReLU, both hidden ``[64, 64]``). Each is warmed up, then timed in runs of
+default options: DeLaN tanh, FFNN SiLU, both hidden ``[64, 64]``; DeLaN with its per-joint scales on the arms,
+as ``scale="auto"`` trains it on their data; the ratio against a ReLU FFNN, the former default whose step is
+cheaper, is printed too). Each is warmed up, then timed in runs of
 ``steps`` steps, DeLaN and FFNN runs interleaved. Prints the best ms/step of each and the ratio DeLaN / FFNN,
 taken as the median over runs of the ratio of back-to-back runs: on a shared machine whose speed drifts during
 the benchmark, the two best runs can come from different moments (their ratio is printed too, for reference),
@@ -84,7 +86,11 @@ def measure(robot_name: str, threads: int, steps: int, runs: int, clock=time.per
     n = robot.nv
     batch = {k: torch.randn(BATCH, n, generator=g) for k in ("q", "qd", "qdd", "tau", "u")}
     # the identifiers' own untrained models (defaults, float32) and training losses
-    identifiers = {"delan": DeLaN(robot), "ffnn": FeedForward(robot), "delan_other": DeLaN(robot)}
+    # DeLaN as it trains on this robot's data: scale="auto" turns the per-joint scales on for the arms (their
+    # joints' torques span three orders of magnitude) and off for the reacher; random batches would turn it off
+    scaled = n >= 6
+    identifiers = {"delan": DeLaN(robot, scale=scaled), "ffnn": FeedForward(robot),
+                   "delan_other": DeLaN(robot, scale=scaled), "ffnn_relu": FeedForward(robot, activation="relu")}
     models = {name: ident.build_model() for name, ident in identifiers.items()}
     losses = {name: ident.loss(models[name]) for name, ident in identifiers.items()}
     cfg = {name: m.config for name, m in models.items()}
@@ -103,7 +109,9 @@ def measure(robot_name: str, threads: int, steps: int, runs: int, clock=time.per
         torch.set_num_threads(previous)
     return {"n": n, "best": t, "ratio": t["delan"] / t["ffnn"], "cfg": cfg, "method": method,
             "paired": statistics.median(d / f for d, f in zip(per_run["delan"], per_run["ffnn"])),
-            "paired_other": statistics.median(d / f for d, f in zip(per_run["delan_other"], per_run["ffnn"]))}
+            "paired_other": statistics.median(d / f for d, f in zip(per_run["delan_other"], per_run["ffnn"])),
+            "paired_relu": statistics.median(d / f for d, f in zip(per_run["delan"], per_run["ffnn_relu"])),
+            "scaled": scaled}
 
 
 def main() -> None:
@@ -134,7 +142,9 @@ def main() -> None:
                   f"{c['delan']['activation']}, FFNN {c['ffnn']['activation']}): DeLaN ({r['method']}) "
                   f"{r['best']['delan']:.3f} ms/step   FFNN {r['best']['ffnn']:.3f} ms/step (best runs; their ratio "
                   f"{r['ratio']:.2f})   ratio {r['paired']:.2f} (median of back-to-back runs{verdict}); "
-                  f"DeLaN ({other}) {r['best']['delan_other']:.3f} ms/step, ratio {r['paired_other']:.2f}", flush=True)
+                  f"DeLaN ({other}) {r['best']['delan_other']:.3f} ms/step, ratio {r['paired_other']:.2f}; "
+                  f"against a ReLU FFNN ({r['best']['ffnn_relu']:.3f} ms/step, the former default) "
+                  f"{r['paired_relu']:.2f}; DeLaN scaled: {r['scaled']}", flush=True)
 
 
 if __name__ == "__main__":

@@ -115,10 +115,15 @@ class DeLaNModule(nn.Module):
         A diagonal ``S`` cannot be moved onto the network's inputs: ``c`` of ``S H~ S`` is not ``S c~(q, S qd)``
         (``Hdot`` differentiates along ``qd``, the gradient term is not multiplied by ``S``), so the terms are
         written out for the scaled factor. Only a uniform ``S = s I`` would pass through (``c`` is quadratic in
-        ``qd``).
+        ``qd``). Where the network takes its tangent path (more than ``LagrangianNet.JACOBIAN_MAX_N``
+        coordinates, no potential) the scales go into that path (``row_scale``, ``g_scale``: the same terms
+        without ``dL/dq``); else they are written out here from ``dL/dq``.
         """
         if not self.scaled:
             return self.net(q, qd, qdd, tau_in=tau_in, power=power)
+        if self.net.n > self.net.JACOBIAN_MAX_N and not self.net.potential:
+            return self.net(q, qd, qdd, tau_in=tau_in, power=power, method="tangent",
+                            row_scale=self.h_scale.to(q.dtype), g_scale=self.g_scale.to(q.dtype))
         out = self.lower(q)
         # component-major, samples last (the network's own layout: these permutes are views of it)
         L, dL, g = out["L"].permute(1, 2, 0), out["dL"].permute(2, 3, 0, 1), out["g"]     # (i, j, N), (i, j, k, N)
