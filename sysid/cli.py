@@ -202,6 +202,8 @@ def identify(
     models: Annotated[Optional[str], typer.Option(
         help="comma-separated identifiers (default: delan,ffnn,lr; on measured data lr,lr-consistent)")] = None,
     epochs: Annotated[Optional[int], typer.Option(help="training epochs of the networks (>= 1)")] = None,
+    time_budget: Annotated[Optional[float], typer.Option(
+        help="wall-clock seconds of training per network (> 0; stops after the epoch that exceeds it)")] = None,
     seed: Annotated[int, typer.Option(help="random seed")] = 0,
     out: Annotated[Optional[Path], typer.Option(help="run directory")] = None,
     test_kind: Annotated[Optional[list[str]], typer.Option("--test-kind", help="held-out kind (repeatable)")] = None,
@@ -239,7 +241,7 @@ def identify(
     from sysid.robot import load_robot
     from sysid.robot.reduce import parse_lock
 
-    check_identify_options(data, epochs)
+    check_identify_options(data, epochs, time_budget)
     r = load_robot(robot, passive=passive, lock=parse_lock(lock))
     drive_options = {"friction": friction, "friction_eps": friction_eps, "offset": offset,
                      "rotor_inertia": rotor_inertia, "drive_joints": drive_joint,
@@ -253,7 +255,7 @@ def identify(
         names = [m.strip() for m in models.split(",") if m.strip()] if models is not None else None
         result = run_identify(r, data=data, models=names, epochs=epochs, seed=seed, out=out, test_kinds=test_kind,
                               characters=characters, overwrite=overwrite, progress=True, console=console,
-                              split=split, drive_options=drive_options)
+                              split=split, drive_options=drive_options, time_budget=time_budget)
     except KeyboardInterrupt:
         after = RunDir(out).manifest()
         _interrupted(f"nothing written to {out}" if after == before else f"the finished run is kept in {out}")

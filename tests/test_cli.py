@@ -151,6 +151,9 @@ def test_options_are_checked_before_any_work(cartpole_file, tmp_path):
         assert_clean_error(sysid_cli("identify", "cartpole", "--epochs", bad, "--out", str(tmp_path / "r")),
                            "--epochs")
         assert time.perf_counter() - t0 < 60  # no MPC data were generated first
+    for bad in ("0", "-5", "nan"):
+        assert_clean_error(sysid_cli("identify", "cartpole", "--time-budget", bad, "--out", str(tmp_path / "r")),
+                           "--time-budget")
     assert not (tmp_path / "r").exists()
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
@@ -219,3 +222,15 @@ def test_ctrl_c_during_cartpole_generation_stops_the_run(tmp_path):
     assert lines == ["interrupted; nothing written to run"], r.stderr
     assert "fitting" not in r.stdout
     assert sorted(os.listdir(tmp_path)) == []
+
+
+def test_time_budget_reaches_the_networks(cartpole_file, tmp_path):
+    """--time-budget is every network's training budget (stored with the run and the model); lr ignores it."""
+    import json
+
+    out = tmp_path / "run"
+    r = sysid_cli("identify", "cartpole", "--data", str(cartpole_file), "--models", "ffnn,lr", "--epochs", "100000",
+                  "--time-budget", "1", "--out", str(out), "--test-kind", "revolution")
+    assert r.returncode == 0, r.stderr
+    assert json.loads((out / "config.json").read_text())["time_budget"] == 1.0
+    assert json.loads((out / "models/ffnn/config.json").read_text())["config"]["time_budget"] == 1.0

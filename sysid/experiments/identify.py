@@ -10,6 +10,7 @@ Everything the options can get wrong is refused before any work (:func:`check_id
 from __future__ import annotations
 
 import inspect
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -67,14 +68,17 @@ def default_split(dataset: Any, test_kinds: list[str] | None = None, seed: int =
     return dataset.split(test_fraction=0.2, seed=seed)
 
 
-def check_identify_options(data: Path | None, epochs: int | None) -> None:
-    """Refuse bad options before any work: ``epochs`` < 1, a ``data`` file that does not exist.
+def check_identify_options(data: Path | None, epochs: int | None, time_budget: float | None = None) -> None:
+    """Refuse bad options before any work: ``epochs`` < 1, a time budget <= 0, a ``data`` file that does not exist.
 
     Raises:
         SysidError: with the option named.
     """
     if epochs is not None and (isinstance(epochs, bool) or int(epochs) != epochs or epochs < 1):
         raise SysidError(f"--epochs must be a whole number >= 1, got {epochs}")
+    if time_budget is not None and (isinstance(time_budget, bool) or not math.isfinite(time_budget)
+                                    or time_budget <= 0):
+        raise SysidError(f"--time-budget must be a positive number of seconds, got {time_budget}")
     if data is not None and not Path(data).is_file():
         raise DatasetError(f"dataset file not found: {data}")
 
@@ -121,7 +125,7 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
                  epochs: int | None = None, seed: int = 0, out: Path = Path("runs/run"),
                  test_kinds: list[str] | None = None, characters: Path | None = None, overwrite: bool = False,
                  progress: bool = False, console: Any = None, device: str = "cpu", split: str | None = None,
-                 drive_options: dict[str, Any] | None = None) -> IdentifyResult:
+                 drive_options: dict[str, Any] | None = None, time_budget: float | None = None) -> IdentifyResult:
     """Identify ``robot`` with every model in ``models`` and write the run directory and report.
 
     The options are checked first (:func:`check_identify_options`, the identifiers, ``out``), then the run is
@@ -144,6 +148,8 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
         drive_options: options of the drive model (:data:`sysid.identifiers.registry.DRIVE_OPTIONS`:
             friction, offsets, rotor inertia), passed to every identifier that models a drive; ``None`` values
             keep the data-dependent defaults (on for measured data).
+        time_budget: wall-clock seconds of training per network (``None``: train every epoch); a network stops
+            after the epoch that exceeds it.
 
     Returns:
         The :class:`IdentifyResult`.
@@ -153,11 +159,12 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
     from sysid.identifiers.registry import make_identifier
     from sysid.report import build_report
 
-    check_identify_options(data, epochs)
+    check_identify_options(data, epochs, time_budget)
     if data is not None and models is None:
         models = list(MEASURED_MODELS) if Dataset.read_meta(data).get("source") == "measured" else None
     models = models or list(DEFAULT_MODELS)
-    identifiers = [make_identifier(name, robot, epochs=epochs, seed=seed, device=device, **(drive_options or {}))
+    identifiers = [make_identifier(name, robot, epochs=epochs, seed=seed, device=device, time_budget=time_budget,
+                                   **(drive_options or {}))
                    for name in models]
     run = RunDir(out)
     say = console.print if console is not None else (lambda *a, **k: None)
@@ -180,6 +187,7 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
             w.save_model(name, model)
             fitted.append(model)
         config = {"robot": robot.name, "urdf": str(robot.urdf_path), "models": models, "epochs": epochs,
+                  "time_budget": time_budget,
                   "seed": seed, "test_kinds": test.kinds, "train_kinds": train.kinds, "split": split,
                   "source": dataset.meta.get("source", "simulated"), "drive_options": drive_options or {},
                   "data_file": str(data) if data else None,
