@@ -10,6 +10,7 @@ torch identifier trains with.
 from __future__ import annotations
 
 import copy
+import io
 import math
 import numbers
 import time
@@ -135,9 +136,16 @@ def resolve_device(device: str | None) -> torch.device:
 
 
 def save_atomic(obj: Any, path: str | Path) -> Path:
-    """``torch.save(obj, path)`` via a temporary file and :func:`os.replace` (never a half-written file)."""
+    """``torch.save(obj, path)`` via a temporary file and :func:`os.replace` (never a half-written file).
+
+    The object is serialized in memory and written with a plain file write, so a full disk or a lost folder
+    raises the :class:`OSError` that names it (``torch.save`` onto a path reports a failed write as a
+    ``RuntimeError``).
+    """
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
     with atomic_path(path) as tmp:
-        torch.save(obj, tmp)
+        Path(tmp).write_bytes(buffer.getbuffer())
     return Path(path)
 
 
