@@ -101,3 +101,16 @@ def test_identifier_trains_for_its_budget():
     res = model.train_result
     assert res.epochs_run > 1 and 0.5 <= res.seconds
     assert model.config["time_budget"] == 0.5
+
+
+@pytest.mark.parametrize("bad", ["10", [1.0], None])
+def test_run_identify_refuses_a_budget_of_another_type_in_one_line(bad):
+    """The Python API's ``run_identify(time_budget=...)`` / ``epochs=...`` checks: a SysidError, not a TypeError."""
+    from sysid.experiments.identify import check_identify_options
+
+    if bad is not None:
+        with pytest.raises(SysidError, match="--time-budget"):
+            check_identify_options(None, None, bad)
+    for epochs in ("a", "3", 2.5, math.inf, math.nan):
+        with pytest.raises(SysidError, match="--epochs"):
+            check_identify_options(None, epochs, None)

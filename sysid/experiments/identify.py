@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import inspect
 import math
+import numbers
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -74,10 +75,11 @@ def check_identify_options(data: Path | None, epochs: int | None, time_budget: f
     Raises:
         SysidError: with the option named.
     """
-    if epochs is not None and (isinstance(epochs, bool) or int(epochs) != epochs or epochs < 1):
+    if epochs is not None and (isinstance(epochs, bool) or not isinstance(epochs, numbers.Real)
+                               or not math.isfinite(epochs) or int(epochs) != epochs or epochs < 1):
         raise SysidError(f"--epochs must be a whole number >= 1, got {epochs}")
-    if time_budget is not None and (isinstance(time_budget, bool) or not math.isfinite(time_budget)
-                                    or time_budget <= 0):
+    if time_budget is not None and (isinstance(time_budget, bool) or not isinstance(time_budget, numbers.Real)
+                                    or not math.isfinite(time_budget) or time_budget <= 0):
         raise SysidError(f"--time-budget must be a positive number of seconds, got {time_budget}")
     if data is not None and not Path(data).is_file():
         raise DatasetError(f"dataset file not found: {data}")
