@@ -140,3 +140,29 @@ def test_scaled_model_saves_and_loads(ur5_small, tmp_path):
     assert loaded.config["scale"] is True and np.array_equal(a, b)
     assert model.config["lr"] == SCALED_LR                          # a scaled net's lr unless one is given
     assert DeLaN(robot, epochs=1, lr=3e-3).fit(data).config["lr"] == 3e-3
+
+
+def test_auto_scale_is_decided_on_the_training_trajectories():
+    """``scale="auto"`` reads the torques the network trains on, not the validation trajectories held out of them.
+
+    Two reacher trajectories, one of them with its second joint's torque 300x larger: whichever of them
+    ``validation=0.5`` holds out, the decision is that of the training trajectory alone (the initial scales
+    come from the same one).
+    """
+    from sysid.data import Dataset, Trajectory
+    from sysid.identifiers.torch_base import split_validation
+
+    robot = sysid.load_robot("reacher")
+    rng = np.random.default_rng(0)
+    trajs = []
+    for k, gain in enumerate((1.0, 300.0)):
+        q, qd, qdd = (rng.uniform(-1, 1, (64, 2)) for _ in range(3))
+        tau = robot.inverse_dynamics(q, qd, qdd) * np.array([1.0, gain])
+        trajs.append(Trajectory(kind=f"x{k}", t=np.arange(64) * 0.01, q=q, qd=qd, qdd=qdd, tau=tau, u=tau))
+    ds = Dataset.from_trajectories(trajs, robot)
+    for seed in (0, 1, 2, 3):
+        train_set = split_validation(ds, 0.5, seed)[0]
+        want = resolve_scale("auto", train_set.tau)
+        model = DeLaN(robot, epochs=1, validation=0.5, seed=seed).fit(ds)
+        assert model.config["scale"] is want and model.module.scaled is want, seed
+    assert resolve_scale("auto", ds.tau) is True            # the whole data would turn it on

@@ -64,7 +64,7 @@ from sysid.identifiers.drive_options import (
     check_drive_options,
     resolve_drive,
 )
-from sysid.identifiers.torch_base import TorchIdentifier
+from sysid.identifiers.torch_base import TorchIdentifier, split_validation
 from sysid.identifiers.training import LossFn
 from sysid.robot.regression import DriveModel
 
@@ -288,7 +288,11 @@ class DeLaN(TorchIdentifier):
         """
         cfg = resolve_config(self.robot, super().resolve_config())
         cfg["drive_model"] = self.drive_model(self._dataset).to_dict()
-        cfg["scale"] = resolve_scale(cfg["scale"], None if self._dataset is None else self._dataset.tau)
+        # decided on the trajectories trained on (fit's own validation split), as the initial scales are
+        train_set = None
+        if self._dataset is not None and cfg["scale"] == "auto":
+            train_set = split_validation(self._dataset, cfg["validation"], cfg["seed"])[0]
+        cfg["scale"] = resolve_scale(cfg["scale"], None if train_set is None else train_set.tau)
         if cfg["scale"] and "lr" not in self.config:
             cfg["lr"] = SCALED_LR
         return cfg
