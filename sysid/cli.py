@@ -203,7 +203,8 @@ def identify(
         help="comma-separated identifiers (default: delan,ffnn,lr; on measured data lr,lr-consistent)")] = None,
     epochs: Annotated[Optional[int], typer.Option(help="training epochs of the networks (>= 1)")] = None,
     time_budget: Annotated[Optional[float], typer.Option(
-        help="wall-clock seconds of training per network (> 0; stops after the epoch that exceeds it)")] = None,
+        help="wall-clock seconds of training per network (> 0; stops after the epoch that exceeds it; without "
+             "--epochs the budget alone ends training)")] = None,
     seed: Annotated[int, typer.Option(help="random seed")] = 0,
     out: Annotated[Optional[Path], typer.Option(help="run directory")] = None,
     test_kind: Annotated[Optional[list[str]], typer.Option("--test-kind", help="held-out kind (repeatable)")] = None,

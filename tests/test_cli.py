@@ -229,8 +229,9 @@ def test_time_budget_reaches_the_networks(cartpole_file, tmp_path):
     import json
 
     out = tmp_path / "run"
-    r = sysid_cli("identify", "cartpole", "--data", str(cartpole_file), "--models", "ffnn,lr", "--epochs", "100000",
-                  "--time-budget", "1", "--out", str(out), "--test-kind", "revolution")
+    r = sysid_cli("identify", "cartpole", "--data", str(cartpole_file), "--models", "ffnn,lr",
+                  "--time-budget", "1", "--out", str(out), "--test-kind", "revolution")   # no --epochs: the budget
     assert r.returncode == 0, r.stderr
     assert json.loads((out / "config.json").read_text())["time_budget"] == 1.0
-    assert json.loads((out / "models/ffnn/config.json").read_text())["config"]["time_budget"] == 1.0
+    ffnn = json.loads((out / "models/ffnn/config.json").read_text())["config"]
+    assert ffnn["time_budget"] == 1.0 and ffnn["epochs"] > 200

@@ -69,6 +69,10 @@ def default_split(dataset: Any, test_kinds: list[str] | None = None, seed: int =
     return dataset.split(test_fraction=0.2, seed=seed)
 
 
+#: the networks' epochs when only a time budget is given (the budget ends training long before)
+BUDGET_EPOCHS = 1_000_000
+
+
 def check_identify_options(data: Path | None, epochs: int | None, time_budget: float | None = None) -> None:
     """Refuse bad options before any work: ``epochs`` < 1, a time budget <= 0, a ``data`` file that does not exist.
 
@@ -151,7 +155,8 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
             friction, offsets, rotor inertia), passed to every identifier that models a drive; ``None`` values
             keep the data-dependent defaults (on for measured data).
         time_budget: wall-clock seconds of training per network (``None``: train every epoch); a network stops
-            after the epoch that exceeds it.
+            after the epoch that exceeds it. Without ``epochs`` the budget alone ends training (the epochs are
+            then :data:`BUDGET_EPOCHS`, a bound never reached in practice).
 
     Returns:
         The :class:`IdentifyResult`.
@@ -165,6 +170,8 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
     if data is not None and models is None:
         models = list(MEASURED_MODELS) if Dataset.read_meta(data).get("source") == "measured" else None
     models = models or list(DEFAULT_MODELS)
+    if time_budget is not None and epochs is None:
+        epochs = BUDGET_EPOCHS
     identifiers = [make_identifier(name, robot, epochs=epochs, seed=seed, device=device, time_budget=time_budget,
                                    **(drive_options or {}))
                    for name in models]
