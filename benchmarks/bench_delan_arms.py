@@ -7,6 +7,9 @@ Protocol (issue 13, "DeLaN for real arms"):
   Fourier series of 5 harmonics, one period per trajectory, scaled to the joint, velocity and effort limits,
   exact RNEA labels; training: 3 trajectories of 20 s at 200 Hz (seed 0, 12,000 samples); held-out test:
   1 trajectory of 20 s at 200 Hz drawn with seed 1 (other coefficients, 4,000 samples);
+* working-range protocol (``--amplitude A``, optionally ``--center``): the same, with every trajectory kept
+  within ``centre +- A * half-range`` of each joint (``generate_excitation(..., amplitude=A, center=...)``,
+  default centre the middle of each range), as a real excitation experiment about a working posture;
 * training: each identifier with its defaults (unless ``--set``), ``time_budget=BUDGET`` seconds and
   ``epochs`` large enough that the budget ends training (``--epochs``);
 * scores: per joint ``RMSE_j / std_j`` of the predicted torque against the exact one on the test trajectory
@@ -21,6 +24,7 @@ state. Threads: torch 1 thread (``torch.set_num_threads(1)``, the identifiers' d
 
     python benchmarks/bench_delan_arms.py --robot both --budget 120
     python benchmarks/bench_delan_arms.py --robot ur5 --budget 30 --no-ffnn --set lr=1e-2 --set hidden=[128,128]
+    python benchmarks/bench_delan_arms.py --robot both --budget 120 --amplitude 0.25
 """
 
 from __future__ import annotations
@@ -44,10 +48,12 @@ from sysid.identifiers import DeLaN, FeedForward  # noqa: E402
 TARGET = 0.03
 
 
-def make_data(robot, count: int, duration: float, rate: float, harmonics: int):
-    """``(train, test)``: ``count`` trajectories of seed 0 and one of seed 1."""
-    train = generate_excitation(robot, count=count, duration=duration, rate=rate, harmonics=harmonics, seed=0)
-    test = generate_excitation(robot, count=1, duration=duration, rate=rate, harmonics=harmonics, seed=1)
+def make_data(robot, count: int, duration: float, rate: float, harmonics: int, amplitude: float | None = None,
+              center=None):
+    """``(train, test)``: ``count`` trajectories of seed 0 and one of seed 1 (within the working range if given)."""
+    opts = {"duration": duration, "rate": rate, "harmonics": harmonics, "amplitude": amplitude, "center": center}
+    train = generate_excitation(robot, count=count, seed=0, **opts)
+    test = generate_excitation(robot, count=1, seed=1, **opts)
     return train, test
 
 
@@ -138,6 +144,10 @@ def main() -> None:
     parser.add_argument("--rate", type=float, default=200.0, help="sample rate [Hz]")
     parser.add_argument("--harmonics", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0, help="training seed of both networks")
+    parser.add_argument("--amplitude", type=float, default=None,
+                        help="working range: fraction of each joint's half-range in (0, 1] (default: full range)")
+    parser.add_argument("--center", default=None,
+                        help="working range centre: 'mid' (default) or a JSON list of joint positions")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="a DeLaN option (JSON value), e.g. lr=1e-2, hidden=[128,128]; repeatable")
     parser.add_argument("--ffnn-set", action="append", default=[], metavar="KEY=VALUE",
@@ -165,10 +175,13 @@ def main() -> None:
     for name in robots:
         robot = sysid.load_robot(name)
         t0 = time.perf_counter()
-        train, test = make_data(robot, args.count, args.duration, args.rate, args.harmonics)
+        center = None if args.center in (None, "mid") else parse_value(args.center)
+        train, test = make_data(robot, args.count, args.duration, args.rate, args.harmonics, args.amplitude, center)
+        span = np.ptp(np.concatenate([train.q, test.q]), axis=0)
         print(f"\n{name}: {robot.nv} joints; train {len(train)} samples ({args.count} x {args.duration:g} s at "
               f"{args.rate:g} Hz, {args.harmonics} harmonics, seed 0), test {len(test)} samples (seed 1); "
-              f"data {time.perf_counter() - t0:.1f} s", flush=True)
+              f"amplitude {args.amplitude}, centre {args.center or 'mid'}; position span per joint "
+              f"{' '.join(f'{x:.2f}' for x in span)} rad; data {time.perf_counter() - t0:.1f} s", flush=True)
         d = run_one(DeLaN, robot, train, test, args.budget, args.epochs, delan_opts)
         print(f"  delan: epochs {d['epochs_run']}, train {d['train_seconds']:.1f} s (fit {d['wall']:.1f} s), "
               f"load {os.getloadavg()[0]:.2f}", flush=True)
@@ -177,6 +190,7 @@ def main() -> None:
         print(f"    H min eigenvalue over the test states {d['H_min_eig']:.3e} "
               f"({'positive definite' if d['H_min_eig'] > 0 else 'NOT positive definite'})")
         line = {"robot": name, "tag": args.tag, "budget": args.budget, "delan_options": delan_opts,
+                "amplitude": args.amplitude, "center": args.center,
                 "delan": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in d.items()},
                 "load": os.getloadavg()[0]}
         verdict = f"target {TARGET}: {'met' if d['test_rel'].max() <= TARGET else 'missed'}"

@@ -10,7 +10,16 @@ with ``omega_f = 2 pi / duration`` (one period per trajectory), so ``q``, ``qd``
 and consistent. The coefficients are drawn with a seed (``a_jk, b_jk ~ N(0, 1) / k``) and scaled per joint
 so that the position stays inside the joint's range and the velocity below its limit; then all are shrunk
 together until ``|inverse_dynamics(q, qd, qdd)|`` is below the effort limits (a limit of 0 means unknown
-and is skipped). Optionally the coefficients are optimized (derivative-free, a bounded number of
+and is skipped).
+
+By default the motion uses each joint's full range about its middle. A *working range* keeps it near a
+posture instead, as real identification experiments do: with ``amplitude = alpha`` in ``(0, 1]`` and a
+centre ``c`` (``q0 = c``; default the middle ``m_j`` of each range, or a given posture), joint ``j`` stays in::
+
+    |q_j(t) - c_j| <= (1 - margin) e_j,    e_j = min(alpha h_j, h_j - |c_j - m_j|)
+
+where ``h_j`` is the half-range (:func:`joint_ranges`), so the motion is inside ``c +- alpha h`` and inside the
+limits. ``alpha = 1`` at the middle is the default full-range motion. Optionally the coefficients are optimized (derivative-free, a bounded number of
 evaluations) for the condition number of the stacked regressor ``W = [Y(q_1, qd_1, qdd_1); ...]``
 restricted to its identifiable (base) columns, found by QR with column pivoting
 (:func:`sysid.robot.regression.build_base`, the rank tolerance of all of sysid).
@@ -40,6 +49,7 @@ __all__ = [
     "ExcitationResult",
     "fourier_series",
     "joint_ranges",
+    "working_range",
     "draw_coefficients",
     "scale_to_limits",
     "regressor_condition",
@@ -156,30 +166,96 @@ def joint_ranges(robot: Robot, max_amplitude: float = math.pi) -> tuple[np.ndarr
     return centre, amp, vel, eff
 
 
-def draw_coefficients(robot: Robot, rng: np.random.Generator, duration: float, harmonics: int) -> FourierCoefficients:
-    """Random coefficients ``a_jk, b_jk ~ N(0, 1) / k``, ``q0`` at the centres of the joint ranges (unscaled)."""
-    centre, _, _, _ = joint_ranges(robot)
+def _number(value: Any) -> float | None:
+    if isinstance(value, bool):
+        return None
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return None
+
+
+def working_range(robot: Robot, amplitude: float | None = None,
+                  center: str | np.ndarray | list[float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Centre ``c`` and allowed excursion ``e`` of each velocity coordinate (module docstring).
+
+    Args:
+        robot: a :class:`sysid.Robot`.
+        amplitude: ``alpha``, the fraction of each joint's half-range ``h_j`` the motion may use, in ``(0, 1]``;
+            None is 1 (the full range).
+        center: ``"mid"`` or None (the middle of each range, 0 for unbounded and continuous joints) or a
+            posture ``(nv,)`` in velocity coordinates (the joint positions when ``nq == nv``; the angle about the
+            neutral configuration for a continuous joint), strictly inside the position limits.
+
+    Returns:
+        ``(c (nv,), e (nv,))``: ``e_j = min(alpha h_j, h_j - |c_j - m_j|)`` [rad or m].
+
+    Raises:
+        DatasetError: ``amplitude`` not a number in ``(0, 1]``; ``center`` not ``"mid"``, of the wrong length,
+            not finite, or not strictly inside the limits.
+    """
+    mid, half, _, _ = joint_ranges(robot)
+    if amplitude is None:
+        alpha = 1.0
+    else:
+        alpha = _number(amplitude)
+        if alpha is None or not (np.isfinite(alpha) and 0.0 < alpha <= 1.0):
+            raise DatasetError(f"amplitude must be a fraction of each joint's half-range in (0, 1], got {amplitude!r}")
+    if center is None or (isinstance(center, str) and center == "mid"):
+        return mid, alpha * half
+    if isinstance(center, str):
+        raise DatasetError(f"center must be 'mid' or {robot.nv} joint positions, got {center!r}")
+    try:
+        c = np.asarray(center, dtype=float)
+    except (TypeError, ValueError):
+        raise DatasetError(f"center must be 'mid' or {robot.nv} joint positions, got {center!r}") from None
+    if c.shape != (robot.nv,):
+        raise DatasetError(f"center has {c.size} value(s) in shape {c.shape}; robot {robot.name!r} has "
+                           f"{robot.nv} joint coordinates")
+    if not np.all(np.isfinite(c)):
+        raise DatasetError(f"center must be finite, got {c.tolist()}")
+    room = half - np.abs(c - mid)
+    bad = np.flatnonzero(~(room > 0))
+    if bad.size:
+        j = int(bad[0])
+        raise DatasetError(f"center of coordinate {j} ({c[j]:g}) is not strictly inside its range "
+                           f"[{mid[j] - half[j]:g}, {mid[j] + half[j]:g}]")
+    return c, np.minimum(alpha * half, room)
+
+
+def draw_coefficients(robot: Robot, rng: np.random.Generator, duration: float, harmonics: int,
+                      center: np.ndarray | None = None) -> FourierCoefficients:
+    """Random coefficients ``a_jk, b_jk ~ N(0, 1) / k``, ``q0`` at ``center`` (default: the centres of the
+    joint ranges); unscaled."""
+    centre = joint_ranges(robot)[0] if center is None else np.array(center, dtype=float)
     k = np.arange(1, harmonics + 1)
     a = rng.standard_normal((robot.nv, harmonics)) / k
     b = rng.standard_normal((robot.nv, harmonics)) / k
     return FourierCoefficients(centre, a, b, 2 * math.pi / duration)
 
 
-def _kinematic_scale(robot: Robot, c: FourierCoefficients, t: np.ndarray, margin: float) -> np.ndarray:
-    """Per-joint factors that bring the largest position excursion and velocity onto their limits."""
+def _kinematic_scale(robot: Robot, c: FourierCoefficients, t: np.ndarray, margin: float,
+                     excursion: np.ndarray | None = None) -> np.ndarray:
+    """Per-joint factors that bring the largest position excursion and velocity onto their limits.
+
+    ``excursion`` ``(nv,)``: the allowed ``max_t |z_j - q0_j|`` before the margin (default: what the joint
+    range leaves about ``q0``).
+    """
     centre, amp, vel, _ = joint_ranges(robot)
+    room = amp - np.abs(c.q0 - centre) if excursion is None else np.asarray(excursion, dtype=float)
     z, zd, _ = fourier_series(c, t)
     dz = np.max(np.abs(z - c.q0), axis=0)
     v = np.max(np.abs(zd), axis=0)
     with np.errstate(divide="ignore"):
-        s = np.minimum(np.where(dz > 0, (1 - margin) * (amp - np.abs(c.q0 - centre)) / dz, np.inf),
+        s = np.minimum(np.where(dz > 0, (1 - margin) * room / dz, np.inf),
                        np.where(v > 0, (1 - margin) * vel / v, np.inf))
     s[~np.isfinite(s)] = 1.0
     return s
 
 
 def scale_to_limits(robot: Robot, c: FourierCoefficients, t: np.ndarray, margin: float = _MARGIN,
-                    shrink: float = 0.85, max_shrinks: int = 40) -> tuple[FourierCoefficients, float]:
+                    shrink: float = 0.85, max_shrinks: int = 40,
+                    excursion: np.ndarray | None = None) -> tuple[FourierCoefficients, float]:
     """Scale the coefficients so that positions, velocities and efforts respect the robot's limits.
 
     Each joint is first scaled so that ``max_t |q_j - q0_j|`` and ``max_t |qd_j|`` reach ``(1 - margin)`` of
@@ -193,6 +269,8 @@ def scale_to_limits(robot: Robot, c: FourierCoefficients, t: np.ndarray, margin:
         margin: fraction of each limit kept free.
         shrink: factor of each effort-limit reduction step.
         max_shrinks: number of reduction steps before giving up.
+        excursion: ``(nv,)`` allowed position excursion about ``q0`` (:func:`working_range`'s ``e``); default
+            what the joint range leaves about ``q0``.
 
     Returns:
         ``(scaled coefficients, global shrink factor applied for the efforts)``.
@@ -200,7 +278,7 @@ def scale_to_limits(robot: Robot, c: FourierCoefficients, t: np.ndarray, margin:
     Raises:
         DatasetError: the efforts stay above the limits (e.g. gravity alone exceeds them).
     """
-    c = c.scaled(_kinematic_scale(robot, c, t, margin))
+    c = c.scaled(_kinematic_scale(robot, c, t, margin, excursion))
     _, _, _, eff = joint_ranges(robot)
     known = np.isfinite(eff)
     factor = 1.0
@@ -246,7 +324,8 @@ def regressor_condition(robot: Robot, q: np.ndarray, qd: np.ndarray, qdd: np.nda
 
 def optimize_coefficients(robot: Robot, c: FourierCoefficients, t_check: np.ndarray, t_fit: np.ndarray,
                           columns: np.ndarray, max_evals: int = 200, margin: float = _MARGIN,
-                          status: Callable[[str], None] | None = None) -> tuple[FourierCoefficients, int]:
+                          status: Callable[[str], None] | None = None,
+                          excursion: np.ndarray | None = None) -> tuple[FourierCoefficients, int]:
     """Minimize ``log10 cond`` of the stacked regressor over the coefficients (Powell, ``max_evals``).
 
     Every candidate is first rescaled to the position and velocity limits (:func:`scale_to_limits` without
@@ -262,6 +341,7 @@ def optimize_coefficients(robot: Robot, c: FourierCoefficients, t_check: np.ndar
         margin: fraction of each limit kept free.
         status: called with a short progress message (``"optimizing: evaluation k/max_evals"``) before each
             evaluation.
+        excursion: ``(nv,)`` allowed position excursion about ``q0`` (see :func:`scale_to_limits`).
 
     Returns:
         ``(best coefficients (kinematically scaled), evaluations used)``.
@@ -273,7 +353,7 @@ def optimize_coefficients(robot: Robot, c: FourierCoefficients, t_check: np.ndar
 
     def unpack(x: np.ndarray) -> FourierCoefficients:
         cc = FourierCoefficients(c.q0, x[: c.a.size].reshape(shape), x[c.a.size:].reshape(shape), c.omega_f)
-        return cc.scaled(_kinematic_scale(robot, cc, t_check, margin))
+        return cc.scaled(_kinematic_scale(robot, cc, t_check, margin, excursion))
 
     def objective(x: np.ndarray) -> float:
         nonlocal n_evals
@@ -310,7 +390,8 @@ def _check_args(robot: Robot, count: int, duration: float, rate: float, harmonic
 def generate_excitation_trajectory(robot: Robot, seed: int | list[int] = 0, duration: float = 10.0,
                                    rate: float = 100.0, harmonics: int = 5, optimize: bool = False,
                                    max_evals: int = 200, fit_samples: int = 100,
-                                   status: Callable[[str], None] | None = None) -> ExcitationResult:
+                                   status: Callable[[str], None] | None = None, amplitude: float | None = None,
+                                   center: str | np.ndarray | list[float] | None = None) -> ExcitationResult:
     """One Fourier excitation trajectory within the robot's limits.
 
     Args:
@@ -325,14 +406,22 @@ def generate_excitation_trajectory(robot: Robot, seed: int | list[int] = 0, dura
         status: called with a short message as each phase starts (scaling, base columns, each optimizer
             evaluation, final condition number): on a robot with many joints the stacked regressor's QR
             and SVD take most of the time.
+        amplitude: the working range's fraction ``alpha`` of each joint's half-range, in ``(0, 1]``
+            (:func:`working_range`); None: the full range (the default motion, unchanged).
+        center: the working range's centre: ``"mid"``/None (the middle of each range) or ``(nv,)`` positions
+            strictly inside the limits.
 
     Returns:
-        :class:`ExcitationResult`; the trajectory's ``info`` holds the coefficients and condition numbers.
+        :class:`ExcitationResult`; the trajectory's ``info`` holds the coefficients and condition numbers
+        (and ``amplitude``/``center`` when a working range was asked for).
 
     Raises:
-        DatasetError: bad arguments, an underactuated robot, or unreachable effort limits.
+        DatasetError: bad arguments (including ``amplitude``, ``center``), an underactuated robot, or
+            unreachable effort limits.
     """
     _check_args(robot, 1, duration, rate, harmonics)
+    working = amplitude is not None or center is not None
+    centre, excursion = working_range(robot, amplitude, center) if working else (None, None)
     rng = np.random.default_rng(seed)
     T = int(round(duration * rate))
     t = np.arange(T) / rate
@@ -343,15 +432,16 @@ def generate_excitation_trajectory(robot: Robot, seed: int | list[int] = 0, dura
     say = status or (lambda message: None)
     nw = f"{T * robot.nv} x {10 * robot.nbodies}"
     say("scaling to the limits")
-    c = draw_coefficients(robot, rng, duration, int(harmonics))
-    c, _ = scale_to_limits(robot, c, t_check)
+    c = draw_coefficients(robot, rng, duration, int(harmonics), centre)
+    c, _ = scale_to_limits(robot, c, t_check, excursion=excursion)
     z, zd, zdd = fourier_series(c, t)
     say(f"base columns of the {nw} regressor")
     cond0, columns = regressor_condition(robot, _to_q(robot, z), zd, zdd)
     evals = 0
     if optimize:
-        c_opt, evals = optimize_coefficients(robot, c, t_check, t_fit, columns, max_evals=max_evals, status=status)
-        c_opt, _ = scale_to_limits(robot, c_opt, t_check)
+        c_opt, evals = optimize_coefficients(robot, c, t_check, t_fit, columns, max_evals=max_evals, status=status,
+                                             excursion=excursion)
+        c_opt, _ = scale_to_limits(robot, c_opt, t_check, excursion=excursion)
         z2, zd2, zdd2 = fourier_series(c_opt, t)
         say(f"condition number of the optimized {nw} regressor")
         cond2, _ = regressor_condition(robot, _to_q(robot, z2), zd2, zdd2, columns)
@@ -366,13 +456,18 @@ def generate_excitation_trajectory(robot: Robot, seed: int | list[int] = 0, dura
             "condition_number": cond, "initial_condition_number": cond0, "base_columns": columns.tolist(),
             "optimized": bool(optimize), "evaluations": int(evals),
             "seed": [int(s) for s in np.atleast_1d(seed)]}
+    if working:
+        info["amplitude"] = None if amplitude is None else float(amplitude)
+        info["center"] = centre.tolist()
     traj = Trajectory(kind="fourier", t=t, q=q, qd=zd, qdd=zdd, tau=tau, u=u, info=info)
     return ExcitationResult(traj, c, cond, cond0, columns, int(evals))
 
 
 def generate_excitation(robot: Robot, count: int = 5, duration: float = 10.0, rate: float = 100.0,
                         harmonics: int = 5, seed: int = 0, optimize: bool = False, progress: bool = False,
-                        max_evals: int = 200, callback: Callable[[int, int], None] | None = None) -> Dataset:
+                        max_evals: int = 200, callback: Callable[[int, int], None] | None = None,
+                        amplitude: float | None = None,
+                        center: str | np.ndarray | list[float] | None = None) -> Dataset:
     """``count`` Fourier excitation trajectories (kind ``"fourier"``) of a fully actuated robot.
 
     Trajectory ``i`` uses seed entropy ``(seed, i)``. ``meta["condition_numbers"]`` lists each trajectory's
@@ -390,18 +485,25 @@ def generate_excitation(robot: Robot, count: int = 5, duration: float = 10.0, ra
             :func:`generate_excitation_trajectory`'s ``status``).
         max_evals: objective evaluations per optimized trajectory.
         callback: called as ``callback(done, total)`` after each trajectory.
+        amplitude: keep each trajectory within ``center +- amplitude * half-range`` (:func:`working_range`);
+            None: the full range (unchanged default).
+        center: the working range's centre, ``"mid"``/None or ``(nv,)`` positions.
 
     Raises:
-        DatasetError: bad arguments, an underactuated robot, or unreachable effort limits.
+        DatasetError: bad arguments (including ``amplitude``, ``center``), an underactuated robot, or
+            unreachable effort limits.
     """
     _check_args(robot, count, duration, rate, harmonics)
+    if amplitude is not None or center is not None:
+        working_range(robot, amplitude, center)  # bad values fail before any work
     results: list[ExcitationResult] = []
 
     def run(advance: Callable[[], None], say: Callable[[int, str], None] | None) -> None:
         for i in range(int(count)):
             status = None if say is None else (lambda message, i=i: say(i, message))
             results.append(generate_excitation_trajectory(robot, [int(seed), i], duration, rate, harmonics,
-                                                          optimize, max_evals, status=status))
+                                                          optimize, max_evals, status=status,
+                                                          amplitude=amplitude, center=center))
             advance()
             if callback is not None:
                 callback(i + 1, int(count))
