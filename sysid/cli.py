@@ -103,6 +103,9 @@ def generate(
     noise: Annotated[Optional[str], typer.Option(help="sensor noise 'q_std,tau_std', e.g. '1e-3,0.05'")] = None,
     characters: Annotated[Optional[Path], typer.Option(help="character data file (reacher)")] = None,
     passive: Annotated[Optional[list[str]], typer.Option(help="declare a joint passive (repeatable)")] = None,
+    amplitude: Annotated[Optional[float], typer.Option(
+        help="Fourier excitation: keep each joint within this fraction (0, 1] of its half-range about the "
+             "range's middle (default: the full range)")] = None,
     overwrite: Annotated[bool, typer.Option(help="replace an existing --out file")] = False,
 ) -> None:
     """Generate a dataset: characters (reacher), MPC tasks (cartpole), Fourier excitation (other URDFs)."""
@@ -119,7 +122,7 @@ def generate(
     r = load_robot(robot, passive=passive)
     try:
         ds = default_dataset(r, kinds=kind, count=count, rate=rate, seed=seed, noise=noise_options,
-                             characters=characters, progress=True)
+                             characters=characters, progress=True, amplitude=amplitude)
         ds.save(out, overwrite=overwrite)
     except KeyboardInterrupt:
         _interrupted(f"nothing written to {out}")

@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 import sysid
+from sysid.data import Dataset
 from sysid.data.excitation import generate_excitation, generate_excitation_trajectory, joint_ranges, working_range
 from sysid.errors import DatasetError
 
@@ -118,3 +123,33 @@ def test_bad_center(ur5, center):
 def test_bad_center_fails_before_work(ur5):
     with pytest.raises(DatasetError, match="not strictly inside"):
         generate_excitation(ur5, count=50, duration=100.0, rate=1000.0, center=[0, 0, -3.2, 0, 0, 0])
+
+
+def _cli(*args: str, cwd) -> subprocess.CompletedProcess:
+    env = {"PATH": "/usr/bin:/bin", "HOME": str(Path.home()), "OMP_NUM_THREADS": "1"}
+    return subprocess.run([sys.executable, "-m", "sysid.cli", *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=600, env=env)
+
+
+def _one_line_error(r: subprocess.CompletedProcess, word: str) -> None:
+    assert r.returncode == 1, r.stdout + r.stderr
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error:") and word in lines[0], r.stderr
+    assert "Traceback" not in r.stderr + r.stdout
+
+
+def test_cli_generate_amplitude(tmp_path, ur5):
+    out = tmp_path / "wr.parquet"
+    r = _cli("generate", "ur5", "--out", str(out), "--count", "1", "--rate", "20", "--amplitude", "0.3", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    ds = Dataset.load(out)
+    mid, half, _, _ = joint_ranges(ur5)
+    assert np.all(np.max(np.abs(ds.q - mid), axis=0) <= 0.3 * half)
+    for bad in ("0", "1.5", "nan"):
+        r = _cli("generate", "ur5", "--out", str(tmp_path / "bad.parquet"), "--count", "1", "--amplitude", bad,
+                 cwd=tmp_path)
+        _one_line_error(r, "amplitude")
+        assert not (tmp_path / "bad.parquet").exists()
+    r = _cli("generate", "cartpole", "--out", str(tmp_path / "cp.parquet"), "--count", "1", "--amplitude", "0.5",
+             cwd=tmp_path)
+    _one_line_error(r, "amplitude")

@@ -76,7 +76,7 @@ def _is_joint_space(path: Path) -> bool:
 
 def default_dataset(robot: Robot, kinds: list[str] | None = None, count: int = 5, rate: float | None = None,
                     seed: int = 0, noise: dict[str, float] | None = None, characters: Path | None = None,
-                    progress: bool = False) -> Any:
+                    progress: bool = False, amplitude: float | None = None) -> Any:
     """Generate the default dataset of ``robot``.
 
     Args:
@@ -88,12 +88,17 @@ def default_dataset(robot: Robot, kinds: list[str] | None = None, count: int = 5
         noise: keyword arguments of :func:`sysid.data.noise.add_noise`, or None for clean data.
         characters: the character data file, for the reacher.
         progress: show a progress bar.
+        amplitude: Fourier excitation only: keep the motion within this fraction of each joint's half-range
+            about the range's middle (:func:`sysid.data.excitation.working_range`); None: the full range.
 
     Returns:
         A :class:`sysid.data.Dataset`.
     """
     if count < 1:
         raise DatasetError(f"count must be at least 1, got {count}")
+    if amplitude is not None and (robot.name == "reacher" or _is_cartpole(robot)):
+        raise DatasetError(f"amplitude applies to Fourier excitation; robot {robot.name!r} gets "
+                           f"{'character' if robot.name == 'reacher' else 'MPC task'} data")
     if robot.name == "reacher":
         from sysid.data import character_files as files
         from sysid.data import characters as ch
@@ -117,7 +122,8 @@ def default_dataset(robot: Robot, kinds: list[str] | None = None, count: int = 5
 
         if kinds:
             raise DatasetError(f"robot {robot.name!r} gets Fourier excitation data, which has no kinds; drop --kind")
-        ds = generate_excitation(robot, count=count, rate=rate or 100.0, seed=seed, progress=progress)
+        ds = generate_excitation(robot, count=count, rate=rate or 100.0, seed=seed, progress=progress,
+                                 amplitude=amplitude)
     if noise:
         from sysid.data.noise import add_noise
 
