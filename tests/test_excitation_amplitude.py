@@ -44,6 +44,7 @@ def test_default_unchanged(ur5):
         for k in ("q", "qd", "qdd", "tau", "u"):
             assert np.array_equal(getattr(other, k), getattr(ds, k)), (opts, k)
     assert "amplitude" not in next(ds.trajectories()).info
+    assert "amplitude" not in ds.meta and "center" not in ds.meta
 
 
 @pytest.mark.parametrize("name", ["ur5", "panda"])
@@ -53,6 +54,7 @@ def test_within_working_range_and_labels_exact(name, amplitude, ur5, panda):
     mid, half, vel, eff = joint_ranges(robot)
     ds = generate_excitation(robot, count=2, duration=5.0, rate=50.0, seed=0, amplitude=amplitude)
     full = generate_excitation(robot, count=2, duration=5.0, rate=50.0, seed=0)
+    assert ds.meta["amplitude"] == amplitude and ds.meta["center"] == pytest.approx(mid.tolist())
     lo, hi = robot.position_limits
     for tr in ds.trajectories():
         dev = np.max(np.abs(tr.q - mid), axis=0)

@@ -10,7 +10,10 @@ with ``omega_f = 2 pi / duration`` (one period per trajectory), so ``q``, ``qd``
 and consistent. The coefficients are drawn with a seed (``a_jk, b_jk ~ N(0, 1) / k``) and scaled per joint
 so that the position stays inside the joint's range and the velocity below its limit; then all are shrunk
 together until ``|inverse_dynamics(q, qd, qdd)|`` is below the effort limits (a limit of 0 means unknown
-and is skipped).
+and is skipped). Optionally the coefficients are optimized (derivative-free, a bounded number of
+evaluations) for the condition number of the stacked regressor ``W = [Y(q_1, qd_1, qdd_1); ...]``
+restricted to its identifiable (base) columns, found by QR with column pivoting
+(:func:`sysid.robot.regression.build_base`, the rank tolerance of all of sysid).
 
 By default the motion uses each joint's full range about its middle. A *working range* keeps it near a
 posture instead, as real identification experiments do: with ``amplitude = alpha`` in ``(0, 1]`` and a
@@ -18,11 +21,9 @@ centre ``c`` (``q0 = c``; default the middle ``m_j`` of each range, or a given p
 
     |q_j(t) - c_j| <= (1 - margin) e_j,    e_j = min(alpha h_j, h_j - |c_j - m_j|)
 
-where ``h_j`` is the half-range (:func:`joint_ranges`), so the motion is inside ``c +- alpha h`` and inside the
-limits. ``alpha = 1`` at the middle is the default full-range motion. Optionally the coefficients are optimized (derivative-free, a bounded number of
-evaluations) for the condition number of the stacked regressor ``W = [Y(q_1, qd_1, qdd_1); ...]``
-restricted to its identifiable (base) columns, found by QR with column pivoting
-(:func:`sysid.robot.regression.build_base`, the rank tolerance of all of sysid).
+on the grid where the limits are checked (the margin covers the samples between), where ``h_j`` is the
+half-range (:func:`joint_ranges`), so the motion is inside ``c +- alpha h`` and inside the limits.
+``alpha = 1`` at the middle is the default full-range motion.
 
 Labels are exact: ``tau = inverse_dynamics(q, qd, qdd)`` and ``u`` solves ``B u = tau``. Continuous
 joints (``nq != nv``) are handled by mapping the angle coordinates with :meth:`sysid.Robot.integrate`.
@@ -225,8 +226,10 @@ def working_range(robot: Robot, amplitude: float | None = None,
 
 def draw_coefficients(robot: Robot, rng: np.random.Generator, duration: float, harmonics: int,
                       center: np.ndarray | None = None) -> FourierCoefficients:
-    """Random coefficients ``a_jk, b_jk ~ N(0, 1) / k``, ``q0`` at ``center`` (default: the centres of the
-    joint ranges); unscaled."""
+    """Random coefficients ``a_jk, b_jk ~ N(0, 1) / k`` (unscaled).
+
+    ``q0`` is ``center`` ``(nv,)``, by default the centres of the joint ranges.
+    """
     centre = joint_ranges(robot)[0] if center is None else np.array(center, dtype=float)
     k = np.arange(1, harmonics + 1)
     a = rng.standard_normal((robot.nv, harmonics)) / k
@@ -494,8 +497,10 @@ def generate_excitation(robot: Robot, count: int = 5, duration: float = 10.0, ra
             unreachable effort limits.
     """
     _check_args(robot, count, duration, rate, harmonics)
-    if amplitude is not None or center is not None:
-        working_range(robot, amplitude, center)  # bad values fail before any work
+    working: dict[str, Any] = {}
+    if amplitude is not None or center is not None:  # bad values fail before any work
+        centre = working_range(robot, amplitude, center)[0]
+        working = {"amplitude": None if amplitude is None else float(amplitude), "center": centre.tolist()}
     results: list[ExcitationResult] = []
 
     def run(advance: Callable[[], None], say: Callable[[int, str], None] | None) -> None:
@@ -520,4 +525,5 @@ def generate_excitation(robot: Robot, count: int = 5, duration: float = 10.0, ra
     return Dataset.from_trajectories([r.trajectory for r in results], robot, generator="fourier_excitation",
                                      rate=float(rate), seed=int(seed), count=int(count), duration=float(duration),
                                      harmonics=int(harmonics), optimized=bool(optimize),
-                                     condition_numbers=[r.condition_number for r in results], noise=None)
+                                     condition_numbers=[r.condition_number for r in results], noise=None,
+                                     **working)
