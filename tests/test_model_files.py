@@ -103,8 +103,11 @@ def test_another_models_weights(folder, saved, into, source):
 
 def test_another_model_type_in_config(folder):
     path = folder("ffnn")
-    _edit_config(path, type="delan")  # the feed-forward folder now claims to hold a DeLaN
-    _refused(path, str(path / "weights.pt"))
+    # the feed-forward folder now claims to hold a DeLaN: refused in one line naming the file that does not fit
+    # (its options, e.g. an activation DeLaN has not, or else its weights)
+    _edit_config(path, type="delan")
+    text = _refused(path, str(path))
+    assert str(path / "weights.pt") in text or str(path / "config.json") in text, text
 
 
 def test_corrupt_linear_parameters(folder):
