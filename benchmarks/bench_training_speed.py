@@ -15,8 +15,9 @@ Robots: the reacher (2 joints), the UR5 (6) and the Panda (7), each with random 
 
 DeLaN's network has two ways to its Euler-Lagrange terms (:meth:`sysid.identifiers.delan_net.LagrangianNet.forward`):
 the full Jacobian ``dL/dq`` (``jacobian``) and one tangent row plus one reverse pass (``tangent``); by default it
-takes the first up to ``LagrangianNet.JACOBIAN_MAX_N`` joints. The ratio is the default's; the other path is
-timed in the same interleaved runs and printed beside it.
+takes the first up to ``LagrangianNet.JACOBIAN_MAX_N`` joints (a scaled network always the second). The ratio is the
+default's; the unscaled network on its other path is timed in the same interleaved runs and printed beside it (on
+the arms: the full Jacobian, the unscaled network of before the tangent path).
 
 Usage::
 
@@ -90,12 +91,12 @@ def measure(robot_name: str, threads: int, steps: int, runs: int, clock=time.per
     # joints' torques span three orders of magnitude) and off for the reacher; random batches would turn it off
     scaled = n >= 6
     identifiers = {"delan": DeLaN(robot, scale=scaled), "ffnn": FeedForward(robot),
-                   "delan_other": DeLaN(robot, scale=scaled), "ffnn_relu": FeedForward(robot, activation="relu")}
+                   "delan_other": DeLaN(robot, scale=False), "ffnn_relu": FeedForward(robot, activation="relu")}
     models = {name: ident.build_model() for name, ident in identifiers.items()}
     losses = {name: ident.loss(models[name]) for name, ident in identifiers.items()}
     cfg = {name: m.config for name, m in models.items()}
     net = models["delan"].module.net
-    method = "jacobian" if n <= net.JACOBIAN_MAX_N else "tangent"
+    method = "jacobian" if n <= net.JACOBIAN_MAX_N and not scaled else "tangent"
     other = models["delan_other"].module.net
     other.JACOBIAN_MAX_N = n if method == "tangent" else n - 1              # this instance takes the other path
     if cfg["delan"]["hidden"] != cfg["ffnn"]["hidden"]:
@@ -137,7 +138,7 @@ def main() -> None:
             target = TARGETS.get(r["n"])
             verdict = "" if target is None else f"; target <= {target}: {'met' if r['paired'] <= target else 'NOT met'}"
             c = r["cfg"]
-            other = "jacobian" if r["method"] == "tangent" else "tangent"
+            other = ("jacobian" if r["method"] == "tangent" else "tangent") + ", unscaled"
             print(f"{name} ({r['n']} joints), threads={th}, hidden {c['delan']['hidden']} (DeLaN "
                   f"{c['delan']['activation']}, FFNN {c['ffnn']['activation']}): DeLaN ({r['method']}) "
                   f"{r['best']['delan']:.3f} ms/step   FFNN {r['best']['ffnn']:.3f} ms/step (best runs; their ratio "

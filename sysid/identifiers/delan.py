@@ -247,8 +247,8 @@ class DeLaN(TorchIdentifier):
         scale (bool | str): per-joint scales of the network's outputs, ``H = S H~ S`` (``S = diag(h)``, the rows of
             ``L`` scaled) and ``g = diag(g_s) g~``, with ``log h`` and ``log g_s`` learned beside the weights
             (started by :func:`initial_scales` from the training data). ``H`` stays positive definite and the
-            Euler-Lagrange terms are those of the scaled ``H`` (:meth:`DeLaNModule.terms`, written out from ``L``
-            and ``dL/dq`` since a diagonal ``S`` cannot be moved onto the network's inputs). ``"auto"`` (default):
+            Euler-Lagrange terms are those of the scaled ``H`` (:meth:`DeLaNModule.terms`, through the network's
+            tangent path, since a diagonal ``S`` cannot be moved onto the network's inputs). ``"auto"`` (default):
             on when the training torques' per-joint standard deviations span more than :data:`SCALE_SPREAD`
             (a 6- or 7-joint arm: 1000x; the reacher 1.3x and the cartpole's single actuated joint stay on the
             fused unscaled network); ``True`` / ``False`` force it. The unscaled network must learn entries of

@@ -106,42 +106,16 @@ class DeLaNModule(nn.Module):
               tau_in: torch.Tensor | None = None, power: bool = False) -> dict[str, torch.Tensor]:
         """The Euler-Lagrange terms, as :meth:`LagrangianNet.forward` returns them (same arguments and keys).
 
-        Without scaling the network's fused forward pass. Scaled, they are computed here from the scaled ``L``,
-        ``dL/dq`` and ``g`` of :meth:`lower` (``H = L L^T``, ``Ldot = sum_k dL/dq_k qd_k``, ``a = L^T qd``)::
-
-            c = Ldot a + L Ldot^T qd - (qd^T dL/dq_k a)_k           (= Hdot qd - 1/2 d(qd^T H qd)/dq)
-            tau = L L^T qdd + c + g,   power = qd^T tau,   qdd_fwd = (L L^T)^-1 (tau_in - c - g)
-
-        A diagonal ``S`` cannot be moved onto the network's inputs: ``c`` of ``S H~ S`` is not ``S c~(q, S qd)``
-        (``Hdot`` differentiates along ``qd``, the gradient term is not multiplied by ``S``), so the terms are
-        written out for the scaled factor. Only a uniform ``S = s I`` would pass through (``c`` is quadratic in
-        ``qd``). Where the network takes its tangent path (more than ``LagrangianNet.JACOBIAN_MAX_N``
-        coordinates, no potential) the scales go into that path (``row_scale``, ``g_scale``: the same terms
-        without ``dL/dq``); else they are written out here from ``dL/dq``.
+        Without scaling the network's fused forward pass. Scaled, the terms of ``H = S H~ S``, ``g = G g~``:
+        a diagonal ``S`` cannot be moved onto the network's inputs (``c`` of ``S H~ S`` is not ``S c~(q, S qd)``:
+        ``Hdot`` differentiates along ``qd``, and the gradient term is not multiplied by ``S``), so the scales go
+        into the network's tangent path (``row_scale``, ``g_scale``), which forms the scaled terms from ``L = S L~``
+        and ``T = 1/2 |L^T qd|^2`` without ``dL/dq``, at any number of coordinates.
         """
         if not self.scaled:
             return self.net(q, qd, qdd, tau_in=tau_in, power=power)
-        if self.net.n > self.net.JACOBIAN_MAX_N and not self.net.potential:
-            return self.net(q, qd, qdd, tau_in=tau_in, power=power, method="tangent",
-                            row_scale=self.h_scale.to(q.dtype), g_scale=self.g_scale.to(q.dtype))
-        out = self.lower(q)
-        # component-major, samples last (the network's own layout: these permutes are views of it)
-        L, dL, g = out["L"].permute(1, 2, 0), out["dL"].permute(2, 3, 0, 1), out["g"]     # (i, j, N), (i, j, k, N)
-        v = qd.t()
-        a = (L * v[:, None]).sum(0)                                               # a_j = sum_i L_ij qd_i
-        Ld = (dL * v).sum(2)                                                      # Ldot_ij = sum_k dL_ijk qd_k
-        grad = (dL * (v[:, None, None] * a[None, :, None])).sum((0, 1))           # qd^T dL_k a
-        c = ((Ld * a).sum(1) + (L * (Ld * v[:, None]).sum(0)).sum(1) - grad).t()  # (N, n)
-        out["a"] = a.t()
-        if qdd is None or tau_in is not None:
-            out["c"] = c
-            if tau_in is not None:
-                out["qdd_fwd"] = cholesky_solve(out["L"], tau_in - c - g)
-        if qdd is not None:
-            out["tau"] = (L * (L * qdd.t()[:, None]).sum(0)).sum(1).t() + c + g
-            if power:
-                out["power"] = (qd * out["tau"]).sum(-1)
-        return out
+        return self.net(q, qd, qdd, tau_in=tau_in, power=power, method="tangent",
+                        row_scale=self.h_scale.to(q.dtype), g_scale=self.g_scale.to(q.dtype))
 
     def add_drive(self, out: dict[str, torch.Tensor], qd: torch.Tensor, qdd: torch.Tensor | None,
                   tau_in: torch.Tensor | None = None) -> dict[str, torch.Tensor]:

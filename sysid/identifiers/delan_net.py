@@ -246,8 +246,9 @@ class LagrangianNet(nn.Module):
             power: also return ``power = dE/dt`` ``(N,)`` (needs ``qdd``).
             method: ``"tangent"``, ``"jacobian"`` or ``None`` (by ``n``; see above).
             row_scale: ``(n,)`` positive scales ``s`` of ``L``'s rows (``L = diag(s) L~``, so ``H = S H~ S``), or
-                ``None``; differentiable. Tangent path only, without a potential (a ``ValueError`` else).
-            g_scale: ``(n,)`` scales of ``g`` (``g = diag(s_g) g~``), with ``row_scale``.
+                ``None``; differentiable. Tangent path only (a ``ValueError`` else).
+            g_scale: ``(n,)`` scales of ``g`` (``g = diag(s_g) g~``), with ``row_scale``; with a potential ``(1,)``
+                (``V = s_g V~``).
 
         Returns:
             dict with ``L`` ``(N, n, n)``, ``dL`` ``(n, N, n, n)``, ``g`` ``(N, n)``, ``a = L^T qd``, and
@@ -262,8 +263,8 @@ class LagrangianNet(nn.Module):
         if method is None:
             method = "jacobian" if self.n <= self.JACOBIAN_MAX_N else "tangent"
         scaled = row_scale is not None or g_scale is not None
-        if scaled and (method != "tangent" or self.potential):
-            raise ValueError("LagrangianNet: row_scale / g_scale need the tangent path and no potential")
+        if scaled and method != "tangent":
+            raise ValueError("LagrangianNet: row_scale / g_scale need the tangent path")
         if method == "jacobian":
             return self._forward_jacobian(q, qd, qdd, tau_in, power)
         if method != "tangent":

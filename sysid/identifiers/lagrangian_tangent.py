@@ -155,8 +155,9 @@ def tangent_terms(x, xdot, dfeat, coord, v, w, params, activation, diag, lower, 
     ``dx_f / dq_coord[f]``; ``params = [W_1, b_1, ..., W_head, b_head]``; ``diag``, ``lower`` as
     :class:`_TangentNet` takes them; ``v``, ``w`` ``(N, n)``.
 
-    ``row_scale`` ``(n,)`` and ``g_scale`` ``(n,)`` (no potential), optional and differentiable: the terms of
-    ``L = S L~``, ``g = G g~`` (``S``, ``G`` their diagonal matrices, ``L~``, ``g~`` the network's). With
+    ``row_scale`` ``(n,)`` and ``g_scale`` ``(n,)`` (``(1,)`` with a potential: ``V = g_s V~``, so ``g = dV/dq``
+    still holds), optional and differentiable: the terms of ``L = S L~``, ``g = G g~`` (``S``, ``G`` their
+    diagonal matrices, ``L~``, ``g~`` the network's). With
     ``a = L^T qd = L~^T (S qd)``, ``T = 1/2 |a|^2`` is the network's kinetic term at the velocity ``S qd`` (the
     net node gets ``S qd`` for ``a`` and ``T``'s cotangent, ``qd`` itself for the tangent row), and
     ``Ldot = S Ldot~`` (the tangent is along ``qd``); the Euler-Lagrange node then takes ``S L~``, ``S Ldot~``.
@@ -169,9 +170,11 @@ def tangent_terms(x, xdot, dfeat, coord, v, w, params, activation, diag, lower, 
         L = (L.view(n, n, N) * row_scale[:, None, None]).view(n * n, N)
         Ld = (Ld.view(n, n, N) * row_scale[:, None, None]).view(n * n, N)
     if g_scale is not None:
-        if potential:
-            raise ValueError("tangent_terms: g_scale with a potential is not supported")
-        Yg = Yg * g_scale[:, None]
+        if potential:   # g = dV/dq: V and its reverse row (gbar_0[1], which gives dV/dq) scale together
+            c0 = torch.cat([c0[:1], c0[1:] * g_scale[0]])
+            Yg = Yg * g_scale[0]
+        else:
+            Yg = Yg * g_scale[:, None]
     cg, tau, g = _TangentEL.apply(L, Ld, a, c0, dfeat, coord, Yg, vT, None if w is None else w.t().contiguous(),
                                  need_cg, potential)
     out = {"L": L.view(n, n, N).permute(2, 0, 1), "g": (g if potential else Yg).t(), "a": a.t()}
