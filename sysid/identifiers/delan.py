@@ -104,9 +104,14 @@ def _weights(mode: str, cfg: Mapping[str, Any]) -> tuple[float, float, float, fl
     return tuple(w)
 
 
+def _varies(s: np.ndarray) -> np.ndarray:
+    """Which of the standard deviations ``s`` are not round-off of a constant (relative to the largest)."""
+    return s > 1e-8 * max(1.0, float(s.max(initial=0.0)))
+
+
 def _std(x: np.ndarray) -> np.ndarray:
     s = np.atleast_1d(x.std(axis=0))
-    return np.where(s > 1e-8 * max(1.0, float(s.max(initial=0.0))), s, 1.0)
+    return np.where(_varies(s), s, 1.0)
 
 
 SCALE_SPREAD = 10.0  #: ``scale="auto"`` turns scaling on above this spread of the per-joint torque std
@@ -116,7 +121,7 @@ SCALED_LR = 1e-2     #: a scaled DeLaN's learning rate when ``lr`` is not given 
 def torque_spread(tau: np.ndarray) -> float:
     """``max_j std(tau_j) / min_j std(tau_j)`` over the joints whose torque varies (1 if fewer than two do)."""
     s = np.atleast_1d(np.asarray(tau, dtype=float).std(axis=0))
-    s = s[s > 1e-8 * max(1.0, float(s.max(initial=0.0)))]
+    s = s[_varies(s)]
     return float(s.max() / s.min()) if len(s) > 1 else 1.0
 
 
