@@ -157,11 +157,14 @@ class LagrangianNet(nn.Module):
         return torch.cat([torch.where(rev, torch.cos(q), (q - self.q_mean) / self.q_std),
                           torch.sin(q.index_select(1, self.rev_index))], dim=1)
 
+    def feature_derivatives(self, q: torch.Tensor) -> torch.Tensor:
+        """``dfeat`` ``(N, d)``: ``dfeat[:, f] = dx_f / dq_c(f)`` (feature ``f`` depends on coordinate ``c(f)``)."""
+        return torch.cat([torch.where(self.revolute, -torch.sin(q), 1.0 / self.q_std),
+                          torch.cos(q.index_select(1, self.rev_index))], dim=1)
+
     def features(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Input features ``x = phi(q)`` ``(N, d)`` and their Jacobian, derivative first: ``(n, N, d)``."""
-        rev = self.revolute
-        dfeat = torch.cat([torch.where(rev, -torch.sin(q), 1.0 / self.q_std),
-                           torch.cos(q.index_select(1, self.rev_index))], dim=1)
+        dfeat = self.feature_derivatives(q)
         return self.inputs(q), self.feature_of.unsqueeze(1) * dfeat     # feature_of: (n, d) 0/1 mask
 
     def stacked_features(self, q: torch.Tensor) -> torch.Tensor:
@@ -298,9 +301,7 @@ class LagrangianNet(nn.Module):
             cq, sq = torch.cos(q), torch.sin(q)
             x, dfeat = torch.cat([cq, sq], 1), torch.cat([-sq, cq], 1)
         else:
-            x = self.inputs(q)
-            dfeat = torch.cat([torch.where(self.revolute, -torch.sin(q), 1.0 / self.q_std),
-                               torch.cos(q.index_select(1, self.rev_index))], dim=1)
+            x, dfeat = self.inputs(q), self.feature_derivatives(q)
         return x, dfeat * qd.index_select(1, self.feature_coord), dfeat
 
     def _forward_jacobian(self, q, qd, qdd, tau_in, power):
