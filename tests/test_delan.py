@@ -337,3 +337,14 @@ def test_misspelt_option_is_an_error(reacher):
     with pytest.raises(ModelError, match="epoch"):
         make_identifier("delan", reacher, epoch=5)
     assert "epochs" not in make_identifier("lr", reacher, epochs=5).config  # shared option, dropped for lr
+
+
+def test_quantities_of_no_sample(reacher):
+    """Every quantity of zero states is an empty array of the right shape (no special case fails)."""
+    model = DeLaNModel(reacher, {"potential": True})
+    z = np.zeros((0, 2))
+    assert model.mass_matrix(z).shape == (0, 2, 2)
+    assert model.mass_matrix_dot(z, z).shape == (0, 2, 2)
+    assert model.coriolis(z, z).shape == model.gravity(z).shape == (0, 2)
+    assert model.energy(z, z).shape == (0,)
+    assert model.predict(z, z, z).tau.shape == model.forward_dynamics(z, z, z).shape == (0, 2)

@@ -115,8 +115,10 @@ def test_measured_defaults_forward_model_energy_and_round_trip(reacher, tmp_path
     rigid = np.einsum("nij,nj->ni", H, test.qdd) + model.coriolis(test.q, test.qd) + model.gravity(test.q)
     np.testing.assert_allclose(model.predict(test.q, test.qd, test.qdd).tau, rigid + model.drive_torque(test.qd),
                                rtol=1e-9, atol=1e-9)
-    # the energy includes the rotor's kinetic energy
-    plain = model.energy(test.q, test.qd) - 0.5 * np.einsum("ni,ij,nj->n", test.qd, Hr, test.qd)
+    # the energy includes the rotor's kinetic energy (and the floor's, eps qd^T qd / 2)
+    constant = Hr + np.diag(model.floor_diagonal())
+    assert np.all(model.floor_diagonal() == 1e-6)
+    plain = model.energy(test.q, test.qd) - 0.5 * np.einsum("ni,ij,nj->n", test.qd, constant, test.qd)
     with torch.no_grad():
         out = model.module.net(*model.states(test.q, test.qd))
         net_energy = (0.5 * (out["a"] ** 2).sum(-1) + out["V"]).numpy()

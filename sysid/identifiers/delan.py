@@ -1,9 +1,9 @@
 """Deep Lagrangian Networks (DeLaN) behind the identifier interface, with four underactuated modes.
 
 The network (:class:`sysid.identifiers.delan_net.LagrangianNet`) learns the Cholesky factor ``L(q)`` of the
-inertia matrix ``H = L L^T`` and the gravity force ``g(q)`` (or a potential ``V`` with ``g = dV/dq``); the
-Euler-Lagrange equation gives the inverse model ``tau = H qdd + c(q, qd) + g`` with the derivatives computed
-analytically in the forward pass.
+inertia matrix ``H = L L^T`` (plus a small constant floor, option ``inertia_floor``) and the gravity force
+``g(q)`` (or a potential ``V`` with ``g = dV/dq``); the Euler-Lagrange equation gives the inverse model
+``tau = H qdd + c(q, qd) + g`` with the derivatives computed analytically in the forward pass.
 
 Losses (each weighted; ``0`` switches one off), all MSEs normalized per component by the training targets'
 standard deviation when ``normalize`` is on:
@@ -77,6 +77,7 @@ from sysid.identifiers.delan_model import (
     MODES,
     DeLaNModel,
     DeLaNModule,
+    check_inertia_floor,
     resolve_config,
 )
 
@@ -232,6 +233,9 @@ class DeLaN(TorchIdentifier):
         diag_offset (float): ``b`` in ``L_ii = softplus(.) + b``: ``L`` is invertible, so ``H = L L^T`` is
             positive definite with ``det H >= b^(2 n)`` (this does not bound ``lambda_min(H)`` from below: a large
             off-diagonal ``L_ij`` can make it small). Default ``1e-3``.
+        inertia_floor (float): ``eps >= 0`` in ``H = S (L~ L~^T + eps I) S`` (``S = I`` unscaled): ``lambda_min(H) >=
+            eps min_i s_i^2`` on every state, which ``diag_offset`` alone does not give. Default ``1e-6`` [kg m^2
+            unscaled; relative to ``S^2`` scaled]; ``0``: ``H = L L^T`` (how a model saved before this option loads).
         potential (bool | None): learn ``V(q)`` and take ``g = dV/dq`` (then ``energy`` is available).
             ``None`` (default): ``True`` for the ``principled`` mode on an underactuated robot (it helps there),
             else ``False`` (it hurts the fully actuated reacher).
@@ -282,6 +286,7 @@ class DeLaN(TorchIdentifier):
                                                                    if k in config}})
         self.config.update({k: drive[k] for k in DRIVE_DEFAULTS if k in config})
         resolve_scale(self.config.get("scale", DELAN_DEFAULTS["scale"]), None)   # a bad value fails now
+        check_inertia_floor(self.config.get("inertia_floor", DELAN_DEFAULTS["inertia_floor"]))
         self._dataset: Dataset | None = None
         self.drive_model()                   # an explicit drive that cannot be built fails now, in one line
 

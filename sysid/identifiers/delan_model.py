@@ -28,7 +28,7 @@ from sysid.robot.regression import DriveModel
 if TYPE_CHECKING:
     from sysid.robot import Robot
 
-__all__ = ["DeLaNModel", "DELAN_DEFAULTS", "MODES", "CHUNK", "resolve_config"]
+__all__ = ["DeLaNModel", "DELAN_DEFAULTS", "MODES", "CHUNK", "resolve_config", "check_inertia_floor"]
 
 MODES = ("free", "passive_zero", "projected", "principled")
 CHUNK = 16384  #: samples per forward pass when predicting (bounds the (n, N, width) Jacobians' memory)
@@ -36,7 +36,7 @@ CHUNK = 16384  #: samples per forward pass when predicting (bounds the (n, N, wi
 #: default options of :class:`DeLaN` (see the class docstring): the network's and the loss's, then the
 #: training options every torch identifier shares (:data:`sysid.identifiers.registry.TORCH_DEFAULTS`).
 DELAN_DEFAULTS: Mapping[str, Any] = {
-    "hidden": [64, 64], "activation": "tanh", "diag_offset": 1e-3, "potential": None,
+    "hidden": [64, 64], "activation": "tanh", "diag_offset": 1e-3, "inertia_floor": 1e-6, "potential": None,
     "angle_features": True, "init": "xavier_normal", "init_gain": 1.0, "diag_bias": 0.0,
     "mode": "principled", "w_inverse": None, "w_forward": None, "w_energy": None, "w_passive": None,
     "passive_scale": 1.0, "normalize": True, "scale": "auto", **DRIVE_DEFAULTS, **TORCH_DEFAULTS,
@@ -49,13 +49,21 @@ class DeLaNModule(nn.Module):
     With ``scaled`` also the learned per-joint scales ``log_h`` ``(n,)`` and ``log_g`` ``(n,)`` (``(1,)`` with a
     potential), parameters beside the network's: ``H = S H~ S`` and ``g = G g~`` with ``S = diag(exp(log_h))``,
     ``G = diag(exp(log_g))`` (see :meth:`terms`). A ``weight_decay`` pulls them toward 1.
+
+    The inertia matrix is ``H = S (L~ L~^T + eps I) S`` (``S = I`` unscaled), ``eps = inertia_floor``: positive
+    definite with ``lambda_min(H) >= eps min_i s_i^2`` on every state. ``L~``'s diagonal alone (``>= diag_offset``)
+    bounds ``det H`` but not ``lambda_min``: a large off-diagonal entry makes ``L~ L~^T`` as near singular as it
+    likes, and in directions the data leave unconstrained a trained network's ``lambda_min`` fell to 1e-15
+    (``benchmarks/results/delan_arms.md``). ``eps S^2`` is constant in ``q``, so it adds ``eps S^2 qdd`` to the
+    inverse model and nothing to ``c``: :meth:`terms` adds it to the network's terms, like the rotor inertia.
     """
 
     def __init__(self, net: LagrangianNet, B: np.ndarray, mode: str, drive: DriveTerms | None = None,
-                 scaled: bool = False):
+                 scaled: bool = False, inertia_floor: float = 0.0):
         super().__init__()
         self.net = net
         self.scaled = bool(scaled)
+        self.inertia_floor = float(inertia_floor)
         self.mode = mode
         self.drive = drive
         nv, nu = B.shape
@@ -82,6 +90,31 @@ class DeLaNModule(nn.Module):
     def g_scale(self) -> torch.Tensor:
         """``(n,)`` or ``(1,)`` the learned scale of ``g``, ``exp(log_g)`` (scaled modules only)."""
         return torch.exp(self.log_g)
+
+    def floor_diagonal(self) -> torch.Tensor | None:
+        """``(n,)`` the diagonal ``eps s_i^2`` added to ``L L^T`` (class docstring); ``None`` when ``eps = 0``."""
+        if not self.inertia_floor:
+            return None
+        if not self.scaled:
+            return torch.full((self.B.shape[0],), self.inertia_floor, dtype=self.B.dtype, device=self.B.device)
+        return self.inertia_floor * self.h_scale ** 2
+
+    def solve_mass(self, L: torch.Tensor, rhs: torch.Tensor) -> torch.Tensor:
+        """``(N, n)`` ``(L L^T + eps S^2 + H_r)^-1 rhs`` for ``L`` ``(N, n, n)`` and ``rhs`` ``(N, n)``.
+
+        The Cholesky factor ``L`` itself when there is neither a floor nor a rotor inertia, else a Cholesky
+        factorization of the sum (positive definite).
+        """
+        d = self.floor_diagonal()
+        rotor = self.drive is not None and "Ia" in self.drive.terms
+        if d is None and not rotor:
+            return cholesky_solve(L, rhs)
+        H = L @ L.transpose(1, 2)
+        if d is not None:
+            H = H + torch.diag_embed(d.to(H.dtype))
+        if rotor:
+            H = H + self.drive.rotor_mass_matrix().to(H.dtype)
+        return torch.cholesky_solve(rhs.unsqueeze(-1), torch.linalg.cholesky(H)).squeeze(-1)
 
     # ------------------------------------------------------------------ the scaled Euler-Lagrange terms
     def lower(self, q: torch.Tensor, need_grad: bool = True) -> dict[str, torch.Tensor]:
@@ -111,11 +144,28 @@ class DeLaNModule(nn.Module):
         ``Hdot`` differentiates along ``qd``, and the gradient term is not multiplied by ``S``), so the scales go
         into the network's tangent path (``row_scale``, ``g_scale``), which forms the scaled terms from ``L = S L~``
         and ``T = 1/2 |L^T qd|^2`` without ``dL/dq``, at any number of coordinates.
+
+        The floor ``eps S^2`` of ``H`` (class docstring) is added here: ``tau += eps S^2 qdd``,
+        ``power += qd^T eps S^2 qdd`` and ``qdd_fwd = (L L^T + eps S^2)^-1 (tau_in - c - g)``; ``L`` and ``a = L^T qd``
+        stay the network's (``T = 1/2 |a|^2 + 1/2 qd^T eps S^2 qd``).
         """
         if not self.scaled:
-            return self.net(q, qd, qdd, tau_in=tau_in, power=power)
-        return self.net(q, qd, qdd, tau_in=tau_in, power=power, method="tangent",
-                        row_scale=self.h_scale.to(q.dtype), g_scale=self.g_scale.to(q.dtype))
+            out = self.net(q, qd, qdd, tau_in=tau_in, power=power)
+        else:
+            out = self.net(q, qd, qdd, tau_in=tau_in, power=power, method="tangent",
+                           row_scale=self.h_scale.to(q.dtype), g_scale=self.g_scale.to(q.dtype))
+        d = self.floor_diagonal()
+        if d is None:
+            return out
+        d = d.to(q.dtype)
+        if "tau" in out:
+            floor = d * qdd
+            out["tau"] = out["tau"] + floor
+            if "power" in out:
+                out["power"] = out["power"] + (qd * floor).sum(-1)
+        if "qdd_fwd" in out:
+            out["qdd_fwd"] = self.solve_mass(out["L"], tau_in - out["c"] - out["g"])
+        return out
 
     def add_drive(self, out: dict[str, torch.Tensor], qd: torch.Tensor, qdd: torch.Tensor | None,
                   tau_in: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
@@ -126,7 +176,8 @@ class DeLaNModule(nn.Module):
 
         * ``tau += tau_d(qd, qdd)`` (friction, offsets, rotor inertia ``H_r qdd``);
         * ``power += qd^T tau_d`` (the rotor's kinetic energy rate, the offsets' and the dissipated power);
-        * ``qdd_fwd = (H + H_r)^-1 (tau_in - tau_f(qd) - c - g)`` (``tau_f``: friction and offsets).
+        * ``qdd_fwd = (H + H_r)^-1 (tau_in - tau_f(qd) - c - g)`` (``tau_f``: friction and offsets; ``H`` with its
+          floor, :meth:`solve_mass`).
         """
         if self.drive is None:
             return out
@@ -136,12 +187,7 @@ class DeLaNModule(nn.Module):
             if "power" in out:
                 out["power"] = out["power"] + (qd * tau_d).sum(-1)
         if tau_in is not None:
-            rhs = tau_in - self.drive.velocity_torque(qd) - out["c"] - out["g"]
-            L = out["L"]
-            if "Ia" in self.drive.terms:
-                out["qdd_fwd"] = torch.linalg.solve(L @ L.transpose(1, 2) + self.drive.rotor_mass_matrix(), rhs)
-            else:
-                out["qdd_fwd"] = cholesky_solve(L, rhs)
+            out["qdd_fwd"] = self.solve_mass(out["L"], tau_in - self.drive.velocity_torque(qd) - out["c"] - out["g"])
         return out
 
     def inverse(self, q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor) -> torch.Tensor:
@@ -165,8 +211,9 @@ class DeLaNModel(TorchModel):
     It provides ``tau``, ``H``, analytic ``dH/dt``, ``c``, ``g``, forward dynamics (and energy with
     ``potential=True``).
 
-    With a drive part (:attr:`drive` not ``None``) the conventions are
-    :class:`~sysid.identifiers.linear.LinearModel`'s: ``mass_matrix`` is ``L L^T + H_r`` (the rotor inertia included),
+    ``mass_matrix`` is ``L L^T + eps S^2`` with the constant floor of :class:`DeLaNModule` (``lambda_min >= eps
+    min_i s_i^2``). With a drive part (:attr:`drive` not ``None``) the conventions are
+    :class:`~sysid.identifiers.linear.LinearModel`'s: ``mass_matrix`` also includes the rotor inertia ``H_r``,
     ``coriolis`` and ``gravity`` are the network's alone, ``tau`` and the forward dynamics include friction and offsets
     (:meth:`drive_torque`), and ``energy`` the rotor's kinetic energy.
 
@@ -187,10 +234,21 @@ class DeLaNModel(TorchModel):
         """The untrained DeLaN network (and drive part) for :attr:`robot` and :attr:`config`."""
         return _build_module(self.robot, self.config)
 
+    @classmethod
+    def _load(cls, robot: Robot, config: dict[str, Any], directory):
+        # a model saved before the option existed was trained with H = L L^T: it loads as it was trained
+        return super()._load(robot, {"inertia_floor": 0.0, **config}, directory)
+
     @torch.no_grad()
     def _eval(self, fn, *xs: torch.Tensor) -> list[np.ndarray]:
-        """``fn(*chunk) -> tuple of tensors`` over chunks of :data:`CHUNK` samples, as float64 arrays."""
-        parts = [fn(*(x[i:i + CHUNK] for x in xs)) for i in range(0, max(len(xs[0]), 1), CHUNK)]
+        """``fn(*chunk) -> tuple of tensors`` over chunks of :data:`CHUNK` samples, as float64 arrays.
+
+        No sample: ``fn`` of one zero sample, sliced to none (the shapes without a special case per quantity).
+        """
+        if len(xs[0]) == 0:
+            out = fn(*(torch.zeros((1, *x.shape[1:]), dtype=x.dtype, device=x.device) for x in xs))
+            return [o[:0].to("cpu", torch.float64).numpy() for o in out]
+        parts = [fn(*(x[i:i + CHUNK] for x in xs)) for i in range(0, len(xs[0]), CHUNK)]
         return [torch.cat([p[k] for p in parts]).to("cpu", torch.float64).numpy() for k in range(len(parts[0]))]
 
     # ------------------------------------------------------------------ quantities
@@ -221,8 +279,14 @@ class DeLaNModel(TorchModel):
         with torch.no_grad():
             return self.module.drive.rotor_mass_matrix().to("cpu", torch.float64).numpy()
 
+    def floor_diagonal(self) -> np.ndarray:
+        """``(nv,)`` the floor ``eps s_i^2`` of ``H`` (:class:`DeLaNModule`; zeros with ``inertia_floor = 0``)."""
+        with torch.no_grad():
+            d = self.module.floor_diagonal()
+        return np.zeros(self.robot.nv) if d is None else d.to("cpu", torch.float64).numpy()
+
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        """``H = L L^T`` ``(N, nv, nv)``, positive definite.
+        """``H = L L^T + eps S^2 + H_r`` ``(N, nv, nv)``, positive definite: ``lambda_min >= eps min_i s_i^2``.
 
         The product is formed in float64 from the network's ``L`` (of the model's dtype): a float32 product of a
         nearly singular ``L`` can round to a matrix with an eigenvalue of ``-1e-8``, the float64 one cannot.
@@ -230,7 +294,7 @@ class DeLaNModel(TorchModel):
         def fn(q):
             return (self.module.lower(q, need_grad=False)["L"],)
         L = self._eval(fn, *self.states(q))[0]
-        return L @ L.transpose(0, 2, 1) + self.rotor_mass_matrix()
+        return L @ L.transpose(0, 2, 1) + np.diag(self.floor_diagonal()) + self.rotor_mass_matrix()
 
     def mass_matrix_dot(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``dH/dt = Ldot L^T + L Ldot^T`` with ``Ldot = sum_k dL/dq_k qd_k`` (analytic), ``(N, nv, nv)``.
@@ -265,7 +329,10 @@ class DeLaNModel(TorchModel):
         return self._eval(fn, *self.states(q, qd, None, u))[0]
 
     def energy(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """``E = 1/2 qd^T (H + H_r) qd + V(q)`` ``(N,)`` [J], up to a constant (only with ``potential=True``)."""
+        """``E = 1/2 qd^T (H + H_r) qd + V(q)`` ``(N,)`` [J], up to a constant (only with ``potential=True``).
+
+        ``H`` with its floor: ``1/2 qd^T H qd = 1/2 |L^T qd|^2 + 1/2 qd^T eps S^2 qd``.
+        """
         if not self.has("energy"):
             raise self._missing("energy (train with potential=True)")
 
@@ -273,7 +340,8 @@ class DeLaNModel(TorchModel):
             out = self.module.terms(q, qd)
             return (0.5 * (out["a"] * out["a"]).sum(-1) + out["V"],)
         qd = np.asarray(qd, dtype=float)
-        return self._eval(fn, *self.states(q, qd))[0] + 0.5 * np.einsum("ni,ij,nj->n", qd, self.rotor_mass_matrix(), qd)
+        constant = np.diag(self.floor_diagonal()) + self.rotor_mass_matrix()
+        return self._eval(fn, *self.states(q, qd))[0] + 0.5 * np.einsum("ni,ij,nj->n", qd, constant, qd)
 
 
 def _fully_actuated(robot: Robot) -> bool:
@@ -293,6 +361,17 @@ def resolve_config(robot: Robot, cfg: Mapping[str, Any]) -> dict[str, Any]:
     return cfg
 
 
+def check_inertia_floor(value: Any) -> float:
+    """The ``inertia_floor`` option as a float ``>= 0``.
+
+    Raises:
+        ModelError: not a finite number ``>= 0``.
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
+        raise ModelError(f"DeLaN inertia_floor must be a finite number >= 0, got {value!r}")
+    return float(value)
+
+
 def _build_module(robot: Robot, cfg: Mapping[str, Any]) -> DeLaNModule:
     if robot.nq != robot.nv:
         raise ModelError(f"DeLaN needs nq == nv (no continuous joints); robot {robot.name!r} has "
@@ -308,7 +387,7 @@ def _build_module(robot: Robot, cfg: Mapping[str, Any]) -> DeLaNModule:
         raise ModelError(str(exc)) from None
     B = np.asarray(robot.actuation, dtype=float)
     return DeLaNModule(net, B, "free" if _fully_actuated(robot) else cfg["mode"], _build_drive(robot, cfg),
-                       scaled=cfg.get("scale") is True)
+                       scaled=cfg.get("scale") is True, inertia_floor=check_inertia_floor(cfg["inertia_floor"]))
 
 
 def _build_drive(robot: Robot, cfg: Mapping[str, Any]) -> DriveTerms | None:
