@@ -114,3 +114,23 @@ def test_run_identify_refuses_a_budget_of_another_type_in_one_line(bad):
     for epochs in ("a", "3", 2.5, math.inf, math.nan):
         with pytest.raises(SysidError, match="--epochs"):
             check_identify_options(None, epochs, None)
+
+
+def test_progress_bar_counts_the_budget_not_a_million_epochs(monkeypatch):
+    from rich.progress import Progress
+    seen: list[dict] = []
+    real_update = Progress.update
+
+    def update(self, task, **kw):
+        seen.append({**kw, "total": self.tasks[0].total})
+        return real_update(self, task, **kw)
+
+    monkeypatch.setattr(Progress, "update", update)
+    net, data, loss, _ = _setup(monkeypatch, step_seconds=1.0)          # 1 s per epoch
+    train(net, loss, data, TrainConfig(epochs=1_000_000, batch_size=8, time_budget=4.0, progress=True))
+    assert [s["count"] for s in seen] == [f"epoch {k}, {k}/4 s" for k in (1, 2, 3, 4)]
+    assert [s["completed"] for s in seen] == [250.0, 500.0, 750.0, 1000.0]   # of training.PROGRESS_STEPS
+    assert seen[0]["total"] == training.PROGRESS_STEPS
+    seen.clear()
+    train(nn.Linear(2, 1).double(), loss, data, TrainConfig(epochs=3, batch_size=8, progress=True))
+    assert [s["count"] for s in seen] == ["1/3", "2/3", "3/3"] and seen[0]["total"] == 3

@@ -157,20 +157,36 @@ def make_adam(module: nn.Module, lr: float, weight_decay: float = 0.0) -> torch.
         return torch.optim.Adam(module.parameters(), lr=lr, weight_decay=weight_decay)
 
 
-def _lr_factor(cfg: TrainConfig, epoch: int, elapsed: float = 0.0) -> float:
-    """The learning rate's factor at the start of ``epoch``, ``elapsed`` seconds into training.
+PROGRESS_STEPS = 1000  #: the progress bar's resolution with a time budget
 
-    The schedule's progress is ``t = epoch / (epochs - 1)``, or with a ``time_budget`` the larger of that and
-    ``elapsed / time_budget`` (capped at 1).
+
+def _schedule_progress(cfg: TrainConfig, epoch: int, elapsed: float) -> float:
+    """The schedule's progress in ``[0, 1]`` at ``epoch``, ``elapsed`` seconds into training.
+
+    ``t = epoch / (epochs - 1)``, or with a ``time_budget`` the larger of that and ``elapsed / time_budget``.
     """
-    if cfg.lr_schedule is None:
-        return 1.0
     t = epoch / (cfg.epochs - 1) if cfg.epochs > 1 else 0.0
     if cfg.time_budget is not None:
         t = max(t, elapsed / cfg.time_budget)
-    elif cfg.epochs <= 1:
+    return min(t, 1.0)
+
+
+def _progress_text(cfg: TrainConfig, epochs_done: int, elapsed: float) -> str:
+    """The progress bar's count: ``k/epochs``, or ``epoch k, s/budget s`` with a time budget."""
+    if cfg.time_budget is None:
+        return f"{epochs_done}/{cfg.epochs}"
+    return f"epoch {epochs_done}, {min(elapsed, cfg.time_budget):.0f}/{cfg.time_budget:.0f} s"
+
+
+def _lr_factor(cfg: TrainConfig, epoch: int, elapsed: float = 0.0) -> float:
+    """The learning rate's factor at the start of ``epoch``, ``elapsed`` seconds into training.
+
+    The schedule's progress is :func:`_schedule_progress`: ``t = epoch / (epochs - 1)``, or with a
+    ``time_budget`` the larger of that and ``elapsed / time_budget`` (capped at 1).
+    """
+    if cfg.lr_schedule is None or (cfg.time_budget is None and cfg.epochs <= 1):
         return 1.0
-    t = min(t, 1.0)
+    t = _schedule_progress(cfg, epoch, elapsed)
     if cfg.lr_schedule == "cosine":
         return cfg.lr_final + (1.0 - cfg.lr_final) * 0.5 * (1.0 + math.cos(math.pi * t))
     return cfg.lr_final ** t
@@ -218,9 +234,11 @@ def _train(module: nn.Module, loss_fn: LossFn, data: Mapping[str, torch.Tensor],
     bar = None
     if cfg.progress:
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-        bar = Progress(TextColumn("training"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+        # with a time budget the bar runs to whichever of the budget and the epochs ends training first
+        bar = Progress(TextColumn("training"), BarColumn(), TextColumn("{task.fields[count]}"),
                        TimeElapsedColumn(), TimeRemainingColumn(), TextColumn("{task.fields[losses]}"))
-        task = bar.add_task("train", total=cfg.epochs, losses="")
+        task = bar.add_task("train", total=PROGRESS_STEPS if cfg.time_budget else cfg.epochs, losses="",
+                            count=_progress_text(cfg, 0, 0.0))
         bar.start()
     try:
         for epoch in range(cfg.epochs):
@@ -258,7 +276,10 @@ def _train(module: nn.Module, loss_fn: LossFn, data: Mapping[str, torch.Tensor],
                 else:
                     stale += 1
             if bar is not None:
-                bar.update(task, advance=1, losses=text)
+                elapsed = time.perf_counter() - start
+                done = (PROGRESS_STEPS * _schedule_progress(cfg, epoch + 1, elapsed) if cfg.time_budget
+                        else epoch + 1)
+                bar.update(task, completed=done, losses=text, count=_progress_text(cfg, epoch + 1, elapsed))
             if cfg.checkpoint and (epoch + 1) % cfg.checkpoint_every == 0:
                 save_atomic({"epoch": epoch + 1, "model": module.state_dict(), "optimizer": opt.state_dict()},
                             cfg.checkpoint)
