@@ -38,7 +38,7 @@ from collections.abc import Sequence
 import torch
 import torch.nn.functional as F
 
-__all__ = ["cholesky_rows", "el_forward", "el_backward"]
+__all__ = ["cholesky_rows", "lower_factor", "el_forward", "el_backward"]
 
 
 def cholesky_rows(z: torch.Tensor, diag: torch.Tensor, lower: torch.Tensor, offset: float) -> torch.Tensor:
@@ -48,6 +48,23 @@ def cholesky_rows(z: torch.Tensor, diag: torch.Tensor, lower: torch.Tensor, offs
     ``0`` above.
     """
     return torch.where(diag, F.softplus(z) + offset, z * lower)
+
+
+def lower_factor(z: torch.Tensor, lower: torch.Tensor, n: int, offset: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """``L`` and ``s = dL/dz`` ``(n^2, N)`` from the head's ``L`` entries ``z`` ``(n^2, N)`` (row-major).
+
+    ``L_ii = softplus(z_ii) + offset``, ``L_ij = z_ij`` below the diagonal, ``0`` above; ``s = sigmoid(z)`` on the
+    diagonal, ``1`` below, ``0`` above (``lower``: the ``(n^2, 1)`` 0/1 mask of the strict lower triangle). The
+    diagonal entries are the rows ``i (n + 1)``, a strided view: softplus and sigmoid run on those ``n`` rows
+    only.
+    """
+    L = z * lower
+    Ldiag = L[::n + 1]
+    torch._C._nn.softplus(z[::n + 1], 1, 20, out=Ldiag)
+    Ldiag.add_(offset)
+    scale = lower.expand_as(z).clone()
+    torch.sigmoid(z[::n + 1], out=scale[::n + 1])
+    return L, scale
 
 
 def _add(x: torch.Tensor | None, y: torch.Tensor | None) -> torch.Tensor | None:
@@ -67,9 +84,8 @@ def el_forward(Y: torch.Tensor, v: torch.Tensor | None, w: torch.Tensor | None, 
     n = n1 - 1
     k = n * n
     z, dz = Y[:k, 0], Y[:k, 1:]                          # (k, N), (k, n, N)
-    s = torch.sigmoid(z)
-    scale = torch.where(diag, s, lower)                  # dL/dz
-    L = cholesky_rows(z, diag, lower, offset).view(n, n, N)
+    L, scale = lower_factor(z, lower, n, offset)         # and dL/dz
+    L = L.view(n, n, N)
     dL = (dz * scale.unsqueeze(1)).view(n, n, n, N)
     g = (Y[k, 1:] if potential else Y[k:, 0]).contiguous()
     a = cg = tau = Ldot = Ldtv = r = va = None
@@ -127,7 +143,8 @@ def el_backward(grads: Sequence[torch.Tensor | None], saved: Sequence[torch.Tens
         g_dL = g_dL.reshape(k, n, N)
         torch.mul(g_dL, scale.unsqueeze(1), out=g_Y[:k, 1:])
         # d scale / dz: s (1 - s) on the diagonal, 0 elsewhere (where scale is 0 or 1) = scale - scale^2
-        g_z.addcmul_((g_dL * Y[:k, 1:]).sum(1), scale - scale * scale)
+        dg, sd = n + 1, scale[::n + 1]                  # the diagonal: rows i (n + 1)
+        g_z[::dg].addcmul_((g_dL[::dg] * Y[:k:dg, 1:]).sum(1), sd - sd * sd)
     if g_g is not None:
         (g_Y[k, 1:] if potential else g_Y[k:, 0]).copy_(g_g)
     if g_V is not None:

@@ -73,14 +73,8 @@ SLOPE_RATIOS: dict[str, Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tenso
 }
 
 
-def _tanh_(z: torch.Tensor) -> torch.Tensor:
-    """``z <- tanh(z)`` in place; returns ``1 - tanh(z)^2``."""
-    z.tanh_()
-    return 1.0 - z * z
-
-
-#: in-place versions (``z <- sigma(z)``, returning ``sigma'(z)``) where they save a pass.
-_INPLACE: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {"tanh": _tanh_}
+#: ``x * (1 - h^2)`` (``sigma'(z) x`` for ``h = tanh(z)``) in one kernel, written into ``grad_input`` (may be ``x``)
+_tanh_grad_ = torch.ops.aten.tanh_backward.grad_input
 
 #: ``sigma''(z)`` from ``(sigma(z), sigma'(z))`` for the activations whose ratio is unbounded (the reverse
 #: pass then keeps the Jacobian rows before the multiplication by ``sigma'``).
@@ -122,9 +116,13 @@ def mlp_forward(S0: torch.Tensor, N: int, activation: str, params: Sequence[torc
             h, d = act(z)
             saved += [S, d, Z[N:].clone()]                # J W^T, before the scaling by sigma'
             Z[:N] = h
-        elif activation in _INPLACE:
-            d = _INPLACE[activation](z)
-            saved += [S, d]
+        elif activation == "tanh":                       # saved as h: sigma' x = tanh_backward(x, h), one kernel
+            z.tanh_()
+            J = Z[N:].view(n, N, -1)
+            _tanh_grad_(J, z, grad_input=J)               # J' = (1 - h^2) * (J W^T)
+            saved += [S, z]
+            S = Z
+            continue
         else:
             h, d = act(z)
             saved += [S, d]
@@ -164,7 +162,11 @@ def mlp_backward(g_Y: torch.Tensor, saved: Sequence[torch.Tensor], params: Seque
             rho, c = SLOPE_RATIOS[activation](out[:N], d)
         else:
             p = None
-        g_S.view(n + 1, N, w).mul_(d)                     # in place: g_Z = [g_h * sigma'; g_J * sigma']
+        g_S3 = g_S.view(n + 1, N, w)
+        if activation == "tanh":                          # d is h (mlp_forward): sigma' = 1 - h^2
+            _tanh_grad_(g_S3, d, grad_input=g_S3)
+        else:
+            g_S3.mul_(d)                                  # in place: g_Z = [g_h * sigma'; g_J * sigma']
         g_z = g_S[:N]
         if p is not None:
             g_z.addcmul_(p, rho, value=c)

@@ -12,11 +12,14 @@ from __future__ import annotations
 from typing import Optional
 
 import torch
-import torch.nn.functional as F
 
+from sysid.identifiers.euler_lagrange import lower_factor
 from sysid.identifiers.jacobian_mlp import ACTIVATIONS, SLOPE_RATIOS
 
 __all__ = ["net_forward", "net_backward", "el_forward", "el_backward"]
+
+_tanh_grad = torch.ops.aten.tanh_backward               # (x, h) -> x * (1 - h^2): one kernel for sigma'(z) x
+_tanh_grad_ = torch.ops.aten.tanh_backward.grad_input   # the same, written into ``grad_input`` (may be ``x``)
 
 
 def _dot0(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -37,13 +40,18 @@ def net_forward(x: torch.Tensor, xdot: torch.Tensor, v: torch.Tensor, diag: torc
     Ss: list[torch.Tensor] = [S]
     ds: list[torch.Tensor] = []
     us: list[torch.Tensor] = []
+    tanh = activation == "tanh"
     for i in range(len(Ws)):
         Z = torch.mm(S, Ws[i].t())                                           # both rows in one product
         z = Z[:N]
         z.add_(bs[i])
-        if activation == "tanh":
+        if tanh:                            # ds[i] is h itself: sigma'(z) x = tanh_backward(x, h), one kernel
             z.tanh_()
-            d = 1.0 - z * z
+            _tanh_grad_(Z[N:], z, grad_input=Z[N:])                          # hdot = (1 - h^2) * (W hdot)
+            Ss.append(Z)
+            ds.append(z)
+            S = Z
+            continue
         else:
             h, d = ACTIVATIONS[activation](z)
             z.copy_(h)
@@ -58,9 +66,7 @@ def net_forward(x: torch.Tensor, xdot: torch.Tensor, v: torch.Tensor, diag: torc
     Y = YP[:, :N]
     Y.add_(bH.unsqueeze(1))
     zL, P = Y[:k], YP[:k, N:]
-    s = torch.sigmoid(zL)
-    scale = torch.where(diag, s, lower)                                      # dL/dz: s, 1 below, 0 above
-    L = torch.where(diag, F.softplus(zL) + offset, zL * lower)
+    L, scale = lower_factor(zL, lower, n, offset)                            # dL/dz: s, 1 below, 0 above
     Ld = scale * P
     a = (L.view(n, n, N) * v.unsqueeze(1)).sum(0)                            # L^T qd
     va = (v.unsqueeze(1) * a).view(k, N)                                     # qd_i a_j
@@ -74,7 +80,7 @@ def net_forward(x: torch.Tensor, xdot: torch.Tensor, v: torch.Tensor, diag: torc
     es: list[torch.Tensor] = []
     for j in range(len(Ws)):
         i = len(Ws) - 1 - j
-        e = c * ds[i]
+        e = _tanh_grad(c, ds[i]) if tanh else c * ds[i]
         c = torch.matmul(e, Ws[i])
         es.insert(0, e)
         cs.insert(0, c)
@@ -116,18 +122,20 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
     scale_bar: Optional[torch.Tensor] = None
     gW_t: Optional[torch.Tensor] = None
     gW_V: Optional[torch.Tensor] = None
+    tanh = activation == "tanh"                                              # ds[i] is then h (net_forward)
+    dg = n + 1                                                               # L's diagonal: rows i (n + 1)
     if gc0 is not None:
         cbar = gc0                                                           # the reverse rows, upwards
         for i in range(nl):
             e_bar = torch.matmul(cbar, Ws[i].t())
             gW[i] = cbar
             dbar[i] = _dot0(e_bar, cs[i + 1])
-            cbar = e_bar * ds[i]
+            cbar = _tanh_grad(e_bar, ds[i]) if tanh else e_bar * ds[i]
         Gs_bar = torch.mm(W_L, cbar[0].t())                                  # (k, N)
         gW_t = torch.mm(Gs, cbar[0])
         if potential:
             gW_V = cbar[1].sum(0)
-        scale_bar = Gs_bar * va
+        scale_bar = Gs_bar[::dg] * va[::dg]                                  # only the diagonal's s varies
         sG = (scale * Gs_bar).view(n, n, N)
         ag = (sG * v.unsqueeze(1)).sum(0)
         a_bar = ag if a_bar is None else a_bar + ag
@@ -149,10 +157,11 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
     if gLd is not None:
         gLd2 = gLd.reshape(k, N)
         torch.mul(gLd2, scale, out=YPb[:k, N:])
-        sb = P * gLd2
-        scale_bar = sb if scale_bar is None else scale_bar + sb
+        sb = P[::dg] * gLd2[::dg]
+        scale_bar = sb if scale_bar is None else scale_bar.add_(sb)
     if scale_bar is not None:                           # d scale / dz = s (1 - s) on the diagonal, 0 elsewhere
-        zb.addcmul_(scale_bar, scale - scale * scale)
+        sd = scale[::dg]
+        zb[::dg].addcmul_(scale_bar, sd - sd * sd)
     if gY is not None:
         YPb[k:, :N] = gY
     gWH = torch.mm(YPb, Ss[nl])                                              # (m, w)
@@ -169,14 +178,20 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
         g_t = gS[N:]
         # z~ = h~ sigma' + (hdot~ * u + d~) sigma'',  with sigma'' = c rho sigma' and hdot = sigma' u
         p: Optional[torch.Tensor] = None
-        if activation == "sin":                                              # sigma'' = -sin z = -h
+        if tanh:                            # d is h: sigma' = 1 - h^2, sigma'' = -2 h sigma'
+            p = g_t * out[N:] if db is None else _tanh_grad(db, d).addcmul_(g_t, out[N:])
+            gS3 = gS.view(2, N, -1)
+            _tanh_grad_(gS3, d, grad_input=gS3)                              # [h~ * sigma'; u~]
+            gS[:N].addcmul_(p, d, value=-2.0)
+        elif activation == "sin":                                            # sigma'' = -sin z = -h
             p = g_t * us[i] if db is None else torch.addcmul(db, g_t, us[i])
         elif activation != "relu":
             p = g_t * out[N:]
             if db is not None:
                 p.addcmul_(db, d)
-        gS.view(2, N, -1).mul_(d)                                            # [h~ * sigma'; u~]
-        if p is not None:
+        if not tanh:
+            gS.view(2, N, -1).mul_(d)                                        # [h~ * sigma'; u~]
+        if p is not None and not tanh:
             if activation == "sin":
                 gS[:N].addcmul_(p, out[:N], value=-1.0)
             else:
