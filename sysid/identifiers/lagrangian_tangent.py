@@ -147,9 +147,124 @@ class _TangentEL(torch.autograd.Function):
         return L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, None, Yg_bar, None, None, None, None
 
 
+def _add(x, y):
+    return y if x is None else x if y is None else x + y
+
+
+class _Tangent(torch.autograd.Function):
+    """The whole tangent path as one autograd node: :class:`_TangentNet`'s network, the per-joint scales and
+    :class:`_TangentEL`'s Euler-Lagrange terms, their reverse passes composed by hand.
+
+    ``apply(x, xdot, dfeat, coord, v, w, row_scale, g_scale, diag, lower, offset, potential, need_cg, activation,
+    *params)``: as :func:`tangent_terms` takes them, ``v = qd^T``, ``w = qdd^T`` ``(n, N)`` (``w`` may be ``None``,
+    both data), ``row_scale`` ``(n,)`` and ``g_scale`` ``(n,)`` / ``(1,)`` or ``None``. Returns, component-major,
+    ``(L, a, g, cg, tau, V)``: ``L`` ``(n^2, N)`` (the scaled factor), the rest ``(n, N)`` (``V`` ``(1, N)``),
+    ``None`` where not computed.
+
+    The scales' reverse pass (``L = S L~``, ``Ldot = S Ldot~``, ``g = G g~``, the network at the velocity
+    ``S qd``): ``L~~ = S L~``, ``s~_i = sum_(j, N) (L~_ij L~~_ij + Ldot~_ij Ldot~~_ij) + sum_N qd_i (S qd)~_i``,
+    ``g~~ = G g~``, ``G~ = sum_N g~ g~~`` (with a potential, ``V = g_s V~`` and its reverse row likewise). One node
+    instead of two nodes and the autograd steps of the scaling between them: fewer kernels per training step.
+    """
+
+    @staticmethod
+    def forward(ctx, x, xdot, dfeat, coord, v, w, rs, gs, diag, lower, offset, potential, need_cg, activation,
+                *params):
+        n, N = v.shape
+        k = n * n
+        potential, need_cg = bool(potential), bool(need_cg)
+        v_net = v if rs is None else v * rs[:, None]
+        Ws, bs = list(params[0:-2:2]), list(params[1:-2:2])
+        res = net_forward(x, xdot, v_net, diag, lower, float(offset), potential, activation, Ws, bs, params[-2],
+                          params[-1])
+        Lt, Ldt, a, Ygt, c0t = res[:5]
+        L, Ld = Lt, Ldt
+        if rs is not None:
+            rs3 = rs[:, None, None]
+            L = (Lt.view(n, n, N) * rs3).view(k, N)
+            Ld = (Ldt.view(n, n, N) * rs3).view(k, N)
+        Yg, c0 = Ygt, c0t
+        if gs is not None:
+            if potential:   # g = dV/dq: V and its reverse row (gbar_0[1], which gives dV/dq) scale together
+                c0 = torch.cat([c0t[:1], c0t[1:] * gs[0]])
+                Yg = Ygt * gs[0]
+            else:
+                Yg = Ygt * gs[:, None]
+        cg, tau, g, Ldtv, r, hq = el_forward(L, Ld, a, c0, dfeat, coord, Yg, v, w, need_cg, potential)
+        ctx.set_materialize_grads(False)
+        ctx.meta = (potential, activation, rs is not None, gs is not None)
+        saved = res[5:]
+        saved[2] = None                                         # a, an output: saved below
+        nl = len(Ws)
+        saved[6 + 2 * nl + (nl if activation == "sin" else 0)] = None      # cs[0] (c0t): saved below
+        # intermediates (not outputs: no reference cycle) on ctx; inputs and outputs through save_for_backward
+        ctx.intermediates = (saved, Ldtv, r, Ld, Ldt, c0t, c0, Ygt, v_net)
+        ctx.Lt = None if rs is None else Lt
+        ctx.save_for_backward(v, w, dfeat, coord, rs, gs, L, a, *params)
+        return L, a, (g if potential else Yg), cg, tau, (Yg if potential else None)
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, gL, ga, gg, K, G, gV):
+        potential, activation, scaled, g_scaled = ctx.meta
+        if ctx.needs_input_grad[4] or ctx.needs_input_grad[5]:
+            raise RuntimeError("LagrangianNet: gradients with respect to qd / qdd are not implemented on the "
+                               "hand-written path")
+        v, w, dfeat, coord, rs, gs, L, a, *params = ctx.saved_tensors
+        saved, Ldtv, r, Ld, Ldt, c0t, c0, Ygt, v_net = ctx.intermediates
+        Lt = L if ctx.Lt is None else ctx.Lt
+        n, N = v.shape
+        k = n * n
+        # the Euler-Lagrange terms (tau~ = G, cg~ = K; g~ reaches the potential's reverse row inside)
+        L_bar = Ld_bar = a_bar = c0_bar = dfeat_bar = Yg_bar = None
+        if K is not None or G is not None or (potential and gg is not None):
+            L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, Yg_bar = el_backward(
+                K, G, gg if potential else None, L, Ld, a, c0, dfeat, coord, v, w, Ldtv, r, potential,
+                ctx.needs_input_grad[2])
+        if gL is not None:
+            L_bar = _add(L_bar, gL.reshape(k, N))
+        a_bar = _add(a_bar, ga)
+        Yg_bar = gV if potential else _add(Yg_bar, gg)
+        # the scales
+        rs_bar = gs_bar = None
+        Ygt_bar, c0t_bar = Yg_bar, c0_bar
+        if g_scaled:
+            if potential:
+                if Yg_bar is not None:
+                    Ygt_bar = Yg_bar * gs[0]
+                    gs_bar = (Yg_bar * Ygt).sum().reshape(1)
+                if c0_bar is not None:
+                    c0t_bar = torch.cat([c0_bar[:1], c0_bar[1:] * gs[0]])
+                    gs_bar = _add(gs_bar, (c0_bar[1:] * c0t[1:]).sum().reshape(1))
+            elif Yg_bar is not None:
+                Ygt_bar = Yg_bar * gs[:, None]
+                gs_bar = (Yg_bar * Ygt).sum(1)
+        Lt_bar, Ldt_bar = L_bar, Ld_bar
+        if scaled:
+            rs3 = rs[:, None, None]
+            if L_bar is not None:
+                L3b = L_bar.view(n, n, N)
+                Lt_bar = (L3b * rs3).view(k, N)
+                rs_bar = (L3b * Lt.view(n, n, N)).sum((1, 2))
+            if Ld_bar is not None:
+                Ld3b = Ld_bar.view(n, n, N)
+                Ldt_bar = (Ld3b * rs3).view(k, N)
+                rs_bar = _add(rs_bar, (Ld3b * Ldt.view(n, n, N)).sum((1, 2)))
+        rs_grad = scaled and ctx.needs_input_grad[6]
+        need_in = ctx.needs_input_grad[0] or ctx.needs_input_grad[1]
+        grads = net_backward(Lt_bar, Ldt_bar, a_bar, Ygt_bar, c0t_bar, saved, v_net, potential, activation,
+                             list(params[0:-2:2]), params[-2], need_in, Lt if rs_grad else None,
+                             a if rs_grad else None)
+        if rs_grad and grads[-1] is not None:
+            rs_bar = _add(rs_bar, (grads[-1] * v).sum(1))
+        return (grads[0], grads[1], dfeat_bar, None, None, None, rs_bar if rs_grad else None,
+                gs_bar if g_scaled and ctx.needs_input_grad[7] else None, None, None, None, None, None, None,
+                *grads[2:-1])
+
+
 def tangent_terms(x, xdot, dfeat, coord, v, w, params, activation, diag, lower, offset, potential, need_cg,
                   row_scale=None, g_scale=None):
-    """``L``, ``g``, ``a``, ``cg = c + g``, ``tau``, ``V`` (sample-major) by the two nodes of this module.
+    """``L``, ``g``, ``a``, ``cg = c + g``, ``tau``, ``V`` (sample-major) by one autograd node (:class:`_Tangent`).
 
     ``x``, ``xdot``, ``dfeat`` ``(N, d)``: features, their tangent along ``qd`` and their derivatives
     ``dx_f / dq_coord[f]``; ``params = [W_1, b_1, ..., W_head, b_head]``; ``diag``, ``lower`` as
@@ -159,29 +274,21 @@ def tangent_terms(x, xdot, dfeat, coord, v, w, params, activation, diag, lower, 
     still holds), optional and differentiable: the terms of ``L = S L~``, ``g = G g~`` (``S``, ``G`` their
     diagonal matrices, ``L~``, ``g~`` the network's). With
     ``a = L^T qd = L~^T (S qd)``, ``T = 1/2 |a|^2`` is the network's kinetic term at the velocity ``S qd`` (the
-    net node gets ``S qd`` for ``a`` and ``T``'s cotangent, ``qd`` itself for the tangent row), and
-    ``Ldot = S Ldot~`` (the tangent is along ``qd``); the Euler-Lagrange node then takes ``S L~``, ``S Ldot~``.
+    net part gets ``S qd`` for ``a`` and ``T``'s cotangent, ``qd`` itself for the tangent row), and
+    ``Ldot = S Ldot~`` (the tangent is along ``qd``); the Euler-Lagrange part then takes ``S L~``, ``S Ldot~``.
     """
     N, n = v.shape
-    vT = v.t().contiguous()
-    v_net = vT if row_scale is None else vT * row_scale[:, None]
-    L, Ld, a, Yg, c0 = _TangentNet.apply(x, xdot, v_net, diag, lower, offset, potential, activation, *params)
-    if row_scale is not None:
-        L = (L.view(n, n, N) * row_scale[:, None, None]).view(n * n, N)
-        Ld = (Ld.view(n, n, N) * row_scale[:, None, None]).view(n * n, N)
-    if g_scale is not None:
-        if potential:   # g = dV/dq: V and its reverse row (gbar_0[1], which gives dV/dq) scale together
-            c0 = torch.cat([c0[:1], c0[1:] * g_scale[0]])
-            Yg = Yg * g_scale[0]
-        else:
-            Yg = Yg * g_scale[:, None]
-    cg, tau, g = _TangentEL.apply(L, Ld, a, c0, dfeat, coord, Yg, vT, None if w is None else w.t().contiguous(),
-                                 need_cg, potential)
-    out = {"L": L.view(n, n, N).permute(2, 0, 1), "g": (g if potential else Yg).t(), "a": a.t()}
+    if w is None:
+        vT, wT = v.t().contiguous(), None
+    else:
+        vT, wT = torch.stack([v.t(), w.t()])                                   # one copy
+    L, a, g, cg, tau, V = _Tangent.apply(x, xdot, dfeat, coord, vT, wT, row_scale, g_scale, diag, lower, offset,
+                                         potential, need_cg, activation, *params)
+    out = {"L": L.view(n, n, N).permute(2, 0, 1), "g": g.t(), "a": a.t()}
     if cg is not None:
         out["cg"] = cg.t()
     if tau is not None:
         out["tau"] = tau.t()
     if potential:
-        out["V"] = Yg[0]
+        out["V"] = V[0]
     return out
