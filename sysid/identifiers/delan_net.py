@@ -272,9 +272,9 @@ class LagrangianNet(nn.Module):
             return self._forward_jacobian(q, qd, qdd, tau_in, power)
         if method != "tangent":
             raise ValueError(f"unknown method {method!r}; choose 'tangent', 'jacobian' or None")
-        x, xdot, dfeat = self.tangent_features(q, qd)
+        S0, dfeat = self.tangent_rows(q, qd)
         need_cg = qdd is None or tau_in is not None
-        t = tangent_terms(x, xdot, dfeat, self.feature_coord, qd, qdd, mlp_parameters(self.layers, self.head),
+        t = tangent_terms(S0, dfeat, None if self._all_angles else self.feature_coord, qd, qdd, mlp_parameters(self.layers, self.head),
                           self.activation, self.diag_mask[:, None], self.lower_mask[:, None], self.diag_offset,
                           self.potential, need_cg, row_scale, g_scale)
         out = _Terms(self, q, {"L": t["L"], "g": t["g"]}, row_scale)
@@ -291,18 +291,26 @@ class LagrangianNet(nn.Module):
                 out["power"] = (qd * t["tau"]).sum(-1)                               # dE/dt = qd^T tau
         return out
 
-    def tangent_features(self, q: torch.Tensor, qd: torch.Tensor):
-        """``(x, xdot, dfeat)`` ``(N, d)`` each: features, their tangent along ``qd``, their derivatives.
+    def tangent_rows(self, q: torch.Tensor, qd: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``S0 = [x; xdot]`` ``(2 N, d)`` and ``dfeat`` ``(N, d)``: the tangent path's input rows.
 
         ``x = phi(q)``, ``xdot = phi'(q) qd`` and ``dfeat[:, f] = dx_f / dq_c(f)`` (feature ``f`` depends on
-        coordinate ``c(f) = feature_coord[f]`` only).
+        coordinate ``c(f) = feature_coord[f]`` only). All angles (``x = (cos q, sin q)``): written into one buffer
+        when ``q`` needs no gradient (training: ``q`` is data).
         """
+        N, n = q.shape
         if self._all_angles:
             cq, sq = torch.cos(q), torch.sin(q)
-            x, dfeat = torch.cat([cq, sq], 1), torch.cat([-sq, cq], 1)
-        else:
-            x, dfeat = self.inputs(q), self.feature_derivatives(q)
-        return x, dfeat * qd.index_select(1, self.feature_coord), dfeat
+            dfeat = torch.cat([-sq, cq], 1)
+            if torch.is_grad_enabled() and q.requires_grad:
+                return torch.cat([torch.cat([cq, sq], 1), (dfeat.view(N, 2, n) * qd.unsqueeze(1)).view(N, 2 * n)]), \
+                    dfeat
+            S0 = q.new_empty(2 * N, 2 * n)
+            torch.cat([cq, sq], 1, out=S0[:N])
+            torch.mul(dfeat.view(N, 2, n), qd.unsqueeze(1), out=S0[N:].view(N, 2, n))
+            return S0, dfeat
+        dfeat = self.feature_derivatives(q)
+        return torch.cat([self.inputs(q), dfeat * qd.index_select(1, self.feature_coord)]), dfeat
 
     def _forward_jacobian(self, q, qd, qdd, tau_in, power):
         """:meth:`forward` by the full Jacobian ``dL/dq`` (:class:`_Lagrangian`), ``dL`` included."""

@@ -168,14 +168,13 @@ class _Tangent(torch.autograd.Function):
     """
 
     @staticmethod
-    def forward(ctx, x, xdot, dfeat, coord, v, w, rs, gs, diag, lower, offset, potential, need_cg, activation,
-                *params):
+    def forward(ctx, S0, dfeat, coord, v, w, rs, gs, diag, lower, offset, potential, need_cg, activation, *params):
         n, N = v.shape
         k = n * n
         potential, need_cg = bool(potential), bool(need_cg)
         v_net = v if rs is None else v * rs[:, None]
         Ws, bs = list(params[0:-2:2]), list(params[1:-2:2])
-        res = net_forward(x, xdot, v_net, diag, lower, float(offset), potential, activation, Ws, bs, params[-2],
+        res = net_forward(S0, v_net, diag, lower, float(offset), potential, activation, Ws, bs, params[-2],
                           params[-1])
         Lt, Ldt, a, Ygt, c0t = res[:5]
         L, Ld = Lt, Ldt
@@ -207,7 +206,7 @@ class _Tangent(torch.autograd.Function):
     @once_differentiable
     def backward(ctx, gL, ga, gg, K, G, gV):
         potential, activation, scaled, g_scaled = ctx.meta
-        if ctx.needs_input_grad[4] or ctx.needs_input_grad[5]:
+        if ctx.needs_input_grad[3] or ctx.needs_input_grad[4]:
             raise RuntimeError("LagrangianNet: gradients with respect to qd / qdd are not implemented on the "
                                "hand-written path")
         v, w, dfeat, coord, rs, gs, L, a, *params = ctx.saved_tensors
@@ -220,7 +219,7 @@ class _Tangent(torch.autograd.Function):
         if K is not None or G is not None or (potential and gg is not None):
             L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, Yg_bar = el_backward(
                 K, G, gg if potential else None, L, Ld, a, c0, dfeat, coord, v, w, Ldtv, r, potential,
-                ctx.needs_input_grad[2])
+                ctx.needs_input_grad[1])
         if gL is not None:
             L_bar = _add(L_bar, gL.reshape(k, N))
         a_bar = _add(a_bar, ga)
@@ -250,24 +249,25 @@ class _Tangent(torch.autograd.Function):
                 Ld3b = Ld_bar.view(n, n, N)
                 Ldt_bar = (Ld3b * rs3).view(k, N)
                 rs_bar = _add(rs_bar, (Ld3b * Ldt.view(n, n, N)).sum((1, 2)))
-        rs_grad = scaled and ctx.needs_input_grad[6]
-        need_in = ctx.needs_input_grad[0] or ctx.needs_input_grad[1]
+        rs_grad = scaled and ctx.needs_input_grad[5]
+        need_in = ctx.needs_input_grad[0]
         grads = net_backward(Lt_bar, Ldt_bar, a_bar, Ygt_bar, c0t_bar, saved, v_net, potential, activation,
                              list(params[0:-2:2]), params[-2], need_in, Lt if rs_grad else None,
                              a if rs_grad else None)
         if rs_grad and grads[-1] is not None:
             rs_bar = _add(rs_bar, (grads[-1] * v).sum(1))
-        return (grads[0], grads[1], dfeat_bar, None, None, None, rs_bar if rs_grad else None,
-                gs_bar if g_scaled and ctx.needs_input_grad[7] else None, None, None, None, None, None, None,
-                *grads[2:-1])
+        return (grads[0], dfeat_bar, None, None, None, rs_bar if rs_grad else None,
+                gs_bar if g_scaled and ctx.needs_input_grad[6] else None, None, None, None, None, None, None,
+                *grads[1:-1])
 
 
-def tangent_terms(x, xdot, dfeat, coord, v, w, params, activation, diag, lower, offset, potential, need_cg,
+def tangent_terms(S0, dfeat, coord, v, w, params, activation, diag, lower, offset, potential, need_cg,
                   row_scale=None, g_scale=None):
     """``L``, ``g``, ``a``, ``cg = c + g``, ``tau``, ``V`` (sample-major) by one autograd node (:class:`_Tangent`).
 
-    ``x``, ``xdot``, ``dfeat`` ``(N, d)``: features, their tangent along ``qd`` and their derivatives
-    ``dx_f / dq_coord[f]``; ``params = [W_1, b_1, ..., W_head, b_head]``; ``diag``, ``lower`` as
+    ``S0 = [x; xdot]`` ``(2 N, d)``: the features and their tangent along ``qd``; ``dfeat`` ``(N, d)`` their
+    derivatives ``dx_f / dq_coord[f]`` (``coord`` ``None``: ``d = 2 n`` features ``[f(q), f'(q)]``, features ``i``
+    and ``n + i`` of coordinate ``i``, as the angles' ``(cos, sin)``); ``params = [W_1, b_1, ..., W_head, b_head]``; ``diag``, ``lower`` as
     :class:`_TangentNet` takes them; ``v``, ``w`` ``(N, n)``.
 
     ``row_scale`` ``(n,)`` and ``g_scale`` ``(n,)`` (``(1,)`` with a potential: ``V = g_s V~``, so ``g = dV/dq``
@@ -282,7 +282,7 @@ def tangent_terms(x, xdot, dfeat, coord, v, w, params, activation, diag, lower, 
         vT, wT = v.t().contiguous(), None
     else:
         vT, wT = torch.stack([v.t(), w.t()])                                   # one copy
-    L, a, g, cg, tau, V = _Tangent.apply(x, xdot, dfeat, coord, vT, wT, row_scale, g_scale, diag, lower, offset,
+    L, a, g, cg, tau, V = _Tangent.apply(S0, dfeat, coord, vT, wT, row_scale, g_scale, diag, lower, offset,
                                          potential, need_cg, activation, *params)
     out = {"L": L.view(n, n, N).permute(2, 0, 1), "g": g.t(), "a": a.t()}
     if cg is not None:

@@ -20,6 +20,7 @@ __all__ = ["net_forward", "net_backward", "el_forward", "el_backward"]
 
 _tanh_grad = torch.ops.aten.tanh_backward               # (x, h) -> x * (1 - h^2): one kernel for sigma'(z) x
 _tanh_grad_ = torch.ops.aten.tanh_backward.grad_input   # the same, written into ``grad_input`` (may be ``x``)
+_sigmoid_grad = torch.ops.aten.sigmoid_backward         # (x, s) -> x * s (1 - s), one kernel
 
 
 def _dot0(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -30,13 +31,13 @@ def _dot0(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return p
 
 
-def net_forward(x: torch.Tensor, xdot: torch.Tensor, v: torch.Tensor, diag: torch.Tensor, lower: torch.Tensor,
+def net_forward(S0: torch.Tensor, v: torch.Tensor, diag: torch.Tensor, lower: torch.Tensor,
                 offset: float, potential: bool, activation: str, Ws: list[torch.Tensor], bs: list[torch.Tensor],
                 WH: torch.Tensor, bH: torch.Tensor) -> list[torch.Tensor]:
     """``[L, Ld, a, Yg, gbar_0]`` and then what :func:`net_backward` needs (see ``_TangentNet``)."""
     n, N = v.shape[0], v.shape[1]
     k = n * n
-    S = torch.cat([x, xdot])                                                 # (2N, d): value and tangent rows
+    S = S0                                                                   # (2N, d): value and tangent rows
     Ss: list[torch.Tensor] = [S]
     ds: list[torch.Tensor] = []
     us: list[torch.Tensor] = []
@@ -132,7 +133,7 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
             dbar[i] = _dot0(e_bar, cs[i + 1])
             cbar = _tanh_grad(e_bar, ds[i]) if tanh else e_bar * ds[i]
         Gs_bar = torch.mm(W_L, cbar[0].t())                                  # (k, N)
-        gW_t = torch.mm(Gs, cbar[0])
+        gW_t = cbar[0]                                                       # W_L~ += Gs cbar_0, below
         if potential:
             gW_V = cbar[1].sum(0)
         scale_bar = Gs_bar[::dg] * va[::dg]                                  # only the diagonal's s varies
@@ -150,25 +151,30 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
         if L is not None:
             vl = (L.view(n, n, N) * a_bar.unsqueeze(0)).sum(1)               # sum_j L_ij a~_j
             v_bar = vl if v_bar is None else v_bar + vl
-    YPb = torch.zeros(WH.shape[0], 2 * N, dtype=v.dtype, device=v.device)   # [Y~ | P~]
+    YPb = torch.empty(WH.shape[0], 2 * N, dtype=v.dtype, device=v.device)   # [Y~ | P~], every block written
     zb = YPb[:k, :N]
     if L_bar is not None:
         torch.mul(L_bar.reshape(k, N), scale, out=zb)
+    else:
+        zb.zero_()
     if gLd is not None:
         gLd2 = gLd.reshape(k, N)
         torch.mul(gLd2, scale, out=YPb[:k, N:])
-        sb = P[::dg] * gLd2[::dg]
-        scale_bar = sb if scale_bar is None else scale_bar.add_(sb)
+        scale_bar = P[::dg] * gLd2[::dg] if scale_bar is None else scale_bar.addcmul_(P[::dg], gLd2[::dg])
+    else:
+        YPb[:k, N:].zero_()
     if scale_bar is not None:                           # d scale / dz = s (1 - s) on the diagonal, 0 elsewhere
-        sd = scale[::dg]
-        zb[::dg].addcmul_(scale_bar, sd - sd * sd)
+        zb[::dg].add_(_sigmoid_grad(scale_bar, scale[::dg]))
     if gY is not None:
         YPb[k:, :N] = gY
+    else:
+        YPb[k:, :N].zero_()
+    YPb[k:, N:].zero_()                                                      # g / V have no tangent rows
     gWH = torch.mm(YPb, Ss[nl])                                              # (m, w)
     if gW_t is not None:
-        gWH[:k] += gW_t
+        gWH[:k].addmm_(Gs, gW_t)
     if gW_V is not None:
-        gWH[k] += gW_V
+        gWH[k].add_(gW_V)
     gbH = YPb[:, :N].sum(1)
     gS = torch.mm(YPb.t(), WH)                                              # (2N, w): [h~_L; hdot~_L]
     for j in range(nl):
@@ -209,14 +215,7 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
         grads[2 * i + 1] = gS[:N].sum(0)
         if i > 0 or need_in:
             gS = torch.mm(gS, Ws[i])
-    hbar, tbar = gS[:N], gS[N:]
-    out: list[Optional[torch.Tensor]] = []
-    if need_in:
-        out.append(hbar)
-        out.append(tbar)
-    else:
-        out.append(None)
-        out.append(None)
+    out: list[Optional[torch.Tensor]] = [gS if need_in else None]           # [x~; xdot~]
     for g_ in grads:
         out.append(g_)
     out.append(gWH)
@@ -231,18 +230,25 @@ def el_forward(L: torch.Tensor, Ld: torch.Tensor, a: torch.Tensor, c0: torch.Ten
     """``[cg, tau, g, Ldtv, r, hq]`` (see ``_TangentEL``); all ``(n, N)`` but ``hq`` ``(R, N, n)``."""
     n, N = v.shape[0], v.shape[1]
     L3, Ld3 = L.view(n, n, N), Ld.view(n, n, N)
-    hq = torch.zeros(c0.shape[0], N, n, dtype=c0.dtype, device=c0.device).index_add_(2, coord, c0 * dfeat)
+    R = c0.shape[0]
+    if coord is None:                   # features [f(q), f'(q)]: feature i and n + i depend on coordinate i
+        hq = (c0 * dfeat).view(R, N, 2, n).sum(2)
+    else:
+        hq = torch.zeros(R, N, n, dtype=c0.dtype, device=c0.device).index_add_(2, coord, c0 * dfeat)
     g = hq[1].t() if potential else Yg
     Ldtv = (Ld3 * v.unsqueeze(1)).sum(0)
-    base = (Ld3 * a).sum(1).add_(g).sub_(hq[0].t())                        # Ldot a + g - dT/dq
     cg: Optional[torch.Tensor] = None
-    if need_cg:
-        cg = (L3 * Ldtv).sum(1).add_(base)
     r: Optional[torch.Tensor] = None
     tau: Optional[torch.Tensor] = None
-    if w is not None:
+    if need_cg:
+        base = (Ld3 * a).sum(1).add_(g).sub_(hq[0].t())                    # Ldot a + g - dT/dq
+        cg = (L3 * Ldtv).sum(1).add_(base)
+        if w is not None:
+            r = (L3 * w.unsqueeze(1)).sum(0).add_(Ldtv)
+            tau = (L3 * r).sum(1).add_(base)
+    elif w is not None:
         r = (L3 * w.unsqueeze(1)).sum(0).add_(Ldtv)
-        tau = (L3 * r).sum(1).add_(base)
+        tau = torch.addcmul(Ld3 * a, L3, r).sum(1).add_(g).sub_(hq[0].t())  # L r + Ldot a + g - dT/dq
     return [cg, tau, g if potential else None, Ldtv, r, hq]
 
 
@@ -288,9 +294,17 @@ def el_backward(K: Optional[torch.Tensor], G: Optional[torch.Tensor], gg: Option
         rows.append(torch.zeros(N, n, dtype=c0.dtype, device=c0.device) if gb is None else gb.t())
     else:
         Yg_bar = B
-    hq_bar = torch.stack(rows).index_select(2, coord)                      # (R, N, d)
-    c0_bar = hq_bar * dfeat
-    dfeat_bar: Optional[torch.Tensor] = None
-    if need_dfeat:
-        dfeat_bar = (hq_bar * c0).sum(0)
+    R = len(rows)
+    if coord is None:                   # paired features (el_forward): hq~ reaches features i and n + i
+        hq_bar = (rows[0].unsqueeze(0) if R == 1 else torch.stack(rows)).unsqueeze(2)      # (R, N, 1, n)
+        c0_bar = (hq_bar * dfeat.view(N, 2, n)).view(R, N, 2 * n)
+        dfeat_bar: Optional[torch.Tensor] = None
+        if need_dfeat:
+            dfeat_bar = (hq_bar * c0.view(R, N, 2, n)).sum(0).view(N, 2 * n)
+    else:
+        hq_bar = torch.stack(rows).index_select(2, coord)                  # (R, N, d)
+        c0_bar = hq_bar * dfeat
+        dfeat_bar = None
+        if need_dfeat:
+            dfeat_bar = (hq_bar * c0).sum(0)
     return [L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, Yg_bar]
