@@ -23,9 +23,9 @@ it saves at these sizes.) The cost analysis is in
 ``benchmarks/results/tx40_networks.md``.
 
 The parameters' gradients need the second derivatives through the trunk (``Ldot`` and ``dT/dq`` are first
-derivatives). They are written out as the reverse passes of two autograd nodes (:class:`_TangentNet`: the
-network, its tangent and reverse rows; :class:`_TangentEL`: ``phi'(q)^T`` and the Euler-Lagrange terms; the
-bodies are in :mod:`sysid.identifiers.tangent_kernels`), first order only like the Jacobian path's;
+derivatives). They are written out as the reverse pass of one autograd node (:class:`_Tangent`: the network,
+its tangent and reverse rows, the per-joint scales, ``phi'(q)^T`` and the Euler-Lagrange terms; the bodies are
+in :mod:`sysid.identifiers.tangent_kernels`), first order only like the Jacobian path's;
 ``tests/test_delan_net_grads.py`` checks values and gradients (``q`` and every parameter) against the Jacobian
 path, plain autograd through the layers and finite differences.
 """
@@ -40,16 +40,32 @@ from sysid.identifiers.tangent_kernels import el_backward, el_forward, net_backw
 __all__ = ["tangent_terms"]
 
 
-class _TangentNet(torch.autograd.Function):
-    """The network part of :func:`tangent_terms` as one autograd node, with its reverse pass written out.
+def _add(x, y):
+    return y if x is None else x if y is None else x + y
 
-    ``apply(x, xdot, v, diag, lower, offset, potential, activation, *params)``: features ``x`` and their
-    tangent ``xdot`` ``(N, d)``, ``v = qd^T`` ``(n, N)`` (data), the ``(n^2, 1)`` masks of ``L``'s diagonal (bool)
-    and strict lower triangle (0/1), ``params = [W_1, b_1, ..., W_head, b_head]``. Returns, component-major,
-    ``L`` and ``Ldot`` ``(n^2, N)``
-    (row-major), ``a = L^T qd`` ``(n, N)``, the head's ``g`` or ``V`` rows ``(n or 1, N)`` and the reverse rows at
-    the features ``gbar_0`` ``(R, N, d)`` (``dT/dq = phi'(q)^T gbar_0[0]``, with a potential
-    ``dV/dq = phi'(q)^T gbar_0[1]``).
+
+class _Tangent(torch.autograd.Function):
+    """The whole tangent path as one autograd node, its reverse pass written out.
+
+    The network, the per-joint scales and the Euler-Lagrange terms, their reverse passes composed by hand.
+
+    ``apply(S0, dfeat, coord, v, w, row_scale, g_scale, diag, lower, offset, potential, need_cg, activation,
+    *params)``: as :func:`tangent_terms` takes them, ``v = qd^T``, ``w = qdd^T`` ``(n, N)`` (``w`` may be ``None``,
+    both data), ``row_scale`` ``(n,)`` and ``g_scale`` ``(n,)`` / ``(1,)`` or ``None``. Returns, component-major,
+    ``(L, a, g, cg, tau, V)``: ``L`` ``(n^2, N)`` (the scaled factor), the rest ``(n, N)`` (``V`` ``(1, N)``),
+    ``None`` where not computed.
+
+    The scales' reverse pass (``L = S L~``, ``Ldot = S Ldot~``, ``g = G g~``, the network at the velocity
+    ``S qd``): ``L~~ = S L~``, ``s~_i = sum_(j, N) (L~_ij L~~_ij + Ldot~_ij Ldot~~_ij) + sum_N qd_i (S qd)~_i``,
+    ``g~~ = G g~``, ``G~ = sum_N g~ g~~`` (with a potential, ``V = g_s V~`` and its reverse row likewise). One node
+    instead of two and the autograd steps of the scaling between them: fewer kernels per training step.
+
+    **The network part** (:func:`~sysid.identifiers.tangent_kernels.net_forward`, ``net_backward``) takes the
+    stacked rows ``S0 = [x; xdot]`` ``(2N, d)``, the velocity ``v`` ``(n, N)`` (``S qd`` when scaled), the
+    ``(n^2, 1)`` 0/1 mask of ``L``'s strict lower triangle (its diagonal: the rows ``i (n + 1)``) and ``params``;
+    it gives, component-major, ``L`` and ``Ldot`` ``(n^2, N)`` (row-major), ``a = L^T qd`` ``(n, N)``, the head's
+    ``g`` or ``V`` rows ``(n or 1, N)`` and the reverse rows at the features ``gbar_0`` ``(R, N, d)``
+    (``dT/dq = phi'(q)^T gbar_0[0]``, with a potential ``dV/dq = phi'(q)^T gbar_0[1]``).
 
     The trunk pushes value and tangent rows as one stacked ``(2N, w)`` product per layer; the reverse rows
     (``gbar_L = [W_L^T (s * qd a^T); W_V]``, ``gbar_{l-1} = W_l^T (d_l * gbar_l)``, ``d_l = sigma'(z_l)``) follow.
@@ -66,50 +82,13 @@ class _TangentNet(torch.autograd.Function):
 
         u~ = hdot~ * d,   z~ = h~ * d + sigma''(z) (hdot~ * u + d~)
         W~_l += [z~; u~]^T [h_{l-1}; hdot_{l-1}],  b~_l = sum z~,  [h~_{l-1}; hdot~_{l-1}] = [z~; u~] W_l
-    """
 
-    @staticmethod
-    def forward(ctx, x, xdot, v, diag, lower, offset, potential, activation, *params):
-        Ws, bs = list(params[0:-2:2]), list(params[1:-2:2])
-        res = net_forward(x, xdot, v, diag, lower, float(offset), bool(potential), activation, Ws, bs,
-                          params[-2], params[-1])
-        ctx.set_materialize_grads(False)
-        ctx.meta = (potential, activation)
-        # the intermediates on ctx (no output among them, so no reference cycle), the inputs through
-        # save_for_backward
-        saved = res[5:]
-        saved[2] = None                                         # a, an output: unused
-        nl = len(Ws)
-        saved[6 + 2 * nl + (nl if activation == "sin" else 0)] = None      # cs[0], the output gbar_0: unused
-        ctx.intermediates = saved
-        ctx.v_grad = bool(ctx.needs_input_grad[2])
-        # the outputs L and a through save_for_backward (no cycle), for the velocities' gradient only
-        ctx.save_for_backward(v, *((res[0], res[2]) if ctx.v_grad else ()), *params)
-        return tuple(res[:5])
-
-    @staticmethod
-    @once_differentiable
-    def backward(ctx, gL, gLd, ga, gY, gc0):
-        potential, activation = ctx.meta
-        v, *params = ctx.saved_tensors
-        L = a = None
-        if ctx.v_grad:
-            L, a, *params = params
-        saved = ctx.intermediates
-        need_in = ctx.needs_input_grad[0] or ctx.needs_input_grad[1]
-        grads = net_backward(gL, gLd, ga, gY, gc0, saved, v, bool(potential), activation,
-                             list(params[0:-2:2]), params[-2], need_in, L, a)
-        return (grads[0], grads[1], grads[-1], None, None, None, None, None, *grads[2:-1])
-
-
-class _TangentEL(torch.autograd.Function):
-    """The Euler-Lagrange terms of :func:`tangent_terms` from the network's, as one autograd node.
-
-    ``apply(L, Ld, a, c0, dfeat, coord, Yg, v, w, need_cg, potential)``: ``L``, ``Ld`` ``(n^2, N)``, ``a``,
-    ``v = qd^T``, ``w = qdd^T`` ``(n, N)`` (``w`` may be ``None``), the reverse rows at the features ``c0``
-    ``(R, N, d)``, the features' derivatives ``dfeat`` ``(N, d)`` (``dx_f / dq_coord[f]``), the head's ``g`` rows
-    ``Yg`` ``(n, N)`` (without a potential). Returns ``(cg, tau, g)`` ``(n, N)`` (``None`` where not asked; ``g``
-    only with a potential)::
+    **The Euler-Lagrange part** (:func:`~sysid.identifiers.tangent_kernels.el_forward`, ``el_backward``) takes the
+    scaled ``L``, ``Ld`` ``(n^2, N)``, ``a``, ``v = qd^T``, ``w = qdd^T`` ``(n, N)`` (``w`` may be ``None``), the
+    reverse rows at the features ``c0`` ``(R, N, d)``, the features' derivatives ``dfeat`` ``(N, d)``
+    (``dx_f / dq_coord[f]``; ``coord`` ``None`` for paired features ``[f(q), f'(q)]``), the head's scaled ``g``
+    rows ``Yg`` ``(n, N)`` (without a potential), and gives ``(cg, tau, g)`` ``(n, N)`` (``None`` where not asked;
+    ``g`` only with a potential)::
 
         hq = phi'(q)^T c0:  hq[r, :, i] = sum_(f: coord f = i) dfeat[:, f] c0[r, :, f]
         dT/dq = hq[0],   g = hq[1] (potential) or Yg
@@ -120,51 +99,6 @@ class _TangentEL(torch.autograd.Function):
         r~ = L^T G,   Ldtv~ = r~ + L^T K,   L~ = G r^T + qdd r~^T + K Ldtv^T,   Ldot~ = B a^T + qd Ldtv~^T
         a~ = Ldot^T B,   (dT/dq)~ = -B,   g~ = B (+ g's own gradient),   c0~ = dfeat * hq~[coord],
         dfeat~ = sum_r c0 * hq~[coord]
-    """
-
-    @staticmethod
-    def forward(ctx, L, Ld, a, c0, dfeat, coord, Yg, v, w, need_cg, potential):
-        cg, tau, g, Ldtv, r, hq = el_forward(L, Ld, a, c0, dfeat, coord, Yg, v, w, bool(need_cg),
-                                                         bool(potential))
-        ctx.set_materialize_grads(False)
-        ctx.potential = bool(potential)
-        ctx.intermediates = (Ldtv, r)                           # not inputs or outputs: kept on ctx
-        ctx.save_for_backward(L, Ld, a, c0, dfeat, coord, v, w)
-        return cg, tau, g
-
-    @staticmethod
-    @once_differentiable
-    def backward(ctx, K, G, gg):
-        if K is None and G is None and gg is None:
-            return (None,) * 11
-        if ctx.needs_input_grad[7] or ctx.needs_input_grad[8]:
-            raise RuntimeError("LagrangianNet: gradients with respect to qd / qdd are not implemented on the "
-                               "hand-written path")
-        L, Ld, a, c0, dfeat, coord, v, w = ctx.saved_tensors
-        Ldtv, r = ctx.intermediates
-        L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, Yg_bar = el_backward(
-            K, G, gg, L, Ld, a, c0, dfeat, coord, v, w, Ldtv, r, ctx.potential, ctx.needs_input_grad[4])
-        return L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, None, Yg_bar, None, None, None, None
-
-
-def _add(x, y):
-    return y if x is None else x if y is None else x + y
-
-
-class _Tangent(torch.autograd.Function):
-    """The whole tangent path as one autograd node: :class:`_TangentNet`'s network, the per-joint scales and
-    :class:`_TangentEL`'s Euler-Lagrange terms, their reverse passes composed by hand.
-
-    ``apply(x, xdot, dfeat, coord, v, w, row_scale, g_scale, diag, lower, offset, potential, need_cg, activation,
-    *params)``: as :func:`tangent_terms` takes them, ``v = qd^T``, ``w = qdd^T`` ``(n, N)`` (``w`` may be ``None``,
-    both data), ``row_scale`` ``(n,)`` and ``g_scale`` ``(n,)`` / ``(1,)`` or ``None``. Returns, component-major,
-    ``(L, a, g, cg, tau, V)``: ``L`` ``(n^2, N)`` (the scaled factor), the rest ``(n, N)`` (``V`` ``(1, N)``),
-    ``None`` where not computed.
-
-    The scales' reverse pass (``L = S L~``, ``Ldot = S Ldot~``, ``g = G g~``, the network at the velocity
-    ``S qd``): ``L~~ = S L~``, ``s~_i = sum_(j, N) (L~_ij L~~_ij + Ldot~_ij Ldot~~_ij) + sum_N qd_i (S qd)~_i``,
-    ``g~~ = G g~``, ``G~ = sum_N g~ g~~`` (with a potential, ``V = g_s V~`` and its reverse row likewise). One node
-    instead of two nodes and the autograd steps of the scaling between them: fewer kernels per training step.
     """
 
     @staticmethod
@@ -197,7 +131,8 @@ class _Tangent(torch.autograd.Function):
         nl = len(Ws)
         saved[6 + 2 * nl + (nl if activation == "sin" else 0)] = None      # cs[0] (c0t): saved below
         # intermediates (not outputs: no reference cycle) on ctx; inputs and outputs through save_for_backward
-        ctx.intermediates = (saved, Ldtv, r, Ld, Ldt, c0t, c0, Ygt, v_net)
+        # (Ygt is the output g or V when unscaled: kept only when scaled, as Lt)
+        ctx.intermediates = (saved, Ldtv, r, Ld, Ldt, c0t, c0, Ygt if gs is not None else None, v_net)
         ctx.Lt = None if rs is None else Lt
         ctx.save_for_backward(v, w, dfeat, coord, rs, gs, L, a, *params)
         return L, a, (g if potential else Yg), cg, tau, (Yg if potential else None)
@@ -267,8 +202,8 @@ def tangent_terms(S0, dfeat, coord, v, w, params, activation, diag, lower, offse
 
     ``S0 = [x; xdot]`` ``(2 N, d)``: the features and their tangent along ``qd``; ``dfeat`` ``(N, d)`` their
     derivatives ``dx_f / dq_coord[f]`` (``coord`` ``None``: ``d = 2 n`` features ``[f(q), f'(q)]``, features ``i``
-    and ``n + i`` of coordinate ``i``, as the angles' ``(cos, sin)``); ``params = [W_1, b_1, ..., W_head, b_head]``; ``diag``, ``lower`` as
-    :class:`_TangentNet` takes them; ``v``, ``w`` ``(N, n)``.
+    and ``n + i`` of coordinate ``i``, as the angles' ``(cos, sin)``); ``params = [W_1, b_1, ..., W_head, b_head]``;
+    ``diag``, ``lower`` as :class:`_Tangent` takes them; ``v``, ``w`` ``(N, n)``.
 
     ``row_scale`` ``(n,)`` and ``g_scale`` ``(n,)`` (``(1,)`` with a potential: ``V = g_s V~``, so ``g = dV/dq``
     still holds), optional and differentiable: the terms of ``L = S L~``, ``g = G g~`` (``S``, ``G`` their

@@ -1,7 +1,7 @@
-"""The forward and reverse passes of :mod:`sysid.identifiers.lagrangian_tangent`'s two autograd nodes.
+"""The forward and reverse passes of :mod:`sysid.identifiers.lagrangian_tangent`'s autograd node.
 
-The maths is in :class:`~sysid.identifiers.lagrangian_tangent._TangentNet` and
-:class:`~sysid.identifiers.lagrangian_tangent._TangentEL`; these are their bodies, on plain tensors (no
+The maths is in :class:`~sysid.identifiers.lagrangian_tangent._Tangent` (its network part and its
+Euler-Lagrange part); these are their bodies, on plain tensors (no
 autograd inside). Activations: those of :data:`~sysid.identifiers.jacobian_mlp.ACTIVATIONS` (``sigma''`` from
 :data:`~sysid.identifiers.jacobian_mlp.SLOPE_RATIOS`, and ``-sin`` for ``sin``). (Compiled with
 ``torch.jit.script`` they measured no faster: the time goes to the kernels, not to Python.)
@@ -34,7 +34,7 @@ def _dot0(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 def net_forward(S0: torch.Tensor, v: torch.Tensor, diag: torch.Tensor, lower: torch.Tensor,
                 offset: float, potential: bool, activation: str, Ws: list[torch.Tensor], bs: list[torch.Tensor],
                 WH: torch.Tensor, bH: torch.Tensor) -> list[torch.Tensor]:
-    """``[L, Ld, a, Yg, gbar_0]`` and then what :func:`net_backward` needs (see ``_TangentNet``)."""
+    """``[L, Ld, a, Yg, gbar_0]`` and then what :func:`net_backward` needs (see ``_Tangent``, network part)."""
     n, N = v.shape[0], v.shape[1]
     k = n * n
     S = S0                                                                   # (2N, d): value and tangent rows
@@ -93,7 +93,9 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
                  v: torch.Tensor, potential: bool, activation: str,
                  Ws: list[torch.Tensor], WH: torch.Tensor, need_in: bool, L: Optional[torch.Tensor] = None,
                  a: Optional[torch.Tensor] = None) -> list[Optional[torch.Tensor]]:
-    """``[x~, xdot~, W_1~, b_1~, ..., W_head~, b_head~, v~]`` from the output gradients (see ``_TangentNet``).
+    """``[S0~, W_1~, b_1~, ..., W_head~, b_head~, v~]`` from the output gradients (``_Tangent``, network part).
+
+    ``S0~ = [x~; xdot~]`` ``(2N, d)`` (``None`` unless ``need_in``).
 
     ``v~`` (the velocities' gradient) only when ``L`` and ``a`` (the node's outputs) are given, else ``None``:
     ``a = L^T v`` gives ``v~_i = sum_j L_ij a~_j`` and the cotangent ``s * v a^T`` gives
@@ -227,7 +229,7 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
 def el_forward(L: torch.Tensor, Ld: torch.Tensor, a: torch.Tensor, c0: torch.Tensor, dfeat: torch.Tensor,
                coord: torch.Tensor, Yg: torch.Tensor, v: torch.Tensor, w: Optional[torch.Tensor], need_cg: bool,
                potential: bool) -> list[Optional[torch.Tensor]]:
-    """``[cg, tau, g, Ldtv, r, hq]`` (see ``_TangentEL``); all ``(n, N)`` but ``hq`` ``(R, N, n)``."""
+    """``[cg, tau, g, Ldtv, r, hq]`` (``_Tangent``, Euler-Lagrange part); all ``(n, N)`` but ``hq`` ``(R, N, n)``."""
     n, N = v.shape[0], v.shape[1]
     L3, Ld3 = L.view(n, n, N), Ld.view(n, n, N)
     R = c0.shape[0]
@@ -256,7 +258,7 @@ def el_backward(K: Optional[torch.Tensor], G: Optional[torch.Tensor], gg: Option
                 Ld: torch.Tensor, a: torch.Tensor, c0: torch.Tensor, dfeat: torch.Tensor, coord: torch.Tensor,
                 v: torch.Tensor, w: Optional[torch.Tensor], Ldtv: torch.Tensor, r: Optional[torch.Tensor],
                 potential: bool, need_dfeat: bool) -> list[Optional[torch.Tensor]]:
-    """``[L~, Ld~, a~, c0~, dfeat~, Yg~]`` (see ``_TangentEL``)."""
+    """``[L~, Ld~, a~, c0~, dfeat~, Yg~]`` (see ``_Tangent``, Euler-Lagrange part)."""
     n, N = v.shape[0], v.shape[1]
     L3, Ld3 = L.view(n, n, N), Ld.view(n, n, N)
     L_bar: Optional[torch.Tensor] = None
