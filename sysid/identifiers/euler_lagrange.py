@@ -67,6 +67,9 @@ def lower_factor(z: torch.Tensor, lower: torch.Tensor, n: int, offset: float) ->
     return L, scale
 
 
+_sigmoid_grad = torch.ops.aten.sigmoid_backward         # (x, s) -> x * s (1 - s), one kernel
+
+
 def _add(x: torch.Tensor | None, y: torch.Tensor | None) -> torch.Tensor | None:
     return y if x is None else x if y is None else x + y
 
@@ -87,7 +90,7 @@ def el_forward(Y: torch.Tensor, v: torch.Tensor | None, w: torch.Tensor | None, 
     L, scale = lower_factor(z, lower, n, offset)         # and dL/dz
     L = L.view(n, n, N)
     dL = (dz * scale.unsqueeze(1)).view(n, n, n, N)
-    g = (Y[k, 1:] if potential else Y[k:, 0]).contiguous()
+    g = Y[k, 1:] if potential else Y[k:, 0]              # views of Y (saved: an in-place change is caught)
     a = cg = tau = Ldot = Ldtv = r = va = None
     if v is not None:
         v1 = v.unsqueeze(1)                              # (n, 1, N): v_i along the first index
@@ -142,9 +145,9 @@ def el_backward(grads: Sequence[torch.Tensor | None], saved: Sequence[torch.Tens
     if g_dL is not None:
         g_dL = g_dL.reshape(k, n, N)
         torch.mul(g_dL, scale.unsqueeze(1), out=g_Y[:k, 1:])
-        # d scale / dz: s (1 - s) on the diagonal, 0 elsewhere (where scale is 0 or 1) = scale - scale^2
-        dg, sd = n + 1, scale[::n + 1]                  # the diagonal: rows i (n + 1)
-        g_z[::dg].addcmul_((g_dL[::dg] * Y[:k:dg, 1:]).sum(1), sd - sd * sd)
+        # d scale / dz: s (1 - s) on the diagonal (rows i (n + 1)), 0 elsewhere (where scale is 0 or 1)
+        dg = n + 1
+        g_z[::dg].add_(_sigmoid_grad((g_dL[::dg] * Y[:k:dg, 1:]).sum(1), scale[::dg]))
     if g_g is not None:
         (g_Y[k, 1:] if potential else g_Y[k:, 0]).copy_(g_g)
     if g_V is not None:
