@@ -227,8 +227,8 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
 
 
 def el_forward(L: torch.Tensor, Ld: torch.Tensor, a: torch.Tensor, c0: torch.Tensor, dfeat: torch.Tensor,
-               coord: torch.Tensor, Yg: torch.Tensor, v: torch.Tensor, w: Optional[torch.Tensor], need_cg: bool,
-               potential: bool) -> list[Optional[torch.Tensor]]:
+               coord: Optional[torch.Tensor], Yg: torch.Tensor, v: torch.Tensor, w: Optional[torch.Tensor],
+               need_cg: bool, potential: bool) -> list[Optional[torch.Tensor]]:
     """``[cg, tau, g, Ldtv, r, hq]`` (``_Tangent``, Euler-Lagrange part); all ``(n, N)`` but ``hq`` ``(R, N, n)``."""
     n, N = v.shape[0], v.shape[1]
     L3, Ld3 = L.view(n, n, N), Ld.view(n, n, N)
@@ -236,6 +236,7 @@ def el_forward(L: torch.Tensor, Ld: torch.Tensor, a: torch.Tensor, c0: torch.Ten
     if coord is None:                   # features [f(q), f'(q)]: feature i and n + i depend on coordinate i
         hq = (c0 * dfeat).view(R, N, 2, n).sum(2)
     else:
+        assert coord is not None
         hq = torch.zeros(R, N, n, dtype=c0.dtype, device=c0.device).index_add_(2, coord, c0 * dfeat)
     g = hq[1].t() if potential else Yg
     Ldtv = (Ld3 * v.unsqueeze(1)).sum(0)
@@ -255,7 +256,7 @@ def el_forward(L: torch.Tensor, Ld: torch.Tensor, a: torch.Tensor, c0: torch.Ten
 
 
 def el_backward(K: Optional[torch.Tensor], G: Optional[torch.Tensor], gg: Optional[torch.Tensor], L: torch.Tensor,
-                Ld: torch.Tensor, a: torch.Tensor, c0: torch.Tensor, dfeat: torch.Tensor, coord: torch.Tensor,
+                Ld: torch.Tensor, a: torch.Tensor, c0: torch.Tensor, dfeat: torch.Tensor, coord: Optional[torch.Tensor],
                 v: torch.Tensor, w: Optional[torch.Tensor], Ldtv: torch.Tensor, r: Optional[torch.Tensor],
                 potential: bool, need_dfeat: bool) -> list[Optional[torch.Tensor]]:
     """``[L~, Ld~, a~, c0~, dfeat~, Yg~]`` (see ``_Tangent``, Euler-Lagrange part)."""
@@ -304,6 +305,7 @@ def el_backward(K: Optional[torch.Tensor], G: Optional[torch.Tensor], gg: Option
         if need_dfeat:
             dfeat_bar = (hq_bar * c0.view(R, N, 2, n)).sum(0).view(N, 2 * n)
     else:
+        assert coord is not None
         hq_bar = torch.stack(rows).index_select(2, coord)                  # (R, N, d)
         c0_bar = hq_bar * dfeat
         dfeat_bar = None
