@@ -106,47 +106,36 @@ class _Tangent(torch.autograd.Function):
         n, N = v.shape
         k = n * n
         potential, need_cg = bool(potential), bool(need_cg)
-        v_net = v if rs is None else v * rs[:, None]
         Ws, bs = list(params[0:-2:2]), list(params[1:-2:2])
-        res = net_forward(S0, v_net, diag, lower, float(offset), potential, activation, Ws, bs, params[-2],
-                          params[-1])
-        Lt, Ldt, a, Ygt, c0t = res[:5]
-        L, Ld = Lt, Ldt
-        if rs is not None:
-            rs3 = rs[:, None, None]
-            L = (Lt.view(n, n, N) * rs3).view(k, N)
-            Ld = (Ldt.view(n, n, N) * rs3).view(k, N)
-        Yg, c0 = Ygt, c0t
-        if gs is not None:
-            if potential:   # g = dV/dq: V and its reverse row (gbar_0[1], which gives dV/dq) scale together
-                c0 = torch.cat([c0t[:1], c0t[1:] * gs[0]])
-                Yg = Ygt * gs[0]
-            else:
-                Yg = Ygt * gs[:, None]
+        WH, bH = params[-2], params[-1]
+        scaled = rs is not None or gs is not None
+        rsv = rowscale = None
+        if scaled:   # the head's rows pre-scaled: L's row i by rs_i, the g rows (V's) by g_scale
+            rsv = rs if rs is not None else v.new_ones(n)
+            gsv = gs if gs is not None else v.new_ones(WH.shape[0] - k)
+            rowscale = torch.cat([rsv.repeat_interleave(n), gsv])
+            WH, bH = WH * rowscale.unsqueeze(1), bH * rowscale
+        res = net_forward(S0, v, diag, lower, float(offset), potential, activation, Ws, bs, WH, bH, rsv)
+        L, Ld, a, Yg, c0 = res[:5]
         cg, tau, g, Ldtv, r, hq = el_forward(L, Ld, a, c0, dfeat, coord, Yg, v, w, need_cg, potential)
         ctx.set_materialize_grads(False)
-        ctx.meta = (potential, activation, rs is not None, gs is not None)
+        ctx.meta = (potential, activation, float(offset))
         saved = res[5:]
         saved[2] = None                                         # a, an output: saved below
-        nl = len(Ws)
-        saved[6 + 2 * nl + (nl if activation == "sin" else 0)] = None      # cs[0] (c0t): saved below
         # intermediates (not outputs: no reference cycle) on ctx; inputs and outputs through save_for_backward
-        # (Ygt is the output g or V when unscaled: kept only when scaled, as Lt)
-        ctx.intermediates = (saved, Ldtv, r, Ld, Ldt, c0t, c0, Ygt if gs is not None else None, v_net)
-        ctx.Lt = None if rs is None else Lt
-        ctx.save_for_backward(v, w, dfeat, coord, rs, gs, L, a, *params)
+        ctx.intermediates = (saved, Ldtv, r, Ld, c0, WH, rowscale, rsv)
+        ctx.save_for_backward(v, w, dfeat, coord, L, a, *params)
         return L, a, (g if potential else Yg), cg, tau, (Yg if potential else None)
 
     @staticmethod
     @once_differentiable
     def backward(ctx, gL, ga, gg, K, G, gV):
-        potential, activation, scaled, g_scaled = ctx.meta
+        potential, activation, offset = ctx.meta
         if ctx.needs_input_grad[3] or ctx.needs_input_grad[4]:
             raise RuntimeError("LagrangianNet: gradients with respect to qd / qdd are not implemented on the "
                                "hand-written path")
-        v, w, dfeat, coord, rs, gs, L, a, *params = ctx.saved_tensors
-        saved, Ldtv, r, Ld, Ldt, c0t, c0, Ygt, v_net = ctx.intermediates
-        Lt = L if ctx.Lt is None else ctx.Lt
+        v, w, dfeat, coord, L, a, *params = ctx.saved_tensors
+        saved, Ldtv, r, Ld, c0, WHs, rowscale, rsv = ctx.intermediates
         n, N = v.shape
         k = n * n
         # the Euler-Lagrange terms (tau~ = G, cg~ = K; g~ reaches the potential's reverse row inside)
@@ -159,41 +148,24 @@ class _Tangent(torch.autograd.Function):
             L_bar = _add(L_bar, gL.reshape(k, N))
         a_bar = _add(a_bar, ga)
         Yg_bar = gV if potential else _add(Yg_bar, gg)
-        # the scales
-        rs_bar = gs_bar = None
-        Ygt_bar, c0t_bar = Yg_bar, c0_bar
-        if g_scaled:
-            if potential:
-                if Yg_bar is not None:
-                    Ygt_bar = Yg_bar * gs[0]
-                    gs_bar = (Yg_bar * Ygt).sum().reshape(1)
-                if c0_bar is not None:
-                    c0t_bar = torch.cat([c0_bar[:1], c0_bar[1:] * gs[0]])
-                    gs_bar = _add(gs_bar, (c0_bar[1:] * c0t[1:]).sum().reshape(1))
-            elif Yg_bar is not None:
-                Ygt_bar = Yg_bar * gs[:, None]
-                gs_bar = (Yg_bar * Ygt).sum(1)
-        Lt_bar, Ldt_bar = L_bar, Ld_bar
-        if scaled:
-            rs3 = rs[:, None, None]
-            if L_bar is not None:
-                L3b = L_bar.view(n, n, N)
-                Lt_bar = (L3b * rs3).view(k, N)
-                rs_bar = (L3b * Lt.view(n, n, N)).sum((1, 2))
-            if Ld_bar is not None:
-                Ld3b = Ld_bar.view(n, n, N)
-                Ldt_bar = (Ld3b * rs3).view(k, N)
-                rs_bar = _add(rs_bar, (Ld3b * Ldt.view(n, n, N)).sum((1, 2)))
-        rs_grad = scaled and ctx.needs_input_grad[5]
         need_in = ctx.needs_input_grad[0]
-        grads = net_backward(Lt_bar, Ldt_bar, a_bar, Ygt_bar, c0t_bar, saved, v_net, potential, activation,
-                             list(params[0:-2:2]), params[-2], need_in, Lt if rs_grad else None,
-                             a if rs_grad else None)
-        if rs_grad and grads[-1] is not None:
-            rs_bar = _add(rs_bar, (grads[-1] * v).sum(1))
-        return (grads[0], dfeat_bar, None, None, None, rs_bar if rs_grad else None,
-                gs_bar if g_scaled and ctx.needs_input_grad[6] else None, None, None, None, None, None, None,
-                *grads[1:-1])
+        grads = net_backward(L_bar, Ld_bar, a_bar, Yg_bar, c0_bar, saved, v, potential, activation,
+                             list(params[0:-2:2]), WHs, need_in, None, None, rsv, offset)
+        gWH, gbH, rs_diag = grads[-4], grads[-3], grads[-1]
+        rs_bar = gs_bar = None
+        if rowscale is not None:   # the scaled head W' = diag(rowscale) W: W~ = rowscale W'~, rowscale~ by rows
+            WH, bH = params[-2], params[-1]
+            if ctx.needs_input_grad[5] or ctx.needs_input_grad[6]:
+                rsc = (gWH * WH).sum(1).add_(gbH * bH)                          # (m,)
+                if ctx.needs_input_grad[5]:
+                    rs_bar = rsc[:k].view(n, n).sum(1)
+                    if rs_diag is not None:
+                        rs_bar = rs_bar + rs_diag
+                if ctx.needs_input_grad[6]:
+                    gs_bar = rsc[k:]
+            gWH, gbH = gWH * rowscale.unsqueeze(1), gbH * rowscale
+        return (grads[0], dfeat_bar, None, None, None, rs_bar, gs_bar, None, None, None, None, None, None,
+                *grads[1:-4], gWH, gbH)
 
 
 def tangent_terms(S0, dfeat, coord, v, w, params, activation, diag, lower, offset, potential, need_cg,

@@ -33,8 +33,12 @@ def _dot0(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 
 def net_forward(S0: torch.Tensor, v: torch.Tensor, diag: torch.Tensor, lower: torch.Tensor,
                 offset: float, potential: bool, activation: str, Ws: list[torch.Tensor], bs: list[torch.Tensor],
-                WH: torch.Tensor, bH: torch.Tensor) -> list[torch.Tensor]:
-    """``[L, Ld, a, Yg, gbar_0]`` and then what :func:`net_backward` needs (see ``_Tangent``, network part)."""
+                WH: torch.Tensor, bH: torch.Tensor, rs: Optional[torch.Tensor] = None) -> list[torch.Tensor]:
+    """``[L, Ld, a, Yg, gbar_0]`` and then what :func:`net_backward` needs (see ``_Tangent``, network part).
+
+    ``rs`` ``(n,)``: the head's ``L`` rows come scaled (row ``i`` of ``L`` by ``rs_i``, ``z' = rs_i z``), so
+    ``L_ii = rs_i (softplus(z'_ii / rs_i) + offset)``, ``dL_ii / dz'_ii = sigmoid(z'_ii / rs_i)``; the scaled ``L``
+    below the diagonal is ``z'`` itself."""
     n, N = v.shape[0], v.shape[1]
     k = n * n
     S = S0                                                                   # (2N, d): value and tangent rows
@@ -67,7 +71,18 @@ def net_forward(S0: torch.Tensor, v: torch.Tensor, diag: torch.Tensor, lower: to
     Y = YP[:, :N]
     Y.add_(bH.unsqueeze(1))
     zL, P = Y[:k], YP[:k, N:]
-    L, scale = lower_factor(zL, lower, n, offset)                            # dL/dz: s, 1 below, 0 above
+    zd: Optional[torch.Tensor] = None
+    if rs is None:
+        L, scale = lower_factor(zL, lower, n, offset)                        # dL/dz: s, 1 below, 0 above
+    else:                                                                    # rows pre-scaled by rs
+        r1 = rs.unsqueeze(1)
+        zd = zL[::n + 1] / r1                                                # the unscaled diagonal z_ii
+        L = zL * lower
+        Ldiag = L[::n + 1]
+        torch._C._nn.softplus(zd, 1, 20, out=Ldiag)
+        Ldiag.add_(offset).mul_(r1)
+        scale = lower.expand_as(zL).clone()
+        torch.sigmoid(zd, out=scale[::n + 1])
     Ld = scale * P
     a = (L.view(n, n, N) * v.unsqueeze(1)).sum(0)                            # L^T qd
     va = (v.unsqueeze(1) * a).view(k, N)                                     # qd_i a_j
@@ -85,17 +100,22 @@ def net_forward(S0: torch.Tensor, v: torch.Tensor, diag: torch.Tensor, lower: to
         c = torch.matmul(e, Ws[i])
         es.insert(0, e)
         cs.insert(0, c)
-    return [L, Ld, a, Y[k:], cs[0], scale, P, a, va, Gs] + Ss + ds + us + cs + es
+    return [L, Ld, a, Y[k:], cs[0], scale, P, a, va, Gs] + Ss + ds + us + cs + es + ([] if zd is None else [zd])
 
 
 def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Optional[torch.Tensor],
                  gY: Optional[torch.Tensor], gc0: Optional[torch.Tensor], saved: list[torch.Tensor],
                  v: torch.Tensor, potential: bool, activation: str,
                  Ws: list[torch.Tensor], WH: torch.Tensor, need_in: bool, L: Optional[torch.Tensor] = None,
-                 a: Optional[torch.Tensor] = None) -> list[Optional[torch.Tensor]]:
+                 a: Optional[torch.Tensor] = None, rs: Optional[torch.Tensor] = None,
+                 offset: float = 0.0) -> list[Optional[torch.Tensor]]:
     """``[S0~, W_1~, b_1~, ..., W_head~, b_head~, v~]`` from the output gradients (``_Tangent``, network part).
 
-    ``S0~ = [x~; xdot~]`` ``(2N, d)`` (``None`` unless ``need_in``).
+    ``S0~ = [x~; xdot~]`` ``(2N, d)`` (``None`` unless ``need_in``). With ``rs`` (the head's ``L`` rows pre-scaled,
+    :func:`net_forward`; ``WH`` then the scaled head) a last entry ``rs~`` ``(n,)``: the part of the scales' gradient
+    through the diagonal's ``z'_ii / rs_i`` (the part through the scaled head's rows is the caller's),
+    ``sum_N [L~_ii (softplus(zd) + offset - s zd) - s (1 - s) s~ zd / rs]``, ``zd = z'_ii / rs_i``; and the
+    diagonal's ``z'~`` gets ``s (1 - s) s~ / rs``.
 
     ``v~`` (the velocities' gradient) only when ``L`` and ``a`` (the node's outputs) are given, else ``None``:
     ``a = L^T v`` gives ``v~_i = sum_j L_ij a~_j`` and the cotangent ``s * v a^T`` gives
@@ -165,7 +185,20 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
         scale_bar = P[::dg] * gLd2[::dg] if scale_bar is None else scale_bar.addcmul_(P[::dg], gLd2[::dg])
     else:
         YPb[:k, N:].zero_()
-    if scale_bar is not None:                           # d scale / dz = s (1 - s) on the diagonal, 0 elsewhere
+    rs_bar: Optional[torch.Tensor] = None
+    if rs is not None:                                  # the diagonal's rs_i through z'_ii / rs_i
+        r1 = rs.unsqueeze(1)
+        zd = saved[-1]
+        sd = scale[::dg]
+        if L_bar is not None:
+            sp = torch.addcmul(torch.nn.functional.softplus(zd).add_(offset), sd, zd, value=-1.0)
+            rs_bar = (L_bar.reshape(k, N)[::dg] * sp).sum(1)
+        if scale_bar is not None:
+            t = _sigmoid_grad(scale_bar, sd)
+            zb[::dg].addcdiv_(t, r1)
+            tz = (t * zd).sum(1).div_(rs)
+            rs_bar = -tz if rs_bar is None else rs_bar.sub_(tz)
+    elif scale_bar is not None:                         # d scale / dz = s (1 - s) on the diagonal, 0 elsewhere
         zb[::dg].add_(_sigmoid_grad(scale_bar, scale[::dg]))
     if gY is not None:
         YPb[k:, :N] = gY
@@ -223,6 +256,7 @@ def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Op
     out.append(gWH)
     out.append(gbH)
     out.append(v_bar)
+    out.append(rs_bar)
     return out
 
 
