@@ -38,7 +38,8 @@ def net_forward(S0: torch.Tensor, v: torch.Tensor, diag: torch.Tensor, lower: to
 
     ``rs`` ``(n,)``: the head's ``L`` rows come scaled (row ``i`` of ``L`` by ``rs_i``, ``z' = rs_i z``), so
     ``L_ii = rs_i (softplus(z'_ii / rs_i) + offset)``, ``dL_ii / dz'_ii = sigmoid(z'_ii / rs_i)``; the scaled ``L``
-    below the diagonal is ``z'`` itself."""
+    below the diagonal is ``z'`` itself.
+    """
     n, N = v.shape[0], v.shape[1]
     k = n * n
     S = S0                                                                   # (2N, d): value and tangent rows
