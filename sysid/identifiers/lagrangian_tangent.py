@@ -55,13 +55,17 @@ class _Tangent(torch.autograd.Function):
     ``(L, a, g, cg, tau, V)``: ``L`` ``(n^2, N)`` (the scaled factor), the rest ``(n, N)`` (``V`` ``(1, N)``),
     ``None`` where not computed.
 
-    The scales' reverse pass (``L = S L~``, ``Ldot = S Ldot~``, ``g = G g~``, the network at the velocity
-    ``S qd``): ``L~~ = S L~``, ``s~_i = sum_(j, N) (L~_ij L~~_ij + Ldot~_ij Ldot~~_ij) + sum_N qd_i (S qd)~_i``,
-    ``g~~ = G g~``, ``G~ = sum_N g~ g~~`` (with a potential, ``V = g_s V~`` and its reverse row likewise). One node
-    instead of two and the autograd steps of the scaling between them: fewer kernels per training step.
+    The scales (``L = S L~``, ``g = G g~``) are folded into the head: its rows ``W' = diag(c) W``, ``b' = c b``
+    with ``c = [s_0 (n times), ..., s_(n-1) (n times), g_s]`` (``L``'s row-major rows, then ``g``'s or ``V``'s), so the
+    head gives the scaled ``L`` below the diagonal, the scaled ``Ldot``, ``g`` (or ``V`` and its reverse row)
+    directly; only the diagonal is not linear in the scale, ``L_ii = s_i (softplus(z'_ii / s_i) + offset)``.
+    Reverse pass: ``W~ = diag(c) W'~``, ``b~ = c b'~``, ``c~ = sum_cols(W'~ * W) + b'~ * b``, ``s~_i = sum_j
+    c~_(i n + j)`` plus the diagonal's own part (:func:`~sysid.identifiers.tangent_kernels.net_backward`),
+    ``g_s~ = c~[n^2:]``. No tensor of ``L``'s size is scaled, forward or backward, and the velocity stays ``qd``:
+    one node instead of two and the autograd steps of the scaling between them, fewer kernels per training step.
 
     **The network part** (:func:`~sysid.identifiers.tangent_kernels.net_forward`, ``net_backward``) takes the
-    stacked rows ``S0 = [x; xdot]`` ``(2N, d)``, the velocity ``v`` ``(n, N)`` (``S qd`` when scaled), the
+    stacked rows ``S0 = [x; xdot]`` ``(2N, d)``, the velocity ``v`` ``(n, N)``, the
     ``(n^2, 1)`` 0/1 mask of ``L``'s strict lower triangle (its diagonal: the rows ``i (n + 1)``) and ``params``;
     it gives, component-major, ``L`` and ``Ldot`` ``(n^2, N)`` (row-major), ``a = L^T qd`` ``(n, N)``, the head's
     ``g`` or ``V`` rows ``(n or 1, N)`` and the reverse rows at the features ``gbar_0`` ``(R, N, d)``
@@ -179,10 +183,8 @@ def tangent_terms(S0, dfeat, coord, v, w, params, activation, diag, lower, offse
 
     ``row_scale`` ``(n,)`` and ``g_scale`` ``(n,)`` (``(1,)`` with a potential: ``V = g_s V~``, so ``g = dV/dq``
     still holds), optional and differentiable: the terms of ``L = S L~``, ``g = G g~`` (``S``, ``G`` their
-    diagonal matrices, ``L~``, ``g~`` the network's). With
-    ``a = L^T qd = L~^T (S qd)``, ``T = 1/2 |a|^2`` is the network's kinetic term at the velocity ``S qd`` (the
-    net part gets ``S qd`` for ``a`` and ``T``'s cotangent, ``qd`` itself for the tangent row), and
-    ``Ldot = S Ldot~`` (the tangent is along ``qd``); the Euler-Lagrange part then takes ``S L~``, ``S Ldot~``.
+    diagonal matrices, ``L~``, ``g~`` the network's), through the head's rows (:class:`_Tangent`): ``Ldot = S Ldot~``
+    (the tangent is along ``qd``), ``a = L^T qd``, ``T = 1/2 |a|^2`` of the scaled ``L``.
     """
     N, n = v.shape
     if w is None:
