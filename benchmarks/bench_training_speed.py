@@ -19,10 +19,13 @@ takes the first up to ``LagrangianNet.JACOBIAN_MAX_N`` joints (a scaled network 
 default's; the unscaled network on its other path is timed in the same interleaved runs and printed beside it (on
 the arms: the full Jacobian, the unscaled network of before the tangent path).
 
+``--kernels`` also counts what one step dispatches (kernels, and views such as slices and transposes, through a
+``TorchDispatchMode``), a figure that does not depend on the machine's load.
+
 Usage::
 
     python benchmarks/bench_training_speed.py [steps] [runs] [--robots reacher,ur5,panda] [--threads 1,2]
-        [--clock wall|cpu]
+        [--clock wall|cpu] [--kernels]
 """
 
 from __future__ import annotations
@@ -57,6 +60,27 @@ def make_step(module: torch.nn.Module, loss_fn, batch: dict[str, torch.Tensor]):
     return step
 
 
+#: aten functions that only make a view (no kernel)
+VIEW_OPS = frozenset({"view", "_unsafe_view", "reshape", "_reshape_alias", "slice", "select", "unsqueeze", "squeeze",
+                      "t", "transpose", "expand", "permute", "alias", "as_strided", "detach", "split", "unbind"})
+
+
+def count_dispatches(step) -> dict[str, int]:
+    """``{"kernels": ..., "views": ...}`` that one call of ``step`` dispatches to aten."""
+    from torch.utils._python_dispatch import TorchDispatchMode
+
+    counts = {"kernels": 0, "views": 0}
+
+    class _Count(TorchDispatchMode):
+        def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+            counts["views" if func.__name__.split(".")[0] in VIEW_OPS else "kernels"] += 1
+            return func(*args, **(kwargs or {}))
+
+    with _Count():
+        step()
+    return counts
+
+
 def time_steps(steps_by_name: dict, steps: int, runs: int, warmup: int = 20, clock=time.perf_counter):
     """Per name, the best time of one step [ms] over ``runs`` interleaved runs, and the per-run times.
 
@@ -77,7 +101,8 @@ def time_steps(steps_by_name: dict, steps: int, runs: int, warmup: int = 20, clo
     return {name: min(t) for name, t in per_run.items()}, per_run
 
 
-def measure(robot_name: str, threads: int, steps: int, runs: int, clock=time.perf_counter) -> dict:
+def measure(robot_name: str, threads: int, steps: int, runs: int, clock=time.perf_counter,
+            kernels: bool = False) -> dict:
     """Step times of the default DeLaN and FFNN of ``robot_name`` on ``threads`` threads.
 
     The best ms/step of each (``best``), their ratio, and the median ratio of back-to-back runs (``paired``).
@@ -104,15 +129,16 @@ def measure(robot_name: str, threads: int, steps: int, runs: int, clock=time.per
     previous = torch.get_num_threads()
     try:
         torch.set_num_threads(threads)
-        t, per_run = time_steps({name: make_step(m.module, losses[name], batch) for name, m in models.items()},
-                                steps, runs, clock=clock)
+        step_fns = {name: make_step(m.module, losses[name], batch) for name, m in models.items()}
+        t, per_run = time_steps(step_fns, steps, runs, clock=clock)
+        counts = {name: count_dispatches(step_fns[name]) for name in ("delan", "ffnn")} if kernels else None
     finally:
         torch.set_num_threads(previous)
     return {"n": n, "best": t, "ratio": t["delan"] / t["ffnn"], "cfg": cfg, "method": method,
             "paired": statistics.median(d / f for d, f in zip(per_run["delan"], per_run["ffnn"])),
             "paired_other": statistics.median(d / f for d, f in zip(per_run["delan_other"], per_run["ffnn"])),
             "paired_relu": statistics.median(d / f for d, f in zip(per_run["delan"], per_run["ffnn_relu"])),
-            "scaled": scaled}
+            "scaled": scaled, "counts": counts}
 
 
 def main() -> None:
@@ -123,6 +149,7 @@ def main() -> None:
     ap.add_argument("--threads", default="1")
     ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
                     help="wall time, or the thread's CPU time (steadier on a loaded machine)")
+    ap.add_argument("--kernels", action="store_true", help="also count the kernels and views of one step")
     args = ap.parse_args()
     clock = time.perf_counter if args.clock == "wall" else time.thread_time
     robots, threads = args.robots.split(","), [int(t) for t in args.threads.split(",")]
@@ -134,7 +161,7 @@ def main() -> None:
           f"{torch.__version__}; load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     for th in threads:
         for name in robots:
-            r = measure(name, th, args.steps, args.runs, clock)
+            r = measure(name, th, args.steps, args.runs, clock, args.kernels)
             target = TARGETS.get(r["n"])
             verdict = "" if target is None else f"; target <= {target}: {'met' if r['paired'] <= target else 'NOT met'}"
             c = r["cfg"]
@@ -146,6 +173,9 @@ def main() -> None:
                   f"DeLaN ({other}) {r['best']['delan_other']:.3f} ms/step, ratio {r['paired_other']:.2f}; "
                   f"against a ReLU FFNN ({r['best']['ffnn_relu']:.3f} ms/step, the former default) "
                   f"{r['paired_relu']:.2f}; DeLaN scaled: {r['scaled']}", flush=True)
+            if r["counts"]:
+                print("  per step: " + ", ".join(f"{k} {c['kernels']} kernels + {c['views']} views"
+                                                 for k, c in r["counts"].items()), flush=True)
 
 
 if __name__ == "__main__":
