@@ -23,9 +23,9 @@ it saves at these sizes.) The cost analysis is in
 ``benchmarks/results/tx40_networks.md``.
 
 The parameters' gradients need the second derivatives through the trunk (``Ldot`` and ``dT/dq`` are first
-derivatives). They are written out as the reverse passes of two autograd nodes (:class:`_TangentNet`: the
-network, its tangent and reverse rows; :class:`_TangentEL`: ``phi'(q)^T`` and the Euler-Lagrange terms; the
-bodies are in :mod:`sysid.identifiers.tangent_kernels`), first order only like the Jacobian path's;
+derivatives). They are written out as the reverse pass of one autograd node (:class:`_Tangent`: the network,
+its tangent and reverse rows, the per-joint scales, ``phi'(q)^T`` and the Euler-Lagrange terms; the bodies are
+in :mod:`sysid.identifiers.tangent_kernels`), first order only like the Jacobian path's;
 ``tests/test_delan_net_grads.py`` checks values and gradients (``q`` and every parameter) against the Jacobian
 path, plain autograd through the layers and finite differences.
 """
@@ -40,16 +40,36 @@ from sysid.identifiers.tangent_kernels import el_backward, el_forward, net_backw
 __all__ = ["tangent_terms"]
 
 
-class _TangentNet(torch.autograd.Function):
-    """The network part of :func:`tangent_terms` as one autograd node, with its reverse pass written out.
+def _add(x, y):
+    return y if x is None else x if y is None else x + y
 
-    ``apply(x, xdot, v, diag, lower, offset, potential, activation, *params)``: features ``x`` and their
-    tangent ``xdot`` ``(N, d)``, ``v = qd^T`` ``(n, N)`` (data), the ``(n^2, 1)`` masks of ``L``'s diagonal (bool)
-    and strict lower triangle (0/1), ``params = [W_1, b_1, ..., W_head, b_head]``. Returns, component-major,
-    ``L`` and ``Ldot`` ``(n^2, N)``
-    (row-major), ``a = L^T qd`` ``(n, N)``, the head's ``g`` or ``V`` rows ``(n or 1, N)`` and the reverse rows at
-    the features ``gbar_0`` ``(R, N, d)`` (``dT/dq = phi'(q)^T gbar_0[0]``, with a potential
-    ``dV/dq = phi'(q)^T gbar_0[1]``).
+
+class _Tangent(torch.autograd.Function):
+    """The whole tangent path as one autograd node, its reverse pass written out.
+
+    The network, the per-joint scales and the Euler-Lagrange terms, their reverse passes composed by hand.
+
+    ``apply(S0, dfeat, coord, v, w, row_scale, g_scale, diag, lower, offset, potential, need_cg, activation,
+    *params)``: as :func:`tangent_terms` takes them, ``v = qd^T``, ``w = qdd^T`` ``(n, N)`` (``w`` may be ``None``,
+    both data), ``row_scale`` ``(n,)`` and ``g_scale`` ``(n,)`` / ``(1,)`` or ``None``. Returns, component-major,
+    ``(L, a, g, cg, tau, V)``: ``L`` ``(n^2, N)`` (the scaled factor), the rest ``(n, N)`` (``V`` ``(1, N)``),
+    ``None`` where not computed.
+
+    The scales (``L = S L~``, ``g = G g~``) are folded into the head: its rows ``W' = diag(c) W``, ``b' = c b``
+    with ``c = [s_0 (n times), ..., s_(n-1) (n times), g_s]`` (``L``'s row-major rows, then ``g``'s or ``V``'s), so the
+    head gives the scaled ``L`` below the diagonal, the scaled ``Ldot``, ``g`` (or ``V`` and its reverse row)
+    directly; only the diagonal is not linear in the scale, ``L_ii = s_i (softplus(z'_ii / s_i) + offset)``.
+    Reverse pass: ``W~ = diag(c) W'~``, ``b~ = c b'~``, ``c~ = sum_cols(W'~ * W) + b'~ * b``, ``s~_i = sum_j
+    c~_(i n + j)`` plus the diagonal's own part (:func:`~sysid.identifiers.tangent_kernels.net_backward`),
+    ``g_s~ = c~[n^2:]``. No tensor of ``L``'s size is scaled, forward or backward, and the velocity stays ``qd``:
+    one node instead of two and the autograd steps of the scaling between them, fewer kernels per training step.
+
+    **The network part** (:func:`~sysid.identifiers.tangent_kernels.net_forward`, ``net_backward``) takes the
+    stacked rows ``S0 = [x; xdot]`` ``(2N, d)``, the velocity ``v`` ``(n, N)``, the
+    ``(n^2, 1)`` 0/1 mask of ``L``'s strict lower triangle (its diagonal: the rows ``i (n + 1)``) and ``params``;
+    it gives, component-major, ``L`` and ``Ldot`` ``(n^2, N)`` (row-major), ``a = L^T qd`` ``(n, N)``, the head's
+    ``g`` or ``V`` rows ``(n or 1, N)`` and the reverse rows at the features ``gbar_0`` ``(R, N, d)``
+    (``dT/dq = phi'(q)^T gbar_0[0]``, with a potential ``dV/dq = phi'(q)^T gbar_0[1]``).
 
     The trunk pushes value and tangent rows as one stacked ``(2N, w)`` product per layer; the reverse rows
     (``gbar_L = [W_L^T (s * qd a^T); W_V]``, ``gbar_{l-1} = W_l^T (d_l * gbar_l)``, ``d_l = sigma'(z_l)``) follow.
@@ -66,50 +86,13 @@ class _TangentNet(torch.autograd.Function):
 
         u~ = hdot~ * d,   z~ = h~ * d + sigma''(z) (hdot~ * u + d~)
         W~_l += [z~; u~]^T [h_{l-1}; hdot_{l-1}],  b~_l = sum z~,  [h~_{l-1}; hdot~_{l-1}] = [z~; u~] W_l
-    """
 
-    @staticmethod
-    def forward(ctx, x, xdot, v, diag, lower, offset, potential, activation, *params):
-        Ws, bs = list(params[0:-2:2]), list(params[1:-2:2])
-        res = net_forward(x, xdot, v, diag, lower, float(offset), bool(potential), activation, Ws, bs,
-                          params[-2], params[-1])
-        ctx.set_materialize_grads(False)
-        ctx.meta = (potential, activation)
-        # the intermediates on ctx (no output among them, so no reference cycle), the inputs through
-        # save_for_backward
-        saved = res[5:]
-        saved[2] = None                                         # a, an output: unused
-        nl = len(Ws)
-        saved[6 + 2 * nl + (nl if activation == "sin" else 0)] = None      # cs[0], the output gbar_0: unused
-        ctx.intermediates = saved
-        ctx.v_grad = bool(ctx.needs_input_grad[2])
-        # the outputs L and a through save_for_backward (no cycle), for the velocities' gradient only
-        ctx.save_for_backward(v, *((res[0], res[2]) if ctx.v_grad else ()), *params)
-        return tuple(res[:5])
-
-    @staticmethod
-    @once_differentiable
-    def backward(ctx, gL, gLd, ga, gY, gc0):
-        potential, activation = ctx.meta
-        v, *params = ctx.saved_tensors
-        L = a = None
-        if ctx.v_grad:
-            L, a, *params = params
-        saved = ctx.intermediates
-        need_in = ctx.needs_input_grad[0] or ctx.needs_input_grad[1]
-        grads = net_backward(gL, gLd, ga, gY, gc0, saved, v, bool(potential), activation,
-                             list(params[0:-2:2]), params[-2], need_in, L, a)
-        return (grads[0], grads[1], grads[-1], None, None, None, None, None, *grads[2:-1])
-
-
-class _TangentEL(torch.autograd.Function):
-    """The Euler-Lagrange terms of :func:`tangent_terms` from the network's, as one autograd node.
-
-    ``apply(L, Ld, a, c0, dfeat, coord, Yg, v, w, need_cg, potential)``: ``L``, ``Ld`` ``(n^2, N)``, ``a``,
-    ``v = qd^T``, ``w = qdd^T`` ``(n, N)`` (``w`` may be ``None``), the reverse rows at the features ``c0``
-    ``(R, N, d)``, the features' derivatives ``dfeat`` ``(N, d)`` (``dx_f / dq_coord[f]``), the head's ``g`` rows
-    ``Yg`` ``(n, N)`` (without a potential). Returns ``(cg, tau, g)`` ``(n, N)`` (``None`` where not asked; ``g``
-    only with a potential)::
+    **The Euler-Lagrange part** (:func:`~sysid.identifiers.tangent_kernels.el_forward`, ``el_backward``) takes the
+    scaled ``L``, ``Ld`` ``(n^2, N)``, ``a``, ``v = qd^T``, ``w = qdd^T`` ``(n, N)`` (``w`` may be ``None``), the
+    reverse rows at the features ``c0`` ``(R, N, d)``, the features' derivatives ``dfeat`` ``(N, d)``
+    (``dx_f / dq_coord[f]``; ``coord`` ``None`` for paired features ``[f(q), f'(q)]``), the head's scaled ``g``
+    rows ``Yg`` ``(n, N)`` (without a potential), and gives ``(cg, tau, g)`` ``(n, N)`` (``None`` where not asked;
+    ``g`` only with a potential)::
 
         hq = phi'(q)^T c0:  hq[r, :, i] = sum_(f: coord f = i) dfeat[:, f] c0[r, :, f]
         dT/dq = hq[0],   g = hq[1] (potential) or Yg
@@ -123,65 +106,98 @@ class _TangentEL(torch.autograd.Function):
     """
 
     @staticmethod
-    def forward(ctx, L, Ld, a, c0, dfeat, coord, Yg, v, w, need_cg, potential):
-        cg, tau, g, Ldtv, r, hq = el_forward(L, Ld, a, c0, dfeat, coord, Yg, v, w, bool(need_cg),
-                                                         bool(potential))
+    def forward(ctx, S0, dfeat, coord, v, w, rs, gs, diag, lower, offset, potential, need_cg, activation, *params):
+        n, N = v.shape
+        k = n * n
+        potential, need_cg = bool(potential), bool(need_cg)
+        Ws, bs = list(params[0:-2:2]), list(params[1:-2:2])
+        WH, bH = params[-2], params[-1]
+        scaled = rs is not None or gs is not None
+        rsv = rowscale = None
+        if scaled:   # the head's rows pre-scaled: L's row i by rs_i, the g rows (V's) by g_scale
+            rsv = rs if rs is not None else v.new_ones(n)
+            gsv = gs if gs is not None else v.new_ones(WH.shape[0] - k)
+            rowscale = torch.cat([rsv.repeat_interleave(n), gsv])
+            WH, bH = WH * rowscale.unsqueeze(1), bH * rowscale
+        res = net_forward(S0, v, diag, lower, float(offset), potential, activation, Ws, bs, WH, bH, rsv)
+        L, Ld, a, Yg, c0 = res[:5]
+        cg, tau, g, Ldtv, r, hq = el_forward(L, Ld, a, c0, dfeat, coord, Yg, v, w, need_cg, potential)
         ctx.set_materialize_grads(False)
-        ctx.potential = bool(potential)
-        ctx.intermediates = (Ldtv, r)                           # not inputs or outputs: kept on ctx
-        ctx.save_for_backward(L, Ld, a, c0, dfeat, coord, v, w)
-        return cg, tau, g
+        ctx.meta = (potential, activation, float(offset))
+        saved = res[5:]
+        saved[2] = None                                         # a, an output: saved below
+        # intermediates (not outputs: no reference cycle) on ctx; inputs and outputs through save_for_backward
+        ctx.intermediates = (saved, Ldtv, r, Ld, c0, WH, rowscale, rsv)
+        ctx.save_for_backward(v, w, dfeat, coord, L, a, *params)
+        return L, a, (g if potential else Yg), cg, tau, (Yg if potential else None)
 
     @staticmethod
     @once_differentiable
-    def backward(ctx, K, G, gg):
-        if K is None and G is None and gg is None:
-            return (None,) * 11
-        if ctx.needs_input_grad[7] or ctx.needs_input_grad[8]:
+    def backward(ctx, gL, ga, gg, K, G, gV):
+        potential, activation, offset = ctx.meta
+        if ctx.needs_input_grad[3] or ctx.needs_input_grad[4]:
             raise RuntimeError("LagrangianNet: gradients with respect to qd / qdd are not implemented on the "
                                "hand-written path")
-        L, Ld, a, c0, dfeat, coord, v, w = ctx.saved_tensors
-        Ldtv, r = ctx.intermediates
-        L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, Yg_bar = el_backward(
-            K, G, gg, L, Ld, a, c0, dfeat, coord, v, w, Ldtv, r, ctx.potential, ctx.needs_input_grad[4])
-        return L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, None, Yg_bar, None, None, None, None
+        v, w, dfeat, coord, L, a, *params = ctx.saved_tensors
+        saved, Ldtv, r, Ld, c0, WHs, rowscale, rsv = ctx.intermediates
+        n, N = v.shape
+        k = n * n
+        # the Euler-Lagrange terms (tau~ = G, cg~ = K; g~ reaches the potential's reverse row inside)
+        L_bar = Ld_bar = a_bar = c0_bar = dfeat_bar = Yg_bar = None
+        if K is not None or G is not None or (potential and gg is not None):
+            L_bar, Ld_bar, a_bar, c0_bar, dfeat_bar, Yg_bar = el_backward(
+                K, G, gg if potential else None, L, Ld, a, c0, dfeat, coord, v, w, Ldtv, r, potential,
+                ctx.needs_input_grad[1])
+        if gL is not None:
+            L_bar = _add(L_bar, gL.reshape(k, N))
+        a_bar = _add(a_bar, ga)
+        Yg_bar = gV if potential else _add(Yg_bar, gg)
+        need_in = ctx.needs_input_grad[0]
+        grads = net_backward(L_bar, Ld_bar, a_bar, Yg_bar, c0_bar, saved, v, potential, activation,
+                             list(params[0:-2:2]), WHs, need_in, None, None, rsv, offset)
+        gWH, gbH, rs_diag = grads[-4], grads[-3], grads[-1]
+        rs_bar = gs_bar = None
+        if rowscale is not None:   # the scaled head W' = diag(rowscale) W: W~ = rowscale W'~, rowscale~ by rows
+            WH, bH = params[-2], params[-1]
+            if ctx.needs_input_grad[5] or ctx.needs_input_grad[6]:
+                rsc = (gWH * WH).sum(1).add_(gbH * bH)                          # (m,)
+                if ctx.needs_input_grad[5]:
+                    rs_bar = rsc[:k].view(n, n).sum(1)
+                    if rs_diag is not None:
+                        rs_bar = rs_bar + rs_diag
+                if ctx.needs_input_grad[6]:
+                    gs_bar = rsc[k:]
+            gWH, gbH = gWH * rowscale.unsqueeze(1), gbH * rowscale
+        return (grads[0], dfeat_bar, None, None, None, rs_bar, gs_bar, None, None, None, None, None, None,
+                *grads[1:-4], gWH, gbH)
 
 
-def tangent_terms(x, xdot, dfeat, coord, v, w, params, activation, diag, lower, offset, potential, need_cg,
+def tangent_terms(S0, dfeat, coord, v, w, params, activation, diag, lower, offset, potential, need_cg,
                   row_scale=None, g_scale=None):
-    """``L``, ``g``, ``a``, ``cg = c + g``, ``tau``, ``V`` (sample-major) by the two nodes of this module.
+    """``L``, ``g``, ``a``, ``cg = c + g``, ``tau``, ``V`` (sample-major) by one autograd node (:class:`_Tangent`).
 
-    ``x``, ``xdot``, ``dfeat`` ``(N, d)``: features, their tangent along ``qd`` and their derivatives
-    ``dx_f / dq_coord[f]``; ``params = [W_1, b_1, ..., W_head, b_head]``; ``diag``, ``lower`` as
-    :class:`_TangentNet` takes them; ``v``, ``w`` ``(N, n)``.
+    ``S0 = [x; xdot]`` ``(2 N, d)``: the features and their tangent along ``qd``; ``dfeat`` ``(N, d)`` their
+    derivatives ``dx_f / dq_coord[f]`` (``coord`` ``None``: ``d = 2 n`` features ``[f(q), f'(q)]``, features ``i``
+    and ``n + i`` of coordinate ``i``, as the angles' ``(cos, sin)``); ``params = [W_1, b_1, ..., W_head, b_head]``;
+    ``diag``, ``lower`` as :class:`_Tangent` takes them; ``v``, ``w`` ``(N, n)``.
 
     ``row_scale`` ``(n,)`` and ``g_scale`` ``(n,)`` (``(1,)`` with a potential: ``V = g_s V~``, so ``g = dV/dq``
     still holds), optional and differentiable: the terms of ``L = S L~``, ``g = G g~`` (``S``, ``G`` their
-    diagonal matrices, ``L~``, ``g~`` the network's). With
-    ``a = L^T qd = L~^T (S qd)``, ``T = 1/2 |a|^2`` is the network's kinetic term at the velocity ``S qd`` (the
-    net node gets ``S qd`` for ``a`` and ``T``'s cotangent, ``qd`` itself for the tangent row), and
-    ``Ldot = S Ldot~`` (the tangent is along ``qd``); the Euler-Lagrange node then takes ``S L~``, ``S Ldot~``.
+    diagonal matrices, ``L~``, ``g~`` the network's), through the head's rows (:class:`_Tangent`): ``Ldot = S Ldot~``
+    (the tangent is along ``qd``), ``a = L^T qd``, ``T = 1/2 |a|^2`` of the scaled ``L``.
     """
     N, n = v.shape
-    vT = v.t().contiguous()
-    v_net = vT if row_scale is None else vT * row_scale[:, None]
-    L, Ld, a, Yg, c0 = _TangentNet.apply(x, xdot, v_net, diag, lower, offset, potential, activation, *params)
-    if row_scale is not None:
-        L = (L.view(n, n, N) * row_scale[:, None, None]).view(n * n, N)
-        Ld = (Ld.view(n, n, N) * row_scale[:, None, None]).view(n * n, N)
-    if g_scale is not None:
-        if potential:   # g = dV/dq: V and its reverse row (gbar_0[1], which gives dV/dq) scale together
-            c0 = torch.cat([c0[:1], c0[1:] * g_scale[0]])
-            Yg = Yg * g_scale[0]
-        else:
-            Yg = Yg * g_scale[:, None]
-    cg, tau, g = _TangentEL.apply(L, Ld, a, c0, dfeat, coord, Yg, vT, None if w is None else w.t().contiguous(),
-                                 need_cg, potential)
-    out = {"L": L.view(n, n, N).permute(2, 0, 1), "g": (g if potential else Yg).t(), "a": a.t()}
+    if w is None:
+        vT, wT = v.t().contiguous(), None
+    else:
+        vT, wT = torch.stack([v.t(), w.t()])                                   # one copy
+    L, a, g, cg, tau, V = _Tangent.apply(S0, dfeat, coord, vT, wT, row_scale, g_scale, diag, lower, offset,
+                                         potential, need_cg, activation, *params)
+    out = {"L": L.view(n, n, N).permute(2, 0, 1), "g": g.t(), "a": a.t()}
     if cg is not None:
         out["cg"] = cg.t()
     if tau is not None:
         out["tau"] = tau.t()
     if potential:
-        out["V"] = Yg[0]
+        out["V"] = V[0]
     return out
