@@ -24,6 +24,7 @@ from sysid.identifiers.drive_options import (
 from sysid.identifiers.registry import TORCH_DEFAULTS
 from sysid.identifiers.torch_base import TorchModel
 from sysid.robot.regression import DriveModel
+from sysid.robot.symmetry import resolve_invariant
 
 if TYPE_CHECKING:
     from sysid.robot import Robot
@@ -39,7 +40,7 @@ DELAN_DEFAULTS: Mapping[str, Any] = {
     "hidden": [64, 64], "activation": "tanh", "diag_offset": 1e-3, "potential": None,
     "angle_features": True, "init": "xavier_normal", "init_gain": 1.0, "diag_bias": 0.0,
     "mode": "principled", "w_inverse": None, "w_forward": None, "w_energy": None, "w_passive": None,
-    "passive_scale": 1.0, "normalize": True, "scale": "auto", **DRIVE_DEFAULTS, **TORCH_DEFAULTS,
+    "passive_scale": 1.0, "normalize": True, "scale": "auto", "invariant": False, **DRIVE_DEFAULTS, **TORCH_DEFAULTS,
 }
 
 
@@ -303,7 +304,7 @@ def _build_module(robot: Robot, cfg: Mapping[str, Any]) -> DeLaNModule:
         net = LagrangianNet(robot.nv, robot.revolute, hidden=cfg["hidden"], activation=cfg["activation"],
                             diag_offset=cfg["diag_offset"], potential=cfg["potential"],
                             angle_features=cfg["angle_features"], init=cfg["init"], init_gain=cfg["init_gain"],
-                            diag_bias=cfg["diag_bias"])
+                            diag_bias=cfg["diag_bias"], invariant=resolve_invariant(robot, cfg.get("invariant")))
     except ValueError as exc:
         raise ModelError(str(exc)) from None
     B = np.asarray(robot.actuation, dtype=float)

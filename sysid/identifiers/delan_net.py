@@ -2,7 +2,8 @@
 
 Structure (Lutter et al., ICLR 2019; paper sections 3.2-3.2.4)::
 
-    x = phi(q)                     input features: (cos q_i, sin q_i) for revolute joints, (q_i - m_i) / s_i else
+    x = phi(q)                     input features: (cos q_i, sin q_i) for revolute joints, (q_i - m_i) / s_i else;
+                                   none for a coordinate named ``invariant`` (cyclic: dx/dq_i = 0)
     h = sigma(W_k ... sigma(W_1 x))   shared trunk
     z = W_L h + b_L                           one head entry per element of L (row-major, n^2)
     L_ii = softplus(z_ii) + offset            diagonal of L
@@ -76,6 +77,9 @@ class LagrangianNet(nn.Module):
             (biases zero).
         init_gain: gain of the weight initialization.
         diag_bias: initial bias of the diagonal head (``softplus(diag_bias) + offset`` is the initial ``L_ii``).
+        invariant: indices of coordinates the dynamics does not depend on (cyclic coordinates, e.g.
+            :func:`sysid.robot.invariant_coordinates`): they get no input feature, so ``dx/dq_k = 0`` for them and
+            ``L``, ``g`` (and ``H``, ``c``, ``V``) are exactly independent of them; the input has fewer columns.
     """
 
     #: :meth:`forward` takes the full Jacobian path up to this many coordinates, the tangent path above
@@ -84,7 +88,7 @@ class LagrangianNet(nn.Module):
     def __init__(self, n: int, revolute: Sequence[bool], hidden: Sequence[int] = (64, 64),
                  activation: str = "tanh", diag_offset: float = 1e-3, potential: bool = False,
                  angle_features: bool = True, init: str = "xavier_normal", init_gain: float = 1.0,
-                 diag_bias: float = 0.0):
+                 diag_bias: float = 0.0, invariant: Sequence[int] = ()):
         super().__init__()
         if activation not in ACTIVATIONS:
             raise ValueError(f"unknown activation {activation!r}; choose from {sorted(ACTIVATIONS)}")
@@ -94,25 +98,39 @@ class LagrangianNet(nn.Module):
         self.diag_offset = float(diag_offset)
         self.potential = bool(potential)
         rev = torch.tensor([bool(r) and angle_features for r in revolute], dtype=torch.bool)
+        removed = sorted({int(k) for k in invariant})
+        if any(not 0 <= k < n for k in removed):
+            raise ValueError(f"invariant coordinates {removed} out of range for {n} coordinates")
+        if len(removed) == n:
+            raise ValueError(f"invariant coordinates {removed}: every coordinate removed, the network has no input")
+        keep = torch.tensor([k for k in range(n) if k not in removed], dtype=torch.long)
+        self.invariant = tuple(removed)
+        self._removed = bool(removed)
         self.register_buffer("revolute", rev, persistent=False)
-        self.register_buffer("rev_index", torch.nonzero(rev).flatten(), persistent=False)
-        self._all_angles = bool(rev.all())
-        # all angles: [x; dx/dq_0; ...] = x @ maps[b] with x = (cos q, sin q); maps[0] = I and maps[1 + k] sends
-        # (cos q_k, sin q_k) to (-sin q_k, cos q_k) in the same columns, zeroing the others
-        maps = torch.zeros(n + 1, 2 * n, 2 * n)
-        maps[0] = torch.eye(2 * n)
-        for k in range(n):
-            maps[1 + k, n + k, k], maps[1 + k, k, n + k] = -1.0, 1.0
+        self.register_buffer("keep_index", keep, persistent=False)                 # coordinates with features
+        self.register_buffer("keep_revolute", rev[keep], persistent=False)
+        kept_rev = keep[rev[keep]]
+        self.register_buffer("rev_index", kept_rev, persistent=False)               # kept angles (their sines)
+        self._all_angles = bool(rev.all()) and not removed
+        m = len(keep)
+        self._angles_only = bool(rev[keep].all())
+        # kept coordinates all angles: [x; dx/dq_0; ...] = x @ maps[b] with x = (cos q_K, sin q_K); maps[0] = I
+        # and maps[1 + k] sends (cos q_k, sin q_k) to (-sin q_k, cos q_k) in the same columns, zeroing the others
+        # (all zero for a removed k)
+        maps = torch.zeros(n + 1, 2 * m, 2 * m)
+        maps[0] = torch.eye(2 * m)
+        for p, k in enumerate(keep.tolist()):
+            maps[1 + k, m + p, p], maps[1 + k, p, m + p] = -1.0, 1.0
         self.register_buffer("angle_maps", maps, persistent=False)
-        # feature_of[k, i] = 1 if input feature i depends on coordinate k (features: n firsts, then sines)
-        feature_of = torch.cat([torch.eye(n), torch.eye(n)[:, rev]], dim=1)
+        # feature_coord[i]: the coordinate input feature i depends on (features: the kept firsts, then sines)
+        coord = torch.cat([keep, kept_rev])
+        self.register_buffer("feature_coord", coord, persistent=False)
+        # feature_of[k, i] = 1 if input feature i depends on coordinate k (a removed k: a zero row)
+        feature_of = (torch.arange(n)[:, None] == coord[None, :]).to(torch.get_default_dtype())
         self.register_buffer("feature_of", feature_of, persistent=False)
-        # feature_coord[i]: the coordinate input feature i depends on
-        self.register_buffer("feature_coord", torch.cat([torch.arange(n), torch.nonzero(rev).flatten()]),
-                             persistent=False)
         self.register_buffer("q_mean", torch.zeros(n))
         self.register_buffer("q_std", torch.ones(n))
-        n_in = int(n + rev.sum().item())
+        n_in = int(coord.numel())
         widths = [n_in, *[int(h) for h in hidden]]
         self.layers = nn.ModuleList(nn.Linear(a, b) for a, b in zip(widths[:-1], widths[1:]))
         nn_ = n * n
@@ -153,12 +171,22 @@ class LagrangianNet(nn.Module):
         The cosine for an angle fed as (cos, sin), the standardized coordinate otherwise; the sines of the angles
         follow.
         """
+        if self._removed:                                       # the invariant coordinates have no feature
+            k = self.keep_index
+            qk, mean, std = q.index_select(1, k), self.q_mean.index_select(0, k), self.q_std.index_select(0, k)
+            return torch.cat([torch.where(self.keep_revolute, torch.cos(qk), (qk - mean) / std),
+                              torch.sin(q.index_select(1, self.rev_index))], dim=1)
         rev = self.revolute
         return torch.cat([torch.where(rev, torch.cos(q), (q - self.q_mean) / self.q_std),
                           torch.sin(q.index_select(1, self.rev_index))], dim=1)
 
     def feature_derivatives(self, q: torch.Tensor) -> torch.Tensor:
         """``dfeat`` ``(N, d)``: ``dfeat[:, f] = dx_f / dq_c(f)`` (feature ``f`` depends on coordinate ``c(f)``)."""
+        if self._removed:
+            k = self.keep_index
+            qk, std = q.index_select(1, k), self.q_std.index_select(0, k)
+            return torch.cat([torch.where(self.keep_revolute, -torch.sin(qk), 1.0 / std),
+                              torch.cos(q.index_select(1, self.rev_index))], dim=1)
         return torch.cat([torch.where(self.revolute, -torch.sin(q), 1.0 / self.q_std),
                           torch.cos(q.index_select(1, self.rev_index))], dim=1)
 
@@ -171,6 +199,10 @@ class LagrangianNet(nn.Module):
         """``S0 = [x; dx/dq_0; ...; dx/dq_{n-1}]`` ``((n+1) N, d)``, the input rows of the Jacobian MLP."""
         if self._all_angles:                                             # one batched product
             x = torch.cat([torch.cos(q), torch.sin(q)], 1)
+            return torch.matmul(x, self.angle_maps).view(-1, x.shape[1])
+        if self._angles_only:                                            # the same over the kept angles
+            qk = q.index_select(1, self.keep_index)
+            x = torch.cat([torch.cos(qk), torch.sin(qk)], 1)
             return torch.matmul(x, self.angle_maps).view(-1, x.shape[1])
         return stack_rows(*self.features(q))
 

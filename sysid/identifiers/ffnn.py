@@ -20,6 +20,7 @@ from sysid.identifiers.base import Prediction, register_model
 from sysid.identifiers.registry import TORCH_DEFAULTS
 from sysid.identifiers.torch_base import TorchIdentifier, TorchModel
 from sysid.identifiers.training import LossFn
+from sysid.robot.symmetry import resolve_invariant
 
 if TYPE_CHECKING:
     from sysid.data import Dataset
@@ -35,16 +36,25 @@ FFNN_TRAIN_DEFAULTS: Mapping[str, Any] = {"batch_size": 64}
 #: shares (:data:`sysid.identifiers.registry.TORCH_DEFAULTS`) with :data:`FFNN_TRAIN_DEFAULTS` over them.
 #: A saved model keeps the options it was fitted with (``config.json``), whatever these become.
 FFNN_DEFAULTS: Mapping[str, Any] = {"hidden": [64, 64], "activation": "silu", "angle_features": False,
-                                    **TORCH_DEFAULTS, **FFNN_TRAIN_DEFAULTS}
+                                    "invariant": False, **TORCH_DEFAULTS, **FFNN_TRAIN_DEFAULTS}
 _ACT = {"relu": nn.ReLU, "tanh": nn.Tanh, "softplus": nn.Softplus, "elu": nn.ELU, "silu": nn.SiLU,
         "gelu": nn.GELU}
 
 
 class _MLP(nn.Module):
-    """Standardized MLP ``(N, nq + 2 nv) -> (N, nu)``; the statistics are buffers (saved with the weights)."""
+    """Standardized MLP ``(N, nq + 2 nv) -> (N, nu)``; the statistics are buffers (saved with the weights).
 
-    def __init__(self, revolute: list[bool], nv: int, nu: int, hidden: list[int], activation: str):
+    ``invariant``: position coordinates left out of the input (cyclic ones, whose value the dynamics does not
+    depend on; their velocity and acceleration stay in).
+    """
+
+    def __init__(self, revolute: list[bool], nv: int, nu: int, hidden: list[int], activation: str,
+                 invariant: tuple[int, ...] = ()):
         super().__init__()
+        keep = [k for k in range(len(revolute)) if k not in set(invariant)]
+        self._removed = len(keep) < len(revolute)
+        self.register_buffer("keep_index", torch.tensor(keep, dtype=torch.long), persistent=False)
+        revolute = [revolute[k] for k in keep]
         self.register_buffer("revolute", torch.tensor(revolute, dtype=torch.bool), persistent=False)
         n_in = len(revolute) + int(sum(revolute)) + 2 * nv
         widths = [n_in, *hidden]
@@ -60,6 +70,8 @@ class _MLP(nn.Module):
 
     def features(self, q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor) -> torch.Tensor:
         rev = self.revolute
+        if self._removed:
+            q = q.index_select(1, self.keep_index)
         return torch.cat([torch.where(rev, torch.cos(q), q), torch.sin(q[:, rev]), qd, qdd], dim=1)
 
     def forward(self, q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor) -> torch.Tensor:
@@ -88,7 +100,11 @@ class FeedForwardModel(TorchModel):
         """The untrained MLP ``(q, qd, qdd) -> u`` for :attr:`robot` and :attr:`config`."""
         r, cfg = self.robot, self.config
         flags = r.revolute if cfg["angle_features"] and r.nq == r.nv else [False] * r.nq
-        return _MLP(flags, r.nv, r.nu, [int(h) for h in cfg["hidden"]], cfg["activation"])
+        invariant = resolve_invariant(r, cfg.get("invariant"))
+        if invariant and r.nq != r.nv:
+            raise ModelError(f"ffnn: invariant needs nq == nv (no continuous joints); {r.name!r} has nq={r.nq}, "
+                             f"nv={r.nv}")
+        return _MLP(flags, r.nv, r.nu, [int(h) for h in cfg["hidden"]], cfg["activation"], invariant)
 
     @torch.no_grad()
     def predict(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> Prediction:
@@ -108,7 +124,9 @@ class FeedForward(TorchIdentifier):
 
     Options (defaults in :data:`FFNN_DEFAULTS`): ``hidden`` (widths, ``[64, 64]``), ``activation``
     (``silu``, i.e. ``x sigmoid(x)``, the default; ``tanh``, ``relu``, ``softplus``, ``elu``, ``gelu``),
-    ``angle_features`` (revolute angles as ``(cos q, sin q)``), and the training options of every torch
+    ``angle_features`` (revolute angles as ``(cos q, sin q)``), ``invariant`` (``False``; ``True``/``"auto"``
+    leaves the robot's cyclic coordinates, :func:`sysid.robot.invariant_coordinates`, out of the position input,
+    or a list of joint indices), and the training options of every torch
     identifier (as for :class:`~sysid.identifiers.delan.DeLaN`), except ``batch_size``: 64
     (:data:`FFNN_TRAIN_DEFAULTS`). A model saved with the earlier defaults (ReLU, batches of 512) keeps them:
     they are in its ``config.json``.
