@@ -25,6 +25,10 @@ state. Threads: torch 1 thread (``torch.set_num_threads(1)``, the identifiers' d
     python benchmarks/bench_delan_arms.py --robot both --budget 120
     python benchmarks/bench_delan_arms.py --robot ur5 --budget 30 --no-ffnn --set lr=1e-2 --set hidden=[128,128]
     python benchmarks/bench_delan_arms.py --robot both --budget 120 --amplitude 0.25
+    python benchmarks/bench_delan_arms.py --robot both --budget 120 --set invariant=true --ffnn-set invariant=true
+
+(the last: both networks without the base joint's position, cyclic on both arms: a symmetry prior,
+``sysid.robot.invariant_coordinates``).
 """
 
 from __future__ import annotations

@@ -18,7 +18,10 @@ training time of each, and the targets of issue 13: DeLaN with drive terms <= 1.
 ``threads=1``).
 
     OMP_NUM_THREADS=1 python benchmarks/bench_tx40_networks.py [--cutoff 100] [--decimate 10]
-        [--delan-epochs 1000] [--grey-epochs 200] [--seed 0] [--data DIR]
+        [--delan-epochs 1000] [--grey-epochs 200] [--seed 0] [--data DIR] [--set KEY=VALUE ...]
+
+``--set`` passes a DeLaN option (a JSON value) to both DeLaN runs, e.g. ``--set invariant=true`` (the base joint,
+vertical, out of the network's input: :func:`sysid.robot.invariant_coordinates`).
 """
 
 from __future__ import annotations
@@ -54,14 +57,17 @@ def load(data: Path, cutoff: float, decimate: int):
 
 
 def run(data: Path = DATA, cutoff: float = 100.0, decimate: int = 10, delan_epochs: int = 1000,
-        grey_epochs: int = 200, seed: int = 0) -> dict:
-    """Fit every model and score it; returns ``{name: {"test", "train", "seconds", "model"}}``."""
+        grey_epochs: int = 200, seed: int = 0, delan_options: dict | None = None) -> dict:
+    """Fit every model and score it; returns ``{name: {"test", "train", "seconds", "model"}}``.
+
+    ``delan_options`` go to both DeLaN runs (over their own).
+    """
     from sysid.identifiers.registry import make_identifier
 
     robot, train, test = load(data, cutoff, decimate)
     runs = {"lr": ("lr", {}), "lr-consistent": ("lr-consistent", {}),
-            "delan (no drive)": ("delan", {**NO_DRIVE, "epochs": delan_epochs, "seed": seed}),
-            "delan + drive": ("delan", {"epochs": delan_epochs, "seed": seed}),
+            "delan (no drive)": ("delan", {**NO_DRIVE, "epochs": delan_epochs, "seed": seed, **(delan_options or {})}),
+            "delan + drive": ("delan", {"epochs": delan_epochs, "seed": seed, **(delan_options or {})}),
             "grey": ("grey", {"epochs": grey_epochs, "seed": seed})}
     out: dict = {"samples": (len(train), len(test))}
     for label, (name, options) in runs.items():
@@ -82,10 +88,14 @@ def main() -> None:
     ap.add_argument("--delan-epochs", type=int, default=1000)
     ap.add_argument("--grey-epochs", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a DeLaN option (JSON value) for both DeLaN runs, e.g. invariant=true; repeatable")
     args = ap.parse_args()
     import torch
     torch.set_num_threads(1)
-    r = run(args.data, args.cutoff, args.decimate, args.delan_epochs, args.grey_epochs, args.seed)
+    from bench_delan_arms import parse_sets
+    r = run(args.data, args.cutoff, args.decimate, args.delan_epochs, args.grey_epochs, args.seed,
+            parse_sets(args.set))
     print(f"TX40 log: cutoff {args.cutoff:g} Hz (torque the same), decimate {args.decimate}; train {r['samples'][0]}, "
           f"test {r['samples'][1]} samples; torch threads {torch.get_num_threads()} "
           f"(OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}), training threads 1 (identifier default)")
