@@ -201,3 +201,27 @@ def test_identifiers_fit_save_and_load_with_the_option(tmp_path, name):
         model.save(tmp_path / f"{name}-{value}")
         again = load_model(tmp_path / f"{name}-{value}")
         assert np.array_equal(again.predict(data.q, data.qd, data.qdd).tau, pred)
+
+
+@pytest.mark.parametrize("name", ["delan", "ffnn"])
+def test_a_model_saved_before_the_option_loads_as_before(tmp_path, name):
+    """A ``config.json`` without ``invariant`` (written before the option) rebuilds the network with every input."""
+    import json
+
+    from sysid.data import generate_excitation
+    from sysid.identifiers.base import load_model
+    from sysid.identifiers.registry import make_identifier
+
+    robot = sysid.load_robot("ur5")
+    data = generate_excitation(robot, count=1, duration=2.0, rate=50.0, seed=0)
+    model = make_identifier(name, robot, invariant=False, epochs=1, seed=0).fit(data)
+    assert model.config["invariant"] == []
+    model.save(tmp_path / "m")
+    path = tmp_path / "m" / "config.json"
+    text = json.loads(path.read_text())
+    cfg = text.get("config", text)
+    assert "invariant" in cfg
+    del cfg["invariant"]
+    path.write_text(json.dumps(text))
+    again = load_model(tmp_path / "m")
+    assert np.array_equal(again.predict(data.q, data.qd, data.qdd).tau, model.predict(data.q, data.qd, data.qdd).tau)

@@ -67,6 +67,7 @@ from sysid.identifiers.drive_options import (
 from sysid.identifiers.torch_base import TorchIdentifier, split_validation
 from sysid.identifiers.training import LossFn
 from sysid.robot.regression import DriveModel
+from sysid.robot.symmetry import resolve_invariant
 
 if TYPE_CHECKING:
     from sysid.data import Dataset
@@ -236,6 +237,10 @@ class DeLaN(TorchIdentifier):
             ``None`` (default): ``True`` for the ``principled`` mode on an underactuated robot (it helps there),
             else ``False`` (it hurts the fully actuated reacher).
         angle_features (bool): feed revolute angles as ``(cos q, sin q)``; prismatic coordinates standardized.
+        invariant (bool | str | list[int]): leave the robot's cyclic coordinates out of the network's input
+            (:func:`sysid.robot.invariant_coordinates`: a vertical base joint, a prismatic root): ``L``, ``g`` and so
+            ``H``, ``c``, ``g`` are then exactly independent of them, a symmetry prior. ``True``/``"auto"``: those
+            coordinates, ``False``: none, or a list of (cyclic) joint indices; saved as the list.
         init, init_gain, diag_bias: weight initialization (see :class:`LagrangianNet`).
         mode (str): underactuated handling, one of :data:`MODES` (module docstring); default ``principled``
             (irrelevant for fully actuated robots, which always train the plain inverse model).
@@ -298,6 +303,7 @@ class DeLaN(TorchIdentifier):
         if self._dataset is not None and cfg["scale"] == "auto":
             train_set = split_validation(self._dataset, cfg["validation"], cfg["seed"])[0]
         cfg["scale"] = resolve_scale(cfg["scale"], None if train_set is None else train_set.tau)
+        cfg["invariant"] = list(resolve_invariant(self.robot, cfg["invariant"]))     # saved as indices
         if cfg["scale"] and "lr" not in self.config:
             cfg["lr"] = SCALED_LR
         return cfg

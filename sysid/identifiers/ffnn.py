@@ -136,6 +136,12 @@ class FeedForward(TorchIdentifier):
     defaults = FFNN_DEFAULTS
     model_cls = FeedForwardModel
 
+    def resolve_config(self) -> dict[str, Any]:
+        """The options (see :meth:`TorchIdentifier.resolve_config`), ``invariant`` as a list of indices."""
+        cfg = super().resolve_config()
+        cfg["invariant"] = list(resolve_invariant(self.robot, cfg["invariant"]))
+        return cfg
+
     def prepare(self, model: FeedForwardModel, train_set: Dataset, data: Mapping[str, torch.Tensor]) -> None:
         """Standardization of the net's input ``x`` and output ``u`` by the training data's mean and std.
 
