@@ -304,21 +304,12 @@ def _build_module(robot: Robot, cfg: Mapping[str, Any]) -> DeLaNModule:
         net = LagrangianNet(robot.nv, robot.revolute, hidden=cfg["hidden"], activation=cfg["activation"],
                             diag_offset=cfg["diag_offset"], potential=cfg["potential"],
                             angle_features=cfg["angle_features"], init=cfg["init"], init_gain=cfg["init_gain"],
-                            diag_bias=cfg["diag_bias"], invariant=_invariant(robot, cfg.get("invariant")))
+                            diag_bias=cfg["diag_bias"], invariant=resolve_invariant(robot, cfg.get("invariant")))
     except ValueError as exc:
         raise ModelError(str(exc)) from None
     B = np.asarray(robot.actuation, dtype=float)
     return DeLaNModule(net, B, "free" if _fully_actuated(robot) else cfg["mode"], _build_drive(robot, cfg),
                        scaled=cfg.get("scale") is True)
-
-
-def _invariant(robot: Robot, value: Any) -> tuple[int, ...]:
-    """The coordinates without input feature (:func:`~sysid.robot.symmetry.resolve_invariant`).
-
-    ``"auto"`` is resolved into a list by ``DeLaN.resolve_config`` when fitting; here it is a model saved before
-    the option existed (the key missing, the default filled in): none.
-    """
-    return () if value == "auto" else resolve_invariant(robot, value)
 
 
 def _build_drive(robot: Robot, cfg: Mapping[str, Any]) -> DriveTerms | None:
