@@ -150,20 +150,22 @@ class DeLaNModule(nn.Module):
         ``power += qd^T eps S^2 qdd`` and ``qdd_fwd = (L L^T + eps S^2)^-1 (tau_in - c - g)``; ``L`` and ``a = L^T qd``
         stay the network's (``T = 1/2 |a|^2 + 1/2 qd^T eps S^2 qd``).
         """
+        s = None
         if not self.scaled:
             out = self.net(q, qd, qdd, tau_in=tau_in, power=power)
         else:
-            out = self.net(q, qd, qdd, tau_in=tau_in, power=power, method="tangent",
-                           row_scale=self.h_scale.to(q.dtype), g_scale=self.g_scale.to(q.dtype))
-        d = self.floor_diagonal()
-        if d is None:
+            s = self.h_scale.to(q.dtype)
+            out = self.net(q, qd, qdd, tau_in=tau_in, power=power, method="tangent", row_scale=s,
+                           g_scale=self.g_scale.to(q.dtype))
+        eps = self.inertia_floor
+        if not eps:
             return out
-        d = d.to(q.dtype)
-        if "tau" in out:
-            floor = d * qdd
-            out["tau"] = out["tau"] + floor
+        if "tau" in out:   # few kernels: this is on the training step's hot path
+            ss = None if s is None else s * s
+            out["tau"] = (torch.add(out["tau"], qdd, alpha=eps) if ss is None
+                          else torch.addcmul(out["tau"], ss, qdd, value=eps))
             if "power" in out:
-                out["power"] = out["power"] + (qd * floor).sum(-1)
+                out["power"] = out["power"] + eps * (qd * qdd * (1.0 if ss is None else ss)).sum(-1)
         if "qdd_fwd" in out:
             out["qdd_fwd"] = self.solve_mass(out["L"], tau_in - out["c"] - out["g"])
         return out
