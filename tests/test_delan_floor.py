@@ -108,3 +108,24 @@ def test_bad_floor_is_one_line(reacher, bad):
     with pytest.raises(ModelError, match="inertia_floor") as info:
         DeLaN(reacher, inertia_floor=bad)
     assert "\n" not in str(info.value)
+
+
+def test_spd_solve_values_and_gradients():
+    """One factorization, its own backward: against ``torch.linalg.solve`` and by gradcheck (float64)."""
+    from sysid.identifiers.delan_net import spd_solve
+    torch.manual_seed(0)
+    N, n = 6, 4
+    L = (torch.randn(N, n, n, dtype=torch.float64).tril() + 2 * torch.eye(n, dtype=torch.float64)).requires_grad_()
+    A = torch.randn(n, n, dtype=torch.float64)
+    C = (0.1 * A @ A.T + 1e-3 * torch.eye(n, dtype=torch.float64)).requires_grad_()
+    rhs = torch.randn(N, n, dtype=torch.float64, requires_grad=True)
+    x = spd_solve(L, C, rhs)
+    ref = torch.linalg.solve(L @ L.transpose(1, 2) + C, rhs)
+    np.testing.assert_allclose(x.detach(), ref.detach(), rtol=1e-12)
+    w = torch.randn(N, n, dtype=torch.float64)
+    got = torch.autograd.grad((x * w).sum(), (L, C, rhs))
+    want = torch.autograd.grad((ref * w).sum(), (L, C, rhs))
+    for g, r in zip(got, want):
+        np.testing.assert_allclose(g, r, rtol=1e-10, atol=1e-12)
+    sym = lambda L, C, b: spd_solve(L.tril(), 0.5 * (C + C.T), b)               # noqa: E731 (inputs kept valid)
+    assert torch.autograd.gradcheck(sym, (L, C, rhs))

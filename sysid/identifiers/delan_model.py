@@ -16,7 +16,7 @@ from torch import nn
 
 from sysid.errors import ModelError
 from sysid.identifiers.base import Prediction, register_model
-from sysid.identifiers.delan_net import LagrangianNet, cholesky_solve
+from sysid.identifiers.delan_net import LagrangianNet, cholesky_solve, spd_solve
 from sysid.identifiers.drive_net import DriveTerms
 from sysid.identifiers.drive_options import (
     DRIVE_DEFAULTS,
@@ -103,19 +103,17 @@ class DeLaNModule(nn.Module):
     def solve_mass(self, L: torch.Tensor, rhs: torch.Tensor) -> torch.Tensor:
         """``(N, n)`` ``(L L^T + eps S^2 + H_r)^-1 rhs`` for ``L`` ``(N, n, n)`` and ``rhs`` ``(N, n)``.
 
-        The Cholesky factor ``L`` itself when there is neither a floor nor a rotor inertia, else a Cholesky
-        factorization of the sum (positive definite).
+        The Cholesky factor ``L`` itself when there is neither a floor nor a rotor inertia, else one Cholesky
+        factorization of the sum (positive definite; :func:`~sysid.identifiers.delan_net.spd_solve`).
         """
         d = self.floor_diagonal()
         rotor = self.drive is not None and "Ia" in self.drive.terms
         if d is None and not rotor:
             return cholesky_solve(L, rhs)
-        H = L @ L.transpose(1, 2)
+        constant = self.drive.rotor_mass_matrix() if rotor else None           # (n, n), the same for every sample
         if d is not None:
-            H = H + torch.diag_embed(d.to(H.dtype))
-        if rotor:
-            H = H + self.drive.rotor_mass_matrix().to(H.dtype)
-        return torch.cholesky_solve(rhs.unsqueeze(-1), torch.linalg.cholesky(H)).squeeze(-1)
+            constant = torch.diag(d) if constant is None else constant + torch.diag(d)
+        return spd_solve(L, constant.to(L.dtype), rhs)
 
     # ------------------------------------------------------------------ the scaled Euler-Lagrange terms
     def lower(self, q: torch.Tensor, need_grad: bool = True) -> dict[str, torch.Tensor]:
@@ -150,14 +148,17 @@ class DeLaNModule(nn.Module):
         ``power += qd^T eps S^2 qdd`` and ``qdd_fwd = (L L^T + eps S^2)^-1 (tau_in - c - g)``; ``L`` and ``a = L^T qd``
         stay the network's (``T = 1/2 |a|^2 + 1/2 qd^T eps S^2 qd``).
         """
+        eps = self.inertia_floor
+        # with a floor the forward model is solved here, with (L L^T + eps S^2), not by the network with L
+        net_tau_in = tau_in if not eps else None
+        need_c = tau_in is not None
         s = None
         if not self.scaled:
-            out = self.net(q, qd, qdd, tau_in=tau_in, power=power)
+            out = self.net(q, qd, qdd, tau_in=net_tau_in, power=power, need_c=need_c)
         else:
             s = self.h_scale.to(q.dtype)
-            out = self.net(q, qd, qdd, tau_in=tau_in, power=power, method="tangent", row_scale=s,
-                           g_scale=self.g_scale.to(q.dtype))
-        eps = self.inertia_floor
+            out = self.net(q, qd, qdd, tau_in=net_tau_in, power=power, method="tangent", row_scale=s,
+                           g_scale=self.g_scale.to(q.dtype), need_c=need_c)
         if not eps:
             return out
         if "tau" in out:   # few kernels: this is on the training step's hot path
@@ -166,7 +167,7 @@ class DeLaNModule(nn.Module):
                           else torch.addcmul(out["tau"], ss, qdd, value=eps))
             if "power" in out:
                 out["power"] = out["power"] + eps * (qd * qdd * (1.0 if ss is None else ss)).sum(-1)
-        if "qdd_fwd" in out:
+        if tau_in is not None:
             out["qdd_fwd"] = self.solve_mass(out["L"], tau_in - out["c"] - out["g"])
         return out
 

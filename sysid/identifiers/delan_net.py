@@ -58,7 +58,7 @@ from sysid.identifiers.euler_lagrange import cholesky_rows, el_backward, el_forw
 from sysid.identifiers.jacobian_mlp import ACTIVATIONS, mlp_backward, mlp_forward, mlp_parameters, stack_rows
 from sysid.identifiers.lagrangian_tangent import tangent_terms
 
-__all__ = ["LagrangianNet", "ACTIVATIONS", "cholesky_solve"]
+__all__ = ["LagrangianNet", "ACTIVATIONS", "cholesky_solve", "spd_solve"]
 
 
 class LagrangianNet(nn.Module):
@@ -252,7 +252,7 @@ class LagrangianNet(nn.Module):
     def forward(self, q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor | None = None,
                 tau_in: torch.Tensor | None = None, power: bool = False,
                 method: str | None = None, row_scale: torch.Tensor | None = None,
-                g_scale: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+                g_scale: torch.Tensor | None = None, need_c: bool = False) -> dict[str, torch.Tensor]:
         """The Euler-Lagrange terms at ``(q, qd)``.
 
         With ``Ldot = sum_k (dL/dq_k) qd_k`` and ``a = L^T qd``::
@@ -284,10 +284,12 @@ class LagrangianNet(nn.Module):
                 ``None``; differentiable. Tangent path only (a ``ValueError`` else).
             g_scale: ``(n,)`` scales of ``g`` (``g = diag(s_g) g~``), with ``row_scale``; with a potential ``(1,)``
                 (``V = s_g V~``).
+            need_c: also return ``c`` with ``qdd`` and no ``tau_in`` (for a caller that inverts an ``H`` of its
+                own, :meth:`~sysid.identifiers.delan_model.DeLaNModule.terms`).
 
         Returns:
             dict with ``L`` ``(N, n, n)``, ``dL`` ``(n, N, n, n)``, ``g`` ``(N, n)``, ``a = L^T qd``, and
-            ``c`` (when ``qdd`` is not given, or with ``tau_in``), ``tau``, ``power``, ``qdd_fwd`` as asked
+            ``c`` (when ``qdd`` is not given, with ``tau_in`` or ``need_c``), ``tau``, ``power``, ``qdd_fwd`` as asked
             (and ``V`` ``(N,)`` with a potential). On the tangent path ``dL`` is computed when first read as
             ``out["dL"]`` (by :meth:`lower`); until then it is not among the dict's keys (``out.get("dL")`` is
             ``None``).
@@ -301,11 +303,11 @@ class LagrangianNet(nn.Module):
         if scaled and method != "tangent":
             raise ValueError("LagrangianNet: row_scale / g_scale need the tangent path")
         if method == "jacobian":
-            return self._forward_jacobian(q, qd, qdd, tau_in, power)
+            return self._forward_jacobian(q, qd, qdd, tau_in, power, need_c)
         if method != "tangent":
             raise ValueError(f"unknown method {method!r}; choose 'tangent', 'jacobian' or None")
         S0, dfeat = self.tangent_rows(q, qd)
-        need_cg = qdd is None or tau_in is not None
+        need_cg = qdd is None or tau_in is not None or need_c
         coord = None if self._all_angles else self.feature_coord                # None: paired (cos, sin)
         t = tangent_terms(S0, dfeat, coord, qd, qdd, mlp_parameters(self.layers, self.head), self.activation,
                           self.diag_mask[:, None], self.lower_mask[:, None], self.diag_offset, self.potential,
@@ -345,15 +347,16 @@ class LagrangianNet(nn.Module):
         dfeat = self.feature_derivatives(q)
         return torch.cat([self.inputs(q), dfeat * qd.index_select(1, self.feature_coord)]), dfeat
 
-    def _forward_jacobian(self, q, qd, qdd, tau_in, power):
+    def _forward_jacobian(self, q, qd, qdd, tau_in, power, need_c=False):
         """:meth:`forward` by the full Jacobian ``dL/dq`` (:class:`_Lagrangian`), ``dL`` included."""
         if qdd is None:
             v, w = qd.t().contiguous(), None                                            # (n, N)
         else:
             v, w = torch.stack([qd.t(), qdd.t()])                                       # one copy
-        out, a, cg, tau = self._dynamics(q, v, w, need_cg=qdd is None or tau_in is not None)
+        need_cg = qdd is None or tau_in is not None or need_c
+        out, a, cg, tau = self._dynamics(q, v, w, need_cg=need_cg)
         out["a"] = a.t()
-        if qdd is None or tau_in is not None:
+        if need_cg:
             out["c"] = cg.t() - out["g"]
             if tau_in is not None:
                 out["qdd_fwd"] = cholesky_solve(out["L"], tau_in - cg.t())
@@ -420,6 +423,41 @@ class _Lagrangian(torch.autograd.Function):
 
 
 def cholesky_solve(L: torch.Tensor, rhs: torch.Tensor) -> torch.Tensor:
-    """``(L L^T)^-1 rhs`` for lower-triangular ``L`` ``(N, n, n)`` and ``rhs`` ``(N, n)``."""
-    y = torch.linalg.solve_triangular(L, rhs.unsqueeze(-1), upper=False)
-    return torch.linalg.solve_triangular(L.transpose(1, 2), y, upper=True).squeeze(-1)
+    """``(L L^T)^-1 rhs`` for lower-triangular ``L`` ``(N, n, n)`` and ``rhs`` ``(N, n)``.
+
+    One ``cholesky_solve`` (both triangles; on CPU a batch of small systems costs about what one of two
+    ``solve_triangular`` calls did).
+    """
+    return torch.cholesky_solve(rhs.unsqueeze(-1), L).squeeze(-1)
+
+
+def spd_solve(L: torch.Tensor, C: torch.Tensor, rhs: torch.Tensor) -> torch.Tensor:
+    """``(L L^T + C)^-1 rhs`` ``(N, n)`` for lower-triangular ``L`` ``(N, n, n)`` and a symmetric ``C`` ``(n, n)``.
+
+    ``C`` is shared by the samples and ``L L^T + C`` positive definite; ``rhs`` is ``(N, n)``.
+    One Cholesky factorization ``F`` of the sum; the backward pass reuses it instead of differentiating the
+    factorization: with ``x`` the solution and ``lam = (L L^T + C)^-1 dl/dx``, ``dl/drhs = lam``,
+    ``dl/dC = -sum_N lam x^T`` and ``dl/dL = -(lam x^T + x lam^T) L`` (first order only).
+    """
+    return _SPDSolve.apply(L, C, rhs)
+
+
+class _SPDSolve(torch.autograd.Function):
+    """:func:`spd_solve` as one autograd node."""
+
+    @staticmethod
+    def forward(ctx, L, C, rhs):
+        F = torch.linalg.cholesky(torch.baddbmm(C, L, L.transpose(1, 2)))
+        x = torch.cholesky_solve(rhs.unsqueeze(-1), F)                            # (N, n, 1)
+        ctx.save_for_backward(L, F, x)
+        return x.squeeze(-1)
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, grad):
+        L, F, x = ctx.saved_tensors
+        lam = torch.cholesky_solve(grad.unsqueeze(-1), F)                         # (N, n, 1)
+        G = lam @ x.transpose(1, 2)                                               # lam x^T, (N, n, n)
+        gL = -torch.baddbmm(G, x, lam.transpose(1, 2)) @ L if ctx.needs_input_grad[0] else None
+        gC = -G.sum(0) if ctx.needs_input_grad[1] else None
+        return gL, gC, lam.squeeze(-1)
