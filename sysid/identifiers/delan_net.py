@@ -165,29 +165,30 @@ class LagrangianNet(nn.Module):
             self.head.bias[:nn_][diag] = diag_bias
 
     # ------------------------------------------------------------------ pieces
+    def _kept(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(q_K, revolute_K, mean_K, std_K)`` of the coordinates ``K`` that have features.
+
+        ``K`` is every coordinate unless some are ``invariant``.
+        """
+        if not self._removed:
+            return q, self.revolute, self.q_mean, self.q_std
+        k = self.keep_index
+        return q.index_select(1, k), self.keep_revolute, self.q_mean.index_select(0, k), self.q_std.index_select(0, k)
+
     def inputs(self, q: torch.Tensor) -> torch.Tensor:
         """Input features ``x = phi(q)`` ``(N, d)``: ``(cos q_i | (q_i - mean_i) / std_i, then sin q_i)``.
 
         The cosine for an angle fed as (cos, sin), the standardized coordinate otherwise; the sines of the angles
-        follow.
+        follow. An invariant coordinate has no feature.
         """
-        if self._removed:                                       # the invariant coordinates have no feature
-            k = self.keep_index
-            qk, mean, std = q.index_select(1, k), self.q_mean.index_select(0, k), self.q_std.index_select(0, k)
-            return torch.cat([torch.where(self.keep_revolute, torch.cos(qk), (qk - mean) / std),
-                              torch.sin(q.index_select(1, self.rev_index))], dim=1)
-        rev = self.revolute
-        return torch.cat([torch.where(rev, torch.cos(q), (q - self.q_mean) / self.q_std),
+        qk, rev, mean, std = self._kept(q)
+        return torch.cat([torch.where(rev, torch.cos(qk), (qk - mean) / std),
                           torch.sin(q.index_select(1, self.rev_index))], dim=1)
 
     def feature_derivatives(self, q: torch.Tensor) -> torch.Tensor:
         """``dfeat`` ``(N, d)``: ``dfeat[:, f] = dx_f / dq_c(f)`` (feature ``f`` depends on coordinate ``c(f)``)."""
-        if self._removed:
-            k = self.keep_index
-            qk, std = q.index_select(1, k), self.q_std.index_select(0, k)
-            return torch.cat([torch.where(self.keep_revolute, -torch.sin(qk), 1.0 / std),
-                              torch.cos(q.index_select(1, self.rev_index))], dim=1)
-        return torch.cat([torch.where(self.revolute, -torch.sin(q), 1.0 / self.q_std),
+        qk, rev, _, std = self._kept(q)
+        return torch.cat([torch.where(rev, -torch.sin(qk), 1.0 / std),
                           torch.cos(q.index_select(1, self.rev_index))], dim=1)
 
     def features(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -197,11 +198,8 @@ class LagrangianNet(nn.Module):
 
     def stacked_features(self, q: torch.Tensor) -> torch.Tensor:
         """``S0 = [x; dx/dq_0; ...; dx/dq_{n-1}]`` ``((n+1) N, d)``, the input rows of the Jacobian MLP."""
-        if self._all_angles:                                             # one batched product
-            x = torch.cat([torch.cos(q), torch.sin(q)], 1)
-            return torch.matmul(x, self.angle_maps).view(-1, x.shape[1])
-        if self._angles_only:                                            # the same over the kept angles
-            qk = q.index_select(1, self.keep_index)
+        if self._angles_only:                                            # one batched product over the kept angles
+            qk = self._kept(q)[0]
             x = torch.cat([torch.cos(qk), torch.sin(qk)], 1)
             return torch.matmul(x, self.angle_maps).view(-1, x.shape[1])
         return stack_rows(*self.features(q))
