@@ -234,6 +234,9 @@ def identify(
     drive_joint: Annotated[Optional[list[str]], typer.Option(
         "--drive-joint", help="give drive terms to these joints only (repeatable)")] = None,
     lock: Annotated[Optional[list[str]], typer.Option(help="lock a joint, JOINT=POSITION (repeatable)")] = None,
+    prior: Annotated[Optional[str], typer.Option(
+        help="'urdf': the robot's own rigid-body model (its URDF's, e.g. CAD, inertias) as a prior; DeLaN then "
+             "learns a correction to it (fully actuated robots); the consistent linear fit's default already")] = None,
 ) -> None:
     """Fit every identifier, run the diagnostics, write the report.
 
@@ -259,7 +262,7 @@ def identify(
         names = [m.strip() for m in models.split(",") if m.strip()] if models is not None else None
         result = run_identify(r, data=data, models=names, epochs=epochs, seed=seed, out=out, test_kinds=test_kind,
                               characters=characters, overwrite=overwrite, progress=True, console=console,
-                              split=split, drive_options=drive_options, time_budget=time_budget)
+                              split=split, drive_options=drive_options, time_budget=time_budget, prior=prior)
     except KeyboardInterrupt:
         after = RunDir(out).manifest()
         _interrupted(f"nothing written to {out}" if after == before else f"the finished run is kept in {out}")

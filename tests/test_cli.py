@@ -235,3 +235,23 @@ def test_time_budget_reaches_the_networks(cartpole_file, tmp_path):
     assert json.loads((out / "config.json").read_text())["time_budget"] == 1.0
     ffnn = json.loads((out / "models/ffnn/config.json").read_text())["config"]
     assert ffnn["time_budget"] == 1.0 and ffnn["epochs"] > 200
+
+
+def test_identify_with_the_urdf_prior(cartpole_file, tmp_path):
+    """``--prior urdf``: DeLaN corrects the robot's own rigid-body model; a prior nobody takes, or cannot, fails."""
+    from sysid.identifiers import load_model
+
+    data = tmp_path / "dp.parquet"
+    assert sysid_cli("generate", "double_pendulum", "--out", str(data), "--count", "2", "--seed", "1").returncode == 0
+    r = sysid_cli("identify", "double_pendulum", "--data", str(data), "--models", "delan", "--prior", "urdf",
+                  "--epochs", "1", "--out", str(tmp_path / "run"))
+    assert r.returncode == 0, r.stderr
+    model = load_model(tmp_path / "run" / "models" / "delan")
+    assert model.config["prior"] == "urdf" and model.prior is not None
+    assert_clean_error(sysid_cli("identify", "double_pendulum", "--data", str(data), "--models", "ffnn", "--prior",
+                                 "urdf", "--out", str(tmp_path / "b")), "none of the models")
+    assert_clean_error(sysid_cli("identify", "double_pendulum", "--data", str(data), "--models", "delan", "--prior",
+                                 "cad", "--out", str(tmp_path / "c")), "prior must be None or 'urdf'")
+    assert_clean_error(sysid_cli("identify", "cartpole", "--data", str(cartpole_file), "--models", "delan",
+                                 "--prior", "urdf", "--out", str(tmp_path / "d")), "fully actuated")
+    assert not (tmp_path / "b").exists() and not (tmp_path / "c").exists() and not (tmp_path / "d").exists()

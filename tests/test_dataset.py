@@ -151,3 +151,15 @@ def test_trajectories_need_two_samples(cartpole, tmp_path):
         Dataset(ds.frame.drop(index=ds.frame.index[ds.frame["traj"] == 5][:1]), ds.meta)
     with pytest.raises(DatasetError, match="trajectory 0 has 1 sample"):
         make(cartpole, T=1)
+
+
+def test_split_holdout_takes_whole_trajectories_or_the_tail_of_one(reacher):
+    data = make(reacher, kinds=("a",), per_kind=5, T=10)
+    fit, held = data.split_holdout(0.2, seed=0)
+    assert set(fit.trajectory_ids).isdisjoint(held.trajectory_ids) and held.n_trajectories == 1
+    assert len(fit) + len(held) == len(data)
+    one = data.select(trajectories=[data.trajectory_ids[0]])
+    fit, held = one.split_holdout(0.3)
+    assert len(held) == 3 and len(fit) == 7 and held.t.min() > fit.t.max()
+    with pytest.raises(DatasetError, match="fraction"):
+        one.split_holdout(1.5)

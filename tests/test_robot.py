@@ -226,3 +226,19 @@ def test_actuator_inputs_solve_B_u_equals_tau(cartpole, rng):
     tau = u @ cartpole.actuation.T
     np.testing.assert_allclose(cartpole.actuator_inputs(tau), u, atol=1e-14)
     assert cartpole.actuator_inputs(tau[0, 0]).shape == (cartpole.nu,)
+
+
+def test_batched_dynamics_keep_torchs_thread_count():
+    """Pinocchio's parallel RNEA/ABA set the process's OpenMP threads; torch's own setting must survive them."""
+    import torch
+
+    robot = sysid.load_robot("ur5")
+    q = np.zeros((256, robot.nq))
+    previous = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        robot.forward_dynamics(q, q, q)
+        robot.inverse_dynamics(q, q, q)
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(previous)

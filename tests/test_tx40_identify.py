@@ -53,3 +53,27 @@ def test_tx40_drive_model_fit(tx40_dir, cutoff, decimate):
     nonneg = cons.drive.nonnegative(list(cons.robot.joint_names))
     assert np.all(cons.drive_parameters[nonneg] >= 0)
     assert cons.drive.transmission[5][4] == 32.0                        # the coupled wrist came from the drive file
+
+
+def test_tx40_networks_reference_rows(tx40_dir):
+    """bench_tx40_networks.py's reference rows: the URDF + least-squares drive fit, and the test part's coverage.
+
+    The drive columns fitted to the URDF's residual cannot do worse on the training part than no drive at all
+    (least squares over all joints stacked) and, on this log, do much better; a part's coverage of itself is 0.
+    """
+    from sysid.identifiers.registry import make_identifier
+
+    spec = importlib.util.spec_from_file_location("bench_tx40_networks", ROOT / "benchmarks" / "bench_tx40_networks.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    robot, train, test = bench.load(tx40_dir, 100.0, 10)
+    drive = make_identifier("lr", robot).fit(train).drive
+    tau_test, tau_train = bench.urdf_plus_drive(robot, drive, train, test)
+    assert tau_test.shape == test.tau.shape and tau_train.shape == train.tau.shape
+    rigid = robot.inverse_dynamics(train.q, train.qd, train.qdd)
+    assert np.sum((train.tau - tau_train) ** 2) < 0.2 * np.sum((train.tau - rigid) ** 2)
+    assert np.all(bench.rel_rmse(tau_test, test.tau)[:4] < 0.3)
+    moving = np.abs(test.qd).max(axis=1) > 0.02
+    d = bench.coverage(train, test)
+    assert d.shape == (moving.sum(),) and np.all(d >= 0)
+    np.testing.assert_array_equal(bench.coverage(train, train), 0.0)

@@ -274,6 +274,26 @@ class Dataset:
             yield Trajectory(kind=str(kinds[rows[0]]), info=dict(info.get(str(tid), {})),
                              **{name: a[rows] for name, a in arrays.items()})
 
+    def replace(self, **fields: np.ndarray) -> Dataset:
+        """A copy with the given fields (``q, qd, qdd, tau, u``) replaced, sample for sample; the rest unchanged.
+
+        Args:
+            **fields: each an ``(N, size)`` array (``size`` as :meth:`array` gives it).
+
+        Raises:
+            DatasetError: an unknown field, a wrong shape or a non-finite value.
+        """
+        frame = self.frame.copy()
+        for name, value in fields.items():
+            if name not in FIELDS:
+                raise DatasetError(f"unknown dataset field {name!r}; fields: {', '.join(FIELDS)}")
+            value = np.asarray(value, dtype=float)
+            shape = (len(self), self.meta[FIELDS[name]])
+            if value.shape != shape:
+                raise DatasetError(f"replacing {name}: shape {value.shape}, expected {shape}")
+            frame[_columns(name, shape[1])] = value
+        return Dataset(frame, self.meta)
+
     # ------------------------------------------------------------------ selection
     def _subset(self, mask: np.ndarray, what: str) -> Dataset:
         if not mask.any():
@@ -330,6 +350,19 @@ class Dataset:
         n_test = min(len(ids) - 1, max(1, int(round(test_fraction * len(ids)))))
         test = rng.choice(ids, size=n_test, replace=False)
         return self.select(trajectories=np.setdiff1d(ids, test)), self.select(trajectories=test)
+
+    def split_holdout(self, fraction: float, seed: int = 0) -> tuple[Dataset, Dataset]:
+        """``(fit, held out)`` for a model's own validation (whole trajectories, or the tail of a single one).
+
+        Whole trajectories (:meth:`split`) when there are several, else the last ``fraction`` of the one
+        (:meth:`split_tail`).
+
+        Raises:
+            DatasetError: a fraction outside (0, 1), or a trajectory too short to split.
+        """
+        if self.n_trajectories >= 2:
+            return self.split(fraction, seed=seed)
+        return self.split_tail(fraction)
 
     @property
     def measured(self) -> bool:

@@ -19,7 +19,7 @@ from typing import Any
 
 import pandas as pd
 
-from sysid.errors import DatasetError, SysidError
+from sysid.errors import DatasetError, ModelError, SysidError
 from sysid.experiments.run_dir import RunDir
 
 #: the identifiers ``sysid identify`` fits by default: on generated data, and on measured data (where the
@@ -131,7 +131,8 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
                  epochs: int | None = None, seed: int = 0, out: Path = Path("runs/run"),
                  test_kinds: list[str] | None = None, characters: Path | None = None, overwrite: bool = False,
                  progress: bool = False, console: Any = None, device: str = "cpu", split: str | None = None,
-                 drive_options: dict[str, Any] | None = None, time_budget: float | None = None) -> IdentifyResult:
+                 drive_options: dict[str, Any] | None = None, time_budget: float | None = None,
+                 prior: str | None = None) -> IdentifyResult:
     """Identify ``robot`` with every model in ``models`` and write the run directory and report.
 
     The options are checked first (:func:`check_identify_options`, the identifiers, ``out``), then the run is
@@ -157,13 +158,16 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
         time_budget: wall-clock seconds of training per network (``None``: train every epoch); a network stops
             after the epoch that exceeds it. Without ``epochs`` the budget alone ends training (the epochs are
             then :data:`BUDGET_EPOCHS`, a bound never reached in practice).
+        prior: the ``prior`` option of the identifiers that take one (``"urdf"``: DeLaN corrects the robot's own
+            rigid-body model; the consistent linear fit is regularized toward its parameters, its default anyway);
+            ``None``: each identifier's default.
 
     Returns:
         The :class:`IdentifyResult`.
     """
     from sysid.data import Dataset
     from sysid.experiments.defaults import default_dataset
-    from sysid.identifiers.registry import make_identifier
+    from sysid.identifiers.registry import IDENTIFIERS, make_identifier
     from sysid.report import build_report
 
     check_identify_options(data, epochs, time_budget)
@@ -172,8 +176,13 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
     models = models or list(DEFAULT_MODELS)
     if time_budget is not None and epochs is None:
         epochs = BUDGET_EPOCHS
+    takes_prior = [name for name in models
+                   if name in IDENTIFIERS and "prior" in (IDENTIFIERS[name].load().options or ())]
+    if prior is not None and not takes_prior:
+        raise ModelError(f"a prior applies to delan and the linear fits; none of the models {', '.join(models)} "
+                         "takes one")
     identifiers = [make_identifier(name, robot, epochs=epochs, seed=seed, device=device, time_budget=time_budget,
-                                   **(drive_options or {}))
+                                   **(drive_options or {}), **({"prior": prior} if name in takes_prior else {}))
                    for name in models]
     run = RunDir(out)
     say = console.print if console is not None else (lambda *a, **k: None)

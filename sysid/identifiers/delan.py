@@ -47,6 +47,19 @@ with ``I_a >= 0`` (signs guaranteed by a softplus) and free offsets ``tau_0``. T
 offsets' (a linear potential) and the dissipated power ``v^T (f_v v + f_c tanh(v / eps)) >= 0``. On simulated data
 the defaults add nothing (no parameter, no change to training). Adam's ``weight_decay`` also pulls the drive part's
 raw parameters toward zero (the softplus' ``0.69`` of their scale).
+
+**A prior** (option ``prior="urdf"``, fully actuated robots): the robot's own rigid-body model, its URDF's inertial
+parameters (usually CAD), is the prior Lagrangian, and the network learns a correction to it,
+
+    tau = RNEA_urdf(q, qd, qdd) + H_net qdd + c_net + g_net + tau_d,    H = H_urdf + H_net + H_r,
+
+trained on the residual ``tau - RNEA_urdf`` with the inverse loss plus ``prior_weight`` times the mean square of the
+network's own torque over the torque scale (the correction stays small where the data do not ask for one; large
+weights give the URDF plus the drive part). The drive part starts from its
+bounded least-squares fit of the residual (:meth:`DriveTerms.start_from`), and the correction from about zero
+(the head's weights zero: a constant ``L = (softplus(diag_bias) + diag_offset) I`` with ``diag_bias``
+:data:`PRIOR_DIAG_BIAS`, and ``g = 0``). ``H_net >= 0``: the correction can add inertia to the URDF's, not remove
+it. A sum of two Lagrangians is a Lagrangian, so every diagnostic applies to the whole model (:class:`DeLaNModel`).
 """
 
 from __future__ import annotations
@@ -79,11 +92,13 @@ from sysid.identifiers.delan_model import (
     DeLaNModel,
     DeLaNModule,
     check_inertia_floor,
+    check_prior,
+    fully_actuated,
     resolve_config,
 )
 
-__all__ = ["DeLaN", "DeLaNModel", "DELAN_DEFAULTS", "MODES", "MODE_WEIGHTS", "SCALE_SPREAD", "SCALED_LR",
-           "initial_scales", "resolve_scale", "torque_spread"]
+__all__ = ["DeLaN", "DeLaNModel", "DELAN_DEFAULTS", "MODES", "MODE_WEIGHTS", "PRIOR_DIAG_BIAS", "SCALE_SPREAD",
+           "SCALED_LR", "initial_scales", "resolve_scale", "torque_spread"]
 
 #: per mode, the default ``(w_inverse, w_forward, w_energy, w_passive)`` (see :class:`DeLaN`).
 MODE_WEIGHTS: dict[str, tuple[float, float, float, float]] = {
@@ -118,6 +133,8 @@ def _std(x: np.ndarray) -> np.ndarray:
 
 SCALE_SPREAD = 10.0  #: ``scale="auto"`` turns scaling on above this spread of the per-joint torque std
 SCALED_LR = 1e-2     #: a scaled DeLaN's learning rate when ``lr`` is not given (benchmarks/results/delan_arms.md)
+#: ``diag_bias`` with a prior when not given: ``softplus(-5) = 0.0067``, so the correction starts near zero inertia
+PRIOR_DIAG_BIAS = -5.0
 
 
 def torque_spread(tau: np.ndarray) -> float:
@@ -171,11 +188,14 @@ def _mse(pred: torch.Tensor, target: torch.Tensor | None, scale) -> torch.Tensor
     return F.mse_loss(pred / scale, target / scale)
 
 
-def _loss_fn(w_inv: float, w_fwd: float, w_en: float, w_pas: float = 0.0, passive_scale: float = 1.0):
+def _loss_fn(w_inv: float, w_fwd: float, w_en: float, w_pas: float = 0.0, passive_scale: float = 1.0,
+             w_prior: float = 0.0):
     """The training loss of a :class:`DeLaNModule`.
 
-    ``w_inv * inverse + w_fwd * forward + w_en * energy + w_pas * passive`` (``passive``: the mean square of
-    ``N^T tau_hat / passive_scale``, ``N`` a basis of ``null(B^T)``, whose true value is ``N^T B u = 0``).
+    ``w_inv * inverse + w_fwd * forward + w_en * energy + w_pas * passive + w_prior * prior`` (``passive``: the
+    mean square of ``N^T tau_hat / passive_scale``, ``N`` a basis of ``null(B^T)``, whose true value is
+    ``N^T B u = 0``; ``prior``: the mean square of the network's own torque ``H_net qdd + c_net + g_net`` over the
+    torque scale, which keeps a correction to a prior small where the data do not ask for one).
     """
     if not (w_inv or w_fwd or w_en):   # the passive loss alone never sees a measured input
         raise ModelError("every DeLaN loss weight on the measurements (w_inverse, w_forward, w_energy) is "
@@ -184,6 +204,7 @@ def _loss_fn(w_inv: float, w_fwd: float, w_en: float, w_pas: float = 0.0, passiv
     def loss(module: DeLaNModule, b: dict[str, torch.Tensor]):
         Bu = b["u"] @ module.B.T if (w_fwd or w_en) else None
         out = module.terms(b["q"], b["qd"], b["qdd"], tau_in=Bu if w_fwd else None, power=bool(w_en))
+        tau_net = out["tau"]
         if module.drive is not None:
             out = module.add_drive(out, b["qd"], b["qdd"], Bu if w_fwd else None)
         tau_hat = out["tau"]
@@ -201,7 +222,9 @@ def _loss_fn(w_inv: float, w_fwd: float, w_en: float, w_pas: float = 0.0, passiv
             parts["energy"] = _mse(out["power"], (b["qd"] * Bu).sum(-1), module.power_scale)
         if w_pas and module.passive_basis.shape[1]:
             parts["passive"] = _mse(tau_hat @ module.passive_basis, None, passive_scale)
-        weights = {"inverse": w_inv, "forward": w_fwd, "energy": w_en, "passive": w_pas}
+        if w_prior:
+            parts["prior"] = _mse(tau_net, None, module.tau_scale)
+        weights = {"inverse": w_inv, "forward": w_fwd, "energy": w_en, "passive": w_pas, "prior": w_prior}
         total = None
         for name, part in parts.items():
             term = part if weights[name] == 1.0 else weights[name] * part
@@ -275,6 +298,13 @@ class DeLaN(TorchIdentifier):
             cosine decay to 3e-5, one thread, no time budget), except ``lr`` 1e-2 for a scaled network.
         validation (float): fraction of trajectories held out for early stopping (``0``: none).
         dtype (str): ``float32`` (fast) or ``float64``.
+        prior (str | None): ``"urdf"``: the network learns a correction to the robot's own rigid-body model (module
+            docstring; fully actuated robots, inverse loss only); ``None`` (default): no prior.
+        prior_weight (float): with a prior, the weight ``w`` of the correction's mean square torque (over the torque
+            scale) beside the inverse loss: a ridge in torque space, which shrinks a correction the data ask for
+            everywhere by about ``1 / (1 + w)``. ``0`` (default): the correction is free, the prior its structure
+            and starting point; larger trusts the URDF more (a short log with good CAD inertias wants ``10``, a
+            wrong CAD and plenty of data ``0``-``0.1``: ``benchmarks/results/tx40_networks.md``).
         friction, friction_eps, friction_side, offset, rotor_inertia, drive, drive_joints: the drive part
             (module docstring; :mod:`sysid.identifiers.drive_options`). Defaults: by the data (``None`` /
             ``"auto"``): on measured data viscous + Coulomb friction (``eps`` 0.01 rad/s), offsets, and rotor
@@ -292,6 +322,7 @@ class DeLaN(TorchIdentifier):
         self.config.update({k: drive[k] for k in DRIVE_DEFAULTS if k in config})
         resolve_scale(self.config.get("scale", DELAN_DEFAULTS["scale"]), None)   # a bad value fails now
         check_inertia_floor(self.config.get("inertia_floor", DELAN_DEFAULTS["inertia_floor"]))
+        self._check_prior()
         self._dataset: Dataset | None = None
         self.drive_model()                   # an explicit drive that cannot be built fails now, in one line
 
@@ -311,7 +342,37 @@ class DeLaN(TorchIdentifier):
         cfg["invariant"] = list(resolve_invariant(self.robot, cfg["invariant"]))     # saved as indices
         if cfg["scale"] and "lr" not in self.config:
             cfg["lr"] = SCALED_LR
+        if cfg["prior"]:
+            if "diag_bias" not in self.config:
+                cfg["diag_bias"] = PRIOR_DIAG_BIAS
+            # saved with the model: the prior is the robot's inertias now, even if they differ from its URDF text
+            cfg["prior_parameters"] = np.asarray(self.robot.parameters, dtype=float).tolist()
         return cfg
+
+    def _check_prior(self) -> None:
+        """The ``prior`` and ``prior_weight`` options, in one line each (see the class docstring)."""
+        cfg = {**DELAN_DEFAULTS, **self.config}
+        w = cfg["prior_weight"]
+        if isinstance(w, bool) or not isinstance(w, (int, float)) or not np.isfinite(w) or w < 0:
+            raise ModelError(f"DeLaN prior_weight must be a finite number >= 0, got {w!r}")
+        if not check_prior(cfg["prior"]):
+            return
+        if not fully_actuated(self.robot):
+            raise ModelError(f"DeLaN prior='urdf' needs a fully actuated robot; {self.robot.name!r} has passive joints")
+        if any(cfg[k] for k in ("w_forward", "w_energy")):
+            raise ModelError("DeLaN prior='urdf' trains the inverse model only; leave w_forward and w_energy "
+                             "unset or 0")
+
+    def prior_residual(self, dataset: Dataset) -> Dataset:
+        """``dataset`` with the prior's torque taken out: ``tau - RNEA_urdf(q, qd, qdd)`` (``u`` to match).
+
+        The network and the drive part of ``prior="urdf"`` train on this; without a prior it is ``dataset``.
+        """
+        if not check_prior({**DELAN_DEFAULTS, **self.config}["prior"]):
+            return dataset
+        dataset.check_robot(self.robot)
+        tau = dataset.tau - self.robot.inverse_dynamics(dataset.q, dataset.qd, dataset.qdd)
+        return dataset.replace(tau=tau, u=self.robot.actuator_inputs(tau))
 
     def drive_model(self, dataset: Dataset | None = None) -> DriveModel:
         """The :class:`~sysid.robot.regression.DriveModel` a fit on ``dataset`` uses (defaults resolved).
@@ -326,7 +387,11 @@ class DeLaN(TorchIdentifier):
             raise ModelError(f"DeLaN cannot represent this drive on {self.robot.name!r}: {exc}") from None
 
     def fit(self, dataset: Dataset, progress: bool = False) -> DeLaNModel:
-        """Train on ``dataset`` (see :meth:`TorchIdentifier.fit`); the drive options resolve on it."""
+        """Train on ``dataset`` (see :meth:`TorchIdentifier.fit`); the drive options resolve on it.
+
+        With ``prior="urdf"`` the network and the drive part train on :meth:`prior_residual`.
+        """
+        dataset = self.prior_residual(dataset)
         self._dataset = dataset
         try:
             return super().fit(dataset, progress)
@@ -359,10 +424,16 @@ class DeLaN(TorchIdentifier):
             with torch.no_grad():
                 module.log_h.copy_(torch.as_tensor(np.log(h)))
                 module.log_g.copy_(torch.as_tensor(np.log(g)))
+        if model.prior is not None:               # the correction starts at L = (softplus(diag_bias) + b) I, g = 0
+            with torch.no_grad():
+                net.head.weight.zero_()
         if module.drive is not None:
             module.drive.set_scales(train_set.qd, train_set.qdd, _std(train_set.tau))
+            if model.prior is not None:          # the prior's residual is mostly the drive's: start from its fit
+                module.drive.start_from(train_set.qd, train_set.qdd, train_set.tau, _std(train_set.tau))
 
     def loss(self, model: DeLaNModel) -> LossFn:
         """The weighted DeLaN loss (inverse, forward, energy, passive) of ``model.module`` (see :func:`_loss_fn`)."""
         return _loss_fn(*_weights(model.module.mode, model.config),
-                        passive_scale=float(model.config["passive_scale"]))
+                        passive_scale=float(model.config["passive_scale"]),
+                        w_prior=float(model.config["prior_weight"]) if model.prior is not None else 0.0)

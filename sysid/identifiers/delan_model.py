@@ -29,7 +29,8 @@ from sysid.robot.symmetry import resolve_invariant
 if TYPE_CHECKING:
     from sysid.robot import Robot
 
-__all__ = ["DeLaNModel", "DELAN_DEFAULTS", "MODES", "CHUNK", "resolve_config", "check_inertia_floor"]
+__all__ = ["DeLaNModel", "DELAN_DEFAULTS", "MODES", "PRIORS", "CHUNK", "resolve_config", "check_inertia_floor",
+           "check_prior", "fully_actuated"]
 
 MODES = ("free", "passive_zero", "projected", "principled")
 CHUNK = 16384  #: samples per forward pass when predicting (bounds the (n, N, width) Jacobians' memory)
@@ -40,8 +41,13 @@ DELAN_DEFAULTS: Mapping[str, Any] = {
     "hidden": [64, 64], "activation": "tanh", "diag_offset": 1e-3, "inertia_floor": 1e-6, "potential": None,
     "angle_features": True, "init": "xavier_normal", "init_gain": 1.0, "diag_bias": 0.0,
     "mode": "principled", "w_inverse": None, "w_forward": None, "w_energy": None, "w_passive": None,
-    "passive_scale": 1.0, "normalize": True, "scale": "auto", "invariant": False, **DRIVE_DEFAULTS, **TORCH_DEFAULTS,
+    "passive_scale": 1.0, "normalize": True, "scale": "auto", "invariant": False, "prior": None,
+    "prior_weight": 0.0,
+    **DRIVE_DEFAULTS, **TORCH_DEFAULTS,
 }
+
+#: the values of the ``prior`` option: none, or the robot's own rigid-body model (its URDF's inertial parameters)
+PRIORS = (None, "urdf")
 
 
 class DeLaNModule(nn.Module):
@@ -221,8 +227,16 @@ class DeLaNModel(TorchModel):
     ``coriolis`` and ``gravity`` are the network's alone, ``tau`` and the forward dynamics include friction and offsets
     (:meth:`drive_torque`), and ``energy`` the rotor's kinetic energy.
 
+    With ``prior="urdf"`` the network is a correction to the robot's own rigid-body model (the URDF's inertias,
+    e.g. from CAD; Pinocchio's RNEA, CRBA, Coriolis matrix and energies): every quantity is the sum of the two
+    Lagrangians', ``tau = tau_urdf + H_net qdd + c_net + g_net + tau_d``, ``H = H_urdf + L L^T + eps S^2 + H_r``,
+    ``c = c_urdf + c_net``, ``g = g_urdf + g_net``, ``E = E_urdf + E_net``; the forward dynamics solve with the
+    whole ``H``. The sum of two Lagrangians is one, so ``dH/dt - 2C`` stays skew and the energy balance holds.
+
     Attributes:
         drive: the :class:`~sysid.robot.regression.DriveModel` of the drive part, or ``None``.
+        prior: the robot whose rigid-body model is the prior (its inertial parameters as fitted, saved with the
+            model in ``config["prior_parameters"]``), or ``None``.
     """
 
     type_name = "delan"
@@ -231,6 +245,10 @@ class DeLaNModel(TorchModel):
     def __init__(self, robot: Robot, config: dict[str, Any], module: DeLaNModule | None = None):
         super().__init__(robot, resolve_config(robot, config), module)
         self.drive = None if self.module.drive is None else self.module.drive.drive
+        self.prior = None
+        if check_prior(self.config["prior"]):
+            saved = self.config.get("prior_parameters")
+            self.prior = robot if saved is None else robot.with_parameters(np.asarray(saved, dtype=float))
         if not self.config["potential"]:  # without a potential there is no V: no energy, nothing faked
             self.provides = frozenset(self.provides - {"energy"})
 
@@ -260,6 +278,9 @@ class DeLaNModel(TorchModel):
         """``u_hat`` ``(N, nu)`` and ``tau`` ``(N, nv)`` (by mode, see the module docstring)."""
         m = self.module
         u, tau = self._eval(lambda *x: m.outputs(m.inverse(*x)), *self.states(q, qd, qdd))
+        if self.prior is not None:                 # fully actuated: u = B^-1 tau
+            tau = tau + self.prior.inverse_dynamics(q, qd, qdd)
+            u = self.robot.actuator_inputs(tau)
         return Prediction(u=u, tau=tau)
 
     # ------------------------------------------------------------------ drive part
@@ -298,7 +319,8 @@ class DeLaNModel(TorchModel):
         def fn(q):
             return (self.module.lower(q, need_grad=False)["L"],)
         L = self._eval(fn, *self.states(q))[0]
-        return L @ L.transpose(0, 2, 1) + np.diag(self.floor_diagonal()) + self.rotor_mass_matrix()
+        H = L @ L.transpose(0, 2, 1) + np.diag(self.floor_diagonal()) + self.rotor_mass_matrix()
+        return H if self.prior is None else H + self.prior.mass_matrix(np.asarray(q, dtype=float))
 
     def mass_matrix_dot(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``dH/dt = Ldot L^T + L Ldot^T`` with ``Ldot = sum_k dL/dq_k qd_k`` (analytic), ``(N, nv, nv)``.
@@ -310,22 +332,33 @@ class DeLaNModel(TorchModel):
             Ldot = (out["dL"] * qd.T[:, :, None, None]).sum(0)
             LLd = out["L"] @ Ldot.transpose(1, 2)
             return (LLd + LLd.transpose(1, 2),)
-        return self._eval(fn, *self.states(q, qd))[0]
+        Hdot = self._eval(fn, *self.states(q, qd))[0]
+        if self.prior is None:
+            return Hdot
+        C = self.prior.coriolis_matrix(np.asarray(q, dtype=float), np.asarray(qd, dtype=float))
+        return Hdot + C + C.transpose(0, 2, 1)              # Pinocchio's C: dH/dt = C + C^T
 
     def coriolis(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """``c = Hdot qd - 1/2 d(qd^T H qd)/dq`` ``(N, nv)``."""
-        return self._eval(lambda q, qd: (self.module.terms(q, qd)["c"],), *self.states(q, qd))[0]
+        """``c = Hdot qd - 1/2 d(qd^T H qd)/dq`` ``(N, nv)`` (plus the prior's)."""
+        c = self._eval(lambda q, qd: (self.module.terms(q, qd)["c"],), *self.states(q, qd))[0]
+        return c if self.prior is None else c + self.prior.coriolis(q, qd)
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
-        """``g`` ``(N, nv)`` (``dV/dq`` with ``potential``)."""
-        return self._eval(lambda q: (self.module.lower(q, need_grad=False)["g"],), *self.states(q))[0]
+        """``g`` ``(N, nv)`` (``dV/dq`` with ``potential``; plus the prior's)."""
+        g = self._eval(lambda q: (self.module.lower(q, need_grad=False)["g"],), *self.states(q))[0]
+        return g if self.prior is None else g + self.prior.gravity(q)
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
         """``qdd = (H + H_r)^-1 (B u - tau_f(qd) - c - g)`` ``(N, nv)`` for actuator inputs ``u`` ``(N, nu)``.
 
-        ``H_r``, ``tau_f``: the drive part's rotor inertia, friction and offsets; zero without one.
+        ``H_r``, ``tau_f``: the drive part's rotor inertia, friction and offsets; zero without one. With a prior,
+        ``qdd = H^-1 (B u - tau(q, qd, 0))`` with the whole ``H`` and inverse model (``tau`` is affine in ``qdd``).
         """
         m = self.module
+        if self.prior is not None:
+            zero = np.zeros(np.shape(qd))
+            rhs = np.asarray(u, dtype=float) @ self.robot.actuation.T - self.predict(q, qd, zero).tau
+            return np.linalg.solve(self.mass_matrix(q), rhs[..., None])[..., 0]
 
         def fn(q, qd, u):
             Bu = u @ m.B.T
@@ -345,10 +378,15 @@ class DeLaNModel(TorchModel):
             return (0.5 * (out["a"] * out["a"]).sum(-1) + out["V"],)
         qd = np.asarray(qd, dtype=float)
         constant = np.diag(self.floor_diagonal()) + self.rotor_mass_matrix()
-        return self._eval(fn, *self.states(q, qd))[0] + 0.5 * np.einsum("ni,ij,nj->n", qd, constant, qd)
+        E = self._eval(fn, *self.states(q, qd))[0] + 0.5 * np.einsum("ni,ij,nj->n", qd, constant, qd)
+        if self.prior is not None:
+            q = np.asarray(q, dtype=float)
+            E = E + self.prior.kinetic_energy(q, qd) + self.prior.potential_energy(q)
+        return E
 
 
-def _fully_actuated(robot: Robot) -> bool:
+def fully_actuated(robot: Robot) -> bool:
+    """Whether every joint of ``robot`` has its own actuator (``B`` square and invertible)."""
     B = np.asarray(robot.actuation, dtype=float)
     return B.shape[0] == B.shape[1] and np.linalg.matrix_rank(B) == B.shape[0]
 
@@ -361,7 +399,7 @@ def resolve_config(robot: Robot, cfg: Mapping[str, Any]) -> dict[str, Any]:
     """
     cfg = {**DELAN_DEFAULTS, **cfg}
     if cfg.get("potential") is None:
-        cfg["potential"] = bool(cfg["mode"] == "principled" and not _fully_actuated(robot))
+        cfg["potential"] = bool(cfg["mode"] == "principled" and not fully_actuated(robot))
     return cfg
 
 
@@ -374,6 +412,17 @@ def check_inertia_floor(value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
         raise ModelError(f"DeLaN inertia_floor must be a finite number >= 0, got {value!r}")
     return float(value)
+
+
+def check_prior(value: Any) -> bool:
+    """Whether the ``prior`` option asks for the robot's own rigid-body model (``"urdf"``) or for none (``None``).
+
+    Raises:
+        ModelError: any other value.
+    """
+    if value is None or (isinstance(value, str) and value in PRIORS):
+        return value is not None
+    raise ModelError(f"DeLaN prior must be None or 'urdf' (the robot's own rigid-body model), got {value!r}")
 
 
 def _build_module(robot: Robot, cfg: Mapping[str, Any]) -> DeLaNModule:
@@ -390,7 +439,7 @@ def _build_module(robot: Robot, cfg: Mapping[str, Any]) -> DeLaNModule:
     except ValueError as exc:
         raise ModelError(str(exc)) from None
     B = np.asarray(robot.actuation, dtype=float)
-    return DeLaNModule(net, B, "free" if _fully_actuated(robot) else cfg["mode"], _build_drive(robot, cfg),
+    return DeLaNModule(net, B, "free" if fully_actuated(robot) else cfg["mode"], _build_drive(robot, cfg),
                        scaled=cfg.get("scale") is True, inertia_floor=check_inertia_floor(cfg["inertia_floor"]))
 
 

@@ -127,6 +127,36 @@ class DriveTerms(nn.Module):
             tau = tau + (self.coefficient("Ia") * (qdd @ self.Rm.t())) @ self.Rm
         return tau
 
+    @torch.no_grad()
+    def start_from(self, qd: np.ndarray, qdd: np.ndarray, tau: np.ndarray, weight: np.ndarray) -> np.ndarray:
+        """Set the coefficients to the bounded least-squares fit of the drive torque to ``tau``; returns them.
+
+        ``min_phi sum_n,j ((D_j(qd_n, qdd_n) phi - tau_nj) / weight_j)^2`` with the signed coefficients ``>= 0``
+        (:func:`scipy.optimize.lsq_linear`); each raw parameter is then ``softplus^-1(phi / s)`` (a coefficient at
+        its bound starts at ``1e-6`` of its scale) or ``phi / s`` (offsets). Call after :meth:`set_scales`.
+
+        Args:
+            qd: ``(N, nv)`` velocities.
+            qdd: ``(N, nv)`` accelerations.
+            tau: ``(N, nv)`` the torque the drive alone should explain (e.g. a prior model's residual).
+            weight: ``(nv,)`` per-joint divisors (the torques' standard deviations).
+        """
+        from scipy.optimize import lsq_linear
+
+        w = np.asarray(weight, dtype=float)
+        D = self.drive.columns(qd, qdd) / w[:, None]                                        # (N, nv, k)
+        signed = np.concatenate([np.full(getattr(self, f"phi_{k}").numel(), k != "off") for k in self.terms])
+        lower = np.where(signed, 0.0, -np.inf)
+        phi = lsq_linear(D.reshape(-1, D.shape[-1]), (np.asarray(tau, dtype=float) / w).ravel(),
+                         bounds=(lower, np.inf)).x
+        start = 0
+        for k in self.terms:
+            raw, scale = getattr(self, f"phi_{k}"), getattr(self, f"scale_{k}").cpu().numpy()
+            c = phi[start:start + raw.numel()] / scale
+            start += raw.numel()
+            raw.copy_(torch.as_tensor(c if k == "off" else _inv_softplus(np.maximum(c, 1e-6))))
+        return phi
+
     # ------------------------------------------------------------------ scales
     @torch.no_grad()
     def set_scales(self, qd: np.ndarray, qdd: np.ndarray, tau_scale: np.ndarray) -> None:

@@ -222,13 +222,6 @@ def _residual_loss(weight: float):
     return loss
 
 
-def _split(dataset: Dataset, fraction: float, seed: int) -> tuple[Dataset, Dataset]:
-    """``(fit, held out)``: whole trajectories when there are several, else the tail of the one."""
-    if dataset.n_trajectories >= 2:
-        return dataset.split(fraction, seed=seed)
-    return dataset.split_tail(fraction)
-
-
 class GreyBox(TorchIdentifier):
     """Grey-box identifier: ``lr-consistent`` plus a gated learned torque residual (module docstring).
 
@@ -288,7 +281,7 @@ class GreyBox(TorchIdentifier):
         linear.name = linear.config["label"]
         model = self.build_model()
         cfg = model.config
-        fit_set, val_set = _split(dataset, float(cfg["validation"]), int(cfg["seed"]))
+        fit_set, val_set = dataset.split_holdout(float(cfg["validation"]), int(cfg["seed"]))
 
         def target(ds: Dataset) -> np.ndarray:
             return ds.u @ robot.actuation.T if cfg["target"] == "u" else ds.tau

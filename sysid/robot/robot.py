@@ -19,6 +19,7 @@ The regression built on :meth:`Robot.regressor` lives in :mod:`sysid.robot.regre
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -180,7 +181,15 @@ class Robot:
         cols = [np.asfortranarray(a.T) for a in flat]  # Pinocchio's batched calls take (size, N)
         out = np.empty((self.nv, n), order="F")
         fn = pin.rneaInParallel if which == "rnea" else pin.abaInParallel
-        fn(self.num_threads, self._pool_get(), *cols, out)
+        # Pinocchio's parallel calls set the process's OpenMP thread count, which torch shares: put torch's
+        # back, so that a caller's torch.set_num_threads survives a batched RNEA/ABA (torch is not imported here)
+        torch = sys.modules.get("torch")
+        threads = torch.get_num_threads() if torch is not None else None
+        try:
+            fn(self.num_threads, self._pool_get(), *cols, out)
+        finally:
+            if threads is not None:
+                torch.set_num_threads(threads)
         return out.T.reshape(lead + (self.nv,))
 
     # ------------------------------------------------------------------ dynamics
