@@ -236,7 +236,8 @@ def identify(
     lock: Annotated[Optional[list[str]], typer.Option(help="lock a joint, JOINT=POSITION (repeatable)")] = None,
     prior: Annotated[Optional[str], typer.Option(
         help="'urdf': the robot's own rigid-body model (its URDF's, e.g. CAD, inertias) as a prior; DeLaN then "
-             "learns a correction to it (fully actuated robots); the consistent linear fit's default already")] = None,
+             "learns a correction to it, which can add inertia but not remove it (fully actuated robots); the "
+             "consistent linear fit's default already")] = None,
 ) -> None:
     """Fit every identifier, run the diagnostics, write the report.
 

@@ -248,10 +248,14 @@ def test_identify_with_the_urdf_prior(cartpole_file, tmp_path):
     assert r.returncode == 0, r.stderr
     model = load_model(tmp_path / "run" / "models" / "delan")
     assert model.config["prior"] == "urdf" and model.prior is not None
+    import json
+
+    assert json.loads((tmp_path / "run" / "config.json").read_text())["prior"] == "urdf"
+    assert "the URDF is the model the data came from" in r.stdout
     assert_clean_error(sysid_cli("identify", "double_pendulum", "--data", str(data), "--models", "ffnn", "--prior",
                                  "urdf", "--out", str(tmp_path / "b")), "none of the models")
     assert_clean_error(sysid_cli("identify", "double_pendulum", "--data", str(data), "--models", "delan", "--prior",
-                                 "cad", "--out", str(tmp_path / "c")), "prior must be None or 'urdf'")
+                                 "cad", "--out", str(tmp_path / "c")), "unknown prior 'cad'")
     assert_clean_error(sysid_cli("identify", "cartpole", "--data", str(cartpole_file), "--models", "delan",
                                  "--prior", "urdf", "--out", str(tmp_path / "d")), "fully actuated")
     assert not (tmp_path / "b").exists() and not (tmp_path / "c").exists() and not (tmp_path / "d").exists()

@@ -161,5 +161,7 @@ def test_split_holdout_takes_whole_trajectories_or_the_tail_of_one(reacher):
     one = data.select(trajectories=[data.trajectory_ids[0]])
     fit, held = one.split_holdout(0.3)
     assert len(held) == 3 and len(fit) == 7 and held.t.min() > fit.t.max()
-    with pytest.raises(DatasetError, match="fraction"):
-        one.split_holdout(1.5)
+    for bad in (1.5, 0.0, 1.0, -0.1, float("nan"), "0.2", True):
+        for d in (one, data):
+            with pytest.raises(DatasetError, match="fraction"):
+                d.split_holdout(bad)

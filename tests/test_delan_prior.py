@@ -143,6 +143,21 @@ def test_bad_prior_options_fail_in_one_line(reacher, options, match):
     assert "\n" not in str(exc.value)
 
 
+def test_prior_options_take_numpy_numbers_and_refuse_a_weight_without_a_prior(reacher):
+    DeLaN(reacher, prior="urdf", prior_weight=np.float32(1.0))
+    DeLaN(reacher, prior="urdf", prior_weight=np.int64(2), inertia_floor=np.float32(1e-6))
+    with pytest.raises(ModelError, match="set prior='urdf' or leave it 0") as exc:
+        DeLaN(reacher, prior_weight=10.0)
+    assert "\n" not in str(exc.value)
+    with pytest.raises(ModelError, match="prior must be None or 'urdf'") as exc:
+        DeLaN(reacher, prior=np.zeros(60))                  # an array (the linear fits take one): one line
+    assert "\n" not in str(exc.value)
+    from sysid.identifiers.registry import make_identifier
+
+    with pytest.raises(ModelError, match="prior must be None, 'urdf' or an array"):
+        make_identifier("lr", reacher, prior="cad")          # refused when made, not at a consistent fit
+
+
 def test_prior_needs_a_fully_actuated_robot(cartpole):
     with pytest.raises(ModelError, match="needs a fully actuated robot") as exc:
         DeLaN(cartpole, prior="urdf")
@@ -161,6 +176,8 @@ def test_dataset_replace_checks_its_fields(reacher):
         data.replace(torque=data.tau)
     with pytest.raises(DatasetError):
         data.replace(tau=np.full_like(data.tau, np.nan))
+    with pytest.raises(DatasetError, match="not an array of numbers"):
+        data.replace(tau=[["a", "b"]] * len(data))
 
 
 def test_the_benchmarks_wrong_cad_scales_each_body(rng):

@@ -19,6 +19,7 @@ last fraction of every trajectory held out: the natural test of one long recordi
 from __future__ import annotations
 
 import json
+import numbers
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -287,7 +288,10 @@ class Dataset:
         for name, value in fields.items():
             if name not in FIELDS:
                 raise DatasetError(f"unknown dataset field {name!r}; fields: {', '.join(FIELDS)}")
-            value = np.asarray(value, dtype=float)
+            try:
+                value = np.asarray(value, dtype=float)
+            except (TypeError, ValueError):
+                raise DatasetError(f"replacing {name}: not an array of numbers") from None
             shape = (len(self), self.meta[FIELDS[name]])
             if value.shape != shape:
                 raise DatasetError(f"replacing {name}: shape {value.shape}, expected {shape}")
@@ -360,6 +364,8 @@ class Dataset:
         Raises:
             DatasetError: a fraction outside (0, 1), or a trajectory too short to split.
         """
+        if isinstance(fraction, bool) or not isinstance(fraction, numbers.Real) or not 0 < fraction < 1:
+            raise DatasetError(f"held-out fraction must lie in (0, 1), got {fraction!r}")
         if self.n_trajectories >= 2:
             return self.split(fraction, seed=seed)
         return self.split_tail(fraction)

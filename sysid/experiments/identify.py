@@ -176,10 +176,12 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
     models = models or list(DEFAULT_MODELS)
     if time_budget is not None and epochs is None:
         epochs = BUDGET_EPOCHS
+    if prior not in (None, "urdf"):
+        raise ModelError(f"unknown prior {prior!r}; the one prior is 'urdf' (the robot's own rigid-body model)")
     takes_prior = [name for name in models
                    if name in IDENTIFIERS and "prior" in (IDENTIFIERS[name].load().options or ())]
     if prior is not None and not takes_prior:
-        raise ModelError(f"a prior applies to delan and the linear fits; none of the models {', '.join(models)} "
+        raise ModelError(f"a prior applies to delan, lr-consistent and grey; none of the models {', '.join(models)} "
                          "takes one")
     identifiers = [make_identifier(name, robot, epochs=epochs, seed=seed, device=device, time_budget=time_budget,
                                    **(drive_options or {}), **({"prior": prior} if name in takes_prior else {}))
@@ -194,6 +196,9 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
             dataset = default_dataset(robot, seed=seed, characters=characters, progress=progress)
         train, test = default_split(dataset, test_kinds, seed, split)
         say(f"train: {train}\ntest:  {test}")
+        if prior is not None and not dataset.measured:
+            say("note: --prior urdf on generated data: the URDF is the model the data came from, so DeLaN's "
+                "correction starts at the truth")
         w.save_dataset("train", train)
         w.save_dataset("test", test)
         fitted, timing = [], {}
@@ -205,7 +210,7 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
             w.save_model(name, model)
             fitted.append(model)
         config = {"robot": robot.name, "urdf": str(robot.urdf_path), "models": models, "epochs": epochs,
-                  "time_budget": time_budget,
+                  "time_budget": time_budget, "prior": prior,
                   "seed": seed, "test_kinds": test.kinds, "train_kinds": train.kinds, "split": split,
                   "source": dataset.meta.get("source", "simulated"), "drive_options": drive_options or {},
                   "data_file": str(data) if data else None,

@@ -59,7 +59,8 @@ weights give the URDF plus the drive part). The drive part starts from its
 bounded least-squares fit of the residual (:meth:`DriveTerms.start_from`), and the correction from about zero
 (the head's weights zero: a constant ``L = (softplus(diag_bias) + diag_offset) I`` with ``diag_bias``
 :data:`PRIOR_DIAG_BIAS`, and ``g = 0``). ``H_net >= 0``: the correction can add inertia to the URDF's, not remove
-it. A sum of two Lagrangians is a Lagrangian, so every diagnostic applies to the whole model (:class:`DeLaNModel`).
+it (a CAD heavier than the arm cannot be corrected). The kinetic energies add, so every diagnostic applies to the
+whole model (:class:`DeLaNModel`; a Lagrangian sum with ``potential=True``).
 """
 
 from __future__ import annotations
@@ -92,6 +93,7 @@ from sysid.identifiers.delan_model import (
     DeLaNModel,
     DeLaNModule,
     check_inertia_floor,
+    check_nonnegative,
     check_prior,
     fully_actuated,
     resolve_config,
@@ -299,12 +301,14 @@ class DeLaN(TorchIdentifier):
         validation (float): fraction of trajectories held out for early stopping (``0``: none).
         dtype (str): ``float32`` (fast) or ``float64``.
         prior (str | None): ``"urdf"``: the network learns a correction to the robot's own rigid-body model (module
-            docstring; fully actuated robots, inverse loss only); ``None`` (default): no prior.
+            docstring; fully actuated robots, inverse loss only; the correction's ``H_net >= 0`` can only add
+            inertia); ``None`` (default): no prior.
         prior_weight (float): with a prior, the weight ``w`` of the correction's mean square torque (over the torque
             scale) beside the inverse loss: a ridge in torque space, which shrinks a correction the data ask for
             everywhere by about ``1 / (1 + w)``. ``0`` (default): the correction is free, the prior its structure
-            and starting point; larger trusts the URDF more (a short log with good CAD inertias wants ``10``, a
-            wrong CAD and plenty of data ``0``-``0.1``: ``benchmarks/results/tx40_networks.md``).
+            and starting point; larger trusts the URDF more (a short log with good CAD inertias wants ``10``; with
+            a wrong CAD keep it ``0``, and no prior may do better: ``benchmarks/results/tx40_networks.md``). A
+            correction can add inertia, not remove it: a CAD heavier than the arm stays too heavy.
         friction, friction_eps, friction_side, offset, rotor_inertia, drive, drive_joints: the drive part
             (module docstring; :mod:`sysid.identifiers.drive_options`). Defaults: by the data (``None`` /
             ``"auto"``): on measured data viscous + Coulomb friction (``eps`` 0.01 rad/s), offsets, and rotor
@@ -352,10 +356,11 @@ class DeLaN(TorchIdentifier):
     def _check_prior(self) -> None:
         """The ``prior`` and ``prior_weight`` options, in one line each (see the class docstring)."""
         cfg = {**DELAN_DEFAULTS, **self.config}
-        w = cfg["prior_weight"]
-        if isinstance(w, bool) or not isinstance(w, (int, float)) or not np.isfinite(w) or w < 0:
-            raise ModelError(f"DeLaN prior_weight must be a finite number >= 0, got {w!r}")
+        w = check_nonnegative("prior_weight", cfg["prior_weight"])
         if not check_prior(cfg["prior"]):
+            if w > 0:
+                raise ModelError("DeLaN prior_weight weights the correction to a prior; set prior='urdf' or leave "
+                                 "it 0")
             return
         if not fully_actuated(self.robot):
             raise ModelError(f"DeLaN prior='urdf' needs a fully actuated robot; {self.robot.name!r} has passive joints")

@@ -7,6 +7,8 @@ from them live here, since a saved model is rebuilt from its options.
 
 from __future__ import annotations
 
+import numbers
+import reprlib
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
@@ -229,9 +231,11 @@ class DeLaNModel(TorchModel):
 
     With ``prior="urdf"`` the network is a correction to the robot's own rigid-body model (the URDF's inertias,
     e.g. from CAD; Pinocchio's RNEA, CRBA, Coriolis matrix and energies): every quantity is the sum of the two
-    Lagrangians', ``tau = tau_urdf + H_net qdd + c_net + g_net + tau_d``, ``H = H_urdf + L L^T + eps S^2 + H_r``,
-    ``c = c_urdf + c_net``, ``g = g_urdf + g_net``, ``E = E_urdf + E_net``; the forward dynamics solve with the
-    whole ``H``. The sum of two Lagrangians is one, so ``dH/dt - 2C`` stays skew and the energy balance holds.
+    models', ``tau = tau_urdf + H_net qdd + c_net + g_net + tau_d``, ``H = H_urdf + L L^T + eps S^2 + H_r``,
+    ``c = c_urdf + c_net``, ``g = g_urdf + g_net`` and, with ``potential=True``, ``E = E_urdf + E_net``; the forward
+    dynamics solve with the whole ``H``. The kinetic energies add, so ``dH/dt - 2C`` stays skew; with
+    ``potential=True`` both parts are Lagrangians and the energy balance holds (without it ``g_net`` is a free
+    output, as in a DeLaN without a prior). ``L L^T >= 0``: the correction can add inertia, not remove it.
 
     Attributes:
         drive: the :class:`~sysid.robot.regression.DriveModel` of the drive part, or ``None``.
@@ -403,15 +407,24 @@ def resolve_config(robot: Robot, cfg: Mapping[str, Any]) -> dict[str, Any]:
     return cfg
 
 
+def check_nonnegative(name: str, value: Any) -> float:
+    """The option ``name`` as a float ``>= 0`` (any real number type: int, float, numpy scalars; not bool).
+
+    Raises:
+        ModelError: not a finite number ``>= 0``, in one line.
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not np.isfinite(value) or value < 0:
+        raise ModelError(f"DeLaN {name} must be a finite number >= 0, got {reprlib.repr(value)}")
+    return float(value)
+
+
 def check_inertia_floor(value: Any) -> float:
     """The ``inertia_floor`` option as a float ``>= 0``.
 
     Raises:
         ModelError: not a finite number ``>= 0``.
     """
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
-        raise ModelError(f"DeLaN inertia_floor must be a finite number >= 0, got {value!r}")
-    return float(value)
+    return check_nonnegative("inertia_floor", value)
 
 
 def check_prior(value: Any) -> bool:
@@ -422,7 +435,8 @@ def check_prior(value: Any) -> bool:
     """
     if value is None or (isinstance(value, str) and value in PRIORS):
         return value is not None
-    raise ModelError(f"DeLaN prior must be None or 'urdf' (the robot's own rigid-body model), got {value!r}")
+    raise ModelError(f"DeLaN prior must be None or 'urdf' (the robot's own rigid-body model), got "
+                     f"{reprlib.repr(value)}")
 
 
 def _build_module(robot: Robot, cfg: Mapping[str, Any]) -> DeLaNModule:

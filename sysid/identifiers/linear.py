@@ -178,6 +178,8 @@ class LinearRegression(Identifier):
         if cfg["prior_weight"] is not None and cfg["prior_weight"] <= 0:
             raise ModelError(f"prior_weight must be > 0, got {cfg['prior_weight']!r}")
         check_drive_options(robot, cfg)
+        if isinstance(cfg["prior"], str) and cfg["prior"] != "urdf":      # refused now, not at the consistent fit
+            raise ModelError(f"prior must be None, 'urdf' or an array, got {cfg['prior']!r}")
         try:
             if isinstance(cfg["prior"], (np.ndarray, list, tuple)):
                 cfg["prior"] = np.asarray(cfg["prior"], dtype=float).tolist()
