@@ -5,14 +5,15 @@ The "CAD" robot is the UR5 with each body's ten inertial parameters scaled by ``
 consistent); the data are the true UR5's (sysid's excitation generator, the working-range protocol of
 ``bench_delan_arms.py``: 30 trajectories of 20 s at 25 Hz within a quarter of each joint's half-range, a held-out
 trajectory of another seed). Each DeLaN trains for the same wall-clock budget with ``invariant=True``; the prior
-ones learn a correction to the CAD robot's rigid-body model, one run per ``--prior-weights`` value.
+ones learn a correction to the CAD robot's rigid-body model, one run per ``--prior-weights`` value (``auto``: chosen
+on held-out trajectories, six trainings of the budget each).
 
 Prints the CAD model's own held-out error, each run's held-out and training max rel RMSE (RMSE / std per joint,
 the worst joint), epochs reached, and the ratio of each prior run's held-out max to the no-prior baseline measured
 in the same run. Torch on one thread (``OMP_NUM_THREADS=1`` before torch is imported; identifiers' default
 ``threads=1``); budgeted runs depend on the machine's load, which is printed.
 
-    python benchmarks/bench_delan_prior.py [--budget 60] [--spread 0.3] [--cad-seed 0] [--prior-weights 0,0.1,1]
+    python benchmarks/bench_delan_prior.py [--budget 60] [--spread 0.3] [--cad-seed 0] [--prior-weights 0,0.1,1,auto]
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ def main() -> None:
     ap.add_argument("--spread", type=float, default=0.3, help="log-normal spread of the CAD's per-body scale")
     ap.add_argument("--cad-seed", type=int, default=0)
     ap.add_argument("--seed", type=int, default=0, help="training seed")
-    ap.add_argument("--prior-weights", default="0,0.1,1")
+    ap.add_argument("--prior-weights", default="0,0.1,1,auto", help="comma-separated prior_weight values or auto")
     args = ap.parse_args()
 
     import torch
@@ -62,12 +63,15 @@ def main() -> None:
           f"budget {args.budget:g} s; torch threads {torch.get_num_threads()}, load {os.getloadavg()[0]:.1f}")
     print(f"CAD model alone, held-out rel RMSE per joint: {np.round(e_cad, 3).tolist()} (max {e_cad.max():.3f})")
     runs = {"no prior": (true, {})}
-    for w in (float(x) for x in args.prior_weights.split(",") if x.strip()):
-        runs[f"prior, w {w:g}"] = (cad, {"prior": "urdf", "prior_weight": w})
+    for w in (x.strip() for x in args.prior_weights.split(",") if x.strip()):
+        w = w if w == "auto" else float(w)
+        runs[f"prior, w {w if w == 'auto' else format(w, 'g')}"] = (cad, {"prior": "urdf", "prior_weight": w})
     out = {}
     for name, (robot, opts) in runs.items():
         model = DeLaN(robot, time_budget=args.budget, epochs=10**6, seed=args.seed, invariant=True, **opts).fit(train)
         e, e_tr = rel_rmse(model, test), rel_rmse(model, train)
+        if opts.get("prior_weight") == "auto":
+            name = f"{name} ({model.config['prior_weight']:g})"
         out[name] = e.max()
         print(f"  {name:<14} held-out max {e.max():.3f} {np.round(e, 3).tolist()}  training max {e_tr.max():.3f}  "
               f"epochs {model.train_result.epochs_run}  load {os.getloadavg()[0]:.1f}", flush=True)

@@ -11,7 +11,8 @@ torques low-passed at ``--cutoff`` Hz, decimated by ``--decimate``), split first
 * ``delan`` with drive terms (the measured-data defaults: the same drive model as ``lr``, signed, learned
   jointly with the network);
 * ``delan`` with drive terms and the URDF as a prior (``prior="urdf"``: the network learns a correction to the
-  URDF's rigid-body model, penalized by ``prior_weight``; one row per ``--prior-weights`` value);
+  URDF's rigid-body model, penalized by ``prior_weight``; one row per ``--prior-weights`` value, ``auto``: chosen on
+  the tail of the training part);
 * ``grey`` (``lr-consistent`` plus the gated residual);
 * for reference, ``urdf + drive``: the URDF's own (CAD) rigid-body model, not fitted, plus ``lr``'s drive columns
   fitted to its residual by least squares (what a network that learned nothing of the rigid body would need).
@@ -27,7 +28,7 @@ training time of each, and the targets of issue 13: DeLaN with drive terms <= 1.
 
     OMP_NUM_THREADS=1 python benchmarks/bench_tx40_networks.py [--cutoff 100] [--decimate 10]
         [--delan-epochs 1000] [--grey-epochs 200] [--seed 0] [--data DIR] [--set KEY=VALUE ...]
-        [--prior-weights 0,10]
+        [--prior-weights 0,10,auto]
 
 ``--set`` passes a DeLaN option (a JSON value) to both DeLaN runs, e.g. ``--set invariant=true`` (the base joint,
 vertical, out of the network's input: :func:`sysid.robot.invariant_coordinates`).
@@ -91,7 +92,7 @@ def coverage(train, test, joints: slice = slice(0, 4), rest: float = 0.02) -> np
 
 def run(data: Path = DATA, cutoff: float = 100.0, decimate: int = 10, delan_epochs: int = 1000,
         grey_epochs: int = 200, seed: int = 0, delan_options: dict | None = None,
-        prior_weights: tuple[float, ...] = (0.0, 10.0)) -> dict:
+        prior_weights: tuple[float | str, ...] = (0.0, 10.0, "auto")) -> dict:
     """Fit every model and score it; returns ``{name: {"test", "train", "seconds", "model"}}``.
 
     ``delan_options`` go to every DeLaN run (over their own); one prior DeLaN per ``prior_weights`` value.
@@ -102,9 +103,9 @@ def run(data: Path = DATA, cutoff: float = 100.0, decimate: int = 10, delan_epoc
     runs = {"lr": ("lr", {}), "lr-consistent": ("lr-consistent", {}),
             "delan (no drive)": ("delan", {**NO_DRIVE, "epochs": delan_epochs, "seed": seed, **(delan_options or {})}),
             "delan + drive": ("delan", {"epochs": delan_epochs, "seed": seed, **(delan_options or {})}),
-            **{f"delan + drive + urdf prior, w {w:g}": ("delan", {"epochs": delan_epochs, "seed": seed, "prior": "urdf",
-                                                                  "prior_weight": w, **(delan_options or {})})
-               for w in prior_weights},
+            **{f"delan + drive + urdf prior, w {w if w == 'auto' else format(w, 'g')}": (
+                "delan", {"epochs": delan_epochs, "seed": seed, "prior": "urdf", "prior_weight": w,
+                          **(delan_options or {})}) for w in prior_weights},
             "grey": ("grey", {"epochs": grey_epochs, "seed": seed})}
     out: dict = {"samples": (len(train), len(test)), "coverage": coverage(train, test)}
     for label, (name, options) in runs.items():
@@ -129,8 +130,8 @@ def main() -> None:
     ap.add_argument("--delan-epochs", type=int, default=1000)
     ap.add_argument("--grey-epochs", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--prior-weights", default="0,10",
-                    help="comma-separated prior_weight values of the prior DeLaN runs")
+    ap.add_argument("--prior-weights", default="0,10,auto",
+                    help="comma-separated prior_weight values (or auto) of the prior DeLaN runs")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a DeLaN option (JSON value) for both DeLaN runs, e.g. invariant=true; repeatable")
     args = ap.parse_args()
@@ -138,7 +139,8 @@ def main() -> None:
     torch.set_num_threads(1)
     from bench_delan_arms import parse_sets
     r = run(args.data, args.cutoff, args.decimate, args.delan_epochs, args.grey_epochs, args.seed,
-            parse_sets(args.set), tuple(float(w) for w in args.prior_weights.split(",") if w.strip()))
+            parse_sets(args.set), tuple(w.strip() if w.strip() == "auto" else float(w)
+                                        for w in args.prior_weights.split(",") if w.strip()))
     print(f"TX40 log: cutoff {args.cutoff:g} Hz (torque the same), decimate {args.decimate}; train {r['samples'][0]}, "
           f"test {r['samples'][1]} samples; torch threads {torch.get_num_threads()} "
           f"(OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}), training threads 1 (identifier default)")
@@ -162,7 +164,8 @@ def main() -> None:
     for name in (k for k in names if "prior" in k):
         ratio = r[name]["test"][:4] / lr[:4]
         verdict = "met" if np.all(ratio <= DELAN_RATIO) else "MISSED"
-        print(f"{name} / lr, joints 1-4: {np.round(ratio, 2).tolist()}: {verdict}")
+        chosen = f" (chose {r[name]['model'].config['prior_weight']:g})" if name.endswith("auto") else ""
+        print(f"{name} / lr, joints 1-4: {np.round(ratio, 2).tolist()}: {verdict}{chosen}")
     ratio = r["urdf + drive"]["test"][:4] / lr[:4]
     print(f"(urdf + drive, no network, / lr: {np.round(ratio, 2).tolist()})")
     g = r["grey"]

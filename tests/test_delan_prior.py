@@ -109,6 +109,36 @@ def test_prior_weight_keeps_the_correction_small(reacher):
     assert size[100.0] < 0.5 * size[0.0], size
 
 
+def test_auto_prior_weight_picks_the_held_out_best(reacher, monkeypatch):
+    """prior_weight="auto" scores each weight on held-out trajectories.
+
+    A free correction where the held-out data need it, the strongest penalty where the torque the correction
+    learns is absent from them.
+    """
+    import sysid.identifiers.delan as delan_module
+
+    monkeypatch.setattr(delan_module, "AUTO_PRIOR_WEIGHTS", (0.0, 100.0))
+    rng = np.random.default_rng(5)
+    states = [random_states(reacher, 300, rng) for _ in range(5)]
+
+    def dataset(extra_on):
+        trs = []
+        for k, (q, qd, qdd) in enumerate(states):
+            tau = reacher.inverse_dynamics(q, qd, qdd) + (0.5 * np.sin(q) if extra_on(k) else 0.0)
+            trs.append(Trajectory("x", 0.01 * np.arange(300), q, qd, qdd, tau, tau))
+        return Dataset.from_trajectories(trs, reacher)
+
+    held = dataset(lambda k: False).split_holdout(delan_module.AUTO_HOLDOUT, 0)[1].trajectory_ids
+    chosen = {}
+    for name, extra_on in (("everywhere", lambda k: True), ("not held out", lambda k: k not in held)):
+        model = DeLaN(reacher, prior="urdf", prior_weight="auto", epochs=20, seed=0).fit(dataset(extra_on))
+        auto = model.config["prior_weight_auto"]
+        assert auto["weights"] == [0.0, 100.0] and len(auto["scores"]) == 2
+        assert max(auto["scores"]) > 3 * min(auto["scores"]), auto
+        chosen[name] = model.config["prior_weight"]
+    assert chosen == {"everywhere": 0.0, "not held out": 100.0}, chosen
+
+
 def test_prior_model_saves_and_loads(reacher, prior_fit, tmp_path, rng):
     model, _ = prior_fit
     loaded = load_model(model.save(tmp_path / "m"))
@@ -136,6 +166,8 @@ def test_prior_keeps_its_inertias_through_save_and_load(reacher, tmp_path, rng):
     ({"prior": "urdf", "prior_weight": float("nan")}, "prior_weight must be a finite number >= 0"),
     ({"prior": "urdf", "prior_weight": True}, "prior_weight must be a finite number >= 0"),
     ({"prior": "urdf", "w_forward": 1.0}, "trains the inverse model only"),
+    ({"prior": "urdf", "prior_weight": "best"}, "prior_weight must be a finite number >= 0"),
+    ({"prior_weight": "auto"}, "set prior='urdf'"),
 ])
 def test_bad_prior_options_fail_in_one_line(reacher, options, match):
     with pytest.raises(ModelError, match=match) as exc:

@@ -99,7 +99,8 @@ from sysid.identifiers.delan_model import (
     resolve_config,
 )
 
-__all__ = ["DeLaN", "DeLaNModel", "DELAN_DEFAULTS", "MODES", "MODE_WEIGHTS", "PRIOR_DIAG_BIAS", "SCALE_SPREAD",
+__all__ = ["DeLaN", "DeLaNModel", "DELAN_DEFAULTS", "MODES", "MODE_WEIGHTS", "PRIOR_DIAG_BIAS", "AUTO_PRIOR_WEIGHTS",
+           "AUTO_HOLDOUT", "SCALE_SPREAD",
            "SCALED_LR", "initial_scales", "resolve_scale", "torque_spread"]
 
 #: per mode, the default ``(w_inverse, w_forward, w_energy, w_passive)`` (see :class:`DeLaN`).
@@ -137,6 +138,9 @@ SCALE_SPREAD = 10.0  #: ``scale="auto"`` turns scaling on above this spread of t
 SCALED_LR = 1e-2     #: a scaled DeLaN's learning rate when ``lr`` is not given (benchmarks/results/delan_arms.md)
 #: ``diag_bias`` with a prior when not given: ``softplus(-5) = 0.0067``, so the correction starts near zero inertia
 PRIOR_DIAG_BIAS = -5.0
+#: the ``prior_weight`` values ``"auto"`` chooses from, and the fraction of the data it holds out to choose
+AUTO_PRIOR_WEIGHTS = (0.0, 0.1, 1.0, 10.0, 100.0)
+AUTO_HOLDOUT = 0.2
 
 
 def torque_spread(tau: np.ndarray) -> float:
@@ -303,12 +307,14 @@ class DeLaN(TorchIdentifier):
         prior (str | None): ``"urdf"``: the network learns a correction to the robot's own rigid-body model (module
             docstring; fully actuated robots, inverse loss only; the correction's ``H_net >= 0`` can only add
             inertia); ``None`` (default): no prior.
-        prior_weight (float): with a prior, the weight ``w`` of the correction's mean square torque (over the torque
-            scale) beside the inverse loss: a ridge in torque space, which shrinks a correction the data ask for
-            everywhere by about ``1 / (1 + w)``. ``0`` (default): the correction is free, the prior its structure
-            and starting point; larger trusts the URDF more (a short log with good CAD inertias wants ``10``; with
-            a wrong CAD keep it ``0``, and no prior may do better: ``benchmarks/results/tx40_networks.md``). A
-            correction can add inertia, not remove it: a CAD heavier than the arm stays too heavy.
+        prior_weight (float | str): with a prior, the weight ``w`` of the correction's mean square torque (over
+            the torque scale) beside the inverse loss: a ridge in torque space, which shrinks a correction the data
+            ask for everywhere by about ``1 / (1 + w)``; ``0``: the correction is free, the prior its structure and
+            starting point; larger trusts the URDF more. ``"auto"`` (default): chosen from
+            :data:`AUTO_PRIOR_WEIGHTS` on held-out data (:meth:`select_prior_weight`; six trainings instead of
+            one, each with the whole ``time_budget``), saved with its scores: on the TX40's short log with good
+            CAD inertias it chooses 10-100, on a UR5 with a wrong CAD 0.1 (``benchmarks/results/tx40_networks.md``).
+            A correction can add inertia, not remove it: a CAD heavier than the arm stays too heavy.
         friction, friction_eps, friction_side, offset, rotor_inertia, drive, drive_joints: the drive part
             (module docstring; :mod:`sysid.identifiers.drive_options`). Defaults: by the data (``None`` /
             ``"auto"``): on measured data viscous + Coulomb friction (``eps`` 0.01 rad/s), offsets, and rotor
@@ -356,9 +362,10 @@ class DeLaN(TorchIdentifier):
     def _check_prior(self) -> None:
         """The ``prior`` and ``prior_weight`` options, in one line each (see the class docstring)."""
         cfg = {**DELAN_DEFAULTS, **self.config}
-        w = check_nonnegative("prior_weight", cfg["prior_weight"])
+        auto = isinstance(cfg["prior_weight"], str) and cfg["prior_weight"] == "auto"
+        w = 1.0 if auto else check_nonnegative("prior_weight", cfg["prior_weight"])
         if not check_prior(cfg["prior"]):
-            if w > 0:
+            if "prior_weight" in self.config and w > 0:      # the default ("auto") only acts with a prior
                 raise ModelError("DeLaN prior_weight weights the correction to a prior; set prior='urdf' or leave "
                                  "it 0")
             return
@@ -396,12 +403,38 @@ class DeLaN(TorchIdentifier):
 
         With ``prior="urdf"`` the network and the drive part train on :meth:`prior_residual`.
         """
+        cfg = {**DELAN_DEFAULTS, **self.config}
+        if check_prior(cfg["prior"]) and isinstance(cfg["prior_weight"], str):          # "auto"
+            w, scores = self.select_prior_weight(dataset, progress)
+            model = DeLaN(self.robot, **{**self.config, "prior_weight": w}).fit(dataset, progress)
+            model.config["prior_weight_auto"] = {"weights": list(AUTO_PRIOR_WEIGHTS), "scores": scores}
+            return model
         dataset = self.prior_residual(dataset)
         self._dataset = dataset
         try:
             return super().fit(dataset, progress)
         finally:
             self._dataset = None
+
+    def select_prior_weight(self, dataset: Dataset, progress: bool = False) -> tuple[float, list[float]]:
+        """``prior_weight="auto"``: the weight of :data:`AUTO_PRIOR_WEIGHTS` that predicts held-out data best.
+
+        Each weight trains on the data less :data:`AUTO_HOLDOUT` of it (whole trajectories, or the tail of a
+        single one: :meth:`Dataset.split_holdout`) and is scored by ``mean_j (RMSE_j / std_j)^2`` of the torque on
+        the held-out part; the smallest wins (ties: the larger weight).
+
+        Returns:
+            ``(weight, scores)``, ``scores`` in the order of :data:`AUTO_PRIOR_WEIGHTS`.
+        """
+        cfg = {**DELAN_DEFAULTS, **self.config}
+        fit_set, held = dataset.split_holdout(AUTO_HOLDOUT, int(cfg["seed"]))
+        scores = []
+        for w in AUTO_PRIOR_WEIGHTS:
+            model = DeLaN(self.robot, **{**self.config, "prior_weight": w}).fit(fit_set, progress)
+            err = model.predict(held.q, held.qd, held.qdd).tau - held.tau
+            scores.append(float(np.mean(np.mean(err ** 2, axis=0) / _std(held.tau) ** 2)))
+        best = min(range(len(scores)), key=lambda k: (scores[k], -AUTO_PRIOR_WEIGHTS[k]))
+        return AUTO_PRIOR_WEIGHTS[best], scores
 
     def loss_fields(self, model: DeLaNModel) -> tuple[str, ...]:
         """The dataset fields the loss reads: ``q, qd, qdd``, plus ``tau`` and/or ``u`` as its weights and mode need."""

@@ -44,7 +44,7 @@ DELAN_DEFAULTS: Mapping[str, Any] = {
     "angle_features": True, "init": "xavier_normal", "init_gain": 1.0, "diag_bias": 0.0,
     "mode": "principled", "w_inverse": None, "w_forward": None, "w_energy": None, "w_passive": None,
     "passive_scale": 1.0, "normalize": True, "scale": "auto", "invariant": False, "prior": None,
-    "prior_weight": 0.0,
+    "prior_weight": "auto",
     **DRIVE_DEFAULTS, **TORCH_DEFAULTS,
 }
 
