@@ -25,7 +25,7 @@ __all__ = ["IdentifierEntry", "IDENTIFIERS", "TRAIN_DEFAULTS", "TORCH_DEFAULTS",
 #: :class:`sysid.identifiers.training.TrainConfig` takes its defaults from this table (see it for the meaning).
 TRAIN_DEFAULTS: Mapping[str, Any] = {
     "epochs": 200, "batch_size": 512, "lr": 3e-3, "lr_schedule": "cosine", "lr_final": 0.01,
-    "weight_decay": 0.0, "seed": 0, "patience": None, "checkpoint": None, "checkpoint_every": 50,
+    "lr_warmup": 0.0, "weight_decay": 0.0, "seed": 0, "patience": None, "checkpoint": None, "checkpoint_every": 50,
     "device": "cpu", "threads": 1, "time_budget": None,
 }
 

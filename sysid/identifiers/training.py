@@ -44,6 +44,13 @@ class TrainConfig:
         lr_schedule: ``None`` (constant), ``"cosine"`` (to ``lr * lr_final`` at the last epoch) or ``"exp"``
             (geometric decay to ``lr * lr_final``); updated once per epoch.
         lr_final: final learning rate as a fraction of ``lr``.
+        lr_warmup: fraction ``w`` in ``[0, 1)`` of the schedule's progress ``t`` (below) spent in a linear
+            warm-up: the factor is ``t / w`` while ``t < w``, updated before every Adam step (``t`` counts the
+            batches done: ``(epoch + (b + 1) / B) / (epochs - 1)`` for batch ``b`` of ``B``, or with a
+            ``time_budget`` the larger of that and ``elapsed / time_budget``), then the schedule runs over the
+            rest, with its progress ``s = (t - w) / (1 - w)`` (per epoch, as without warm-up). ``0``
+            (default): no warm-up, the schedule as before. Ignored (factor 1) when the schedule has no
+            progress to run over (one epoch without a budget).
         weight_decay: Adam's L2 term; equals a ridge ``lambda * theta^T theta`` with ``lambda = wd / 2``.
         seed: seed of the shuffling generator.
         patience: with validation data, stop after this many epochs without improvement (``None``: never)
@@ -69,6 +76,7 @@ class TrainConfig:
     lr: float = TRAIN_DEFAULTS["lr"]
     lr_schedule: str | None = TRAIN_DEFAULTS["lr_schedule"]
     lr_final: float = TRAIN_DEFAULTS["lr_final"]
+    lr_warmup: float = TRAIN_DEFAULTS["lr_warmup"]
     weight_decay: float = TRAIN_DEFAULTS["weight_decay"]
     seed: int = TRAIN_DEFAULTS["seed"]
     patience: int | None = TRAIN_DEFAULTS["patience"]
@@ -94,6 +102,9 @@ class TrainConfig:
                     value <= 0 if name == "lr" else value < 0):
                 raise ModelError(f"{name} must be a finite number {'> 0' if name == 'lr' else '>= 0'}, "
                                  f"got {value!r}")
+        warmup = self.lr_warmup
+        if not isinstance(warmup, numbers.Real) or isinstance(warmup, bool) or not 0 <= warmup < 1:
+            raise ModelError(f"lr_warmup must be a fraction of the schedule in [0, 1), got {warmup!r}")
         budget = self.time_budget
         if budget is not None and (not isinstance(budget, numbers.Real) or isinstance(budget, bool)
                                    or not math.isfinite(budget) or budget <= 0):
@@ -182,14 +193,35 @@ def _lr_factor(cfg: TrainConfig, epoch: int, elapsed: float = 0.0) -> float:
     """The learning rate's factor at the start of ``epoch``, ``elapsed`` seconds into training.
 
     The schedule's progress is :func:`_schedule_progress`: ``t = epoch / (epochs - 1)``, or with a
-    ``time_budget`` the larger of that and ``elapsed / time_budget`` (capped at 1).
+    ``time_budget`` the larger of that and ``elapsed / time_budget`` (capped at 1). With a warm-up
+    ``w = lr_warmup`` the factor is :func:`_warmup_factor` while ``t < w``, and the schedule's at
+    ``s = (t - w) / (1 - w)`` after it.
     """
-    if cfg.lr_schedule is None or (cfg.time_budget is None and cfg.epochs <= 1):
+    if cfg.time_budget is None and cfg.epochs <= 1:
         return 1.0
     t = _schedule_progress(cfg, epoch, elapsed)
+    if cfg.lr_warmup > 0:
+        if t < cfg.lr_warmup:
+            return _warmup_factor(cfg, t)
+        t = (t - cfg.lr_warmup) / (1.0 - cfg.lr_warmup)
+    if cfg.lr_schedule is None:
+        return 1.0
     if cfg.lr_schedule == "cosine":
         return cfg.lr_final + (1.0 - cfg.lr_final) * 0.5 * (1.0 + math.cos(math.pi * t))
     return cfg.lr_final ** t
+
+
+def _warmup_factor(cfg: TrainConfig, t: float) -> float:
+    """The warm-up's linear ramp ``min(t / w, 1)`` at the schedule's progress ``t`` (``w = lr_warmup > 0``)."""
+    return min(t / cfg.lr_warmup, 1.0)
+
+
+def _step_progress(cfg: TrainConfig, epoch: int, done: int, steps: int, elapsed: float) -> float:
+    """The schedule's progress after ``done`` of the ``steps`` batches of ``epoch``, ``elapsed`` s in (<= 1)."""
+    t = (epoch + done / steps) / (cfg.epochs - 1) if cfg.epochs > 1 else 0.0
+    if cfg.time_budget is not None:
+        t = max(t, elapsed / cfg.time_budget)
+    return min(t, 1.0)
 
 
 def train(module: nn.Module, loss_fn: LossFn, data: Mapping[str, torch.Tensor], cfg: TrainConfig,
@@ -241,14 +273,24 @@ def _train(module: nn.Module, loss_fn: LossFn, data: Mapping[str, torch.Tensor],
                             count=_progress_text(cfg, 0, 0.0))
         bar.start()
     try:
+        n_steps = -(-N // cfg.batch_size)        # batches per epoch
+        has_progress = cfg.time_budget is not None or cfg.epochs > 1
         for epoch in range(cfg.epochs):
+            factor = _lr_factor(cfg, epoch, time.perf_counter() - start)
             for group in opt.param_groups:
-                group["lr"] = cfg.lr * _lr_factor(cfg, epoch, time.perf_counter() - start)
+                group["lr"] = cfg.lr * factor
+            # in the warm-up the ramp is read before every step, at the progress the step completes
+            warming = has_progress and cfg.lr_warmup > 0 and factor < 1.0 and (
+                _schedule_progress(cfg, epoch, time.perf_counter() - start) < cfg.lr_warmup)
             module.train()
             perm = torch.randperm(N, generator=gen).to(device)
             sums: dict[str, float] = {}
             steps = 0
             for i in range(0, N, cfg.batch_size):
+                if warming:
+                    t = _step_progress(cfg, epoch, steps + 1, n_steps, time.perf_counter() - start)
+                    for group in opt.param_groups:
+                        group["lr"] = cfg.lr * _warmup_factor(cfg, t)
                 idx = perm[i:i + cfg.batch_size]
                 batch = {k: v[idx] for k, v in data.items()}
                 loss, parts = loss_fn(module, batch)
