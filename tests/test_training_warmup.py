@@ -139,3 +139,21 @@ def test_bad_warmup_is_one_line(bad, reacher):
         with pytest.raises(ModelError) as info:
             make()
         assert str(info.value) == message and "\n" not in str(info.value)
+
+
+def test_a_scaled_delan_warms_up_unless_told_otherwise(reacher):
+    """DeLaN's scaled default (``SCALED_WARMUP``, beside ``SCALED_LR``); the unscaled reacher keeps none."""
+    import sysid
+    from sysid.data import generate_excitation
+    from sysid.identifiers import DeLaN
+    from sysid.identifiers.delan import SCALED_WARMUP
+
+    ur5 = sysid.load_robot("ur5")
+    data = generate_excitation(ur5, count=1, duration=2.0, rate=40.0, seed=0)
+    assert 0 < SCALED_WARMUP < 1
+    assert DeLaN(ur5, epochs=2, seed=0).fit(data).config["lr_warmup"] == SCALED_WARMUP
+    assert DeLaN(ur5, epochs=2, seed=0, lr_warmup=0.0).fit(data).config["lr_warmup"] == 0.0
+    assert DeLaN(ur5, epochs=2, seed=0, lr=3e-3).fit(data).config["lr_warmup"] == SCALED_WARMUP
+    small = generate_excitation(reacher, count=1, duration=2.0, rate=40.0, seed=0)
+    model = DeLaN(reacher, epochs=2, seed=0).fit(small)
+    assert model.config["scale"] is False and model.config["lr_warmup"] == 0.0

@@ -83,6 +83,7 @@ from sysid.identifiers.delan_model import (
 )
 
 __all__ = ["DeLaN", "DeLaNModel", "DELAN_DEFAULTS", "MODES", "MODE_WEIGHTS", "SCALE_SPREAD", "SCALED_LR",
+           "SCALED_WARMUP",
            "initial_scales", "resolve_scale", "torque_spread"]
 
 #: per mode, the default ``(w_inverse, w_forward, w_energy, w_passive)`` (see :class:`DeLaN`).
@@ -118,6 +119,9 @@ def _std(x: np.ndarray) -> np.ndarray:
 
 SCALE_SPREAD = 10.0  #: ``scale="auto"`` turns scaling on above this spread of the per-joint torque std
 SCALED_LR = 1e-2     #: a scaled DeLaN's learning rate when ``lr`` is not given (benchmarks/results/delan_arms.md)
+#: a scaled DeLaN's ``lr_warmup`` when it is not given: the first 10 % of the schedule ramps the lr up from 0
+#: (``TrainConfig.lr_warmup``; benchmarks/results/delan_arms.md, "Warm-up")
+SCALED_WARMUP = 0.1
 
 
 def torque_spread(tau: np.ndarray) -> float:
@@ -268,11 +272,14 @@ class DeLaN(TorchIdentifier):
             fused unscaled network); ``True`` / ``False`` force it. The unscaled network must learn entries of
             ``L`` and ``g`` three orders of magnitude apart from an initialization of order 1, and underfits the
             gravity-loaded joints (``benchmarks/results/delan_arms.md``). A scaled DeLaN trains with
-            ``lr`` :data:`SCALED_LR` (``1e-2``) unless ``lr`` is given.
-        epochs, batch_size, lr, lr_schedule, lr_final, weight_decay, seed, patience, checkpoint,
+            ``lr`` :data:`SCALED_LR` (``1e-2``) unless ``lr`` is given, and a linear warm-up over the first
+            :data:`SCALED_WARMUP` (``0.1``) of the schedule unless ``lr_warmup`` is given: at ``1e-2`` without
+            it a UR5 run can sit on a loss plateau too long for its schedule (the base joint unfitted).
+        epochs, batch_size, lr, lr_schedule, lr_final, lr_warmup, weight_decay, seed, patience, checkpoint,
         checkpoint_every, device, threads, time_budget: see :class:`sysid.identifiers.training.TrainConfig`; defaults
             :data:`sysid.identifiers.registry.TRAIN_DEFAULTS` (200 epochs of batch 512, Adam lr 3e-3 with a
-            cosine decay to 3e-5, one thread, no time budget), except ``lr`` 1e-2 for a scaled network.
+            cosine decay to 3e-5, no warm-up, one thread, no time budget), except ``lr`` 1e-2 and
+            ``lr_warmup`` 0.1 for a scaled network.
         validation (float): fraction of trajectories held out for early stopping (``0``: none).
         dtype (str): ``float32`` (fast) or ``float64``.
         friction, friction_eps, friction_side, offset, rotor_inertia, drive, drive_joints: the drive part
@@ -311,6 +318,8 @@ class DeLaN(TorchIdentifier):
         cfg["invariant"] = list(resolve_invariant(self.robot, cfg["invariant"]))     # saved as indices
         if cfg["scale"] and "lr" not in self.config:
             cfg["lr"] = SCALED_LR
+        if cfg["scale"] and "lr_warmup" not in self.config:
+            cfg["lr_warmup"] = SCALED_WARMUP
         return cfg
 
     def drive_model(self, dataset: Dataset | None = None) -> DriveModel:
