@@ -100,8 +100,8 @@ from sysid.identifiers.delan_model import (
 )
 
 __all__ = ["DeLaN", "DeLaNModel", "DELAN_DEFAULTS", "MODES", "MODE_WEIGHTS", "PRIOR_DIAG_BIAS", "AUTO_PRIOR_WEIGHTS",
-           "AUTO_HOLDOUT", "SCALE_SPREAD",
-           "SCALED_LR", "initial_scales", "resolve_scale", "torque_spread"]
+           "AUTO_HOLDOUT", "SCALE_SPREAD", "SCALED_LR", "SCALED_WARMUP", "initial_scales", "resolve_scale",
+           "torque_spread"]
 
 #: per mode, the default ``(w_inverse, w_forward, w_energy, w_passive)`` (see :class:`DeLaN`).
 MODE_WEIGHTS: dict[str, tuple[float, float, float, float]] = {
@@ -136,6 +136,9 @@ def _std(x: np.ndarray) -> np.ndarray:
 
 SCALE_SPREAD = 10.0  #: ``scale="auto"`` turns scaling on above this spread of the per-joint torque std
 SCALED_LR = 1e-2     #: a scaled DeLaN's learning rate when ``lr`` is not given (benchmarks/results/delan_arms.md)
+#: a scaled DeLaN's ``lr_warmup`` when it is not given: the first 10 % of the schedule ramps the lr up from 0
+#: (``TrainConfig.lr_warmup``; benchmarks/results/delan_arms.md, "Warm-up")
+SCALED_WARMUP = 0.1
 #: ``diag_bias`` with a prior when not given: ``softplus(-5) = 0.0067``, so the correction starts near zero inertia
 PRIOR_DIAG_BIAS = -5.0
 #: the ``prior_weight`` values ``"auto"`` chooses from, and the fraction of the data it holds out to choose
@@ -297,11 +300,14 @@ class DeLaN(TorchIdentifier):
             fused unscaled network); ``True`` / ``False`` force it. The unscaled network must learn entries of
             ``L`` and ``g`` three orders of magnitude apart from an initialization of order 1, and underfits the
             gravity-loaded joints (``benchmarks/results/delan_arms.md``). A scaled DeLaN trains with
-            ``lr`` :data:`SCALED_LR` (``1e-2``) unless ``lr`` is given.
-        epochs, batch_size, lr, lr_schedule, lr_final, weight_decay, seed, patience, checkpoint,
+            ``lr`` :data:`SCALED_LR` (``1e-2``) unless ``lr`` is given, and a linear warm-up over the first
+            :data:`SCALED_WARMUP` (``0.1``) of the schedule unless ``lr_warmup`` is given: at ``1e-2`` without
+            it a UR5 run can sit on a loss plateau too long for its schedule (the base joint unfitted).
+        epochs, batch_size, lr, lr_schedule, lr_final, lr_warmup, weight_decay, seed, patience, checkpoint,
         checkpoint_every, device, threads, time_budget: see :class:`sysid.identifiers.training.TrainConfig`; defaults
             :data:`sysid.identifiers.registry.TRAIN_DEFAULTS` (200 epochs of batch 512, Adam lr 3e-3 with a
-            cosine decay to 3e-5, one thread, no time budget), except ``lr`` 1e-2 for a scaled network.
+            cosine decay to 3e-5, no warm-up, one thread, no time budget), except ``lr`` 1e-2 and
+            ``lr_warmup`` 0.1 for a scaled network.
         validation (float): fraction of trajectories held out for early stopping (``0``: none).
         dtype (str): ``float32`` (fast) or ``float64``.
         prior (str | None): ``"urdf"``: the network learns a correction to the robot's own rigid-body model (module
@@ -352,6 +358,8 @@ class DeLaN(TorchIdentifier):
         cfg["invariant"] = list(resolve_invariant(self.robot, cfg["invariant"]))     # saved as indices
         if cfg["scale"] and "lr" not in self.config:
             cfg["lr"] = SCALED_LR
+        if cfg["scale"] and "lr_warmup" not in self.config:
+            cfg["lr_warmup"] = SCALED_WARMUP
         if cfg["prior"]:
             if "diag_bias" not in self.config:
                 cfg["diag_bias"] = PRIOR_DIAG_BIAS
