@@ -237,7 +237,7 @@ class GreyBox(TorchIdentifier):
         friction, friction_eps, friction_side, offset, rotor_inertia, drive, drive_joints, tol, target,
         joint_weights, prior, prior_weight, epsilon, solver, mass_range, total_mass, com_box: the linear
             part's (:class:`~sysid.identifiers.linear.LinearRegression`, ``method="consistent"``).
-        epochs (default 200), batch_size, lr, lr_schedule, lr_final, weight_decay, seed, threads, device,
+        epochs (default 200), batch_size, lr, lr_schedule, lr_final, lr_warmup, weight_decay, seed, threads, device,
         dtype: the residual's training (:class:`~sysid.identifiers.training.TrainConfig`).
 
     Raises:
