@@ -171,10 +171,11 @@ def make_adam(module: nn.Module, lr: float, weight_decay: float = 0.0) -> torch.
 PROGRESS_STEPS = 1000  #: the progress bar's resolution with a time budget
 
 
-def _schedule_progress(cfg: TrainConfig, epoch: int, elapsed: float) -> float:
+def _schedule_progress(cfg: TrainConfig, epoch: float, elapsed: float) -> float:
     """The schedule's progress in ``[0, 1]`` at ``epoch``, ``elapsed`` seconds into training.
 
     ``t = epoch / (epochs - 1)``, or with a ``time_budget`` the larger of that and ``elapsed / time_budget``.
+    ``epoch`` may be fractional: ``epoch + (b + 1) / B`` after batch ``b`` of ``B`` (the warm-up's per-step ramp).
     """
     t = epoch / (cfg.epochs - 1) if cfg.epochs > 1 else 0.0
     if cfg.time_budget is not None:
@@ -214,14 +215,6 @@ def _lr_factor(cfg: TrainConfig, epoch: int, elapsed: float = 0.0) -> float:
 def _warmup_factor(cfg: TrainConfig, t: float) -> float:
     """The warm-up's linear ramp ``min(t / w, 1)`` at the schedule's progress ``t`` (``w = lr_warmup > 0``)."""
     return min(t / cfg.lr_warmup, 1.0)
-
-
-def _step_progress(cfg: TrainConfig, epoch: int, done: int, steps: int, elapsed: float) -> float:
-    """The schedule's progress after ``done`` of the ``steps`` batches of ``epoch``, ``elapsed`` s in (<= 1)."""
-    t = (epoch + done / steps) / (cfg.epochs - 1) if cfg.epochs > 1 else 0.0
-    if cfg.time_budget is not None:
-        t = max(t, elapsed / cfg.time_budget)
-    return min(t, 1.0)
 
 
 def train(module: nn.Module, loss_fn: LossFn, data: Mapping[str, torch.Tensor], cfg: TrainConfig,
@@ -288,7 +281,7 @@ def _train(module: nn.Module, loss_fn: LossFn, data: Mapping[str, torch.Tensor],
             steps = 0
             for i in range(0, N, cfg.batch_size):
                 if warming:
-                    t = _step_progress(cfg, epoch, steps + 1, n_steps, time.perf_counter() - start)
+                    t = _schedule_progress(cfg, epoch + (steps + 1) / n_steps, time.perf_counter() - start)
                     for group in opt.param_groups:
                         group["lr"] = cfg.lr * _warmup_factor(cfg, t)
                 idx = perm[i:i + cfg.batch_size]
