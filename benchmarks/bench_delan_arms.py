@@ -26,9 +26,13 @@ state. Threads: torch 1 thread (``torch.set_num_threads(1)``, the identifiers' d
     python benchmarks/bench_delan_arms.py --robot ur5 --budget 30 --no-ffnn --set lr=1e-2 --set hidden=[128,128]
     python benchmarks/bench_delan_arms.py --robot both --budget 120 --amplitude 0.25
     python benchmarks/bench_delan_arms.py --robot both --budget 120 --set invariant=true --ffnn-set invariant=true
+    python benchmarks/bench_delan_arms.py --robot ur5 --budget 120 --amplitude 0.25 --count 240 --duration 5 \
+        --rate 25 --test-rate 200 --test-count 4 --seed 0 --set invariant=true --ffnn-set invariant=true
 
 (the last: both networks without the base joint's position, cyclic on both arms: a symmetry prior,
-``sysid.robot.invariant_coordinates``).
+``sysid.robot.invariant_coordinates``); the one after it is the dynamic working-range protocol of
+``benchmarks/results/delan_arms.md``: 240 trajectories of 5 s (the full-range protocol's joint speeds within a
+quarter of the range) at 25 Hz, held out 4 of seed 1 at 200 Hz).
 """
 
 from __future__ import annotations
@@ -53,11 +57,14 @@ TARGET = 0.03
 
 
 def make_data(robot, count: int, duration: float, rate: float, harmonics: int, amplitude: float | None = None,
-              center=None):
-    """``(train, test)``: ``count`` trajectories of seed 0 and one of seed 1 (within the working range if given)."""
-    opts = {"duration": duration, "rate": rate, "harmonics": harmonics, "amplitude": amplitude, "center": center}
-    train = generate_excitation(robot, count=count, seed=0, **opts)
-    test = generate_excitation(robot, count=1, seed=1, **opts)
+              center=None, test_rate: float | None = None, test_count: int = 1):
+    """``(train, test)``: ``count`` trajectories of seed 0, ``test_count`` of seed 1 (in the working range if given).
+
+    The test trajectories are sampled at ``test_rate`` [Hz] (default ``rate``): the same curves, more samples.
+    """
+    opts = {"duration": duration, "harmonics": harmonics, "amplitude": amplitude, "center": center}
+    train = generate_excitation(robot, count=count, seed=0, rate=rate, **opts)
+    test = generate_excitation(robot, count=test_count, seed=1, rate=test_rate or rate, **opts)
     return train, test
 
 
@@ -146,6 +153,9 @@ def main() -> None:
     parser.add_argument("--count", type=int, default=3, help="training trajectories")
     parser.add_argument("--duration", type=float, default=20.0, help="seconds per trajectory")
     parser.add_argument("--rate", type=float, default=200.0, help="sample rate [Hz]")
+    parser.add_argument("--test-rate", type=float, default=None,
+                        help="the test trajectories' sample rate [Hz] (default: --rate)")
+    parser.add_argument("--test-count", type=int, default=1, help="test trajectories (seed 1)")
     parser.add_argument("--harmonics", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0, help="training seed of both networks")
     parser.add_argument("--amplitude", type=float, default=None,
@@ -180,10 +190,12 @@ def main() -> None:
         robot = sysid.load_robot(name)
         t0 = time.perf_counter()
         center = None if args.center in (None, "mid") else parse_value(args.center)
-        train, test = make_data(robot, args.count, args.duration, args.rate, args.harmonics, args.amplitude, center)
+        train, test = make_data(robot, args.count, args.duration, args.rate, args.harmonics, args.amplitude, center,
+                                args.test_rate, args.test_count)
         span = np.ptp(np.concatenate([train.q, test.q]), axis=0)
         print(f"\n{name}: {robot.nv} joints; train {len(train)} samples ({args.count} x {args.duration:g} s at "
-              f"{args.rate:g} Hz, {args.harmonics} harmonics, seed 0), test {len(test)} samples (seed 1); "
+              f"{args.rate:g} Hz, {args.harmonics} harmonics, seed 0), test {len(test)} samples ({args.test_count} "
+              f"trajectories, seed 1); "
               f"amplitude {args.amplitude}, centre {args.center or 'mid'}; position span per joint "
               f"{' '.join(f'{x:.2f}' for x in span)} rad; data {time.perf_counter() - t0:.1f} s", flush=True)
         d = run_one(DeLaN, robot, train, test, args.budget, args.epochs, delan_opts)
@@ -194,7 +206,9 @@ def main() -> None:
         print(f"    H min eigenvalue over the test states {d['H_min_eig']:.3e} "
               f"({'positive definite' if d['H_min_eig'] > 0 else 'NOT positive definite'})")
         line = {"robot": name, "tag": args.tag, "budget": args.budget, "delan_options": delan_opts,
-                "amplitude": args.amplitude, "center": args.center,
+                "amplitude": args.amplitude, "center": args.center, "count": args.count, "rate": args.rate,
+                "test_rate": args.test_rate or args.rate,
+                "duration": args.duration, "test_count": args.test_count,
                 "delan": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in d.items()},
                 "load": os.getloadavg()[0]}
         verdict = f"target {TARGET}: {'met' if d['test_rel'].max() <= TARGET else 'missed'}"

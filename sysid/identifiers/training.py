@@ -285,7 +285,7 @@ def _train(module: nn.Module, loss_fn: LossFn, data: Mapping[str, torch.Tensor],
                     for group in opt.param_groups:
                         group["lr"] = cfg.lr * _warmup_factor(cfg, t)
                 idx = perm[i:i + cfg.batch_size]
-                batch = {k: v[idx] for k, v in data.items()}
+                batch = {k: v.index_select(0, idx) for k, v in data.items()}   # 2-3x faster than v[idx]
                 loss, parts = loss_fn(module, batch)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
