@@ -106,6 +106,8 @@ def generate(
     amplitude: Annotated[Optional[float], typer.Option(
         help="Fourier excitation: keep each joint within this fraction (0, 1] of its half-range about the "
              "range's middle (default: the full range)")] = None,
+    duration: Annotated[Optional[float], typer.Option(
+        help="Fourier excitation: the period of each trajectory [s] (default 10)")] = None,
     overwrite: Annotated[bool, typer.Option(help="replace an existing --out file")] = False,
 ) -> None:
     """Generate a dataset: characters (reacher), MPC tasks (cartpole), Fourier excitation (other URDFs)."""
@@ -122,7 +124,7 @@ def generate(
     r = load_robot(robot, passive=passive)
     try:
         ds = default_dataset(r, kinds=kind, count=count, rate=rate, seed=seed, noise=noise_options,
-                             characters=characters, progress=True, amplitude=amplitude)
+                             characters=characters, progress=True, amplitude=amplitude, duration=duration)
         ds.save(out, overwrite=overwrite)
     except KeyboardInterrupt:
         _interrupted(f"nothing written to {out}")

@@ -147,11 +147,35 @@ def test_cli_generate_amplitude(tmp_path, ur5):
     ds = Dataset.load(out)
     mid, half, _, _ = joint_ranges(ur5)
     assert np.all(np.max(np.abs(ds.q - mid), axis=0) <= 0.3 * half)
-    for bad in ("0", "1.5", "nan"):
-        r = _cli("generate", "ur5", "--out", str(tmp_path / "bad.parquet"), "--count", "1", "--amplitude", bad,
+    _refused(tmp_path, "amplitude", ("0", "1.5", "nan"), "0.5")
+
+
+def _refused(tmp_path, option: str, bad: tuple[str, ...], good: str) -> None:
+    """``--option``: each ``bad`` value on the UR5, a ``good`` one on the cartpole: one line, nothing written.
+
+    The cartpole gets MPC data, not Fourier excitation, so the option does not apply to it.
+    """
+    for value in bad:
+        r = _cli("generate", "ur5", "--out", str(tmp_path / "bad.parquet"), "--count", "1", f"--{option}", value,
                  cwd=tmp_path)
-        _one_line_error(r, "amplitude")
+        _one_line_error(r, option)
         assert not (tmp_path / "bad.parquet").exists()
-    r = _cli("generate", "cartpole", "--out", str(tmp_path / "cp.parquet"), "--count", "1", "--amplitude", "0.5",
+    r = _cli("generate", "cartpole", "--out", str(tmp_path / "cp.parquet"), "--count", "1", f"--{option}", good,
              cwd=tmp_path)
-    _one_line_error(r, "amplitude")
+    _one_line_error(r, option)
+    assert not (tmp_path / "cp.parquet").exists()
+
+
+def test_cli_generate_duration(tmp_path, ur5):
+    """``--duration``: the period of each Fourier trajectory; faster motion in the same range at a shorter one."""
+    files = {}
+    for period in ("5", "20"):
+        files[period] = tmp_path / f"d{period}.parquet"
+        r = _cli("generate", "ur5", "--out", str(files[period]), "--count", "2", "--rate", "10", "--amplitude", "0.25",
+                 "--duration", period, cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+    short, long_ = Dataset.load(files["5"]), Dataset.load(files["20"])
+    assert len(short) == 2 * 50 and len(long_) == 2 * 200
+    # the same working range, a quarter of the period: about four times the speed (below the velocity limits)
+    assert np.sqrt(np.mean(short.qd ** 2)) > 3.0 * np.sqrt(np.mean(long_.qd ** 2))
+    _refused(tmp_path, "duration", ("0", "-1", "nan"), "5")

@@ -76,7 +76,7 @@ def _is_joint_space(path: Path) -> bool:
 
 def default_dataset(robot: Robot, kinds: list[str] | None = None, count: int = 5, rate: float | None = None,
                     seed: int = 0, noise: dict[str, float] | None = None, characters: Path | None = None,
-                    progress: bool = False, amplitude: float | None = None) -> Any:
+                    progress: bool = False, amplitude: float | None = None, duration: float | None = None) -> Any:
     """Generate the default dataset of ``robot``.
 
     Args:
@@ -90,15 +90,18 @@ def default_dataset(robot: Robot, kinds: list[str] | None = None, count: int = 5
         progress: show a progress bar.
         amplitude: Fourier excitation only: keep the motion within this fraction of each joint's half-range
             about the range's middle (:func:`sysid.data.excitation.working_range`); None: the full range.
+        duration: Fourier excitation only: the period of each trajectory [s] (one period each); None: the
+            generator's default (10 s). A shorter period at a small ``amplitude`` keeps the joints' speeds up.
 
     Returns:
         A :class:`sysid.data.Dataset`.
     """
     if count < 1:
         raise DatasetError(f"count must be at least 1, got {count}")
-    if amplitude is not None and (robot.name == "reacher" or _is_cartpole(robot)):
-        raise DatasetError(f"amplitude applies to Fourier excitation; robot {robot.name!r} gets "
-                           f"{'character' if robot.name == 'reacher' else 'MPC task'} data")
+    for name, value in (("amplitude", amplitude), ("duration", duration)):
+        if value is not None and (robot.name == "reacher" or _is_cartpole(robot)):
+            raise DatasetError(f"{name} applies to Fourier excitation; robot {robot.name!r} gets "
+                               f"{'character' if robot.name == 'reacher' else 'MPC task'} data")
     if robot.name == "reacher":
         from sysid.data import character_files as files
         from sysid.data import characters as ch
@@ -122,8 +125,9 @@ def default_dataset(robot: Robot, kinds: list[str] | None = None, count: int = 5
 
         if kinds:
             raise DatasetError(f"robot {robot.name!r} gets Fourier excitation data, which has no kinds; drop --kind")
+        period = {} if duration is None else {"duration": duration}
         ds = generate_excitation(robot, count=count, rate=rate or 100.0, seed=seed, progress=progress,
-                                 amplitude=amplitude)
+                                 amplitude=amplitude, **period)
     if noise:
         from sysid.data.noise import add_noise
 
