@@ -336,8 +336,9 @@ class DeLaN(TorchIdentifier):
         drive = check_drive_options(robot, {**DRIVE_DEFAULTS, **{k: config[k] for k in DRIVE_DEFAULTS
                                                                    if k in config}})
         self.config.update({k: drive[k] for k in DRIVE_DEFAULTS if k in config})
-        resolve_scale(self.config.get("scale", DELAN_DEFAULTS["scale"]), None)   # a bad value fails now
-        check_inertia_floor(self.config.get("inertia_floor", DELAN_DEFAULTS["inertia_floor"]))
+        options = self.option_values()
+        resolve_scale(options["scale"], None)   # a bad value fails now
+        check_inertia_floor(options["inertia_floor"])
         self._check_prior()
         self._dataset: Dataset | None = None
         self.drive_model()                   # an explicit drive that cannot be built fails now, in one line
@@ -369,7 +370,7 @@ class DeLaN(TorchIdentifier):
 
     def _check_prior(self) -> None:
         """The ``prior`` and ``prior_weight`` options, in one line each (see the class docstring)."""
-        cfg = {**DELAN_DEFAULTS, **self.config}
+        cfg = self.option_values()
         auto = isinstance(cfg["prior_weight"], str) and cfg["prior_weight"] == "auto"
         w = 1.0 if auto else check_nonnegative("prior_weight", cfg["prior_weight"])
         if not check_prior(cfg["prior"]):
@@ -388,7 +389,7 @@ class DeLaN(TorchIdentifier):
 
         The network and the drive part of ``prior="urdf"`` train on this; without a prior it is ``dataset``.
         """
-        if not check_prior({**DELAN_DEFAULTS, **self.config}["prior"]):
+        if not check_prior(self.option_values()["prior"]):
             return dataset
         dataset.check_robot(self.robot)
         tau = dataset.tau - self.robot.inverse_dynamics(dataset.q, dataset.qd, dataset.qdd)
@@ -402,7 +403,7 @@ class DeLaN(TorchIdentifier):
                 fit the robot), in one line.
         """
         try:
-            return resolve_drive(self.robot, {**DELAN_DEFAULTS, **self.config}, dataset)
+            return resolve_drive(self.robot, self.option_values(), dataset)
         except ModelError as exc:
             raise ModelError(f"DeLaN cannot represent this drive on {self.robot.name!r}: {exc}") from None
 
@@ -411,7 +412,7 @@ class DeLaN(TorchIdentifier):
 
         With ``prior="urdf"`` the network and the drive part train on :meth:`prior_residual`.
         """
-        cfg = {**DELAN_DEFAULTS, **self.config}
+        cfg = self.option_values()
         if check_prior(cfg["prior"]) and isinstance(cfg["prior_weight"], str):          # "auto"
             w, scores = self.select_prior_weight(dataset, progress)
             model = DeLaN(self.robot, **{**self.config, "prior_weight": w}).fit(dataset, progress)
@@ -434,7 +435,7 @@ class DeLaN(TorchIdentifier):
         Returns:
             ``(weight, scores)``, ``scores`` in the order of :data:`AUTO_PRIOR_WEIGHTS`.
         """
-        cfg = {**DELAN_DEFAULTS, **self.config}
+        cfg = self.option_values()
         fit_set, held = dataset.split_holdout(AUTO_HOLDOUT, int(cfg["seed"]))
         scores = []
         for w in AUTO_PRIOR_WEIGHTS:

@@ -169,12 +169,16 @@ class TorchIdentifier(Identifier):
         if not isinstance(fraction, (int, float)) or isinstance(fraction, bool) or not 0 <= fraction < 1:
             raise ModelError(f"validation must be a fraction in [0, 1), got {fraction!r}")
 
+    def option_values(self) -> dict[str, Any]:
+        """Every option's value as given: :attr:`defaults` with the caller's over them, nothing resolved yet."""
+        return {**self.defaults, **self.config}
+
     def resolve_config(self) -> dict[str, Any]:
         """The options the model is fitted with.
 
-        :attr:`defaults` with the caller's over them, ``hidden`` as ints and ``label`` defaulting to :attr:`name`.
+        :meth:`option_values`, ``hidden`` as ints and ``label`` defaulting to :attr:`name`.
         """
-        cfg = {**self.defaults, **self.config}
+        cfg = self.option_values()
         if "hidden" in cfg:
             cfg["hidden"] = [int(h) for h in cfg["hidden"]]
         cfg["label"] = cfg["label"] or self.name
