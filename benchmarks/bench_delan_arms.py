@@ -68,10 +68,14 @@ def make_data(robot, count: int, duration: float, rate: float, harmonics: int, a
     return train, test
 
 
-def rel_rmse(model, data) -> np.ndarray:
-    """``(nv,)`` per-joint torque RMSE over the std of ``data``'s torque."""
-    tau = model.predict(data.q, data.qd, data.qdd).tau
+def rel_error(tau: np.ndarray, data) -> np.ndarray:
+    """``(nv,)`` per-joint RMSE of the torques ``tau`` ``(N, nv)`` against ``data``'s, over the std of ``data``'s."""
     return np.sqrt(np.mean((tau - data.tau) ** 2, axis=0)) / data.tau.std(axis=0)
+
+
+def rel_rmse(model, data) -> np.ndarray:
+    """``(nv,)`` :func:`rel_error` of ``model``'s predicted torque on ``data``."""
+    return rel_error(model.predict(data.q, data.qd, data.qdd).tau, data)
 
 
 def parse_value(text: str):

@@ -30,7 +30,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_delan_arms import make_data, rel_rmse  # noqa: E402
+from bench_delan_arms import make_data, rel_error, rel_rmse  # noqa: E402
 
 
 def wrong_cad(robot, spread: float, seed: int):
@@ -57,8 +57,7 @@ def main() -> None:
     true = sysid.load_robot("ur5")
     cad, scales = wrong_cad(true, args.spread, args.cad_seed)
     train, test = make_data(true, 30, 20.0, 25.0, 5, amplitude=0.25)
-    tau_cad = cad.inverse_dynamics(test.q, test.qd, test.qdd)
-    e_cad = np.sqrt(np.mean((tau_cad - test.tau) ** 2, axis=0)) / test.tau.std(axis=0)
+    e_cad = rel_error(cad.inverse_dynamics(test.q, test.qd, test.qdd), test)
     print(f"UR5, CAD body scales {np.round(scales, 2).tolist()}; train {len(train)} samples, test {len(test)}; "
           f"budget {args.budget:g} s; torch threads {torch.get_num_threads()}, load {os.getloadavg()[0]:.1f}")
     print(f"CAD model alone, held-out rel RMSE per joint: {np.round(e_cad, 3).tolist()} (max {e_cad.max():.3f})")
