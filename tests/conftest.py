@@ -13,6 +13,16 @@ import sysid
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def load_benchmark(name: str):
+    """The script ``benchmarks/<name>.py`` as a module (benchmarks are scripts, not a package)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def under_ci() -> bool:
     """Whether the suite runs under CI (``CI=true``): then missing prerequisites fail instead of skipping."""
     return os.environ.get("CI", "").lower() == "true"

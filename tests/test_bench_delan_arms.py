@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import subprocess
@@ -10,7 +9,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, load_benchmark
 
 import sysid
 
@@ -19,10 +18,7 @@ BENCH = ROOT / "benchmarks" / "bench_delan_arms.py"
 
 @pytest.fixture(scope="module")
 def bench():
-    spec = importlib.util.spec_from_file_location("bench_delan_arms", BENCH)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("bench_delan_arms")
 
 
 def test_test_trajectories_have_their_own_count_and_rate(bench):

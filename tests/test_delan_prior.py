@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import random_states
+from conftest import load_benchmark, random_states
 from test_delan_drive import FV, OFF, drive_data
 
 from sysid.data.dataset import Dataset, Trajectory
@@ -214,15 +214,9 @@ def test_dataset_replace_checks_its_fields(reacher):
 
 def test_the_benchmarks_wrong_cad_scales_each_body(rng):
     """bench_delan_prior.py's CAD robot: each body's ten parameters times one positive factor, kinematics the same."""
-    import importlib.util
-
-    from conftest import ROOT
-
     import sysid
 
-    spec = importlib.util.spec_from_file_location("bench_delan_prior", ROOT / "benchmarks" / "bench_delan_prior.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = load_benchmark("bench_delan_prior")
     ur5 = sysid.load_robot("ur5")
     cad, scales = bench.wrong_cad(ur5, 0.3, 0)
     assert scales.shape == (ur5.nbodies,) and np.all(scales > 0) and np.ptp(scales) > 0.1

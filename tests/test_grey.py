@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import random_states
+from conftest import load_benchmark, random_states
 
 from sysid.data.dataset import Dataset, Trajectory
 from sysid.errors import ModelError
@@ -108,16 +108,12 @@ def test_grey_bad_input_and_missing_linear_part(reacher, explained, tmp_path):
 
 def test_grey_on_the_tx40_log_is_never_worse_than_lr_consistent(reference_data):
     """The benchmark's TX40 split (bench_tx40_networks.py): on no joint does the gated residual lose."""
-    import importlib.util
-
-    from conftest import ROOT, skip_or_fail
+    from conftest import skip_or_fail
 
     path = reference_data / "real" / "staubli_tx40"
     if not (path / "pos_read_data.csv").is_file():
         skip_or_fail(f"TX40 log not found in {path}")
-    spec = importlib.util.spec_from_file_location("bench_tx40_networks", ROOT / "benchmarks" / "bench_tx40_networks.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = load_benchmark("bench_tx40_networks")
     robot, train, test = bench.load(path, 100.0, 10)
     cons = make_identifier("lr-consistent", robot).fit(train)
     grey = make_identifier("grey", robot).fit(train)

@@ -7,21 +7,16 @@ alone scores 0.7-1.0 per joint, and without the wrist coupling joint 5 scores ab
 
 from __future__ import annotations
 
-import importlib.util
-
 import numpy as np
 import pytest
-from conftest import ROOT, skip_or_fail
+from conftest import load_benchmark, skip_or_fail
 
 #: per-joint held-out rel RMSE bounds of this test (the benchmark's targets are [0.25, 0.30, 0.25, 0.20, 0.80, 0.50]).
 BOUND = np.array([0.30, 0.35, 0.35, 0.25, 0.90, 0.60])
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("bench_tx40", ROOT / "benchmarks" / "bench_tx40.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("bench_tx40")
 
 
 @pytest.fixture(scope="module")
@@ -63,9 +58,7 @@ def test_tx40_networks_reference_rows(tx40_dir):
     """
     from sysid.identifiers.registry import make_identifier
 
-    spec = importlib.util.spec_from_file_location("bench_tx40_networks", ROOT / "benchmarks" / "bench_tx40_networks.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = load_benchmark("bench_tx40_networks")
     robot, train, test = bench.load(tx40_dir, 100.0, 10)
     drive = make_identifier("lr", robot).fit(train).drive
     tau_test, tau_train = bench.urdf_plus_drive(robot, drive, train, test)
