@@ -167,6 +167,7 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
     """
     from sysid.data import Dataset
     from sysid.experiments.defaults import default_dataset
+    from sysid.identifiers.delan_model import PRIORS
     from sysid.identifiers.registry import IDENTIFIERS, make_identifier
     from sysid.report import build_report
 
@@ -176,7 +177,7 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
     models = models or list(DEFAULT_MODELS)
     if time_budget is not None and epochs is None:
         epochs = BUDGET_EPOCHS
-    if prior not in (None, "urdf"):
+    if prior not in PRIORS:
         raise ModelError(f"unknown prior {prior!r}; the one prior is 'urdf' (the robot's own rigid-body model)")
     takes_prior = [name for name in models
                    if name in IDENTIFIERS and "prior" in (IDENTIFIERS[name].load().options or ())]
