@@ -187,8 +187,8 @@ def tangent_terms(S0, dfeat, coord, v, w, params, activation, diag, lower, offse
     (the tangent is along ``qd``), ``a = L^T qd``, ``T = 1/2 |a|^2`` of the scaled ``L``.
     """
     N, n = v.shape
-    if w is None:
-        vT, wT = v.t().contiguous(), None
+    if w is None:   # row-major strides even for N = 1 (``v.t().contiguous()`` keeps (1, n) there)
+        vT, wT = torch.empty((n, N), dtype=v.dtype, device=v.device).copy_(v.t()), None
     else:
         vT, wT = torch.stack([v.t(), w.t()])                                   # one copy
     L, a, g, cg, tau, V = _Tangent.apply(S0, dfeat, coord, vT, wT, row_scale, g_scale, diag, lower, offset,
