@@ -14,7 +14,9 @@ Protocol (issue 13, "DeLaN for real arms"):
   ``epochs`` large enough that the budget ends training (``--epochs``);
 * scores: per joint ``RMSE_j / std_j`` of the predicted torque against the exact one on the test trajectory
   (``std_j`` of the test torque), the maximum over the joints; the same on the training data (against the
-  training torque's std); the minimum over the test states of the smallest eigenvalue of DeLaN's ``H(q)``.
+  training torque's std); the minimum over the test states of the smallest eigenvalue of DeLaN's ``H(q)`` (and of
+  the arm's own); DeLaN's forward model ``qdd = H^-1 (B u - c - g)`` scored the same way against the test ``qdd``
+  (the FFNN has no forward model).
 * baseline, measured in the same run: the feed-forward net (``FeedForward``, its defaults) trained for the
   same budget; the ratio printed is DeLaN's max rel RMSE over the FFNN's.
 
@@ -104,7 +106,19 @@ def run_one(cls, robot, train, test, budget: float, epochs: int, options: dict) 
     if model.has("mass_matrix"):
         H = model.mass_matrix(test.q)
         out["H_min_eig"] = float(np.linalg.eigvalsh(H)[:, 0].min())
+        out["H_min_eig_true"] = float(np.linalg.eigvalsh(robot.mass_matrix(test.q))[:, 0].min())
+    if model.has("forward_dynamics"):
+        out["forward_rel"] = forward_rel_error(model, test)
     return out
+
+
+def forward_rel_error(model, data) -> np.ndarray:
+    """``(nv,)`` per-joint RMSE of the forward model's ``qdd(q, qd, u)`` on ``data``, over the std of its ``qdd``.
+
+    ``qdd = H^-1 (B u - c - g)``: a torque error ``e`` becomes ``H^-1 e``, amplified up to ``1 / lambda_min(H)``.
+    """
+    qdd = model.forward_dynamics(data.q, data.qd, data.u)
+    return np.sqrt(np.mean((qdd - data.qdd) ** 2, axis=0)) / data.qdd.std(axis=0)
 
 
 def step_cost(names: list[str], variants: dict[str, dict], rounds: int = 5, steps: int = 20,
@@ -208,7 +222,10 @@ def main() -> None:
         print(f"    held-out rel RMSE per joint {fmt(d['test_rel'])}  max {d['test_rel'].max():.4f}")
         print(f"    training rel RMSE per joint {fmt(d['train_rel'])}  max {d['train_rel'].max():.4f}")
         print(f"    H min eigenvalue over the test states {d['H_min_eig']:.3e} "
-              f"({'positive definite' if d['H_min_eig'] > 0 else 'NOT positive definite'})")
+              f"({'positive definite' if d['H_min_eig'] > 0 else 'NOT positive definite'}; the arm's own "
+              f"{d['H_min_eig_true']:.3e})")
+        print(f"    forward model qdd(q, qd, u), held-out rel RMSE per joint {fmt(d['forward_rel'])}  "
+              f"max {d['forward_rel'].max():.4f}")
         line = {"robot": name, "tag": args.tag, "budget": args.budget, "delan_options": delan_opts,
                 "amplitude": args.amplitude, "center": args.center, "count": args.count, "rate": args.rate,
                 "test_rate": args.test_rate or args.rate,

@@ -15,7 +15,7 @@ import pytest
 import torch
 
 import sysid
-from sysid.errors import ModelError
+from sysid.errors import ModelError, ShapeError
 from sysid.identifiers import DeLaN, load_model
 from sysid.identifiers.delan_model import DeLaNModel
 
@@ -129,3 +129,47 @@ def test_spd_solve_values_and_gradients():
         np.testing.assert_allclose(g, r, rtol=1e-10, atol=1e-12)
     sym = lambda L, C, b: spd_solve(L.tril(), 0.5 * (C + C.T), b)               # noqa: E731 (inputs kept valid)
     assert torch.autograd.gradcheck(sym, (L, C, rhs))
+
+
+def test_a_scaled_delan_without_a_prior_gets_the_larger_floor(ur5, reacher):
+    """``SCALED_FLOOR`` for a scaled network without a prior.
+
+    The unscaled reacher, a floor given by the caller and a prior keep the small default.
+    """
+    from sysid.data import generate_excitation
+    from sysid.identifiers.delan import SCALED_FLOOR
+
+    data = generate_excitation(ur5, count=1, duration=2.0, rate=40.0, seed=0)
+    model = DeLaN(ur5, epochs=1, seed=0).fit(data)
+    assert model.config["scale"] is True and model.config["inertia_floor"] == SCALED_FLOOR == 0.1
+    np.testing.assert_allclose(model.floor_diagonal(), SCALED_FLOOR * np.exp(2 * model.module.log_h.detach().numpy()),
+                               rtol=1e-6)
+    assert DeLaN(ur5, epochs=1, seed=0, inertia_floor=1e-6).fit(data).config["inertia_floor"] == 1e-6
+    assert DeLaN(ur5, epochs=1, seed=0, prior="urdf", prior_weight=1.0).fit(data).config["inertia_floor"] == 1e-6
+    small = generate_excitation(reacher, count=1, duration=2.0, rate=40.0, seed=0)
+    model = DeLaN(reacher, epochs=1, seed=0).fit(small)
+    assert model.config["scale"] is False and model.config["inertia_floor"] == 1e-6
+
+
+@pytest.mark.parametrize("scale", [False, True])
+def test_forward_dynamics_of_a_nearly_singular_float32_model(ur5, scale):
+    """A float32 network with ``lambda_min(H) / lambda_max(H)`` ~1e-14: the forward model is solved in float64.
+
+    (A trained 7-joint DeLaN's float32 Cholesky factorization of ``L L^T + eps S^2`` failed, "not
+    positive-definite", on such states.) ``H qdd + tau(q, qd, 0) = B u`` must then hold to float64 rounding of the
+    model's own ``H`` (``mass_matrix``, formed in float64) and bias; a float32 solve leaves a residual ~1e-8 of
+    ``|B u|``, 1e4 times this test's bound.
+    """
+    model = near_singular(ur5, inertia_floor=1e-6, scale=scale, dtype="float32")
+    q, qd, qdd = states(ur5, 40)
+    H = model.mass_matrix(q)
+    eig = np.linalg.eigvalsh(H)
+    assert (eig[:, 0] / eig[:, -1]).max() < 1e-12                           # beyond float32's reach
+    u = model.predict(q, qd, qdd).u
+    qdd_fwd = model.forward_dynamics(q, qd, u)
+    assert np.isfinite(qdd_fwd).all()
+    bias = model.predict(q, qd, np.zeros_like(qd)).tau
+    residual = np.einsum("nij,nj->ni", H, qdd_fwd) + bias - u @ ur5.actuation.T
+    assert np.abs(residual).max() <= 1e-12 * np.abs(u).max()
+    with pytest.raises(ShapeError, match="u must have shape"):
+        model.forward_dynamics(q, qd, u[:, :3])

@@ -100,8 +100,8 @@ from sysid.identifiers.delan_model import (
 )
 
 __all__ = ["DeLaN", "DeLaNModel", "DELAN_DEFAULTS", "MODES", "MODE_WEIGHTS", "PRIOR_DIAG_BIAS", "AUTO_PRIOR_WEIGHTS",
-           "AUTO_HOLDOUT", "SCALE_SPREAD", "SCALED_LR", "SCALED_WARMUP", "initial_scales", "resolve_scale",
-           "torque_spread"]
+           "AUTO_HOLDOUT", "SCALE_SPREAD", "SCALED_LR", "SCALED_WARMUP", "SCALED_FLOOR", "initial_scales",
+           "resolve_scale", "torque_spread"]
 
 #: per mode, the default ``(w_inverse, w_forward, w_energy, w_passive)`` (see :class:`DeLaN`).
 MODE_WEIGHTS: dict[str, tuple[float, float, float, float]] = {
@@ -139,6 +139,10 @@ SCALED_LR = 1e-2     #: a scaled DeLaN's learning rate when ``lr`` is not given 
 #: a scaled DeLaN's ``lr_warmup`` when it is not given: the first 10 % of the schedule ramps the lr up from 0
 #: (``TrainConfig.lr_warmup``; benchmarks/results/delan_arms.md, "Warm-up")
 SCALED_WARMUP = 0.1
+#: a scaled DeLaN's ``inertia_floor`` when it is not given and there is no prior: ``H = S (L~ L~^T + 0.1 I) S``
+#: (benchmarks/results/delan_arms.md, "The floor as a prior"); with a prior the correction keeps the small default,
+#: since a floor there adds inertia to the prior's
+SCALED_FLOOR = 0.1
 #: ``diag_bias`` with a prior when not given: ``softplus(-5) = 0.0067``, so the correction starts near zero inertia
 PRIOR_DIAG_BIAS = -5.0
 #: the ``prior_weight`` values ``"auto"`` chooses from, and the fraction of the data it holds out to choose
@@ -268,7 +272,12 @@ class DeLaN(TorchIdentifier):
             off-diagonal ``L_ij`` can make it small). Default ``1e-3``.
         inertia_floor (float): ``eps >= 0`` in ``H = S (L~ L~^T + eps I) S`` (``S = I`` unscaled): ``lambda_min(H) >=
             eps min_i s_i^2`` on every state, which ``diag_offset`` alone does not give. Default ``1e-6`` [kg m^2
-            unscaled; relative to ``S^2`` scaled]; ``0``: ``H = L L^T`` (how a model saved before this option loads).
+            unscaled; relative to ``S^2`` scaled], and :data:`SCALED_FLOOR` (``0.1``) for a scaled network without a
+            prior: there the floor is a constant part ``eps s_i^2`` of each ``H_ii`` beside the network's, the scales
+            ``s_i`` learned so that ``S^-1 H S^-1 - eps I`` stays representable, and it keeps ``lambda_min(H)`` of a
+            7-joint arm at the arm's own instead of collapsing to ``1e-7`` of it, which made the forward model
+            unusable (``benchmarks/results/delan_arms.md``, "The floor as a prior"). ``0``: ``H = L L^T`` (how a
+            model saved before this option loads).
         potential (bool | None): learn ``V(q)`` and take ``g = dV/dq`` (then ``energy`` is available).
             ``None`` (default): ``True`` for the ``principled`` mode on an underactuated robot (it helps there),
             else ``False`` (it hurts the fully actuated reacher).
@@ -361,6 +370,8 @@ class DeLaN(TorchIdentifier):
             cfg["lr"] = SCALED_LR
         if cfg["scale"] and "lr_warmup" not in self.config:
             cfg["lr_warmup"] = SCALED_WARMUP
+        if cfg["scale"] and "inertia_floor" not in self.config and not cfg["prior"]:
+            cfg["inertia_floor"] = SCALED_FLOOR
         if cfg["prior"]:
             if "diag_bias" not in self.config:
                 cfg["diag_bias"] = PRIOR_DIAG_BIAS

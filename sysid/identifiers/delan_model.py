@@ -357,17 +357,27 @@ class DeLaNModel(TorchModel):
 
         ``H_r``, ``tau_f``: the drive part's rotor inertia, friction and offsets; zero without one. With a prior,
         ``qdd = H^-1 (B u - tau(q, qd, 0))`` with the whole ``H`` and inverse model (``tau`` is affine in ``qdd``).
+
+        The network gives ``L`` and ``c + g + tau_f`` in its dtype, in one pass; ``H`` is formed (as
+        :meth:`mass_matrix` forms it) and factored (Cholesky) in float64: a float32 factorization of a trained ``H``
+        whose smallest eigenvalue is ~1e-7 of its largest fails (a 7-joint arm's DeLaN did), the float64 one does
+        not.
         """
         m = self.module
-        if self.prior is not None:
-            zero = np.zeros(np.shape(qd))
-            rhs = np.asarray(u, dtype=float) @ self.robot.actuation.T - self.predict(q, qd, zero).tau
-            return np.linalg.solve(self.mass_matrix(q), rhs[..., None])[..., 0]
 
-        def fn(q, qd, u):
-            Bu = u @ m.B.T
-            return (m.add_drive(m.terms(q, qd, tau_in=Bu), qd, None, Bu)["qdd_fwd"],)
-        return self._eval(fn, *self.states(q, qd, None, u))[0]
+        def fn(q, qd):
+            out = m.terms(q, qd)
+            bias = out["c"] + out["g"]
+            return out["L"], bias if m.drive is None else bias + m.drive.velocity_torque(qd)
+        q_t, qd_t, _ = self.states(q, qd, None, u)                               # checks u's shape too
+        L, bias = self._eval(fn, q_t, qd_t)
+        H = L @ L.transpose(0, 2, 1) + np.diag(self.floor_diagonal()) + self.rotor_mass_matrix()
+        if self.prior is not None:
+            q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
+            H = H + self.prior.mass_matrix(q)
+            bias = bias + self.prior.inverse_dynamics(q, qd, np.zeros(qd.shape))
+        rhs = torch.as_tensor(np.asarray(u, dtype=float) @ self.robot.actuation.T - bias)
+        return torch.cholesky_solve(rhs.unsqueeze(-1), torch.linalg.cholesky(torch.as_tensor(H)))[..., 0].numpy()
 
     def energy(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``E = 1/2 qd^T (H + H_r) qd + V(q)`` ``(N,)`` [J], up to a constant (only with ``potential=True``).
