@@ -101,6 +101,9 @@ def test_default_floor_and_a_model_saved_before_the_option(reacher, tmp_path):
     q, qd, qdd = states(reacher, 10)
     diff = model.predict(q, qd, qdd).tau - old.predict(q, qd, qdd).tau
     np.testing.assert_allclose(diff, 1e-6 * qdd, rtol=1e-6, atol=1e-13)
+    # H = L L^T without the floor: the forward model solves with L itself and inverts the inverse model
+    u = old.predict(q, qd, qdd).u
+    np.testing.assert_allclose(old.forward_dynamics(q, qd, u), qdd, rtol=1e-8, atol=1e-8)
 
 
 @pytest.mark.parametrize("bad", [-1e-6, float("nan"), float("inf"), "small", True])

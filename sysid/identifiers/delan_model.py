@@ -361,7 +361,7 @@ class DeLaNModel(TorchModel):
         The network gives ``L`` and ``c + g + tau_f`` in its dtype, in one pass; ``H`` is formed (as
         :meth:`mass_matrix` forms it) and factored (Cholesky) in float64: a float32 factorization of a trained ``H``
         whose smallest eigenvalue is ~1e-7 of its largest fails (a 7-joint arm's DeLaN did), the float64 one does
-        not.
+        not. Without a floor, rotor inertia or prior ``H = L L^T`` is solved with ``L`` itself (no factorization).
         """
         m = self.module
 
@@ -371,13 +371,18 @@ class DeLaNModel(TorchModel):
             return out["L"], bias if m.drive is None else bias + m.drive.velocity_torque(qd)
         q_t, qd_t, _ = self.states(q, qd, None, u)                               # checks u's shape too
         L, bias = self._eval(fn, q_t, qd_t)
-        H = L @ L.transpose(0, 2, 1) + np.diag(self.floor_diagonal()) + self.rotor_mass_matrix()
-        if self.prior is not None:
-            q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
-            H = H + self.prior.mass_matrix(q)
-            bias = bias + self.prior.inverse_dynamics(q, qd, np.zeros(qd.shape))
+        constant = np.diag(self.floor_diagonal()) + self.rotor_mass_matrix()
+        if self.prior is None and not constant.any():
+            F = torch.as_tensor(L)                                  # H = L L^T: L is its Cholesky factor
+        else:
+            H = L @ L.transpose(0, 2, 1) + constant
+            if self.prior is not None:
+                q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
+                H = H + self.prior.mass_matrix(q)
+                bias = bias + self.prior.inverse_dynamics(q, qd, np.zeros(qd.shape))
+            F = torch.linalg.cholesky(torch.as_tensor(H))
         rhs = torch.as_tensor(np.asarray(u, dtype=float) @ self.robot.actuation.T - bias)
-        return torch.cholesky_solve(rhs.unsqueeze(-1), torch.linalg.cholesky(torch.as_tensor(H)))[..., 0].numpy()
+        return torch.cholesky_solve(rhs.unsqueeze(-1), F)[..., 0].numpy()
 
     def energy(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``E = 1/2 qd^T (H + H_r) qd + V(q)`` ``(N,)`` [J], up to a constant (only with ``potential=True``).
