@@ -148,7 +148,8 @@ def test_a_scaled_delan_without_a_prior_gets_the_larger_floor(ur5, reacher):
     np.testing.assert_allclose(model.floor_diagonal(), SCALED_FLOOR * np.exp(2 * model.module.log_h.detach().numpy()),
                                rtol=1e-6)
     assert DeLaN(ur5, epochs=1, seed=0, inertia_floor=1e-6).fit(data).config["inertia_floor"] == 1e-6
-    assert DeLaN(ur5, epochs=1, seed=0, prior="urdf", prior_weight=1.0).fit(data).config["inertia_floor"] == 1e-6
+    prior = DeLaN(ur5, epochs=1, seed=0, scale=True, prior="urdf", prior_weight=1.0).fit(data)  # residual 0: forced
+    assert prior.config["scale"] is True and prior.config["inertia_floor"] == 1e-6
     small = generate_excitation(reacher, count=1, duration=2.0, rate=40.0, seed=0)
     model = DeLaN(reacher, epochs=1, seed=0).fit(small)
     assert model.config["scale"] is False and model.config["inertia_floor"] == 1e-6

@@ -1,8 +1,9 @@
 """One state at a time: every quantity a DeLaN reports for ``N = 1`` equals that state's row of a batch.
 
-On the tangent path (6-7 joints) ``c``, the forward model and the energy of a single state used to fail with a
-``view`` error: ``qd.t().contiguous()`` of one sample keeps the strides ``(1, n)``, which a later ``view`` of a
-product could not merge. A controller or simulator querying one state at a time hits exactly this.
+On the tangent path (6-7 joints, and every scaled network) ``c``, the forward model and the energy of a single
+state used to fail with a ``view`` error: ``qd.t().contiguous()`` of one sample keeps the strides ``(1, n)``,
+which a later ``view`` of a product could not merge (no sample at all failed too). A controller or simulator
+querying one state at a time hits exactly this.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ def test_one_state_equals_its_row_of_a_batch(config):
         quantities["energy"] = lambda *x: model.energy(x[0], x[1])
     for name, f in quantities.items():
         batch = f(q, qd, qdd, u)
+        assert f(q[:0], qd[:0], qdd[:0], u[:0]).shape == (0, *batch.shape[1:]), name
         for i in range(3):
             one = f(q[i:i + 1], qd[i:i + 1], qdd[i:i + 1], u[i:i + 1])
             np.testing.assert_allclose(one, batch[i:i + 1], rtol=1e-10, atol=1e-12, err_msg=name)

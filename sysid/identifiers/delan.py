@@ -275,7 +275,7 @@ class DeLaN(TorchIdentifier):
             unscaled; relative to ``S^2`` scaled], and :data:`SCALED_FLOOR` (``0.1``) for a scaled network without a
             prior: there the floor is a constant part ``eps s_i^2`` of each ``H_ii`` beside the network's, the scales
             ``s_i`` learned so that ``S^-1 H S^-1 - eps I`` stays representable, and it keeps ``lambda_min(H)`` of a
-            7-joint arm at the arm's own instead of collapsing to ``1e-7`` of it, which made the forward model
+            7-joint arm at the arm's own (5.7e-3) instead of collapsing to 2.5e-7, which made the forward model
             unusable (``benchmarks/results/delan_arms.md``, "The floor as a prior"). ``0``: ``H = L L^T`` (how a
             model saved before this option loads).
         potential (bool | None): learn ``V(q)`` and take ``g = dV/dq`` (then ``energy`` is available).
