@@ -322,7 +322,10 @@ class DeLaNModel(TorchModel):
         """
         def fn(q):
             return (self.module.lower(q, need_grad=False)["L"],)
-        L = self._eval(fn, *self.states(q))[0]
+        return self._mass(self._eval(fn, *self.states(q))[0], q)
+
+    def _mass(self, L: np.ndarray, q) -> np.ndarray:
+        """``H`` ``(N, nv, nv)`` in float64 from the network's ``L``: ``L L^T + eps S^2 + H_r``, plus the prior's."""
         H = L @ L.transpose(0, 2, 1) + np.diag(self.floor_diagonal()) + self.rotor_mass_matrix()
         return H if self.prior is None else H + self.prior.mass_matrix(np.asarray(q, dtype=float))
 
@@ -371,16 +374,12 @@ class DeLaNModel(TorchModel):
             return out["L"], bias if m.drive is None else bias + m.drive.velocity_torque(qd)
         q_t, qd_t, _ = self.states(q, qd, None, u)                               # checks u's shape too
         L, bias = self._eval(fn, q_t, qd_t)
-        constant = np.diag(self.floor_diagonal()) + self.rotor_mass_matrix()
-        if self.prior is None and not constant.any():
-            F = torch.as_tensor(L)                                  # H = L L^T: L is its Cholesky factor
-        else:
-            H = L @ L.transpose(0, 2, 1) + constant
-            if self.prior is not None:
-                q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
-                H = H + self.prior.mass_matrix(q)
-                bias = bias + self.prior.inverse_dynamics(q, qd, np.zeros(qd.shape))
-            F = torch.linalg.cholesky(torch.as_tensor(H))
+        bare = self.prior is None and not (self.floor_diagonal().any() or self.rotor_mass_matrix().any())
+        # H = L L^T: L is its Cholesky factor
+        F = torch.as_tensor(L) if bare else torch.linalg.cholesky(torch.as_tensor(self._mass(L, q)))
+        if self.prior is not None:
+            qd = np.asarray(qd, dtype=float)
+            bias = bias + self.prior.inverse_dynamics(np.asarray(q, dtype=float), qd, np.zeros(qd.shape))
         rhs = torch.as_tensor(np.asarray(u, dtype=float) @ self.robot.actuation.T - bias)
         return torch.cholesky_solve(rhs.unsqueeze(-1), F)[..., 0].numpy()
 
