@@ -70,9 +70,10 @@ def make_data(robot, count: int, duration: float, rate: float, harmonics: int, a
     return train, test
 
 
-def rel_error(tau: np.ndarray, data) -> np.ndarray:
-    """``(nv,)`` per-joint RMSE of the torques ``tau`` ``(N, nv)`` against ``data``'s, over the std of ``data``'s."""
-    return np.sqrt(np.mean((tau - data.tau) ** 2, axis=0)) / data.tau.std(axis=0)
+def rel_error(tau: np.ndarray, data, field: str = "tau") -> np.ndarray:
+    """``(nv,)`` per-joint RMSE of ``tau`` ``(N, nv)`` against ``data``'s ``field`` (default: torque), over its std."""
+    ref = getattr(data, field)
+    return np.sqrt(np.mean((tau - ref) ** 2, axis=0)) / ref.std(axis=0)
 
 
 def rel_rmse(model, data) -> np.ndarray:
@@ -117,8 +118,7 @@ def forward_rel_error(model, data) -> np.ndarray:
 
     ``qdd = H^-1 (B u - c - g)``: a torque error ``e`` becomes ``H^-1 e``, amplified up to ``1 / lambda_min(H)``.
     """
-    qdd = model.forward_dynamics(data.q, data.qd, data.u)
-    return np.sqrt(np.mean((qdd - data.qdd) ** 2, axis=0)) / data.qdd.std(axis=0)
+    return rel_error(model.forward_dynamics(data.q, data.qd, data.u), data, "qdd")
 
 
 def step_cost(names: list[str], variants: dict[str, dict], rounds: int = 5, steps: int = 20,
