@@ -3,7 +3,8 @@
 On the tangent path (6-7 joints, and every scaled network) ``c``, the forward model and the energy of a single
 state used to fail with a ``view`` error: ``qd.t().contiguous()`` of one sample keeps the strides ``(1, n)``,
 which a later ``view`` of a product could not merge (no sample at all failed too). A controller or simulator
-querying one state at a time hits exactly this.
+querying one state at a time hits exactly this. The reacher and the cartpole (2 coordinates) take the full
+Jacobian path, whose ``qd.t().contiguous()`` has the same strides for one sample: checked the same way.
 """
 
 from __future__ import annotations
@@ -16,14 +17,18 @@ import sysid
 from sysid.identifiers.delan_model import DeLaNModel
 
 
-@pytest.mark.parametrize("config", [{"scale": True}, {"scale": False}, {"scale": True, "potential": True}],
-                         ids=["scaled", "unscaled", "potential"])
-def test_one_state_equals_its_row_of_a_batch(config):
-    robot = sysid.load_robot("panda")
+@pytest.mark.parametrize(("robot_name", "config"),
+                         [("panda", {"scale": True}), ("panda", {"scale": False}),
+                          ("panda", {"scale": True, "potential": True}), ("reacher", {}),
+                          ("cartpole", {"potential": True})],
+                         ids=["scaled", "unscaled", "potential", "reacher-jacobian", "cartpole-jacobian"])
+def test_one_state_equals_its_row_of_a_batch(robot_name, config):
+    robot = sysid.load_robot(robot_name)
     torch.manual_seed(0)
     model = DeLaNModel(robot, {"dtype": "float64", **config})
     rng = np.random.default_rng(0)
-    q, qd, qdd, u = (rng.normal(size=(3, robot.nv)) for _ in range(4))
+    q, qd, qdd = (rng.normal(size=(3, robot.nv)) for _ in range(3))
+    u = rng.normal(size=(3, robot.nu))
     quantities = {"tau": lambda *x: model.predict(x[0], x[1], x[2]).tau,
                   "mass_matrix": lambda *x: model.mass_matrix(x[0]),
                   "mass_matrix_dot": lambda *x: model.mass_matrix_dot(x[0], x[1]),
