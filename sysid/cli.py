@@ -270,6 +270,8 @@ def identify(
         after = RunDir(out).manifest()
         _interrupted(f"nothing written to {out}" if after == before else f"the finished run is kept in {out}")
     _print_summary(result.summary)
+    for note in result.notes:
+        console.print(f"note: {note}", highlight=False, soft_wrap=True)
     console.print(f"report: {result.report}")
 
 

@@ -213,6 +213,41 @@ def test_consistent_valid_where_ols_is_not(ur5):
     assert np.all(np.linalg.eigvalsh(cons.mass_matrix(test.q[:20])) > 0)
 
 
+def test_consistent_fit_says_where_the_constraint_decides(ur5):
+    """Bodies at the bound, the least-squares fit's realizability and each parameter's shift, with the notes.
+
+    Heavy noise on few samples: the OLS base parameters have no physical realization, the LMI holds some body at
+    its bound, and the note says the data ask for non-physical bodies. Light noise on many samples (the URDF, the
+    prior, is the model the data came from): no body at the bound, no note, every shift within a few of the data's
+    standard deviations of the least-squares value.
+    """
+    from sysid.diagnostics.measured import fit_facts, fit_notes
+    from sysid.identifiers.consistent import bodies_at_bound
+
+    noisy = LinearRegression(ur5, method="consistent").fit(forward_data(ur5, 100, seed=0, noise=2.0))
+    ols = LinearRegression(ur5).fit(forward_data(ur5, 100, seed=0, noise=2.0))
+    at = noisy.info["bodies_at_bound"]
+    assert at and set(at) <= set(ur5.joint_names)
+    assert noisy.info["least_squares_margin"] < -1e-3
+    np.testing.assert_allclose(noisy.info["least_squares_base"], ols.theta_base, rtol=1e-8, atol=1e-10)
+    table = noisy.identifiability()
+    assert list(table.columns) == ["name", "value", "sigma", "percent_sigma", "least_squares", "shift_sigma"]
+    shift = (table["value"] - table["least_squares"]) / np.asarray(noisy.info["least_squares_sigma"])
+    np.testing.assert_allclose(table["shift_sigma"], shift)
+    facts = fit_facts(noisy)
+    assert facts["bodies_at_bound"].iloc[0] == ", ".join(at) and facts["least_squares_margin"].iloc[0] < 0
+    (note,) = fit_notes(facts)
+    assert "no physical realization" in note and at[0] in note
+    assert list(table.columns[:4]) == list(ols.identifiability().columns)       # OLS: no least-squares columns
+    assert fit_facts(ols)["bodies_at_bound"].iloc[0] == "n/a" and fit_notes(fit_facts(ols)) == []
+
+    clean = LinearRegression(ur5, method="consistent").fit(forward_data(ur5, 2000, seed=1, noise=0.05))
+    assert clean.info["bodies_at_bound"] == [] and clean.info["least_squares_margin"] is None
+    assert bodies_at_bound(clean.theta, ur5.nbodies, clean.config["epsilon"]).size == 0
+    assert fit_notes(fit_facts(clean)) == []
+    assert np.nanmax(np.abs(clean.identifiability()["shift_sigma"])) < 3.0
+
+
 def test_consistent_noise_free_and_prior(reacher):
     ds = forward_data(reacher, 200, seed=2)
     test = forward_data(reacher, 100, seed=8)

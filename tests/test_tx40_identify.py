@@ -45,6 +45,11 @@ def test_tx40_drive_model_fit(tx40_dir, cutoff, decimate):
     ratio = cons.inertial[::10] / r["cad_masses"]
     assert np.all((ratio >= 0.5) & (ratio <= 2.0)), ratio               # within a factor 2 of CAD
     assert cons.info["verified"] and cons.pseudo_inertia_eigenvalues().min() >= cons.config["epsilon"] * (1 - 1e-3)
+    # the log asks for non-physical bodies (the README's statement): the unconstrained fit has no physical
+    # realization and the constraint holds the wrist's bodies at its bound; a drive model that explained the log
+    # would end away from it (then update the README's TX40 paragraph)
+    assert {"joint_3", "joint_4", "joint_5"} <= set(cons.info["bodies_at_bound"])
+    assert cons.info["least_squares_margin"] < -1e-3
     nonneg = cons.drive.nonnegative(list(cons.robot.joint_names))
     assert np.all(cons.drive_parameters[nonneg] >= 0)
     assert cons.drive.transmission[5][4] == 32.0                        # the coupled wrist came from the drive file

@@ -39,8 +39,8 @@ if TYPE_CHECKING:
     from sysid.identifiers import Model
     from sysid.robot import Robot
 
-__all__ = ["run_measured", "joint_rmse", "parameter_table", "link_masses", "fit_facts", "limits_eigenvalues",
-           "measured_summary_table",
+__all__ = ["run_measured", "joint_rmse", "parameter_table", "link_masses", "fit_facts", "fit_notes",
+           "limits_eigenvalues", "measured_summary_table",
            "NOMINAL_LABEL", "MEASURED_TABLES", "NOT_CHECKABLE", "JOINT_RMSE_COLUMNS", "PARAMETER_COLUMNS"]
 
 #: label of the URDF's nominal model, scored as a baseline row.
@@ -70,7 +70,8 @@ MEASURED_TABLES = {
 }
 
 JOINT_RMSE_COLUMNS = ["model", "split", "joint", "rmse", "std", "rel_rmse", "n", "status"]
-PARAMETER_COLUMNS = ["model", "name", "value", "sigma", "percent_sigma", "urdf_value"]
+PARAMETER_COLUMNS = ["model", "name", "value", "sigma", "percent_sigma", "urdf_value", "least_squares", "shift_sigma"]
+
 
 
 def joint_rmse(model: Model, dataset: Dataset, robot: Robot, split: str = "test") -> pd.DataFrame:
@@ -136,6 +137,9 @@ def parameter_table(model: Model, robot: Robot) -> pd.DataFrame:
     urdf = np.where(drive_cols, np.nan, urdf)
     frame.insert(0, "model", model.name)
     frame["urdf_value"] = urdf[: len(frame)]
+    for column in ("least_squares", "shift_sigma"):                     # a consistent fit's only
+        if column not in frame:
+            frame[column] = np.nan
     return frame[PARAMETER_COLUMNS].reset_index(drop=True)
 
 
@@ -156,15 +160,70 @@ def link_masses(model: Model, robot: Robot) -> pd.DataFrame:
 
 
 def fit_facts(model: Model) -> pd.DataFrame:
-    """One row ``model, condition_number, rank, verified, status`` from the model's ``info``.
+    """One row of the model's fit facts, from its ``info``.
 
-    Linear fits: the condition number of the base regressor, its rank and, for the consistent fit, whether every
-    pseudo-inertia was verified positive definite. NaN / None where the model has no such fact.
+    Columns ``model, condition_number, rank, verified, bodies_at_bound, least_squares_margin, largest_shift,
+    largest_shift_sigma, status``. Linear fits: the condition number of the base regressor and its rank. The
+    consistent fit: whether every pseudo-inertia was verified positive definite; the bodies the constraint holds at
+    its bound (:func:`sysid.identifiers.consistent.bodies_at_bound`; ``"none"``) and then the realizability margin
+    of the unconstrained least-squares base parameters [kg m^2] (:func:`~sysid.identifiers.consistent.
+    realizability_margin`: negative when no set of physical bodies reproduces them, i.e. the data themselves ask
+    for non-physical bodies; NaN when not computed); the base parameter the constraint and the prior moved
+    farthest from the least-squares value, in least-squares standard deviations
+    (:meth:`~sysid.identifiers.LinearModel.identifiability`). ``"n/a"`` / NaN where the model has no such fact.
     """
     info = getattr(model, "info", None) or {}
+    consistent = getattr(model, "method", None) == "consistent"
+    name, shift = "n/a", np.nan
+    ident = getattr(model, "identifiability", None)
+    if consistent and callable(ident):
+        table = ident()
+        if "shift_sigma" in table and np.isfinite(table["shift_sigma"]).any():
+            k = int(np.nanargmax(np.abs(table["shift_sigma"].to_numpy())))
+            name, shift = str(table["name"].iloc[k]), float(abs(table["shift_sigma"].iloc[k]))
+    at_bound = "n/a"
+    if consistent and "bodies_at_bound" in info:
+        at_bound = ", ".join(info["bodies_at_bound"]) or "none"
+    margin = info.get("least_squares_margin") if consistent else None
     return pd.DataFrame([{"model": model.name, "condition_number": float(info.get("condition_number", np.nan)),
-                          "rank": float(info.get("rank", np.nan)), "verified": info.get("verified"),
+                          "rank": float(info.get("rank", np.nan)),
+                          "verified": info.get("verified") if consistent else "n/a",
+                          "bodies_at_bound": at_bound,
+                          "least_squares_margin": np.nan if margin is None else float(margin),
+                          "largest_shift": name, "largest_shift_sigma": shift,
                           "status": OK if info else "not available"}])
+
+
+def fit_notes(fit: pd.DataFrame | None) -> list[str]:
+    """One sentence per consistent fit whose constraint holds some body at its bound (from :func:`fit_facts`).
+
+    With the unconstrained least-squares fit's realizability margin: negative, the data ask for non-physical
+    bodies (the rigid-body-plus-drive model does not explain them fully, and those bodies' smallest second moments
+    are the constraint's choice, not identified); ``>= 0``, the prior toward the URDF's values holds them there.
+    Empty when no consistent fit has a body at the bound.
+    """
+    notes: list[str] = []
+    if fit is None or fit.empty or "bodies_at_bound" not in fit:
+        return notes
+    for _, row in fit.iterrows():
+        bound = row.get("bodies_at_bound")
+        if not isinstance(bound, str) or bound in ("none", "n/a", ""):
+            continue
+        note = (f"{row['model']}: bodies {bound} are at the physical-consistency bound (their smallest principal "
+                "second moment, a pseudo-inertia eigenvalue, at epsilon)")
+        margin = row.get("least_squares_margin")
+        if isinstance(margin, float) and np.isfinite(margin) and margin < 0:
+            note += (f"; the unconstrained least-squares fit has no physical realization (margin {margin:.3g} kg "
+                     "m^2: no set of bodies reproduces its base parameters). The data ask for non-physical bodies: "
+                     "the rigid-body + drive model does not explain them fully (another friction law, a wrong "
+                     "transmission or a delay between signals are usual causes), and these bodies' inertias are the "
+                     "constraint's choice, not identified")
+        elif isinstance(margin, float) and np.isfinite(margin):
+            note += (f", although the unconstrained least-squares fit has a physical realization (margin "
+                     f"{margin:.3g} kg m^2): the pull toward the URDF's values (prior_weight) holds them there")
+        notes.append(note + " (shift_sigma in the parameter table: how far the constraint and the prior moved each "
+                     "base parameter from the least-squares value, in its standard deviations).")
+    return notes
 
 
 def limits_eigenvalues(model: Model, dataset: Dataset, robot: Robot, n_limits: int = 1000,

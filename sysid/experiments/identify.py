@@ -13,7 +13,7 @@ import inspect
 import math
 import numbers
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -33,11 +33,16 @@ __all__ = ["run_identify", "IdentifyResult", "default_split", "report_from_run_d
 
 @dataclass
 class IdentifyResult:
-    """What :func:`run_identify` produced: the run directory, the summary table, the report path."""
+    """What :func:`run_identify` produced: the run directory, the summary table, the report path.
+
+    ``notes``: sentences the summary table cannot carry (a consistent fit held at its bounds,
+    :func:`sysid.diagnostics.measured.fit_notes`), also in the report.
+    """
 
     run_dir: Path
     summary: pd.DataFrame
     report: Path
+    notes: list[str] = field(default_factory=list)
 
 
 def default_split(dataset: Any, test_kinds: list[str] | None = None, seed: int = 0,
@@ -220,7 +225,9 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
         say("running the diagnostics and writing the report ...")
         tables = run_diagnostics(fitted, test, robot, train=train)
         build_report(w.root, fitted, test, robot, tables, config, train=train)
-    return IdentifyResult(run.root, tables["summary"], run.report_path)
+    from sysid.diagnostics.measured import fit_notes
+
+    return IdentifyResult(run.root, tables["summary"], run.report_path, fit_notes(tables.get("fit")))
 
 
 def report_from_run_dir(run_dir: str | Path, **options: Any) -> Path:

@@ -60,7 +60,7 @@ import numpy as np
 from sysid.errors import ModelError
 
 __all__ = ["pseudo_inertia", "pseudo_inertia_eigenvalues", "ConsistentSolution", "Bounds", "VERIFY_RTOL",
-           "verify_solution", "solve_consistent", "realizability_margin"]
+           "AT_BOUND", "verify_solution", "solve_consistent", "bodies_at_bound", "realizability_margin"]
 
 
 def pseudo_inertia(theta: np.ndarray) -> np.ndarray:
@@ -333,6 +333,35 @@ def solve_consistent(R: np.ndarray, z: np.ndarray, n_rows: int, nbodies: int, fr
         raise ModelError("the bounds make the physically consistent fit infeasible (no parameters satisfy them "
                          "and J >= epsilon together; " + "; ".join(tried) + ")")
     raise ModelError("physically consistent fit failed: no verified solution (" + "; ".join(tried) + ")")
+
+
+#: a body whose smallest pseudo-inertia eigenvalue is at most ``AT_BOUND * epsilon`` is *at the bound*: the LMI is
+#: active there (the solve imposes ``2 epsilon``, so a body the data push against the constraint ends near
+#: ``2 epsilon``, while a physical body's smallest eigenvalue is orders of magnitude larger)
+AT_BOUND = 10.0
+
+
+def bodies_at_bound(theta: np.ndarray, nbodies: int, epsilon: float, factor: float = AT_BOUND) -> np.ndarray:
+    r"""Indices of the bodies whose pseudo-inertia the consistency constraint holds at its bound.
+
+    ``lambda_min(J(theta_i)) <= factor * max(epsilon, 1e-12)``. At the bound the least-squares optimum lies outside
+    the physically consistent set along that body: the data ask for a mass distribution no body has (a negative
+    second moment), and the constraint, not the data, decides the body's smallest principal second moment ``~0``
+    (a flat body; a rod or a point mass when two or three of them end there). A rigid-body-plus-drive model that
+    explains the data does not end there; unmodelled effects (another friction law, a wrong transmission, a delay
+    between signals) are the usual cause.
+
+    Args:
+        theta: ``(10 * nbodies + ...,)`` standard parameters (the drive terms after them are ignored).
+        nbodies: number of bodies.
+        epsilon: the fit's ``epsilon`` [kg m^2].
+        factor: the multiple of ``epsilon`` counted as the bound.
+
+    Returns:
+        ``(k,)`` ascending body indices.
+    """
+    lam = pseudo_inertia_eigenvalues(np.asarray(theta, dtype=float)[: 10 * nbodies])[:, 0]
+    return np.flatnonzero(lam <= factor * max(float(epsilon), 1e-12))
 
 
 def realizability_margin(projection: np.ndarray, theta_base: np.ndarray, nbodies: int, cap: float = 1.0,

@@ -44,6 +44,8 @@ from sysid.errors import ModelError
 from sysid.identifiers.base import Identifier
 from sysid.identifiers.consistent import (
     Bounds,
+    bodies_at_bound,
+    realizability_margin,
     solve_consistent,
 )
 from sysid.identifiers.drive_options import (
@@ -277,9 +279,26 @@ class LinearRegression(Identifier):
                                    self._bounds, list(robot.joint_names))
             theta = sol.theta
             theta_base = basis.project(theta)
+            # the unconstrained least-squares base parameters beside them: how far the constraint (and the prior)
+            # moved each one, in its own standard deviation, and which bodies the constraint holds at its bound
+            ls_base = solve_least_squares(R[:, basis.base], z, 0.0, M)
+            ls_resid = prob.W[:, basis.base] @ ls_base - prob.b
+            ls_sigma = parameter_uncertainty(R[:, basis.base], ls_base, float(ls_resid @ ls_resid), M)[0]
+            bodies = [str(b) for b in list(robot.model.names)[1: robot.nbodies + 1]]
+            at_bound = bodies_at_bound(theta, robot.nbodies, float(cfg["epsilon"]))
+            # with bodies at the bound: do the data themselves ask for non-physical bodies? (one more conic solve)
+            margin = None
+            if at_bound.size:
+                try:
+                    margin = realizability_margin(basis.projection(p), ls_base, robot.nbodies,
+                                                  solver=str(cfg["solver"]))
+                except ModelError:
+                    margin = None
             info.update({"solver": sol.solver, "status": sol.status, "objective": sol.objective,
                          "min_pseudo_inertia_eigenvalue": sol.min_eigenvalue, "verified": True,
-                         "solver_attempts": sol.attempts})
+                         "solver_attempts": sol.attempts, "least_squares_base": ls_base.tolist(),
+                         "least_squares_sigma": ls_sigma.tolist(),
+                         "bodies_at_bound": [bodies[i] for i in at_bound], "least_squares_margin": margin})
             resid = prob.W @ theta - prob.b
         else:
             theta_base = solve_least_squares(R[:, basis.base], z,

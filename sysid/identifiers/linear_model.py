@@ -119,7 +119,13 @@ class LinearModel(Model):
     def identifiability(self):
         """The base parameters as a :class:`pandas.DataFrame`: ``name``, ``value``, ``sigma``, ``percent_sigma``.
 
-        See :func:`sysid.robot.regression.parameter_uncertainty`.
+        See :func:`sysid.robot.regression.parameter_uncertainty`. A consistent fit adds ``least_squares`` (the
+        unconstrained least-squares value of the same base parameter) and ``shift_sigma = (value - least_squares)
+        / sigma_ls`` (``sigma_ls`` that fit's standard deviation; NaN where it is infinite or zero): how far the
+        consistency constraint and the prior moved the parameter from what the data alone say. A shift of many
+        ``sigma_ls`` on a well-identified parameter means the data ask for a non-physical value there (the body
+        is then usually at the constraint's bound, ``info["bodies_at_bound"]``), and its ``percent_sigma``, taken
+        relative to a value the constraint chose, is no measure of identification.
         """
         import pandas as pd
 
@@ -127,8 +133,15 @@ class LinearModel(Model):
         names = self.info.get("base_columns") or [f"base_{k}" for k in range(n)]
         sigma = self.info.get("sigma") or [np.nan] * n
         pct = self.info.get("percent_sigma") or [np.nan] * n
-        return pd.DataFrame({"name": names, "value": self.theta_base, "sigma": np.asarray(sigma, dtype=float),
-                             "percent_sigma": np.asarray(pct, dtype=float)})
+        frame = pd.DataFrame({"name": names, "value": self.theta_base, "sigma": np.asarray(sigma, dtype=float),
+                              "percent_sigma": np.asarray(pct, dtype=float)})
+        ls, ls_sigma = self.info.get("least_squares_base"), self.info.get("least_squares_sigma")
+        if ls is not None and ls_sigma is not None and len(ls) == n:
+            ls, ls_sigma = np.asarray(ls, dtype=float), np.asarray(ls_sigma, dtype=float)
+            ok = np.isfinite(ls_sigma) & (ls_sigma > 0)
+            frame["least_squares"] = ls
+            frame["shift_sigma"] = np.where(ok, (self.theta_base - ls) / np.where(ok, ls_sigma, 1.0), np.nan)
+        return frame
 
     def predict(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> Prediction:
         """``tau = Y_b(q, qd, qdd) theta_b`` ``(N, nv)`` (drive forces included) and ``u = B^+ tau`` ``(N, nu)``."""

@@ -230,6 +230,8 @@ def _list_html(lines: Sequence[str]) -> str:
 def _measured_sections(tables: Mapping[str, pd.DataFrame], nominal: str, not_checkable: Sequence[str],
                        n_test: int) -> list[tuple[str, str]]:
     """The sections of a report on measured data (see :func:`build_report`)."""
+    from sysid.diagnostics.measured import fit_notes
+
     out = []
     jr = tables.get("joint_rmse")
     if jr is not None and not jr.empty:
@@ -242,11 +244,17 @@ def _measured_sections(tables: Mapping[str, pd.DataFrame], nominal: str, not_che
                     + _table_html(rmse) + f"<p class='note'>all {n_test} held-out samples; the row "
                     f"<b>{html.escape(nominal)}</b> is the URDF's own dynamics, a baseline, not a truth.</p>"))
     par = tables.get("parameters")
+    notes = fit_notes(tables.get("fit"))
     if par is not None and not par.empty:
         out.append(("Identified parameters beside the URDF's",
                     "<p>Base parameters of the linear fits with their relative standard deviation %σ (from the "
                     "residual variance and (WᵀW)⁻¹; a large %σ means the data do not identify that combination) "
-                    "beside the URDF's value of the same combination (drive coefficients: none in the URDF).</p>"
+                    "beside the URDF's value of the same combination (drive coefficients: none in the URDF). For "
+                    "the consistent fit also the unconstrained least-squares value and how far the constraint and "
+                    "the prior moved it, in that fit's standard deviations (shift_sigma): where it is large the "
+                    "value is the constraint's, and its %σ measures nothing.</p>"
+                    + ("".join(f"<p class='note'><b>Not explained by the model:</b> {html.escape(n)}</p>"
+                               for n in notes))
                     + _table_html(par)))
     masses = tables.get("masses")
     if masses is not None and not masses.empty:
