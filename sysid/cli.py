@@ -239,7 +239,8 @@ def identify(
     prior: Annotated[Optional[str], typer.Option(
         help="'urdf': the robot's own rigid-body model (its URDF's, e.g. CAD, inertias) as a prior; DeLaN then "
              "learns a correction to it, which can add inertia but not remove it (fully actuated robots); the "
-             "consistent linear fit's default already")] = None,
+             "consistent linear fit (lr-consistent) is regularized toward the URDF's parameters whether or not "
+             "this is given")] = None,
 ) -> None:
     """Fit every identifier, run the diagnostics, write the report.
 

@@ -120,6 +120,10 @@ def test_identify_bad_inputs(cartpole_file, tmp_path):
                        "cartpole")
     assert_clean_error(sysid_cli("identify", "cartpole", "--data", str(cartpole_file), "--models", "bogus",
                                  "--out", str(tmp_path / "b")), "unknown identifier")
+    for empty in ("", " , "):                                         # not the default list, silently
+        assert_clean_error(sysid_cli("identify", "cartpole", "--data", str(cartpole_file), "--models", empty,
+                                     "--out", str(tmp_path / "b")), "no identifier named")
+    assert not (tmp_path / "b").exists()
     assert_clean_error(sysid_cli("identify", "cartpole", "--data", str(cartpole_file), "--test-kind", "flip",
                                  "--models", "lr", "--out", str(tmp_path / "c")), "flip")
     assert_clean_error(sysid_cli("identify", "cartpole", "--data", str(tmp_path / "none.parquet")), "not found")

@@ -110,10 +110,22 @@ def test_another_model_type_in_config(folder):
     assert str(path / "weights.pt") in text or str(path / "config.json") in text, text
 
 
-def test_corrupt_linear_parameters(folder):
+@pytest.mark.parametrize("content", [b"PK\x03\x04 not a zip", b"", None], ids=["garbage", "empty", "truncated"])
+def test_corrupt_linear_parameters(folder, content):
+    """The line names parameters.npz, the file that is broken (not config.json)."""
     path = folder("lr")
-    (path / "parameters.npz").write_bytes(b"PK\x03\x04 not a zip")
-    _refused(path, str(path / "config.json"), "cannot rebuild the lr model")
+    npz = path / "parameters.npz"
+    npz.write_bytes(npz.read_bytes()[: npz.stat().st_size // 2] if content is None else content)
+    text = _refused(path, str(npz), "not a readable parameters file")
+    assert "config.json" not in text, text
+
+
+def test_garbage_weights_get_no_unsafe_advice(folder):
+    """A garbage weights.pt: one line naming it, without torch's advice to load it with weights_only=False."""
+    path = folder("ffnn")
+    (path / "weights.pt").write_bytes(b"\x80\x02garbage that is no torch file" * 8)
+    text = _refused(path, str(path / "weights.pt"), "not a readable weights file")
+    assert "weights_only" not in text and "arbitrary code" not in text, text
 
 
 @pytest.mark.parametrize("bad", ["no-such-model", ["delan"], None, 3])

@@ -177,6 +177,9 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
     from sysid.report import build_report
 
     check_identify_options(data, epochs, time_budget)
+    if models is not None and not models:
+        raise ModelError("no identifier named (an empty models list, e.g. --models ''); name at least one, "
+                         f"e.g. {','.join(DEFAULT_MODELS)} (`sysid identify --help` lists the defaults)")
     if data is not None and models is None:
         models = list(MEASURED_MODELS) if Dataset.read_meta(data).get("source") == "measured" else None
     models = models or list(DEFAULT_MODELS)

@@ -265,7 +265,17 @@ class LinearModel(Model):
         path = directory / "parameters.npz"
         if not path.is_file():
             raise ModelError(f"no parameters.npz in {directory}")
-        with np.load(path) as f:
-            arrays = {k: f[k] for k in ("theta_base", "theta", "base", "dependent", "beta")}
+        keys = ("theta_base", "theta", "base", "dependent", "beta")
+        try:
+            with np.load(path, allow_pickle=False) as f:
+                missing = [k for k in keys if k not in f.files]
+                if missing:
+                    raise ModelError(f"{path}: not the parameters of a linear model (no {', '.join(missing)})")
+                arrays = {k: f[k] for k in keys}
+        except ModelError:
+            raise
+        except Exception as exc:  # truncated or foreign file: numpy and zipfile raise many types
+            raise ModelError(f"{path}: not a readable parameters file, corrupt or truncated "
+                             f"({type(exc).__name__})") from None
         return cls(robot, config, arrays)
 

@@ -108,7 +108,11 @@ class TorchModel(Model):
         try:
             state = torch.load(path, map_location=model.device, weights_only=True)
         except Exception as exc:  # truncated, empty or foreign file: torch raises many types
-            raise ModelError(f"{path}: not a readable weights file ({_one_line(exc)})") from None
+            why = _one_line(exc)
+            if "weights_only" in str(exc):   # torch's advice to load it unsafely does not apply to a garbage file
+                why = f"{type(exc).__name__}: not a tensor state dict"
+            raise ModelError(f"{path}: not a readable weights file, corrupt, truncated or not saved by sysid "
+                             f"({why})") from None
         if not isinstance(state, Mapping):
             raise ModelError(f"{path}: not a weights file of a {cls.type_name} model (a {type(state).__name__})")
         try:
