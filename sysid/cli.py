@@ -88,8 +88,16 @@ def inspect(
         params.add_row(escape(name), f"{p[0]:.5g}", np.array2string(p[1:4], precision=4), *(f"{x:.4g}" for x in p[4:]))
     console.print(params)
     q = r.neutral()
-    console.print(f"at q = neutral: H =\n{np.array2string(r.mass_matrix(q), precision=4)}\n"
+    H = r.mass_matrix(q)
+    console.print(f"at q = neutral: H =\n{np.array2string(H, precision=4)}\n"
                   f"g = {np.array2string(r.gravity(q), precision=4)}")
+    lam = np.linalg.eigvalsh(H)
+    if lam[0] <= 1e-12 * max(1.0, lam[-1]):   # a URDF's rigid body alone can leave a joint without inertia
+        null = np.linalg.eigh(H)[1][:, 0]
+        names = ", ".join(r.joint_names[k] for k in np.flatnonzero(np.abs(null) > 0.1))
+        console.print(f"note: H is singular here (smallest eigenvalue {lam[0]:.3g}): no inertia along "
+                      f"{escape(names)}; this URDF alone has no forward dynamics there (a rotor inertia, armature, "
+                      "would give it one)", highlight=False, soft_wrap=True)
 
 
 @app.command()

@@ -68,6 +68,27 @@ def test_inspect_prints_names_as_they_are(tmp_path):
     assert r.stdout.count("[bold]pole_hinge[/bold]") >= 2     # the passive line and the joints table
 
 
+def test_inspect_says_when_the_urdf_leaves_a_joint_without_inertia(tmp_path):
+    """A link with no inertia about its joint's axis: inspect says H is singular and along which joint.
+
+    The last link's centre of mass on its axis and no inertia about it (the TX40 URDF's joint 6); the unmodified
+    reacher gets no such note. (The reacher's joints turn about their links' y axes.)
+    """
+    from sysid.robot.loading import resolve_urdf
+
+    text = resolve_urdf("reacher")[1].read_text()
+    text = text.replace('<origin xyz="2.0 0 0" rpy="0 0 0"/>', '<origin xyz="0 0 0" rpy="0 0 0"/>')
+    old = 'ixx="1e-05" ixy="0" ixz="0" iyy="0.21180418577981652" iyz="0" izz="0.21180418577981652"'
+    assert old in text
+    text = text.replace(old, 'ixx="1e-05" ixy="0" ixz="0" iyy="0" iyz="0" izz="1e-05"')   # none about y
+    urdf = tmp_path / "flat.urdf"
+    urdf.write_text(text)
+    r = sysid_cli("inspect", str(urdf))
+    assert r.returncode == 0, r.stderr
+    assert "note: H is singular here" in r.stdout and "along joint2" in r.stdout, r.stdout
+    assert "singular" not in sysid_cli("inspect", "reacher").stdout
+
+
 def test_help_of_every_command():
     for cmd in ("robots", "inspect", "generate", "identify", "report"):
         r = sysid_cli(cmd, "--help")
