@@ -418,7 +418,7 @@ class DeLaN(TorchIdentifier):
         except ModelError as exc:
             raise ModelError(f"DeLaN cannot represent this drive on {self.robot.name!r}: {exc}") from None
 
-    def fit(self, dataset: Dataset, progress: bool = False) -> DeLaNModel:
+    def fit(self, dataset: Dataset, progress: bool | str = False) -> DeLaNModel:
         """Train on ``dataset`` (see :meth:`TorchIdentifier.fit`); the drive options resolve on it.
 
         With ``prior="urdf"`` the network and the drive part train on :meth:`prior_residual`.
@@ -426,7 +426,8 @@ class DeLaN(TorchIdentifier):
         cfg = self.option_values()
         if check_prior(cfg["prior"]) and isinstance(cfg["prior_weight"], str):          # "auto"
             w, scores = self.select_prior_weight(dataset, progress)
-            model = DeLaN(self.robot, **{**self.config, "prior_weight": w}).fit(dataset, progress)
+            model = DeLaN(self.robot, **{**self.config, "prior_weight": w}).fit(
+                dataset, f"training, prior_weight {w:g} (chosen)" if progress else False)
             model.config["prior_weight_auto"] = {"weights": list(AUTO_PRIOR_WEIGHTS), "scores": scores}
             return model
         dataset = self.prior_residual(dataset)
@@ -436,7 +437,7 @@ class DeLaN(TorchIdentifier):
         finally:
             self._dataset = None
 
-    def select_prior_weight(self, dataset: Dataset, progress: bool = False) -> tuple[float, list[float]]:
+    def select_prior_weight(self, dataset: Dataset, progress: bool | str = False) -> tuple[float, list[float]]:
         """``prior_weight="auto"``: the weight of :data:`AUTO_PRIOR_WEIGHTS` that predicts held-out data best.
 
         Each weight trains on the data less :data:`AUTO_HOLDOUT` of it (whole trajectories, or the tail of a
@@ -449,8 +450,9 @@ class DeLaN(TorchIdentifier):
         cfg = self.option_values()
         fit_set, held = dataset.split_holdout(AUTO_HOLDOUT, int(cfg["seed"]))
         scores = []
-        for w in AUTO_PRIOR_WEIGHTS:
-            model = DeLaN(self.robot, **{**self.config, "prior_weight": w}).fit(fit_set, progress)
+        for k, w in enumerate(AUTO_PRIOR_WEIGHTS):
+            label = f"choosing prior_weight: {w:g} ({k + 1}/{len(AUTO_PRIOR_WEIGHTS)})" if progress else False
+            model = DeLaN(self.robot, **{**self.config, "prior_weight": w}).fit(fit_set, label)
             err = model.predict(held.q, held.qd, held.qdd).tau - held.tau
             scores.append(float(np.mean(np.mean(err ** 2, axis=0) / _std(held.tau) ** 2)))
         best = min(range(len(scores)), key=lambda k: (scores[k], -AUTO_PRIOR_WEIGHTS[k]))

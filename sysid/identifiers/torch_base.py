@@ -211,8 +211,10 @@ class TorchIdentifier(Identifier):
     def loss(self, model: TorchModel) -> LossFn:
         """The training loss ``(module, batch) -> (total, {part: value})`` of ``model.module``."""
 
-    def fit(self, dataset: Dataset, progress: bool = False) -> TorchModel:
+    def fit(self, dataset: Dataset, progress: bool | str = False) -> TorchModel:
         """Train on ``dataset`` (of :attr:`robot`); returns the trained model with its ``train_result``.
+
+        ``progress``: show a progress bar (a string: the bar's label, e.g. which of several fits this is).
 
         Raises:
             DatasetError: the dataset is of another robot.

@@ -57,7 +57,7 @@ class TrainConfig:
             and restore the best weights.
         checkpoint: file written atomically every ``checkpoint_every`` epochs and at the end (``None``: off).
         checkpoint_every: epochs between checkpoints.
-        progress: show a rich progress bar with the losses.
+        progress: show a rich progress bar with the losses (a string: with that label instead of "training").
         device: ``"cpu"``, ``"cuda"``, ``"cuda:1"`` ...
         threads: CPU threads torch uses while training (restored afterwards); ``None`` leaves torch's
             setting. Default 1: the nets are small, and a shared machine's cores are better left to other work
@@ -82,7 +82,7 @@ class TrainConfig:
     patience: int | None = TRAIN_DEFAULTS["patience"]
     checkpoint: str | None = TRAIN_DEFAULTS["checkpoint"]
     checkpoint_every: int = TRAIN_DEFAULTS["checkpoint_every"]
-    progress: bool = False
+    progress: bool | str = False
     device: str = TRAIN_DEFAULTS["device"]
     threads: int | None = TRAIN_DEFAULTS["threads"]
     time_budget: float | None = TRAIN_DEFAULTS["time_budget"]
@@ -113,7 +113,7 @@ class TrainConfig:
             raise ModelError(f"unknown lr_schedule {self.lr_schedule!r}; choose None, 'cosine' or 'exp'")
 
     @classmethod
-    def from_options(cls, options: Mapping[str, Any], progress: bool = False) -> TrainConfig:
+    def from_options(cls, options: Mapping[str, Any], progress: bool | str = False) -> TrainConfig:
         """The training options among an identifier's ``options`` (those named in ``TRAIN_DEFAULTS``)."""
         return cls(**{k: options[k] for k in TRAIN_DEFAULTS if k in options}, progress=progress)
 
@@ -260,7 +260,8 @@ def _train(module: nn.Module, loss_fn: LossFn, data: Mapping[str, torch.Tensor],
     if cfg.progress:
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
         # with a time budget the bar runs to whichever of the budget and the epochs ends training first
-        bar = Progress(TextColumn("training"), BarColumn(), TextColumn("{task.fields[count]}"),
+        label = cfg.progress if isinstance(cfg.progress, str) else "training"
+        bar = Progress(TextColumn(label, markup=False), BarColumn(), TextColumn("{task.fields[count]}"),
                        TimeElapsedColumn(), TimeRemainingColumn(), TextColumn("{task.fields[losses]}"))
         task = bar.add_task("train", total=PROGRESS_STEPS if cfg.time_budget else cfg.epochs, losses="",
                             count=_progress_text(cfg, 0, 0.0))
