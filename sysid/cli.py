@@ -41,7 +41,7 @@ console = _make_console()
 
 
 def _fail(message: str) -> None:
-    Console(stderr=True).print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    Console(stderr=True).print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
     raise typer.Exit(code=1)
 
 
@@ -335,15 +335,20 @@ def export(
 ) -> None:
     """Write an identified model as a URDF, a sidecar (drive terms, fit) and a table of its parameters."""
     from sysid.identifiers import load_model
-    from sysid.identifiers.export import export_model
+    from sysid.identifiers.export import export_model, export_paths
 
+    existing = [str(p) for p in export_paths(urdf) if p.is_file()]
+    if existing and not overwrite:
+        _fail(f"{', '.join(existing)} already exist{'s' if len(existing) == 1 else ''}; pass --overwrite to replace "
+              f"{'it' if len(existing) == 1 else 'them'}")
     model = load_model(model_dir)
     train = model_dir.parent.parent / "data" / "train.parquet"  # the run directory's training data, if any
     result = export_model(model, urdf, overwrite=overwrite,
                           dataset=train if model_dir.parent.name == "models" and train.is_file() else None)
-    console.print(f"wrote {result.urdf}, {result.sidecar.name}, {result.parameters.name}", highlight=False)
+    console.print(f"wrote {result.urdf}, {result.sidecar.name}, {result.parameters.name}", highlight=False,
+                  markup=False)
     for note in result.notes:
-        console.print(f"note: {note}", highlight=False, soft_wrap=True)
+        console.print(f"note: {note}", highlight=False, soft_wrap=True, markup=False)
 
 
 _WRITE_ERRNOS = {errno.EROFS, errno.ENOSPC, errno.EDQUOT, errno.EFBIG}

@@ -243,6 +243,9 @@ def load_model(directory: str | Path) -> Model:
     from sysid.robot import load_robot
 
     directory = Path(directory)
+    if not directory.is_dir():
+        raise ModelError(f"model directory {directory} does not exist" if not directory.exists() else
+                         f"{directory} is not a model directory (a saved model is a folder with config.json)")
     cfg_path = directory / "config.json"
     meta = read_json_object(cfg_path, ModelError, f"no saved model in {directory} (config.json missing)")
     if not isinstance(meta.get("config"), dict):

@@ -173,49 +173,6 @@ def _motor_row(name: str) -> int | None:
     return None
 
 
-def _joint_friction(joints: list[str], names: list[str], phi: np.ndarray, R: np.ndarray | None
-                    ) -> tuple[np.ndarray, np.ndarray, set[str]]:
-    r"""Per-joint URDF damping and Coulomb friction of the drive terms, and the names that went into them.
-
-    A joint-side term ``<joint>.fv|fc`` is the joint's own. A motor-side term of motor ``k`` that turns one
-    joint only (row ``k`` of ``R`` with one non-zero ``r``) acts on that joint as ``r^2 fv`` (viscous, through
-    ``R^T fv R qd``) and ``|r| fc`` (Coulomb, ``R^T fc tanh(r qd / (|r| eps)) = |r| fc tanh(qd / eps)``); a
-    coupled motor's terms act on several joints at once, which a URDF cannot say: they stay in the sidecar.
-    """
-    nv = len(joints)
-    damping, coulomb, used = np.zeros(nv), np.zeros(nv), set()
-    col = {j: k for k, j in enumerate(joints)}
-    for name, value in zip(names, phi):
-        owner, _, kind = name.rpartition(".")
-        if kind not in ("fv", "fc"):
-            continue
-        target = damping if kind == "fv" else coulomb
-        if owner in col:
-            target[col[owner]] += value
-            used.add(name)
-            continue
-        k = _motor_row(name)
-        Rm = np.eye(nv) if R is None else R
-        if k is None or k >= Rm.shape[0] or np.count_nonzero(Rm[k]) != 1:
-            continue
-        j = int(np.flatnonzero(Rm[k])[0])
-        target[j] += (Rm[k, j] ** 2 if kind == "fv" else abs(Rm[k, j])) * value
-        used.add(name)
-    return damping, coulomb, used
-
-
-def _armature(names: list[str], phi: np.ndarray, R: np.ndarray | None, nv: int) -> np.ndarray | None:
-    """``R^T diag(Ia) R`` ``(nv, nv)`` of the rotor inertias ``motor_<k>.Ia`` (None without any)."""
-    Rm = np.eye(nv) if R is None else R
-    A, found = np.zeros((nv, nv)), False
-    for name, value in zip(names, phi):
-        k = _motor_row(name)
-        if name.endswith(".Ia") and k is not None and k < Rm.shape[0]:
-            A += value * np.outer(Rm[k], Rm[k])
-            found = True
-    return A if found else None
-
-
 def _stored_in(terms: list[str], in_urdf: set[str]) -> str:
     inside = [t in in_urdf for t in terms]
     return "urdf" if all(inside) else "sidecar" if not any(inside) else "urdf+sidecar"
@@ -226,12 +183,12 @@ def _combination(names: list[str], base: int, dependent: np.ndarray, beta_row: n
     return " ".join(terms)
 
 
-def _write_urdf(model: LinearModel, names: list[str], R: np.ndarray | None
-                ) -> tuple[str, np.ndarray, np.ndarray, np.ndarray, set[str]]:
+def _write_urdf(model: LinearModel, names: list[str]) -> tuple[str, np.ndarray, np.ndarray, np.ndarray, set[str]]:
     """``(URDF text, its bodies read back (10 nb,), damping (nv,), Coulomb (nv,), names held by the URDF)``."""
     robot, ni = model.robot, 10 * model.robot.nbodies
     theta = np.asarray(model.theta, dtype=float)
-    damping, coulomb, in_urdf = _joint_friction(robot.joint_names, names[ni:], theta[ni:], R)
+    damping, coulomb, folded = model.drive.per_joint_friction(theta[ni:], robot.nv)
+    in_urdf = {n for n, f in zip(names[ni:], folded) if f}
     label = f"{model.name} ({model.type_name}, method {model.method})"
     try:
         text = build_urdf(robot, theta[:ni], damping, coulomb,
@@ -283,12 +240,72 @@ def _parameter_table(model: LinearModel, names: list[str], back: np.ndarray, in_
                                        "definition"])
 
 
-def _notes(model: LinearModel, names: list[str], in_urdf: set[str]) -> list[str]:
+def _and(items: list[str]) -> str:
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
+
+
+def _armature_note(model: LinearModel) -> str:
+    """The rotor inertia per joint, its share of the model's ``H_jj`` at the neutral configuration, off-diagonals."""
+    joints, A = model.robot.joint_names, model.rotor_mass_matrix()
+    H0 = model.mass_matrix(model.robot.neutral()[None])[0] if model.has("mass_matrix") else None
+    diag = [f"{j} {A[k, k]:.3g}" + (f" ({100 * A[k, k] / H0[k, k]:.0f} %)" if H0 is not None and H0[k, k] > 0 else "")
+            for k, j in enumerate(joints) if A[k, k] != 0]
+    off = [f"{joints[a]}-{joints[b]} {A[a, b]:.3g}" for a in range(len(joints)) for b in range(a + 1, len(joints))
+           if A[a, b] != 0]
+    share = ", with its share of the model's H_jj at q = 0" if H0 is not None else ""
+    return (f"rotor inertia ([transmission].armature = R^T diag(Ia) R [kg m^2], to add to H(q)); per joint{share}: "
+            + ", ".join(diag) + (f"; off the diagonal (coupled motors): {', '.join(off)}" if off else ""))
+
+
+def _friction_note(model: LinearModel, left: list[str]) -> str:
+    """Which motors couple which joints' friction, and the sidecar terms that hold that friction."""
+    joints, nv = model.robot.joint_names, model.robot.nv
+    R = model.drive.matrix(nv)
+    motors = sorted({k for k in map(_motor_row, left) if k is not None and k < R.shape[0]})
+    by = "; ".join(f"motor_{k + 1} turns {_and([joints[j] for j in np.flatnonzero(R[k])])}"
+                   for k in motors if np.count_nonzero(R[k]) > 1)
+    groups = [_and([joints[j] for j in g]) for g in model.drive.coupled_friction_groups(nv)]
+    return (f"coupled friction ({by}): the URDF's <dynamics> of {_and(groups)} hold 0 and all their friction is in "
+            f"[parameters]: {', '.join(left)} (motor side: tau = R^T (fv theta_dot + fc tanh(theta_dot / "
+            "(|R_kk| coulomb_eps))), theta_dot = R qd, R = [transmission].matrix)")
+
+
+def _notes(model: LinearModel, names: list[str], in_urdf: set[str], sidecar_name: str) -> list[str]:
+    """The export's notes: first whether the URDF alone is the model (one line), then what it leaves out and where."""
+    joints = model.robot.joint_names
+    left = [n for n in names[10 * model.robot.nbodies:] if n not in in_urdf]
+    rotor = [n for n in left if n.endswith(".Ia")]
+    friction = [n for n in left if n.endswith((".fv", ".fc"))]
+    offsets = [n for n in left if n.endswith(".off")]
+    other = [n for n in left if n not in rotor + friction + offsets]
+    kinds, details, to_tau = [], [], []
+
+    def count(n: int, what: str) -> str:
+        return f"{n} {what}{'s' if n != 1 else ''}"
+
+    if rotor:
+        kinds.append(f"the rotor inertia of {count(int(np.count_nonzero(np.diag(model.rotor_mass_matrix()))), 'joint')}")
+        details.append(_armature_note(model))
+    if friction:
+        groups = [[joints[j] for j in g] for g in model.drive.coupled_friction_groups(model.robot.nv)]
+        kinds.append(f"the coupled friction of {_and([_and(g) for g in groups]) if groups else 'some joints'}")
+        to_tau.append("friction")
+        details.append(_friction_note(model, friction))
+    if offsets:
+        kinds.append(f"the torque offsets of {count(len(offsets), 'joint')}")
+        to_tau.append("torque offsets")
+        details.append(f"torque offsets (tau0 [N m or N], added to tau): [parameters] {', '.join(offsets)}")
+    if other:
+        kinds.append(count(len(other), "other drive term"))
+        to_tau.append("other drive terms")
+        details.append(f"other drive terms: [parameters] {', '.join(other)}")
     notes = []
-    extra = [n for n in names[10 * model.robot.nbodies:] if n not in in_urdf]
-    if extra:
-        notes.append(f"URDF cannot hold {len(extra)} drive term(s) ({', '.join(extra[:4])}"
-                     f"{' ...' if len(extra) > 4 else ''}): they are in the sidecar")
+    if kinds:
+        add = (["[transmission].armature to H(q)"] if rotor else []) + \
+              ([f"the sidecar's {_and(to_tau)} to tau"] if to_tau else [])
+        notes.append(f"the URDF alone is not the identified model: it leaves out {_and(kinds)} (all in "
+                     f"{sidecar_name}); a simulator must add {_and(add)} to reproduce the model")
+        notes += details
     if model.friction in ("coulomb", "both") and model.friction_eps > 0:
         notes.append(f"the URDF's Coulomb friction is fc sign(qd); the model used tanh(qd / {model.friction_eps:g}) "
                      "(coulomb_eps in the sidecar)")
@@ -322,8 +339,8 @@ def build_export(model: Model, urdf_name: str = "model.urdf", dataset_hash: str 
     model = _check_exportable(model)
     robot, ni = model.robot, 10 * model.robot.nbodies
     names, R = _column_names(model), _transmission(model)
-    text, back, damping, coulomb, in_urdf = _write_urdf(model, names, R)
-    notes = _notes(model, names, in_urdf)
+    text, back, damping, coulomb, in_urdf = _write_urdf(model, names)
+    notes = _notes(model, names, in_urdf, export_paths(urdf_name)[1].name)
     drive_phi = np.asarray(model.theta, dtype=float)[ni:]
     options = {k: v for k, v in model.config.items()
                if k not in _NOT_OPTIONS and (v is None or isinstance(v, (str, int, float, bool)))}
@@ -333,7 +350,8 @@ def build_export(model: Model, urdf_name: str = "model.urdf", dataset_hash: str 
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "urdf": urdf_name,
         "urdf_hash": urdf_hash(text),
-        "source": {"robot": robot.name, "urdf": str(robot.urdf_path), "urdf_hash": urdf_hash(robot.urdf_text),
+        "source": {"robot": robot.name, "urdf": str(Path(robot.urdf_path).resolve()),
+                   "urdf_given": str(robot.urdf_path), "urdf_hash": urdf_hash(robot.urdf_text),
                    "joints": list(robot.joint_names), "passive_joints": list(robot.passive_joints),
                    "dataset_hash": dataset_hash or model.info.get("dataset_hash")},
         "model": {"type": model.type_name, "label": model.name, "method": model.method, "friction": model.friction,
@@ -341,8 +359,10 @@ def build_export(model: Model, urdf_name: str = "model.urdf", dataset_hash: str 
                   ("sign(qd)" if model.friction_eps <= 0 else "tanh(qd / coulomb_eps)"),
                   "coulomb_eps": model.friction_eps, "options": options, "drive": model.drive.to_dict()},
         "fit": {k: model.info[k] for k in _FIT_KEYS if k in model.info},
-        "urdf_dynamics": {"joints": list(robot.joint_names), "damping": damping, "friction": coulomb},
-        "transmission": {"matrix": R, "armature": _armature(names[ni:], drive_phi, R, robot.nv)},
+        "urdf_dynamics": {"joints": list(robot.joint_names), "damping": damping, "friction": coulomb,
+                          "friction_in_sidecar": [robot.joint_names[j] for g in
+                                                  model.drive.coupled_friction_groups(robot.nv) for j in g]},
+        "transmission": {"matrix": R, "armature": model.rotor_mass_matrix() if model.drive.rotor_inertia else None},
         "parameters": dict(zip(names[ni:], drive_phi.tolist())),
         "notes": notes,
     }
@@ -373,7 +393,8 @@ def export_model(model: Model, out_urdf: str | Path, overwrite: bool = False, da
             raise ModelError(f"{path} is a directory; give the URDF file to write, e.g. {path / 'model.urdf'}")
     existing = [str(p) for p in paths if p.exists()]
     if existing and not overwrite:
-        raise ModelError(f"{', '.join(existing)} exist(s); pass --overwrite (overwrite=True) to replace")
+        raise ModelError(f"{', '.join(existing)} already exist{'s' if len(existing) == 1 else ''}; pass "
+                         f"overwrite=True to replace {'it' if len(existing) == 1 else 'them'}")
     import tomli_w  # only the writer needs it (reading is the standard library's tomllib)
 
     files = build_export(model, paths[0].name, _dataset_hash(dataset))

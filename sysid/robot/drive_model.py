@@ -248,6 +248,87 @@ class DriveModel:
         """``(k,)`` bool: the coefficients that are physically ``>= 0`` (friction, rotor inertia; not offsets)."""
         return np.array([not n.endswith(".off") for n in self.names(joint_names)], dtype=bool)
 
+    def _friction_levers(self, nv: int) -> np.ndarray:
+        """``(no, nv)`` the joints each friction owner turns: ``e_j`` (joint side) or the motor's row of ``R``."""
+        if self.friction == "none":
+            return np.zeros((0, nv))
+        if self.side == "joint":
+            return np.eye(nv)[self.selected_joints(nv)]
+        return self.matrix(nv)[self.selected_motors(nv)]
+
+    def coupled_friction_groups(self, nv: int) -> list[list[int]]:
+        """The joints whose friction is coupled: the sets of joints that friction-carrying motors turn together.
+
+        A motor with friction columns whose row of ``R`` turns several joints links them; the groups are the
+        connected sets of linked joints (the TX40's motor 6 gives ``[[4, 5]]``). Joint-side friction is never
+        coupled.
+
+        Returns:
+            Sorted lists of joint indices, one per group (``[]`` when no friction is coupled).
+        """
+        group = list(range(nv))  # union-find: group[j] is j's representative
+
+        def find(j: int) -> int:
+            while group[j] != j:
+                j = group[j]
+            return j
+
+        linked: set[int] = set()
+        for row in self._friction_levers(nv):
+            turned = np.flatnonzero(row)
+            if len(turned) > 1:
+                linked.update(int(j) for j in turned)
+                for j in turned[1:]:
+                    group[find(int(j))] = find(int(turned[0]))
+        groups: dict[int, list[int]] = {}
+        for j in sorted(linked):
+            groups.setdefault(find(j), []).append(j)
+        return sorted(groups.values())
+
+    def per_joint_friction(self, phi: np.ndarray, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        r"""The drive's friction as per-joint viscous and Coulomb coefficients, where it can be written so.
+
+        A joint's friction is *per joint* when every friction term reaching it is: the joint's own columns
+        (joint side), or motors whose row of ``R`` turns that joint alone (``r`` the one non-zero entry), which
+        act on it as ``r^2 fv`` (viscous, ``R^T fv R qd``) and ``|r| fc`` (Coulomb,
+        ``r fc tanh(r qd / (|r| eps)) = |r| fc tanh(qd / eps)``; several such motors add up). A joint of a
+        :meth:`coupled_friction_groups` group is not: a coupled motor's friction acts on several joints at once
+        (``R^T fc tanh(R qd / ...)`` does not split into functions of one joint's velocity), and keeping only the
+        uncoupled part of a group's friction is not the model either; every friction term reaching such a joint
+        is left out and its coefficients are ``0``.
+
+        Args:
+            phi: ``(k,)`` drive coefficients, in the order of :meth:`names`.
+            nv: number of joints.
+
+        Returns:
+            ``(fv (nv,) [N m s/rad or N s/m], fc (nv,) [N m or N], folded (k,) bool)``: ``folded`` marks the
+            coefficients of ``phi`` that went into ``fv`` and ``fc``.
+
+        Raises:
+            ModelError: ``phi`` does not have one coefficient per drive column.
+        """
+        phi = np.asarray(phi, dtype=float)
+        k = len(self.names([str(j) for j in range(nv)]))
+        if phi.shape != (k,):
+            raise ModelError(f"the drive model has {k} coefficients, got an array of shape {phi.shape}")
+        levers = self._friction_levers(nv)
+        coupled = {j for g in self.coupled_friction_groups(nv) for j in g}
+        fv, fc, folded = np.zeros(nv), np.zeros(nv), np.zeros(k, dtype=bool)
+        blocks = [b for b in ("viscous", "coulomb") if self.friction in (b, "both")]
+        for b, kind in enumerate(blocks):
+            for o, row in enumerate(levers):
+                turned = np.flatnonzero(row)
+                if len(turned) != 1 or int(turned[0]) in coupled:
+                    continue
+                j, r, col = int(turned[0]), float(row[turned[0]]), b * len(levers) + o
+                if kind == "viscous":
+                    fv[j] += r * r * phi[col]
+                else:
+                    fc[j] += abs(r) * phi[col]
+                folded[col] = True
+        return fv, fc, folded
+
     def rotor_mass_matrix(self, phi: np.ndarray, nv: int) -> np.ndarray:
         """``R^T diag(Ia) R`` ``(nv, nv)`` of the drive coefficients ``phi`` (zero without rotor inertia)."""
         if not self.rotor_inertia:
