@@ -17,9 +17,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import sysid
 from sysid.data import Dataset
 
-ENV = {"PATH": "/usr/bin:/bin", "HOME": str(Path.home()), "OMP_NUM_THREADS": "1"}
+#: the command's environment; PYTHONPATH makes it import the same sysid as the tests (a checkout that is not the
+#: one installed in the interpreter, e.g. a second worktree)
+ENV = {"PATH": "/usr/bin:/bin", "HOME": str(Path.home()), "OMP_NUM_THREADS": "1",
+       "PYTHONPATH": str(Path(sysid.__file__).resolve().parents[1])}
 
 
 def sysid_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:

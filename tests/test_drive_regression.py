@@ -72,6 +72,41 @@ def test_coupled_transmission_columns_match_the_formula(reacher):
     assert build_regressor(reacher, np.zeros((2, 2)), qd, qdd, d).shape == (2, 2, 28)
 
 
+def test_per_joint_friction_keeps_coupled_groups_out():
+    """A joint reached by a coupled motor's friction has no per-joint friction; the others get r^2 fv, |r| fc."""
+    # 5 joints: motor 1 turns joint 0 (ratio -4), motors 2 and 3 turn joint 1 alone (they add up), motor 4 couples
+    # joints 2 and 3, motor 5 turns joint 3 alone (in motor 4's group) and motor 6 couples joints 3 and 4
+    R = np.zeros((6, 5))
+    R[0, 0], R[1, 1], R[2, 1], R[3, [2, 3]], R[4, 3], R[5, [3, 4]] = -4.0, 2.0, 3.0, 5.0, 6.0, 7.0
+    d = DriveModel(friction="both", friction_eps=0.02, offset=True, rotor_inertia=True, transmission=R)
+    assert d.coupled_friction_groups(5) == [[2, 3, 4]]
+    nd = len(d.names([f"j{k}" for k in range(5)]))
+    phi = np.arange(1.0, nd + 1)  # fv_k = k + 1, fc_k = 7 + k (motor k from 0), then offsets, Ia
+    fv, fc, folded = d.per_joint_friction(phi, 5)
+    np.testing.assert_array_equal(fv, [16 * 1.0, 4 * 2.0 + 9 * 3.0, 0, 0, 0])
+    np.testing.assert_array_equal(fc, [4 * 7.0, 2 * 8.0 + 3 * 9.0, 0, 0, 0])
+    assert np.flatnonzero(folded).tolist() == [0, 1, 2, 6, 7, 8]  # motors 1-3's fv and fc, nothing else
+    # the folded columns are the per-joint columns: D[:, folded] phi = fv qd + fc tanh(qd / eps) off the group
+    rng = np.random.default_rng(0)
+    qd, qdd = rng.standard_normal((7, 5)), rng.standard_normal((7, 5))
+    D = d.columns(qd, qdd)
+    np.testing.assert_allclose(D[..., folded] @ phi[folded], fv * qd + fc * np.tanh(qd / 0.02), rtol=1e-12)
+    # without a coupled motor nothing is left out; joint-side friction is per joint whatever the transmission
+    assert DriveModel(friction="both", transmission=np.diag([2.0, 3.0])).coupled_friction_groups(2) == []
+    j = DriveModel(friction="both", transmission=R2, friction_side="joint")
+    assert j.coupled_friction_groups(2) == []
+    fv, fc, folded = j.per_joint_friction(np.array([1.0, 2.0, 3.0, 4.0]), 2)
+    np.testing.assert_array_equal(fv, [1.0, 2.0])
+    np.testing.assert_array_equal(fc, [3.0, 4.0])
+    assert folded.all()
+    # the coupled 2-motor drive: its group is both joints
+    c = DriveModel(friction="viscous", transmission=R2)
+    assert c.coupled_friction_groups(2) == [[0, 1]]
+    assert not c.per_joint_friction(np.array([1.0, 2.0]), 2)[2].any()
+    with pytest.raises(ModelError, match="4 coefficients"):
+        j.per_joint_friction(np.zeros(3), 2)
+
+
 def test_drive_model_bad_input():
     with pytest.raises(ModelError, match="friction side"):
         DriveModel(friction_side="gear")

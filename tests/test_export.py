@@ -168,30 +168,96 @@ def test_export_round_trip_through_sysid(fits, name, tmp_path):
     assert set(std.stored_in) == {"urdf"}
 
 
-def test_drive_terms_go_into_the_urdf_where_it_can_say_them(reacher, fits, tmp_path):
-    # motor 1 turns joint 1 alone (ratio 10); motor 2 is coupled (turns with both joints, as on the TX40 wrist)
-    R = np.array([[10.0, 0.0], [5.0, 5.0]])
-    _, data = fits["reacher"]
-    model = make_identifier("lr-consistent", reacher, friction="both", rotor_inertia=True, offset=True,
-                            drive=R.tolist()).fit(data)
-    phi = dict(zip(model.info["parameter_names"][20:], model.theta[20:]))
-    result = export_model(model, tmp_path / "drive.urdf")
+#: a TX40-like transmission for the UR5: ratios per motor, motor 6 turns joints 5 and 6 (theta_m6 = 32 (q5 + q6))
+WRIST = np.diag([32.0, 32.0, 45.0, -48.0, 45.0, 32.0])
+WRIST[5, 4] = 32.0
+
+
+def model_from_files(result, q, qd, qdd):
+    """The torque the notice's recipe gives from the exported files alone: the URDF's rnea and ``<dynamics>``
+    (Coulomb ``tanh(qd / eps)``), plus the sidecar's armature, its friction terms (motor side) and offsets."""
     robot = sysid.load_robot(result.urdf)
-    damping, coulomb = urdf_joint_dynamics(robot)
-    np.testing.assert_allclose(damping, [100.0 * phi["motor_1.fv"], 0.0], rtol=1e-15)
-    np.testing.assert_allclose(coulomb, [10.0 * phi["motor_1.fc"], 0.0], rtol=1e-15)
     side = tomllib.loads(result.sidecar.read_text())
+    damping, coulomb = urdf_joint_dynamics(robot)
+    eps, P = side["model"]["coulomb_eps"], side["parameters"]
+    R, A = np.array(side["transmission"]["matrix"]), np.array(side["transmission"]["armature"])
+    tau = robot.inverse_dynamics(q, qd, qdd) + damping * qd + coulomb * np.tanh(qd / eps) + qdd @ A.T
+    theta_dot = qd @ R.T
+    for name in side["urdf_dynamics"]["sidecar_friction"]:
+        k = int(name.split(".")[0][len("motor_"):]) - 1
+        v = theta_dot[:, k]
+        tau += P[name] * (v if name.endswith(".fv") else np.tanh(v / (abs(R[k, k]) * eps)))[:, None] * R[k]
+    return tau + np.array([P.get(f"{j}.off", 0.0) for j in robot.joint_names])
+
+
+@pytest.fixture(scope="module")
+def wrist_fit(fits):
+    """lr-consistent with the full drive model through :data:`WRIST`, on the UR5 data with that drive's torques added
+    (friction, offsets and rotor inertia of every motor, so that each coefficient is clearly non-zero)."""
+    from sysid.robot.regression import DriveModel
+
+    ur5, data = fits["ur5"][0].robot, fits["ur5"][1]
+    drive = DriveModel(friction="both", friction_eps=EPS, offset=True, rotor_inertia=True, transmission=WRIST)
+    phi = np.concatenate([np.full(6, 1e-3), np.full(6, 0.05), np.linspace(-0.5, 0.5, 6), np.full(6, 1e-4)])
+    tau = data.tau + drive.columns(data.qd, data.qdd) @ phi
+    data = data.replace(tau=tau, u=tau)
+    return make_identifier("lr-consistent", ur5, friction="both", friction_eps=EPS, rotor_inertia=True, offset=True,
+                           drive=WRIST.tolist()).fit(data)
+
+
+def test_a_coupled_motors_friction_keeps_its_whole_group_out_of_the_urdf(wrist_fit, tmp_path):
+    """Motor 6 turns joints 5 and 6: joints 5 and 6 get no URDF friction (motor 5's included), joints 1-4 keep theirs."""
+    model = wrist_fit
+    ur5, ni = model.robot, 10 * model.robot.nbodies
+    phi = dict(zip(model.info["parameter_names"][ni:], model.theta[ni:]))
+    assert phi["motor_5.fv"] > 1e-4 and phi["motor_5.fc"] > 1e-2  # so that a 0 in the URDF is the rule, not the fit
+    result = export_model(model, tmp_path / "wrist.urdf")
+    damping, coulomb = urdf_joint_dynamics(sysid.load_robot(result.urdf))
+    r = np.diag(WRIST)
+    np.testing.assert_allclose(damping[:4], [r[k] ** 2 * phi[f"motor_{k + 1}.fv"] for k in range(4)], rtol=1e-15)
+    np.testing.assert_allclose(coulomb[:4], [abs(r[k]) * phi[f"motor_{k + 1}.fc"] for k in range(4)], rtol=1e-15)
+    np.testing.assert_array_equal(damping[4:], 0.0)
+    np.testing.assert_array_equal(coulomb[4:], 0.0)
+
+    side = tomllib.loads(result.sidecar.read_text())
+    assert side["urdf_dynamics"]["coupled_joints"] == ["wrist_2_joint", "wrist_3_joint"]
+    assert side["urdf_dynamics"]["sidecar_friction"] == ["motor_5.fv", "motor_6.fv", "motor_5.fc", "motor_6.fc"]
     assert side["parameters"] == pytest.approx(phi, rel=0, abs=0)
-    assert side["model"]["drive"]["rotor_inertia"] is True
-    np.testing.assert_array_equal(side["transmission"]["matrix"], R)
-    # the URDF's bodies plus the sidecar's armature R^T diag(Ia) R are the model's inertia
-    q = random_states(robot, 5, np.random.default_rng(4))[0]
-    H = robot.mass_matrix(q) + np.array(side["transmission"]["armature"])
-    np.testing.assert_allclose(H, model.mass_matrix(q), rtol=0, atol=1e-12)
-    assert any("motor_2.fv" in note for note in result.notes)
+    np.testing.assert_array_equal(side["transmission"]["matrix"], WRIST)
     table = pd.read_csv(result.parameters).set_index("name")
-    assert table.loc["motor_1.fv", "stored_in"] == "urdf" and table.loc["motor_2.fv", "stored_in"] == "sidecar"
-    assert table.loc["base.joint1.off", "stored_in"] == "sidecar"
+    assert (table.loc[["motor_1.fv", "motor_4.fc"], "stored_in"] == "urdf").all()
+    assert (table.loc[["motor_5.fv", "motor_5.fc", "motor_6.fv", "motor_6.fc", "motor_1.Ia"], "stored_in"]
+            == "sidecar").all()
+    # the files, combined as the notice says, are the model: nothing counted twice, nothing missing
+    q, qd, qdd = random_states(ur5, 20, np.random.default_rng(5))
+    np.testing.assert_allclose(model_from_files(result, q, qd, qdd), model.predict(q, qd, qdd).tau,
+                               rtol=0, atol=1e-10)
+    # the URDF's bodies plus the sidecar's armature R^T diag(Ia) R are the model's inertia
+    H = sysid.load_robot(result.urdf).mass_matrix(q[:5]) + np.array(side["transmission"]["armature"])
+    np.testing.assert_allclose(H, model.mass_matrix(q[:5]), rtol=0, atol=1e-12)
+
+
+def test_the_notice_says_the_urdf_alone_is_not_the_model_and_lists_every_term(wrist_fit, fits):
+    model = wrist_fit
+    ur5 = model.robot
+    notes = build_export(model, "wrist.urdf").notes
+    first, text = notes[0], "\n".join(notes)
+    assert first.startswith("the URDF alone is not the identified model")
+    for what in ("rotor inertia of 6 joints", "coupled friction of wrist_2_joint and wrist_3_joint",
+                 "torque offsets of 6 joints", "wrist.sysid.toml", "[transmission].armature to H(q)",
+                 "friction and torque offsets to tau"):
+        assert what in first, what
+    assert "..." not in text
+    ni = 10 * ur5.nbodies
+    left = [n for n in model.info["parameter_names"][ni:] if n.endswith(".off") or n in
+            ("motor_5.fv", "motor_5.fc", "motor_6.fv", "motor_6.fc")]
+    assert all(n in text for n in left)  # every friction term and offset the URDF leaves out is named
+    A = model.rotor_mass_matrix()  # the armature's size per joint and the coupled off-diagonal entry
+    assert all(f"{j} {A[k, k]:.3g}" in text for k, j in enumerate(ur5.joint_names))
+    assert f"wrist_2_joint-wrist_3_joint {A[4, 5]:.3g}" in text and "motor_6 turns wrist_2_joint and wrist_3_joint" in text
+    # a model whose drive terms all fit in the URDF gets no such line
+    plain = build_export(fits["ur5"][0]).notes
+    assert not any("not the identified model" in n for n in plain)
 
 
 def mujoco_mass_matrix_error(model, urdf: Path, q: np.ndarray) -> float:
@@ -261,9 +327,27 @@ def test_tx40_fit_on_its_real_log_exports_and_round_trips(reference_data, tmp_pa
     assert np.max(np.abs(again.inverse_dynamics(q, qd, qdd) - rigid_body_torque(model, q, qd, qdd))) <= 1e-9
     assert mujoco_mass_matrix_error(model, result.urdf, q[::50]) <= 1e-6
     side = tomllib.loads(result.sidecar.read_text())
-    assert side["model"]["drive"]["rotor_inertia"] and side["urdf_dynamics"]["damping"][5] == 0.0  # coupled motor 6
+    assert side["model"]["drive"]["rotor_inertia"]
     np.testing.assert_allclose(side["transmission"]["armature"], model.rotor_mass_matrix(), rtol=0, atol=1e-15)
-    assert any("motor_6.fv" in note for note in result.notes)
+    # motor 6 turns joints 5 and 6: neither keeps friction in the URDF (motor 5's included), joints 1-4 keep theirs
+    dyn = side["urdf_dynamics"]
+    assert dyn["damping"][4:] == [0.0, 0.0] and dyn["friction"][4:] == [0.0, 0.0]
+    assert min(dyn["damping"][:4] + dyn["friction"][:4]) > 0
+    assert dyn["coupled_joints"] == ["joint_5", "joint_6"]
+    assert dyn["sidecar_friction"] == ["motor_5.fv", "motor_6.fv", "motor_5.fc", "motor_6.fc"]
+    assert result.notes[0].startswith("the URDF alone is not the identified model")
+    assert all(f"joint_{k}.off" in " ".join(result.notes) for k in range(1, 7)) and "..." not in " ".join(result.notes)
+    # the URDF alone with its friction (Coulomb as the fit smoothed it) is not worse than the CAD URDF on any joint
+    # (keeping motor 5's friction without motor 6's made joint 5 worse than no friction at all), and the files
+    # combined as the notice says are the model
+    rel = lambda tau: np.sqrt(((tau - test.u) ** 2).mean(axis=0)) / test.u.std(axis=0)  # noqa: E731
+    damping, coulomb = urdf_joint_dynamics(again)
+    alone = rel(again.inverse_dynamics(test.q, test.qd, test.qdd) + damping * test.qd
+                + coulomb * np.tanh(test.qd / model.friction_eps))
+    cad = rel(robot.inverse_dynamics(test.q, test.qd, test.qdd))
+    assert np.all(alone <= cad + 0.01), (alone, cad)
+    np.testing.assert_allclose(model_from_files(result, test.q, test.qd, test.qdd),
+                               model.predict(test.q, test.qd, test.qdd).tau, rtol=0, atol=1e-9)
 
 
 # ---------------------------------------------------------------------- bad input
@@ -285,7 +369,7 @@ def test_existing_files_are_not_overwritten(fits, tmp_path):
     model, _ = fits["reacher"]
     out = tmp_path / "r.urdf"
     out.write_text("mine")
-    with pytest.raises(ModelError, match="overwrite"):
+    with pytest.raises(ModelError, match=r"r\.urdf already exists; pass overwrite=True to replace it"):
         export_model(model, out)
     assert out.read_text() == "mine" and sorted(p.name for p in tmp_path.iterdir()) == ["r.urdf"]
     export_paths(out)[2].write_text("table")  # any of the three outputs blocks the export
@@ -312,10 +396,17 @@ def test_cli_export(fits, tmp_path):
     side = tomllib.loads(export_paths(out)[1].read_text())
     train_bytes = (run / "data" / "train.parquet").read_bytes()
     assert side["source"]["dataset_hash"] == hashlib.sha256(train_bytes).hexdigest()[:16]
+    assert side["source"]["urdf"] == str((run / "models" / "lr-consistent" / "robot.urdf").resolve())
+    assert Path(side["source"]["urdf"]).is_absolute() and Path(side["source"]["urdf"]).is_file()
+    assert side["source"]["urdf_given"] == str(Path("run/models/lr-consistent/robot.urdf"))
     before = out.read_bytes()
-    assert_clean_error(sysid_cli("export", "run/models/lr-consistent", "--urdf", "out/reacher.urdf", cwd=tmp_path),
-                       "overwrite")
+    r = sysid_cli("export", "run/models/lr-consistent", "--urdf", "out/reacher.urdf", cwd=tmp_path)
+    assert_clean_error(r, "already exist; pass --overwrite to replace them")
+    assert "overwrite=True" not in r.stderr
     assert out.read_bytes() == before
+    assert_clean_error(sysid_cli("export", "run/nothere", "--urdf", "n.urdf", cwd=tmp_path),
+                       "model directory run/nothere does not exist")
+    assert not (tmp_path / "n.urdf").exists()
     ffnn = make_identifier("ffnn", model.robot, epochs=1, seed=0).fit(data)
     ffnn.save(run / "models" / "ffnn")
     assert_clean_error(sysid_cli("export", "run/models/ffnn", "--urdf", "f.urdf", cwd=tmp_path),

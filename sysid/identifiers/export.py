@@ -360,8 +360,10 @@ def build_export(model: Model, urdf_name: str = "model.urdf", dataset_hash: str 
                   "coulomb_eps": model.friction_eps, "options": options, "drive": model.drive.to_dict()},
         "fit": {k: model.info[k] for k in _FIT_KEYS if k in model.info},
         "urdf_dynamics": {"joints": list(robot.joint_names), "damping": damping, "friction": coulomb,
-                          "friction_in_sidecar": [robot.joint_names[j] for g in
-                                                  model.drive.coupled_friction_groups(robot.nv) for j in g]},
+                          "coupled_joints": [robot.joint_names[j] for g in
+                                             model.drive.coupled_friction_groups(robot.nv) for j in g],
+                          "sidecar_friction": [n for n in names[ni:] if n.endswith((".fv", ".fc"))
+                                               and n not in in_urdf]},
         "transmission": {"matrix": R, "armature": model.rotor_mass_matrix() if model.drive.rotor_inertia else None},
         "parameters": dict(zip(names[ni:], drive_phi.tolist())),
         "notes": notes,
