@@ -174,8 +174,11 @@ WRIST[5, 4] = 32.0
 
 
 def model_from_files(result, q, qd, qdd):
-    """The torque the notice's recipe gives from the exported files alone: the URDF's rnea and ``<dynamics>``
-    (Coulomb ``tanh(qd / eps)``), plus the sidecar's armature, its friction terms (motor side) and offsets."""
+    """The torque the notice's recipe gives from the exported files alone.
+
+    The URDF's rnea and ``<dynamics>`` (Coulomb ``tanh(qd / eps)``), plus the sidecar's armature, its friction terms
+    (motor side) and offsets.
+    """
     robot = sysid.load_robot(result.urdf)
     side = tomllib.loads(result.sidecar.read_text())
     damping, coulomb = urdf_joint_dynamics(robot)
@@ -192,8 +195,10 @@ def model_from_files(result, q, qd, qdd):
 
 @pytest.fixture(scope="module")
 def wrist_fit(fits):
-    """lr-consistent with the full drive model through :data:`WRIST`, on the UR5 data with that drive's torques added
-    (friction, offsets and rotor inertia of every motor, so that each coefficient is clearly non-zero)."""
+    """lr-consistent with the full drive model through :data:`WRIST`, on the UR5 data with that drive's torques added.
+
+    Friction, offsets and rotor inertia of every motor, so that each coefficient is clearly non-zero.
+    """
     from sysid.robot.regression import DriveModel
 
     ur5, data = fits["ur5"][0].robot, fits["ur5"][1]
@@ -206,7 +211,7 @@ def wrist_fit(fits):
 
 
 def test_a_coupled_motors_friction_keeps_its_whole_group_out_of_the_urdf(wrist_fit, tmp_path):
-    """Motor 6 turns joints 5 and 6: joints 5 and 6 get no URDF friction (motor 5's included), joints 1-4 keep theirs."""
+    """Motor 6 turns joints 5 and 6: they get no URDF friction (motor 5's included), joints 1-4 keep theirs."""
     model = wrist_fit
     ur5, ni = model.robot, 10 * model.robot.nbodies
     phi = dict(zip(model.info["parameter_names"][ni:], model.theta[ni:]))
@@ -254,7 +259,8 @@ def test_the_notice_says_the_urdf_alone_is_not_the_model_and_lists_every_term(wr
     assert all(n in text for n in left)  # every friction term and offset the URDF leaves out is named
     A = model.rotor_mass_matrix()  # the armature's size per joint and the coupled off-diagonal entry
     assert all(f"{j} {A[k, k]:.3g}" in text for k, j in enumerate(ur5.joint_names))
-    assert f"wrist_2_joint-wrist_3_joint {A[4, 5]:.3g}" in text and "motor_6 turns wrist_2_joint and wrist_3_joint" in text
+    assert f"wrist_2_joint-wrist_3_joint {A[4, 5]:.3g}" in text
+    assert "motor_6 turns wrist_2_joint and wrist_3_joint" in text
     # a model whose drive terms all fit in the URDF gets no such line
     plain = build_export(fits["ur5"][0]).notes
     assert not any("not the identified model" in n for n in plain)

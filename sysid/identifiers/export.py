@@ -7,13 +7,28 @@ r"""The identified model out: a URDF, a sidecar for what URDF cannot say, and a 
     OUT.parameters.csv      every standard and base parameter: value, %sigma, the source URDF's value
 
 **URDF** (:func:`sysid.robot.urdf_export.build_urdf`): each moving joint's body (mass, centre of mass, inertia
-tensor; the composite of the links it carries rigidly) and ``<dynamics damping="fv" friction="fc">`` from the
-per-joint viscous (``<joint>.fv``) and Coulomb (``<joint>.fc``) columns, and from the motor-side friction of a
-motor that turns one joint only (``r^2 fv`` and ``|r| fc`` on that joint, ``r`` its ratio; a coupled motor's
-friction stays in the sidecar). A friction term the model does not have is written as ``0``, so that the URDF states the
-identified model and not the source URDF's guesses. The URDF's Coulomb friction is a plain ``fc sign(qd)``: when the fit
-used ``tanh(qd / eps)``, ``eps`` is in the sidecar. The text is read back by Pinocchio before anything is written, and
+tensor; the composite of the links it carries rigidly) and ``<dynamics damping="fv" friction="fc">``. A joint's
+``<dynamics>`` holds friction only when every friction term of the model that reaches the joint can be written
+per joint (:meth:`sysid.robot.regression.DriveModel.per_joint_friction`): the joint's own columns
+(``<joint>.fv|fc``), and motors whose row of the transmission ``R`` turns that joint alone, which act on it as
+``r^2 fv`` and ``|r| fc`` (``r`` the ratio; several such motors add up). A motor that turns several joints (the
+TX40's motor 6 turns joints 5 and 6) couples them: its friction is a function of ``R qd``, not of one joint's
+velocity, and the uncoupled part of such joints' friction alone (motor 5's on joint 5) is not the model's friction
+on them either. So every joint of a coupled group (the joints friction-carrying motors turn together,
+:meth:`~sysid.robot.regression.DriveModel.coupled_friction_groups`) gets ``0`` in the URDF, and *all* the
+friction reaching the group is in the sidecar (``[urdf_dynamics] coupled_joints``, ``sidecar_friction``). A
+friction term the model does not have is written as ``0``, so that the URDF states the identified model and not
+the source URDF's guesses. The URDF's Coulomb friction is a plain ``fc sign(qd)``: when the fit used
+``tanh(qd / eps)``, ``eps`` is in the sidecar. The text is read back by Pinocchio before anything is written, and
 its bodies must equal the model's to ``1e-9`` (relative).
+
+**The URDF alone is not the model** when the model has terms a URDF cannot hold: rotor inertia (the armature
+``R^T diag(Ia) R``, which a simulator adds to ``H(q)``), a coupled group's friction, torque offsets. The notes
+(:attr:`ExportFiles.notes`, printed by ``sysid export``) then say so in their first line, and list every such term
+with where it is: the armature per joint with its size and its share of the model's ``H_jj`` at the neutral
+configuration, the coupled joints, the motors coupling them and their friction terms, the offsets. The
+model's torque is the URDF's ``rnea + fv qd + fc tanh(qd / eps)`` plus ``armature qdd``, plus the sidecar's
+friction terms (``R^T (fv theta_dot + fc tanh(theta_dot / (|R_kk| eps)))``, ``theta_dot = R qd``) and offsets.
 
 **Which models.** The physically consistent fit (``lr-consistent``) has a physically valid body per joint.
 OLS and ridge store *one realization* of their base parameters (``theta_1 = theta_b``, zeros for the dependent
@@ -23,14 +38,15 @@ fit ``lr-consistent``; if its realization happens to pass :func:`sysid.robot.che
 ``info["structural"]``). A model without physical parameters (DeLaN, the feed-forward nets, the exact
 reference) raises :class:`sysid.errors.ModelError`.
 
-**Sidecar** (TOML, read it with :mod:`tomllib`): ``[source]`` (robot, source URDF and its hash, training data
-hash), ``[model]`` (type, method, friction model, Coulomb smoothing ``coulomb_eps`` with ``tau_c = fc tanh(qd /
-eps)``, or ``sign`` when ``eps = 0``, the drive), ``[fit]`` (rank, condition number, residuals, solver
-status ...), ``[urdf_dynamics]`` (what each joint's ``<dynamics>`` holds), ``[transmission]`` (the drive's ``R``,
-``theta_motor = R q``, and the rotor inertia it puts on the joints, ``armature = R^T diag(Ia) R`` [kg m^2],
-which a simulator adds to ``H(q)``) and ``[parameters]``: every identified
-term beyond the rigid bodies (friction, and whatever drive columns the model has: rotor inertia, offsets, coupled
-motors), by regressor column name.
+**Sidecar** (TOML, read it with :mod:`tomllib`): ``[source]`` (robot, source URDF as an absolute path, ``urdf``,
+and as given, ``urdf_given``, its hash, training data hash), ``[model]`` (type, method, friction model, Coulomb
+smoothing ``coulomb_eps`` with ``tau_c = fc tanh(qd / eps)``, or ``sign`` when ``eps = 0``, the drive), ``[fit]``
+(rank, condition number, residuals, solver status ...), ``[urdf_dynamics]`` (what each joint's ``<dynamics>``
+holds, ``coupled_joints``, and ``sidecar_friction``: the friction terms in the sidecar only), ``[transmission]``
+(the drive's ``R``, ``theta_motor = R q``, and the rotor inertia it puts on the joints, ``armature = R^T diag(Ia)
+R`` [kg m^2], which a simulator adds to ``H(q)``) and ``[parameters]``: every identified term beyond the rigid
+bodies (friction, and whatever drive columns the model has: rotor inertia, offsets, coupled motors), by regressor
+column name.
 
 **Table** (``parameters.csv``, one row per parameter): ``kind`` (``standard`` / ``base``), ``name``, ``value``,
 ``sigma_percent`` (the relative standard deviation ``100 sigma / |value|`` where the model provides it, NaN
@@ -284,7 +300,8 @@ def _notes(model: LinearModel, names: list[str], in_urdf: set[str], sidecar_name
         return f"{n} {what}{'s' if n != 1 else ''}"
 
     if rotor:
-        kinds.append(f"the rotor inertia of {count(int(np.count_nonzero(np.diag(model.rotor_mass_matrix()))), 'joint')}")
+        joints_with_rotor = int(np.count_nonzero(np.diag(model.rotor_mass_matrix())))
+        kinds.append(f"the rotor inertia of {count(joints_with_rotor, 'joint')}")
         details.append(_armature_note(model))
     if friction:
         groups = [[joints[j] for j in g] for g in model.drive.coupled_friction_groups(model.robot.nv)]

@@ -24,8 +24,9 @@ so that readers other than sysid (simulators) see the same moving joints.
 
 **Joint dynamics.** ``damping`` (viscous, ``tau = -d qd`` [N m s/rad or N s/m]) and ``friction`` (Coulomb
 [N m or N]) go into each moving joint's ``<dynamics damping=".." friction="..">``; ``None`` leaves the
-attribute as the URDF had it. URDF cannot say how the Coulomb term is smoothed, nor rotor inertia or torque
-offsets: those belong in a sidecar (:mod:`sysid.identifiers.export`).
+attribute as the URDF had it. URDF cannot say how the Coulomb term is smoothed, nor rotor inertia, torque
+offsets or the friction of a motor that turns several joints: those belong in a sidecar
+(:mod:`sysid.identifiers.export`, which decides what goes where).
 
 Everything else of the URDF (visuals, collisions, limits, transmissions, comments, sysid's ``<passive>``
 elements) is left as it was. A moving body with (almost) no mass is refused (:data:`MIN_MASS`): a URDF could
