@@ -21,9 +21,9 @@ transmission is given (``friction_side="auto"``): on a coupled wrist it is the p
 bearings and gears see ``theta_dot``); without one it is *joint side* (``R = 1``, the columns of
 :func:`friction_columns`), which is what a URDF's ``<dynamics damping friction>`` can say. For an uncoupled
 motor the two are the same column (``fv_joint = r^2 fv_motor``); a coupled motor's friction is not a function of
-one joint's velocity, so the joints it turns have no per-joint friction (:meth:`DriveModel.per_joint_friction`). The Coulomb term is smoothed,
-``tanh(theta_dot_k / (|R_kk| eps))`` (for a diagonal ``R``: ``tanh(qd_k / eps)``), ``eps`` =
-:data:`FRICTION_EPS` = 0.01 rad/s of the joint by default: measured logs rest and reverse, where
+one joint's velocity, so the joints it turns have no per-joint friction (:meth:`DriveModel.per_joint_friction`).
+The Coulomb term is smoothed, ``tanh(theta_dot_k / (|R_kk| eps))`` (for a diagonal ``R``: ``tanh(qd_k / eps)``),
+``eps`` = :data:`FRICTION_EPS` = 0.01 rad/s of the joint by default: measured logs rest and reverse, where
 ``sign`` jumps on velocity noise; a joint faster than ``3 eps`` (0.03 rad/s) sees the full ``+-fc``.
 
 The columns of a :class:`DriveModel` follow the inertial block in :func:`sysid.robot.regression.build_regressor`.
