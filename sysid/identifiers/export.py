@@ -7,13 +7,28 @@ r"""The identified model out: a URDF, a sidecar for what URDF cannot say, and a 
     OUT.parameters.csv      every standard and base parameter: value, %sigma, the source URDF's value
 
 **URDF** (:func:`sysid.robot.urdf_export.build_urdf`): each moving joint's body (mass, centre of mass, inertia
-tensor; the composite of the links it carries rigidly) and ``<dynamics damping="fv" friction="fc">`` from the
-per-joint viscous (``<joint>.fv``) and Coulomb (``<joint>.fc``) columns, and from the motor-side friction of a
-motor that turns one joint only (``r^2 fv`` and ``|r| fc`` on that joint, ``r`` its ratio; a coupled motor's
-friction stays in the sidecar). A friction term the model does not have is written as ``0``, so that the URDF states the
-identified model and not the source URDF's guesses. The URDF's Coulomb friction is a plain ``fc sign(qd)``: when the fit
-used ``tanh(qd / eps)``, ``eps`` is in the sidecar. The text is read back by Pinocchio before anything is written, and
+tensor; the composite of the links it carries rigidly) and ``<dynamics damping="fv" friction="fc">``. A joint's
+``<dynamics>`` holds friction only when every friction term of the model that reaches the joint can be written
+per joint (:meth:`sysid.robot.regression.DriveModel.per_joint_friction`): the joint's own columns
+(``<joint>.fv|fc``), and motors whose row of the transmission ``R`` turns that joint alone, which act on it as
+``r^2 fv`` and ``|r| fc`` (``r`` the ratio; several such motors add up). A motor that turns several joints (the
+TX40's motor 6 turns joints 5 and 6) couples them: its friction is a function of ``R qd``, not of one joint's
+velocity, and the uncoupled part of such joints' friction alone (motor 5's on joint 5) is not the model's friction
+on them either. So every joint of a coupled group (the joints friction-carrying motors turn together,
+:meth:`~sysid.robot.regression.DriveModel.coupled_friction_groups`) gets ``0`` in the URDF, and *all* the
+friction reaching the group is in the sidecar (``[urdf_dynamics] coupled_joints``, ``sidecar_friction``). A
+friction term the model does not have is written as ``0``, so that the URDF states the identified model and not
+the source URDF's guesses. The URDF's Coulomb friction is a plain ``fc sign(qd)``: when the fit used
+``tanh(qd / eps)``, ``eps`` is in the sidecar. The text is read back by Pinocchio before anything is written, and
 its bodies must equal the model's to ``1e-9`` (relative).
+
+**The URDF alone is not the model** when the model has terms a URDF cannot hold: rotor inertia (the armature
+``R^T diag(Ia) R``, which a simulator adds to ``H(q)``), a coupled group's friction, torque offsets. The notes
+(:attr:`ExportFiles.notes`, printed by ``sysid export``) then say so in their first line, and list every such term
+with where it is: the armature per joint with its size and its share of the model's ``H_jj`` at the neutral
+configuration, the coupled joints, the motors coupling them and their friction terms, the offsets. The
+model's torque is the URDF's ``rnea + fv qd + fc tanh(qd / eps)`` plus ``armature qdd``, plus the sidecar's
+friction terms (``R^T (fv theta_dot + fc tanh(theta_dot / (|R_kk| eps)))``, ``theta_dot = R qd``) and offsets.
 
 **Which models.** The physically consistent fit (``lr-consistent``) has a physically valid body per joint.
 OLS and ridge store *one realization* of their base parameters (``theta_1 = theta_b``, zeros for the dependent
@@ -23,14 +38,15 @@ fit ``lr-consistent``; if its realization happens to pass :func:`sysid.robot.che
 ``info["structural"]``). A model without physical parameters (DeLaN, the feed-forward nets, the exact
 reference) raises :class:`sysid.errors.ModelError`.
 
-**Sidecar** (TOML, read it with :mod:`tomllib`): ``[source]`` (robot, source URDF and its hash, training data
-hash), ``[model]`` (type, method, friction model, Coulomb smoothing ``coulomb_eps`` with ``tau_c = fc tanh(qd /
-eps)``, or ``sign`` when ``eps = 0``, the drive), ``[fit]`` (rank, condition number, residuals, solver
-status ...), ``[urdf_dynamics]`` (what each joint's ``<dynamics>`` holds), ``[transmission]`` (the drive's ``R``,
-``theta_motor = R q``, and the rotor inertia it puts on the joints, ``armature = R^T diag(Ia) R`` [kg m^2],
-which a simulator adds to ``H(q)``) and ``[parameters]``: every identified
-term beyond the rigid bodies (friction, and whatever drive columns the model has: rotor inertia, offsets, coupled
-motors), by regressor column name.
+**Sidecar** (TOML, read it with :mod:`tomllib`): ``[source]`` (robot, source URDF as an absolute path, ``urdf``,
+and as given, ``urdf_given``, its hash, training data hash), ``[model]`` (type, method, friction model, Coulomb
+smoothing ``coulomb_eps`` with ``tau_c = fc tanh(qd / eps)``, or ``sign`` when ``eps = 0``, the drive), ``[fit]``
+(rank, condition number, residuals, solver status ...), ``[urdf_dynamics]`` (what each joint's ``<dynamics>``
+holds, ``coupled_joints``, and ``sidecar_friction``: the friction terms in the sidecar only), ``[transmission]``
+(the drive's ``R``, ``theta_motor = R q``, and the rotor inertia it puts on the joints, ``armature = R^T diag(Ia)
+R`` [kg m^2], which a simulator adds to ``H(q)``) and ``[parameters]``: every identified term beyond the rigid
+bodies (friction, and whatever drive columns the model has: rotor inertia, offsets, coupled motors), by regressor
+column name.
 
 **Table** (``parameters.csv``, one row per parameter): ``kind`` (``standard`` / ``base``), ``name``, ``value``,
 ``sigma_percent`` (the relative standard deviation ``100 sigma / |value|`` where the model provides it, NaN
@@ -173,49 +189,6 @@ def _motor_row(name: str) -> int | None:
     return None
 
 
-def _joint_friction(joints: list[str], names: list[str], phi: np.ndarray, R: np.ndarray | None
-                    ) -> tuple[np.ndarray, np.ndarray, set[str]]:
-    r"""Per-joint URDF damping and Coulomb friction of the drive terms, and the names that went into them.
-
-    A joint-side term ``<joint>.fv|fc`` is the joint's own. A motor-side term of motor ``k`` that turns one
-    joint only (row ``k`` of ``R`` with one non-zero ``r``) acts on that joint as ``r^2 fv`` (viscous, through
-    ``R^T fv R qd``) and ``|r| fc`` (Coulomb, ``R^T fc tanh(r qd / (|r| eps)) = |r| fc tanh(qd / eps)``); a
-    coupled motor's terms act on several joints at once, which a URDF cannot say: they stay in the sidecar.
-    """
-    nv = len(joints)
-    damping, coulomb, used = np.zeros(nv), np.zeros(nv), set()
-    col = {j: k for k, j in enumerate(joints)}
-    for name, value in zip(names, phi):
-        owner, _, kind = name.rpartition(".")
-        if kind not in ("fv", "fc"):
-            continue
-        target = damping if kind == "fv" else coulomb
-        if owner in col:
-            target[col[owner]] += value
-            used.add(name)
-            continue
-        k = _motor_row(name)
-        Rm = np.eye(nv) if R is None else R
-        if k is None or k >= Rm.shape[0] or np.count_nonzero(Rm[k]) != 1:
-            continue
-        j = int(np.flatnonzero(Rm[k])[0])
-        target[j] += (Rm[k, j] ** 2 if kind == "fv" else abs(Rm[k, j])) * value
-        used.add(name)
-    return damping, coulomb, used
-
-
-def _armature(names: list[str], phi: np.ndarray, R: np.ndarray | None, nv: int) -> np.ndarray | None:
-    """``R^T diag(Ia) R`` ``(nv, nv)`` of the rotor inertias ``motor_<k>.Ia`` (None without any)."""
-    Rm = np.eye(nv) if R is None else R
-    A, found = np.zeros((nv, nv)), False
-    for name, value in zip(names, phi):
-        k = _motor_row(name)
-        if name.endswith(".Ia") and k is not None and k < Rm.shape[0]:
-            A += value * np.outer(Rm[k], Rm[k])
-            found = True
-    return A if found else None
-
-
 def _stored_in(terms: list[str], in_urdf: set[str]) -> str:
     inside = [t in in_urdf for t in terms]
     return "urdf" if all(inside) else "sidecar" if not any(inside) else "urdf+sidecar"
@@ -226,12 +199,12 @@ def _combination(names: list[str], base: int, dependent: np.ndarray, beta_row: n
     return " ".join(terms)
 
 
-def _write_urdf(model: LinearModel, names: list[str], R: np.ndarray | None
-                ) -> tuple[str, np.ndarray, np.ndarray, np.ndarray, set[str]]:
+def _write_urdf(model: LinearModel, names: list[str]) -> tuple[str, np.ndarray, np.ndarray, np.ndarray, set[str]]:
     """``(URDF text, its bodies read back (10 nb,), damping (nv,), Coulomb (nv,), names held by the URDF)``."""
     robot, ni = model.robot, 10 * model.robot.nbodies
     theta = np.asarray(model.theta, dtype=float)
-    damping, coulomb, in_urdf = _joint_friction(robot.joint_names, names[ni:], theta[ni:], R)
+    damping, coulomb, folded = model.drive.per_joint_friction(theta[ni:], robot.nv)
+    in_urdf = {n for n, f in zip(names[ni:], folded) if f}
     label = f"{model.name} ({model.type_name}, method {model.method})"
     try:
         text = build_urdf(robot, theta[:ni], damping, coulomb,
@@ -283,12 +256,73 @@ def _parameter_table(model: LinearModel, names: list[str], back: np.ndarray, in_
                                        "definition"])
 
 
-def _notes(model: LinearModel, names: list[str], in_urdf: set[str]) -> list[str]:
+def _and(items: list[str]) -> str:
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
+
+
+def _armature_note(model: LinearModel) -> str:
+    """The rotor inertia per joint, its share of the model's ``H_jj`` at the neutral configuration, off-diagonals."""
+    joints, A = model.robot.joint_names, model.rotor_mass_matrix()
+    H0 = model.mass_matrix(model.robot.neutral()[None])[0] if model.has("mass_matrix") else None
+    diag = [f"{j} {A[k, k]:.3g}" + (f" ({100 * A[k, k] / H0[k, k]:.0f} %)" if H0 is not None and H0[k, k] > 0 else "")
+            for k, j in enumerate(joints) if A[k, k] != 0]
+    off = [f"{joints[a]}-{joints[b]} {A[a, b]:.3g}" for a in range(len(joints)) for b in range(a + 1, len(joints))
+           if A[a, b] != 0]
+    share = ", with its share of the model's H_jj at q = 0" if H0 is not None else ""
+    return (f"rotor inertia ([transmission].armature = R^T diag(Ia) R [kg m^2], to add to H(q)); per joint{share}: "
+            + ", ".join(diag) + (f"; off the diagonal (coupled motors): {', '.join(off)}" if off else ""))
+
+
+def _friction_note(model: LinearModel, left: list[str]) -> str:
+    """Which motors couple which joints' friction, and the sidecar terms that hold that friction."""
+    joints, nv = model.robot.joint_names, model.robot.nv
+    R = model.drive.matrix(nv)
+    motors = sorted({k for k in map(_motor_row, left) if k is not None and k < R.shape[0]})
+    by = "; ".join(f"motor_{k + 1} turns {_and([joints[j] for j in np.flatnonzero(R[k])])}"
+                   for k in motors if np.count_nonzero(R[k]) > 1)
+    groups = [_and([joints[j] for j in g]) for g in model.drive.coupled_friction_groups(nv)]
+    return (f"coupled friction ({by}): the URDF's <dynamics> of {_and(groups)} hold 0 and all their friction is in "
+            f"[parameters]: {', '.join(left)} (motor side: tau = R^T (fv theta_dot + fc tanh(theta_dot / "
+            "(|R_kk| coulomb_eps))), theta_dot = R qd, R = [transmission].matrix)")
+
+
+def _notes(model: LinearModel, names: list[str], in_urdf: set[str], sidecar_name: str) -> list[str]:
+    """The export's notes: first whether the URDF alone is the model (one line), then what it leaves out and where."""
+    joints = model.robot.joint_names
+    left = [n for n in names[10 * model.robot.nbodies:] if n not in in_urdf]
+    rotor = [n for n in left if n.endswith(".Ia")]
+    friction = [n for n in left if n.endswith((".fv", ".fc"))]
+    offsets = [n for n in left if n.endswith(".off")]
+    other = [n for n in left if n not in rotor + friction + offsets]
+    kinds, details, to_tau = [], [], []
+
+    def count(n: int, what: str) -> str:
+        return f"{n} {what}{'s' if n != 1 else ''}"
+
+    if rotor:
+        joints_with_rotor = int(np.count_nonzero(np.diag(model.rotor_mass_matrix())))
+        kinds.append(f"the rotor inertia of {count(joints_with_rotor, 'joint')}")
+        details.append(_armature_note(model))
+    if friction:
+        groups = [[joints[j] for j in g] for g in model.drive.coupled_friction_groups(model.robot.nv)]
+        kinds.append(f"the coupled friction of {_and([_and(g) for g in groups]) if groups else 'some joints'}")
+        to_tau.append("friction")
+        details.append(_friction_note(model, friction))
+    if offsets:
+        kinds.append(f"the torque offsets of {count(len(offsets), 'joint')}")
+        to_tau.append("torque offsets")
+        details.append(f"torque offsets (tau0 [N m or N], added to tau): [parameters] {', '.join(offsets)}")
+    if other:
+        kinds.append(count(len(other), "other drive term"))
+        to_tau.append("other drive terms")
+        details.append(f"other drive terms: [parameters] {', '.join(other)}")
     notes = []
-    extra = [n for n in names[10 * model.robot.nbodies:] if n not in in_urdf]
-    if extra:
-        notes.append(f"URDF cannot hold {len(extra)} drive term(s) ({', '.join(extra[:4])}"
-                     f"{' ...' if len(extra) > 4 else ''}): they are in the sidecar")
+    if kinds:
+        add = (["[transmission].armature to H(q)"] if rotor else []) + \
+              ([f"the sidecar's {_and(to_tau)} to tau"] if to_tau else [])
+        notes.append(f"the URDF alone is not the identified model: it leaves out {_and(kinds)} (all in "
+                     f"{sidecar_name}); a simulator must add {_and(add)} to reproduce the model")
+        notes += details
     if model.friction in ("coulomb", "both") and model.friction_eps > 0:
         notes.append(f"the URDF's Coulomb friction is fc sign(qd); the model used tanh(qd / {model.friction_eps:g}) "
                      "(coulomb_eps in the sidecar)")
@@ -322,8 +356,8 @@ def build_export(model: Model, urdf_name: str = "model.urdf", dataset_hash: str 
     model = _check_exportable(model)
     robot, ni = model.robot, 10 * model.robot.nbodies
     names, R = _column_names(model), _transmission(model)
-    text, back, damping, coulomb, in_urdf = _write_urdf(model, names, R)
-    notes = _notes(model, names, in_urdf)
+    text, back, damping, coulomb, in_urdf = _write_urdf(model, names)
+    notes = _notes(model, names, in_urdf, export_paths(urdf_name)[1].name)
     drive_phi = np.asarray(model.theta, dtype=float)[ni:]
     options = {k: v for k, v in model.config.items()
                if k not in _NOT_OPTIONS and (v is None or isinstance(v, (str, int, float, bool)))}
@@ -333,7 +367,8 @@ def build_export(model: Model, urdf_name: str = "model.urdf", dataset_hash: str 
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "urdf": urdf_name,
         "urdf_hash": urdf_hash(text),
-        "source": {"robot": robot.name, "urdf": str(robot.urdf_path), "urdf_hash": urdf_hash(robot.urdf_text),
+        "source": {"robot": robot.name, "urdf": str(Path(robot.urdf_path).resolve()),
+                   "urdf_given": str(robot.urdf_path), "urdf_hash": urdf_hash(robot.urdf_text),
                    "joints": list(robot.joint_names), "passive_joints": list(robot.passive_joints),
                    "dataset_hash": dataset_hash or model.info.get("dataset_hash")},
         "model": {"type": model.type_name, "label": model.name, "method": model.method, "friction": model.friction,
@@ -341,8 +376,12 @@ def build_export(model: Model, urdf_name: str = "model.urdf", dataset_hash: str 
                   ("sign(qd)" if model.friction_eps <= 0 else "tanh(qd / coulomb_eps)"),
                   "coulomb_eps": model.friction_eps, "options": options, "drive": model.drive.to_dict()},
         "fit": {k: model.info[k] for k in _FIT_KEYS if k in model.info},
-        "urdf_dynamics": {"joints": list(robot.joint_names), "damping": damping, "friction": coulomb},
-        "transmission": {"matrix": R, "armature": _armature(names[ni:], drive_phi, R, robot.nv)},
+        "urdf_dynamics": {"joints": list(robot.joint_names), "damping": damping, "friction": coulomb,
+                          "coupled_joints": [robot.joint_names[j] for g in
+                                             model.drive.coupled_friction_groups(robot.nv) for j in g],
+                          "sidecar_friction": [n for n in names[ni:] if n.endswith((".fv", ".fc"))
+                                               and n not in in_urdf]},
+        "transmission": {"matrix": R, "armature": model.rotor_mass_matrix() if model.drive.rotor_inertia else None},
         "parameters": dict(zip(names[ni:], drive_phi.tolist())),
         "notes": notes,
     }
@@ -373,7 +412,8 @@ def export_model(model: Model, out_urdf: str | Path, overwrite: bool = False, da
             raise ModelError(f"{path} is a directory; give the URDF file to write, e.g. {path / 'model.urdf'}")
     existing = [str(p) for p in paths if p.exists()]
     if existing and not overwrite:
-        raise ModelError(f"{', '.join(existing)} exist(s); pass --overwrite (overwrite=True) to replace")
+        raise ModelError(f"{', '.join(existing)} already exist{'s' if len(existing) == 1 else ''}; pass "
+                         f"overwrite=True to replace {'it' if len(existing) == 1 else 'them'}")
     import tomli_w  # only the writer needs it (reading is the standard library's tomllib)
 
     files = build_export(model, paths[0].name, _dataset_hash(dataset))
