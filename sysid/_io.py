@@ -22,7 +22,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-__all__ = ["atomic_path", "atomic_write_bytes", "json_default", "read_json_object", "is_temporary",
+__all__ = ["atomic_path", "atomic_write_bytes", "check_writable_folder", "json_default", "read_json_object", "is_temporary",
            "clean_stale_temporaries", "file_mode", "TMP_MARK", "STALE_AFTER"]
 
 #: what every sysid temporary file's name holds, between the target's name and the writer's pid.
@@ -138,6 +138,35 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def check_writable_folder(path: str | Path, error: type[Exception], option: str = "--out") -> Path:
+    """Refuse (one line) a ``path`` whose nearest existing folder cannot take a new file: try one there.
+
+    Args:
+        path: the file or folder to be written (it and its parents may not exist yet).
+        error: the exception class to raise (e.g. :class:`sysid.errors.DatasetError`).
+        option: the option's name, for messages.
+
+    Returns:
+        The nearest existing folder of ``path`` (``path`` itself when it is a folder), absolute.
+
+    Raises:
+        error: a name in the path is too long, the nearest existing ancestor of ``path`` is not a folder, or
+            creating a file in it fails (read-only, full, ``/proc``, ...).
+    """
+    path = Path(path).absolute()
+    if any(len(part.encode()) > 255 for part in path.parts):
+        raise error(f"{option} {path}: a name in the path is too long")
+    folder = path if path.is_dir() else next(p for p in path.parents if p.exists())
+    if not folder.is_dir():
+        raise error(f"{option} {path}: {folder} is not a directory")
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise error(f"{option} {path}: cannot write in {folder} ({exc.strerror or exc})") from None
+    return folder
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:

@@ -137,7 +137,10 @@ def import_(
     files: Annotated[Optional[list[Path]], typer.Argument(
         help="log files, one trajectory each: CSV, Parquet, .npz (columns t, q_<joint>, qd_*, qdd_*, tau_* or "
              "i_*), ROS bags or MCAP (sensor_msgs/JointState)")] = None,
-    out: Annotated[Path, typer.Option("--out", help="output dataset (Parquet)")] = Path("data.parquet"),
+    out: Annotated[Path, typer.Option("--out", help=(
+        "output dataset (Parquet); checked before any log is read: never one of the inputs, and its missing "
+        "parent directories are created (and reported) when the nearest existing one is writable"))] = Path(
+        "data.parquet"),
     positions: Annotated[Optional[list[Path]], typer.Option(
         "--positions",
         help="file of positions only, one column per joint in order (repeatable, per trajectory)")] = None,
@@ -167,12 +170,12 @@ def import_(
     overwrite: Annotated[bool, typer.Option(help="replace an existing --out file")] = False,
 ) -> None:
     """Import a robot's measured logs as a dataset (motor side to joint side, filtering, derivatives)."""
-    from sysid.data.logs import SignalOptions, import_logs
+    from sysid.data.logs import SignalOptions, check_output, import_inputs, import_logs, write_dataset
     from sysid.robot import load_robot
     from sysid.robot.reduce import parse_lock
 
-    if out.exists() and not overwrite:
-        _fail(f"{out} exists; pass --overwrite to replace it")
+    check_output(out, import_inputs(robot, files or [], positions=positions or [], torques=torques or [],
+                                    currents=currents or [], columns=columns, drive=drive), overwrite)
     r = load_robot(robot, passive=passive, lock=parse_lock(lock))
     if tau_cutoff not in (None, "same"):
         try:
@@ -191,8 +194,9 @@ def import_(
                       f"decimated by {sig['decimate']}); cutoff {sig['cutoff_hz']:.4g} Hz ({sig['cutoff']['how']}), "
                       f"torque cutoff {sig['tau_cutoff_hz']:.4g} Hz; rest: {rests} ({sig['rest']['mode']})",
                       highlight=False, soft_wrap=True)
-    ds.save(out, overwrite=overwrite)
-    console.print(f"wrote {out}: {ds}")
+    created = write_dataset(ds, out, overwrite=overwrite)
+    made = f" (created the directories {', '.join(map(str, created))})" if created else ""
+    console.print(f"wrote {out}{made}: {ds}", highlight=False, soft_wrap=True)
 
 
 def _interrupted(what: str) -> None:

@@ -49,6 +49,7 @@ from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from sysid import _io
 from sysid._io import atomic_write_bytes, json_default, read_json_object
 from sysid.errors import ModelError, SysidError
 
@@ -101,19 +102,7 @@ def check_writable_folder(path: str | Path, option: str = "--out") -> None:
         RunError: the nearest existing ancestor of ``path`` is not a folder, or creating a file in it fails
             (read-only, full, ``/proc``, a name too long, ...).
     """
-    import tempfile
-
-    path = Path(path).absolute()
-    if any(len(part.encode()) > 255 for part in path.parts):
-        raise RunError(f"{option} {path}: a name in the path is too long")
-    folder = path if path.is_dir() else next(p for p in path.parents if p.exists())
-    if not folder.is_dir():
-        raise RunError(f"{option} {path}: {folder} is not a directory")
-    try:
-        with tempfile.TemporaryFile(dir=folder):
-            pass
-    except OSError as exc:
-        raise RunError(f"{option} {path}: cannot write in {folder} ({exc.strerror or exc})") from None
+    _io.check_writable_folder(path, RunError, option)
 
 
 class RunDir:

@@ -1,0 +1,122 @@
+"""Where an import writes its dataset: ``--out`` checked before any log is read, then written.
+
+:func:`check_output` runs first (no log is read, nothing is created): ``--out`` must not be one of the
+import's inputs (compared as resolved paths, so a symlink or another relative spelling of an input is caught,
+whatever ``overwrite`` says), must not be a folder, may exist only with ``overwrite``, and its nearest existing
+ancestor must be a writable folder. Missing parent folders are created by :func:`write_dataset` (so
+``--out runs/x/log.parquet`` works) and reported; on a failed write the folders it created are removed again.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from sysid._io import check_writable_folder
+from sysid.errors import DatasetError
+
+if TYPE_CHECKING:
+    from sysid.data.dataset import Dataset
+
+__all__ = ["import_inputs", "check_output", "write_dataset"]
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    """Whether ``a`` and ``b`` name one file: the same resolved path, or the same inode (a hard link)."""
+    if a.resolve() == b.resolve():
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def import_inputs(robot: str | Path | None = None, files: Sequence[str | Path] = (), *,
+                  positions: Sequence[str | Path] = (), torques: Sequence[str | Path] = (),
+                  currents: Sequence[str | Path] = (), columns: str | Path | Mapping[str, str] | None = None,
+                  drive: str | Path | object | None = None) -> list[tuple[str, Path]]:
+    """``(what, path)`` of every file an import reads (the arguments of :func:`import_logs`, by CLI name).
+
+    ``robot`` counts when it is a URDF file (not a robot name), ``columns`` when it is a ``.toml`` file and
+    ``drive`` when it is a path (not a :class:`Drive`).
+    """
+    out: list[tuple[str, Path]] = [("log file", Path(f)) for f in files]
+    for what, paths in (("--positions", positions), ("--torques", torques), ("--currents", currents)):
+        out += [(f"{what} file", Path(f)) for f in paths]
+    if isinstance(drive, (str, Path)):
+        out.append(("--drive file", Path(drive)))
+    if isinstance(columns, (str, Path)) and str(columns).endswith(".toml"):
+        out.append(("--columns file", Path(columns)))
+    if robot is not None and (str(robot).endswith(".urdf") or Path(robot).is_file()):
+        out.append(("URDF", Path(robot)))
+    return out
+
+
+def check_output(out: str | Path, inputs: Iterable[tuple[str, str | Path | None]] = (),
+                 overwrite: bool = False) -> list[Path]:
+    """Refuse, before any work, an ``--out`` the import cannot (or must not) write.
+
+    Args:
+        out: the dataset file to write.
+        inputs: ``(what, path)`` of every file the import reads (``("--positions file", "pos.csv")``, the drive
+            file, the URDF, a column mapping ...); ``None`` paths are skipped.
+        overwrite: whether an existing ``out`` (that is not an input) may be replaced.
+
+    Returns:
+        The missing parent folders of ``out`` that :func:`write_dataset` will create, outermost first.
+
+    Raises:
+        DatasetError: ``out`` is one of the inputs (even with ``overwrite``), a folder, an existing file without
+            ``overwrite``, or its nearest existing ancestor is not a writable folder.
+    """
+    out = Path(out)
+    for what, path in inputs:
+        if path is None or not Path(path).exists():
+            continue
+        path = Path(path)
+        if _same_file(out, path):
+            raise DatasetError(f"--out {out} is the input {what} {path}; choose another --out "
+                               "(an input is never replaced, even with --overwrite)")
+        if path.is_dir() and path.resolve() in out.resolve().parents:
+            raise DatasetError(f"--out {out} is inside the input {what} {path}; choose another --out")
+    if out.is_dir():
+        raise DatasetError(f"--out {out} is a directory; give a file name, e.g. {out / 'data.parquet'}")
+    if out.exists() and not overwrite:
+        raise DatasetError(f"{out} exists; pass --overwrite to replace it")
+    check_writable_folder(out, DatasetError)
+    return _missing_parents(out)
+
+
+def write_dataset(ds: Dataset, out: str | Path, overwrite: bool = False) -> list[Path]:
+    """Save ``ds`` to ``out`` (atomically, see :meth:`Dataset.save`), creating its missing parent folders.
+
+    Returns:
+        The folders created, outermost first (empty when ``out``'s folder existed).
+
+    Raises:
+        DatasetError: ``out`` exists without ``overwrite``; OSError: the write fails. The folders this call
+            created are removed again on any failure.
+    """
+    out = Path(out)
+    created = _missing_parents(out)
+    try:
+        ds.save(out, overwrite=overwrite)
+    except BaseException:
+        for folder in reversed(created):
+            with contextlib.suppress(OSError):
+                folder.rmdir()
+        raise
+    return created
+
+
+def _missing_parents(out: Path) -> list[Path]:
+    """The parent folders of ``out`` that do not exist, outermost first, spelled as ``out`` is."""
+    missing = []
+    parent = out.parent
+    while parent != parent.parent and not parent.exists():
+        missing.append(parent)
+        parent = parent.parent
+    return missing[::-1]
