@@ -27,10 +27,20 @@ import pandas as pd
 from sysid.data.logs._toml import read_toml
 from sysid.errors import DatasetError
 
-__all__ = ["SIGNALS", "parse_columns", "rename_columns", "find_signals", "role_columns"]
+__all__ = ["SIGNALS", "parse_columns", "rename_columns", "find_signals", "role_columns", "name_list"]
 
 #: the per-joint signals of a log, by column prefix.
 SIGNALS = ("q", "qd", "qdd", "tau", "i")
+#: names a message lists in full; a longer list shows this many and says how many more there are.
+LISTED = 24
+
+
+def name_list(names: Sequence[object], limit: int = LISTED) -> str:
+    """``"['a', 'b', 'c']"``, or with more than ``limit`` names the first ``limit`` and ``"... and 3 more"``."""
+    names = [str(n) for n in names]
+    if len(names) <= limit:
+        return str(names)
+    return f"{str(names[:limit])[:-1]}, ... and {len(names) - limit} more]"
 
 
 def parse_columns(spec: str | Path | None) -> dict[str, str]:
@@ -67,7 +77,7 @@ def rename_columns(frame: pd.DataFrame, mapping: dict[str, str], source: str) ->
     missing = [s for s in mapping.values() if s not in frame.columns]
     if missing:
         raise DatasetError(f"{source}: the column mapping names column(s) {missing} the log lacks "
-                           f"(its columns: {list(frame.columns)[:12]})")
+                           f"(its columns: {name_list(frame.columns)})")
     return frame.rename(columns={s: t for t, s in mapping.items()})
 
 
@@ -81,7 +91,7 @@ def role_columns(frame: pd.DataFrame, role: str, n: int, source: str) -> pd.Data
     """
     cols = [c for c in frame.columns if c != "t"]
     if len(cols) != n:
-        raise DatasetError(f"{source}: {len(cols)} columns {cols[:8]}, expected {n} ({role} of each joint, in order)")
+        raise DatasetError(f"{source}: {len(cols)} columns {name_list(cols)}, expected {n} ({role} of each joint, in order)")
     renamed = frame.rename(columns={c: f"{role}_{j}" for j, c in enumerate(cols)})
     return renamed
 
@@ -119,7 +129,7 @@ def find_signals(columns: Sequence[str], joints: Sequence[str], source: str) -> 
             raise DatasetError(f"{source}: columns {slot[j]!r} and {col!r} both give {prefix} of joint {joints[j]!r}")
         slot[j] = str(col)
     if unknown:
-        raise DatasetError(f"{source}: column(s) {unknown[:6]} name no joint of the robot; "
+        raise DatasetError(f"{source}: column(s) {name_list(unknown)} name no joint of the robot; "
                            f"its joints: {list(joints)} (or indices 0..{len(joints) - 1}); a column mapping can "
                            "rename other columns out of the convention")
     return found

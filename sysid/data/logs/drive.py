@@ -24,7 +24,18 @@ The drive file is TOML::
     offsets = [0, 1.5707963, ...]   # [rad or m], default 0
     torque_constants = [...]        # k [N m / A] per motor, default 1 (the log's currents are torques)
 
-    [nominal]                       # free facts (friction, rotor inertia ...), kept as they are in the metadata
+    [nominal]                       # a data sheet's drive terms, for reference only (see below)
+    fv = [...]                      # viscous friction [N m s/rad] per joint
+    fs = [...]                      # Coulomb friction [N m] per joint
+    Ia = [...]                      # rotor inertia [kg m^2] per joint
+    offset = [...]                  # torque offset [N m] per joint
+    reduction_ratio = [...]         # the ratios, as the data sheet gives them
+    Iam6 = 0.0096                   # Iam<k>, fvm<k>, fsm<k>: the same terms of motor k (from 1), e.g. a coupled one
+
+``[nominal]`` is checked (known keys, sizes) and kept as it is in ``dataset.meta["drive"]["nominal"]``, so a
+dataset records the data sheet's values beside its samples. No sysid code reads it: the importer does not use
+it, and the drive model of the identifiers (friction, rotor inertia, offsets) estimates its own terms from
+the data, without these values as priors or starting points; compare them with the identified ones yourself.
 
 The importer applies :meth:`Drive.joint_positions`, :meth:`Drive.joint_velocities` and
 :meth:`Drive.joint_torques`, and keeps :meth:`Drive.to_meta` in ``dataset.meta["drive"]``.
@@ -46,6 +57,9 @@ __all__ = ["Drive", "DriveError"]
 _KEYS = {"name", "side", "joints", "ratios", "position_matrix", "torque_matrix", "signs", "offsets",
          "torque_constants", "nominal"}
 _COND_MAX = 1e12
+#: the keys of ``[nominal]``: per-joint lists (``n`` numbers) and, for motor ``k`` (from 1), single numbers.
+_NOMINAL_JOINT_KEYS = ("fv", "fs", "Ia", "offset", "reduction_ratio")
+_NOMINAL_MOTOR_KEYS = ("Iam", "fvm", "fsm")
 
 
 class DriveError(DatasetError):
@@ -82,6 +96,27 @@ def _vector(value: Any, n: int, what: str, default: float) -> np.ndarray:
     return v
 
 
+def _nominal(table: Any, n: int, source: str) -> dict[str, Any]:
+    """``[nominal]`` checked: known keys only, a per-joint key ``n`` numbers, a motor key one number."""
+    if not isinstance(table, dict):
+        raise DriveError(f"{source}: [nominal] must be a table")
+
+    def motor_key(key: str) -> bool:
+        return any(key.startswith(p) and key[len(p):].isdigit() and int(key[len(p):]) >= 1
+                   for p in _NOMINAL_MOTOR_KEYS)
+
+    unknown = sorted(k for k in table if k not in _NOMINAL_JOINT_KEYS and not motor_key(k))
+    if unknown:
+        raise DriveError(f"{source}: unknown key(s) {unknown} in [nominal]; keys: {sorted(_NOMINAL_JOINT_KEYS)} "
+                         f"and {', '.join(p + '<k>' for p in _NOMINAL_MOTOR_KEYS)} for motor k (from 1)")
+    for key, value in table.items():
+        if key in _NOMINAL_JOINT_KEYS:
+            _vector(value, n, f"{source}: [nominal] {key}", 0.0)
+        elif isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+            raise DriveError(f"{source}: [nominal] {key} must be one finite number (a motor's term)")
+    return dict(table)
+
+
 @dataclass(frozen=True, eq=False)
 class Drive:
     """Transmission from motors to joints (see the module docstring for the maths).
@@ -95,7 +130,8 @@ class Drive:
         offsets: ``(n,)`` [rad or m], subtracted from the joint positions.
         torque_constants: ``(n,)`` [N m / A] per motor, ``tau_m = k * i``.
         name: a label.
-        nominal: free per-drive facts (friction, rotor inertia, ...), not used by the importer.
+        nominal: the data sheet's drive terms (``[nominal]``: friction, rotor inertia, ...), checked and kept in
+            the metadata for reference; nothing in sysid reads them (the identifiers estimate their own).
     """
 
     joints: tuple[str, ...]
@@ -119,7 +155,8 @@ class Drive:
             source: the file's name, for messages.
 
         Raises:
-            DriveError: an unknown key, wrong sizes, a singular matrix, a sign other than +-1, an unknown side.
+            DriveError: an unknown key (also in ``[nominal]``), wrong sizes, a singular matrix, a sign other than
+                +-1, an unknown side.
         """
         unknown = sorted(set(spec) - _KEYS)
         if unknown:
@@ -148,9 +185,7 @@ class Drive:
         signs = _vector(spec.get("signs"), n, f"{source}: signs", 1.0)
         if not np.all(np.abs(signs) == 1):
             raise DriveError(f"{source}: signs must be +1 or -1, got {signs.tolist()}")
-        nominal = spec.get("nominal", {})
-        if not isinstance(nominal, dict):
-            raise DriveError(f"{source}: [nominal] must be a table")
+        nominal = _nominal(spec.get("nominal", {}), n, source)
         arrays = dict(position_matrix=R, torque_matrix=R_tau, signs=signs,
                       offsets=_vector(spec.get("offsets"), n, f"{source}: offsets", 0.0),
                       torque_constants=_vector(spec.get("torque_constants"), n, f"{source}: torque_constants", 1.0))

@@ -21,7 +21,7 @@ each trajectory's ``info`` holds its files, its absolute start time ``t0`` and e
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -83,7 +83,8 @@ def read_log(path: str | Path | None, *, columns: Mapping[str, str] | None = Non
 
     Returns:
         ``(table, name)``, ``name`` the files for messages; ``table.attrs["t0"]`` is the absolute time [s] of
-        ``t = 0`` when the file knows it (a bag's stamps), else 0.
+        ``t = 0`` when the file knows it (a bag's stamps), else 0; ``table.attrs["origin"]`` is
+        ``{column: (file, column in that file)}``, for messages naming what the user wrote.
 
     Raises:
         DatasetError: unreadable files, a mapping naming absent columns, files of different lengths, or the
@@ -91,17 +92,24 @@ def read_log(path: str | Path | None, *, columns: Mapping[str, str] | None = Non
     """
     parts: list[pd.DataFrame] = []
     names: list[str] = []
+    origin: dict[str, tuple[str, str]] = {}
     t0 = 0.0
     if path is not None:
         frame = read_table(path, topic)
         t0 = float(frame.attrs.get("t0", 0.0))
-        parts.append(rename_columns(frame, dict(columns or {}), str(path)))
+        renamed = rename_columns(frame, dict(columns or {}), str(path))
+        parts.append(renamed)
         names.append(str(path))
+        origin.update({str(new): (str(path), str(old)) for new, old in zip(renamed.columns, frame.columns)})
     for role, file in (roles or {}).items():
         if role not in ROLES:
             raise DatasetError(f"unknown signal file role {role!r}; roles: {list(ROLES)}")
-        parts.append(role_columns(read_table(file), ROLES[role], n, str(file)))
+        table = read_table(file)
+        renamed = role_columns(table, ROLES[role], n, str(file))
+        parts.append(renamed)
         names.append(str(file))
+        for new, old in zip(renamed.columns, table.columns):
+            origin.setdefault(str(new), (str(file), str(old)))
     if not parts:
         raise DatasetError("no log file given")
     name = " + ".join(names)
@@ -119,6 +127,7 @@ def read_log(path: str | Path | None, *, columns: Mapping[str, str] | None = Non
         extra = p.drop(columns=[c for c in p.columns if c in frame.columns])
         frame = pd.concat([frame.reset_index(drop=True), extra.reset_index(drop=True)], axis=1)
     frame.attrs["t0"] = t0
+    frame.attrs["origin"] = origin
     return frame, name
 
 
@@ -129,7 +138,10 @@ def _locked_joints(robot: Robot) -> set[str]:
 
 
 def _gather(frame: pd.DataFrame, robot: Robot, source: str) -> dict[str, np.ndarray | None]:
-    """The log's per-joint signals as ``(T, nv)`` arrays in the robot's joint order (``None`` if absent)."""
+    """The log's per-joint signals as ``(T, nv)`` arrays in the robot's joint order (``None`` if absent).
+
+    ``out["columns"]`` is ``{signal: {joint index: frame column}}`` (and ``{"t": {0: "t"}}``), for messages.
+    """
     joints = list(robot.joint_names)
     locked = _locked_joints(robot)
     cols = [c for c in frame.columns if str(c).partition("_")[2] not in locked]
@@ -157,29 +169,45 @@ def _gather(frame: pd.DataFrame, robot: Robot, source: str) -> dict[str, np.ndar
     if out["tau"] is None and out["i"] is None:
         raise DatasetError(f"{source} has no torque (tau_<joint>) or current (i_<joint>) columns")
     out["t"] = frame["t"].to_numpy(dtype=float) if "t" in frame.columns else None
+    out["columns"] = {**found, "t": {0: "t"}}
     return out
 
 
-def _finite_rows(arrays: dict[str, np.ndarray | None], source: str, drop: bool) -> dict[str, np.ndarray | None]:
-    used = {k: v for k, v in arrays.items() if v is not None}
+def _where(frame: pd.DataFrame, column: str, signal: str, joint: str | None, source: str) -> str:
+    """``"pos.csv column 'Joint_3' (q of joint 'joint_3')"``: a frame column as the user's file names it."""
+    file, name = frame.attrs.get("origin", {}).get(column, (source, column))
+    what = f" ({signal} of joint {joint!r})" if joint is not None else ""
+    return f"{file} column {name!r}{what}"
+
+
+def _finite_rows(arrays: dict[str, Any], source: str, drop: bool,
+                 where: Callable[[str, int], str] | None = None) -> dict[str, Any]:
+    """Refuse (or with ``drop``, drop) the rows with a NaN/inf value.
+
+    ``where(signal, joint index)`` names the offending column for the message (default ``<signal>_<index>``);
+    rows are counted as in the file: data rows from 1, the header not counted.
+    """
+    used = {k: v for k, v in arrays.items() if isinstance(v, np.ndarray)}
     bad_rows = np.zeros(len(used["q"]), dtype=bool)
-    first: tuple[int, str] | None = None
+    first: tuple[int, str, int] | None = None
     for name, a in used.items():
         bad = ~np.isfinite(a) if a.ndim == 1 else ~np.all(np.isfinite(a), axis=1)
         if bad.any():
             row = int(np.argmax(bad))
-            col = name if a.ndim == 1 else f"{name}_{int(np.argmax(~np.isfinite(a[row])))}"
+            col = 0 if a.ndim == 1 else int(np.argmax(~np.isfinite(a[row])))
             if first is None or row < first[0]:
-                first = (row, col)
+                first = (row, name, col)
         bad_rows |= bad
     if first is None:
         return arrays
     if not drop:
-        raise DatasetError(f"{source}: NaN or infinite value in {first[1]} at row {first[0]} "
-                           f"({int(bad_rows.sum())} row(s) in all); pass --drop-nonfinite to drop them")
+        row, name, col = first
+        place = where(name, col) if where is not None else f"{source}: {name}" + ("" if name == "t" else f"_{col}")
+        raise DatasetError(f"{place}: NaN or infinite value at data row {row + 1} (counted from 1, the header "
+                           f"not counted; {int(bad_rows.sum())} row(s) in all); pass --drop-nonfinite to drop them")
     if bad_rows.all():
         raise DatasetError(f"{source}: every row has a NaN or infinite value")
-    return {k: None if v is None else v[~bad_rows] for k, v in arrays.items()}
+    return {k: v[~bad_rows] if isinstance(v, np.ndarray) else v for k, v in arrays.items()}
 
 
 def _through_drive(arrays: dict[str, np.ndarray | None], robot: Robot, drive: Drive | None,
@@ -254,7 +282,14 @@ def build_trajectory(frame: pd.DataFrame, robot: Robot, *, drive: Drive | None =
         if not (np.isfinite(options.rate) and options.rate > 0):
             raise DatasetError(f"rate must be a positive number of Hz, got {options.rate!r}")
         arrays["t"] = np.arange(len(arrays["q"])) / float(options.rate)
-    arrays = _finite_rows(arrays, source, options.drop_nonfinite)
+    columns = arrays.pop("columns")
+    joints = list(robot.joint_names)
+
+    def where(signal: str, j: int) -> str:
+        column = columns.get(signal, {}).get(j, f"{signal}_{j}")
+        return _where(frame, column, signal, None if signal == "t" else joints[j], source)
+
+    arrays = _finite_rows(arrays, source, options.drop_nonfinite, where)
     t = arrays.pop("t")
     arrays = _through_drive(arrays, robot, drive, source)
     try:

@@ -3,7 +3,7 @@
 * CSV (``.csv``, ``.tsv``, ``.txt``): a header row of column names, read by pandas' C parser (a tab-separated
   file by its ``.tsv`` suffix); on full-precision floats it is faster than pyarrow's CSV reader (see
   ``benchmarks/bench_import.py``);
-* Parquet (``.parquet``, ``.pq``): read by pyarrow;
+* Parquet (``.parquet``, ``.pq``): read by pyarrow (a sysid dataset file is refused: it needs no import);
 * ``.npz``: a 1-D array is one column named by its key, a 2-D ``(T, n)`` array ``key`` gives the columns
   ``key_0 .. key_{n-1}`` (so ``np.savez(f, t=t, q=q, tau=tau)`` follows the column convention);
 * ROS 1/2 bags and ``.mcap``: their ``sensor_msgs/JointState`` messages (:mod:`sysid.data.logs.bags`).
@@ -16,7 +16,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from sysid.data.dataset import _META_KEY
 from sysid.data.logs.bags import is_bag, read_joint_states
+from sysid.data.logs.columns import name_list
 from sysid.errors import DatasetError
 
 __all__ = ["read_table", "LOG_SUFFIXES"]
@@ -55,7 +57,7 @@ def read_table(path: str | Path, topic: str | None = None) -> pd.DataFrame:
         raise DatasetError(f"{path} has no rows")
     bad = [c for c in frame.columns if not pd.api.types.is_numeric_dtype(frame[c])]
     if bad:
-        raise DatasetError(f"{path}: column(s) {bad[:6]} are not numeric")
+        raise DatasetError(f"{path}: column(s) {name_list(bad)} are not numeric")
     return frame
 
 
@@ -73,6 +75,9 @@ def _read_parquet(path: Path) -> pd.DataFrame:
         table = pq.read_table(path)
     except Exception as exc:  # pyarrow raises several types for corrupt files
         raise DatasetError(f"{path} is not a readable Parquet file: {str(exc).splitlines()[0]}") from None
+    if _META_KEY in (table.schema.metadata or {}):
+        raise DatasetError(f"{path} is a sysid dataset already, not a log: use it as it is with "
+                           f"`sysid identify ROBOT --data {path}`")
     return _numeric(table, path)
 
 
