@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -214,7 +216,8 @@ def test_bad_logs_are_one_line_errors(reacher, tmp_path):
     nan.loc[17, "q_joint2"] = np.nan
     nan.loc[30, "tau_joint1"] = np.inf
     nan.to_csv(tmp_path / "nan.csv", index=False)
-    with pytest.raises(DatasetError, match=r"NaN or infinite value in q_1 at row 17 \(2 row\(s\)"):
+    with pytest.raises(DatasetError, match=r"nan.csv column 'q_joint2' \(q of joint 'joint2'\): NaN or infinite "
+                                           r"value at data row 18 \(counted from 1, the header not counted; 2 row"):
         import_logs(reacher, [tmp_path / "nan.csv"], options=OPTS)
     ds = import_logs(reacher, [tmp_path / "nan.csv"], options=SignalOptions(cutoff=10.0, drop_nonfinite=True))
     assert len(ds) == len(frame) and np.allclose(np.diff(ds.t), 1 / RATE)  # resampled over the gaps
@@ -333,3 +336,131 @@ def test_dropped_rows_keep_the_time_of_the_rows_around_them(reacher):
     assert tr.t[-1] == pytest.approx(t[-1])                          # the last sample keeps its stamp
     away = (tr.t < 0.9) | (tr.t > 1.6)                               # the gap itself is interpolated
     np.testing.assert_allclose(tr.q[away, 0], np.sin(np.pi * tr.t[away]), atol=1e-3)
+
+
+# ---------------------------------------------------------------------------------------------- messages
+def test_nan_names_the_files_own_column_and_data_row(reacher, tmp_path):
+    """A NaN is reported by the column name of the file it is in and its 1-based data row, not ``q_1`` / row 0-based."""
+    t, q, _, _, tau = motion(reacher)
+    pos = pd.DataFrame({"Joint_1": q[:, 0], "Joint_2": q[:, 1]})
+    pos.loc[97, "Joint_2"] = np.nan
+    pos.to_csv(tmp_path / "pos_nan.csv", index=False)
+    pd.DataFrame({"C1": tau[:, 0], "C2": tau[:, 1]}).to_csv(tmp_path / "cur.csv", index=False)
+    opts = SignalOptions(rate=RATE, cutoff=10.0)
+    with pytest.raises(DatasetError) as err:
+        import_logs(reacher, positions=[tmp_path / "pos_nan.csv"], torques=[tmp_path / "cur.csv"], options=opts)
+    msg = str(err.value)
+    assert "pos_nan.csv column 'Joint_2' (q of joint 'joint2')" in msg and "data row 98 (counted from 1" in msg, msg
+    assert "cur.csv" not in msg and "q_1" not in msg
+    frame = log_frame(reacher).rename(columns={"tau_joint2": "effort2"})
+    frame.loc[49, "effort2"] = np.inf
+    frame.to_csv(tmp_path / "mapped.csv", index=False)
+    with pytest.raises(DatasetError, match=r"mapped.csv column 'effort2' \(tau of joint 'joint2'\): NaN or infinite "
+                                           r"value at data row 50 "):
+        import_logs(reacher, [tmp_path / "mapped.csv"], columns="tau_joint2=effort2", options=OPTS)
+
+
+def test_mapping_error_lists_every_column_or_says_how_many_more(reacher, tmp_path):
+    from sysid.data.logs.columns import LISTED, name_list
+
+    assert name_list(["a", "b"]) == "['a', 'b']"
+    many = [f"c{k}" for k in range(LISTED + 3)]
+    assert name_list(many).endswith(f"'c{LISTED - 1}', ... and 3 more]") and f"c{LISTED}'" not in name_list(many)
+    frame = log_frame(reacher)
+    for k in range(1, 7):
+        frame[f"i_joint_{k}"] = 0.0  # 18 columns: all listed, the last one too
+    frame.to_csv(tmp_path / "wide.csv", index=False)
+    with pytest.raises(DatasetError, match=r"the log lacks \(its columns: \[.*'i_joint_6'\]\)"):
+        import_logs(reacher, [tmp_path / "wide.csv"], columns="q_joint1=nosuch", options=OPTS)
+    for k in range(7, 7 + LISTED):
+        frame[f"extra_{k}"] = 0.0
+    frame.to_csv(tmp_path / "wider.csv", index=False)
+    with pytest.raises(DatasetError, match=rf"\.\.\. and {len(frame.columns) - LISTED} more\]\)$"):
+        import_logs(reacher, [tmp_path / "wider.csv"], columns="q_joint1=nosuch", options=OPTS)
+
+
+def test_a_sysid_dataset_given_as_a_log_is_recognised(reacher, tmp_path):
+    log_frame(reacher).to_csv(tmp_path / "ok.csv", index=False)
+    import_logs(reacher, [tmp_path / "ok.csv"], options=OPTS).save(tmp_path / "data.parquet")
+    with pytest.raises(DatasetError, match=r"data.parquet is a sysid dataset already, not a log: .*sysid identify "
+                                           r"ROBOT --data .*data.parquet") as err:
+        import_logs(reacher, [tmp_path / "data.parquet"], options=OPTS)
+    assert "not numeric" not in str(err.value)
+    log_frame(reacher).to_parquet(tmp_path / "log.parquet")  # a plain Parquet log still imports
+    assert len(import_logs(reacher, [tmp_path / "log.parquet"], options=OPTS)) == len(log_frame(reacher))
+
+
+@pytest.mark.parametrize("text,message", [
+    ("[nominal]\nfvv = [1.0, 2.0]\n", r"unknown key\(s\) \['fvv'\] in \[nominal\]; keys: \['Ia', 'fs', 'fv'"),
+    ("[nominal]\nIam0 = 1.0\n", r"unknown key\(s\) \['Iam0'\] in \[nominal\]"),
+    ("[nominal]\nfv = [1.0]\n", r"\[nominal\] fv has 1 entries, expected 2"),
+    ('[nominal]\nfsm2 = "x"\n', r"\[nominal\] fsm2 must be one finite number"),
+    ("nominal = 3\n", r"\[nominal\] must be a table"),
+])
+def test_nominal_table_keys_are_checked(reacher, tmp_path, text, message):
+    f = tmp_path / "d.toml"
+    f.write_text(text)
+    with pytest.raises(DriveError, match=message):
+        Drive.from_toml(f, reacher.joint_names)
+    f.write_text("[nominal]\nfv = [1.0, 2.0]\nfs = [0.5, 0.5]\nIa = [0.1, 0.2]\nIam2 = 0.01\nfvm2 = 0.6\n")
+    assert Drive.from_toml(f, reacher.joint_names).nominal["Iam2"] == 0.01
+
+
+# ---------------------------------------------------------------------------------------------- --out
+def test_out_is_never_an_input(reacher, tmp_path, monkeypatch):
+    from sysid.data.logs import check_output, import_inputs
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "sub").mkdir()
+    for name in ("pos.csv", "cur.csv", "drive.toml", "cols.toml", "arm.urdf"):
+        (tmp_path / name).write_text("x")
+    (tmp_path / "link.csv").symlink_to(tmp_path / "pos.csv")
+    inputs = import_inputs("arm.urdf", [], positions=["pos.csv"], currents=["cur.csv"], drive="drive.toml",
+                           columns="cols.toml")
+    for out, named in [("pos.csv", "--positions file pos.csv"), ("sub/../cur.csv", "--currents file cur.csv"),
+                       (str(tmp_path / "pos.csv"), "--positions file pos.csv"), ("link.csv", "pos.csv"),
+                       ("drive.toml", "--drive file"), ("cols.toml", "--columns file"), ("arm.urdf", "URDF")]:
+        with pytest.raises(DatasetError, match=r"is the input .*choose another --out") as err:
+            check_output(out, inputs, overwrite=True)
+        assert named in str(err.value) and f"--out {out} " in str(err.value)
+    assert check_output("new.parquet", inputs, overwrite=True) == []
+    assert import_inputs("reacher") == []  # a robot name is no file
+    # the CLI: the input survives, rc 1, one line, before any work
+    log_frame(reacher).to_csv(tmp_path / "ok.csv", index=False)
+    before = (tmp_path / "ok.csv").read_bytes()
+    r = run_cli("import", "reacher", "ok.csv", "--cutoff", "10", "--out", "./sub/../ok.csv", "--overwrite")
+    assert_one_line(r, "is the input log file ok.csv")
+    assert r.stdout == "" and (tmp_path / "ok.csv").read_bytes() == before
+
+
+def test_out_is_checked_before_any_work_and_creates_only_on_success(reacher, tmp_path, monkeypatch):
+    from sysid.data.logs import check_output, write_dataset
+
+    monkeypatch.chdir(tmp_path)
+    log_frame(reacher).to_csv(tmp_path / "ok.csv", index=False)
+    for out, words in [("ok.csv/o.parquet", ("ok.csv is not a directory",)),
+                       ("/proc/o.parquet", ("cannot write in /proc",)),
+                       (".", ("is a directory",))]:
+        r = run_cli("import", "reacher", "ok.csv", "--cutoff", "10", "--out", out)
+        assert_one_line(r, *words)
+        assert "trajectory" not in r.stdout and r.stdout == ""
+    # missing parent folders: checked (nothing created), made on success and reported
+    assert check_output("runs/x/log.parquet") == [Path("runs"), Path("runs/x")]
+    assert not (tmp_path / "runs").exists()
+    r = run_cli("import", "reacher", "missing.csv", "--out", "runs/x/log.parquet")
+    assert_one_line(r, "not found")
+    assert not (tmp_path / "runs").exists()
+    r = run_cli("import", "reacher", "ok.csv", "--cutoff", "10", "--out", "runs/x/log.parquet")
+    assert r.returncode == 0, r.stderr
+    assert "wrote runs/x/log.parquet (created the directories runs, runs/x):" in r.stdout
+    assert Dataset.load(tmp_path / "runs/x/log.parquet", reacher).measured
+    # a failed write removes the folders it made
+    ds = Dataset.load(tmp_path / "runs/x/log.parquet")
+
+    def broken(*_a, **_k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(Dataset, "save", broken)
+    with pytest.raises(OSError):
+        write_dataset(ds, "new/deeper/d.parquet")
+    assert not (tmp_path / "new").exists()
