@@ -22,8 +22,8 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-__all__ = ["atomic_path", "atomic_write_bytes", "check_writable_folder", "json_default", "read_json_object", "is_temporary",
-           "clean_stale_temporaries", "file_mode", "TMP_MARK", "STALE_AFTER"]
+__all__ = ["atomic_path", "atomic_write_bytes", "check_writable_folder", "json_default", "read_json_object",
+           "is_temporary", "clean_stale_temporaries", "file_mode", "TMP_MARK", "STALE_AFTER"]
 
 #: what every sysid temporary file's name holds, between the target's name and the writer's pid.
 TMP_MARK = ".sysid-tmp-"

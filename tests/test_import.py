@@ -408,10 +408,17 @@ def test_nominal_table_keys_are_checked(reacher, tmp_path, text, message):
 
 # ---------------------------------------------------------------------------------------------- --out
 def test_out_is_never_an_input(reacher, tmp_path, monkeypatch):
-    from sysid.data.logs import check_output, import_inputs
-
     monkeypatch.chdir(tmp_path)
     (tmp_path / "sub").mkdir()
+    # the CLI: the input survives, rc 1, one line, before any work
+    log_frame(reacher).to_csv(tmp_path / "ok.csv", index=False)
+    before = (tmp_path / "ok.csv").read_bytes()
+    r = run_cli("import", "reacher", "ok.csv", "--cutoff", "10", "--out", "./sub/../ok.csv", "--overwrite")
+    assert_one_line(r, "is the input log file ok.csv")
+    assert r.stdout == "" and (tmp_path / "ok.csv").read_bytes() == before
+    # the library: every input, by another spelling or through a symlink
+    from sysid.data.logs import check_output, import_inputs
+
     for name in ("pos.csv", "cur.csv", "drive.toml", "cols.toml", "arm.urdf"):
         (tmp_path / name).write_text("x")
     (tmp_path / "link.csv").symlink_to(tmp_path / "pos.csv")
@@ -425,17 +432,9 @@ def test_out_is_never_an_input(reacher, tmp_path, monkeypatch):
         assert named in str(err.value) and f"--out {out} " in str(err.value)
     assert check_output("new.parquet", inputs, overwrite=True) == []
     assert import_inputs("reacher") == []  # a robot name is no file
-    # the CLI: the input survives, rc 1, one line, before any work
-    log_frame(reacher).to_csv(tmp_path / "ok.csv", index=False)
-    before = (tmp_path / "ok.csv").read_bytes()
-    r = run_cli("import", "reacher", "ok.csv", "--cutoff", "10", "--out", "./sub/../ok.csv", "--overwrite")
-    assert_one_line(r, "is the input log file ok.csv")
-    assert r.stdout == "" and (tmp_path / "ok.csv").read_bytes() == before
 
 
 def test_out_is_checked_before_any_work_and_creates_only_on_success(reacher, tmp_path, monkeypatch):
-    from sysid.data.logs import check_output, write_dataset
-
     monkeypatch.chdir(tmp_path)
     log_frame(reacher).to_csv(tmp_path / "ok.csv", index=False)
     for out, words in [("ok.csv/o.parquet", ("ok.csv is not a directory",)),
@@ -445,6 +444,8 @@ def test_out_is_checked_before_any_work_and_creates_only_on_success(reacher, tmp
         assert_one_line(r, *words)
         assert "trajectory" not in r.stdout and r.stdout == ""
     # missing parent folders: checked (nothing created), made on success and reported
+    from sysid.data.logs import check_output, write_dataset
+
     assert check_output("runs/x/log.parquet") == [Path("runs"), Path("runs/x")]
     assert not (tmp_path / "runs").exists()
     r = run_cli("import", "reacher", "missing.csv", "--out", "runs/x/log.parquet")

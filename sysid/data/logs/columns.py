@@ -91,7 +91,8 @@ def role_columns(frame: pd.DataFrame, role: str, n: int, source: str) -> pd.Data
     """
     cols = [c for c in frame.columns if c != "t"]
     if len(cols) != n:
-        raise DatasetError(f"{source}: {len(cols)} columns {name_list(cols)}, expected {n} ({role} of each joint, in order)")
+        raise DatasetError(f"{source}: {len(cols)} columns {name_list(cols)}, expected {n} "
+                           f"({role} of each joint, in order)")
     renamed = frame.rename(columns={c: f"{role}_{j}" for j, c in enumerate(cols)})
     return renamed
 
