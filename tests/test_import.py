@@ -382,7 +382,7 @@ def test_mapping_error_lists_every_column_or_says_how_many_more(reacher, tmp_pat
 def test_a_sysid_dataset_given_as_a_log_is_recognised(reacher, tmp_path):
     log_frame(reacher).to_csv(tmp_path / "ok.csv", index=False)
     import_logs(reacher, [tmp_path / "ok.csv"], options=OPTS).save(tmp_path / "data.parquet")
-    with pytest.raises(DatasetError, match=r"data.parquet is a sysid dataset already, not a log: .*sysid identify "
+    with pytest.raises(DatasetError, match=r"data.parquet is a sysid dataset already \(of robot 'reacher'\), not a log: .*sysid identify "
                                            r"ROBOT --data .*data.parquet") as err:
         import_logs(reacher, [tmp_path / "data.parquet"], options=OPTS)
     assert "not numeric" not in str(err.value)

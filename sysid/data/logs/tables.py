@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -75,8 +76,14 @@ def _read_parquet(path: Path) -> pd.DataFrame:
         table = pq.read_table(path)
     except Exception as exc:  # pyarrow raises several types for corrupt files
         raise DatasetError(f"{path} is not a readable Parquet file: {str(exc).splitlines()[0]}") from None
-    if _META_KEY in (table.schema.metadata or {}):
-        raise DatasetError(f"{path} is a sysid dataset already, not a log: use it as it is with "
+    raw = (table.schema.metadata or {}).get(_META_KEY)
+    if raw is not None:
+        try:
+            robot = json.loads(raw).get("robot")
+        except (ValueError, AttributeError):
+            robot = None
+        of = f" (of robot {robot!r})" if isinstance(robot, str) else ""
+        raise DatasetError(f"{path} is a sysid dataset already{of}, not a log: use it as it is with "
                            f"`sysid identify ROBOT --data {path}`")
     return _numeric(table, path)
 
