@@ -382,8 +382,8 @@ def test_mapping_error_lists_every_column_or_says_how_many_more(reacher, tmp_pat
 def test_a_sysid_dataset_given_as_a_log_is_recognised(reacher, tmp_path):
     log_frame(reacher).to_csv(tmp_path / "ok.csv", index=False)
     import_logs(reacher, [tmp_path / "ok.csv"], options=OPTS).save(tmp_path / "data.parquet")
-    with pytest.raises(DatasetError, match=r"data.parquet is a sysid dataset already \(of robot 'reacher'\), not a log: .*sysid identify "
-                                           r"ROBOT --data .*data.parquet") as err:
+    with pytest.raises(DatasetError, match=r"data.parquet is a sysid dataset already \(of robot 'reacher'\), not a "
+                                           r"log: .*sysid identify ROBOT --data .*data.parquet") as err:
         import_logs(reacher, [tmp_path / "data.parquet"], options=OPTS)
     assert "not numeric" not in str(err.value)
     log_frame(reacher).to_parquet(tmp_path / "log.parquet")  # a plain Parquet log still imports
@@ -431,6 +431,9 @@ def test_out_is_never_an_input(reacher, tmp_path, monkeypatch):
             check_output(out, inputs, overwrite=True)
         assert named in str(err.value) and f"--out {out} " in str(err.value)
     assert check_output("new.parquet", inputs, overwrite=True) == []
+    (tmp_path / "bag").mkdir()  # a ROS 2 bag is a folder: --out inside it is refused too
+    with pytest.raises(DatasetError, match=r"--out bag/o.parquet is inside the input log file bag"):
+        check_output("bag/o.parquet", import_inputs("reacher", ["bag"]))
     assert import_inputs("reacher") == []  # a robot name is no file
 
 
