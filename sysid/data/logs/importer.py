@@ -6,7 +6,8 @@ Per trajectory (one log file, or one set of files that split a log by signal):
    ``positions`` / ``torques`` / ``currents`` joined column-wise);
 2. match the columns to the URDF's joints by name or index (:mod:`sysid.data.logs.columns`); positions of
    every joint and torques (or currents) of every actuated joint are required;
-3. reject NaN/inf samples (naming the column and row), or drop those rows (``drop_nonfinite``);
+3. reject NaN/inf samples (naming the file and its own column, and the data row counted from 1), or drop
+   those rows (``drop_nonfinite``);
 4. motor side to joint side through the :class:`~sysid.data.logs.drive.Drive` (``q = S R^-1 theta - offsets``,
    ``tau = S R_tau k i``), before filtering: the map is linear and constant, so it commutes with the filter;
 5. uniform time, cutoff, zero-phase filtering of ``q`` and ``tau`` alike, derivatives, decimation, rest
