@@ -343,6 +343,10 @@ def test_tx40_fit_on_its_real_log_exports_and_round_trips(reference_data, tmp_pa
     assert dyn["sidecar_friction"] == ["motor_5.fv", "motor_6.fv", "motor_5.fc", "motor_6.fc"]
     assert result.notes[0].startswith("the URDF alone is not the identified model")
     assert all(f"joint_{k}.off" in " ".join(result.notes) for k in range(1, 7)) and "..." not in " ".join(result.notes)
+    # the log asks for non-physical bodies: the export says which bodies the constraint holds at its bound
+    (bound,) = [n for n in result.notes if "physical-consistency bound" in n]
+    assert all(b in bound for b in model.info["bodies_at_bound"]) and "no physical realization" in bound
+    assert side["fit"]["bodies_at_bound"] == model.info["bodies_at_bound"]
     # the URDF alone with its friction (Coulomb as the fit smoothed it) is not worse than the CAD URDF on any joint
     # (keeping motor 5's friction without motor 6's made joint 5 worse than no friction at all), and the files
     # combined as the notice says are the model

@@ -329,6 +329,14 @@ def _notes(model: LinearModel, names: list[str], in_urdf: set[str], sidecar_name
     if model.info.get("verified") is False:
         notes.append("the consistent fit's pseudo-inertias were not verified above their margin (see [fit]); "
                      "the URDF's bodies pass sysid's inertia check")
+    at_bound = model.info.get("bodies_at_bound") or []
+    if at_bound:
+        margin = model.info.get("least_squares_margin")
+        why = (f"the data ask for non-physical bodies (the unconstrained least-squares fit has no physical "
+               f"realization, margin {margin:.3g} kg m^2), so " if isinstance(margin, float) and margin < 0 else "")
+        notes.append(f"the bodies of {_and(list(at_bound))} are at the physical-consistency bound: {why}their "
+                     "smallest principal second moments are the constraint's (about epsilon), not identified; "
+                     "their inertias in the URDF are near-singular by the fit's choice, not by measurement")
     if np.all(np.isnan(_base_sigma_percent(model))):
         notes.append("the model gives no %sigma of its base parameters: sigma_percent is NaN")
     return notes
@@ -336,7 +344,7 @@ def _notes(model: LinearModel, names: list[str], in_urdf: set[str], sidecar_name
 
 _FIT_KEYS = ("rank", "n_parameters", "structural_rank", "structural", "samples", "rows", "condition_number",
              "rms_residual", "solver", "status", "objective", "min_pseudo_inertia_eigenvalue", "verified",
-             "fit_seconds")
+             "bodies_at_bound", "least_squares_margin", "fit_seconds")
 _NOT_OPTIONS = ("info", "label", "method", "friction", "friction_eps", "drive", "drive_model")
 
 
@@ -375,7 +383,7 @@ def build_export(model: Model, urdf_name: str = "model.urdf", dataset_hash: str 
                   "coulomb": "none" if model.friction in ("none", "viscous") else
                   ("sign(qd)" if model.friction_eps <= 0 else "tanh(qd / coulomb_eps)"),
                   "coulomb_eps": model.friction_eps, "options": options, "drive": model.drive.to_dict()},
-        "fit": {k: model.info[k] for k in _FIT_KEYS if k in model.info},
+        "fit": {k: model.info[k] for k in _FIT_KEYS if model.info.get(k) is not None},
         "urdf_dynamics": {"joints": list(robot.joint_names), "damping": damping, "friction": coulomb,
                           "coupled_joints": [robot.joint_names[j] for g in
                                              model.drive.coupled_friction_groups(robot.nv) for j in g],
