@@ -160,7 +160,8 @@ def import_(
         "--label", help="trajectory kind (repeatable; default: file stem)")] = None,
     columns: Annotated[Optional[str], typer.Option(help="column mapping TARGET=SOURCE,... or a .toml file")] = None,
     drive: Annotated[Optional[Path], typer.Option(
-        help="drive file (TOML): reductions, coupling, signs, offsets, gains")] = None,
+        help="drive file (TOML): reductions, coupling, signs, offsets, gains; or a bundled drive's name "
+             "(tx40)")] = None,
     topic: Annotated[Optional[str], typer.Option(help="JointState topic of a bag")] = None,
     rate: Annotated[Optional[float], typer.Option(
         help="sample rate [Hz] of logs without a t column; else the rate to resample to")] = None,
@@ -223,7 +224,7 @@ def identify(
         help="wall-clock seconds of training per network (> 0; stops after the epoch that exceeds it; without "
              "--epochs the budget alone ends training)")] = None,
     seed: Annotated[int, typer.Option(help="random seed")] = 0,
-    out: Annotated[Optional[Path], typer.Option(help="run directory")] = None,
+    out: Annotated[Optional[Path], typer.Option(help="run directory (default: runs/ROBOT, the robot's name)")] = None,
     test_kind: Annotated[Optional[list[str]], typer.Option("--test-kind", help="held-out kind (repeatable)")] = None,
     characters: Annotated[Optional[Path], typer.Option(help="character data file (reacher)")] = None,
     passive: Annotated[Optional[list[str]], typer.Option(help="declare a joint passive (repeatable)")] = None,
@@ -243,7 +244,7 @@ def identify(
         help="rotor inertia per motor through the drive's transmission "
              "(default: on when the data's drive has one)")] = None,
     drive: Annotated[Optional[str], typer.Option(
-        help="drive file (TOML) whose transmission the drive model uses, or 'none' "
+        help="drive file (TOML, or a bundled drive's name: tx40) whose transmission the drive model uses, or 'none' "
              "(default: the dataset's own)")] = None,
     drive_joint: Annotated[Optional[list[str]], typer.Option(
         "--drive-joint", help="give drive terms to these joints only (repeatable)")] = None,

@@ -202,6 +202,27 @@ def test_drive_file_errors_are_one_line(reacher, tmp_path, text, message):
     assert isinstance(err.value, sysid.SysidError) and "\n" not in str(err.value).strip()
 
 
+def test_a_bundled_drive_is_found_by_name(tmp_path, monkeypatch):
+    """``--drive tx40`` reads the shipped robots/drives/tx40.toml; another name is one line listing the bundled ones.
+
+    A file of that name in the working folder comes first.
+    """
+    from sysid.data.logs.drive import bundled_drives, resolve_drive_file
+
+    assert "tx40" in bundled_drives()
+    tx40 = Path(__file__).resolve().parent.parent / "robots" / "drives" / "tx40.toml"
+    assert resolve_drive_file("tx40").resolve() == tx40.resolve()
+    joints = [f"joint_{k}" for k in range(1, 7)]
+    np.testing.assert_array_equal(Drive.from_toml("tx40", joints).position_matrix,
+                                  Drive.from_toml(tx40, joints).position_matrix)
+    with pytest.raises(DriveError, match=r"drive file not found: tx41 \(a path to a TOML file, or a bundled drive: "
+                                         r".*tx40"):
+        Drive.from_toml("tx41", joints)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "tx40").write_text('side = "joint"\n')
+    assert resolve_drive_file("tx40") == Path("tx40")
+
+
 # ---------------------------------------------------------------------------------------------- bad input
 def test_bad_logs_are_one_line_errors(reacher, tmp_path):
     frame = log_frame(reacher)

@@ -82,9 +82,11 @@ def _write(tmp_path, text, name="bad.urdf"):
     ],
 )
 def test_bad_urdfs_get_one_clear_error(tmp_path, edit, message):
+    path = _write(tmp_path, edit(REACHER))
     with pytest.raises(RobotError, match=message) as info:
-        sysid.load_robot(_write(tmp_path, edit(REACHER)))
+        sysid.load_robot(path)
     assert "\n" not in str(info.value)
+    assert str(path) in str(info.value)                                 # the line names the file
 
 
 CARTPOLE = (Path(__file__).resolve().parent.parent / "robots" / "cartpole.urdf").read_text()

@@ -263,7 +263,10 @@ def _check_link(path: Path, link: ET.Element) -> None:
     v = {k: _numbers(where, inertia_el, k, 1)[0] for k in keys}
     inertia = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
                         [v["ixz"], v["iyz"], v["izz"]]])
-    check_inertia(name, _numbers(where, mass_el, "value", 1)[0], inertia)
+    try:
+        check_inertia(name, _numbers(where, mass_el, "value", 1)[0], inertia)
+    except RobotError as exc:   # name the file, as every other check of the text does
+        raise RobotError(f"{path}: {exc}") from None
 
 
 def _validate(path: Path, root: ET.Element, locked: frozenset[str] = frozenset()) -> list[str]:

@@ -52,7 +52,7 @@ import numpy as np
 from sysid.data.logs._toml import read_toml
 from sysid.errors import DatasetError
 
-__all__ = ["Drive", "DriveError"]
+__all__ = ["Drive", "DriveError", "bundled_drives", "resolve_drive_file"]
 
 _KEYS = {"name", "side", "joints", "ratios", "position_matrix", "torque_matrix", "signs", "offsets",
          "torque_constants", "nominal"}
@@ -195,11 +195,12 @@ class Drive:
 
     @classmethod
     def from_toml(cls, path: str | Path, joints: list[str] | None = None) -> Drive:
-        """Read a drive file (see the module docstring).
+        """Read a drive file (see the module docstring): a path, or the name of a bundled one (``"tx40"``).
 
         Raises:
             DriveError: missing or malformed file, or an inconsistent drive (see :meth:`from_dict`).
         """
+        path = resolve_drive_file(path)
         return cls.from_dict(read_toml(path, DriveError, "drive"), joints, source=str(path))
 
     @classmethod
@@ -247,3 +248,27 @@ class Drive:
                 "position_matrix": self.position_matrix.tolist(), "torque_matrix": self.torque_matrix.tolist(),
                 "signs": self.signs.tolist(), "offsets": self.offsets.tolist(),
                 "torque_constants": self.torque_constants.tolist(), "nominal": self.nominal}
+
+
+def bundled_drives() -> dict[str, Path]:
+    """The drive files shipped with sysid (``robots/drives/NAME.toml``), by ``NAME``."""
+    from sysid.robot.registry import bundled_dir
+
+    folder = bundled_dir() / "drives"
+    return {p.stem: p for p in sorted(folder.glob("*.toml"))} if folder.is_dir() else {}
+
+
+def resolve_drive_file(spec: str | Path) -> Path:
+    """``spec`` as a drive file: an existing path, else the bundled drive of that name (``"tx40"``).
+
+    Raises:
+        DriveError: neither a file nor a bundled drive's name (the line lists the bundled ones).
+    """
+    path = Path(spec)
+    if path.is_file():
+        return path
+    bundled = bundled_drives()
+    if str(spec) in bundled:
+        return bundled[str(spec)]
+    names = ", ".join(bundled) or "none"
+    raise DriveError(f"drive file not found: {path} (a path to a TOML file, or a bundled drive: {names})")
