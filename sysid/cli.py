@@ -298,12 +298,14 @@ def _drive_option(drive: str | None, robot) -> object:
     return Drive.from_toml(drive, list(robot.joint_names)).to_meta()
 
 
-_SUMMARY_COLUMNS = {"rank": "rank", "model": "model", "u_mse": "u MSE", "tau_mse": "tau MSE",
-                    "H_frob_rel": "H rel. err", "lambda_min": "min eig H", "pd_violations": "PD viol.",
-                    "power_residual": "power resid.", "rollout_time_to_threshold": "rollout ok [s]",
+# units: (N m)^2 and kg m^2 for a revolute joint, N^2 and kg for a prismatic one; "rel." ones are ratios
+_SUMMARY_COLUMNS = {"rank": "rank", "model": "model", "u_mse": "u MSE [(N m)^2]", "tau_mse": "tau MSE [(N m)^2]",
+                    "H_frob_rel": "H rel. err", "lambda_min": "min eig H [kg m^2]", "pd_violations": "PD viol.",
+                    "power_residual": "power resid. (rel.)", "rollout_time_to_threshold": "rollout ok [s]",
                     "reference_rollout_time": "exact's rollout ok [s]"}
-_MEASURED_COLUMNS = {"rank": "rank", "model": "model", "rel_rmse_mean": "rel RMSE (mean)", "lambda_min": "min eig H",
-                     "pd_violations": "PD viol.", "power_residual": "power resid.", "condition_number": "cond"}
+_MEASURED_COLUMNS = {"rank": "rank", "model": "model", "rel_rmse_mean": "rel RMSE (mean)",
+                     "lambda_min": "min eig H [kg m^2]", "pd_violations": "PD viol.",
+                     "power_residual": "power resid. (rel.)", "condition_number": "cond"}
 
 
 def _print_summary(summary) -> None:
@@ -320,7 +322,8 @@ def _print_summary(summary) -> None:
                  "is a baseline)")
     else:
         columns = _SUMMARY_COLUMNS
-        title = "models ranked by test u MSE (n/a: the model has no such quantity)"
+        title = ("models ranked by test u MSE against the exact model (N, kg for a prismatic joint; n/a: the model "
+                 "has no such quantity)")
     table = Table(*columns.values(), title=title)
     for _, row in summary.iterrows():
         cells = []

@@ -163,7 +163,7 @@ def test_identify_bad_inputs(cartpole_file, tmp_path):
     assert_clean_error(sysid_cli("identify", "cartpole", "--data", str(plain), "--out", str(tmp_path / "e")),
                        "not a sysid dataset")
     assert not (tmp_path / "d").exists() and not (tmp_path / "e").exists()
-    assert_clean_error(sysid_cli("report", str(tmp_path / "nowhere")), "not a run directory")
+    assert_clean_error(sysid_cli("report", str(tmp_path / "nowhere")), "run directory not found")
 
 
 def test_missing_data_is_reported_before_the_output_folder(tmp_path):

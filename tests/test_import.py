@@ -181,6 +181,13 @@ def test_motor_side_currents_import_through_the_drive(reacher, tmp_path):
     np.testing.assert_allclose(interior(ds.qd), interior(qd), atol=1e-3)
     np.testing.assert_allclose(interior(ds.tau), interior(tau), atol=1e-4)
     assert ds.meta["drive"]["position_matrix"] == R.tolist()
+    # a NaN before the drive is named as the motor's signal: through a coupling it is not one joint's
+    pos = pd.read_csv(tmp_path / "pos.csv")
+    pos.loc[40, "q_1"] = np.nan
+    pos.to_csv(tmp_path / "pos_nan.csv", index=False)
+    with pytest.raises(DatasetError, match=r"pos_nan.csv column 'q_1' \(motor-side q of motor 2, before the drive\): "
+                                           r"NaN or infinite value at data row 41 "):
+        import_logs(reacher, [tmp_path / "pos_nan.csv"], currents=[tmp_path / "cur.csv"], drive=d, options=OPTS)
 
 
 @pytest.mark.parametrize("text,message", [

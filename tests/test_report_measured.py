@@ -162,3 +162,38 @@ def test_measured_report_says_what_was_subsampled(measured_case, tmp_path):
     tables = run_diagnostics(models, test, robot, options={"n_limits": 30, "max_samples": 40, "power_samples": 50})
     text = build_report(tmp_path, models, test, robot, tables, {"robot": robot.name}).read_text(encoding="utf-8")
     assert f"computed on 40 of {len(test)} samples" in text and f"computed on 50 of {len(test)} samples" in text
+
+
+def test_the_nominal_row_has_the_friction_the_urdf_declares(tmp_path):
+    """A URDF's ``<dynamics damping friction>`` enter the nominal baseline (``rnea`` leaves them out), nothing else."""
+    from pathlib import Path
+
+    from sysid.diagnostics.measured import nominal_model
+
+    text = (Path(sysid.__file__).resolve().parent.parent / "robots" / "reacher.urdf").read_text()
+    damping, friction = (0.3, 0.5), (0.2, 0.1)
+    for k, (d, f) in enumerate(zip(damping, friction)):
+        head = f'<joint name="joint{k + 1}" type="revolute">'
+        text = text.replace(head, f'{head}\n    <dynamics damping="{d}" friction="{f}"/>')
+    (tmp_path / "reacher_friction.urdf").write_text(text)
+    robot = sysid.load_robot(tmp_path / "reacher_friction.urdf")
+    ds = generate_excitation(robot, count=1, duration=4.0, rate=100.0, seed=2)
+    fric = np.asarray(damping) * ds.qd + np.asarray(friction) * np.sign(ds.qd)
+    nominal = nominal_model(robot)
+    np.testing.assert_allclose(nominal.drive_torque(ds.qd), fric, rtol=1e-12)
+    np.testing.assert_allclose(nominal.predict(ds.q, ds.qd, ds.qdd).tau, ds.tau + fric, rtol=1e-9, atol=1e-9)
+    # the forward model is its inverse: the friction taken out of the input
+    np.testing.assert_allclose(nominal.forward_dynamics(ds.q, ds.qd, ds.u + fric), ds.qdd, rtol=1e-6, atol=1e-6)
+    # the exact reference of simulated data stays rnea alone
+    np.testing.assert_allclose(ExactModel(robot, {}).predict(ds.q, ds.qd, ds.qdd).tau, ds.tau, rtol=1e-12)
+    # measured with that friction: the nominal row explains it, and its power balance takes the friction out
+    frame = ds.frame.copy()
+    for j in range(robot.nv):
+        frame[f"tau_{j}"] = frame[f"tau_{j}"] + fric[:, j]
+        frame[f"u_{j}"] = frame[f"u_{j}"] + fric[:, j]
+    measured = as_measured(Dataset(frame, ds.meta))
+    t = run_measured([], measured, robot, n_limits=50)
+    jr = t["joint_rmse"].set_index("joint")
+    assert (jr.loc[list(robot.joint_names), "rel_rmse"] < 1e-6).all()
+    p = t["power"][t["power"]["method"] == "analytic"].set_index("model")
+    assert p.loc[NOMINAL_LABEL, "normalized"] < 1e-6

@@ -129,8 +129,14 @@ def test_an_incomplete_run_is_not_reported(tmp_path):
     (run / "config.json").write_text(json.dumps({"robot": "cartpole", "models": ["lr"]}))
     with pytest.raises(RunError, match="not a complete sysid run"):
         RunDir.open(run)
-    with pytest.raises(sysid.SysidError, match="config.json missing"):
+    with pytest.raises(sysid.SysidError, match="run directory not found: .*nowhere$"):
         RunDir.open(tmp_path / "nowhere")
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(sysid.SysidError, match="afile is a file, not a run directory"):
+        RunDir.open(tmp_path / "afile")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(sysid.SysidError, match="config.json missing"):
+        RunDir.open(tmp_path / "empty")
 
 
 def test_leftover_temporary_folders_are_hidden_and_cleaned(tmp_path):

@@ -402,9 +402,11 @@ def generate_cartpole(robot: Robot, kinds: Sequence[str | int] | str | None = No
         return step
 
     if progress:
+        from rich.console import Console
         from rich.progress import Progress
 
-        with Progress(transient=True) as bar:
+        # a transient bar: on a terminal only (elsewhere it would leave a blank line and show nothing)
+        with Progress(transient=True, disable=not Console().is_terminal) as bar:
             task_id = bar.add_task("cartpole MPC", total=len(jobs))
             work(advance_cb(lambda: bar.advance(task_id)))
     else:

@@ -514,9 +514,11 @@ def generate_excitation(robot: Robot, count: int = 5, duration: float = 10.0, ra
                 callback(i + 1, int(count))
 
     if progress:
+        from rich.console import Console
         from rich.progress import Progress
 
-        with Progress(transient=True) as bar:
+        # a transient bar: on a terminal only (elsewhere it would leave a blank line and show nothing)
+        with Progress(transient=True, disable=not Console().is_terminal) as bar:
             tid = bar.add_task("Fourier excitation", total=int(count))
             run(lambda: bar.advance(tid),
                 lambda i, message: bar.update(tid, description=f"Fourier excitation {i + 1}/{count}: {message}"))

@@ -27,12 +27,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from sysid.diagnostics._common import OK, call, check_inputs, failure, joint_names_u, reference_model
+from sysid.diagnostics._common import OK, call, check_inputs, failure, joint_names_u
 from sysid.diagnostics.definiteness import sample_positions, summarize_definiteness
 from sysid.diagnostics.energy import power_residual_series, summarize_power
 from sysid.diagnostics.structure import skew_symmetry
 from sysid.diagnostics.torque import torque_error
 from sysid.errors import NotAvailable
+from sysid.identifiers.exact import ExactModel
 
 if TYPE_CHECKING:
     from sysid.data import Dataset
@@ -40,7 +41,7 @@ if TYPE_CHECKING:
     from sysid.robot import Robot
 
 __all__ = ["run_measured", "joint_rmse", "parameter_table", "link_masses", "fit_facts", "fit_notes",
-           "limits_eigenvalues", "measured_summary_table",
+           "limits_eigenvalues", "measured_summary_table", "nominal_model",
            "NOMINAL_LABEL", "MEASURED_TABLES", "NOT_CHECKABLE", "JOINT_RMSE_COLUMNS", "PARAMETER_COLUMNS"]
 
 #: label of the URDF's nominal model, scored as a baseline row.
@@ -73,6 +74,15 @@ JOINT_RMSE_COLUMNS = ["model", "split", "joint", "rmse", "std", "rel_rmse", "n",
 PARAMETER_COLUMNS = ["model", "name", "value", "sigma", "percent_sigma", "urdf_value", "least_squares", "shift_sigma"]
 
 
+
+
+def nominal_model(robot: Robot) -> ExactModel:
+    """The URDF's nominal model, the baseline row :data:`NOMINAL_LABEL`.
+
+    Its rigid body (``rnea``) plus the joint friction its ``<dynamics damping friction>`` declares
+    (``d qd + f sign(qd)``; none declared: ``rnea`` alone).
+    """
+    return ExactModel(robot, {"label": NOMINAL_LABEL, "joint_friction": True})
 
 def joint_rmse(model: Model, dataset: Dataset, robot: Robot, split: str = "test") -> pd.DataFrame:
     """Per-joint RMSE and relative RMSE of the predicted actuator inputs against the recorded ones.
@@ -273,7 +283,7 @@ def run_measured(models: Sequence[Model], dataset: Dataset, robot: Robot, *, tra
     """
     models = list(models)
     check_inputs(models, robot, dataset, train)
-    rows = ([reference_model(robot, NOMINAL_LABEL)] if nominal else []) + models
+    rows = ([nominal_model(robot)] if nominal else []) + models
     out: dict[str, list[pd.DataFrame]] = {k: [] for k in MEASURED_TABLES}
     for m in rows:
         for split, ds in ((("train", train),) if train is not None else ()) + (("test", dataset),):

@@ -351,8 +351,10 @@ class RunDir:
                 manifest lists is missing.
         """
         run = cls(root)
+        if not run.root.exists():
+            raise RunError(f"run directory not found: {run.root}")
         if not run.root.is_dir():
-            raise RunError(f"{run.root} is not a run directory (config.json missing)")
+            raise RunError(f"{run.root} is a file, not a run directory")
         try:
             with run.lock():
                 pass

@@ -2,6 +2,10 @@
 
 Not an identifier of anything: it is the reference the diagnostics compare against, and a model with
 every quantity, which makes it the natural test double for the diagnostics and the report.
+
+With ``joint_friction=True`` in its config (the URDF's nominal model on measured data) it adds the URDF's
+``<dynamics damping friction>`` per joint, ``tau_f = d qd + f sign(qd)`` [N m or N], which Pinocchio's
+``rnea``/``aba`` leave out: a CAD prior that declares joint friction is scored with it.
 """
 
 from __future__ import annotations
@@ -31,9 +35,31 @@ class ExactModel(Model):
     provides = frozenset({"tau", "mass_matrix", "coriolis", "coriolis_matrix", "gravity", "forward_dynamics",
                           "energy"})
 
+    def _joint_friction(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(damping (nv,), friction (nv,))`` of the URDF when the config asks for them and one is non-zero."""
+        if not self.config.get("joint_friction"):
+            return None
+        if not hasattr(self, "_friction"):
+            from sysid.robot.urdf_export import urdf_joint_dynamics
+
+            d, f = urdf_joint_dynamics(self.robot)
+            self._friction = (d, f) if np.any(d) or np.any(f) else None
+        return self._friction
+
+    def drive_torque(self, qd: np.ndarray, qdd: np.ndarray | None = None) -> np.ndarray:
+        """``(N, nv)`` the URDF's joint friction ``d qd + f sign(qd)`` [N m or N] (zero unless ``joint_friction``)."""
+        qd = np.asarray(qd, dtype=float)
+        friction = self._joint_friction()
+        return np.zeros(qd.shape) if friction is None else friction[0] * qd + friction[1] * np.sign(qd)
+
     def predict(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> Prediction:
-        """The robot's ``tau = rnea(q, qd, qdd)`` ``(N, nv)`` and ``u = (B^T B)^-1 B^T tau`` ``(N, nu)`` [N m or N]."""
+        """The robot's ``tau = rnea(q, qd, qdd) + drive_torque(qd)`` ``(N, nv)`` and ``u`` ``(N, nu)`` [N m or N].
+
+        ``u = (B^T B)^-1 B^T tau``; :meth:`drive_torque` is zero unless ``joint_friction``.
+        """
         tau = self.robot.inverse_dynamics(q, qd, qdd)
+        if self._joint_friction() is not None:
+            tau = tau + self.drive_torque(np.asarray(qd, dtype=float).reshape(tau.shape))
         return Prediction(u=self.robot.actuator_inputs(tau), tau=tau)
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
@@ -53,8 +79,11 @@ class ExactModel(Model):
         return self.robot.gravity(q)
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """``(N, nv)`` accelerations ``aba(q, qd, B u)`` under actuator inputs ``u`` ``(N, nu)``."""
-        return self.robot.forward_dynamics(q, qd, np.asarray(u) @ self.robot.actuation.T)
+        """``(N, nv)`` accelerations ``aba(q, qd, B u - tau_f)`` under actuator inputs ``u`` ``(N, nu)``."""
+        tau = np.asarray(u) @ self.robot.actuation.T
+        if self._joint_friction() is not None:
+            tau = tau - self.drive_torque(np.asarray(qd, dtype=float).reshape(tau.shape))
+        return self.robot.forward_dynamics(q, qd, tau)
 
     def energy(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``(N,)`` the robot's total energy ``T(q, qd) + V(q)`` [J]."""

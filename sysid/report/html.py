@@ -319,14 +319,13 @@ def _build_measured(run_dir: str | Path, models: Sequence[Any], test: Any, robot
                     tables: Mapping[str, pd.DataFrame], config: Mapping[str, Any],
                     provenance: Mapping[str, Any]) -> Path:
     """:func:`build_report` for measured data: the URDF's nominal model drawn as a baseline row."""
-    from sysid.diagnostics._common import reference_model
-    from sysid.diagnostics.measured import NOMINAL_LABEL, NOT_CHECKABLE, measured_summary_table
+    from sysid.diagnostics.measured import NOMINAL_LABEL, NOT_CHECKABLE, measured_summary_table, nominal_model
     from sysid.report.figures import make_measured_figures
 
     tables = dict(tables)
     if "summary" not in tables:
         tables = {"summary": measured_summary_table(tables), **tables}
-    drawn = [reference_model(robot, NOMINAL_LABEL)] + list(models)
+    drawn = [nominal_model(robot)] + list(models)
     figures = make_measured_figures(drawn, test, robot, tables)
     note = (f"Measured data: ranked by the mean held-out rel RMSE (RMSE / std of the measured input). "
             f"{NOMINAL_LABEL} is the URDF's own dynamics, a baseline row, not the truth. lambda_min and "

@@ -286,8 +286,13 @@ def build_trajectory(frame: pd.DataFrame, robot: Robot, *, drive: Drive | None =
     columns = arrays.pop("columns")
     joints = list(robot.joint_names)
 
+    motor_side = drive is not None and drive.side == "motor"
+
     def where(signal: str, j: int) -> str:
         column = columns.get(signal, {}).get(j, f"{signal}_{j}")
+        if motor_side and signal != "t":   # before the drive: motor j's signal, not yet joint j's
+            file, name = frame.attrs.get("origin", {}).get(column, (source, column))
+            return f"{file} column {name!r} (motor-side {signal} of motor {j + 1}, before the drive)"
         return _where(frame, column, signal, None if signal == "t" else joints[j], source)
 
     arrays = _finite_rows(arrays, source, options.drop_nonfinite, where)
