@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ["atomic_path", "atomic_write_bytes", "check_writable_folder", "json_default", "read_json_object",
-           "is_temporary", "clean_stale_temporaries", "file_mode", "TMP_MARK", "STALE_AFTER"]
+           "same_file", "is_temporary", "clean_stale_temporaries", "file_mode", "TMP_MARK", "STALE_AFTER"]
 
 #: what every sysid temporary file's name holds, between the target's name and the writer's pid.
 TMP_MARK = ".sysid-tmp-"
@@ -204,3 +204,14 @@ def json_default(obj: Any) -> Any:
     if hasattr(obj, "tolist"):  # numpy arrays and scalars (a scalar's tolist() is the Python scalar)
         return obj.tolist()
     raise TypeError(f"{type(obj).__name__} is not JSON-serializable")
+
+
+def same_file(a: str | Path, b: str | Path) -> bool:
+    """Whether ``a`` and ``b`` name one file: the same resolved path, or the same inode (a hard link)."""
+    a, b = Path(a), Path(b)
+    if a.resolve() == b.resolve():
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False

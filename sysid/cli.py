@@ -119,11 +119,14 @@ def generate(
     overwrite: Annotated[bool, typer.Option(help="replace an existing --out file")] = False,
 ) -> None:
     """Generate a dataset: characters (reacher), MPC tasks (cartpole), Fourier excitation (other URDFs)."""
+    from sysid.data.logs.output import write_dataset
     from sysid.experiments.defaults import default_dataset, parse_noise
     from sysid.experiments.run_dir import check_writable_folder
     from sysid.robot import load_robot
 
     check_writable_folder(out)  # first: names too long, unwritable places
+    if out.suffix.lower() != ".parquet":
+        _fail(f"--out {out}: a dataset is a Parquet file; give a name ending in .parquet")
     if out.exists() and (out.is_dir() or not overwrite):
         _fail(f"{out} exists" + (" and is a directory" if out.is_dir() else "; pass --overwrite to replace it"))
     if count < 1:
@@ -133,10 +136,11 @@ def generate(
     try:
         ds = default_dataset(r, kinds=kind, count=count, rate=rate, seed=seed, noise=noise_options,
                              characters=characters, progress=True, amplitude=amplitude, duration=duration)
-        ds.save(out, overwrite=overwrite)
+        created = write_dataset(ds, out, overwrite=overwrite)
     except KeyboardInterrupt:
         _interrupted(f"nothing written to {out}")
-    console.print(f"wrote {out}: {ds}")
+    made = f" (created the directories {', '.join(map(str, created))})" if created else ""
+    console.print(f"wrote {out}{made}: {ds}", highlight=False, soft_wrap=True)
 
 
 @app.command("import")
@@ -261,7 +265,7 @@ def identify(
     models are scored on the measured torques.
     """
     from sysid.experiments.identify import check_identify_options, run_identify
-    from sysid.experiments.run_dir import RunDir
+    from sysid.experiments.run_dir import RunDir, check_writable_folder
     from sysid.robot import load_robot
     from sysid.robot.reduce import parse_lock
 
@@ -271,6 +275,7 @@ def identify(
                      "rotor_inertia": rotor_inertia, "drive_joints": drive_joint,
                      "drive": _drive_option(drive, r)}
     out = out or Path("runs") / r.name
+    check_writable_folder(out)  # names too long, unwritable places: before the lock file beside it
     run = RunDir(out)
     with run.lock():  # before any work, after recovering what a killed run left (run_identify checks again)
         run.check_writable(overwrite)
@@ -283,7 +288,7 @@ def identify(
     except KeyboardInterrupt:
         after = RunDir(out).manifest()
         _interrupted(f"nothing written to {out}" if after == before else f"the finished run is kept in {out}")
-    _print_summary(result.summary)
+    _print_summary(result.summary, r)
     for note in result.notes:
         console.print(f"note: {note}", highlight=False, soft_wrap=True)
     console.print(f"report: {result.report}")
@@ -298,17 +303,26 @@ def _drive_option(drive: str | None, robot) -> object:
     return Drive.from_toml(drive, list(robot.joint_names)).to_meta()
 
 
-# units: (N m)^2 and kg m^2 for a revolute joint, N^2 and kg for a prismatic one; "rel." ones are ratios
-_SUMMARY_COLUMNS = {"rank": "rank", "model": "model", "u_mse": "u MSE [(N m)^2]", "tau_mse": "tau MSE [(N m)^2]",
-                    "H_frob_rel": "H rel. err", "lambda_min": "min eig H [kg m^2]", "pd_violations": "PD viol.",
+_SUMMARY_COLUMNS = {"rank": "rank", "model": "model", "u_mse": "u MSE", "tau_mse": "tau MSE",
+                    "H_frob_rel": "H rel. err", "lambda_min": "min eig H", "pd_violations": "PD viol.",
                     "power_residual": "power resid. (rel.)", "rollout_time_to_threshold": "rollout ok [s]",
                     "reference_rollout_time": "exact's rollout ok [s]"}
-_MEASURED_COLUMNS = {"rank": "rank", "model": "model", "rel_rmse_mean": "rel RMSE (mean)",
-                     "lambda_min": "min eig H [kg m^2]", "pd_violations": "PD viol.",
-                     "power_residual": "power resid. (rel.)", "condition_number": "cond"}
+_MEASURED_COLUMNS = {"rank": "rank", "model": "model", "rel_rmse_mean": "rel RMSE (mean)", "lambda_min": "min eig H",
+                     "pd_violations": "PD viol.", "power_residual": "power resid. (rel.)", "condition_number": "cond"}
 
 
-def _print_summary(summary) -> None:
+def _units(robot) -> str:
+    """The units of the summary's MSE and eigenvalue columns for ``robot``'s joints (revolute, prismatic, both)."""
+    kinds = set(robot.revolute)
+    if kinds == {True}:
+        return "MSE in (N m)^2, min eig H in kg m^2"
+    if kinds == {False}:
+        return "MSE in N^2, min eig H in kg"
+    return ("MSE in N^2 for a prismatic joint's force and (N m)^2 for a revolute joint's torque, min eig H of an H "
+            "mixing kg and kg m^2")
+
+
+def _print_summary(summary, robot) -> None:
     """Print the run's summary table.
 
     Against the exact model; on measured data (``rel_rmse_*`` columns) per joint against the measured torque,
@@ -319,11 +333,11 @@ def _print_summary(summary) -> None:
         joints = [c for c in summary.columns if c.startswith("rel_rmse_") and c != "rel_rmse_mean"]
         columns = {**_MEASURED_COLUMNS, **{c: c[len("rel_rmse_"):] for c in joints}}
         title = ("measured data: held-out RMSE / std of the measured torque per joint (no exact model; the URDF "
-                 "is a baseline)")
+                 f"is a baseline; {_units(robot).split(', ')[-1]})")
     else:
         columns = _SUMMARY_COLUMNS
-        title = ("models ranked by test u MSE against the exact model (N, kg for a prismatic joint; n/a: the model "
-                 "has no such quantity)")
+        title = (f"models ranked by test u MSE against the exact model ({_units(robot)}; n/a: the model has no "
+                 "such quantity)")
     table = Table(*columns.values(), title=title)
     for _, row in summary.iterrows():
         cells = []
@@ -353,19 +367,23 @@ def export(
     overwrite: Annotated[bool, typer.Option(help="replace existing output files")] = False,
 ) -> None:
     """Write an identified model as a URDF, a sidecar (drive terms, fit) and a table of its parameters."""
+    from sysid._io import same_file
     from sysid.identifiers import load_model
     from sysid.identifiers.export import export_model, export_paths
 
+    model = load_model(model_dir)
+    train = model_dir.parent.parent / "data" / "train.parquet"  # the run directory's training data, if any
+    train = train if model_dir.parent.name == "models" and train.is_file() else None
+    for path in export_paths(urdf):      # an input is never an output, even with --overwrite
+        for what, source in (("the model's own URDF", model_dir / "robot.urdf"), ("the run's training data", train)):
+            if source is not None and path.exists() and source.exists() and same_file(path, source):
+                _fail(f"--urdf {urdf}: {path} is {what}; an input is never replaced, even with --overwrite")
     existing = [str(p) for p in export_paths(urdf) if p.is_file()]
     if existing and not overwrite:
         _fail(f"{', '.join(existing)} already exist{'s' if len(existing) == 1 else ''}; pass --overwrite to replace "
               f"{'it' if len(existing) == 1 else 'them'}")
-    model = load_model(model_dir)
-    train = model_dir.parent.parent / "data" / "train.parquet"  # the run directory's training data, if any
-    result = export_model(model, urdf, overwrite=overwrite,
-                          dataset=train if model_dir.parent.name == "models" and train.is_file() else None)
-    console.print(f"wrote {result.urdf}, {result.sidecar.name}, {result.parameters.name}", highlight=False,
-                  markup=False)
+    result = export_model(model, urdf, overwrite=overwrite, dataset=train)
+    console.print(f"wrote {result.urdf}, {result.sidecar}, {result.parameters}", highlight=False, markup=False)
     for note in result.notes:
         console.print(f"note: {note}", highlight=False, soft_wrap=True, markup=False)
 

@@ -190,6 +190,30 @@ def test_options_are_checked_before_any_work(cartpole_file, tmp_path):
     assert_clean_error(sysid_cli("generate", "cartpole", "--out", str(tmp_path / "g.parquet"), "--count", "0"),
                        "--count")
     assert blocker.read_text() == "not a folder" and not (tmp_path / "g.parquet").exists()
+    assert_clean_error(sysid_cli("identify", "cartpole", "--out", "/proc/sysid-run"),
+                       "--out /proc/sysid-run: cannot write in /proc")     # not the lock file's name
+    assert_clean_error(sysid_cli("generate", "cartpole", "--out", str(tmp_path / "g.csv")),
+                       "a dataset is a Parquet file; give a name ending in .parquet")
+    assert not (tmp_path / "g.csv").exists()
+
+
+def test_models_are_named_once_and_exact_is_not_a_model_of_measured_data(cartpole_file, tmp_path):
+    from sysid.data import Dataset
+    from sysid.experiments.identify import run_identify
+
+    robot = sysid.load_robot("cartpole")
+    with pytest.raises(sysid.SysidError, match="--models names lr more than once"):
+        run_identify(robot, data=cartpole_file, models=["lr", "ffnn", "lr"], out=tmp_path / "a")
+    ds = Dataset.load(cartpole_file)
+    measured = tmp_path / "measured.parquet"
+    Dataset(ds.frame, {**ds.meta, "source": "measured"}).save(measured)
+    with pytest.raises(sysid.SysidError, match="measured data have none .*leave 'exact' out of --models"):
+        run_identify(robot, data=measured, models=["lr", "exact"], out=tmp_path / "b")
+    one = tmp_path / "one.parquet"
+    ds.select(trajectories=[ds.trajectory_ids[0]]).save(one)
+    with pytest.raises(sysid.SysidError, match=r"one trajectory.*--split tail:0\.3"):
+        run_identify(robot, data=one, models=["lr"], out=tmp_path / "c")
+    assert not any((tmp_path / x).exists() for x in "abc")
 
 
 def test_overwrite_keeps_the_users_files(cartpole_file, tmp_path):
@@ -288,3 +312,10 @@ def test_identify_with_the_urdf_prior(cartpole_file, tmp_path):
     assert_clean_error(sysid_cli("identify", "cartpole", "--data", str(cartpole_file), "--models", "delan",
                                  "--prior", "urdf", "--out", str(tmp_path / "d")), "fully actuated")
     assert not (tmp_path / "b").exists() and not (tmp_path / "c").exists() and not (tmp_path / "d").exists()
+
+
+def test_the_summary_title_gives_the_units_of_the_robots_joints():
+    from sysid.cli import _units
+
+    assert _units(sysid.load_robot("reacher")) == "MSE in (N m)^2, min eig H in kg m^2"
+    assert "N^2 for a prismatic joint's force" in _units(sysid.load_robot("cartpole"))

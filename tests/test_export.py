@@ -393,6 +393,34 @@ def test_existing_files_are_not_overwritten(fits, tmp_path):
         export_model(model, tmp_path)
 
 
+def test_an_input_is_never_an_output(fits, tmp_path):
+    """The model's own URDF and the training data are never replaced, even with overwrite.
+
+    A saved model whose robot.urdf was changed afterwards is refused.
+    """
+    from sysid.identifiers import load_model
+
+    model, data = fits["reacher"]
+    saved = model.save(tmp_path / "run" / "models" / "lr-consistent")
+    (tmp_path / "run" / "data").mkdir()
+    data.save(tmp_path / "run" / "data" / "train.parquet")
+    before = (saved / "robot.urdf").read_bytes()
+    loaded = load_model(saved)
+    with pytest.raises(ModelError, match=r"robot\.urdf is the model's URDF; an input is never replaced"):
+        export_model(loaded, saved / "robot.urdf", overwrite=True)
+    train = tmp_path / "run" / "data" / "train.parquet"
+    with pytest.raises(ModelError, match="is the training data"):
+        export_model(loaded, train, overwrite=True, dataset=train)
+    r = sysid_cli("export", "run/models/lr-consistent", "--urdf", "run/models/lr-consistent/robot.urdf",
+                  "--overwrite", cwd=tmp_path)
+    assert_clean_error(r, "is the model's own URDF; an input is never replaced, even with --overwrite")
+    assert (saved / "robot.urdf").read_bytes() == before
+    assert sorted(p.name for p in saved.iterdir()) == sorted(["config.json", "robot.urdf", "parameters.npz"])
+    (saved / "robot.urdf").write_bytes(before.replace(b"<robot", b"<!-- edited -->\n<robot", 1))
+    with pytest.raises(ModelError, match=r"robot\.urdf was changed after the model was saved"):
+        load_model(saved)
+
+
 # ---------------------------------------------------------------------- CLI
 def test_cli_export(fits, tmp_path):
     model, data = fits["reacher"]

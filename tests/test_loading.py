@@ -48,8 +48,16 @@ def test_attributes_of_bundled_robots(reacher, cartpole):
 def test_passive_joint_by_caller_makes_an_acrobot():
     acrobot = sysid.load_robot("double_pendulum", passive=["joint1"])
     np.testing.assert_array_equal(acrobot.actuation, [[0.0], [1.0]])
-    with pytest.raises(RobotError, match="not in the robot's joints"):
+    with pytest.raises(RobotError, match=r"passive joint\(s\) \['elbow'\] \(--passive\) not in the robot's joints"):
         sysid.load_robot("double_pendulum", passive=["elbow"])
+
+
+def test_an_unknown_passive_joint_in_the_urdf_names_the_file(tmp_path):
+    text = (Path(sysid.__file__).resolve().parent.parent / "robots" / "cartpole.urdf").read_text()
+    path = tmp_path / "ghost.urdf"
+    path.write_text(text.replace('<passive joint="pole_hinge"/>', '<passive joint="ghost"/>'))
+    with pytest.raises(RobotError, match=r"ghost.urdf: <passive joint=...> names \['ghost'\], not among"):
+        sysid.load_robot(path)
 
 
 def test_path_spec_and_bundled_files_exist(tmp_path):

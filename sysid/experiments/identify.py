@@ -71,6 +71,9 @@ def default_split(dataset: Any, test_kinds: list[str] | None = None, seed: int =
 
     if dataset.meta["robot"] == "reacher" and has_reference_split(dataset):
         return reference_split(dataset)
+    if dataset.n_trajectories < 2:
+        raise DatasetError("the data hold one trajectory, and the default split holds out whole ones; hold out "
+                           "its tail instead: split='tail:0.3' (sysid identify --split tail:0.3)")
     return dataset.split(test_fraction=0.2, seed=seed)
 
 
@@ -183,6 +186,12 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
     if data is not None and models is None:
         models = list(MEASURED_MODELS) if Dataset.read_meta(data).get("source") == "measured" else None
     models = models or list(DEFAULT_MODELS)
+    repeated = sorted({name for name in models if models.count(name) > 1})
+    if repeated:
+        raise ModelError(f"--models names {', '.join(repeated)} more than once; each identifier runs once per run")
+    if "exact" in models and data is not None and Dataset.read_meta(data).get("source") == "measured":
+        raise ModelError("the exact model is the simulator's truth; measured data have none (the URDF's nominal "
+                         "model is already the report's baseline row): leave 'exact' out of --models")
     if time_budget is not None and epochs is None:
         epochs = BUDGET_EPOCHS
     if prior not in PRIORS:

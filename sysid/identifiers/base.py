@@ -161,7 +161,8 @@ class Model(ABC):
         directory.mkdir(parents=True, exist_ok=True)
         (directory / "robot.urdf").write_text(self.robot.urdf_text)
         meta = {"type": self.type_name, "robot": self.robot.name,
-                "passive": list(self.robot.passive_joints), "config": self.config}
+                "passive": list(self.robot.passive_joints), "config": self.config,
+                "urdf_sha256": _sha256((directory / "robot.urdf").read_bytes())}
         (directory / "config.json").write_text(json.dumps(meta, indent=2, default=json_default))
         self._save(directory)
         return directory
@@ -227,6 +228,12 @@ def _model_class(model_type: Any, cfg_path: Path) -> type[Model]:
     return cls
 
 
+def _sha256(data: bytes) -> str:
+    import hashlib
+
+    return hashlib.sha256(data).hexdigest()
+
+
 def _first_line(exc: BaseException) -> str:
     text = str(exc).strip().splitlines()
     return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
@@ -254,7 +261,12 @@ def load_model(directory: str | Path) -> Model:
     passive = meta.get("passive", [])
     if not (isinstance(passive, list) and all(isinstance(p, str) for p in passive)):
         raise ModelError(f"{cfg_path}: 'passive' must be a list of joint names, got {passive!r}")
-    robot = load_robot(directory / "robot.urdf", passive=passive, name=meta.get("robot"))
+    urdf = directory / "robot.urdf"
+    saved_hash = meta.get("urdf_sha256")
+    if isinstance(saved_hash, str) and urdf.is_file() and _sha256(urdf.read_bytes()) != saved_hash:
+        raise ModelError(f"{urdf} was changed after the model was saved (its SHA-256 is not the one in {cfg_path}); "
+                         "the model's parameters belong to the URDF it was fitted with")
+    robot = load_robot(urdf, passive=passive, name=meta.get("robot"))
     try:
         return cls._load(robot, meta["config"], directory)
     except ModelError as exc:

@@ -71,7 +71,7 @@ import numpy as np
 import pandas as pd
 
 from sysid import __version__
-from sysid._io import atomic_write_bytes
+from sysid._io import atomic_write_bytes, same_file
 from sysid.errors import ModelError, RobotError
 from sysid.identifiers.base import Model
 from sysid.identifiers.linear import LinearModel
@@ -418,6 +418,14 @@ def export_model(model: Model, out_urdf: str | Path, overwrite: bool = False, da
     for path in paths:
         if path.is_dir():
             raise ModelError(f"{path} is a directory; give the URDF file to write, e.g. {path / 'model.urdf'}")
+    inputs = [("the model's URDF", Path(model.robot.urdf_path))] if getattr(model.robot, "urdf_path", None) else []
+    if isinstance(dataset, (str, Path)):
+        inputs.append(("the training data", Path(dataset)))
+    for path in paths:
+        for what, source in inputs:
+            if path.exists() and source.exists() and same_file(path, source):
+                raise ModelError(f"{path} is {what}; an input is never replaced, even with overwrite: write the "
+                                 "export elsewhere")
     existing = [str(p) for p in paths if p.exists()]
     if existing and not overwrite:
         raise ModelError(f"{', '.join(existing)} already exist{'s' if len(existing) == 1 else ''}; pass "

@@ -383,9 +383,12 @@ def load_robot(spec: str | Path, passive: Sequence[str] | None = None, name: str
     if any(model.joints[i].nv != 1 for i in range(1, model.njoints)):
         raise RobotError(f"{path}: only 1-DoF joints (revolute, continuous, prismatic) are supported")
     passive_all = list(declared) + list(passive or [])
+    in_urdf = [j for j in declared if j not in joint_names and j not in locked]
+    if in_urdf:
+        raise RobotError(f"{path}: <passive joint=...> names {in_urdf}, not among the robot's joints {joint_names}")
     unknown = [j for j in passive_all if j not in joint_names and j not in locked]
     if unknown:
-        raise RobotError(f"passive joint(s) {unknown} not in the robot's joints {joint_names}")
+        raise RobotError(f"passive joint(s) {unknown} (--passive) not in the robot's joints {joint_names}")
     actuated = [j for j in joint_names if j not in passive_all]
     robot = Robot(model, name or default_name, path, text, actuated)
     _check_model(path, robot)

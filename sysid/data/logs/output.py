@@ -10,28 +10,17 @@ ancestor must be a writable folder. Missing parent folders are created by :func:
 from __future__ import annotations
 
 import contextlib
-import os
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from sysid._io import check_writable_folder
+from sysid._io import check_writable_folder, same_file
 from sysid.errors import DatasetError
 
 if TYPE_CHECKING:
     from sysid.data.dataset import Dataset
 
 __all__ = ["import_inputs", "check_output", "write_dataset"]
-
-
-def _same_file(a: Path, b: Path) -> bool:
-    """Whether ``a`` and ``b`` name one file: the same resolved path, or the same inode (a hard link)."""
-    if a.resolve() == b.resolve():
-        return True
-    try:
-        return os.path.samefile(a, b)
-    except OSError:
-        return False
 
 
 def import_inputs(robot: str | Path | None = None, files: Sequence[str | Path] = (), *,
@@ -77,7 +66,7 @@ def check_output(out: str | Path, inputs: Iterable[tuple[str, str | Path | None]
         if path is None or not Path(path).exists():
             continue
         path = Path(path)
-        if _same_file(out, path):
+        if same_file(out, path):
             raise DatasetError(f"--out {out} is the input {what} {path}; choose another --out "
                                "(an input is never replaced, even with --overwrite)")
         if path.is_dir() and path.resolve() in out.resolve().parents:
