@@ -147,6 +147,13 @@ def test_build_report_only_renders(setup, tmp_path, monkeypatch):
     path = build_report(tmp_path, models, test, robot, tables, {"robot": robot.name}, train=train)
     check_self_contained(path, 5)
     assert {f.stem for f in (tmp_path / TABLES_DIR).glob("*.csv")} == set(tables) | {"summary"}
+    # the provenance gives each part's own trajectories, the generator's count as the whole dataset's
+    part = test.select(trajectories=[test.trajectory_ids[0]])
+    part = type(part)(part.frame, {**part.meta, "count": test.n_trajectories})   # as a generator records it
+    path = build_report(tmp_path / "part", models, part, robot, tables, {"robot": robot.name}, train=train)
+    text = path.read_text()
+    assert f"1 trajectories, {len(part)} samples, kinds {list(part.kinds)}" in text.replace("&#x27;", "'")
+    assert "count (whole dataset)" in text
 
 
 def _write_run(run, train, test, models, config):

@@ -95,6 +95,15 @@ def _json(obj: Any) -> str:
     return json.dumps(obj, indent=2, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
 
 
+def _part_meta(ds: Any) -> dict[str, Any]:
+    """A split part's own facts (its trajectories, kinds, samples) ahead of the metadata of the whole dataset.
+
+    A generator's ``count`` and ``kinds`` in that metadata are the whole dataset's, not the part's: so labelled.
+    """
+    own = {"this part": f"{ds.n_trajectories} trajectories, {len(ds)} samples, kinds {list(ds.kinds)}"}
+    return {**own, **{(f"{k} (whole dataset)" if k in ("count", "kinds") else k): v for k, v in ds.meta.items()}}
+
+
 def _provenance_html(provenance: Mapping[str, Any]) -> str:
     parts = []
     for key, meta in provenance.items():
@@ -305,7 +314,7 @@ def build_report(run_dir: str | Path, models: Sequence[Any], test: Any, robot: A
     from sysid.diagnostics import DEFAULT_THRESHOLD
     from sysid.report.figures import make_figures
 
-    provenance = {"test": test.meta, **({"train": train.meta} if train is not None else {})}
+    provenance = {"test": _part_meta(test), **({"train": _part_meta(train)} if train is not None else {})}
     if test.meta.get("source") == "measured":
         return _build_measured(run_dir, models, test, robot, tables, config, provenance)
     figures = make_figures(models, test, robot, dict(tables), threshold=DEFAULT_THRESHOLD if threshold is None
