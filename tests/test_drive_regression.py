@@ -144,8 +144,11 @@ def test_lr_recovers_friction_offsets_and_rotor_inertia_exactly(ur5):
     np.testing.assert_allclose(model.predict(test.q, test.qd, test.qdd).tau, test.tau, atol=1e-8)
     np.testing.assert_allclose(model.forward_dynamics(test.q, test.qd, test.u), test.qdd, atol=1e-5)
     table = model.identifiability().set_index("name")
-    assert list(table.columns) == ["value", "sigma", "percent_sigma"]
-    assert table.loc[alone, "percent_sigma"].max() < 1e-6                # noise-free: tiny %sigma
+    assert list(table.columns) == ["value", "sigma", "percent_sigma", "unit", "side", "definition"]
+    alone_base = [f"base.{n}" for n in alone]                            # named as combinations, here of one term
+    assert list(table.loc[alone_base, "definition"]) == alone
+    assert table.loc[alone_base, "percent_sigma"].max() < 1e-6           # noise-free: tiny %sigma
+    assert set(table.loc[[f"base.motor_{k}.fv" for k in range(1, 7)], "side"]) == {"motor"}
 
 
 def test_measured_defaults_read_the_drive_record(reacher):

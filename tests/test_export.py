@@ -242,6 +242,45 @@ def test_a_coupled_motors_friction_keeps_its_whole_group_out_of_the_urdf(wrist_f
     np.testing.assert_allclose(H, model.mass_matrix(q[:5]), rtol=0, atol=1e-12)
 
 
+def test_the_report_names_base_parameters_as_the_export_does(wrist_fit):
+    """One name, definition, unit, side and URDF value per base parameter in the export and the measured report.
+
+    A combination of a drive term with URDF inertias gets the URDF's part (drive terms count 0), one of drive terms
+    alone NaN; motor-side terms say so, with motor units.
+    """
+    from sysid.diagnostics.measured import parameter_table
+
+    model = wrist_fit
+    table = build_export(model).table
+    base = table[table["kind"] == "base"].reset_index(drop=True)
+    par = parameter_table(model, model.robot)
+    ident = model.identifiability()
+    assert list(par["name"]) == list(base["name"]) == list(ident["name"])
+    assert all(n.startswith("base.") for n in par["name"])
+    for column in ("definition", "unit", "side"):
+        assert list(par[column]) == list(base[column]) == list(ident[column]), column
+    np.testing.assert_array_equal(par["urdf_value"].to_numpy(float), base["urdf"].to_numpy(float))
+    assert list(par["urdf_lacks"]) == list(base["urdf_lacks"])
+    rows = par.set_index("name")
+    names = model.column_names()
+    rigid = np.concatenate([model.robot.parameters, np.zeros(len(names) - 10 * model.robot.nbodies)])
+    urdf_part = dict(zip(par["name"], model.base.project(rigid)))
+    mixed = [n for n in rows.index if n.endswith(".Ia") and rows.loc[n, "definition"] != n[len("base."):]]
+    assert mixed                                                          # the UR5's rotors mix with its inertias
+    for n in mixed:
+        assert rows.loc[n, "urdf_value"] == pytest.approx(urdf_part[n], rel=1e-12, abs=1e-15)
+        assert rows.loc[n, "urdf_value"] != 0 and rows.loc[n, "urdf_lacks"] == n[len("base."):]
+        assert rows.loc[n, "definition"].startswith(n[len("base."):] + " +")
+    alone = [n for n in rows.index if rows.loc[n, "definition"] == n[len("base."):] and rows.loc[n, "side"] != "body"]
+    assert alone and rows.loc[alone, "urdf_value"].isna().all()          # nothing of it in the URDF
+    units = {n.rsplit(".", 1)[1]: (rows.loc[n, "unit"], rows.loc[n, "side"]) for n in rows.index}
+    assert units["Ia"] == ("kg m^2", "motor") and units["fv"] == ("N m s/rad", "motor")
+    assert units["fc"] == ("N m", "motor") and units["off"] == ("N m", "joint")
+    body = rows[rows["side"] == "body"]
+    assert set(body["unit"]) <= {"kg", "kg m", "kg m^2"} and len(body)
+    assert body["urdf_value"].notna().all()
+
+
 def test_the_notice_says_the_urdf_alone_is_not_the_model_and_lists_every_term(wrist_fit, fits):
     model = wrist_fit
     ur5 = model.robot

@@ -231,14 +231,16 @@ def test_consistent_fit_says_where_the_constraint_decides(ur5):
     assert noisy.info["least_squares_margin"] < -1e-3
     np.testing.assert_allclose(noisy.info["least_squares_base"], ols.theta_base, rtol=1e-8, atol=1e-10)
     table = noisy.identifiability()
-    assert list(table.columns) == ["name", "value", "sigma", "percent_sigma", "least_squares", "shift_sigma"]
+    assert list(table.columns) == ["name", "value", "sigma", "percent_sigma", "least_squares", "shift_sigma", "unit",
+                                   "side", "definition"]
     shift = (table["value"] - table["least_squares"]) / np.asarray(noisy.info["least_squares_sigma"])
     np.testing.assert_allclose(table["shift_sigma"], shift)
     facts = fit_facts(noisy)
     assert facts["bodies_at_bound"].iloc[0] == ", ".join(at) and facts["least_squares_margin"].iloc[0] < 0
     (note,) = fit_notes(facts)
     assert "no physical realization" in note and at[0] in note
-    assert list(table.columns[:4]) == list(ols.identifiability().columns)       # OLS: no least-squares columns
+    assert [c for c in table.columns if c not in ("least_squares", "shift_sigma")] == list(
+        ols.identifiability().columns)                                          # OLS: no least-squares columns
     assert fit_facts(ols)["bodies_at_bound"].iloc[0] == "n/a" and fit_notes(fit_facts(ols)) == []
 
     clean = LinearRegression(ur5, method="consistent").fit(forward_data(ur5, 2000, seed=1, noise=0.05))

@@ -76,9 +76,11 @@ def test_run_measured_tables(measured_case):
     # parameters with %sigma beside the URDF's values of the same base combinations
     par = t["parameters"]
     assert set(par["model"]) == {"lr", "lr-consistent"}
-    rigid = par[par["urdf_value"].notna()]
+    rigid = par[par["side"] == "body"]
     assert len(rigid) and np.allclose(rigid["value"], rigid["urdf_value"], rtol=1e-3, atol=1e-4)
-    assert par[par["name"].str.endswith(".fv")]["urdf_value"].isna().all()
+    fv = par[par["name"].str.endswith(".fv")]                              # the URDF declares no friction: 0
+    assert len(fv) and (fv["urdf_value"] == 0).all() and (fv["value"] > 0.25).all()
+    assert set(fv["unit"]) == {"N m s/rad"} and set(fv["side"]) == {"joint"}
     assert np.isfinite(par["percent_sigma"]).any()
     # the power balance of each model itself: its own friction taken out of the input power, the fit balances;
     # the nominal, without friction, leaves the friction's power as residual

@@ -6,9 +6,10 @@ What can be checked from the data and the identified model itself:
 
 * **Prediction error** per joint on the held-out part: ``RMSE_j = sqrt(mean_k (û_kj − u_kj)²)`` [N m or N] and
   ``rel_RMSE_j = RMSE_j / std_k(u_kj)`` (a constant prediction equal to the mean scores 1);
-* **the identified parameters** of the linear models: each base parameter with its relative standard
-  deviation ``%σ`` (:meth:`sysid.identifiers.LinearModel.identifiability`) beside the URDF's value of the same
-  base combination ``θ_b = θ_1 + β θ_2`` (NaN for the drive coefficients, which the URDF's rigid body lacks);
+* **the identified parameters** of the linear models: each base parameter ``base.<leading column>`` with its
+  unit, side, definition ``θ_b = θ_1 + β θ_2`` and relative standard deviation ``%σ``
+  (:meth:`sysid.identifiers.LinearModel.identifiability`) beside the URDF's value of the same combination (the
+  drive terms a URDF cannot hold counted 0, as in the nominal model; see :func:`parameter_table`);
 * **positive definiteness** of each identified ``Ĥ(q)`` at positions drawn uniformly within the bounded joint
   limits (:func:`sysid.diagnostics.definiteness.sample_positions`): the model's own eigenvalues, no reference;
 * **power balance** of the identified model: ``dÊ/dt − q̇ᵀ (τ − τ̂_f)``, with the model's own drive forces
@@ -34,6 +35,8 @@ from sysid.diagnostics.structure import skew_symmetry
 from sysid.diagnostics.torque import torque_error
 from sysid.errors import NotAvailable
 from sysid.identifiers.exact import ExactModel
+from sysid.identifiers.linear_model import LinearModel
+from sysid.robot.regression import base_known_values
 
 if TYPE_CHECKING:
     from sysid.data import Dataset
@@ -60,7 +63,8 @@ NOT_CHECKABLE = (
 MEASURED_TABLES = {
     "torque": "MSE / nMSE of u and tau against the measured signals, per joint (torque_error), nominal row included",
     "joint_rmse": "RMSE and rel RMSE (RMSE / std of the measured signal) of u per joint (joint_rmse)",
-    "parameters": "identified base parameters with %sigma beside the URDF's values (parameter_table)",
+    "parameters": "identified base parameters (base.<leading column>, unit, side, definition) with %sigma beside the "
+                  "URDF's value of the same combination (parameter_table)",
     "eigenvalues": "lambda_min, lambda_max, cond of each identified H at positions within the joint limits",
     "definiteness": "lambda_min, condition number, count of lambda_min <= 0 per identified model",
     "power_series": "power-balance residual dE/dt - qd^T (tau - drive forces) per sample",
@@ -71,7 +75,8 @@ MEASURED_TABLES = {
 }
 
 JOINT_RMSE_COLUMNS = ["model", "split", "joint", "rmse", "std", "rel_rmse", "n", "status"]
-PARAMETER_COLUMNS = ["model", "name", "value", "sigma", "percent_sigma", "urdf_value", "least_squares", "shift_sigma"]
+PARAMETER_COLUMNS = ["model", "name", "unit", "side", "value", "sigma", "percent_sigma", "urdf_value", "least_squares",
+                     "shift_sigma", "urdf_lacks", "definition"]
 
 
 
@@ -126,27 +131,32 @@ def joint_rmse(model: Model, dataset: Dataset, robot: Robot, split: str = "test"
 def parameter_table(model: Model, robot: Robot) -> pd.DataFrame:
     """The identified base parameters with ``%σ`` beside the URDF's value of the same combination.
 
-    Only models with an ``identifiability()`` table and a base basis (the linear fits) have one; others give an
-    empty frame. The URDF's base value is ``θ_b = P θ_URDF`` (:meth:`BaseParameters.project`) with the drive
-    coefficients at zero; rows of drive coefficients get ``urdf_value`` NaN.
+    Only the linear fits (:class:`~sysid.identifiers.LinearModel`) have base parameters; other models give an empty
+    frame. The rows are :meth:`~sysid.identifiers.LinearModel.identifiability`'s: ``name`` is ``base.<leading
+    column>``, the combination ``definition`` (the names of the export's ``parameters.csv``), ``unit`` and
+    ``side`` (``body``, ``joint``, ``motor``: before the transmission). ``urdf_value`` is the URDF's value of the
+    same combination (:func:`sysid.robot.regression.base_known_values` of
+    :meth:`~sysid.identifiers.LinearModel.urdf_values`): the URDF's inertias and ``<dynamics>`` friction, with
+    the terms a URDF cannot hold (rotor inertia, offsets, motor-side friction, listed in ``urdf_lacks``) counted
+    as 0, which is what the nominal baseline (:func:`nominal_model`) has; NaN only for a combination of such
+    terms alone (the URDF says nothing about it). So ``value - urdf_value`` of ``base.motor_1.Ia`` is the
+    identified rotor inertia plus what the data change in the rigid terms of its definition.
+
+    Args:
+        model: a fitted model.
+        robot: the robot (unused beyond the model's own; kept for a uniform signature).
 
     Returns:
-        Columns :data:`PARAMETER_COLUMNS`.
+        Columns :data:`PARAMETER_COLUMNS` (``least_squares``, ``shift_sigma``: the consistent fit's, else NaN).
     """
-    ident = getattr(model, "identifiability", None)
-    base = getattr(model, "base", None)
-    if not callable(ident) or base is None:
+    if not isinstance(model, LinearModel):
         return pd.DataFrame(columns=PARAMETER_COLUMNS)
-    frame = ident().rename(columns={})
-    n_inertial = 10 * robot.nbodies
-    p = len(getattr(model, "theta", np.zeros(n_inertial)))
-    full = np.zeros(p)
-    full[:n_inertial] = robot.parameters
-    urdf = base.project(full)
-    drive_cols = np.asarray(base.base) >= n_inertial
-    urdf = np.where(drive_cols, np.nan, urdf)
+    frame = model.identifiability()
+    names = model.column_names()
+    urdf, lacks = base_known_values(model.base, model.urdf_values())
     frame.insert(0, "model", model.name)
-    frame["urdf_value"] = urdf[: len(frame)]
+    frame["urdf_value"] = urdf
+    frame["urdf_lacks"] = [" ".join(names[j] for j in row) for row in lacks]
     for column in ("least_squares", "shift_sigma"):                     # a consistent fit's only
         if column not in frame:
             frame[column] = np.nan

@@ -53,7 +53,13 @@ column name.
 otherwise — standard parameters that are not base parameters have none: the data do not determine them),
 ``urdf`` (the source URDF's value: its inertial parameters and ``<dynamics>``; NaN for a term a URDF cannot
 hold), ``exported`` (the value the exported files hold, read back from the URDF), ``stored_in`` (``urdf`` or
-``sidecar``) and, for base parameters, ``definition`` (``theta_b = theta_1 + beta theta_2`` written out).
+``sidecar``), ``unit`` and ``side`` (``body``, ``joint`` or ``motor``: a motor-side term is before the
+transmission; :func:`sysid.robot.regression.parameter_units`) and, for base parameters, ``definition``
+(``theta_b = theta_1 + beta theta_2`` written out) and ``urdf_lacks``. A base parameter is named
+``base.<its leading column>`` (:func:`sysid.robot.regression.base_parameter_names`, as everywhere in sysid); its
+``urdf`` value is the combination of the URDF's values with the terms a URDF cannot hold (rotor inertia,
+offsets, motor-side friction: listed in ``urdf_lacks``) counted as 0, which is what the URDF's nominal model has
+(:func:`sysid.robot.regression.base_known_values`), and NaN only when the URDF holds none of its terms.
 
 Nothing is written unless every file can be: an existing output without ``overwrite`` is refused before
 anything is built, and each file is written atomically.
@@ -76,8 +82,8 @@ from sysid.errors import ModelError, RobotError
 from sysid.identifiers.base import Model
 from sysid.identifiers.linear import LinearModel
 from sysid.robot.loading import urdf_hash
-from sysid.robot.regression import parameter_names
-from sysid.robot.urdf_export import build_urdf, urdf_joint_dynamics, urdf_parameters
+from sysid.robot.regression import base_definitions, base_known_values, base_parameter_names, parameter_units
+from sysid.robot.urdf_export import build_urdf, urdf_parameters
 
 __all__ = ["ExportFiles", "ExportResult", "export_paths", "build_export", "export_model", "ROUND_TRIP_TOL"]
 
@@ -135,13 +141,6 @@ def _check_exportable(model: Model) -> LinearModel:
     return model
 
 
-def _column_names(model: LinearModel) -> list[str]:
-    names = model.info.get("parameter_names") or parameter_names(model.robot, model.drive)
-    if len(names) != model.theta.shape[0]:
-        raise ModelError(f"model {model.name!r}: {model.theta.shape[0]} parameters but {len(names)} column names")
-    return [str(n) for n in names]
-
-
 def _base_sigma_percent(model: LinearModel) -> np.ndarray:
     """``(r,)`` %sigma of the base parameters (the fit's ``info["percent_sigma"]``), NaN where absent."""
     pct = model.info.get("percent_sigma")
@@ -194,11 +193,6 @@ def _stored_in(terms: list[str], in_urdf: set[str]) -> str:
     return "urdf" if all(inside) else "sidecar" if not any(inside) else "urdf+sidecar"
 
 
-def _combination(names: list[str], base: int, dependent: np.ndarray, beta_row: np.ndarray) -> str:
-    terms = [names[base]] + [f"{b:+.6g} {names[j]}" for j, b in zip(dependent, beta_row) if abs(b) > 1e-12]
-    return " ".join(terms)
-
-
 def _write_urdf(model: LinearModel, names: list[str]) -> tuple[str, np.ndarray, np.ndarray, np.ndarray, set[str]]:
     """``(URDF text, its bodies read back (10 nb,), damping (nv,), Coulomb (nv,), names held by the URDF)``."""
     robot, ni = model.robot, 10 * model.robot.nbodies
@@ -225,35 +219,28 @@ def _write_urdf(model: LinearModel, names: list[str]) -> tuple[str, np.ndarray, 
 
 def _parameter_table(model: LinearModel, names: list[str], back: np.ndarray, in_urdf: set[str]) -> pd.DataFrame:
     """The rows of ``parameters.csv`` (module docstring): standard parameters, then base parameters."""
-    robot, ni = model.robot, 10 * model.robot.nbodies
+    ni = 10 * model.robot.nbodies
     theta, basis, sigma = np.asarray(model.theta, dtype=float), model.base, _base_sigma_percent(model)
-    index = {n: k for k, n in enumerate(names)}
-    nominal = np.full(theta.shape, np.nan)  # the source URDF's values; NaN for what a URDF cannot hold
-    nominal[:ni] = robot.parameters
-    for k, (fv, fc) in enumerate(zip(*urdf_joint_dynamics(robot))):
-        for suffix, value in (("fv", fv), ("fc", fc)):
-            if f"{robot.joint_names[k]}.{suffix}" in index:
-                nominal[index[f"{robot.joint_names[k]}.{suffix}"]] = value
+    nominal = model.urdf_values()  # the source URDF's values; NaN for what a URDF cannot hold
+    units = parameter_units(model.robot, model.drive)
     exported = theta.copy()
     exported[:ni] = back
     own = {int(b): sigma[i] for i, b in enumerate(basis.base) if not np.any(basis.beta[i])}
     rows = [{"kind": "standard", "name": n, "value": theta[k], "sigma_percent": own.get(k, np.nan),
              "urdf": nominal[k], "exported": exported[k], "stored_in": "urdf" if n in in_urdf else "sidecar",
-             "definition": ""} for k, n in enumerate(names)]
-    # a base parameter's URDF value: NaN only where it combines a parameter the URDF does not have (drive terms)
-    dep = nominal[basis.dependent]
-    unknown = np.isnan(dep)
-    nominal_b = nominal[basis.base] + basis.beta @ np.where(unknown, 0.0, dep)
-    nominal_b[(np.abs(basis.beta[:, unknown]) > 1e-12).any(axis=1)] = np.nan  # as the definitions read
+             "unit": units[k][0], "side": units[k][1], "definition": "", "urdf_lacks": ""}
+            for k, n in enumerate(names)]
+    nominal_b, lacks = base_known_values(basis, nominal)
     exported_b = basis.project(exported)
-    for i, b in enumerate(basis.base):
+    for i, (b, name, definition) in enumerate(zip(basis.base, base_parameter_names(basis, names),
+                                                  base_definitions(basis, names))):
         terms = [names[b]] + [names[j] for j, c in zip(basis.dependent, basis.beta[i]) if abs(c) > 1e-12]
-        rows.append({"kind": "base", "name": f"base.{names[b]}", "value": model.theta_base[i],
+        rows.append({"kind": "base", "name": name, "value": model.theta_base[i],
                      "sigma_percent": sigma[i], "urdf": nominal_b[i], "exported": exported_b[i],
-                     "stored_in": _stored_in(terms, in_urdf),
-                     "definition": _combination(names, int(b), basis.dependent, basis.beta[i])})
+                     "stored_in": _stored_in(terms, in_urdf), "unit": units[b][0], "side": units[b][1],
+                     "definition": definition, "urdf_lacks": " ".join(names[j] for j in lacks[i])})
     return pd.DataFrame(rows, columns=["kind", "name", "value", "sigma_percent", "urdf", "exported", "stored_in",
-                                       "definition"])
+                                       "unit", "side", "definition", "urdf_lacks"])
 
 
 def _and(items: list[str]) -> str:
@@ -363,7 +350,7 @@ def build_export(model: Model, urdf_name: str = "model.urdf", dataset_hash: str 
     """
     model = _check_exportable(model)
     robot, ni = model.robot, 10 * model.robot.nbodies
-    names, R = _column_names(model), _transmission(model)
+    names, R = model.column_names(), _transmission(model)
     text, back, damping, coulomb, in_urdf = _write_urdf(model, names)
     notes = _notes(model, names, in_urdf, export_paths(urdf_name)[1].name)
     drive_phi = np.asarray(model.theta, dtype=float)[ni:]

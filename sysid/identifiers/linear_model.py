@@ -29,7 +29,11 @@ from sysid.identifiers.consistent import (
 from sysid.robot.regression import (
     BaseParameters,
     DriveModel,
+    base_definitions,
+    base_parameter_names,
     build_regressor,
+    parameter_names,
+    parameter_units,
 )
 
 if TYPE_CHECKING:
@@ -116,31 +120,75 @@ class LinearModel(Model):
         """``(N, nv, nv)`` the rigid-body ``H(q)`` alone (without the rotor inertia)."""
         return self.mass_matrix(q) - self._rotor
 
-    def identifiability(self):
-        """The base parameters as a :class:`pandas.DataFrame`: ``name``, ``value``, ``sigma``, ``percent_sigma``.
+    def column_names(self) -> list[str]:
+        """The ``p`` names of :attr:`theta`'s entries (the regressor's columns, ``info["parameter_names"]``).
 
-        See :func:`sysid.robot.regression.parameter_uncertainty`. A consistent fit adds ``least_squares`` (the
-        unconstrained least-squares value of the same base parameter) and ``shift_sigma = (value - least_squares)
-        / sigma_ls`` (``sigma_ls`` that fit's standard deviation; NaN where it is infinite or zero): how far the
-        consistency constraint and the prior moved the parameter from what the data alone say. A shift of many
-        ``sigma_ls`` on a well-identified parameter means the data ask for a non-physical value there (the body
-        is then usually at the constraint's bound, ``info["bodies_at_bound"]``), and its ``percent_sigma``, taken
-        relative to a value the constraint chose, is no measure of identification.
+        Raises:
+            ModelError: a saved model whose names do not match its parameters.
+        """
+        names = self.info.get("parameter_names") or parameter_names(self.robot, self.drive)
+        if len(names) != self.theta.shape[0]:
+            raise ModelError(f"model {self.name!r}: {self.theta.shape[0]} parameters but {len(names)} column names")
+        return [str(n) for n in names]
+
+    def urdf_values(self) -> np.ndarray:
+        """``(p,)`` the source URDF's value of each entry of :attr:`theta`, NaN for a term a URDF cannot hold.
+
+        The inertial parameters (:attr:`sysid.Robot.parameters`) and joint-side ``<joint>.fv|fc`` from the URDF's
+        ``<dynamics damping friction>`` (0 where it declares none); rotor inertia, offsets and motor-side friction
+        are NaN.
+        """
+        from sysid.robot.urdf_export import urdf_joint_dynamics
+
+        robot, ni = self.robot, 10 * self.robot.nbodies
+        index = {n: k for k, n in enumerate(self.column_names())}
+        out = np.full(self.theta.shape, np.nan)
+        out[:ni] = robot.parameters
+        for k, pair in enumerate(zip(*urdf_joint_dynamics(robot))):
+            for suffix, value in zip(("fv", "fc"), pair):
+                if f"{robot.joint_names[k]}.{suffix}" in index:
+                    out[index[f"{robot.joint_names[k]}.{suffix}"]] = value
+        return out
+
+    def identifiability(self):
+        """The base parameters as a :class:`pandas.DataFrame`, one row each, in the order of :attr:`theta_base`.
+
+        Columns ``name, value, sigma, percent_sigma`` (see :func:`sysid.robot.regression.parameter_uncertainty`),
+        for a consistent fit ``least_squares, shift_sigma`` (below), then ``unit, side, definition``:
+
+        * ``name`` is ``base.<leading column>`` (:func:`sysid.robot.regression.base_parameter_names`, as the
+          export's ``parameters.csv``): ``base.motor_1.Ia`` is the combination ``definition`` (``"motor_1.Ia
+          +0.000977 joint_1.Izz ..."``, :func:`~sysid.robot.regression.base_definitions`), the standard
+          ``motor_1.Ia`` only when ``definition`` has no other term;
+        * ``unit`` is the leading column's (the coefficients carry the others' units) and ``side`` where it acts
+          (``body``: the body the joint moves, about the joint frame's origin; ``joint``; ``motor``: before the
+          transmission, :func:`~sysid.robot.regression.parameter_units`);
+        * a consistent fit's ``least_squares`` is the unconstrained least-squares value of the same base parameter
+          and ``shift_sigma = (value - least_squares) / sigma_ls`` (``sigma_ls`` that fit's standard deviation;
+          NaN where it is infinite or zero): how far the consistency constraint and the prior moved the parameter
+          from what the data alone say. A shift of many ``sigma_ls`` on a well-identified parameter means the data
+          ask for a non-physical value there (the body is then usually at the constraint's bound,
+          ``info["bodies_at_bound"]``), and its ``percent_sigma``, taken relative to a value the constraint chose,
+          is no measure of identification.
         """
         import pandas as pd
 
         n = len(self.theta_base)
-        names = self.info.get("base_columns") or [f"base_{k}" for k in range(n)]
+        names = self.column_names()
+        units = parameter_units(self.robot, self.drive)
         sigma = self.info.get("sigma") or [np.nan] * n
         pct = self.info.get("percent_sigma") or [np.nan] * n
-        frame = pd.DataFrame({"name": names, "value": self.theta_base, "sigma": np.asarray(sigma, dtype=float),
-                              "percent_sigma": np.asarray(pct, dtype=float)})
+        frame = pd.DataFrame({"name": base_parameter_names(self.base, names), "value": self.theta_base,
+                              "sigma": np.asarray(sigma, dtype=float), "percent_sigma": np.asarray(pct, dtype=float)})
         ls, ls_sigma = self.info.get("least_squares_base"), self.info.get("least_squares_sigma")
         if ls is not None and ls_sigma is not None and len(ls) == n:
             ls, ls_sigma = np.asarray(ls, dtype=float), np.asarray(ls_sigma, dtype=float)
             ok = np.isfinite(ls_sigma) & (ls_sigma > 0)
             frame["least_squares"] = ls
             frame["shift_sigma"] = np.where(ok, (self.theta_base - ls) / np.where(ok, ls_sigma, 1.0), np.nan)
+        frame["unit"] = [units[b][0] for b in self.base.base]
+        frame["side"] = [units[b][1] for b in self.base.base]
+        frame["definition"] = base_definitions(self.base, names)
         return frame
 
     def predict(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> Prediction:

@@ -247,12 +247,20 @@ def _measured_sections(tables: Mapping[str, pd.DataFrame], nominal: str, not_che
     notes = fit_notes(tables.get("fit"))
     if par is not None and not par.empty:
         out.append(("Identified parameters beside the URDF's",
-                    "<p>Base parameters of the linear fits with their relative standard deviation %σ (from the "
-                    "residual variance and (WᵀW)⁻¹; a large %σ means the data do not identify that combination) "
-                    "beside the URDF's value of the same combination (drive coefficients: none in the URDF). For "
-                    "the consistent fit also the unconstrained least-squares value and how far the constraint and "
-                    "the prior moved it, in that fit's standard deviations (shift_sigma): where it is large the "
-                    "value is the constraint's, and its %σ measures nothing.</p>"
+                    "<p>Base parameters of the linear fits. Each is a combination θ_b = θ_1 + β θ_2 of standard "
+                    "parameters, named <b>base.</b>&lt;its leading parameter&gt; (as in the export's "
+                    "parameters.csv) and written out in <i>definition</i>: base.motor_1.Ia is the standard "
+                    "motor_1.Ia only where its definition has no other term. <i>unit</i> is the leading "
+                    "parameter's; <i>side</i> says where it acts: body (the body the joint moves, about the joint "
+                    "frame's origin), joint, or motor (before the transmission: motor torque, motor velocity, "
+                    "rotor inertia). Beside each, its relative standard deviation %σ (from the residual variance "
+                    "and (WᵀW)⁻¹; a large %σ means the data do not identify that combination) and the URDF's "
+                    "value of the same combination: the URDF's inertias and friction, with the terms a URDF "
+                    "cannot hold (rotor inertia, offsets, motor-side friction; listed in <i>urdf_lacks</i>) "
+                    "counted 0, as in the nominal baseline; NaN where the combination has no term the URDF holds. "
+                    "For the consistent fit also the unconstrained least-squares value and how far the constraint "
+                    "and the prior moved it, in that fit's standard deviations (shift_sigma): where it is large "
+                    "the value is the constraint's, and its %σ measures nothing.</p>"
                     + ("".join(f"<p class='note'><b>Not explained by the model:</b> {html.escape(n)}</p>"
                                for n in notes))
                     + _table_html(par)))

@@ -245,6 +245,39 @@ class DriveModel:
             out += [f"{m}.Ia" for m in motors]
         return out
 
+    def units(self, revolute: list[bool]) -> list[tuple[str, str]]:
+        """``(unit, side)`` of each coefficient of :meth:`names`, in their order.
+
+        ``side`` is ``"joint"`` (joint-side friction, torque offsets: the torque at the joint) or ``"motor"``
+        (motor-side friction, rotor inertia: the torque and inertia at the motor, before the transmission).
+        Joint side: ``fv`` [N m s/rad] (prismatic joint [N s/m]), ``fc`` and ``off`` [N m] ([N]). Motor side with a
+        transmission the motor turns: ``fv`` [N m s/rad], ``fc`` [N m], ``Ia`` [kg m^2]; without one (``R = 1``)
+        motor ``k`` is joint ``k``, and a prismatic joint's are [N s/m], [N] and [kg].
+
+        Args:
+            revolute: ``(nv,)`` True for the revolute joints (:attr:`sysid.Robot.revolute`).
+        """
+        nv = len(revolute)
+        joints, motors = self.selected_joints(nv), self.selected_motors(nv)
+
+        def at(rotary: bool, side: str) -> dict[str, tuple[str, str]]:
+            u = ("N m s/rad", "N m", "kg m^2") if rotary else ("N s/m", "N", "kg")
+            return {"fv": (u[0], side), "fc": (u[1], side), "off": (u[1], side), "Ia": (u[2], side)}
+
+        at_joint = [at(bool(revolute[j]), "joint") for j in joints]
+        at_motor = [at(self.transmission is not None or bool(revolute[k]), "motor") for k in motors]
+        owners = at_joint if self.side == "joint" else at_motor
+        out: list[tuple[str, str]] = []
+        if self.friction in ("viscous", "both"):
+            out += [o["fv"] for o in owners]
+        if self.friction in ("coulomb", "both"):
+            out += [o["fc"] for o in owners]
+        if self.offset:
+            out += [o["off"] for o in at_joint]
+        if self.rotor_inertia:
+            out += [o["Ia"] for o in at_motor]
+        return out
+
     def nonnegative(self, joint_names: list[str]) -> np.ndarray:
         """``(k,)`` bool: the coefficients that are physically ``>= 0`` (friction, rotor inertia; not offsets)."""
         return np.array([not n.endswith(".off") for n in self.names(joint_names)], dtype=bool)

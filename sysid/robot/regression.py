@@ -85,7 +85,8 @@ __all__ = ["RANK_TOL", "FRICTION", "FRICTION_EPS", "FRICTION_SIDES", "BODY_PARAM
            "drive_columns", "drive_names", "parameter_uncertainty", "inertial_columns", "inertial_names",
            "friction_columns", "friction_names", "parameter_names", "build_regressor", "stack_rows",
            "stacked_regressor", "RegressionProblem", "build_problem", "BaseParameters", "build_base",
-           "condition_number", "compress", "solve_least_squares", "random_states", "structural_rank"]
+           "condition_number", "compress", "solve_least_squares", "random_states", "structural_rank",
+           "BASE_PREFIX", "parameter_units", "base_parameter_names", "base_definitions", "base_known_values"]
 
 #: relative rank tolerance of the pivoted QR: pivot ``k`` is independent if ``|R_kk| > RANK_TOL |R_00|``.
 RANK_TOL = 1e-8
@@ -109,6 +110,21 @@ def inertial_names(robot: Robot) -> list[str]:
 def parameter_names(robot: Robot, friction: DriveModel | str = "none") -> list[str]:
     """Names of the ``p`` columns of :func:`build_regressor`, block by block."""
     return inertial_names(robot) + drive_names(robot, friction)
+
+
+#: the units of a body's ten standard parameters (:data:`BODY_PARAMETERS`; about the joint frame's origin).
+_BODY_UNITS = ("kg",) + ("kg m",) * 3 + ("kg m^2",) * 6
+
+
+def parameter_units(robot: Robot, friction: DriveModel | str = "none") -> list[tuple[str, str]]:
+    """``(unit, side)`` of each of the ``p`` columns of :func:`parameter_names`, in their order.
+
+    The inertial parameters' side is ``"body"`` (the body its joint moves: mass [kg], first moment ``m c`` [kg m]
+    and inertia [kg m^2] about the joint frame's origin); the drive terms' are ``"joint"`` or ``"motor"``
+    (:meth:`DriveModel.units`).
+    """
+    body = [(u, "body") for _ in robot.joint_names for u in _BODY_UNITS]
+    return body + as_drive(friction).units(list(robot.revolute))
 
 
 def build_regressor(robot: Robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
@@ -233,6 +249,56 @@ class BaseParameters:
         full = np.zeros(p)
         full[self.base] = theta_base
         return full
+
+
+#: prefix of a base parameter's name: ``base.<the name of its leading (base) column>``.
+BASE_PREFIX = "base."
+
+
+def base_parameter_names(basis: BaseParameters, names: list[str]) -> list[str]:
+    """The names of the ``r`` base parameters: ``base.<name>`` of each one's leading column ``names[base[k]]``.
+
+    ``theta_b,k = theta[base[k]] + beta[k] @ theta[dependent]`` is that column's standard parameter only when
+    ``beta[k]`` is zero; the prefix says it is the combination (:func:`base_definitions` writes it out). Every
+    table of base parameters (:meth:`sysid.identifiers.LinearModel.identifiability`, the export's
+    ``parameters.csv``, the measured report) names them so.
+    """
+    return [BASE_PREFIX + str(names[b]) for b in basis.base]
+
+
+def base_definitions(basis: BaseParameters, names: list[str], tol: float = 1e-12) -> list[str]:
+    """Each base parameter written out: ``"<leading> +0.000977 <dependent> ..."`` (coefficients ``|beta| > tol``)."""
+    out = []
+    for i, b in enumerate(basis.base):
+        terms = [str(names[b])] + [f"{c:+.6g} {names[j]}" for j, c in zip(basis.dependent, basis.beta[i])
+                                   if abs(c) > tol]
+        out.append(" ".join(terms))
+    return out
+
+
+def base_known_values(basis: BaseParameters, values: np.ndarray, tol: float = 1e-12
+                      ) -> tuple[np.ndarray, list[list[int]]]:
+    """The base combinations of full parameters ``values (p,)`` some of which are unknown (NaN).
+
+    The terms are those of :func:`base_definitions` (coefficients ``|beta| > tol``; smaller ones are the pivoted
+    QR's rounding). Unknown terms count 0 (what a model without them has: the URDF's nominal model has no rotor
+    inertia, offsets or motor-side friction); a combination none of whose terms is known is NaN.
+
+    Returns:
+        ``((r,) values, per base parameter the column indices of its unknown terms)``.
+    """
+    values = np.asarray(values, dtype=float)
+    known = np.isfinite(values)
+    beta = np.where(np.abs(basis.beta) > tol, basis.beta, 0.0)
+    full = np.where(known, values, 0.0)
+    combo = full[basis.base] + beta @ full[basis.dependent]
+    lacks: list[list[int]] = []
+    for i, b in enumerate(basis.base):
+        terms = [int(b)] + [int(j) for j, c in zip(basis.dependent, basis.beta[i]) if abs(c) > tol]
+        lacks.append([j for j in terms if not known[j]])
+        if len(lacks[-1]) == len(terms):
+            combo[i] = np.nan
+    return combo, lacks
 
 
 def condition_number(A: np.ndarray) -> float:
