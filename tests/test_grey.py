@@ -120,3 +120,37 @@ def test_grey_on_the_tx40_log_is_never_worse_than_lr_consistent(reference_data):
     rel = {m: bench.rel_rmse(m.predict(test.q, test.qd, test.qdd).tau, test.tau) for m in (cons, grey)}
     assert np.all(rel[grey] <= rel[cons] + 1e-12), (rel[grey], rel[cons], grey.gate)
     np.testing.assert_array_equal(grey.linear.theta, cons.theta)      # the linear part is lr-consistent's
+
+
+def test_grey_fit_facts_and_notes_are_its_structured_parts(reacher, explained):
+    """The grey model's "Fit facts" row and its note at the consistency bound come from its linear part, labelled so.
+
+    The UR5 on 100 noisy samples: the consistent fit holds some body at its bound (test_linear's case).
+    """
+    from test_linear import forward_data
+
+    import sysid
+    from sysid.diagnostics.measured import fit_facts, fit_notes
+    from sysid.report.html import _measured_sections
+
+    ur5 = sysid.load_robot("ur5")
+    data = forward_data(ur5, 100, seed=0, noise=2.0)
+    grey = make_identifier("grey", ur5, epochs=1, hidden=[4]).fit(data)
+    linear = grey.linear
+    facts, own = fit_facts(grey).iloc[0], fit_facts(linear).iloc[0]
+    assert facts["model"] == "grey" and facts["part"] == f"structured (linear) part: {linear.name}, consistent fit"
+    assert own["part"] == "whole model"
+    for column in ("condition_number", "rank", "verified", "bodies_at_bound", "least_squares_margin",
+                   "largest_shift", "largest_shift_sigma", "status"):
+        assert facts[column] == own[column], column
+    assert np.isfinite(facts["condition_number"]) and bool(facts["verified"]) and facts["status"] == "ok"
+    assert linear.info["bodies_at_bound"] and facts["largest_shift"].startswith("base.")
+    (note,) = fit_notes(fit_facts(grey))
+    assert note.startswith(f"grey (structured (linear) part: {linear.name}, consistent fit): bodies ")
+    assert "no physical realization" in note
+    # a report of grey alone (no parameter table): the note with its fit facts
+    sections = dict(_measured_sections({"fit": fit_facts(grey)}, "nominal", [], len(data)))
+    assert "Identified parameters beside the URDF's" not in sections
+    assert "structured (linear) part" in sections["Fit facts"] and "physical-consistency bound" in sections["Fit facts"]
+    ffnn = make_identifier("ffnn", reacher, epochs=1).fit(explained[0])  # no structured part: nothing to say
+    assert fit_facts(ffnn).iloc[0]["part"] == "whole model" and fit_notes(fit_facts(ffnn)) == []

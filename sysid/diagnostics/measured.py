@@ -43,7 +43,7 @@ if TYPE_CHECKING:
     from sysid.identifiers import Model
     from sysid.robot import Robot
 
-__all__ = ["run_measured", "joint_rmse", "parameter_table", "link_masses", "fit_facts", "fit_notes",
+__all__ = ["run_measured", "joint_rmse", "parameter_table", "link_masses", "structured_part", "fit_facts", "fit_notes",
            "limits_eigenvalues", "measured_summary_table", "nominal_model",
            "NOMINAL_LABEL", "MEASURED_TABLES", "NOT_CHECKABLE", "JOINT_RMSE_COLUMNS", "PARAMETER_COLUMNS"]
 
@@ -71,7 +71,8 @@ MEASURED_TABLES = {
     "power": "RMS power-balance residual, normalized, from each model itself",
     "structure": "skew-symmetry of Hdot - 2C and the energy identity of each model itself",
     "masses": "link masses of the physically consistent fits beside the URDF's (link_masses)",
-    "fit": "facts of each fit: condition number of the base regressor, rank, feasibility verified (fit_facts)",
+    "fit": "facts of each fit (a grey model's: its structured linear part's): condition number of the base regressor, "
+           "rank, feasibility verified (fit_facts)",
 }
 
 JOINT_RMSE_COLUMNS = ["model", "split", "joint", "rmse", "std", "rel_rmse", "n", "status"]
@@ -179,11 +180,26 @@ def link_masses(model: Model, robot: Robot) -> pd.DataFrame:
                          "ratio": np.where(urdf > 0, mass / np.where(urdf > 0, urdf, 1.0), np.nan)})
 
 
-def fit_facts(model: Model) -> pd.DataFrame:
-    """One row of the model's fit facts, from its ``info``.
+def structured_part(model: Model) -> tuple[Model, str]:
+    """The model whose fit facts stand for ``model``, and what it is.
 
-    Columns ``model, condition_number, rank, verified, bodies_at_bound, least_squares_margin, largest_shift,
-    largest_shift_sigma, status``. Linear fits: the condition number of the base regressor and its rank. The
+    A grey-box model (:class:`~sysid.identifiers.grey.GreyModel`: a ``linear`` consistent fit plus a learned
+    residual) is described by its structured part, ``(model.linear, "structured (linear) part: <its name>,
+    <method> fit")``; any other model by itself, ``(model, "whole model")``.
+    """
+    linear = getattr(model, "linear", None)
+    if isinstance(linear, LinearModel) and not isinstance(model, LinearModel):
+        return linear, f"structured (linear) part: {linear.name}, {linear.method} fit"
+    return model, "whole model"
+
+
+def fit_facts(model: Model) -> pd.DataFrame:
+    """One row of the model's fit facts, from its ``info`` (a grey-box model's: its structured part's).
+
+    Columns ``model, part, condition_number, rank, verified, bodies_at_bound, least_squares_margin, largest_shift,
+    largest_shift_sigma, status``. ``part`` says whose facts they are (:func:`structured_part`): ``"whole model"``,
+    or for a grey-box model its linear part (the consistent fit the residual corrects). Linear fits: the condition
+    number of the base regressor and its rank. The
     consistent fit: whether every pseudo-inertia was verified positive definite; the bodies the constraint holds at
     its bound (:func:`sysid.identifiers.consistent.bodies_at_bound`; ``"none"``) and then the realizability margin
     of the unconstrained least-squares base parameters [kg m^2] (:func:`~sysid.identifiers.consistent.
@@ -192,10 +208,11 @@ def fit_facts(model: Model) -> pd.DataFrame:
     farthest from the least-squares value, in least-squares standard deviations
     (:meth:`~sysid.identifiers.LinearModel.identifiability`). ``"n/a"`` / NaN where the model has no such fact.
     """
-    info = getattr(model, "info", None) or {}
-    consistent = getattr(model, "method", None) == "consistent"
+    source, part = structured_part(model)
+    info = getattr(source, "info", None) or {}
+    consistent = getattr(source, "method", None) == "consistent"
     name, shift = "n/a", np.nan
-    ident = getattr(model, "identifiability", None)
+    ident = getattr(source, "identifiability", None)
     if consistent and callable(ident):
         table = ident()
         if "shift_sigma" in table and np.isfinite(table["shift_sigma"]).any():
@@ -205,7 +222,8 @@ def fit_facts(model: Model) -> pd.DataFrame:
     if consistent and "bodies_at_bound" in info:
         at_bound = ", ".join(info["bodies_at_bound"]) or "none"
     margin = info.get("least_squares_margin") if consistent else None
-    return pd.DataFrame([{"model": model.name, "condition_number": float(info.get("condition_number", np.nan)),
+    return pd.DataFrame([{"model": model.name, "part": part,
+                          "condition_number": float(info.get("condition_number", np.nan)),
                           "rank": float(info.get("rank", np.nan)),
                           "verified": info.get("verified") if consistent else "n/a",
                           "bodies_at_bound": at_bound,
@@ -216,6 +234,8 @@ def fit_facts(model: Model) -> pd.DataFrame:
 
 def fit_notes(fit: pd.DataFrame | None) -> list[str]:
     """One sentence per consistent fit whose constraint holds some body at its bound (from :func:`fit_facts`).
+
+    A grey-box model's sentence is about its structured part (named so, from the ``part`` column).
 
     With the unconstrained least-squares fit's realizability margin: negative, the data ask for non-physical
     bodies (the rigid-body-plus-drive model does not explain them fully, and those bodies' smallest second moments
@@ -229,8 +249,10 @@ def fit_notes(fit: pd.DataFrame | None) -> list[str]:
         bound = row.get("bodies_at_bound")
         if not isinstance(bound, str) or bound in ("none", "n/a", ""):
             continue
-        note = (f"{row['model']}: bodies {bound} are at the physical-consistency bound (their smallest principal "
-                "second moment, a pseudo-inertia eigenvalue, at epsilon)")
+        part = row.get("part")
+        whose = f" ({part})" if isinstance(part, str) and part not in ("whole model", "") else ""
+        note = (f"{row['model']}{whose}: bodies {bound} are at the physical-consistency bound (their smallest "
+                "principal second moment, a pseudo-inertia eigenvalue, at epsilon)")
         margin = row.get("least_squares_margin")
         if isinstance(margin, float) and np.isfinite(margin) and margin < 0:
             note += (f"; the unconstrained least-squares fit has no physical realization (margin {margin:.3g} kg "

@@ -244,7 +244,8 @@ def _measured_sections(tables: Mapping[str, pd.DataFrame], nominal: str, not_che
                     + _table_html(rmse) + f"<p class='note'>all {n_test} held-out samples; the row "
                     f"<b>{html.escape(nominal)}</b> is the URDF's own dynamics, a baseline, not a truth.</p>"))
     par = tables.get("parameters")
-    notes = fit_notes(tables.get("fit"))
+    notes_html = "".join(f"<p class='note'><b>Not explained by the model:</b> {html.escape(n)}</p>"
+                         for n in fit_notes(tables.get("fit")))       # with the parameters, else with the fit facts
     if par is not None and not par.empty:
         out.append(("Identified parameters beside the URDF's",
                     "<p>Base parameters of the linear fits. Each is a combination θ_b = θ_1 + β θ_2 of standard "
@@ -261,15 +262,18 @@ def _measured_sections(tables: Mapping[str, pd.DataFrame], nominal: str, not_che
                     "For the consistent fit also the unconstrained least-squares value and how far the constraint "
                     "and the prior moved it, in that fit's standard deviations (shift_sigma): where it is large "
                     "the value is the constraint's, and its %σ measures nothing.</p>"
-                    + ("".join(f"<p class='note'><b>Not explained by the model:</b> {html.escape(n)}</p>"
-                               for n in notes))
-                    + _table_html(par)))
+                    + notes_html + _table_html(par)))
+        notes_html = ""
     masses = tables.get("masses")
     if masses is not None and not masses.empty:
         out.append(("Link masses of the physically consistent fits beside the URDF's", _table_html(masses)))
     fit = tables.get("fit")
     if fit is not None and not fit.empty:
-        out.append(("Fit facts", _table_html(fit)))
+        out.append(("Fit facts", "<p>Per fit: the base regressor's condition number and rank, and for a consistent "
+                    "fit its verification, the bodies at the physical-consistency bound and the largest shift from "
+                    "the least-squares value. <i>part</i> says whose facts they are: a grey model's are those of "
+                    "its structured (linear) part, the consistent fit its learned residual corrects.</p>"
+                    + notes_html + _table_html(fit)))
     d = tables.get("definiteness")
     if d is not None and not d.empty:
         out.append(("Positive definiteness of each identified Ĥ (from the model itself)",
