@@ -56,6 +56,44 @@ def robots() -> None:
     console.print(table)
 
 
+#: values below this fraction of their group's largest magnitude are printed as 0 (float noise).
+_NOISE = 1e-12
+
+
+def _denoise(x, scale: float | None = None):
+    """``x`` with entries below :data:`_NOISE` times ``scale`` (default: ``max |x|``) set to 0."""
+    import numpy as np
+
+    x = np.asarray(x, dtype=float)
+    s = float(np.max(np.abs(x), initial=0.0)) if scale is None else scale
+    return np.where(np.abs(x) < _NOISE * s, 0.0, x)
+
+
+def _inertial_table(r) -> Table:
+    """Each moving body as its URDF gives it: mass, centre of mass and the inertia about it, in the joint's frame.
+
+    The joint's frame is its child link's (:mod:`sysid.robot.urdf_export`); a body carrying rigidly attached links
+    is their composite (named ``link (+ k attached)``). Noise below 1e-12 of a column group's largest value is 0.
+    """
+    import numpy as np
+
+    from sysid.robot.urdf_export import body_inertial
+
+    bodies = [body_inertial(r.parameters[10 * k: 10 * k + 10]) for k in range(r.nbodies)]
+    c_scale = max((float(np.abs(c).max()) for _, c, _ in bodies), default=0.0)
+    i_scale = max((float(np.abs(I).max()) for _, _, I in bodies), default=0.0)
+    table = Table(*map(escape, ("joint", "body it moves (links)", "m [kg]", "CoM c [m]", "Ixx", "Ixy", "Iyy", "Ixz",
+                                "Iyz", "Izz [kg m^2, about the CoM]")),
+                  title=escape("bodies: c and the inertia about the CoM in the axes of the joint's frame (its child "
+                               "link's; a URDF <inertial> with rpy != 0 gives them in rotated axes)"))
+    for name, links, (m, c, I) in zip(r.joint_names, r.body_links(), bodies):
+        body = (links[0] + (f" (+ {len(links) - 1} attached)" if len(links) > 1 else "")) if links else "?"
+        inertia = _denoise(I[[0, 0, 1, 0, 1, 2], [0, 1, 1, 2, 2, 2]], i_scale)
+        table.add_row(escape(name), escape(body), f"{m:.5g}", np.array2string(_denoise(c, c_scale), precision=4),
+                      *(f"{x:.4g}" for x in inertia))
+    return table
+
+
 @app.command()
 def inspect(
     robot: Annotated[str, typer.Argument(help="robot name or .urdf path")],
@@ -71,7 +109,8 @@ def inspect(
     r = load_robot(robot, passive=passive, lock=parse_lock(lock))
     console.print(f"[bold]{escape(r.name)}[/]  ({escape(str(r.urdf_path))})")
     console.print(f"nq = {r.nq}, nv = {r.nv}, nu = {r.nu}   passive: {escape(', '.join(r.passive_joints) or 'none')}")
-    joints = Table("joint", "type", "lower", "upper", "velocity", "effort", "actuated")
+    joints = Table(*map(escape, ("joint", "type", "lower [rad or m]", "upper [rad or m]", "velocity [rad/s or m/s]",
+                                 "effort [N m or N]", "actuated")))
     lo, hi = r.position_limits
     for k, name in enumerate(r.joint_names):
         jid = r.model.getJointId(name)
@@ -82,15 +121,12 @@ def inspect(
     console.print(joints)
     console.print("actuation B (tau = B u):")
     console.print(np.array2string(r.actuation, precision=3))
-    params = Table("body", "m [kg]", "m c [kg m]", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz  [kg m^2, at joint]")
-    for k, name in enumerate(r.joint_names):
-        p = r.parameters[10 * k: 10 * k + 10]
-        params.add_row(escape(name), f"{p[0]:.5g}", np.array2string(p[1:4], precision=4), *(f"{x:.4g}" for x in p[4:]))
-    console.print(params)
+    console.print(_inertial_table(r))
     q = r.neutral()
     H = r.mass_matrix(q)
-    console.print(f"at q = neutral: H =\n{np.array2string(H, precision=4)}\n"
-                  f"g = {np.array2string(r.gravity(q), precision=4)}")
+    g = r.gravity(q)
+    console.print(escape(f"at q = neutral: H [kg m^2, kg m or kg] =\n{np.array2string(_denoise(H), precision=4)}\n"
+                         f"g [N m or N] = {np.array2string(_denoise(g), precision=4)}"), highlight=False)
     lam = np.linalg.eigvalsh(H)
     if lam[0] <= 1e-12 * max(1.0, lam[-1]):   # a URDF's rigid body alone can leave a joint without inertia
         null = np.linalg.eigh(H)[1][:, 0]

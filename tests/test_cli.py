@@ -72,6 +72,40 @@ def test_inspect_prints_names_as_they_are(tmp_path):
     assert r.stdout.count("[bold]pole_hinge[/bold]") >= 2     # the passive line and the joints table
 
 
+def test_inspect_shows_the_urdfs_inertials_with_units(tmp_path):
+    """The inertial table names each body by its links and shows it as the URDF does: CoM, inertia about it.
+
+    The cartpole's pole: CoM 0.5 m up its link, ixx 0.01667 about the CoM (about the joint it would be 0.06667);
+    ``ixy="1e-20"`` (noise below 1e-12 of the inertias) prints as 0; every header has its unit.
+    """
+    import pinocchio as pin
+
+    from sysid.robot.loading import resolve_urdf
+    from sysid.robot.urdf_export import body_inertial
+
+    text = resolve_urdf("cartpole")[1].read_text()
+    old = 'ixx="0.016666666666666666" ixy="0" ixz="0" iyy="0.016666666666666666" iyz="0" izz="1e-06"'
+    assert old in text
+    urdf = tmp_path / "cartpole.urdf"
+    urdf.write_text(text.replace(old, old.replace('ixy="0"', 'ixy="1e-20"')))
+    r = sysid_cli("inspect", str(urdf))
+    assert r.returncode == 0, r.stderr
+    for header in ("lower [rad or m]", "upper [rad or m]", "velocity [rad/s or m/s]", "effort [N m or N]",
+                   "m [kg]", "CoM c [m]", "[kg m^2, about the CoM]", "H [kg m^2, kg m or kg]", "g [N m or N]"):
+        assert header in r.stdout, header
+    rows = {cells[0]: cells for cells in ([c.strip() for c in line.split("│")[1:-1]]
+                                          for line in r.stdout.splitlines() if line.startswith("│"))}
+    pole = rows["pole_hinge"]
+    assert pole[1] == "pole (+ 1 attached)" and rows["slider"][1] == "cart"
+    assert pole[2:] == ["0.2", "[0.  0.  0.5]", "0.01667", "0", "0.01667", "0", "0", "1e-06"], pole
+    robot = sysid.load_robot(urdf)                                   # Pinocchio's inertia is about the CoM too
+    Y = robot.model.inertias[robot.model.getJointId("pole_hinge")]
+    m, c, I = body_inertial(robot.parameters[10:20])
+    assert isinstance(Y, pin.Inertia) and m == Y.mass
+    np.testing.assert_allclose(c, Y.lever, atol=1e-15)
+    np.testing.assert_allclose(I, Y.inertia, atol=1e-15)
+
+
 def test_inspect_says_when_the_urdf_leaves_a_joint_without_inertia(tmp_path):
     """A link with no inertia about its joint's axis: inspect says H is singular and along which joint.
 

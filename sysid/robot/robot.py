@@ -409,6 +409,18 @@ class Robot:
 
         return self._loop(fk, lead, flat, (3,))
 
+    def body_links(self) -> list[list[str]]:
+        """Per moving joint (:attr:`joint_names` order) the URDF links of the body it moves.
+
+        Its child link first, then the links rigidly attached below it (through fixed or locked joints), whose
+        inertias Pinocchio merges into the joint's body (:attr:`parameters` are that composite's).
+        """
+        out = []
+        for name in self.joint_names:
+            jid = self.model.getJointId(name)
+            out.append([f.name for f in self.model.frames if f.type == pin.FrameType.BODY and f.parentJoint == jid])
+        return out
+
     def bounded_position_limits(self, fallback: tuple = (-np.pi, np.pi), big: float = 1e6
                                 ) -> tuple[np.ndarray, np.ndarray]:
         """``(lower, upper)`` ``(nq,)`` position limits with the unbounded ones replaced by ``fallback``.
