@@ -199,3 +199,35 @@ def test_the_nominal_row_has_the_friction_the_urdf_declares(tmp_path):
     assert (jr.loc[list(robot.joint_names), "rel_rmse"] < 1e-6).all()
     p = t["power"][t["power"]["method"] == "analytic"].set_index("model")
     assert p.loc[NOMINAL_LABEL, "normalized"] < 1e-6
+
+
+def test_measured_figures_show_what_was_computed(measured_case):
+    """The measured figures draw only what was computed, and the spectra only the band the import kept.
+
+    The energy figure has no free-rollout drift bar on measured data (none is computed) and keeps it on simulated
+    tables; the residual spectra end at 3 times the cutoff the import recorded (else at Nyquist) and mark it.
+    """
+    from sysid.report.figures import SPECTRUM_CUTOFFS, energy_figure, recorded_cutoff, residual_spectrum_figure
+
+    robot, train, test, models = measured_case
+    tables = run_measured(models, test, robot, n_limits=20)
+
+    def legend(fig):
+        return [t.get_text() for t in fig.axes[1].get_legend().get_texts()]
+
+    assert "energy_drift" not in tables
+    assert legend(energy_figure(tables)) == ["power residual / RMS(q̇ᵀτ)"]
+    drift = pd.DataFrame({"model": ["lr"], "drift_max_rel": [1e-3], "status": ["ok"]})
+    assert "free-rollout drift (max, rel.)" in legend(energy_figure({**tables, "energy_drift": drift}))
+
+    nyquist = 0.5 / float(np.median(np.diff(test.t)))
+    assert recorded_cutoff(test) is None
+    assert residual_spectrum_figure(models, test, robot).axes[0].get_xlim()[1] == pytest.approx(nyquist)
+    tid = int(test.trajectory_ids[0])
+    meta = {**test.meta, "info": {str(tid): {"signals": {"cutoff_hz": 5.0, "tau_cutoff_hz": 6.0}}}}
+    filtered = Dataset(test.frame, meta)
+    assert recorded_cutoff(filtered, tid) == 6.0 == recorded_cutoff(filtered)   # the larger of the two
+    ax = residual_spectrum_figure(models, filtered, robot).axes[0]
+    assert ax.get_xlim()[1] == pytest.approx(SPECTRUM_CUTOFFS * 6.0) and SPECTRUM_CUTOFFS * 6.0 < nyquist
+    assert max(float(np.max(line.get_xdata())) for line in ax.get_lines()) <= SPECTRUM_CUTOFFS * 6.0 + 1e-9
+    assert "import cutoff 6 Hz" in [t.get_text() for t in ax.get_legend().get_texts()]

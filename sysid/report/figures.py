@@ -18,8 +18,8 @@ from matplotlib.figure import Figure
 from sysid.diagnostics import DEFAULT_THRESHOLD, REFERENCE_LABEL, SPLIT_TERMS, split_terms
 
 __all__ = ["torque_figure", "split_figure", "eigenvalue_figure", "energy_figure", "rollout_figure",
-           "residual_figure", "residual_spectrum_figure", "make_figures", "make_measured_figures", "new_figure",
-           "plain_text"]
+           "residual_figure", "residual_spectrum_figure", "recorded_cutoff", "make_figures", "make_measured_figures",
+           "new_figure", "plain_text", "SPECTRUM_CUTOFFS"]
 
 _TRUTH = dict(color="black", lw=2.0, alpha=0.6, label="truth")
 _FLOOR = 1e-16  # log-scale floor for exactly-zero errors
@@ -168,7 +168,8 @@ def energy_figure(tables: dict[str, pd.DataFrame]) -> Figure:
     """The power balance: the residual on the first test trajectory, and its RMS and the energy drift per model.
 
     Left: the power-balance residual ``dÊ/dt − q̇ᵀτ`` on the first test trajectory, with ``q̇ᵀτ`` for scale;
-    right: the normalized RMS residual and the free-rollout energy drift per model (log scale).
+    right: the normalized RMS residual and, where the tables have it (``"energy_drift"``: simulated data, not
+    measured ones), the free-rollout energy drift per model (log scale).
     """
     fig, axes = new_figure(1, 2, width=5.0, height=3.2)
     series = tables.get("power_series", pd.DataFrame(columns=["model", "traj", "t", "power", "residual", "status"]))
@@ -207,8 +208,10 @@ def energy_figure(tables: dict[str, pd.DataFrame]) -> Figure:
     x = np.arange(len(labels))
     pv = np.maximum(np.nan_to_num(np.array(p_vals), nan=0.0), _FLOOR)
     dv = np.maximum(np.nan_to_num(np.array(d_vals), nan=0.0), _FLOOR)
-    ax.bar(x - 0.2, np.where(np.isnan(p_vals), 0.0, pv), width=0.4, label="power residual / RMS(q̇ᵀτ)")
-    ax.bar(x + 0.2, np.where(np.isnan(d_vals), 0.0, dv), width=0.4, label="free-rollout drift (max, rel.)")
+    shift, width = (0.2, 0.4) if drift is not None else (0.0, 0.6)  # no drift computed (measured data): no bar
+    ax.bar(x - shift, np.where(np.isnan(p_vals), 0.0, pv), width=width, label="power residual / RMS(q̇ᵀτ)")
+    if drift is not None:
+        ax.bar(x + shift, np.where(np.isnan(d_vals), 0.0, dv), width=width, label="free-rollout drift (max, rel.)")
     for i, (a, b) in enumerate(zip(p_vals, d_vals)):
         if np.isnan(a) and np.isnan(b):
             ax.text(i, _FLOOR * 10, "n/a", ha="center", fontsize=8)
@@ -320,15 +323,48 @@ def residual_figure(models: Sequence[Any], dataset: Any, robot: Any, traj: int |
     return fig
 
 
+#: the residual spectra run up to this many times the low-pass cutoff the import recorded (at most to Nyquist).
+SPECTRUM_CUTOFFS = 3.0
+
+
+def recorded_cutoff(dataset: Any, traj: int | None = None) -> float | None:
+    """The low-pass cutoff [Hz] the import filtered a trajectory with, from the dataset's metadata; ``None``: none.
+
+    ``meta["info"][<traj>]["signals"]`` (:func:`sysid.data.signals.process_signals`'s record): the larger of the
+    positions' ``cutoff_hz`` and the torque's ``tau_cutoff_hz`` (the residual ``u − û`` holds both signals). Without
+    ``traj``, or when that trajectory has no record, the largest over the trajectories that have one.
+    """
+    info = (getattr(dataset, "meta", None) or {}).get("info")
+    if not isinstance(info, dict):
+        return None
+
+    def of(entry: Any) -> float | None:
+        sig = entry.get("signals") if isinstance(entry, dict) else None
+        if not isinstance(sig, dict):
+            return None
+        vals = [float(v) for v in (sig.get("cutoff_hz"), sig.get("tau_cutoff_hz"))
+                if isinstance(v, (int, float)) and np.isfinite(v) and v > 0]
+        return max(vals) if vals else None
+
+    own = of(info.get(str(traj))) if traj is not None else None
+    if own is not None:
+        return own
+    found = [c for c in map(of, info.values()) if c is not None]
+    return max(found) if found else None
+
+
 def residual_spectrum_figure(models: Sequence[Any], dataset: Any, robot: Any, traj: int | None = None) -> Figure:
     """Power spectral density (Welch, :func:`scipy.signal.welch`) of the residual ``u − û`` per actuated joint.
 
     A peak marks an unmodelled periodic effect (a transmission's ripple, a resonance); a flat floor is noise.
-    Needs a constant sample rate on the trajectory (the median interval is used).
+    Needs a constant sample rate on the trajectory (the median interval is used). When the data were low-pass
+    filtered on import (:func:`recorded_cutoff`), the frequency axis ends at :data:`SPECTRUM_CUTOFFS` times that
+    cutoff (beyond it the filter leaves nothing to see) and a dashed line marks the cutoff; else at Nyquist.
     """
     from scipy.signal import welch
 
     tid, idx = _trajectory(dataset, traj)
+    cutoff = recorded_cutoff(dataset, tid)
     dt = float(np.median(np.diff(dataset.t[idx]))) if len(idx) > 1 else 1.0
     res = _residuals(models, dataset, idx)
     names = list(robot.actuated_joints)
@@ -337,12 +373,19 @@ def residual_spectrum_figure(models: Sequence[Any], dataset: Any, robot: Any, tr
     nrows = int(np.ceil(len(names) / ncols))
     fig, axes = new_figure(nrows, ncols, width=3.4, height=2.4)
     nper = int(min(len(idx), 1024))
+    f_max = 0.5 / dt if cutoff is None else min(SPECTRUM_CUTOFFS * cutoff, 0.5 / dt)
     for j, name in enumerate(names):
         ax = axes[j // ncols, j % ncols]
         for mname, r in res.items():
             if nper >= 8:
                 f, pxx = welch(r[:, j], fs=1.0 / dt, nperseg=nper)
-                ax.semilogy(f[1:], np.maximum(pxx[1:], _FLOOR), color=colors[mname], lw=0.9, label=plain_text(mname))
+                keep = (f > 0) & (f <= f_max * (1 + 1e-9))      # drawn (and so autoscaled) up to f_max only
+                ax.semilogy(f[keep], np.maximum(pxx[keep], _FLOOR), color=colors[mname], lw=0.9,
+                            label=plain_text(mname))
+        if cutoff is not None:
+            ax.axvline(cutoff, color="gray", ls="--", lw=0.8,
+                       label=f"import cutoff {cutoff:.4g} Hz" if j == 0 else None)
+        ax.set_xlim(0.0, f_max)
         ax.set_title(plain_text(name), fontsize=8)
         ax.set_xlabel("f [Hz]", fontsize=7)
         ax.grid(alpha=0.3)

@@ -62,7 +62,9 @@ _CAPTIONS = {
     "energy": "Power-balance residual dÊ/dt − q̇ᵀτ and free-rollout energy drift.",
     "rollouts": "Position error of rollouts from the test trajectories' initial states, driven by the recorded inputs.",
     "residuals": "Residual u − û (measured minus predicted input) over time on the first test trajectory.",
-    "spectra": "Power spectral density (Welch) of the residual u − û per joint: peaks are unmodelled periodic effects.",
+    "spectra": "Power spectral density (Welch) of the residual u − û per joint: peaks are unmodelled periodic effects. "
+               "Up to 3 × the low-pass cutoff the import recorded (dashed) when the data were filtered, else to "
+               "Nyquist.",
 }
 
 _MEASURED_CAPTIONS = {
