@@ -6,9 +6,10 @@ What can be checked from the data and the identified model itself:
 
 * **Prediction error** per joint on the held-out part: ``RMSE_j = sqrt(mean_k (û_kj − u_kj)²)`` [N m or N] and
   ``rel_RMSE_j = RMSE_j / std_k(u_kj)`` (a constant prediction equal to the mean scores 1);
-* **the identified parameters** of the linear models: each base parameter with its relative standard
-  deviation ``%σ`` (:meth:`sysid.identifiers.LinearModel.identifiability`) beside the URDF's value of the same
-  base combination ``θ_b = θ_1 + β θ_2`` (NaN for the drive coefficients, which the URDF's rigid body lacks);
+* **the identified parameters** of the linear models: each base parameter ``base.<leading column>`` with its
+  unit, side, definition ``θ_b = θ_1 + β θ_2`` and relative standard deviation ``%σ``
+  (:meth:`sysid.identifiers.LinearModel.identifiability`) beside the URDF's value of the same combination (the
+  drive terms a URDF cannot hold counted 0, as in the nominal model; see :func:`parameter_table`);
 * **positive definiteness** of each identified ``Ĥ(q)`` at positions drawn uniformly within the bounded joint
   limits (:func:`sysid.diagnostics.definiteness.sample_positions`): the model's own eigenvalues, no reference;
 * **power balance** of the identified model: ``dÊ/dt − q̇ᵀ (τ − τ̂_f)``, with the model's own drive forces
@@ -34,13 +35,15 @@ from sysid.diagnostics.structure import skew_symmetry
 from sysid.diagnostics.torque import torque_error
 from sysid.errors import NotAvailable
 from sysid.identifiers.exact import ExactModel
+from sysid.identifiers.linear_model import LinearModel
+from sysid.robot.regression import base_known_values
 
 if TYPE_CHECKING:
     from sysid.data import Dataset
     from sysid.identifiers import Model
     from sysid.robot import Robot
 
-__all__ = ["run_measured", "joint_rmse", "parameter_table", "link_masses", "fit_facts", "fit_notes",
+__all__ = ["run_measured", "joint_rmse", "parameter_table", "link_masses", "structured_part", "fit_facts", "fit_notes",
            "limits_eigenvalues", "measured_summary_table", "nominal_model",
            "NOMINAL_LABEL", "MEASURED_TABLES", "NOT_CHECKABLE", "JOINT_RMSE_COLUMNS", "PARAMETER_COLUMNS"]
 
@@ -60,18 +63,21 @@ NOT_CHECKABLE = (
 MEASURED_TABLES = {
     "torque": "MSE / nMSE of u and tau against the measured signals, per joint (torque_error), nominal row included",
     "joint_rmse": "RMSE and rel RMSE (RMSE / std of the measured signal) of u per joint (joint_rmse)",
-    "parameters": "identified base parameters with %sigma beside the URDF's values (parameter_table)",
+    "parameters": "identified base parameters (base.<leading column>, unit, side, definition) with %sigma beside the "
+                  "URDF's value of the same combination (parameter_table)",
     "eigenvalues": "lambda_min, lambda_max, cond of each identified H at positions within the joint limits",
     "definiteness": "lambda_min, condition number, count of lambda_min <= 0 per identified model",
     "power_series": "power-balance residual dE/dt - qd^T (tau - drive forces) per sample",
     "power": "RMS power-balance residual, normalized, from each model itself",
     "structure": "skew-symmetry of Hdot - 2C and the energy identity of each model itself",
     "masses": "link masses of the physically consistent fits beside the URDF's (link_masses)",
-    "fit": "facts of each fit: condition number of the base regressor, rank, feasibility verified (fit_facts)",
+    "fit": "facts of each fit (a grey model's: its structured linear part's): condition number of the base regressor, "
+           "rank, feasibility verified (fit_facts)",
 }
 
 JOINT_RMSE_COLUMNS = ["model", "split", "joint", "rmse", "std", "rel_rmse", "n", "status"]
-PARAMETER_COLUMNS = ["model", "name", "value", "sigma", "percent_sigma", "urdf_value", "least_squares", "shift_sigma"]
+PARAMETER_COLUMNS = ["model", "name", "unit", "side", "value", "sigma", "percent_sigma", "urdf_value", "least_squares",
+                     "shift_sigma", "urdf_lacks", "definition"]
 
 
 
@@ -126,27 +132,32 @@ def joint_rmse(model: Model, dataset: Dataset, robot: Robot, split: str = "test"
 def parameter_table(model: Model, robot: Robot) -> pd.DataFrame:
     """The identified base parameters with ``%σ`` beside the URDF's value of the same combination.
 
-    Only models with an ``identifiability()`` table and a base basis (the linear fits) have one; others give an
-    empty frame. The URDF's base value is ``θ_b = P θ_URDF`` (:meth:`BaseParameters.project`) with the drive
-    coefficients at zero; rows of drive coefficients get ``urdf_value`` NaN.
+    Only the linear fits (:class:`~sysid.identifiers.LinearModel`) have base parameters; other models give an empty
+    frame. The rows are :meth:`~sysid.identifiers.LinearModel.identifiability`'s: ``name`` is ``base.<leading
+    column>``, the combination ``definition`` (the names of the export's ``parameters.csv``), ``unit`` and
+    ``side`` (``body``, ``joint``, ``motor``: before the transmission). ``urdf_value`` is the URDF's value of the
+    same combination (:func:`sysid.robot.regression.base_known_values` of
+    :meth:`~sysid.identifiers.LinearModel.urdf_values`): the URDF's inertias and ``<dynamics>`` friction, with
+    the terms a URDF cannot hold (rotor inertia, offsets, motor-side friction, listed in ``urdf_lacks``) counted
+    as 0, which is what the nominal baseline (:func:`nominal_model`) has; NaN only for a combination of such
+    terms alone (the URDF says nothing about it). So ``value - urdf_value`` of ``base.motor_1.Ia`` is the
+    identified rotor inertia plus what the data change in the rigid terms of its definition.
+
+    Args:
+        model: a fitted model.
+        robot: the robot (unused beyond the model's own; kept for a uniform signature).
 
     Returns:
-        Columns :data:`PARAMETER_COLUMNS`.
+        Columns :data:`PARAMETER_COLUMNS` (``least_squares``, ``shift_sigma``: the consistent fit's, else NaN).
     """
-    ident = getattr(model, "identifiability", None)
-    base = getattr(model, "base", None)
-    if not callable(ident) or base is None:
+    if not isinstance(model, LinearModel):
         return pd.DataFrame(columns=PARAMETER_COLUMNS)
-    frame = ident().rename(columns={})
-    n_inertial = 10 * robot.nbodies
-    p = len(getattr(model, "theta", np.zeros(n_inertial)))
-    full = np.zeros(p)
-    full[:n_inertial] = robot.parameters
-    urdf = base.project(full)
-    drive_cols = np.asarray(base.base) >= n_inertial
-    urdf = np.where(drive_cols, np.nan, urdf)
+    frame = model.identifiability()
+    names = model.column_names()
+    urdf, lacks = base_known_values(model.base, model.urdf_values())
     frame.insert(0, "model", model.name)
-    frame["urdf_value"] = urdf[: len(frame)]
+    frame["urdf_value"] = urdf
+    frame["urdf_lacks"] = [" ".join(names[j] for j in row) for row in lacks]
     for column in ("least_squares", "shift_sigma"):                     # a consistent fit's only
         if column not in frame:
             frame[column] = np.nan
@@ -169,11 +180,26 @@ def link_masses(model: Model, robot: Robot) -> pd.DataFrame:
                          "ratio": np.where(urdf > 0, mass / np.where(urdf > 0, urdf, 1.0), np.nan)})
 
 
-def fit_facts(model: Model) -> pd.DataFrame:
-    """One row of the model's fit facts, from its ``info``.
+def structured_part(model: Model) -> tuple[Model, str]:
+    """The model whose fit facts stand for ``model``, and what it is.
 
-    Columns ``model, condition_number, rank, verified, bodies_at_bound, least_squares_margin, largest_shift,
-    largest_shift_sigma, status``. Linear fits: the condition number of the base regressor and its rank. The
+    A grey-box model (:class:`~sysid.identifiers.grey.GreyModel`: a ``linear`` consistent fit plus a learned
+    residual) is described by its structured part, ``(model.linear, "structured (linear) part: <its name>,
+    <method> fit")``; any other model by itself, ``(model, "whole model")``.
+    """
+    linear = getattr(model, "linear", None)
+    if isinstance(linear, LinearModel) and not isinstance(model, LinearModel):
+        return linear, f"structured (linear) part: {linear.name}, {linear.method} fit"
+    return model, "whole model"
+
+
+def fit_facts(model: Model) -> pd.DataFrame:
+    """One row of the model's fit facts, from its ``info`` (a grey-box model's: its structured part's).
+
+    Columns ``model, part, condition_number, rank, verified, bodies_at_bound, least_squares_margin, largest_shift,
+    largest_shift_sigma, status``. ``part`` says whose facts they are (:func:`structured_part`): ``"whole model"``,
+    or for a grey-box model its linear part (the consistent fit the residual corrects). Linear fits: the condition
+    number of the base regressor and its rank. The
     consistent fit: whether every pseudo-inertia was verified positive definite; the bodies the constraint holds at
     its bound (:func:`sysid.identifiers.consistent.bodies_at_bound`; ``"none"``) and then the realizability margin
     of the unconstrained least-squares base parameters [kg m^2] (:func:`~sysid.identifiers.consistent.
@@ -182,10 +208,11 @@ def fit_facts(model: Model) -> pd.DataFrame:
     farthest from the least-squares value, in least-squares standard deviations
     (:meth:`~sysid.identifiers.LinearModel.identifiability`). ``"n/a"`` / NaN where the model has no such fact.
     """
-    info = getattr(model, "info", None) or {}
-    consistent = getattr(model, "method", None) == "consistent"
+    source, part = structured_part(model)
+    info = getattr(source, "info", None) or {}
+    consistent = getattr(source, "method", None) == "consistent"
     name, shift = "n/a", np.nan
-    ident = getattr(model, "identifiability", None)
+    ident = getattr(source, "identifiability", None)
     if consistent and callable(ident):
         table = ident()
         if "shift_sigma" in table and np.isfinite(table["shift_sigma"]).any():
@@ -195,7 +222,8 @@ def fit_facts(model: Model) -> pd.DataFrame:
     if consistent and "bodies_at_bound" in info:
         at_bound = ", ".join(info["bodies_at_bound"]) or "none"
     margin = info.get("least_squares_margin") if consistent else None
-    return pd.DataFrame([{"model": model.name, "condition_number": float(info.get("condition_number", np.nan)),
+    return pd.DataFrame([{"model": model.name, "part": part,
+                          "condition_number": float(info.get("condition_number", np.nan)),
                           "rank": float(info.get("rank", np.nan)),
                           "verified": info.get("verified") if consistent else "n/a",
                           "bodies_at_bound": at_bound,
@@ -206,6 +234,8 @@ def fit_facts(model: Model) -> pd.DataFrame:
 
 def fit_notes(fit: pd.DataFrame | None) -> list[str]:
     """One sentence per consistent fit whose constraint holds some body at its bound (from :func:`fit_facts`).
+
+    A grey-box model's sentence is about its structured part (named so, from the ``part`` column).
 
     With the unconstrained least-squares fit's realizability margin: negative, the data ask for non-physical
     bodies (the rigid-body-plus-drive model does not explain them fully, and those bodies' smallest second moments
@@ -219,8 +249,10 @@ def fit_notes(fit: pd.DataFrame | None) -> list[str]:
         bound = row.get("bodies_at_bound")
         if not isinstance(bound, str) or bound in ("none", "n/a", ""):
             continue
-        note = (f"{row['model']}: bodies {bound} are at the physical-consistency bound (their smallest principal "
-                "second moment, a pseudo-inertia eigenvalue, at epsilon)")
+        part = row.get("part")
+        whose = f" ({part})" if isinstance(part, str) and part not in ("whole model", "") else ""
+        note = (f"{row['model']}{whose}: bodies {bound} are at the physical-consistency bound (their smallest "
+                "principal second moment, a pseudo-inertia eigenvalue, at epsilon)")
         margin = row.get("least_squares_margin")
         if isinstance(margin, float) and np.isfinite(margin) and margin < 0:
             note += (f"; the unconstrained least-squares fit has no physical realization (margin {margin:.3g} kg "

@@ -62,7 +62,9 @@ _CAPTIONS = {
     "energy": "Power-balance residual dÊ/dt − q̇ᵀτ and free-rollout energy drift.",
     "rollouts": "Position error of rollouts from the test trajectories' initial states, driven by the recorded inputs.",
     "residuals": "Residual u − û (measured minus predicted input) over time on the first test trajectory.",
-    "spectra": "Power spectral density (Welch) of the residual u − û per joint: peaks are unmodelled periodic effects.",
+    "spectra": "Power spectral density (Welch) of the residual u − û per joint: peaks are unmodelled periodic effects. "
+               "Up to 3 × the low-pass cutoff the import recorded (dashed) when the data were filtered, else to "
+               "Nyquist.",
 }
 
 _MEASURED_CAPTIONS = {
@@ -253,24 +255,36 @@ def _measured_sections(tables: Mapping[str, pd.DataFrame], nominal: str, not_che
                     + _table_html(rmse) + f"<p class='note'>all {n_test} held-out samples; the row "
                     f"<b>{html.escape(nominal)}</b> is the URDF's own dynamics, a baseline, not a truth.</p>"))
     par = tables.get("parameters")
-    notes = fit_notes(tables.get("fit"))
+    notes_html = "".join(f"<p class='note'><b>Not explained by the model:</b> {html.escape(n)}</p>"
+                         for n in fit_notes(tables.get("fit")))       # with the parameters, else with the fit facts
     if par is not None and not par.empty:
         out.append(("Identified parameters beside the URDF's",
-                    "<p>Base parameters of the linear fits with their relative standard deviation %σ (from the "
-                    "residual variance and (WᵀW)⁻¹; a large %σ means the data do not identify that combination) "
-                    "beside the URDF's value of the same combination (drive coefficients: none in the URDF). For "
-                    "the consistent fit also the unconstrained least-squares value and how far the constraint and "
-                    "the prior moved it, in that fit's standard deviations (shift_sigma): where it is large the "
-                    "value is the constraint's, and its %σ measures nothing.</p>"
-                    + ("".join(f"<p class='note'><b>Not explained by the model:</b> {html.escape(n)}</p>"
-                               for n in notes))
-                    + _table_html(par)))
+                    "<p>Base parameters of the linear fits. Each is a combination θ_b = θ_1 + β θ_2 of standard "
+                    "parameters, named <b>base.</b>&lt;its leading parameter&gt; (as in the export's "
+                    "parameters.csv) and written out in <i>definition</i>: base.motor_1.Ia is the standard "
+                    "motor_1.Ia only where its definition has no other term. <i>unit</i> is the leading "
+                    "parameter's; <i>side</i> says where it acts: body (the body the joint moves, about the joint "
+                    "frame's origin), joint, or motor (before the transmission: motor torque, motor velocity, "
+                    "rotor inertia). Beside each, its relative standard deviation %σ (from the residual variance "
+                    "and (WᵀW)⁻¹; a large %σ means the data do not identify that combination) and the URDF's "
+                    "value of the same combination: the URDF's inertias and friction, with the terms a URDF "
+                    "cannot hold (rotor inertia, offsets, motor-side friction; listed in <i>urdf_lacks</i>) "
+                    "counted 0, as in the nominal baseline; NaN where the combination has no term the URDF holds. "
+                    "For the consistent fit also the unconstrained least-squares value and how far the constraint "
+                    "and the prior moved it, in that fit's standard deviations (shift_sigma): where it is large "
+                    "the value is the constraint's, and its %σ measures nothing.</p>"
+                    + notes_html + _table_html(par)))
+        notes_html = ""
     masses = tables.get("masses")
     if masses is not None and not masses.empty:
         out.append(("Link masses of the physically consistent fits beside the URDF's", _table_html(masses)))
     fit = tables.get("fit")
     if fit is not None and not fit.empty:
-        out.append(("Fit facts", _table_html(fit)))
+        out.append(("Fit facts", "<p>Per fit: the base regressor's condition number and rank, and for a consistent "
+                    "fit its verification, the bodies at the physical-consistency bound and the largest shift from "
+                    "the least-squares value. <i>part</i> says whose facts they are: a grey model's are those of "
+                    "its structured (linear) part, the consistent fit its learned residual corrects.</p>"
+                    + notes_html + _table_html(fit)))
     d = tables.get("definiteness")
     if d is not None and not d.empty:
         out.append(("Positive definiteness of each identified Ĥ (from the model itself)",
