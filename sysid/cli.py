@@ -84,8 +84,8 @@ def _inertial_table(r) -> Table:
     i_scale = max((float(np.abs(I).max()) for _, _, I in bodies), default=0.0)
     table = Table(*map(escape, ("joint", "body it moves (links)", "m [kg]", "CoM c [m]", "Ixx", "Ixy", "Iyy", "Ixz",
                                 "Iyz", "Izz [kg m^2, about the CoM]")),
-                  title=escape("bodies: c and the inertia about the CoM in the axes of the joint's frame (its child "
-                               "link's; a URDF <inertial> with rpy != 0 gives them in rotated axes)"))
+                  title=escape("bodies: mass, centre of mass c and the inertia about it, in the axes of the joint's "
+                               "frame (its child link's; a URDF <inertial> with rpy != 0 gives them in rotated axes)"))
     for name, links, (m, c, I) in zip(r.joint_names, r.body_links(), bodies):
         body = (links[0] + (f" (+ {len(links) - 1} attached)" if len(links) > 1 else "")) if links else "?"
         inertia = _denoise(I[[0, 0, 1, 0, 1, 2], [0, 1, 1, 2, 2, 2]], i_scale)
