@@ -15,7 +15,7 @@ import pytest
 
 import sysid
 from sysid import diagnostics as D
-from sysid.data.dataset import Dataset
+from sysid.data.dataset import Dataset, Trajectory
 from sysid.data.excitation import generate_excitation
 from sysid.diagnostics.measured import NOMINAL_LABEL, NOT_CHECKABLE, run_measured
 from sysid.experiments.identify import report_from_run_dir, run_diagnostics
@@ -231,3 +231,35 @@ def test_measured_figures_show_what_was_computed(measured_case):
     assert ax.get_xlim()[1] == pytest.approx(SPECTRUM_CUTOFFS * 6.0) and SPECTRUM_CUTOFFS * 6.0 < nyquist
     assert max(float(np.max(line.get_xdata())) for line in ax.get_lines()) <= SPECTRUM_CUTOFFS * 6.0 + 1e-9
     assert "import cutoff 6 Hz" in [t.get_text() for t in ax.get_legend().get_texts()]
+
+
+def test_a_degenerate_cad_prior_is_named(tmp_path, reference_data):
+    """A URDF body with a zero principal moment, and an H(q) that is singular, are said; a valid URDF says nothing."""
+    from pathlib import Path
+
+    from sysid.diagnostics.measured import nominal_inertia, nominal_notes
+
+    reacher = sysid.load_robot("reacher")
+    ds = generate_excitation(reacher, count=1, duration=2.0, rate=50.0, seed=0)
+    table = nominal_inertia(reacher, ds, n_limits=50)
+    assert list(table["item"]) == [*reacher.joint_names, "H(q)"] and not table["degenerate"].any()
+    assert nominal_notes(table) == []
+    text = (Path(sysid.__file__).resolve().parent.parent / "robots" / "reacher.urdf").read_text()
+    text = text.replace('<inertia ixx="1e-05" ixy="0" ixz="0" iyy="0.21180418577981652"',
+                        '<inertia ixx="0" ixy="0" ixz="0" iyy="0.21180418577981652"')
+    (tmp_path / "flat.urdf").write_text(text)
+    flat = sysid.load_robot(tmp_path / "flat.urdf")
+    table = nominal_inertia(flat, ds, n_limits=50).set_index("item")
+    assert table.loc["joint2", "degenerate"] and not table.loc["joint1", "degenerate"]
+    assert table.loc["joint2", "moment_min"] == pytest.approx(0.0, abs=1e-15)
+    assert table.loc["joint2", "moment_max"] == pytest.approx(0.21180418577981652)
+    assert not table.loc["H(q)", "degenerate"]                       # izz keeps the arm's H definite
+    (note,) = nominal_notes(table.reset_index())
+    assert "the body joint2 moves principal moments 0 / 0.212 / 0.212 kg m^2" in note and "H(q)" not in note
+    # the TX40's CAD URDF: its last body has no inertia at all, and H(q) is singular everywhere
+    tx40 = sysid.load_robot(reference_data / "real" / "staubli_tx40" / "tx40_mdh_modified.urdf")
+    q = np.zeros((3, tx40.nq))
+    table = nominal_inertia(tx40, Dataset.from_trajectories(
+        [Trajectory("rest", np.arange(3) * 0.01, q, q, q, q, q)], tx40), n_limits=100)
+    (note,) = nominal_notes(table)
+    assert "the body joint_6 moves principal moments 0 / 0 / 0" in note and "lambda_min 0 " in note

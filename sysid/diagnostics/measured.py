@@ -44,7 +44,7 @@ if TYPE_CHECKING:
     from sysid.robot import Robot
 
 __all__ = ["run_measured", "joint_rmse", "parameter_table", "link_masses", "structured_part", "fit_facts", "fit_notes",
-           "limits_eigenvalues", "measured_summary_table", "nominal_model",
+           "limits_eigenvalues", "measured_summary_table", "nominal_model", "nominal_inertia", "nominal_notes",
            "NOMINAL_LABEL", "MEASURED_TABLES", "NOT_CHECKABLE", "JOINT_RMSE_COLUMNS", "PARAMETER_COLUMNS"]
 
 #: label of the URDF's nominal model, scored as a baseline row.
@@ -71,6 +71,8 @@ MEASURED_TABLES = {
     "power": "RMS power-balance residual, normalized, from each model itself",
     "structure": "skew-symmetry of Hdot - 2C and the energy identity of each model itself",
     "masses": "link masses of the physically consistent fits beside the URDF's (link_masses)",
+    "nominal": "the URDF's own inertias: principal moments of each body about its CoM, and lambda_min / lambda_max "
+               "of its H(q) at positions within the joint limits (nominal_inertia)",
     "fit": "facts of each fit (a grey model's: its structured linear part's): condition number of the base regressor, "
            "rank, feasibility verified (fit_facts)",
 }
@@ -290,6 +292,64 @@ def limits_eigenvalues(model: Model, dataset: Dataset, robot: Robot, n_limits: i
                          "lambda_max": lmax, "cond": cond, "status": status})
 
 
+#: a principal moment or an eigenvalue of ``H`` at or below this fraction of the largest counts as zero
+DEGENERATE = 1e-9
+NOMINAL_COLUMNS = ["item", "mass", "moment_min", "moment_mid", "moment_max", "lambda_min", "lambda_max", "positions",
+                   "degenerate"]
+
+
+def nominal_inertia(robot: Robot, dataset: Dataset, n_limits: int = 1000, seed: int = 0) -> pd.DataFrame:
+    """The URDF's own inertias, checked as a prior: a body or an ``H(q)`` with a zero moment is flagged.
+
+    One row per moving body (``item`` = its joint's name): its mass [kg] and principal moments about its centre of
+    mass [kg m^2] (``moment_min <= moment_mid <= moment_max``); then the row ``item = "H(q)"``: the smallest and
+    largest eigenvalue of the URDF's ``H(q)`` over ``positions`` positions within the joint limits (as the
+    identified models' are sampled). ``degenerate``: a moment, or ``lambda_min``, at or below
+    :data:`DEGENERATE` of the largest (a body with a zero moment has its mass on a line or a point; an ``H`` with
+    a zero eigenvalue has no forward dynamics there).
+    """
+    rows = []
+    for k, name in enumerate(robot.joint_names):
+        p = robot.parameters[10 * k: 10 * k + 10]
+        m = float(p[0])
+        c = p[1:4] / m if m > 0 else np.zeros(3)
+        Ixx, Ixy, Iyy, Ixz, Iyz, Izz = p[4:10]
+        inertia = np.array([[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz, Izz]]) - m * (
+            np.dot(c, c) * np.eye(3) - np.outer(c, c))
+        mom = np.linalg.eigvalsh(inertia)
+        rows.append({"item": name, "mass": m, "moment_min": mom[0], "moment_mid": mom[1], "moment_max": mom[2],
+                     "lambda_min": np.nan, "lambda_max": np.nan, "positions": np.nan,
+                     "degenerate": bool(m > 0 and mom[0] <= DEGENERATE * max(mom[2], 1e-300))})
+    q = sample_positions(robot, n_limits, seed, dataset.q)
+    lam = np.linalg.eigvalsh(robot.mass_matrix(q))
+    lmin, lmax = float(lam[:, 0].min()), float(lam[:, -1].max())
+    rows.append({"item": "H(q)", "mass": np.nan, "moment_min": np.nan, "moment_mid": np.nan, "moment_max": np.nan,
+                 "lambda_min": lmin, "lambda_max": lmax, "positions": len(q),
+                 "degenerate": bool(lmin <= DEGENERATE * lmax)})
+    return pd.DataFrame(rows, columns=NOMINAL_COLUMNS)
+
+
+def nominal_notes(nominal: pd.DataFrame | None) -> list[str]:
+    """One sentence when the URDF's inertias are degenerate (from :func:`nominal_inertia`); else none."""
+    if nominal is None or nominal.empty or not nominal["degenerate"].any():
+        return []
+    bodies = nominal[(nominal["item"] != "H(q)") & nominal["degenerate"]]
+    H = nominal[nominal["item"] == "H(q)"]
+    parts = []
+    if len(bodies):
+        parts.append("the URDF gives " + ", ".join(
+            f"the body {r.item} moves principal moments {r.moment_min:.3g} / {r.moment_mid:.3g} / "
+            f"{r.moment_max:.3g} kg m^2 about its centre of mass" for r in bodies.itertuples())
+            + " (a zero moment puts a body's mass on a line, three at a point)")
+    if len(H) and bool(H["degenerate"].iloc[0]):
+        r = H.iloc[0]
+        parts.append(f"its H(q) is singular or nearly so (lambda_min {r.lambda_min:.3g} against lambda_max "
+                     f"{r.lambda_max:.3g} kg m^2 over {int(r.positions)} positions within the limits): the CAD "
+                     "model has no forward dynamics there")
+    return ["The CAD prior is not physically valid as it stands: " + "; ".join(parts) + ". The fits take the URDF "
+            "as a prior only (the consistent fit keeps every body's pseudo-inertia positive definite)."]
+
+
 def run_measured(models: Sequence[Model], dataset: Dataset, robot: Robot, *, train: Dataset | None = None,
                  nominal: bool = True, n_limits: int = 1000, max_samples: int | None = 2000,
                  power_samples: int | None = 5000, seed: int = 0) -> dict[str, pd.DataFrame]:
@@ -332,6 +392,8 @@ def run_measured(models: Sequence[Model], dataset: Dataset, robot: Robot, *, tra
     if "eigenvalues" in tables:
         tables["definiteness"] = summarize_definiteness(tables["eigenvalues"])
     tables["power"] = summarize_power(tables["power_series"])
+    if nominal:
+        tables["nominal"] = nominal_inertia(robot, dataset, n_limits, seed)
     return {k: tables[k] for k in MEASURED_TABLES if k in tables}
 
 

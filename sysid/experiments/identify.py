@@ -35,7 +35,8 @@ __all__ = ["run_identify", "IdentifyResult", "default_split", "report_from_run_d
 class IdentifyResult:
     """What :func:`run_identify` produced: the run directory, the summary table, the report path.
 
-    ``notes``: sentences the summary table cannot carry (a consistent fit held at its bounds,
+    ``notes``: sentences the summary table cannot carry (a CAD prior with degenerate inertias,
+    :func:`sysid.diagnostics.measured.nominal_notes`; a consistent fit held at its bounds,
     :func:`sysid.diagnostics.measured.fit_notes`), also in the report.
     """
 
@@ -237,9 +238,10 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
         say("running the diagnostics and writing the report ...")
         tables = run_diagnostics(fitted, test, robot, train=train)
         build_report(w.root, fitted, test, robot, tables, config, train=train)
-    from sysid.diagnostics.measured import fit_notes
+    from sysid.diagnostics.measured import fit_notes, nominal_notes
 
-    return IdentifyResult(run.root, tables["summary"], run.report_path, fit_notes(tables.get("fit")))
+    notes = nominal_notes(tables.get("nominal")) + fit_notes(tables.get("fit"))
+    return IdentifyResult(run.root, tables["summary"], run.report_path, notes)
 
 
 def report_from_run_dir(run_dir: str | Path, **options: Any) -> Path:

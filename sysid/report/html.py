@@ -241,9 +241,17 @@ def _list_html(lines: Sequence[str]) -> str:
 def _measured_sections(tables: Mapping[str, pd.DataFrame], nominal: str, not_checkable: Sequence[str],
                        n_test: int) -> list[tuple[str, str]]:
     """The sections of a report on measured data (see :func:`build_report`)."""
-    from sysid.diagnostics.measured import fit_notes
+    from sysid.diagnostics.measured import fit_notes, nominal_notes
 
     out = []
+    nominal_table = tables.get("nominal")
+    if nominal_table is not None and not nominal_table.empty:
+        out.append(("The URDF as a prior",
+                    "".join(f"<p class='note'><b>CAD prior:</b> {html.escape(n)}</p>"
+                            for n in nominal_notes(nominal_table))
+                    + "<p>The URDF's own inertias: each body's mass and principal moments about its centre of mass, "
+                    "and the extreme eigenvalues of its H(q) within the joint limits (degenerate: a zero moment or "
+                    "eigenvalue).</p>" + _table_html(nominal_table)))
     jr = tables.get("joint_rmse")
     if jr is not None and not jr.empty:
         test = jr[jr["split"] == "test"]
