@@ -148,7 +148,16 @@ def test_grey_fit_facts_and_notes_are_its_structured_parts(reacher, explained):
     (note,) = fit_notes(fit_facts(grey))
     assert note.startswith(f"grey (structured (linear) part: {linear.name}, consistent fit): bodies ")
     assert "no physical realization" in note
-    # a report of grey alone (no parameter table): the note with its fit facts
+    # its parameters and link masses are its structured part's, labelled so
+    from sysid.diagnostics.measured import link_masses, parameter_table
+
+    par, own_par = parameter_table(grey, ur5), parameter_table(linear, ur5)
+    assert len(par) and set(par["model"]) == {"grey (structured part)"}
+    np.testing.assert_array_equal(par["value"].to_numpy(), own_par["value"].to_numpy())
+    masses = link_masses(grey, ur5)
+    assert set(masses["model"]) == {"grey (structured part)"}
+    np.testing.assert_array_equal(masses["mass"].to_numpy(), link_masses(linear, ur5)["mass"].to_numpy())
+    # a report of grey alone without a parameter table: the note with its fit facts
     sections = dict(_measured_sections({"fit": fit_facts(grey)}, "nominal", [], len(data)))
     assert "Identified parameters beside the URDF's" not in sections
     assert "structured (linear) part" in sections["Fit facts"] and "physical-consistency bound" in sections["Fit facts"]

@@ -134,9 +134,10 @@ def joint_rmse(model: Model, dataset: Dataset, robot: Robot, split: str = "test"
 def parameter_table(model: Model, robot: Robot) -> pd.DataFrame:
     """The identified base parameters with ``%σ`` beside the URDF's value of the same combination.
 
-    Only the linear fits (:class:`~sysid.identifiers.LinearModel`) have base parameters; other models give an empty
-    frame. The rows are :meth:`~sysid.identifiers.LinearModel.identifiability`'s: ``name`` is ``base.<leading
-    column>``, the combination ``definition`` (the names of the export's ``parameters.csv``), ``unit`` and
+    Only the linear fits (:class:`~sysid.identifiers.LinearModel`) have base parameters, and a grey model through
+    its structured part (rows labelled ``"<name> (structured part)"``); other models give an empty frame. The rows
+    are :meth:`~sysid.identifiers.LinearModel.identifiability`'s: ``name`` is ``base.<leading column>``, the
+    combination ``definition`` (the names of the export's ``parameters.csv``), ``unit`` and
     ``side`` (``body``, ``joint``, ``motor``: before the transmission). ``urdf_value`` is the URDF's value of the
     same combination (:func:`sysid.robot.regression.base_known_values` of
     :meth:`~sysid.identifiers.LinearModel.urdf_values`): the URDF's inertias and ``<dynamics>`` friction, with
@@ -152,12 +153,13 @@ def parameter_table(model: Model, robot: Robot) -> pd.DataFrame:
     Returns:
         Columns :data:`PARAMETER_COLUMNS` (``least_squares``, ``shift_sigma``: the consistent fit's, else NaN).
     """
+    model, label = _described_by(model)
     if not isinstance(model, LinearModel):
         return pd.DataFrame(columns=PARAMETER_COLUMNS)
     frame = model.identifiability()
     names = model.column_names()
     urdf, lacks = base_known_values(model.base, model.urdf_values())
-    frame.insert(0, "model", model.name)
+    frame.insert(0, "model", label)
     frame["urdf_value"] = urdf
     frame["urdf_lacks"] = [" ".join(names[j] for j in row) for row in lacks]
     for column in ("least_squares", "shift_sigma"):                     # a consistent fit's only
@@ -169,16 +171,17 @@ def parameter_table(model: Model, robot: Robot) -> pd.DataFrame:
 def link_masses(model: Model, robot: Robot) -> pd.DataFrame:
     """``model, body, mass, urdf_mass, ratio`` [kg] per body (named by the joint that moves it).
 
-    For a consistent fit (a model whose ``method`` is ``"consistent"`` with standard parameters ``inertial``);
-    empty for other models, whose full parameter vector is one realization of the base parameters, not a set of
-    bodies.
+    For a consistent fit (a model whose ``method`` is ``"consistent"`` with standard parameters ``inertial``; a grey
+    model's structured part, labelled ``"<name> (structured part)"``); empty for other models, whose full parameter
+    vector is one realization of the base parameters, not a set of bodies.
     """
+    model, label = _described_by(model)
     inertial = getattr(model, "inertial", None)
     if getattr(model, "method", None) != "consistent" or inertial is None:
         return pd.DataFrame(columns=["model", "body", "mass", "urdf_mass", "ratio"])
     names = [str(n) for n in list(robot.model.names)[1: robot.nbodies + 1]]
     mass, urdf = np.asarray(inertial, dtype=float)[0::10], robot.parameters[0::10]
-    return pd.DataFrame({"model": model.name, "body": names, "mass": mass, "urdf_mass": urdf,
+    return pd.DataFrame({"model": label, "body": names, "mass": mass, "urdf_mass": urdf,
                          "ratio": np.where(urdf > 0, mass / np.where(urdf > 0, urdf, 1.0), np.nan)})
 
 
@@ -193,6 +196,16 @@ def structured_part(model: Model) -> tuple[Model, str]:
     if isinstance(linear, LinearModel) and not isinstance(model, LinearModel):
         return linear, f"structured (linear) part: {linear.name}, {linear.method} fit"
     return model, "whole model"
+
+
+def _described_by(model: Model) -> tuple[Model, str]:
+    """``(the model whose parameters stand for model, the row label)``.
+
+    A grey model's structured part, labelled ``"<grey's name> (structured part)"``; any other model itself, under
+    its own name.
+    """
+    part, _ = structured_part(model)
+    return (part, f"{model.name} (structured part)") if part is not model else (model, model.name)
 
 
 def fit_facts(model: Model) -> pd.DataFrame:
