@@ -127,8 +127,10 @@ def inspect(
     g = r.gravity(q)
     console.print(escape(f"at q = neutral: H [kg m^2, kg m or kg] =\n{np.array2string(_denoise(H), precision=4)}\n"
                          f"g [N m or N] = {np.array2string(_denoise(g), precision=4)}"), highlight=False)
+    from sysid.diagnostics.measured import DEGENERATE
+
     lam = np.linalg.eigvalsh(H)
-    if lam[0] <= 1e-12 * max(1.0, lam[-1]):   # a URDF's rigid body alone can leave a joint without inertia
+    if lam[0] <= DEGENERATE * lam[-1]:   # a URDF's rigid body alone can leave a joint without inertia
         null = np.linalg.eigh(H)[1][:, 0]
         names = ", ".join(r.joint_names[k] for k in np.flatnonzero(np.abs(null) > 0.1))
         console.print(f"note: H is singular here (smallest eigenvalue {lam[0]:.3g}): no inertia along "

@@ -55,6 +55,15 @@ def reference_data() -> Path:
     return path
 
 
+@pytest.fixture(scope="session")
+def tx40_dir(reference_data) -> Path:
+    """The Stäubli TX40's measured log (``real/staubli_tx40/`` of the reference data); skip or fail as above."""
+    path = reference_data / "real" / "staubli_tx40"
+    if not (path / "pos_read_data.csv").is_file():
+        skip_or_fail(f"TX40 log not found in {path}")
+    return path
+
+
 def random_states(robot: sysid.Robot, n: int, rng: np.random.Generator, bound: float = np.pi,
                   accelerations: bool = True) -> tuple[np.ndarray, ...]:
     """``n`` random states of ``robot``, drawn from ``rng``: ``(q, qd, qdd)`` or ``(q, qd)``.

@@ -349,7 +349,7 @@ def test_export_loads_in_mujoco_with_the_same_mass_matrix(fits, tmp_path):
         assert mujoco_mass_matrix_error(model, result.urdf, q) <= 1e-6, name
 
 
-def test_tx40_fit_on_its_real_log_exports_and_round_trips(reference_data, tmp_path):
+def test_tx40_fit_on_its_real_log_exports_and_round_trips(tx40_dir, tmp_path):
     """The issue's target: the TX40's consistent fit exports a URDF that sysid and MuJoCo read as the model.
 
     The consistent fit of the TX40's real log with the measured-data defaults (friction, offsets, rotor inertia through
@@ -357,9 +357,7 @@ def test_tx40_fit_on_its_real_log_exports_and_round_trips(reference_data, tmp_pa
     """
     from sysid.data import SignalOptions, import_logs
 
-    folder = reference_data / "real" / "staubli_tx40"
-    if not (folder / "pos_read_data.csv").is_file():
-        skip_or_fail(f"TX40 log not found in {folder}")
+    folder = tx40_dir
     robot = sysid.load_robot(folder / "tx40_mdh_modified.urdf")
     data = import_logs(robot, positions=[folder / "pos_read_data.csv"], currents=[folder / "curr_data.csv"],
                        drive=ROOT / "robots" / "drives" / "tx40.toml",

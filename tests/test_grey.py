@@ -106,13 +106,9 @@ def test_grey_bad_input_and_missing_linear_part(reacher, explained, tmp_path):
     assert "\n" not in str(exc.value)
 
 
-def test_grey_on_the_tx40_log_is_never_worse_than_lr_consistent(reference_data):
+def test_grey_on_the_tx40_log_is_never_worse_than_lr_consistent(tx40_dir):
     """The benchmark's TX40 split (bench_tx40_networks.py): on no joint does the gated residual lose."""
-    from conftest import skip_or_fail
-
-    path = reference_data / "real" / "staubli_tx40"
-    if not (path / "pos_read_data.csv").is_file():
-        skip_or_fail(f"TX40 log not found in {path}")
+    path = tx40_dir
     bench = load_benchmark("bench_tx40_networks")
     robot, train, test = bench.load(path, 100.0, 10)
     cons = make_identifier("lr-consistent", robot).fit(train)

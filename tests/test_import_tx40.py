@@ -8,12 +8,11 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import ROOT, skip_or_fail
+from conftest import ROOT
 
 import sysid
 from sysid.data import Dataset, Drive, SignalOptions, import_logs
@@ -24,14 +23,6 @@ R_RATIOS = [32.0, 32.0, 45.0, -48.0, 45.0, 32.0]
 #: URDF-nominal relative test RMSE per joint of the data README (last 30 %).
 README_NOMINAL = [1.00, 0.71, 0.78, 1.03, 1.00, 1.01]
 OPTS = SignalOptions(rate=5000.0, cutoff=100.0, tau_cutoff="same")
-
-
-@pytest.fixture(scope="module")
-def tx40_dir(reference_data) -> Path:
-    path = reference_data / "real" / "staubli_tx40"
-    if not (path / "pos_read_data.csv").is_file():
-        skip_or_fail(f"TX40 log not found in {path}")
-    return path
 
 
 @pytest.fixture(scope="module")

@@ -233,7 +233,7 @@ def test_measured_figures_show_what_was_computed(measured_case):
     assert "import cutoff 6 Hz" in [t.get_text() for t in ax.get_legend().get_texts()]
 
 
-def test_a_degenerate_cad_prior_is_named(tmp_path, reference_data):
+def test_a_degenerate_cad_prior_is_named(tmp_path, tx40_dir):
     """A URDF body with a zero principal moment, and an H(q) that is singular, are said; a valid URDF says nothing."""
     from pathlib import Path
 
@@ -257,7 +257,7 @@ def test_a_degenerate_cad_prior_is_named(tmp_path, reference_data):
     (note,) = nominal_notes(table.reset_index())
     assert "the body joint2 moves principal moments 0 / 0.212 / 0.212 kg m^2" in note and "H(q)" not in note
     # the TX40's CAD URDF: its last body has no inertia at all, and H(q) is singular everywhere
-    tx40 = sysid.load_robot(reference_data / "real" / "staubli_tx40" / "tx40_mdh_modified.urdf")
+    tx40 = sysid.load_robot(tx40_dir / "tx40_mdh_modified.urdf")
     q = np.zeros((3, tx40.nq))
     table = nominal_inertia(tx40, Dataset.from_trajectories(
         [Trajectory("rest", np.arange(3) * 0.01, q, q, q, q, q)], tx40), n_limits=100)

@@ -106,7 +106,6 @@ def test_executors_agree(dask_run, tmp_path):
 
 
 def test_local_workers_limit_torch_threads(tmp_path):
-    pytest.importorskip("torch")
     tasks = [{"x": 1, "torch_threads": True}, {"x": 2, "torch_threads": True}]
     df = run_sweep(tasks, _demo_task, tmp_path, executor="local", n_workers=1, threads_per_worker=1)
     assert list(df["status"]) == ["ok", "ok"] and list(df["torch_threads"]) == [1, 1]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 import torch
 from torch import nn
@@ -58,7 +59,8 @@ def test_validation_early_stopping_restores_best():
     data, val = _problem(), _problem(64, seed=1)
     net = _net()
     res = train(net, _loss, data, TrainConfig(epochs=400, batch_size=64, lr=0.05, lr_schedule=None, patience=3), val)
-    assert res.epochs_run < 400 or res.best_epoch >= 0
+    assert res.epochs_run < 400                                        # it stopped early
+    assert res.best_epoch == int(np.argmin(res.val_history)) and res.best_epoch <= res.epochs_run - 4  # patience 3
     assert len(res.val_history) == res.epochs_run
     with torch.no_grad():
         final = float(_loss(net, val)[0])

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import load_benchmark, skip_or_fail
+from conftest import load_benchmark
 
 #: per-joint held-out rel RMSE bounds of this test (the benchmark's targets are [0.25, 0.30, 0.25, 0.20, 0.80, 0.50]).
 BOUND = np.array([0.30, 0.35, 0.35, 0.25, 0.90, 0.60])
@@ -17,14 +17,6 @@ BOUND = np.array([0.30, 0.35, 0.35, 0.25, 0.90, 0.60])
 
 def _bench():
     return load_benchmark("bench_tx40")
-
-
-@pytest.fixture(scope="module")
-def tx40_dir(reference_data):
-    path = reference_data / "real" / "staubli_tx40"
-    if not (path / "pos_read_data.csv").is_file():
-        skip_or_fail(f"TX40 log not found in {path}")
-    return path
 
 
 @pytest.mark.slow

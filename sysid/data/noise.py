@@ -8,7 +8,8 @@ Per trajectory of ``T`` samples at rate ``f_s`` (from the time stamps):
    holds and a passive joint's generalized force stays exactly 0;
 3. ``qd^``, ``qdd^`` are re-estimated from ``q~`` alone: the positions (unwrapped to velocity coordinates)
    are padded at both ends by cubic extrapolation, low-pass filtered with a zero-phase Butterworth filter
-   (``scipy.signal.butter`` + ``filtfilt``, cutoff ``cutoff_hz``) and differentiated twice by second-order
+   (:func:`sysid.data.signals.lowpass`: ``scipy.signal.butter`` in second-order sections + ``sosfiltfilt``,
+   cutoff ``cutoff_hz``) and differentiated twice by second-order
    central differences (``numpy.gradient``).
 
 The stored ``q`` is the noisy measurement ``q~``; the clean ``qd``/``qdd`` are never read.
@@ -97,7 +98,7 @@ def add_noise(dataset: Dataset, robot: Robot, q_std: float | np.ndarray = 1e-3, 
                                 u=u_noisy, info=tr.info))
     noise = {"q_std": qs.tolist(), "tau_std": ts.tolist(), "seed": int(seed),
              "cutoff_hz": float(cutoffs[0]) if len(set(cutoffs)) == 1 else cutoffs,
-             "filter": "butterworth-filtfilt, cubic-extrapolation padding", "order": int(order),
+             "filter": "butterworth sosfiltfilt (zero phase), cubic-extrapolation padding", "order": int(order),
              "derivatives": "central-difference"}
     keep = {k: v for k, v in dataset.meta.items()
             if k not in ("format", "robot", "urdf_hash", "joint_names", "nq", "nv", "nu", "info", "noise")}

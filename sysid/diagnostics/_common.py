@@ -18,7 +18,7 @@ if TYPE_CHECKING:
     from sysid.identifiers import Model
     from sysid.robot import Robot
 
-__all__ = ["OK", "NOT_AVAILABLE", "call", "failure", "subsample", "joint_names_u",
+__all__ = ["varies", "OK", "NOT_AVAILABLE", "call", "failure", "subsample", "joint_names_u",
            "trajectory_slices", "trajectory_heads", "reference_model", "check_inputs", "simulate"]
 
 OK = "ok"
@@ -48,6 +48,16 @@ def failure(exc: BaseException) -> str:
     """The status string of a model call that raised ``exc``: ``"failed: Type: first line"``."""
     text = str(exc).splitlines()[0] if str(exc) else ""
     return f"failed: {type(exc).__name__}: {text}"
+
+
+def varies(truth: np.ndarray) -> np.ndarray:
+    """``(n,)`` which columns of ``truth`` ``(N, n)`` vary: ``std > 1e-6 max(1, max |truth|)``.
+
+    The one test of every normalized error (nMSE = MSE / var, rel RMSE = RMSE / std): a column that does not vary
+    (a passive joint's zero force, a joint at rest) gets NaN instead of a ratio of rounding errors.
+    """
+    truth = np.asarray(truth, dtype=float)
+    return truth.std(axis=0) > 1e-6 * max(1.0, float(np.abs(truth).max(initial=0.0)))
 
 
 def subsample(n: int, max_samples: int | None, seed: int) -> np.ndarray:

@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from sysid.diagnostics._common import OK, call, check_inputs, failure, joint_names_u
+from sysid.diagnostics._common import OK, call, check_inputs, failure, joint_names_u, varies
 from sysid.diagnostics.definiteness import sample_positions, summarize_definiteness
 from sysid.diagnostics.energy import power_residual_series, summarize_power
 from sysid.diagnostics.structure import skew_symmetry
@@ -37,6 +37,7 @@ from sysid.errors import NotAvailable
 from sysid.identifiers.exact import ExactModel
 from sysid.identifiers.linear_model import LinearModel
 from sysid.robot.regression import base_known_values
+from sysid.robot.urdf_export import body_inertial
 
 if TYPE_CHECKING:
     from sysid.data import Dataset
@@ -45,7 +46,7 @@ if TYPE_CHECKING:
 
 __all__ = ["run_measured", "joint_rmse", "parameter_table", "link_masses", "structured_part", "fit_facts", "fit_notes",
            "limits_eigenvalues", "measured_summary_table", "nominal_model", "nominal_inertia", "nominal_notes",
-           "NOMINAL_LABEL", "MEASURED_TABLES", "NOT_CHECKABLE", "JOINT_RMSE_COLUMNS", "PARAMETER_COLUMNS"]
+           "DEGENERATE", "NOMINAL_LABEL", "MEASURED_TABLES", "NOT_CHECKABLE", "JOINT_RMSE_COLUMNS", "PARAMETER_COLUMNS"]
 
 #: label of the URDF's nominal model, scored as a baseline row.
 NOMINAL_LABEL = "URDF nominal (CAD prior)"
@@ -120,7 +121,7 @@ def joint_rmse(model: Model, dataset: Dataset, robot: Robot, split: str = "test"
         rmse = rel = np.full(len(names), np.nan)
     else:
         rmse = np.sqrt(((pred - u) ** 2).mean(axis=0))
-        ok = std > 1e-12 * max(1.0, float(np.abs(u).max(initial=0.0)))
+        ok = varies(u)
         rel = np.where(ok, rmse / np.where(ok, std, 1.0), np.nan)
     rows = [{"model": model.name, "split": split, "joint": j, "rmse": float(rmse[i]), "std": float(std[i]),
              "rel_rmse": float(rel[i]), "n": len(u), "status": status} for i, j in enumerate(names)]
@@ -323,12 +324,7 @@ def nominal_inertia(robot: Robot, dataset: Dataset, n_limits: int = 1000, seed: 
     """
     rows = []
     for k, name in enumerate(robot.joint_names):
-        p = robot.parameters[10 * k: 10 * k + 10]
-        m = float(p[0])
-        c = p[1:4] / m if m > 0 else np.zeros(3)
-        Ixx, Ixy, Iyy, Ixz, Iyz, Izz = p[4:10]
-        inertia = np.array([[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz, Izz]]) - m * (
-            np.dot(c, c) * np.eye(3) - np.outer(c, c))
+        m, _, inertia = body_inertial(robot.parameters[10 * k: 10 * k + 10])
         mom = np.linalg.eigvalsh(inertia)
         rows.append({"item": name, "mass": m, "moment_min": mom[0], "moment_mid": mom[1], "moment_max": mom[2],
                      "lambda_min": np.nan, "lambda_max": np.nan, "positions": np.nan,

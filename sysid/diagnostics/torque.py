@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 
-from sysid.diagnostics._common import NOT_AVAILABLE, OK, failure, joint_names_u
+from sysid.diagnostics._common import NOT_AVAILABLE, OK, failure, joint_names_u, varies
 from sysid.errors import NotAvailable
 
 if TYPE_CHECKING:
@@ -61,7 +61,7 @@ def _rows(name: str, split: str, quantity: str, joints: list[str], pred: np.ndar
     err2 = (pred - truth) ** 2
     mse = err2.mean(axis=0)
     var = truth.var(axis=0)
-    ok_var = var > 1e-12 * max(1.0, float(np.max(np.abs(truth))) ** 2)
+    ok_var = varies(truth)
     nmse = np.full_like(mse, np.nan)
     nmse[ok_var] = mse[ok_var] / var[ok_var]
     rows = [{"model": name, "split": split, "quantity": quantity, "joint": j, "mse": float(mse[i]),

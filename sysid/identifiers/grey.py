@@ -320,9 +320,10 @@ class GreyBox(TorchIdentifier):
 
     @staticmethod
     def _standardize(model: GreyModel, data: Mapping[str, torch.Tensor]) -> None:
-        """Input standardization by the fit part's mean and std; output scale ``s_j`` = the residual's std.
+        """Input standardization by the fit part's mean and std; output scale ``s_j`` = the residual's RMS.
 
-        The output mean is zero: the residual is a correction around the linear model.
+        The output mean is zero (so the scale is the RMS about zero, not the std): the residual is a correction
+        around the linear model.
         """
         m = model.module.mlp
         with torch.no_grad():

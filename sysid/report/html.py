@@ -317,8 +317,9 @@ def build_report(run_dir: str | Path, models: Sequence[Any], test: Any, robot: A
                  threshold: float | None = None) -> Path:
     """Draw the figures of fitted ``models`` and their diagnostics ``tables`` and write the report into ``run_dir``.
 
-    The report only renders: the tables come from :func:`sysid.diagnostics.run_all` (run by the experiment
-    pipeline, :mod:`sysid.experiments.identify`).
+    The report runs no diagnostic: the tables come from :func:`sysid.diagnostics.run_all` (run by the experiment
+    pipeline, :mod:`sysid.experiments.identify`). Its figures evaluate the models (predictions along the test
+    data); a model that cannot predict is left out of a figure, its failure is in the tables' ``status``.
 
     Args:
         run_dir: where ``report.html`` and ``tables/`` go.
