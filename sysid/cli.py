@@ -216,6 +216,8 @@ def import_(
     decimate: Annotated[int, typer.Option(help="keep every n-th sample after filtering")] = 1,
     rest: Annotated[str, typer.Option(help="rest segments: keep or trim")] = "keep",
     drop_nonfinite: Annotated[bool, typer.Option("--drop-nonfinite", help="drop samples with NaN/inf values")] = False,
+    max_gap: Annotated[Optional[float], typer.Option(
+        help="the longest time-stamp gap [s] to interpolate across (default: 10 median steps; 'inf': any)")] = None,
     lock: Annotated[Optional[list[str]], typer.Option(help="lock a joint, JOINT=POSITION (repeatable)")] = None,
     passive: Annotated[Optional[list[str]], typer.Option(help="declare a joint passive (repeatable)")] = None,
     overwrite: Annotated[bool, typer.Option(help="replace an existing --out file")] = False,
@@ -234,17 +236,28 @@ def import_(
         except ValueError:
             _fail(f"--tau-cutoff {tau_cutoff!r}: expected a number of Hz or 'same'")
     options = SignalOptions(rate=rate, cutoff=cutoff, tau_cutoff=tau_cutoff, band=band, decimate=decimate, rest=rest,
-                            drop_nonfinite=drop_nonfinite)
+                            drop_nonfinite=drop_nonfinite, max_gap=max_gap)
     ds = import_logs(r, files or [], positions=positions or [], torques=torques or [], currents=currents or [],
                      labels=label, columns=columns, drive=drive, topic=topic, options=options)
     for k, tr in enumerate(ds.trajectories()):
         sig = tr.info["signals"]
         rests = ", ".join(f"{a:.2f}-{b:.2f} s" for a, b in sig["rest"]["segments_s"]) or "none"
+        res = sig["resample"]
+        stamps = (f"stamps: median step {res['step_median'] * 1e3:.4g} ms, largest {res['step_max'] * 1e3:.4g} ms, "
+                  f"{res.get('gaps', 0)} gap(s) over 1.5 steps interpolated across; ")
         console.print(f"trajectory {k} ({tr.kind}): {tr.info['files']}\n"
-                      f"  {len(tr)} samples at {sig['rate']:.6g} Hz (resampling: {sig['resample']['method']}, "
+                      f"  {stamps}{len(tr)} samples at {sig['rate']:.6g} Hz (resampling: {res['method']}, "
                       f"decimated by {sig['decimate']}); cutoff {sig['cutoff_hz']:.4g} Hz ({sig['cutoff']['how']}), "
                       f"torque cutoff {sig['tau_cutoff_hz']:.4g} Hz; rest: {rests} ({sig['rest']['mode']})",
                       highlight=False, soft_wrap=True)
+        if tr.info.get("ignored_joints"):
+            console.print(f"  note: joints the robot does not have, left out: {', '.join(tr.info['ignored_joints'])}",
+                          highlight=False, soft_wrap=True)
+        beyond = tr.info.get("beyond_limits") or {}
+        if beyond:
+            console.print("  note: beyond the URDF's position limits: " + ", ".join(
+                f"{j} by up to {v:.3g}" for j, v in beyond.items()) + " (rad or m; an offset or the URDF's limits?)",
+                highlight=False, soft_wrap=True)
     created = write_dataset(ds, out, overwrite=overwrite)
     made = f" (created the directories {', '.join(map(str, created))})" if created else ""
     console.print(f"wrote {out}{made}: {ds}", highlight=False, soft_wrap=True)
@@ -473,6 +486,11 @@ def main() -> None:
         sys.exit(1)
     except KeyboardInterrupt as exc:
         print(str(exc).strip().splitlines()[0] if str(exc).strip() else "interrupted", file=sys.stderr, flush=True)
+        sys.exit(130)
+    except Exception as exc:  # a Ctrl-C inside a C extension can surface as another error that chains it
+        if _interrupt_of(exc) is None:
+            raise
+        print("interrupted", file=sys.stderr, flush=True)
         sys.exit(130)
 
 

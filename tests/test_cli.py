@@ -353,3 +353,22 @@ def test_the_summary_title_gives_the_units_of_the_robots_joints():
 
     assert _units(sysid.load_robot("reacher")) == "MSE in (N m)^2, min eig H in kg m^2"
     assert "N^2 for a prismatic joint's force" in _units(sysid.load_robot("cartpole"))
+
+
+def test_a_ctrl_c_chained_inside_another_error_still_exits_130(monkeypatch, capsys):
+    """CasADi's SWIG code turns a Ctrl-C into ``SystemError(...)`` from the KeyboardInterrupt: still an interrupt."""
+    import sysid.cli as cli
+
+    def app():
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as ki:
+            raise SystemError("<function DM.__array__> returned a result with an exception set") from ki
+
+    monkeypatch.setattr(cli, "app", app)
+    with pytest.raises(SystemExit) as exit_:
+        cli.main()
+    assert exit_.value.code == 130 and capsys.readouterr().err == "interrupted\n"
+    monkeypatch.setattr(cli, "app", lambda: (_ for _ in ()).throw(SystemError("a real bug")))
+    with pytest.raises(SystemError, match="a real bug"):                # anything else is not hidden
+        cli.main()

@@ -199,6 +199,7 @@ def test_motor_side_currents_import_through_the_drive(reacher, tmp_path):
     ("signs = [1, 2]\n", "signs must be"),
     ("offsets = [0.0]\n", "offsets has 1 entries, expected 2"),
     ('side = "rotor"\n', "side must be"),
+    ('joints = ["joint1"]\n', r"a motor-side drive covers every joint of the log; it lacks \['joint2'\]"),
     ("side = [\n", "not valid TOML"),
 ])
 def test_drive_file_errors_are_one_line(reacher, tmp_path, text, message):
@@ -360,7 +361,11 @@ def test_dropped_rows_keep_the_time_of_the_rows_around_them(reacher):
     for j in reacher.joint_names:
         frame[f"tau_{j}"] = 0.0
     frame.loc[100:149, f"tau_{reacher.joint_names[0]}"] = np.nan   # 0.5 s of bad samples
-    tr = build_trajectory(frame, reacher, options=SignalOptions(rate=rate, cutoff=10.0, drop_nonfinite=True))
+    with pytest.raises(DatasetError, match=r"a gap of 0.51 s .*--max-gap"):   # 51 median steps: allowed only
+        build_trajectory(frame, reacher, options=SignalOptions(rate=rate, cutoff=10.0, drop_nonfinite=True))
+    tr = build_trajectory(frame, reacher, options=SignalOptions(rate=rate, cutoff=10.0, drop_nonfinite=True,
+                                                                max_gap=0.6))
+    assert tr.info["signals"]["resample"]["gaps"] == 1
     assert tr.t[-1] == pytest.approx(t[-1])                          # the last sample keeps its stamp
     away = (tr.t < 0.9) | (tr.t > 1.6)                               # the gap itself is interpolated
     np.testing.assert_allclose(tr.q[away, 0], np.sin(np.pi * tr.t[away]), atol=1e-3)
@@ -496,3 +501,31 @@ def test_out_is_checked_before_any_work_and_creates_only_on_success(reacher, tmp
     with pytest.raises(OSError):
         write_dataset(ds, "new/deeper/d.parquet")
     assert not (tmp_path / "new").exists()
+
+
+def test_positions_far_outside_the_limits_are_refused_and_near_ones_noted(reacher, tmp_path):
+    """Degrees for radians (or motor-side angles without the drive) are refused; a small excursion is recorded."""
+    from sysid.data.logs.importer import build_trajectory
+
+    frame = log_frame(reacher)
+    degrees = frame.copy()
+    for j in reacher.joint_names:
+        degrees[f"q_{j}"] = np.degrees(degrees[f"q_{j}"]) * 6          # up to 172 deg
+    with pytest.raises(DatasetError, match=r"joint 'joint1''s positions span \[.*\], far outside its URDF limits "
+                                           r"\[-3.142, 3.142\] .*degrees instead of radians"):
+        build_trajectory(degrees, reacher, options=OPTS)
+    near = frame.copy()
+    near["q_joint2"] = near["q_joint2"] + 2.75                         # up to 3.05 > 2.9
+    tr = build_trajectory(near, reacher, options=OPTS)
+    assert set(tr.info["beyond_limits"]) == {"joint2"} and 0.1 < tr.info["beyond_limits"]["joint2"] < 0.2
+    assert build_trajectory(frame, reacher, options=OPTS).info["beyond_limits"] == {}
+
+
+def test_a_time_column_by_another_name_is_pointed_at(reacher, tmp_path):
+    frame = log_frame(reacher).rename(columns={"t": "timestamp"})
+    frame.to_csv(tmp_path / "ts.csv", index=False)
+    with pytest.raises(DatasetError, match=r"has no time column 't'; give the sample rate \(--rate HZ\), or map your "
+                                           r"time column: --columns t=timestamp \(in seconds\)"):
+        import_logs(reacher, [tmp_path / "ts.csv"], options=SignalOptions(cutoff=10.0))
+    ds = import_logs(reacher, [tmp_path / "ts.csv"], columns="t=timestamp", options=SignalOptions(cutoff=10.0))
+    assert len(ds) == len(frame)

@@ -27,7 +27,7 @@ def states(robot, n: int = 400):
 
 
 def write_bag(path: Path, robot, kind: str = "ros2", storage: str = "sqlite3", msgtype: str = "joint_state",
-              t0: int = 1_700_000_000):
+              t0: int = 1_700_000_000, extra: bool = False, effort: bool = True):
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(Stores.ROS2_HUMBLE if kind == "ros2" else Stores.ROS1_NOETIC)
@@ -36,6 +36,8 @@ def write_bag(path: Path, robot, kind: str = "ros2", storage: str = "sqlite3", m
     String = store.types["std_msgs/msg/String"]
     t, q, qd, tau = states(robot)
     names = list(reversed(robot.joint_names))        # not the URDF's order: matched by name
+    if extra:                                         # a gripper the URDF does not have
+        names.append("gripper_finger_joint")
     def stamp(sec: float):
         s = int(np.floor(t0 + sec))
         ns = int(round((t0 + sec - s) * 1e9))
@@ -61,8 +63,10 @@ def write_bag(path: Path, robot, kind: str = "ros2", storage: str = "sqlite3", m
             if msgtype == "string":
                 msg = String(data="hello")
             else:
-                msg = JointState(header=header(k), name=names, position=q[k, ::-1].copy(),
-                                 velocity=qd[k, ::-1].copy(), effort=tau[k, ::-1].copy())
+                pad = [0.01] if extra else []
+                msg = JointState(header=header(k), name=names, position=np.r_[q[k, ::-1], pad],
+                                 velocity=np.r_[qd[k, ::-1], pad],
+                                 effort=np.r_[tau[k, ::-1], pad] if effort else np.zeros(0))
             writer.write(conn, int((t0 + t[k]) * 1e9), serialize(msg, typ))
     return t, q, qd, tau
 
@@ -101,8 +105,20 @@ def test_bag_without_joint_states(reacher, tmp_path):
 
 def test_bag_joint_names_must_match_the_urdf(cartpole, reacher, tmp_path):
     write_bag(tmp_path / "b", reacher)
-    with pytest.raises(DatasetError, match=r"name no joint of the robot; its joints: \['slider', 'pole_hinge'\]"):
+    with pytest.raises(DatasetError, match=r"its JointState messages name the joints \['joint1', 'joint2'\], none of "
+                                           r"the robot's joints \['slider', 'pole_hinge'\]"):
         import_logs(cartpole, [tmp_path / "b"])
+
+
+def test_a_joint_the_urdf_lacks_is_left_out_and_efforts_are_needed(reacher, tmp_path):
+    """A gripper on /joint_states beside the arm: its joint is left out (and recorded), not an error."""
+    t, q, _, _ = write_bag(tmp_path / "g", reacher, extra=True)
+    ds = import_logs(reacher, [tmp_path / "g"], options=SignalOptions(cutoff=10.0))
+    assert ds.meta["info"]["0"]["ignored_joints"] == ["gripper_finger_joint"]
+    np.testing.assert_allclose(ds.q[30:-30], q[30:-30], atol=1e-4)
+    write_bag(tmp_path / "n", reacher, effort=False)
+    with pytest.raises(DatasetError, match="its JointState messages carry no effort values"):
+        import_logs(reacher, [tmp_path / "n"], options=SignalOptions(cutoff=10.0))
 
 
 def test_cli_imports_a_bag(reacher, tmp_path):

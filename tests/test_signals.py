@@ -69,9 +69,9 @@ def test_uniform_stamps_kept_and_given_rate_used():
 
 
 @pytest.mark.parametrize(("stamps", "match"), [
-    ([0.0, 0.1, 0.2, 0.2, 0.3], "sample 3 .* duplicates sample 2"),
-    ([0.0, 0.1, 0.2, 0.15, 0.3], "sample 3 .* goes back from sample 2"),
-    ([0.0, 0.1, np.nan, 0.3, 0.4], "time stamp 2 is nan"),
+    ([0.0, 0.1, 0.2, 0.2, 0.3], r"sample 4 \(t = 0.2 s\) duplicates sample 3 .*counted from 1; 1 such step"),
+    ([0.0, 0.1, 0.2, 0.15, 0.3], "sample 4 .* goes back from sample 3"),
+    ([0.0, 0.1, np.nan, 0.3, 0.4], r"time stamp 3 \(counted from 1\) is nan"),
 ])
 def test_bad_stamps_are_one_line_errors(stamps, match):
     with pytest.raises(DatasetError, match=match) as exc:
@@ -274,3 +274,25 @@ def test_auto_cutoff_is_not_set_by_one_ringing_joint_but_passes_every_band():
     assert fc == pytest.approx(max(3.0 * np.median(edges), 1.5 * edges[5]))
     assert fc < 3.0 * edges[5]                                   # the former rule (3 x the highest edge) is wider
     assert "highest band edge" in info["how"]
+
+
+def test_a_long_gap_or_stamps_not_in_seconds_are_refused():
+    """A pause in the logging is not interpolated across (a spline would invent the motion) unless allowed."""
+    import math
+
+    t = np.arange(1000) * 2e-3
+    t = np.concatenate([t[:400], t[550:]])                           # 0.3 s missing, 150 median steps
+    x = np.sin(t)
+    with pytest.raises(DatasetError, match=r"a gap of 0.302 s in the time stamps, between t = 0.798 s and "
+                                           r"t = 1.1 s \(1 such gap\(s\)\), is more than 10 median steps"):
+        resample_uniform(t, x)
+    with pytest.raises(DatasetError, match="more than max_gap = 0.1 s"):
+        resample_uniform(t, x, max_gap=0.1)
+    t_u, (y,), info = resample_uniform(t, x, max_gap=math.inf)
+    assert info["gaps"] == 1 and len(t_u) == 1000
+    short = np.delete(np.arange(1000) * 2e-3, [100, 300, 301])     # dropped samples: 2 gaps, filled
+    t_u, (y,), info = resample_uniform(short, np.sin(short))
+    assert info["gaps"] == 2 and np.abs(y[:, 0] - np.sin(t_u)).max() < 1e-8
+    ns = (1_700_000_000 + np.arange(100) * 2e-3) * 1e9                 # nanoseconds since the epoch
+    with pytest.raises(DatasetError, match=r"median step is [0-9.e+]+ s \([0-9.e-]+ Hz\).*in ms, us or ns"):
+        resample_uniform(ns, np.zeros(100))

@@ -308,12 +308,12 @@ def solve_mpc(mpc: MpcSolver, s: np.ndarray, task: MpcCost, lbw: np.ndarray, ubw
         args = {"x0": w0}
     else:
         args = {"x0": warm.w, "lam_x0": warm.lam_x, "lam_g0": warm.lam_g}
-    with _SigintWatch() as watch:
-        sol = mpc.solver(p=p, lbx=lbw, ubx=ubw, lbg=0.0, ubg=0.0, **args)
+    with _SigintWatch() as watch:   # the solve and the conversions of its results (CasADi's DM.__array__, where
+        sol = mpc.solver(p=p, lbx=lbw, ubx=ubw, lbg=0.0, ubg=0.0, **args)     # a Ctrl-C becomes a SystemError)
+        ok = bool(mpc.solver.stats()["success"])
+        w = np.asarray(sol["x"]).ravel()
+        lam_x, lam_g = np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel()
     watch.check()
-    ok = bool(mpc.solver.stats()["success"])
-    w = np.asarray(sol["x"]).ravel()
-    lam_x, lam_g = np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel()
     if not np.all(np.isfinite(w)):
         return 0.0, None, False
     u0 = float(w[mpc.i_u[0]])

@@ -3,7 +3,9 @@
 :func:`process_signals` runs the whole chain on one trajectory; each step is public on its own.
 
 1. **Uniform time** (:func:`resample_uniform`). The stamps must increase strictly (a duplicated or decreasing
-   stamp is a :class:`~sysid.errors.DatasetError` naming its index). Unless given, the new rate is
+   stamp is a :class:`~sysid.errors.DatasetError` naming its sample), in seconds (a median step slower than 1 s
+   is refused: stamps in ms or ns), without a gap of more than 10 median steps (``max_gap``: a spline across a
+   pause in the logging invents the motion). Unless given, the new rate is
    ``f_s = 1 / median(diff(t))`` (to 10 significant digits), robust to the odd late sample of a jittery
    log, and the grid is
    ``t_0 + k / f_s`` up to the last stamp. Stamps already uniform to ``1e-6`` relative are kept as they are.
@@ -83,14 +85,15 @@ def check_time(t: np.ndarray) -> np.ndarray:
         raise DatasetError(f"time stamps must be a 1-D array of at least 2 samples, got shape {t.shape}")
     bad = np.flatnonzero(~np.isfinite(t))
     if len(bad):
-        raise DatasetError(f"time stamp {bad[0]} is {t[bad[0]]} (not finite)")
+        raise DatasetError(f"time stamp {bad[0] + 1} (counted from 1) is {t[bad[0]]} (not finite)")
     steps = np.diff(t)
     bad = np.flatnonzero(steps <= 0)
     if len(bad):
         i = int(bad[0]) + 1
         what = "duplicates" if steps[i - 1] == 0 else "goes back from"
-        raise DatasetError(f"time stamps must increase: sample {i} (t = {t[i]:.9g} s) {what} "
-                           f"sample {i - 1} (t = {t[i - 1]:.9g} s)")
+        raise DatasetError(f"time stamps must increase: sample {i + 1} (t = {t[i]:.9g} s) {what} "
+                           f"sample {i} (t = {t[i - 1]:.9g} s) (samples counted from 1; {len(bad)} such step(s) "
+                           "in all)")
     return t
 
 
@@ -106,8 +109,15 @@ def _as_2d(x: np.ndarray, T: int, name: str) -> np.ndarray:
     return x
 
 
+#: the longest stamp step interpolated across by default, in median steps (``max_gap``)
+MAX_GAP_STEPS = 10
+#: the slowest sample rate taken for seconds [Hz]; a slower one is most likely stamps in ms, us or ns
+MIN_RATE = 1.0
+
+
 def resample_uniform(t: np.ndarray, *signals: np.ndarray | None, rate: float | None = None,
-                     method: str = "cubic") -> tuple[np.ndarray, list[np.ndarray | None], dict[str, Any]]:
+                     method: str = "cubic", max_gap: float | None = None,
+                     ) -> tuple[np.ndarray, list[np.ndarray | None], dict[str, Any]]:
     """Put signals sampled at increasing, possibly jittery stamps onto a uniform time grid.
 
     Args:
@@ -115,15 +125,20 @@ def resample_uniform(t: np.ndarray, *signals: np.ndarray | None, rate: float | N
         *signals: ``(T,)`` or ``(T, n)`` arrays sampled at ``t``; ``None`` passes through as ``None``.
         rate: new sample rate [Hz]; ``None``: ``1 / median(diff(t))`` to 10 significant digits.
         method: ``"cubic"`` (cubic spline, not-a-knot) or ``"linear"``.
+        max_gap: the longest stamp step [s] to interpolate across; ``None``: :data:`MAX_GAP_STEPS` median steps;
+            ``math.inf``: any. A longer gap (dropped samples, a pause in the logging) is refused: a spline
+            across it invents the motion.
 
     Returns:
         ``(t_u, resampled, info)``: ``t_u = t_0 + k / rate`` for ``k = 0 .. floor((t_{T-1} - t_0) rate)``,
         the signals at ``t_u`` (each ``(T_u, n)``; unchanged if ``t`` was already uniform at ``rate``), and
         ``info = {"method", "rate", "rate_from", "samples_in", "samples", "step_median", "step_min",
-        "step_max"}`` (steps in seconds; ``method`` is ``"none"`` when nothing was interpolated).
+        "step_max", "gaps"}`` (steps in seconds; ``gaps``: how many steps exceed 1.5 median steps, the
+        dropped samples interpolated across; ``method`` is ``"none"`` when nothing was interpolated).
 
     Raises:
-        DatasetError: bad stamps (not increasing, duplicated, non-finite), a bad rate or method,
+        DatasetError: bad stamps (not increasing, duplicated, non-finite), a median step slower than
+            :data:`MIN_RATE` (stamps not in seconds), a gap longer than ``max_gap``, a bad rate or method,
             signals whose length differs from ``t``'s.
     """
     from scipy.interpolate import interp1d, make_interp_spline
@@ -141,8 +156,24 @@ def resample_uniform(t: np.ndarray, *signals: np.ndarray | None, rate: float | N
         if isinstance(rate, bool) or not (np.isfinite(rate) and rate > 0):
             raise DatasetError(f"rate must be a positive number of Hz, got {rate!r}")
         rate_from, rate = "given", float(rate)
+    if median > 1.0 / MIN_RATE:
+        raise DatasetError(f"the time stamps' median step is {median:.6g} s ({1.0 / median:.3g} Hz): sysid reads t "
+                           "in seconds; are these stamps in ms, us or ns? Convert them to seconds")
+    limit = MAX_GAP_STEPS * median if max_gap is None else float(max_gap)
+    if not (limit > 0):
+        raise DatasetError(f"max_gap must be a positive number of seconds (or inf), got {max_gap!r}")
+    long = np.flatnonzero(steps > limit)
+    if len(long):
+        k = int(long[0])
+        how = (f"more than {MAX_GAP_STEPS} median steps of {median:.6g} s" if max_gap is None
+               else f"more than max_gap = {limit:.6g} s")
+        raise DatasetError(f"a gap of {steps[k]:.6g} s in the time stamps, between t = {t[k]:.9g} s and "
+                           f"t = {t[k + 1]:.9g} s ({len(long)} such gap(s)), is {how}: interpolating across it "
+                           f"would invent the motion. Cut the log there (a file per part, each a trajectory), or "
+                           f"allow it with --max-gap SECONDS (SignalOptions.max_gap)")
     info: dict[str, Any] = {"rate": rate, "rate_from": rate_from, "samples_in": T, "step_median": median,
-                            "step_min": float(steps.min()), "step_max": float(steps.max())}
+                            "step_min": float(steps.min()), "step_max": float(steps.max()),
+                            "gaps": int(np.count_nonzero(steps > 1.5 * median))}
     if np.allclose(steps, 1.0 / rate, rtol=_UNIFORM_RTOL, atol=0.0):
         return t, sigs, {**info, "method": "none", "samples": T}
     n = math.floor((t[-1] - t[0]) * rate * (1 + 1e-12)) + 1
@@ -280,7 +311,8 @@ def process_signals(t: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None,
                     qd: np.ndarray | None = None, qdd: np.ndarray | None = None, rate: float | None = None,
                     cutoff: float | None = None, tau_cutoff: float | str | None = None, band: float | None = None,
                     order: int = 4, decimate: int = 1, derivatives: bool = True, rest: str = "keep",
-                    rest_speed: float = 1e-2, rest_duration: float = 0.2, method: str = "cubic") -> SignalResult:
+                    rest_speed: float = 1e-2, rest_duration: float = 0.2, method: str = "cubic",
+                    max_gap: float | None = None) -> SignalResult:
     """One trajectory's measured signals to uniform, filtered positions, velocities, accelerations, torques.
 
     The chain of the module docstring: resample onto a uniform grid, choose the cutoff (or take
@@ -305,6 +337,7 @@ def process_signals(t: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None,
         rest_speed: speed threshold of :func:`rest_segments` [rad/s or m/s].
         rest_duration: minimum rest duration [s].
         method: resampling interpolation, ``"cubic"`` or ``"linear"``.
+        max_gap: the longest stamp step to interpolate across [s] (see :func:`resample_uniform`).
 
     Returns:
         A :class:`SignalResult`; ``info = {"resample": {...}, "cutoff_hz", "cutoff": {...}, "tau_cutoff_hz",
@@ -321,7 +354,8 @@ def process_signals(t: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None,
         raise DatasetError(f"rest must be 'keep' or 'trim', got {rest!r}")
     if isinstance(decimate, bool) or not isinstance(decimate, (int, np.integer)) or decimate < 1:
         raise DatasetError(f"decimate must be a positive integer, got {decimate!r}")
-    t_u, (q_u, tau_u, qd_u, qdd_u), rs = resample_uniform(t, q, tau, qd, qdd, rate=rate, method=method)
+    t_u, (q_u, tau_u, qd_u, qdd_u), rs = resample_uniform(t, q, tau, qd, qdd, rate=rate, method=method,
+                                                          max_gap=max_gap)
     fs = rs["rate"]
     if cutoff is None:
         fc, cinfo = auto_cutoff(q_u, fs, band=band)

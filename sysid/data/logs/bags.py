@@ -39,7 +39,8 @@ def read_joint_states(path: str | Path, topic: str | None = None) -> pd.DataFram
 
     Returns:
         A DataFrame with ``t`` and ``q_``/``qd_``/``tau_`` columns named after the joints; ``attrs["t0"]`` is the
-        absolute time of its first row [s].
+        absolute time of its first row [s], ``attrs["from_joint_states"]`` is ``True`` (the importer then leaves
+        out the joints the robot does not have, e.g. a gripper's, instead of refusing them).
 
     Raises:
         DatasetError: unreadable bag, no JointState messages (or not on ``topic``), several candidate topics,
@@ -75,6 +76,7 @@ def read_joint_states(path: str | Path, topic: str | None = None) -> pd.DataFram
     frame["t"] = t_abs - t_abs[0]
     frame = frame.dropna(axis=1, how="all")
     frame.attrs["t0"] = float(t_abs[0])
+    frame.attrs["from_joint_states"] = True   # columns named by the messages' joint names
     return frame
 
 

@@ -172,6 +172,10 @@ class Drive:
         side = spec.get("side", "motor")
         if side not in ("motor", "joint"):
             raise DriveError(f"{source}: side must be 'motor' or 'joint', got {side!r}")
+        uncovered = [j for j in joints or () if j not in names]
+        if side == "motor" and uncovered:   # their motor-side signals would pass as joint-side ones
+            raise DriveError(f"{source}: a motor-side drive covers every joint of the log; it lacks {uncovered} "
+                             "(a joint logged on the joint side: ratio 1, torque constant 1)")
         if "position_matrix" in spec:
             R = _matrix(spec["position_matrix"], n, f"{source}: position_matrix")
         elif "ratios" in spec:

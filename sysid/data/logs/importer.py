@@ -58,7 +58,9 @@ class SignalOptions:
         band: the excitation's known highest frequency [Hz] for the automatic cutoff, or ``None``.
         decimate: keep every ``decimate``-th sample after filtering.
         rest: ``"keep"`` or ``"trim"`` the segments at rest.
-        drop_nonfinite: drop samples with NaN/inf values instead of refusing the log.
+        drop_nonfinite: drop samples with NaN/inf values instead of refusing the log (the gaps they leave are
+            interpolated across, within ``max_gap``).
+        max_gap: the longest stamp step [s] interpolated across (``None``: 10 median steps; ``math.inf``: any).
     """
 
     rate: float | None = None
@@ -68,6 +70,7 @@ class SignalOptions:
     decimate: int = 1
     rest: str = "keep"
     drop_nonfinite: bool = False
+    max_gap: float | None = None
 
 
 def read_log(path: str | Path | None, *, columns: Mapping[str, str] | None = None, topic: str | None = None,
@@ -146,6 +149,14 @@ def _gather(frame: pd.DataFrame, robot: Robot, source: str) -> dict[str, np.ndar
     joints = list(robot.joint_names)
     locked = _locked_joints(robot)
     cols = [c for c in frame.columns if str(c).partition("_")[2] not in locked]
+    ignored: list[str] = []
+    if frame.attrs.get("from_joint_states"):   # a bag names its joints: the ones the URDF lacks (a gripper) are others'
+        named = {str(c).partition("_")[2] for c in cols if str(c) != "t"}
+        if not named & set(joints):
+            raise DatasetError(f"{source}: its JointState messages name the joints {sorted(named)}, none of the "
+                               f"robot's joints {joints}: another robot's log, or renamed joints?")
+        ignored = sorted(named - set(joints))
+        cols = [c for c in cols if str(c).partition("_")[2] not in ignored]
     found = find_signals(cols, joints, source)
     if "tau" in found and "i" in found:
         raise DatasetError(f"{source} has both torque (tau_*) and current (i_*) columns; keep one")
@@ -168,9 +179,15 @@ def _gather(frame: pd.DataFrame, robot: Robot, source: str) -> dict[str, np.ndar
     if out["q"] is None:
         raise DatasetError(f"{source} has no position columns (q_<joint> or q_<index>; joints {joints})")
     if out["tau"] is None and out["i"] is None:
-        raise DatasetError(f"{source} has no torque (tau_<joint>) or current (i_<joint>) columns")
+        if frame.attrs.get("from_joint_states"):
+            raise DatasetError(f"{source}: its JointState messages carry no effort values: sysid needs the joints' "
+                               "torques (effort), or motor currents in a separate file (--currents)")
+        hint = [str(c) for c in frame.columns if any(w in str(c).lower() for w in ("effort", "torque", "current"))]
+        raise DatasetError(f"{source} has no torque (tau_<joint>) or current (i_<joint>) columns"
+                           + (f"; map yours with --columns, e.g. tau_0={hint[0]}" if hint else ""))
     out["t"] = frame["t"].to_numpy(dtype=float) if "t" in frame.columns else None
     out["columns"] = {**found, "t": {0: "t"}}
+    out["ignored"] = ignored
     return out
 
 
@@ -279,11 +296,14 @@ def build_trajectory(frame: pd.DataFrame, robot: Robot, *, drive: Drive | None =
     arrays = _gather(frame, robot, source)
     if arrays["t"] is None:  # the stamps of a uniform log, before any row is dropped (a gap keeps its time)
         if options.rate is None:
-            raise DatasetError(f"{source} has no time column 't'; give the sample rate (--rate HZ)")
+            times = [str(c) for c in frame.columns if any(w in str(c).lower() for w in ("time", "stamp"))]
+            hint = f", or map your time column: --columns t={times[0]} (in seconds)" if times else ""
+            raise DatasetError(f"{source} has no time column 't'; give the sample rate (--rate HZ){hint}")
         if not (np.isfinite(options.rate) and options.rate > 0):
             raise DatasetError(f"rate must be a positive number of Hz, got {options.rate!r}")
         arrays["t"] = np.arange(len(arrays["q"])) / float(options.rate)
     columns = arrays.pop("columns")
+    ignored = arrays.pop("ignored")
     joints = list(robot.joint_names)
 
     motor_side = drive is not None and drive.side == "motor"
@@ -301,13 +321,41 @@ def build_trajectory(frame: pd.DataFrame, robot: Robot, *, drive: Drive | None =
     try:
         res = process_signals(t, arrays["q"], arrays["tau"], qd=arrays["qd"], qdd=arrays["qdd"], rate=options.rate,
                               cutoff=options.cutoff, tau_cutoff=options.tau_cutoff,
-                              band=options.band, decimate=options.decimate, rest=options.rest)
+                              band=options.band, decimate=options.decimate, rest=options.rest,
+                              max_gap=options.max_gap)
     except DatasetError as exc:
         raise DatasetError(f"{source}: {exc}") from None
+    beyond = _check_limits(robot, res.q, source)
     B = np.asarray(robot.actuation, dtype=float)
-    info = {"files": source, "t0": float(frame.attrs.get("t0", 0.0)) + float(t[0]), "signals": res.info}
+    info = {"files": source, "t0": float(frame.attrs.get("t0", 0.0)) + float(t[0]),
+            "signals": res.info, "beyond_limits": beyond, "ignored_joints": ignored}
     return Trajectory(kind=str(kind), t=res.t - t[0], q=_to_configuration(robot, res.q), qd=res.qd, qdd=res.qdd,
                       tau=res.tau, u=res.tau @ B, info=info)
+
+
+def _check_limits(robot: Robot, q: np.ndarray, source: str) -> dict[str, float]:
+    """``{joint: how far [rad or m] its positions go beyond the URDF's limits}`` for the joints that do.
+
+    Raises:
+        DatasetError: a joint beyond a limit by more than its whole range (``hi - lo``): not a calibration
+            offset but a unit or a side (degrees, motor-side positions without a drive, a wrong offset).
+    """
+    if robot.nq != robot.nv:           # continuous joints: unwrapped angles have no limits to hold
+        return {}
+    lo, hi = (np.asarray(x, dtype=float) for x in robot.position_limits)
+    out = {}
+    for j, name in enumerate(robot.joint_names):
+        if not (np.isfinite(lo[j]) and np.isfinite(hi[j]) and hi[j] > lo[j]):
+            continue
+        a, b = float(q[:, j].min()), float(q[:, j].max())
+        over = max(lo[j] - a, b - hi[j], 0.0)
+        if over > hi[j] - lo[j]:
+            raise DatasetError(f"{source}: joint {name!r}'s positions span [{a:.4g}, {b:.4g}], far outside its URDF "
+                               f"limits [{lo[j]:.4g}, {hi[j]:.4g}] (more than a whole range beyond): degrees instead "
+                               "of radians? motor-side positions without their drive (--drive)? a wrong offset?")
+        if over > 0:
+            out[name] = over
+    return out
 
 
 def _sources(files: Sequence[str | Path], roles: Mapping[str, Sequence[str | Path]]) -> list[tuple[Any, dict]]:
