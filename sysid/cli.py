@@ -41,7 +41,8 @@ console = _make_console()
 
 
 def _fail(message: str) -> None:
-    Console(stderr=True).print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
+    """``error: <message>`` (:func:`_print_error`) and exit status 1."""
+    _print_error(message)
     raise typer.Exit(code=1)
 
 
@@ -157,7 +158,7 @@ def generate(
     overwrite: Annotated[bool, typer.Option(help="replace an existing --out file")] = False,
 ) -> None:
     """Generate a dataset: characters (reacher), MPC tasks (cartpole), Fourier excitation (other URDFs)."""
-    from sysid.data.logs.output import write_dataset
+    from sysid.data.logs.output import check_output, write_dataset
     from sysid.experiments.defaults import default_dataset, parse_noise
     from sysid.experiments.run_dir import check_writable_folder
     from sysid.robot import load_robot
@@ -165,8 +166,7 @@ def generate(
     check_writable_folder(out)  # first: names too long, unwritable places
     if out.suffix.lower() != ".parquet":
         _fail(f"--out {out}: a dataset is a Parquet file; give a name ending in .parquet")
-    if out.exists() and (out.is_dir() or not overwrite):
-        _fail(f"{out} exists" + (" and is a directory" if out.is_dir() else "; pass --overwrite to replace it"))
+    check_output(out, (), overwrite)  # a folder, an existing file without --overwrite
     if count < 1:
         _fail(f"--count must be at least 1, got {count}")
     noise_options = parse_noise(noise)
@@ -423,8 +423,10 @@ def export(
     from sysid.identifiers.export import export_model, export_paths
 
     model = load_model(model_dir)
-    train = model_dir.parent.parent / "data" / "train.parquet"  # the run directory's training data, if any
-    train = train if model_dir.parent.name == "models" and train.is_file() else None
+    from sysid.experiments.run_dir import MODELS_DIR, RunDir
+
+    train = RunDir(model_dir.parent.parent).data_path("train")  # the run directory's training data, if any
+    train = train if model_dir.parent.name == MODELS_DIR and train.is_file() else None
     for path in export_paths(urdf):      # an input is never an output, even with --overwrite
         for what, source in (("the model's own URDF", model_dir / "robot.urdf"), ("the run's training data", train)):
             if source is not None and path.exists() and source.exists() and same_file(path, source):

@@ -529,3 +529,13 @@ def test_a_time_column_by_another_name_is_pointed_at(reacher, tmp_path):
         import_logs(reacher, [tmp_path / "ts.csv"], options=SignalOptions(cutoff=10.0))
     ds = import_logs(reacher, [tmp_path / "ts.csv"], columns="t=timestamp", options=SignalOptions(cutoff=10.0))
     assert len(ds) == len(frame)
+
+
+def test_continuous_joints_come_out_as_cos_sin():
+    from sysid.data.logs.importer import _to_configuration
+
+    robot = sysid.load_robot("double_pendulum_continuous")
+    z = np.random.default_rng(0).uniform(-7.0, 7.0, (5, robot.nv))           # unwrapped angles
+    q = _to_configuration(robot, z)
+    np.testing.assert_allclose(q, np.column_stack([np.cos(z[:, 0]), np.sin(z[:, 0]), np.cos(z[:, 1]),
+                                                   np.sin(z[:, 1])]), atol=1e-15)

@@ -128,3 +128,12 @@ def test_cli_imports_a_bag(reacher, tmp_path):
                         "--cutoff", "10"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert "cutoff" in r.stdout and Dataset.load(out, reacher).measured
+
+
+def test_a_topic_for_a_csv_is_refused(reacher, tmp_path):
+    import pandas as pd
+
+    pd.DataFrame({"t": [0.0, 0.01, 0.02], "q_0": 0.0, "q_1": 0.0, "tau_0": 0.0, "tau_1": 0.0}).to_csv(
+        tmp_path / "a.csv", index=False)
+    with pytest.raises(DatasetError, match=r"a.csv: a topic \('/joint_states'\) applies to ROS bags and MCAP files"):
+        import_logs(reacher, [tmp_path / "a.csv"], topic="/joint_states")

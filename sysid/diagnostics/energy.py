@@ -78,7 +78,7 @@ def power_residual_series(model: Model, dataset: Dataset, robot: Robot, max_samp
     traj = dataset.traj[keep]
     power = np.einsum("ni,ni->n", qd, tau)
     drive_power = np.zeros(len(power))
-    if drive and callable(getattr(model, "drive_torque", None)):
+    if drive:
         drive_power = np.einsum("ni,ni->n", qd, np.asarray(model.drive_torque(qd), dtype=float).reshape(qd.shape))
     frames = []
 

@@ -150,6 +150,17 @@ class Model(ABC):
         """``(N, nv)`` accelerations under actuator inputs ``u`` ``(N, nu)``."""
         raise self._missing("forward model")
 
+    def drive_torque(self, qd: np.ndarray, qdd: np.ndarray | None = None) -> np.ndarray:
+        """``(N, nv)`` the model's drive forces [N m or N]: friction, torque offsets (rotor inertia with ``qdd``).
+
+        The part of the torque that is no rigid-body dynamics (with ``qdd`` also the rotor inertia's ``H_r qdd``).
+        The power balance spends ``qd^T drive_torque(qd)`` on them (:mod:`sysid.diagnostics.energy`). Default:
+        zero, a model without a drive part; the linear models, DeLaN with drive terms, the grey box and the
+        URDF's nominal model with its joint friction override it.
+        """
+        qd = np.asarray(qd, dtype=float)
+        return np.zeros(qd.shape)
+
     def energy(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``(N,)`` learned total energy ``T + V`` [J], up to a constant."""
         raise self._missing("energy")

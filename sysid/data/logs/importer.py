@@ -261,14 +261,7 @@ def _to_configuration(robot: Robot, z: np.ndarray) -> np.ndarray:
     """Velocity-coordinate positions ``(T, nv)`` to configurations ``(T, nq)`` (continuous joints as cos, sin)."""
     if robot.nq == robot.nv:
         return z
-    q = np.empty((len(z), robot.nq))
-    for jid in range(1, robot.model.njoints):
-        j = robot.model.joints[jid]
-        if j.nq == 1:
-            q[:, j.idx_q] = z[:, j.idx_v]
-        else:
-            q[:, j.idx_q], q[:, j.idx_q + 1] = np.cos(z[:, j.idx_v]), np.sin(z[:, j.idx_v])
-    return q
+    return robot.integrate(np.broadcast_to(robot.neutral(), (len(z), robot.nq)), z)   # from the zero configuration
 
 
 def build_trajectory(frame: pd.DataFrame, robot: Robot, *, drive: Drive | None = None,

@@ -35,7 +35,8 @@ def read_table(path: str | Path, topic: str | None = None) -> pd.DataFrame:
         topic: the JointState topic of a bag (see :func:`read_joint_states`).
 
     Raises:
-        DatasetError: missing file, unknown format, unreadable content, non-numeric columns, no rows.
+        DatasetError: missing file, unknown format, unreadable content, non-numeric columns, no rows, a topic for
+            a file that is not a bag.
     """
     path = Path(path)
     if not path.exists():
@@ -43,6 +44,8 @@ def read_table(path: str | Path, topic: str | None = None) -> pd.DataFrame:
     suffix = path.suffix.lower()
     if is_bag(path):
         return read_joint_states(path, topic)
+    if topic is not None:
+        raise DatasetError(f"{path}: a topic ({topic!r}) applies to ROS bags and MCAP files, and this log is neither")
     if path.is_dir():
         raise DatasetError(f"{path} is a directory but not a ROS 2 bag (no metadata.yaml)")
     if suffix in (".csv", ".tsv", ".txt"):
