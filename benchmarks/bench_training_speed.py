@@ -13,7 +13,7 @@ while two runs measured back to back see the same machine.
 Robots: the reacher (2 joints), the UR5 (6) and the Panda (7), each with random batches of its size. Targets
 (issue 13): DeLaN / FFNN <= 2.0 at 2 joints and <= 2.5 at 6-7 joints, on the same number of threads.
 
-DeLaN's network has two ways to its Euler-Lagrange terms (:meth:`sysid.identifiers.delan_net.LagrangianNet.forward`):
+DeLaN's network has two ways to its Euler-Lagrange terms (:meth:`sysid.identifiers.delan.net.LagrangianNet.forward`):
 the full Jacobian ``dL/dq`` (``jacobian``) and one tangent row plus one reverse pass (``tangent``); by default it
 takes the first up to ``LagrangianNet.JACOBIAN_MAX_N`` joints (a scaled network always the second). The ratio is the
 default's; the unscaled network on its other path is timed in the same interleaved runs and printed beside it (on

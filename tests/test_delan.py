@@ -10,9 +10,10 @@ from conftest import random_states
 from sysid.data.dataset import Dataset, Trajectory
 from sysid.errors import ModelError, ShapeError
 from sysid.identifiers.base import NotAvailable, load_model
-from sysid.identifiers.delan import DELAN_DEFAULTS, MODES, DeLaN, DeLaNModel, _loss_fn
-from sysid.identifiers.delan_model import _build_module
-from sysid.identifiers.delan_net import ACTIVATIONS, LagrangianNet
+from sysid.identifiers.delan import DELAN_DEFAULTS, MODES, DeLaN, DeLaNModel
+from sysid.identifiers.delan.identifier import _loss_fn
+from sysid.identifiers.delan.model import _build_module
+from sysid.identifiers.delan.net import ACTIVATIONS, LagrangianNet
 
 SMOOTH = ["tanh", "softplus", "elu", "sin"]
 
@@ -257,7 +258,7 @@ def test_save_load_bit_identical(tmp_path, cartpole, cart_sets, potential):
 
 
 def test_validation_and_large_predictions(reacher, rng, monkeypatch):
-    import sysid.identifiers.delan_model as delan_model
+    import sysid.identifiers.delan.model as delan_model
 
     data = reacher_data(reacher, 400, rng, parts=4)
     model = DeLaN(reacher, epochs=30, batch_size=50, validation=0.25, patience=2).fit(data)

@@ -11,8 +11,8 @@ from sysid.data import generate_excitation
 from sysid.errors import ModelError
 from sysid.identifiers import load_model
 from sysid.identifiers.delan import SCALE_SPREAD, SCALED_LR, DeLaN, resolve_scale, torque_spread
-from sysid.identifiers.delan_model import DeLaNModule
-from sysid.identifiers.delan_net import LagrangianNet
+from sysid.identifiers.delan.model import DeLaNModule
+from sysid.identifiers.delan.net import LagrangianNet
 
 
 def _module(n: int, scaled: bool, potential: bool = False, seed: int = 0) -> DeLaNModule:

@@ -14,7 +14,7 @@ from sysid.data.dataset import Dataset, Trajectory
 from sysid.errors import ModelError
 from sysid.identifiers import load_model
 from sysid.identifiers.delan import DeLaN
-from sysid.identifiers.drive_net import DriveTerms
+from sysid.identifiers.delan.drive_net import DriveTerms
 from sysid.robot.regression import DriveModel
 
 FV = np.array([0.8, 0.4])          #: viscous friction [N m s/rad] per joint

@@ -17,7 +17,7 @@ import torch
 import sysid
 from sysid.errors import ModelError, ShapeError
 from sysid.identifiers import DeLaN, load_model
-from sysid.identifiers.delan_model import DeLaNModel
+from sysid.identifiers.delan.model import DeLaNModel
 
 
 @pytest.fixture(scope="module")
@@ -115,7 +115,7 @@ def test_bad_floor_is_one_line(reacher, bad):
 
 def test_spd_solve_values_and_gradients():
     """One factorization, its own backward: against ``torch.linalg.solve`` and by gradcheck (float64)."""
-    from sysid.identifiers.delan_net import spd_solve
+    from sysid.identifiers.delan.net import spd_solve
     torch.manual_seed(0)
     N, n = 6, 4
     L = (torch.randn(N, n, n, dtype=torch.float64).tril() + 2 * torch.eye(n, dtype=torch.float64)).requires_grad_()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from sysid.identifiers.delan_net import ACTIVATIONS, LagrangianNet
+from sysid.identifiers.delan.net import ACTIVATIONS, LagrangianNet
 
 
 def _reference_terms(net: LagrangianNet, q):
@@ -87,8 +87,8 @@ def test_lower_gradients_match_autograd(potential):
 
 
 # ---------------------------------------------------------------- the hand-written reverse passes, alone
-from sysid.identifiers.delan_net import _Lagrangian  # noqa: E402
-from sysid.identifiers.jacobian_mlp import mlp_forward, stack_rows  # noqa: E402
+from sysid.identifiers.delan.jacobian_mlp import mlp_forward, stack_rows  # noqa: E402
+from sysid.identifiers.delan.net import _Lagrangian  # noqa: E402
 
 
 def _node_inputs(n, N, d, widths, potential, seed):

@@ -10,7 +10,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from sysid.identifiers.delan_net import LagrangianNet, cholesky_solve
+from sysid.identifiers.delan.net import LagrangianNet, cholesky_solve
 
 
 def reference_terms(net, q, qd, qdd, tau_in, s, sg):

@@ -14,7 +14,7 @@ import pytest
 import torch
 
 import sysid
-from sysid.identifiers.delan_model import DeLaNModel
+from sysid.identifiers.delan.model import DeLaNModel
 
 
 @pytest.mark.parametrize(("robot_name", "config"),

@@ -16,7 +16,7 @@ from sysid.data.dataset import Dataset, Trajectory
 from sysid.errors import DatasetError, ModelError
 from sysid.identifiers import load_model
 from sysid.identifiers.delan import DeLaN
-from sysid.identifiers.delan_model import DeLaNModel
+from sysid.identifiers.delan.model import DeLaNModel
 
 
 def _rel(pred, ref):
@@ -115,7 +115,7 @@ def test_auto_prior_weight_picks_the_held_out_best(reacher, monkeypatch):
     A free correction where the held-out data need it, the strongest penalty where the torque the correction
     learns is absent from them.
     """
-    import sysid.identifiers.delan as delan_module
+    import sysid.identifiers.delan.identifier as delan_module
 
     monkeypatch.setattr(delan_module, "AUTO_PRIOR_WEIGHTS", (0.0, 100.0))
     rng = np.random.default_rng(5)

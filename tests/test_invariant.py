@@ -13,7 +13,7 @@ import torch
 
 import sysid
 from sysid.errors import ModelError
-from sysid.identifiers.delan_net import LagrangianNet
+from sysid.identifiers.delan.net import LagrangianNet
 from sysid.robot import invariant_coordinates
 
 # the expected cyclic coordinates, computed by hand from the URDFs: vertical base joints, the cart's rail, and

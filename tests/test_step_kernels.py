@@ -1,7 +1,7 @@
 """The training step's fused kernels: values and gradients against plain autograd, gradcheck in float64.
 
-* :func:`~sysid.identifiers.euler_lagrange.lower_factor` (softplus and sigmoid on ``L``'s diagonal rows only);
-* the tangent path's single autograd node (:class:`sysid.identifiers.lagrangian_tangent._Tangent`: network,
+* :func:`~sysid.identifiers.delan.euler_lagrange.lower_factor` (softplus and sigmoid on ``L``'s diagonal rows only);
+* the tangent path's single autograd node (:class:`sysid.identifiers.delan.tangent._Tangent`: network,
   per-joint scales and Euler-Lagrange terms), by finite differences with respect to its stacked input rows, the
   features' derivatives, both scales and every weight, for paired ``(cos, sin)`` features (``coord=None``) and
   indexed ones;
@@ -13,9 +13,9 @@ from __future__ import annotations
 import pytest
 import torch
 
-from sysid.identifiers.delan_net import LagrangianNet
-from sysid.identifiers.euler_lagrange import lower_factor
-from sysid.identifiers.lagrangian_tangent import _Tangent
+from sysid.identifiers.delan.euler_lagrange import lower_factor
+from sysid.identifiers.delan.net import LagrangianNet
+from sysid.identifiers.delan.tangent import _Tangent
 
 
 @pytest.mark.parametrize("n", [1, 2, 7])

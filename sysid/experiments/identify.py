@@ -176,7 +176,7 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
     """
     from sysid.data import Dataset
     from sysid.experiments.defaults import default_dataset
-    from sysid.identifiers.delan_model import PRIORS
+    from sysid.identifiers.delan.model import PRIORS
     from sysid.identifiers.registry import IDENTIFIERS, make_identifier
     from sysid.report import build_report
 

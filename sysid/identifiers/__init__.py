@@ -6,8 +6,11 @@ Modules:
   :mod:`~sysid.identifiers.registry` (the names ``make_identifier`` knows, as :class:`IdentifierEntry` records);
 * :mod:`~sysid.identifiers.torch_base` (the template of the torch identifiers) over
   :mod:`~sysid.identifiers.training` (their training loop);
-* :mod:`~sysid.identifiers.delan` (DeLaN; its model in :mod:`~sysid.identifiers.delan_model`, its network in
-  :mod:`~sysid.identifiers.delan_net`, its drive part in :mod:`~sysid.identifiers.drive_net`);
+* :mod:`~sysid.identifiers.delan`, a subpackage (DeLaN: the identifier in
+  :mod:`~sysid.identifiers.delan.identifier`, its model in :mod:`~sysid.identifiers.delan.model`, its drive part
+  in :mod:`~sysid.identifiers.delan.drive_net`, its network in :mod:`~sysid.identifiers.delan.net` over the
+  Euler-Lagrange kernels of its two derivative paths);
+* :mod:`~sysid.identifiers.drive_options` (the drive options every identifier with drive terms takes);
 * :mod:`~sysid.identifiers.ffnn` (feed-forward net);
 * :mod:`~sysid.identifiers.linear` (regression on the rigid-body + drive regressor; its model in
   :mod:`~sysid.identifiers.linear_model`, the LMI in :mod:`~sysid.identifiers.consistent`);

@@ -1,6 +1,6 @@
 """The drive-model options every identifier with drive terms takes, checked and resolved in one place.
 
-Linear regression (:mod:`sysid.identifiers.linear`), DeLaN's drive part (:mod:`sysid.identifiers.drive_net`)
+Linear regression (:mod:`sysid.identifiers.linear`), DeLaN's drive part (:mod:`sysid.identifiers.delan.drive_net`)
 and the grey-box model share these options and their measured-data defaults:
 
 * ``friction``: ``"none"``, ``"viscous"``, ``"coulomb"``, ``"both"`` or ``None`` (by the data);

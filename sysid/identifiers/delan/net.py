@@ -26,10 +26,10 @@ The Euler-Lagrange terms::
 come from the network in closed form, by one of two paths (:meth:`LagrangianNet.forward`'s ``method``):
 
 * the full Jacobian: every layer also propagates the Jacobian of its output with respect to ``q``
-  (``J_{k+1} = sigma'(z_k) W_k J_k``, batched, :mod:`sysid.identifiers.jacobian_mlp`), so ``dL/dq`` is known and
-  the terms follow (:mod:`sysid.identifiers.euler_lagrange`); ``n + 1`` rows per sample through trunk and head;
+  (``J_{k+1} = sigma'(z_k) W_k J_k``, batched, :mod:`sysid.identifiers.delan.jacobian_mlp`), so ``dL/dq`` is known and
+  the terms follow (:mod:`sysid.identifiers.delan.euler_lagrange`); ``n + 1`` rows per sample through trunk and head;
 * the tangent path: ``Ldot`` from one tangent row along ``qd`` and ``dT/dq`` from one reverse pass
-  (:mod:`sysid.identifiers.lagrangian_tangent`), without ``dL/dq``; its cost barely grows with ``n``.
+  (:mod:`sysid.identifiers.delan.tangent`), without ``dL/dq``; its cost barely grows with ``n``.
 
 The default takes the first up to ``LagrangianNet.JACOBIAN_MAX_N`` coordinates (fewer kernels at equal
 arithmetic), the second above; :meth:`LagrangianNet.lower` (and ``dL``) always takes the first.
@@ -54,9 +54,9 @@ import torch
 from torch import nn
 from torch.autograd.function import once_differentiable
 
-from sysid.identifiers.euler_lagrange import cholesky_rows, el_backward, el_forward
-from sysid.identifiers.jacobian_mlp import ACTIVATIONS, mlp_backward, mlp_forward, mlp_parameters, stack_rows
-from sysid.identifiers.lagrangian_tangent import tangent_terms
+from sysid.identifiers.delan.euler_lagrange import cholesky_rows, el_backward, el_forward
+from sysid.identifiers.delan.jacobian_mlp import ACTIVATIONS, mlp_backward, mlp_forward, mlp_parameters, stack_rows
+from sysid.identifiers.delan.tangent import tangent_terms
 
 __all__ = ["LagrangianNet", "ACTIVATIONS", "cholesky_solve", "spd_solve"]
 
@@ -207,7 +207,7 @@ class LagrangianNet(nn.Module):
     def trunk(self, q: torch.Tensor) -> torch.Tensor:
         """Last hidden layer ``h`` ``(N, w)``, without its Jacobian.
 
-        Only the training path's :func:`~sysid.identifiers.jacobian_mlp.mlp_forward` carries the Jacobian.
+        Only the training path's :func:`~sysid.identifiers.delan.jacobian_mlp.mlp_forward` carries the Jacobian.
         """
         h = self.inputs(q)
         for lin in self.layers:
@@ -263,10 +263,10 @@ class LagrangianNet(nn.Module):
         Two ways to the same values (``qd`` and ``qdd`` are data: they must not require gradients):
 
         * ``"tangent"``: ``Ldot`` from one tangent row pushed forward along ``qd`` and ``dT/dq`` from one
-          reverse pass (:mod:`sysid.identifiers.lagrangian_tangent`); ``dL/dq`` is not formed (the result's
+          reverse pass (:mod:`sysid.identifiers.delan.tangent`); ``dL/dq`` is not formed (the result's
           ``dL`` is computed on first access). Its cost barely grows with ``n``.
         * ``"jacobian"``: the full Jacobian ``dL/dq`` through the trunk and head
-          (:func:`~sysid.identifiers.euler_lagrange.el_forward`, one autograd node with the network),
+          (:func:`~sysid.identifiers.delan.euler_lagrange.el_forward`, one autograd node with the network),
           ``(n + 1)`` rows per sample and ``n^2 (n + 1)`` head outputs: fewer operations at small ``n``.
         * ``None`` (default): ``"jacobian"`` for ``n <= JACOBIAN_MAX_N``, else ``"tangent"`` (the measured
           crossover, ``benchmarks/results/tx40_networks.md``).
@@ -283,7 +283,7 @@ class LagrangianNet(nn.Module):
             g_scale: ``(n,)`` scales of ``g`` (``g = diag(s_g) g~``), with ``row_scale``; with a potential ``(1,)``
                 (``V = s_g V~``).
             need_c: also return ``c`` with ``qdd`` and no ``tau_in`` (for a caller that inverts an ``H`` of its
-                own, :meth:`~sysid.identifiers.delan_model.DeLaNModule.terms`).
+                own, :meth:`~sysid.identifiers.delan.model.DeLaNModule.terms`).
 
         Returns:
             dict with ``L`` ``(N, n, n)``, ``dL`` ``(n, N, n, n)``, ``g`` ``(N, n)``, ``a = L^T qd``, and
@@ -389,8 +389,8 @@ class _Terms(dict):
 class _Lagrangian(torch.autograd.Function):
     """The network with its Jacobian and the Euler-Lagrange terms as one autograd node.
 
-    The network's :func:`~sysid.identifiers.jacobian_mlp.mlp_forward` and the Euler-Lagrange terms'
-    :func:`~sysid.identifiers.euler_lagrange.el_forward`; the node's backward runs their hand-written reverse
+    The network's :func:`~sysid.identifiers.delan.jacobian_mlp.mlp_forward` and the Euler-Lagrange terms'
+    :func:`~sysid.identifiers.delan.euler_lagrange.el_forward`; the node's backward runs their hand-written reverse
     passes.
 
     ``apply(S0, N, v, w, diag, lower, offset, potential, need_cg, activation, *params)`` returns

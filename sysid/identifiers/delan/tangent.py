@@ -17,7 +17,7 @@ derivative: one tangent row pushed forward through the network, a JVP) and ``h =
 (``g = dV/dq`` with a potential: its own reverse row, stacked with ``T``'s.) The result is the same as the full
 Jacobian path's to float rounding. Per sample and ``[64, 64]`` this
 pushes 2 rows forward and 1-2 rows back through the trunk, against ``n + 1`` rows forward through trunk and head
-for the full Jacobian (:mod:`sysid.identifiers.jacobian_mlp`). (Evaluating the head on ``L``'s lower triangle
+for the full Jacobian (:mod:`sysid.identifiers.delan.jacobian_mlp`). (Evaluating the head on ``L``'s lower triangle
 only, ``n (n + 1) / 2`` of its ``n^2`` rows, saves a few multiply-adds but costs more in gathers and scatters than
 it saves at these sizes.) The cost analysis is in
 ``benchmarks/results/tx40_networks.md``.
@@ -25,7 +25,7 @@ it saves at these sizes.) The cost analysis is in
 The parameters' gradients need the second derivatives through the trunk (``Ldot`` and ``dT/dq`` are first
 derivatives). They are written out as the reverse pass of one autograd node (:class:`_Tangent`: the network,
 its tangent and reverse rows, the per-joint scales, ``phi'(q)^T`` and the Euler-Lagrange terms; the bodies are
-in :mod:`sysid.identifiers.tangent_kernels`), first order only like the Jacobian path's;
+in :mod:`sysid.identifiers.delan.tangent_kernels`), first order only like the Jacobian path's;
 ``tests/test_delan_net_grads.py`` checks values and gradients (``q`` and every parameter) against the Jacobian
 path, plain autograd through the layers and finite differences.
 """
@@ -35,7 +35,7 @@ from __future__ import annotations
 import torch
 from torch.autograd.function import once_differentiable
 
-from sysid.identifiers.tangent_kernels import el_backward, el_forward, net_backward, net_forward
+from sysid.identifiers.delan.tangent_kernels import el_backward, el_forward, net_backward, net_forward
 
 __all__ = ["tangent_terms"]
 
@@ -60,11 +60,11 @@ class _Tangent(torch.autograd.Function):
     head gives the scaled ``L`` below the diagonal, the scaled ``Ldot``, ``g`` (or ``V`` and its reverse row)
     directly; only the diagonal is not linear in the scale, ``L_ii = s_i (softplus(z'_ii / s_i) + offset)``.
     Reverse pass: ``W~ = diag(c) W'~``, ``b~ = c b'~``, ``c~ = sum_cols(W'~ * W) + b'~ * b``, ``s~_i = sum_j
-    c~_(i n + j)`` plus the diagonal's own part (:func:`~sysid.identifiers.tangent_kernels.net_backward`),
+    c~_(i n + j)`` plus the diagonal's own part (:func:`~sysid.identifiers.delan.tangent_kernels.net_backward`),
     ``g_s~ = c~[n^2:]``. No tensor of ``L``'s size is scaled, forward or backward, and the velocity stays ``qd``:
     one node instead of two and the autograd steps of the scaling between them, fewer kernels per training step.
 
-    **The network part** (:func:`~sysid.identifiers.tangent_kernels.net_forward`, ``net_backward``) takes the
+    **The network part** (:func:`~sysid.identifiers.delan.tangent_kernels.net_forward`, ``net_backward``) takes the
     stacked rows ``S0 = [x; xdot]`` ``(2N, d)``, the velocity ``v`` ``(n, N)``, the
     ``(n^2, 1)`` 0/1 mask of ``L``'s strict lower triangle (its diagonal: the rows ``i (n + 1)``) and ``params``;
     it gives, component-major, ``L`` and ``Ldot`` ``(n^2, N)`` (row-major), ``a = L^T qd`` ``(n, N)``, the head's
@@ -82,12 +82,12 @@ class _Tangent(torch.autograd.Function):
         W~_head += [Y~ | P~] [h_L; hdot_L],   [h~_L; hdot~_L] = [Y~ | P~]^T W_head
 
     then down the trunk (``hdot_l = d_l * u_l``, ``u_l = hdot_{l-1} W_l^T``; ``sigma'' = c rho sigma'`` as in
-    :data:`~sysid.identifiers.jacobian_mlp.SLOPE_RATIOS`)::
+    :data:`~sysid.identifiers.delan.jacobian_mlp.SLOPE_RATIOS`)::
 
         u~ = hdot~ * d,   z~ = h~ * d + sigma''(z) (hdot~ * u + d~)
         W~_l += [z~; u~]^T [h_{l-1}; hdot_{l-1}],  b~_l = sum z~,  [h~_{l-1}; hdot~_{l-1}] = [z~; u~] W_l
 
-    **The Euler-Lagrange part** (:func:`~sysid.identifiers.tangent_kernels.el_forward`, ``el_backward``) takes the
+    **The Euler-Lagrange part** (:func:`~sysid.identifiers.delan.tangent_kernels.el_forward`, ``el_backward``) takes the
     scaled ``L``, ``Ld`` ``(n^2, N)``, ``a``, ``v = qd^T``, ``w = qdd^T`` ``(n, N)`` (``w`` may be ``None``), the
     reverse rows at the features ``c0`` ``(R, N, d)``, the features' derivatives ``dfeat`` ``(N, d)``
     (``dx_f / dq_coord[f]``; ``coord`` ``None`` for paired features ``[f(q), f'(q)]``), the head's scaled ``g``

@@ -1,9 +1,9 @@
-"""The forward and reverse passes of :mod:`sysid.identifiers.lagrangian_tangent`'s autograd node.
+"""The forward and reverse passes of :mod:`sysid.identifiers.delan.tangent`'s autograd node.
 
-The maths is in :class:`~sysid.identifiers.lagrangian_tangent._Tangent` (its network part and its
+The maths is in :class:`~sysid.identifiers.delan.tangent._Tangent` (its network part and its
 Euler-Lagrange part); these are their bodies, on plain tensors (no
-autograd inside). Activations: those of :data:`~sysid.identifiers.jacobian_mlp.ACTIVATIONS` (``sigma''`` from
-:data:`~sysid.identifiers.jacobian_mlp.SLOPE_RATIOS`, and ``-sin`` for ``sin``). (Compiled with
+autograd inside). Activations: those of :data:`~sysid.identifiers.delan.jacobian_mlp.ACTIVATIONS` (``sigma''`` from
+:data:`~sysid.identifiers.delan.jacobian_mlp.SLOPE_RATIOS`, and ``-sin`` for ``sin``). (Compiled with
 ``torch.jit.script`` they measured no faster: the time goes to the kernels, not to Python.)
 """
 
@@ -13,8 +13,8 @@ from typing import Optional
 
 import torch
 
-from sysid.identifiers.euler_lagrange import lower_factor
-from sysid.identifiers.jacobian_mlp import ACTIVATIONS, SLOPE_RATIOS
+from sysid.identifiers.delan.euler_lagrange import lower_factor
+from sysid.identifiers.delan.jacobian_mlp import ACTIVATIONS, SLOPE_RATIOS
 
 __all__ = ["net_forward", "net_backward", "el_forward", "el_backward"]
 

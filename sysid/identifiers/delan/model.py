@@ -18,8 +18,8 @@ from torch import nn
 
 from sysid.errors import ModelError
 from sysid.identifiers.base import Prediction, register_model
-from sysid.identifiers.delan_net import LagrangianNet, cholesky_solve, spd_solve
-from sysid.identifiers.drive_net import DriveTerms
+from sysid.identifiers.delan.drive_net import DriveTerms
+from sysid.identifiers.delan.net import LagrangianNet, cholesky_solve, spd_solve
 from sysid.identifiers.drive_options import (
     DRIVE_DEFAULTS,
 )
@@ -112,7 +112,7 @@ class DeLaNModule(nn.Module):
         """``(N, n)`` ``(L L^T + eps S^2 + H_r)^-1 rhs`` for ``L`` ``(N, n, n)`` and ``rhs`` ``(N, n)``.
 
         The Cholesky factor ``L`` itself when there is neither a floor nor a rotor inertia, else one Cholesky
-        factorization of the sum (positive definite; :func:`~sysid.identifiers.delan_net.spd_solve`).
+        factorization of the sum (positive definite; :func:`~sysid.identifiers.delan.net.spd_solve`).
         """
         d = self.floor_diagonal()
         rotor = self.drive is not None and "Ia" in self.drive.terms
@@ -184,7 +184,7 @@ class DeLaNModule(nn.Module):
         """The network's Euler-Lagrange terms ``out`` with the drive part added, in place.
 
         ``out`` is the result of ``net(q, qd, qdd, tau_in, power)``; nothing is added without a drive part (see
-        :mod:`sysid.identifiers.drive_net`):
+        :mod:`sysid.identifiers.delan.drive_net`):
 
         * ``tau += tau_d(qd, qdd)`` (friction, offsets, rotor inertia ``H_r qdd``);
         * ``power += qd^T tau_d`` (the rotor's kinetic energy rate, the offsets' and the dissipated power);

@@ -1,6 +1,6 @@
 """Deep Lagrangian Networks (DeLaN) behind the identifier interface, with four underactuated modes.
 
-The network (:class:`sysid.identifiers.delan_net.LagrangianNet`) learns the Cholesky factor ``L(q)`` of the
+The network (:class:`sysid.identifiers.delan.net.LagrangianNet`) learns the Cholesky factor ``L(q)`` of the
 inertia matrix ``H = L L^T`` (plus a small constant floor, option ``inertia_floor``) and the gravity force
 ``g(q)`` (or a potential ``V`` with ``g = dV/dq``); the Euler-Lagrange equation gives the inverse model
 ``tau = H qdd + c(q, qd) + g`` with the derivatives computed analytically in the forward pass.
@@ -35,7 +35,7 @@ zero on passive joints).
 ``drive``, ``drive_joints``, the same as linear regression's, with the same measured-data defaults: see
 :mod:`sysid.identifiers.drive_options`). Real joint torques are dominated by friction, rotor inertia and offsets,
 which a Lagrangian network cannot represent (friction is not conservative; ``c`` is quadratic in ``qd``). A
-structured drive part (:class:`sysid.identifiers.drive_net.DriveTerms`, a plain autograd add-on beside the fused
+structured drive part (:class:`sysid.identifiers.delan.drive_net.DriveTerms`, a plain autograd add-on beside the fused
 network node) adds, learned jointly with the network,
 
     tau = H qdd + c + g + tau_d,   tau_d = A^T (f_v v + f_c tanh(v / eps)) + tau_0 + H_r qdd,   v = A qd,
@@ -87,7 +87,7 @@ if TYPE_CHECKING:
     from sysid.data import Dataset
     from sysid.robot import Robot
 
-from sysid.identifiers.delan_model import (
+from sysid.identifiers.delan.model import (
     DELAN_DEFAULTS,
     MODES,
     DeLaNModel,

@@ -1,7 +1,7 @@
 """A multilayer perceptron that carries the Jacobian of its output, with the backward pass written out.
 
-DeLaN's full-Jacobian path (:meth:`sysid.identifiers.delan_net.LagrangianNet.forward` up to a few coordinates,
-and :meth:`~sysid.identifiers.delan_net.LagrangianNet.lower`) needs ``dL/dq``. Forward-mode differentiation
+DeLaN's full-Jacobian path (:meth:`sysid.identifiers.delan.net.LagrangianNet.forward` up to a few coordinates,
+and :meth:`~sysid.identifiers.delan.net.LagrangianNet.lower`) needs ``dL/dq``. Forward-mode differentiation
 through the layers gives it in closed form: for ``h_{l+1} = sigma(z_l)``, ``z_l = W_l h_l + b_l`` and an input
 Jacobian ``J_0[k] = dx/dq_k``::
 

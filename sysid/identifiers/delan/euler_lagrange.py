@@ -1,7 +1,7 @@
 """DeLaN's Euler-Lagrange terms from the network head and its Jacobian, with the backward pass written out.
 
 Input: the head's outputs and their derivatives ``Y`` ``(m, n+1, N)`` (``Y[:, 0]`` values, ``Y[:, 1 + k]``
-derivatives along ``q_k``; :func:`sysid.identifiers.jacobian_mlp.jacobian_mlp`). The first ``n^2`` outputs
+derivatives along ``q_k``; :func:`sysid.identifiers.delan.jacobian_mlp.jacobian_mlp`). The first ``n^2`` outputs
 ``z`` are ``L`` row-major; then ``g`` (``n``) or, with a potential, ``V`` (``g = dV/dq``)::
 
     L_ii = softplus(z_ii) + offset,   L_ij = z_ij (i > j),   L_ij = 0 (i < j)
