@@ -114,3 +114,20 @@ def test_bad_arguments(reacher, cartpole):
                          ({"harmonics": 0}, "harmonics")]:
         with pytest.raises(DatasetError, match=what):
             generate_excitation(reacher, **kwargs)
+
+
+def test_a_users_own_reacher_urdf_gets_excitation_not_characters(tmp_path):
+    """The character data belong to the bundled reacher's geometry: another file of that name is another arm."""
+    import shutil
+    from pathlib import Path
+
+    import sysid
+    from sysid.experiments.defaults import _is_reacher, default_dataset
+
+    bundled = sysid.load_robot("reacher")
+    assert _is_reacher(bundled)
+    shutil.copy(Path(bundled.urdf_path), tmp_path / "reacher.urdf")
+    mine = sysid.load_robot(tmp_path / "reacher.urdf")
+    assert mine.name == "reacher" and not _is_reacher(mine)
+    ds = default_dataset(mine, count=1, rate=20.0, duration=2.0)
+    assert ds.meta["generator"] == "fourier_excitation"

@@ -63,6 +63,19 @@ def _is_cartpole(robot: Robot) -> bool:
     return True
 
 
+def _is_reacher(robot: Robot) -> bool:
+    """Whether ``robot`` is the bundled reacher (its URDF file), whose data are the handwritten characters.
+
+    By file, not by name: a user's own ``reacher.urdf`` is another arm, and gets Fourier excitation.
+    """
+    from sysid.robot.registry import BUNDLED, bundled_dir
+
+    entry = BUNDLED.get(robot.name)
+    if entry is None or entry.name != "reacher" or robot.urdf_path is None:
+        return False
+    return Path(robot.urdf_path).resolve() == (bundled_dir() / entry.path).resolve()
+
+
 def _is_joint_space(path: Path) -> bool:
     """Whether an ``.npz`` holds joint-space character data (``delan_characters.npz``) or pen-tip records."""
     import numpy as np
@@ -99,10 +112,10 @@ def default_dataset(robot: Robot, kinds: list[str] | None = None, count: int = 5
     if count < 1:
         raise DatasetError(f"count must be at least 1, got {count}")
     for name, value in (("amplitude", amplitude), ("duration", duration)):
-        if value is not None and (robot.name == "reacher" or _is_cartpole(robot)):
+        if value is not None and (_is_reacher(robot) or _is_cartpole(robot)):
             raise DatasetError(f"{name} applies to Fourier excitation; robot {robot.name!r} gets "
-                               f"{'character' if robot.name == 'reacher' else 'MPC task'} data")
-    if robot.name == "reacher":
+                               f"{'character' if _is_reacher(robot) else 'MPC task'} data")
+    if _is_reacher(robot):
         from sysid.data import character_files as files
         from sysid.data import characters as ch
 
