@@ -191,3 +191,21 @@ def test_error_messages_are_printed_as_is(tmp_path):
     """Rich would read ``[bold]`` in a path as markup and drop it."""
     line = _one_error_line(_sysid(tmp_path, "inspect", "[bold]arm.urdf"))
     assert line == "error: URDF file not found: [bold]arm.urdf"
+
+
+def test_task_bar_counts_and_draws_on_a_terminal_only(monkeypatch):
+    from rich.console import Console
+
+    from sysid._progress import task_bar
+
+    with task_bar("work", 3) as bar:                       # under pytest stdout is no terminal: disabled
+        bar.advance()
+        bar.describe("work 2/3")
+        task = bar._bar.tasks[0]
+        assert bar._bar.disable and task.completed == 1 and task.description == "work 2/3" and task.total == 3
+    monkeypatch.setattr(Console, "is_terminal", property(lambda self: True))
+    with task_bar("work", 2) as bar:
+        assert not bar._bar.disable
+        bar.advance()
+        bar.advance()
+        assert bar._bar.tasks[0].finished

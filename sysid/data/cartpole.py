@@ -402,13 +402,10 @@ def generate_cartpole(robot: Robot, kinds: Sequence[str | int] | str | None = No
         return step
 
     if progress:
-        from rich.console import Console
-        from rich.progress import Progress
+        from sysid._progress import task_bar
 
-        # a transient bar: on a terminal only (elsewhere it would leave a blank line and show nothing)
-        with Progress(transient=True, disable=not Console().is_terminal) as bar:
-            task_id = bar.add_task("cartpole MPC", total=len(jobs))
-            work(advance_cb(lambda: bar.advance(task_id)))
+        with task_bar("cartpole MPC", len(jobs)) as bar:
+            work(advance_cb(bar.advance))
     else:
         work(advance_cb(lambda: None))
     trajs = [results[j] for j in range(len(jobs))]

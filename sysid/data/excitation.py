@@ -514,14 +514,10 @@ def generate_excitation(robot: Robot, count: int = 5, duration: float = 10.0, ra
                 callback(i + 1, int(count))
 
     if progress:
-        from rich.console import Console
-        from rich.progress import Progress
+        from sysid._progress import task_bar
 
-        # a transient bar: on a terminal only (elsewhere it would leave a blank line and show nothing)
-        with Progress(transient=True, disable=not Console().is_terminal) as bar:
-            tid = bar.add_task("Fourier excitation", total=int(count))
-            run(lambda: bar.advance(tid),
-                lambda i, message: bar.update(tid, description=f"Fourier excitation {i + 1}/{count}: {message}"))
+        with task_bar("Fourier excitation", int(count)) as bar:
+            run(bar.advance, lambda i, message: bar.describe(f"Fourier excitation {i + 1}/{count}: {message}"))
     else:
         run(lambda: None, None)
     return Dataset.from_trajectories([r.trajectory for r in results], robot, generator="fourier_excitation",
