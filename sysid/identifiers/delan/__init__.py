@@ -24,6 +24,7 @@ from sysid.identifiers.delan.identifier import (
     PRIOR_DIAG_BIAS,
     SCALE_SPREAD,
     SCALED_FLOOR,
+    SCALED_LAST_GAIN,
     SCALED_LR,
     SCALED_WARMUP,
     DeLaN,
@@ -37,4 +38,4 @@ from sysid.identifiers.delan.net import LagrangianNet
 
 __all__ = ["DeLaN", "DeLaNModel", "DeLaNModule", "LagrangianNet", "DELAN_DEFAULTS", "MODES", "MODE_WEIGHTS", "PRIORS",
            "PRIOR_DIAG_BIAS", "AUTO_PRIOR_WEIGHTS", "AUTO_HOLDOUT", "SCALE_SPREAD", "SCALED_LR", "SCALED_WARMUP",
-           "SCALED_FLOOR", "initial_scales", "resolve_scale", "torque_spread"]
+           "SCALED_FLOOR", "SCALED_LAST_GAIN", "initial_scales", "resolve_scale", "torque_spread"]

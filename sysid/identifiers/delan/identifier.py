@@ -100,7 +100,8 @@ from sysid.identifiers.delan.model import (
 )
 
 __all__ = ["DeLaN", "DeLaNModel", "DELAN_DEFAULTS", "MODES", "MODE_WEIGHTS", "PRIOR_DIAG_BIAS", "AUTO_PRIOR_WEIGHTS",
-           "AUTO_HOLDOUT", "SCALE_SPREAD", "SCALED_LR", "SCALED_WARMUP", "SCALED_FLOOR", "initial_scales",
+           "AUTO_HOLDOUT", "SCALE_SPREAD", "SCALED_LR", "SCALED_WARMUP", "SCALED_FLOOR", "SCALED_LAST_GAIN",
+           "initial_scales",
            "resolve_scale", "torque_spread"]
 
 #: per mode, the default ``(w_inverse, w_forward, w_energy, w_passive)`` (see :class:`DeLaN`).
@@ -143,6 +144,10 @@ SCALED_WARMUP = 0.1
 #: (benchmarks/results/delan_arms.md, "The floor as a prior"); with a prior the correction keeps the small default,
 #: since a floor there adds inertia to the prior's
 SCALED_FLOOR = 0.1
+#: a scaled DeLaN's gain on its last joint's input features when ``feature_scale`` is not given and there is no
+#: prior: the last joint of an arm turns only the hand about its own axis, on which the dynamics depends weakly
+#: (benchmarks/results/delan_arms.md, "The last joint's features")
+SCALED_LAST_GAIN = 0.3
 #: ``diag_bias`` with a prior when not given: ``softplus(-5) = 0.0067``, so the correction starts near zero inertia
 PRIOR_DIAG_BIAS = -5.0
 #: the ``prior_weight`` values ``"auto"`` chooses from, and the fraction of the data it holds out to choose
@@ -286,6 +291,12 @@ class DeLaN(TorchIdentifier):
             (:func:`sysid.robot.invariant_coordinates`: a vertical base joint, a prismatic root): ``L``, ``g`` and so
             ``H``, ``c``, ``g`` are then exactly independent of them, a symmetry prior. ``True``/``"auto"``: those
             coordinates, ``False``: none, or a list of (cyclic) joint indices; saved as the list.
+        feature_scale (list[float] | dict[str, float] | None): gains of each joint's input features (``None``: 1
+            for all; a list in joint order, or ``{joint name: gain}``), see :class:`LagrangianNet`: below 1, the
+            network starts less sensitive to that joint. When not given, a scaled network without a prior gives
+            its last joint :data:`SCALED_LAST_GAIN` (``0.3``) and the others 1 (saved as the list): on the Panda's
+            dynamic working-range protocol that lowered the held-out max (``benchmarks/results/delan_arms.md``,
+            "The last joint's features"); unscaled networks (the reacher, the cartpole, the TX40) are unchanged.
         init, init_gain, diag_bias: weight initialization (see :class:`LagrangianNet`).
         mode (str): underactuated handling, one of :data:`MODES` (module docstring); default ``principled``
             (irrelevant for fully actuated robots, which always train the plain inverse model).
@@ -372,6 +383,8 @@ class DeLaN(TorchIdentifier):
             cfg["lr_warmup"] = SCALED_WARMUP
         if cfg["scale"] and "inertia_floor" not in self.config and not cfg["prior"]:
             cfg["inertia_floor"] = SCALED_FLOOR
+        if cfg["scale"] and "feature_scale" not in self.config and not cfg["prior"]:
+            cfg["feature_scale"] = [1.0] * (self.robot.nv - 1) + [SCALED_LAST_GAIN]
         if cfg["prior"]:
             if "diag_bias" not in self.config:
                 cfg["diag_bias"] = PRIOR_DIAG_BIAS

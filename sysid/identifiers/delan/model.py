@@ -32,6 +32,7 @@ if TYPE_CHECKING:
     from sysid.robot import Robot
 
 __all__ = ["DeLaNModel", "DELAN_DEFAULTS", "MODES", "PRIORS", "CHUNK", "resolve_config", "check_inertia_floor",
+           "resolve_feature_scale",
            "check_prior", "fully_actuated"]
 
 MODES = ("free", "passive_zero", "projected", "principled")
@@ -44,7 +45,7 @@ DELAN_DEFAULTS: Mapping[str, Any] = {
     "angle_features": True, "init": "xavier_normal", "init_gain": 1.0, "diag_bias": 0.0,
     "mode": "principled", "w_inverse": None, "w_forward": None, "w_energy": None, "w_passive": None,
     "passive_scale": 1.0, "normalize": True, "scale": "auto", "invariant": False, "prior": None,
-    "prior_weight": "auto",
+    "prior_weight": "auto", "feature_scale": None,
     **DRIVE_DEFAULTS, **TORCH_DEFAULTS,
 }
 
@@ -453,6 +454,33 @@ def check_prior(value: Any) -> bool:
                      f"{reprlib.repr(value)}")
 
 
+def resolve_feature_scale(robot: Robot, value: Any) -> list[float] | None:
+    """The ``feature_scale`` option as ``n`` gains in joint order (``None``: none).
+
+    ``value``: ``None``; a sequence of ``n`` numbers (joint order); or ``{joint name: gain}`` (the others 1).
+
+    Raises:
+        ModelError: another type, a wrong length, an unknown joint, a gain that is not a finite number > 0.
+    """
+    if value is None:
+        return None
+    names = list(robot.joint_names)
+    if isinstance(value, Mapping):
+        unknown = [k for k in value if k not in names]
+        if unknown:
+            raise ModelError(f"DeLaN feature_scale names {unknown}, not joints of {robot.name!r} ({names})")
+        gains = [value.get(k, 1.0) for k in names]
+    elif isinstance(value, (list, tuple, np.ndarray)) and len(value) == len(names):
+        gains = list(value)
+    else:
+        raise ModelError(f"DeLaN feature_scale takes {len(names)} gains (one per joint) or {{joint: gain}}, got "
+                         f"{reprlib.repr(value)}")
+    for k, x in zip(names, gains):
+        if isinstance(x, bool) or not isinstance(x, numbers.Real) or not np.isfinite(x) or x <= 0:
+            raise ModelError(f"DeLaN feature_scale of {k!r} must be a finite number > 0, got {reprlib.repr(x)}")
+    return [float(x) for x in gains]
+
+
 def _build_module(robot: Robot, cfg: Mapping[str, Any]) -> DeLaNModule:
     if robot.nq != robot.nv:
         raise ModelError(f"DeLaN needs nq == nv (no continuous joints); robot {robot.name!r} has "
@@ -463,7 +491,8 @@ def _build_module(robot: Robot, cfg: Mapping[str, Any]) -> DeLaNModule:
         net = LagrangianNet(robot.nv, robot.revolute, hidden=cfg["hidden"], activation=cfg["activation"],
                             diag_offset=cfg["diag_offset"], potential=cfg["potential"],
                             angle_features=cfg["angle_features"], init=cfg["init"], init_gain=cfg["init_gain"],
-                            diag_bias=cfg["diag_bias"], invariant=resolve_invariant(robot, cfg.get("invariant")))
+                            diag_bias=cfg["diag_bias"], invariant=resolve_invariant(robot, cfg.get("invariant")),
+                            feature_scale=resolve_feature_scale(robot, cfg.get("feature_scale")))
     except ValueError as exc:
         raise ModelError(str(exc)) from None
     B = np.asarray(robot.actuation, dtype=float)

@@ -80,6 +80,10 @@ class LagrangianNet(nn.Module):
         invariant: indices of coordinates the dynamics does not depend on (cyclic coordinates, e.g.
             :func:`sysid.robot.invariant_coordinates`): they get no input feature, so ``dx/dq_k = 0`` for them and
             ``L``, ``g`` (and ``H``, ``c``, ``V``) are exactly independent of them; the input has fewer columns.
+        feature_scale: ``(n,)`` gains ``beta_k > 0`` of each coordinate's input features, ``x_k -> beta_k x_k``
+            (``None``: all 1). A gain below 1 starts the network less sensitive to that coordinate and makes it
+            take more Adam steps to grow one: a prior for a joint the dynamics depends on weakly (the last wrist
+            joint, which turns only the hand about its own axis). The represented functions are the same.
     """
 
     #: :meth:`forward` takes the full Jacobian path up to this many coordinates, the tangent path above
@@ -88,7 +92,8 @@ class LagrangianNet(nn.Module):
     def __init__(self, n: int, revolute: Sequence[bool], hidden: Sequence[int] = (64, 64),
                  activation: str = "tanh", diag_offset: float = 1e-3, potential: bool = False,
                  angle_features: bool = True, init: str = "xavier_normal", init_gain: float = 1.0,
-                 diag_bias: float = 0.0, invariant: Sequence[int] = ()):
+                 diag_bias: float = 0.0, invariant: Sequence[int] = (),
+                 feature_scale: Sequence[float] | None = None):
         super().__init__()
         if activation not in ACTIVATIONS:
             raise ValueError(f"unknown activation {activation!r}; choose from {sorted(ACTIVATIONS)}")
@@ -128,6 +133,13 @@ class LagrangianNet(nn.Module):
         # feature_of[k, i] = 1 if input feature i depends on coordinate k (a removed k: a zero row)
         feature_of = (torch.arange(n)[:, None] == coord[None, :]).to(torch.get_default_dtype())
         self.register_buffer("feature_of", feature_of, persistent=False)
+        # feature_scale[k] multiplies coordinate k's features (and their derivatives): a weaker input (< 1)
+        # starts the network less sensitive to that coordinate (data, from the config: not in the weights)
+        gain = torch.ones(n) if feature_scale is None else torch.as_tensor([float(x) for x in feature_scale])
+        if gain.shape != (n,) or not bool(torch.all(torch.isfinite(gain) & (gain > 0))):
+            raise ValueError(f"feature_scale must be {n} finite numbers > 0 (one per joint), got {list(gain.tolist())}")
+        self._gained = bool(torch.any(gain != 1.0))
+        self.register_buffer("feature_gain", gain[coord].to(torch.get_default_dtype()), persistent=False)
         self.register_buffer("q_mean", torch.zeros(n))
         self.register_buffer("q_std", torch.ones(n))
         n_in = int(coord.numel())
@@ -182,14 +194,16 @@ class LagrangianNet(nn.Module):
         follow. An invariant coordinate has no feature.
         """
         qk, rev, mean, std = self._kept(q)
-        return torch.cat([torch.where(rev, torch.cos(qk), (qk - mean) / std),
-                          torch.sin(q.index_select(1, self.rev_index))], dim=1)
+        x = torch.cat([torch.where(rev, torch.cos(qk), (qk - mean) / std),
+                       torch.sin(q.index_select(1, self.rev_index))], dim=1)
+        return x * self.feature_gain if self._gained else x
 
     def feature_derivatives(self, q: torch.Tensor) -> torch.Tensor:
         """``dfeat`` ``(N, d)``: ``dfeat[:, f] = dx_f / dq_c(f)`` (feature ``f`` depends on coordinate ``c(f)``)."""
         qk, rev, _, std = self._kept(q)
-        return torch.cat([torch.where(rev, -torch.sin(qk), 1.0 / std),
-                          torch.cos(q.index_select(1, self.rev_index))], dim=1)
+        d = torch.cat([torch.where(rev, -torch.sin(qk), 1.0 / std),
+                       torch.cos(q.index_select(1, self.rev_index))], dim=1)
+        return d * self.feature_gain if self._gained else d
 
     def features(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Input features ``x = phi(q)`` ``(N, d)`` and their Jacobian, derivative first: ``(n, N, d)``."""
@@ -201,6 +215,8 @@ class LagrangianNet(nn.Module):
         if self._angles_only:                                            # one batched product over the kept angles
             qk = self._kept(q)[0]
             x = torch.cat([torch.cos(qk), torch.sin(qk)], 1)
+            if self._gained:        # a joint's (cos, sin) and their derivative (-sin, cos) share its gain
+                x = x * self.feature_gain
             return torch.matmul(x, self.angle_maps).view(-1, x.shape[1])
         return stack_rows(*self.features(q))
 
@@ -332,7 +348,7 @@ class LagrangianNet(nn.Module):
         when ``q`` needs no gradient (training: ``q`` is data).
         """
         N, n = q.shape
-        if self._all_angles:
+        if self._all_angles and not self._gained:
             cq, sq = torch.cos(q), torch.sin(q)
             dfeat = torch.cat([-sq, cq], 1)
             if torch.is_grad_enabled() and q.requires_grad:
