@@ -435,8 +435,12 @@ def export(
     if existing and not overwrite:
         _fail(f"{', '.join(existing)} already exist{'s' if len(existing) == 1 else ''}; pass --overwrite to replace "
               f"{'it' if len(existing) == 1 else 'them'}")
+    from sysid.data.logs.output import missing_parents
+
+    created = missing_parents(urdf)
     result = export_model(model, urdf, overwrite=overwrite, dataset=train)
-    console.print(f"wrote {result.urdf}, {result.sidecar}, {result.parameters}", highlight=False, markup=False)
+    made = f" (created the directories {', '.join(map(str, created))})" if created else ""
+    console.print(f"wrote {result.urdf}, {result.sidecar}, {result.parameters}{made}", highlight=False, markup=False)
     for note in result.notes:
         console.print(f"note: {note}", highlight=False, soft_wrap=True, markup=False)
 

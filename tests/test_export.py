@@ -468,6 +468,7 @@ def test_cli_export(fits, tmp_path):
     assert r.returncode == 0, r.stderr
     out = tmp_path / "out" / "reacher.urdf"
     assert "wrote" in r.stdout and out.is_file()
+    assert "out/reacher.sysid.toml" in r.stdout and "(created the directories out)" in r.stdout
     side = tomllib.loads(export_paths(out)[1].read_text())
     train_bytes = (run / "data" / "train.parquet").read_bytes()
     assert side["source"]["dataset_hash"] == hashlib.sha256(train_bytes).hexdigest()[:16]

@@ -20,7 +20,7 @@ from sysid.errors import DatasetError
 if TYPE_CHECKING:
     from sysid.data.dataset import Dataset
 
-__all__ = ["import_inputs", "check_output", "write_dataset"]
+__all__ = ["import_inputs", "check_output", "write_dataset", "missing_parents"]
 
 
 def import_inputs(robot: str | Path | None = None, files: Sequence[str | Path] = (), *,
@@ -76,7 +76,7 @@ def check_output(out: str | Path, inputs: Iterable[tuple[str, str | Path | None]
     if out.exists() and not overwrite:
         raise DatasetError(f"{out} exists; pass --overwrite to replace it")
     check_writable_folder(out, DatasetError)
-    return _missing_parents(out)
+    return missing_parents(out)
 
 
 def write_dataset(ds: Dataset, out: str | Path, overwrite: bool = False) -> list[Path]:
@@ -90,7 +90,7 @@ def write_dataset(ds: Dataset, out: str | Path, overwrite: bool = False) -> list
             created are removed again on any failure.
     """
     out = Path(out)
-    created = _missing_parents(out)
+    created = missing_parents(out)
     try:
         ds.save(out, overwrite=overwrite)
     except BaseException:
@@ -101,10 +101,10 @@ def write_dataset(ds: Dataset, out: str | Path, overwrite: bool = False) -> list
     return created
 
 
-def _missing_parents(out: Path) -> list[Path]:
+def missing_parents(out: str | Path) -> list[Path]:
     """The parent folders of ``out`` that do not exist, outermost first, spelled as ``out`` is."""
     missing = []
-    parent = out.parent
+    parent = Path(out).parent
     while parent != parent.parent and not parent.exists():
         missing.append(parent)
         parent = parent.parent
