@@ -130,9 +130,9 @@ def inspect(
                          f"g [N m or N] = {np.array2string(_denoise(g), precision=4)}"), highlight=False)
     from sysid.diagnostics.measured import DEGENERATE
 
-    lam = np.linalg.eigvalsh(H)
+    lam, vectors = np.linalg.eigh(H)
     if lam[0] <= DEGENERATE * lam[-1]:   # a URDF's rigid body alone can leave a joint without inertia
-        null = np.linalg.eigh(H)[1][:, 0]
+        null = vectors[:, 0]
         names = ", ".join(r.joint_names[k] for k in np.flatnonzero(np.abs(null) > 0.1))
         console.print(f"note: H is singular here (smallest eigenvalue {lam[0]:.3g}): no inertia along "
                       f"{escape(names)}; this URDF alone has no forward dynamics there (a rotor inertia, armature, "
@@ -418,27 +418,16 @@ def export(
     overwrite: Annotated[bool, typer.Option(help="replace existing output files")] = False,
 ) -> None:
     """Write an identified model as a URDF, a sidecar (drive terms, fit) and a table of its parameters."""
-    from sysid._io import same_file
+    from sysid.data.logs.output import missing_parents
+    from sysid.experiments.run_dir import MODELS_DIR, RunDir
     from sysid.identifiers import load_model
-    from sysid.identifiers.export import export_model, export_paths
+    from sysid.identifiers.export import export_model
 
     model = load_model(model_dir)
-    from sysid.experiments.run_dir import MODELS_DIR, RunDir
-
     train = RunDir(model_dir.parent.parent).data_path("train")  # the run directory's training data, if any
     train = train if model_dir.parent.name == MODELS_DIR and train.is_file() else None
-    for path in export_paths(urdf):      # an input is never an output, even with --overwrite
-        for what, source in (("the model's own URDF", model_dir / "robot.urdf"), ("the run's training data", train)):
-            if source is not None and path.exists() and source.exists() and same_file(path, source):
-                _fail(f"--urdf {urdf}: {path} is {what}; an input is never replaced, even with --overwrite")
-    existing = [str(p) for p in export_paths(urdf) if p.is_file()]
-    if existing and not overwrite:
-        _fail(f"{', '.join(existing)} already exist{'s' if len(existing) == 1 else ''}; pass --overwrite to replace "
-              f"{'it' if len(existing) == 1 else 'them'}")
-    from sysid.data.logs.output import missing_parents
-
     created = missing_parents(urdf)
-    result = export_model(model, urdf, overwrite=overwrite, dataset=train)
+    result = export_model(model, urdf, overwrite=overwrite, dataset=train, overwrite_hint="--overwrite")
     made = f" (created the directories {', '.join(map(str, created))})" if created else ""
     console.print(f"wrote {result.urdf}, {result.sidecar}, {result.parameters}{made}", highlight=False, markup=False)
     for note in result.notes:

@@ -443,7 +443,8 @@ def test_an_input_is_never_an_output(fits, tmp_path):
     data.save(tmp_path / "run" / "data" / "train.parquet")
     before = (saved / "robot.urdf").read_bytes()
     loaded = load_model(saved)
-    with pytest.raises(ModelError, match=r"robot\.urdf is the model's URDF; an input is never replaced"):
+    with pytest.raises(ModelError, match=r"robot\.urdf is the model's own URDF; an input is never replaced, "
+                                         r"even with overwrite=True"):
         export_model(loaded, saved / "robot.urdf", overwrite=True)
     train = tmp_path / "run" / "data" / "train.parquet"
     with pytest.raises(ModelError, match="is the training data"):

@@ -83,8 +83,6 @@ PARAMETER_COLUMNS = ["model", "name", "unit", "side", "value", "sigma", "percent
                      "shift_sigma", "urdf_lacks", "definition"]
 
 
-
-
 def nominal_model(robot: Robot) -> ExactModel:
     """The URDF's nominal model, the baseline row :data:`NOMINAL_LABEL`.
 
@@ -92,6 +90,7 @@ def nominal_model(robot: Robot) -> ExactModel:
     (``d qd + f sign(qd)``; none declared: ``rnea`` alone).
     """
     return ExactModel(robot, {"label": NOMINAL_LABEL, "joint_friction": True})
+
 
 def joint_rmse(model: Model, dataset: Dataset, robot: Robot, split: str = "test") -> pd.DataFrame:
     """Per-joint RMSE and relative RMSE of the predicted actuator inputs against the recorded ones.

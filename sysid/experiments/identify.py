@@ -184,13 +184,14 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
     if models is not None and not models:
         raise ModelError("no identifier named (an empty models list, e.g. --models ''); name at least one, "
                          f"e.g. {','.join(DEFAULT_MODELS)} (`sysid identify --help` lists the defaults)")
-    if data is not None and models is None:
-        models = list(MEASURED_MODELS) if Dataset.read_meta(data).get("source") == "measured" else None
+    measured = data is not None and Dataset.read_meta(data).get("source") == "measured"
+    if models is None and measured:
+        models = list(MEASURED_MODELS)
     models = models or list(DEFAULT_MODELS)
     repeated = sorted({name for name in models if models.count(name) > 1})
     if repeated:
         raise ModelError(f"--models names {', '.join(repeated)} more than once; each identifier runs once per run")
-    if "exact" in models and data is not None and Dataset.read_meta(data).get("source") == "measured":
+    if "exact" in models and measured:
         raise ModelError("the exact model is the simulator's truth; measured data have none (the URDF's nominal "
                          "model is already the report's baseline row): leave 'exact' out of --models")
     if time_budget is not None and epochs is None:

@@ -384,39 +384,42 @@ def build_export(model: Model, urdf_name: str = "model.urdf", dataset_hash: str 
 
 
 # ====================================================================== files
-def export_model(model: Model, out_urdf: str | Path, overwrite: bool = False, dataset: Any = None) -> ExportResult:
+def export_model(model: Model, out_urdf: str | Path, overwrite: bool = False, dataset: Any = None,
+                 overwrite_hint: str = "overwrite=True") -> ExportResult:
     """Write a model's URDF, sidecar and parameter table (see the module docstring).
 
     Args:
         model: a fitted model with physical parameters (``lr``, ``lr-ridge``, ``lr-consistent``).
         out_urdf: the URDF to write; the sidecar and table go beside it (:func:`export_paths`).
-        overwrite: replace existing output files.
+        overwrite: replace existing output files (never an input: the model's own URDF, the ``dataset`` file).
         dataset: the training data, to record its hash: a file path (its bytes are hashed) or a
             :class:`sysid.data.Dataset` (its samples are hashed); ``None``: the model's own record if any.
+        overwrite_hint: how the messages name the overwrite switch (``sysid export``: ``"--overwrite"``).
 
     Returns:
         The :class:`ExportResult`.
 
     Raises:
-        ModelError: an existing output without ``overwrite`` (nothing is written), an output path that is a
-            directory, or see :func:`build_export`.
+        ModelError: an output that is an input (even with ``overwrite``), an existing output without
+            ``overwrite`` (nothing is written), an output path that is a directory, or see :func:`build_export`.
     """
     paths = export_paths(out_urdf)
     for path in paths:
         if path.is_dir():
             raise ModelError(f"{path} is a directory; give the URDF file to write, e.g. {path / 'model.urdf'}")
-    inputs = [("the model's URDF", Path(model.robot.urdf_path))] if getattr(model.robot, "urdf_path", None) else []
+    inputs = ([("the model's own URDF", Path(model.robot.urdf_path))] if getattr(model.robot, "urdf_path", None)
+              else [])
     if isinstance(dataset, (str, Path)):
         inputs.append(("the training data", Path(dataset)))
     for path in paths:
         for what, source in inputs:
             if path.exists() and source.exists() and same_file(path, source):
-                raise ModelError(f"{path} is {what}; an input is never replaced, even with overwrite: write the "
-                                 "export elsewhere")
+                raise ModelError(f"{path} is {what}; an input is never replaced, even with {overwrite_hint}: write "
+                                 "the export elsewhere")
     existing = [str(p) for p in paths if p.exists()]
     if existing and not overwrite:
         raise ModelError(f"{', '.join(existing)} already exist{'s' if len(existing) == 1 else ''}; pass "
-                         f"overwrite=True to replace {'it' if len(existing) == 1 else 'them'}")
+                         f"{overwrite_hint} to replace {'it' if len(existing) == 1 else 'them'}")
     import tomli_w  # only the writer needs it (reading is the standard library's tomllib)
 
     files = build_export(model, paths[0].name, _dataset_hash(dataset))

@@ -141,10 +141,12 @@ def _locked_joints(robot: Robot) -> set[str]:
     return set(declared_locks(ET.fromstring(robot.urdf_text)))
 
 
-def _gather(frame: pd.DataFrame, robot: Robot, source: str) -> dict[str, np.ndarray | None]:
+def _gather(frame: pd.DataFrame, robot: Robot,
+            source: str) -> tuple[dict[str, np.ndarray | None], dict[str, dict[int, str]], list[str]]:
     """The log's per-joint signals as ``(T, nv)`` arrays in the robot's joint order (``None`` if absent).
 
-    ``out["columns"]`` is ``{signal: {joint index: frame column}}`` (and ``{"t": {0: "t"}}``), for messages.
+    Returns ``(arrays, columns, ignored)``: ``columns`` is ``{signal: {joint index: frame column}}`` (and
+    ``{"t": {0: "t"}}``), for messages; ``ignored`` the joints of a bag the robot does not have.
     """
     joints = list(robot.joint_names)
     locked = _locked_joints(robot)
@@ -186,26 +188,26 @@ def _gather(frame: pd.DataFrame, robot: Robot, source: str) -> dict[str, np.ndar
         raise DatasetError(f"{source} has no torque (tau_<joint>) or current (i_<joint>) columns"
                            + (f"; map yours with --columns, e.g. tau_0={hint[0]}" if hint else ""))
     out["t"] = frame["t"].to_numpy(dtype=float) if "t" in frame.columns else None
-    out["columns"] = {**found, "t": {0: "t"}}
-    out["ignored"] = ignored
-    return out
+    return out, {**found, "t": {0: "t"}}, ignored
 
 
-def _where(frame: pd.DataFrame, column: str, signal: str, joint: str | None, source: str) -> str:
-    """``"pos.csv column 'Joint_3' (q of joint 'joint_3')"``: a frame column as the user's file names it."""
+def _where(frame: pd.DataFrame, column: str, what: str | None, source: str) -> str:
+    """``"pos.csv column 'Joint_3' (q of joint 'joint_3')"``: a frame column as the user's file names it.
+
+    ``what`` it holds follows in brackets, if given.
+    """
     file, name = frame.attrs.get("origin", {}).get(column, (source, column))
-    what = f" ({signal} of joint {joint!r})" if joint is not None else ""
-    return f"{file} column {name!r}{what}"
+    return f"{file} column {name!r}" + (f" ({what})" if what else "")
 
 
-def _finite_rows(arrays: dict[str, Any], source: str, drop: bool,
-                 where: Callable[[str, int], str] | None = None) -> dict[str, Any]:
+def _finite_rows(arrays: dict[str, np.ndarray | None], source: str, drop: bool,
+                 where: Callable[[str, int], str] | None = None) -> dict[str, np.ndarray | None]:
     """Refuse (or with ``drop``, drop) the rows with a NaN/inf value.
 
     ``where(signal, joint index)`` names the offending column for the message (default ``<signal>_<index>``);
     rows are counted as in the file: data rows from 1, the header not counted.
     """
-    used = {k: v for k, v in arrays.items() if isinstance(v, np.ndarray)}
+    used = {k: v for k, v in arrays.items() if v is not None}
     bad_rows = np.zeros(len(used["q"]), dtype=bool)
     first: tuple[int, str, int] | None = None
     for name, a in used.items():
@@ -225,7 +227,7 @@ def _finite_rows(arrays: dict[str, Any], source: str, drop: bool,
                            f"not counted; {int(bad_rows.sum())} row(s) in all); pass --drop-nonfinite to drop them")
     if bad_rows.all():
         raise DatasetError(f"{source}: every row has a NaN or infinite value")
-    return {k: v[~bad_rows] if isinstance(v, np.ndarray) else v for k, v in arrays.items()}
+    return {k: None if v is None else v[~bad_rows] for k, v in arrays.items()}
 
 
 def _through_drive(arrays: dict[str, np.ndarray | None], robot: Robot, drive: Drive | None,
@@ -286,7 +288,7 @@ def build_trajectory(frame: pd.DataFrame, robot: Robot, *, drive: Drive | None =
     """
     from sysid.data.signals import process_signals
 
-    arrays = _gather(frame, robot, source)
+    arrays, columns, ignored = _gather(frame, robot, source)
     if arrays["t"] is None:  # the stamps of a uniform log, before any row is dropped (a gap keeps its time)
         if options.rate is None:
             times = [str(c) for c in frame.columns if any(w in str(c).lower() for w in ("time", "stamp"))]
@@ -295,18 +297,18 @@ def build_trajectory(frame: pd.DataFrame, robot: Robot, *, drive: Drive | None =
         if not (np.isfinite(options.rate) and options.rate > 0):
             raise DatasetError(f"rate must be a positive number of Hz, got {options.rate!r}")
         arrays["t"] = np.arange(len(arrays["q"])) / float(options.rate)
-    columns = arrays.pop("columns")
-    ignored = arrays.pop("ignored")
     joints = list(robot.joint_names)
-
     motor_side = drive is not None and drive.side == "motor"
 
     def where(signal: str, j: int) -> str:
         column = columns.get(signal, {}).get(j, f"{signal}_{j}")
-        if motor_side and signal != "t":   # before the drive: motor j's signal, not yet joint j's
-            file, name = frame.attrs.get("origin", {}).get(column, (source, column))
-            return f"{file} column {name!r} (motor-side {signal} of motor {j + 1}, before the drive)"
-        return _where(frame, column, signal, None if signal == "t" else joints[j], source)
+        if signal == "t":
+            what = None
+        elif motor_side:   # before the drive: motor j's signal, not yet joint j's
+            what = f"motor-side {signal} of motor {j + 1}, before the drive"
+        else:
+            what = f"{signal} of joint {joints[j]!r}"
+        return _where(frame, column, what, source)
 
     arrays = _finite_rows(arrays, source, options.drop_nonfinite, where)
     t = arrays.pop("t")
