@@ -78,9 +78,7 @@ def _inertial_table(r) -> Table:
     """
     import numpy as np
 
-    from sysid.robot.urdf_export import body_inertial
-
-    bodies = [body_inertial(r.parameters[10 * k: 10 * k + 10]) for k in range(r.nbodies)]
+    bodies = r.body_inertials()
     c_scale = max((float(np.abs(c).max()) for _, c, _ in bodies), default=0.0)
     i_scale = max((float(np.abs(I).max()) for _, _, I in bodies), default=0.0)
     table = Table(*map(escape, ("joint", "body it moves (links)", "m [kg]", "CoM c [m]", "Ixx", "Ixy", "Iyy", "Ixz",

@@ -36,6 +36,12 @@ def test_round_trip_keeps_every_value(cartpole, tmp_path):
     np.testing.assert_array_equal(trajs[4].u, ds.u[ds.traj == 4])
 
 
+def test_arrays_are_row_major(reacher):
+    ds = make(reacher)          # a frame's column block comes out of pandas column-major
+    for name in ("t", "q", "qd", "qdd", "tau", "u"):
+        assert ds.array(name).flags.c_contiguous, name
+
+
 def test_save_refuses_to_overwrite(cartpole, tmp_path):
     ds = make(cartpole)
     path = ds.save(tmp_path / "d.parquet")

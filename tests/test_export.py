@@ -92,6 +92,21 @@ def test_composite_goes_onto_the_moving_link_and_fixed_children_are_cleared(tmp_
     assert m == pytest.approx(2.0) and np.all(np.linalg.eigvalsh(I) > 0)
 
 
+def test_body_inertials_per_body():
+    ur5 = sysid.load_robot("ur5")
+    bodies = ur5.body_inertials()
+    assert len(bodies) == ur5.nbodies
+    for k, (m, c, I) in enumerate(bodies):   # back to the parameters about the joint frame's origin
+        h = m * c
+        Ibar = I + m * (float(c @ c) * np.eye(3) - np.outer(c, c))
+        expect = [m, *h, Ibar[0, 0], Ibar[0, 1], Ibar[1, 1], Ibar[0, 2], Ibar[1, 2], Ibar[2, 2]]
+        np.testing.assert_allclose(expect, ur5.parameters[10 * k: 10 * k + 10], rtol=1e-12, atol=1e-14)
+    other = ur5.parameters * 2.0
+    assert ur5.body_inertials(other)[2][0] == pytest.approx(2.0 * bodies[2][0])
+    with pytest.raises(ShapeError, match=r"parameters must have shape \(60,\)"):
+        ur5.body_inertials(other[:-1])
+
+
 def test_joint_dynamics_written_per_joint(reacher, tmp_path):
     path = tmp_path / "r.urdf"
     path.write_text(build_urdf(reacher, reacher.parameters, damping=np.array([0.1, 0.2]),

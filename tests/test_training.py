@@ -45,6 +45,18 @@ def test_trains_and_is_deterministic():
     assert not all(torch.equal(p, q) for p, q in zip(a.state_dict().values(), c.state_dict().values()))
 
 
+def test_column_major_data_trains_the_same():
+    data = _problem()
+    fortran = {k: v.t().contiguous().t() for k, v in data.items()}   # same values, column-major strides
+    assert not fortran["x"].is_contiguous()
+    cfg = TrainConfig(epochs=5, batch_size=32, lr=1e-2, lr_schedule=None, seed=3)
+    a, b = _net(), _net()
+    train(a, _loss, data, cfg)
+    train(b, _loss, fortran, cfg)
+    for pa, pb in zip(a.state_dict().values(), b.state_dict().values()):
+        assert torch.equal(pa, pb)
+
+
 def test_lr_schedules():
     cos = TrainConfig(epochs=11, lr_schedule="cosine", lr_final=0.1)
     assert _lr_factor(cos, 0) == pytest.approx(1.0)

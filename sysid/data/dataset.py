@@ -228,12 +228,16 @@ class Dataset:
 
     # ------------------------------------------------------------------ arrays
     def array(self, name: str) -> np.ndarray:
-        """One field over all samples: ``(N, size)`` for ``q, qd, qdd, tau, u``, ``(N,)`` for ``t``."""
+        """One field over all samples: ``(N, size)`` for ``q, qd, qdd, tau, u``, ``(N,)`` for ``t``.
+
+        Row-major (C-contiguous) like every other ``(N, size)`` array of sysid: a frame's block comes out of pandas
+        column-major, in which one sample's row is strided (a training batch gathered from it took 10-40x longer).
+        """
         if name == "t":
             return self.frame["t"].to_numpy(dtype=float)
         if name not in FIELDS:
             raise DatasetError(f"unknown dataset field {name!r}; fields: t, {', '.join(FIELDS)}")
-        return self.frame[_columns(name, self.meta[FIELDS[name]])].to_numpy(dtype=float)
+        return np.ascontiguousarray(self.frame[_columns(name, self.meta[FIELDS[name]])].to_numpy(dtype=float))
 
     q = property(lambda self: self.array("q"), doc="``(N, nq)`` positions.")
     qd = property(lambda self: self.array("qd"), doc="``(N, nv)`` velocities.")

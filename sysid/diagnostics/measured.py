@@ -37,7 +37,6 @@ from sysid.errors import NotAvailable
 from sysid.identifiers.exact import ExactModel
 from sysid.identifiers.linear_model import LinearModel
 from sysid.robot.regression import base_known_values
-from sysid.robot.urdf_export import body_inertial
 
 if TYPE_CHECKING:
     from sysid.data import Dataset
@@ -322,8 +321,7 @@ def nominal_inertia(robot: Robot, dataset: Dataset, n_limits: int = 1000, seed: 
     a zero eigenvalue has no forward dynamics there).
     """
     rows = []
-    for k, name in enumerate(robot.joint_names):
-        m, _, inertia = body_inertial(robot.parameters[10 * k: 10 * k + 10])
+    for name, (m, _, inertia) in zip(robot.joint_names, robot.body_inertials()):
         mom = np.linalg.eigvalsh(inertia)
         rows.append({"item": name, "mass": m, "moment_min": mom[0], "moment_mid": mom[1], "moment_max": mom[2],
                      "lambda_min": np.nan, "lambda_max": np.nan, "positions": np.nan,

@@ -28,9 +28,29 @@ import pinocchio as pin
 
 from sysid.errors import ShapeError
 
-__all__ = ["Robot"]
+__all__ = ["Robot", "body_inertial"]
 
 _PARALLEL_MIN = 64  # below this batch size the thread pool costs more than it saves
+
+
+def body_inertial(theta: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    r"""Mass, centre of mass and rotational inertia about it of one body's standard parameters.
+
+    Args:
+        theta: ``(10,)`` ``[m, hx, hy, hz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz]`` (kg, kg m, kg m^2 about the frame origin).
+
+    Returns:
+        ``(m [kg], c (3,) [m], I_c (3, 3) [kg m^2])`` with ``c = h / m`` and
+        ``I_c = I_bar - m (|c|^2 1 - c c^T)``; ``c = 0`` and ``I_c = I_bar`` when ``m = 0``.
+    """
+    theta = np.asarray(theta, dtype=float)
+    m, h = float(theta[0]), theta[1:4]
+    ixx, ixy, iyy, ixz, iyz, izz = theta[4:10]
+    ibar = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    if m == 0:
+        return m, np.zeros(3), ibar
+    c = h / m
+    return m, c, ibar - m * (float(c @ c) * np.eye(3) - np.outer(c, c))
 
 
 class Robot:
@@ -453,6 +473,23 @@ class Robot:
     def neutral(self) -> np.ndarray:
         """The neutral configuration, ``(nq,)``."""
         return np.array(pin.neutral(self.model))
+
+    def body_inertials(self, parameters: np.ndarray | None = None) -> list[tuple[float, np.ndarray, np.ndarray]]:
+        """Each body's mass, centre of mass and inertia about it (:func:`body_inertial`), in ``v`` order.
+
+        Args:
+            parameters: ``(10 * nbodies,)``, ordered as :attr:`parameters` (default: this robot's own).
+
+        Returns:
+            per body ``(m [kg], c (3,) [m], I_c (3, 3) [kg m^2])``, in the axes of its joint's frame.
+
+        Raises:
+            ShapeError: ``parameters`` of another shape.
+        """
+        theta = self.parameters if parameters is None else np.asarray(parameters, dtype=float)
+        if theta.shape != (10 * self.nbodies,):
+            raise ShapeError(f"parameters must have shape ({10 * self.nbodies},), got {theta.shape}")
+        return [body_inertial(row) for row in theta.reshape(self.nbodies, 10)]
 
     def with_parameters(self, parameters: np.ndarray) -> Robot:
         """A copy of this robot with other standard inertial parameters (same kinematics and actuation).

@@ -46,6 +46,7 @@ import pinocchio as pin
 from sysid.errors import RobotError, ShapeError
 from sysid.robot.loading import check_inertia
 from sysid.robot.reduce import declared_locks, reduce_robot
+from sysid.robot.robot import body_inertial
 
 if TYPE_CHECKING:
     from sysid.robot.robot import Robot
@@ -56,26 +57,6 @@ __all__ = ["MIN_MASS", "body_inertial", "build_urdf", "urdf_parameters", "urdf_j
 MIN_MASS = 1e-12
 
 _DROP_WHEN_FIXED = ("axis", "limit", "dynamics", "mimic", "safety_controller", "calibration")
-
-
-def body_inertial(theta: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-    r"""Mass, centre of mass and rotational inertia about it of one body's standard parameters.
-
-    Args:
-        theta: ``(10,)`` ``[m, hx, hy, hz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz]`` (kg, kg m, kg m^2 about the frame origin).
-
-    Returns:
-        ``(m [kg], c (3,) [m], I_c (3, 3) [kg m^2])`` with ``c = h / m`` and
-        ``I_c = I_bar - m (|c|^2 1 - c c^T)``; ``c = 0`` and ``I_c = I_bar`` when ``m = 0``.
-    """
-    theta = np.asarray(theta, dtype=float)
-    m, h = float(theta[0]), theta[1:4]
-    ixx, ixy, iyy, ixz, iyz, izz = theta[4:10]
-    ibar = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-    if m == 0:
-        return m, np.zeros(3), ibar
-    c = h / m
-    return m, c, ibar - m * (float(c @ c) * np.eye(3) - np.outer(c, c))
 
 
 def _fmt(x: float) -> str:
@@ -191,10 +172,9 @@ def build_urdf(robot: Robot, parameters: np.ndarray, damping: np.ndarray | None 
     if missing:
         raise RobotError(f"the robot's URDF has no joint(s) {missing}")
 
-    for k, name in enumerate(robot.joint_names):
+    for k, (name, (m, c, I)) in enumerate(zip(robot.joint_names, robot.body_inertials(theta))):
         joint = joints[name]
         child = joint.find("child").get("link")
-        m, c, I = body_inertial(theta[10 * k: 10 * k + 10])
         if m < MIN_MASS:
             raise RobotError(f"the body of joint {name!r} (link {child!r}) has mass {m:.3g} kg: a moving link "
                              f"without a positive mass (>= {MIN_MASS:g} kg) cannot be simulated, so no URDF is written")
