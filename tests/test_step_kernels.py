@@ -27,7 +27,8 @@ def test_lower_factor_matches_the_masked_formula(n):
     lower = torch.ones(n, n, dtype=torch.float64).tril(-1).reshape(-1, 1)
     diag = torch.zeros(k, 1, dtype=torch.bool)
     diag[torch.arange(n) * (n + 1)] = True
-    L, s = lower_factor(z, lower, n, 1e-3)
+    L, s, zd = lower_factor(z, lower, n, 1e-3)
+    assert torch.equal(zd, z[::n + 1])
     want_L = torch.where(diag, torch.nn.functional.softplus(z) + 1e-3, z * lower)
     want_s = torch.where(diag, torch.sigmoid(z), lower)
     # (to rounding: the strided rows may take another vectorized path than the full matrix)
@@ -39,8 +40,14 @@ def test_lower_factor_matches_the_masked_formula(n):
     # a strided (non-contiguous) z, as the Jacobian path hands it over, gives the same
     wide = torch.zeros(k, 2 * N, dtype=torch.float64)
     wide[:, ::2] = z
-    L2, s2 = lower_factor(wide[:, ::2], lower, n, 1e-3)
+    L2, s2, _ = lower_factor(wide[:, ::2], lower, n, 1e-3)
     assert torch.allclose(L2, L, rtol=1e-15, atol=0) and torch.allclose(s2, s, rtol=1e-15, atol=0)
+    # rows pre-scaled by rs (the tangent path's head): L = diag(rs) L(z), s the same as unscaled z's
+    rs = 0.5 + torch.rand(n, generator=g, dtype=torch.float64)
+    zs = z * rs.repeat_interleave(n).unsqueeze(1)
+    L3, s3, zd3 = lower_factor(zs, lower, n, 1e-3, rs)
+    assert torch.allclose(L3, L * rs.repeat_interleave(n).unsqueeze(1), rtol=1e-14, atol=1e-15)
+    assert torch.allclose(s3, s, rtol=1e-14, atol=0) and torch.allclose(zd3, z[::n + 1], rtol=1e-14, atol=0)
 
 
 def _node_case(n, paired, potential, seed):
@@ -54,15 +61,13 @@ def _node_case(n, paired, potential, seed):
     v, w = (torch.randn(n, N, generator=g, dtype=torch.float64) for _ in range(2))
     rs = (0.5 + torch.rand(n, generator=g, dtype=torch.float64)).requires_grad_(True)
     gs = (0.5 + torch.rand(1 if potential else n, generator=g, dtype=torch.float64)).requires_grad_(True)
-    diag = torch.zeros(n * n, 1, dtype=torch.bool)
-    diag[torch.arange(n) * (n + 1)] = True
     lower = torch.ones(n, n, dtype=torch.float64).tril(-1).reshape(-1, 1)
     sizes = [d, 4, 3, n * n + (1 if potential else n)]
     params = []
     for a, b in zip(sizes[:-1], sizes[1:]):
         params += [(0.7 * torch.randn(b, a, generator=g, dtype=torch.float64)).requires_grad_(True),
                    (0.3 * torch.randn(b, generator=g, dtype=torch.float64)).requires_grad_(True)]
-    return S0, dfeat, coord, v, w, rs, gs, diag, lower, params
+    return S0, dfeat, coord, v, w, rs, gs, lower, params
 
 
 @pytest.mark.parametrize("activation", ["tanh", "softplus", "sin"])
@@ -72,10 +77,10 @@ def _node_case(n, paired, potential, seed):
 def test_tangent_node_gradcheck(activation, paired, potential, need_cg, with_w):
     """Every output of the one tangent node back to its rows, feature derivatives, both scales and weights."""
     n = 3
-    S0, dfeat, coord, v, w, rs, gs, diag, lower, params = _node_case(n, paired, potential, seed=11)
+    S0, dfeat, coord, v, w, rs, gs, lower, params = _node_case(n, paired, potential, seed=11)
 
     def outputs(S, df, r, sg, *p):
-        outs = _Tangent.apply(S, df, coord, v, w if with_w else None, r, sg, diag, lower, 1e-3, potential, need_cg,
+        outs = _Tangent.apply(S, df, coord, v, w if with_w else None, r, sg, lower, 1e-3, potential, need_cg,
                               activation, *p)
         return tuple(o for o in outs if o is not None)
 
@@ -85,10 +90,10 @@ def test_tangent_node_gradcheck(activation, paired, potential, need_cg, with_w):
 @pytest.mark.parametrize("potential", [False, True])
 def test_tangent_node_without_scales_gradcheck(potential):
     """The unscaled node (``row_scale``, ``g_scale`` ``None``), tanh's one-kernel ``sigma'`` included."""
-    S0, dfeat, coord, v, w, _, _, diag, lower, params = _node_case(4, True, potential, seed=12)
+    S0, dfeat, coord, v, w, _, _, lower, params = _node_case(4, True, potential, seed=12)
 
     def outputs(S, df, *p):
-        outs = _Tangent.apply(S, df, coord, v, w, None, None, diag, lower, 1e-3, potential, True, "tanh", *p)
+        outs = _Tangent.apply(S, df, coord, v, w, None, None, lower, 1e-3, potential, True, "tanh", *p)
         return tuple(o for o in outs if o is not None)
 
     assert torch.autograd.gradcheck(outputs, (S0, dfeat, *params))
@@ -97,11 +102,11 @@ def test_tangent_node_without_scales_gradcheck(potential):
 def test_paired_and_indexed_features_agree():
     """``coord=None`` (paired features) gives what the general index path gives for the same layout."""
     n = 3
-    S0, dfeat, _, v, w, rs, gs, diag, lower, params = _node_case(n, True, False, seed=13)
+    S0, dfeat, _, v, w, rs, gs, lower, params = _node_case(n, True, False, seed=13)
     coord = torch.cat([torch.arange(n), torch.arange(n)])
     got, want = [], []
     for c, out in ((None, got), (coord, want)):
-        res = _Tangent.apply(S0, dfeat, c, v, w, rs, gs, diag, lower, 1e-3, False, True, "tanh", *params)
+        res = _Tangent.apply(S0, dfeat, c, v, w, rs, gs, lower, 1e-3, False, True, "tanh", *params)
         loss = sum((o * (1.0 + i)).sum() for i, o in enumerate(res) if o is not None)
         out.append([o.detach() for o in res if o is not None])
         out.append(torch.autograd.grad(loss, (S0, dfeat, rs, gs, *params)))
@@ -110,9 +115,9 @@ def test_paired_and_indexed_features_agree():
 
 
 def test_gradients_of_the_data_are_refused_by_the_node():
-    S0, dfeat, coord, v, w, rs, gs, diag, lower, params = _node_case(2, True, False, seed=14)
+    S0, dfeat, coord, v, w, rs, gs, lower, params = _node_case(2, True, False, seed=14)
     vg = v.clone().requires_grad_(True)
-    out = _Tangent.apply(S0, dfeat, coord, vg, w, rs, gs, diag, lower, 1e-3, False, False, "tanh", *params)
+    out = _Tangent.apply(S0, dfeat, coord, vg, w, rs, gs, lower, 1e-3, False, False, "tanh", *params)
     with pytest.raises(RuntimeError, match="qd / qdd"):
         out[4].sum().backward()
 

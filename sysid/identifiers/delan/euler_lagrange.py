@@ -42,29 +42,40 @@ __all__ = ["cholesky_rows", "lower_factor", "el_forward", "el_backward"]
 
 
 def cholesky_rows(z: torch.Tensor, diag: torch.Tensor, lower: torch.Tensor, offset: float) -> torch.Tensor:
-    """``L`` row-major ``(n^2, N)`` from head outputs ``z`` ``(n^2, N)``.
+    """``L`` row-major ``(n^2, N)`` from head outputs ``z`` ``(n^2, N)``, differentiable by autograd.
 
+    The same ``L`` as :func:`lower_factor` (which writes into views and so serves the hand-written passes only):
     ``softplus(z) + offset`` on the diagonal (``diag``: ``(n^2, 1)`` bool), ``z`` below (``lower``: ``(n^2, 1)`` 0/1),
     ``0`` above.
     """
     return torch.where(diag, F.softplus(z) + offset, z * lower)
 
 
-def lower_factor(z: torch.Tensor, lower: torch.Tensor, n: int, offset: float) -> tuple[torch.Tensor, torch.Tensor]:
-    """``L`` and ``s = dL/dz`` ``(n^2, N)`` from the head's ``L`` entries ``z`` ``(n^2, N)`` (row-major).
+def lower_factor(z: torch.Tensor, lower: torch.Tensor, n: int, offset: float, rs: torch.Tensor | None = None
+                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``L``, ``s = dL/dz`` ``(n^2, N)`` and ``zd`` ``(n, N)`` from the head's ``L`` entries ``z`` ``(n^2, N)``.
+
+    Row-major ``(n^2, N)``: entry ``(i, j)`` of ``L`` in row ``i n + j``.
 
     ``L_ii = softplus(z_ii) + offset``, ``L_ij = z_ij`` below the diagonal, ``0`` above; ``s = sigmoid(z)`` on the
     diagonal, ``1`` below, ``0`` above (``lower``: the ``(n^2, 1)`` 0/1 mask of the strict lower triangle). The
     diagonal entries are the rows ``i (n + 1)``, a strided view: softplus and sigmoid run on those ``n`` rows
     only.
+
+    With ``rs`` ``(n,)`` the rows of ``z`` come scaled (row ``i`` by ``rs_i``, ``z' = rs_i z``, the tangent path's
+    head): then ``zd = z'_ii / rs_i``, ``L_ii = rs_i (softplus(zd) + offset)`` and ``s_ii = sigmoid(zd)``; below
+    the diagonal the scaled ``L`` is ``z'`` itself. Without, ``zd`` is the view of ``z``'s diagonal rows.
     """
     L = z * lower
     Ldiag = L[::n + 1]
-    torch._C._nn.softplus(z[::n + 1], 1, 20, out=Ldiag)
+    zd = z[::n + 1] if rs is None else z[::n + 1] / rs.unsqueeze(1)
+    torch._C._nn.softplus(zd, 1, 20, out=Ldiag)
     Ldiag.add_(offset)
+    if rs is not None:
+        Ldiag.mul_(rs.unsqueeze(1))
     scale = lower.expand_as(z).clone()
-    torch.sigmoid(z[::n + 1], out=scale[::n + 1])
-    return L, scale
+    torch.sigmoid(zd, out=scale[::n + 1])
+    return L, scale, zd
 
 
 _sigmoid_grad = torch.ops.aten.sigmoid_backward         # (x, s) -> x * s (1 - s), one kernel
@@ -87,7 +98,7 @@ def el_forward(Y: torch.Tensor, v: torch.Tensor | None, w: torch.Tensor | None, 
     n = n1 - 1
     k = n * n
     z, dz = Y[:k, 0], Y[:k, 1:]                          # (k, N), (k, n, N)
-    L, scale = lower_factor(z, lower, n, offset)         # and dL/dz
+    L, scale, _ = lower_factor(z, lower, n, offset)      # and dL/dz
     L = L.view(n, n, N)
     dL = (dz * scale.unsqueeze(1)).view(n, n, n, N)
     g = Y[k, 1:] if potential else Y[k:, 0]              # views of Y (saved: an in-place change is caught)

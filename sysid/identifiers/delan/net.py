@@ -324,7 +324,7 @@ class LagrangianNet(nn.Module):
         need_cg = qdd is None or tau_in is not None or need_c
         coord = None if self._all_angles else self.feature_coord                # None: paired (cos, sin)
         t = tangent_terms(S0, dfeat, coord, qd, qdd, mlp_parameters(self.layers, self.head), self.activation,
-                          self.diag_mask[:, None], self.lower_mask[:, None], self.diag_offset, self.potential,
+                          self.lower_mask[:, None], self.diag_offset, self.potential,
                           need_cg, row_scale, g_scale)
         out = _Terms(self, q, {"L": t["L"], "g": t["g"]}, row_scale)
         if self.potential:

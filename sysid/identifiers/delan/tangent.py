@@ -49,7 +49,7 @@ class _Tangent(torch.autograd.Function):
 
     The network, the per-joint scales and the Euler-Lagrange terms, their reverse passes composed by hand.
 
-    ``apply(S0, dfeat, coord, v, w, row_scale, g_scale, diag, lower, offset, potential, need_cg, activation,
+    ``apply(S0, dfeat, coord, v, w, row_scale, g_scale, lower, offset, potential, need_cg, activation,
     *params)``: as :func:`tangent_terms` takes them, ``v = qd^T``, ``w = qdd^T`` ``(n, N)`` (``w`` may be ``None``,
     both data), ``row_scale`` ``(n,)`` and ``g_scale`` ``(n,)`` / ``(1,)`` or ``None``. Returns, component-major,
     ``(L, a, g, cg, tau, V)``: ``L`` ``(n^2, N)`` (the scaled factor), the rest ``(n, N)`` (``V`` ``(1, N)``),
@@ -106,7 +106,7 @@ class _Tangent(torch.autograd.Function):
     """
 
     @staticmethod
-    def forward(ctx, S0, dfeat, coord, v, w, rs, gs, diag, lower, offset, potential, need_cg, activation, *params):
+    def forward(ctx, S0, dfeat, coord, v, w, rs, gs, lower, offset, potential, need_cg, activation, *params):
         n, N = v.shape
         k = n * n
         potential, need_cg = bool(potential), bool(need_cg)
@@ -119,7 +119,7 @@ class _Tangent(torch.autograd.Function):
             gsv = gs if gs is not None else v.new_ones(WH.shape[0] - k)
             rowscale = torch.cat([rsv.repeat_interleave(n), gsv])
             WH, bH = WH * rowscale.unsqueeze(1), bH * rowscale
-        res = net_forward(S0, v, diag, lower, float(offset), potential, activation, Ws, bs, WH, bH, rsv)
+        res = net_forward(S0, v, lower, float(offset), potential, activation, Ws, bs, WH, bH, rsv)
         L, Ld, a, Yg, c0 = res[:5]
         cg, tau, g, Ldtv, r, hq = el_forward(L, Ld, a, c0, dfeat, coord, Yg, v, w, need_cg, potential)
         ctx.set_materialize_grads(False)
@@ -168,18 +168,18 @@ class _Tangent(torch.autograd.Function):
                 if ctx.needs_input_grad[6]:
                     gs_bar = rsc[k:]
             gWH, gbH = gWH * rowscale.unsqueeze(1), gbH * rowscale
-        return (grads[0], dfeat_bar, None, None, None, rs_bar, gs_bar, None, None, None, None, None, None,
+        return (grads[0], dfeat_bar, None, None, None, rs_bar, gs_bar, None, None, None, None, None,
                 *grads[1:-4], gWH, gbH)
 
 
-def tangent_terms(S0, dfeat, coord, v, w, params, activation, diag, lower, offset, potential, need_cg,
+def tangent_terms(S0, dfeat, coord, v, w, params, activation, lower, offset, potential, need_cg,
                   row_scale=None, g_scale=None):
     """``L``, ``g``, ``a``, ``cg = c + g``, ``tau``, ``V`` (sample-major) by one autograd node (:class:`_Tangent`).
 
     ``S0 = [x; xdot]`` ``(2 N, d)``: the features and their tangent along ``qd``; ``dfeat`` ``(N, d)`` their
     derivatives ``dx_f / dq_coord[f]`` (``coord`` ``None``: ``d = 2 n`` features ``[f(q), f'(q)]``, features ``i``
     and ``n + i`` of coordinate ``i``, as the angles' ``(cos, sin)``); ``params = [W_1, b_1, ..., W_head, b_head]``;
-    ``diag``, ``lower`` as :class:`_Tangent` takes them; ``v``, ``w`` ``(N, n)``.
+    ``lower`` as :class:`_Tangent` takes it; ``v``, ``w`` ``(N, n)``.
 
     ``row_scale`` ``(n,)`` and ``g_scale`` ``(n,)`` (``(1,)`` with a potential: ``V = g_s V~``, so ``g = dV/dq``
     still holds), optional and differentiable: the terms of ``L = S L~``, ``g = G g~`` (``S``, ``G`` their
@@ -191,7 +191,7 @@ def tangent_terms(S0, dfeat, coord, v, w, params, activation, diag, lower, offse
         vT, wT = torch.empty((n, N), dtype=v.dtype, device=v.device).copy_(v.t()), None
     else:
         vT, wT = torch.stack([v.t(), w.t()])                                   # one copy
-    L, a, g, cg, tau, V = _Tangent.apply(S0, dfeat, coord, vT, wT, row_scale, g_scale, diag, lower, offset,
+    L, a, g, cg, tau, V = _Tangent.apply(S0, dfeat, coord, vT, wT, row_scale, g_scale, lower, offset,
                                          potential, need_cg, activation, *params)
     out = {"L": L.view(n, n, N).permute(2, 0, 1), "g": g.t(), "a": a.t()}
     if cg is not None:

@@ -31,7 +31,7 @@ def _dot0(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return p
 
 
-def net_forward(S0: torch.Tensor, v: torch.Tensor, diag: torch.Tensor, lower: torch.Tensor,
+def net_forward(S0: torch.Tensor, v: torch.Tensor, lower: torch.Tensor,
                 offset: float, potential: bool, activation: str, Ws: list[torch.Tensor], bs: list[torch.Tensor],
                 WH: torch.Tensor, bH: torch.Tensor, rs: Optional[torch.Tensor] = None) -> list[torch.Tensor]:
     """``[L, Ld, a, Yg, gbar_0]`` and then what :func:`net_backward` needs (see ``_Tangent``, network part).
@@ -72,18 +72,7 @@ def net_forward(S0: torch.Tensor, v: torch.Tensor, diag: torch.Tensor, lower: to
     Y = YP[:, :N]
     Y.add_(bH.unsqueeze(1))
     zL, P = Y[:k], YP[:k, N:]
-    zd: Optional[torch.Tensor] = None
-    if rs is None:
-        L, scale = lower_factor(zL, lower, n, offset)                        # dL/dz: s, 1 below, 0 above
-    else:                                                                    # rows pre-scaled by rs
-        r1 = rs.unsqueeze(1)
-        zd = zL[::n + 1] / r1                                                # the unscaled diagonal z_ii
-        L = zL * lower
-        Ldiag = L[::n + 1]
-        torch._C._nn.softplus(zd, 1, 20, out=Ldiag)
-        Ldiag.add_(offset).mul_(r1)
-        scale = lower.expand_as(zL).clone()
-        torch.sigmoid(zd, out=scale[::n + 1])
+    L, scale, zd = lower_factor(zL, lower, n, offset, rs)                   # dL/dz: s, 1 below, 0 above
     Ld = scale * P
     a = (L.view(n, n, N) * v.unsqueeze(1)).sum(0)                            # L^T qd
     va = (v.unsqueeze(1) * a).view(k, N)                                     # qd_i a_j
@@ -101,7 +90,7 @@ def net_forward(S0: torch.Tensor, v: torch.Tensor, diag: torch.Tensor, lower: to
         c = torch.matmul(e, Ws[i])
         es.insert(0, e)
         cs.insert(0, c)
-    return [L, Ld, a, Y[k:], cs[0], scale, P, a, va, Gs] + Ss + ds + us + cs + es + ([] if zd is None else [zd])
+    return [L, Ld, a, Y[k:], cs[0], scale, P, a, va, Gs] + Ss + ds + us + cs + es + ([] if rs is None else [zd])
 
 
 def net_backward(gL: Optional[torch.Tensor], gLd: Optional[torch.Tensor], ga: Optional[torch.Tensor],
