@@ -22,10 +22,16 @@ the arms: the full Jacobian, the unscaled network of before the tangent path).
 ``--kernels`` also counts what one step dispatches (kernels, and views such as slices and transposes, through a
 ``TorchDispatchMode``), a figure that does not depend on the machine's load.
 
+``--loop EPOCHS`` times the training loop around the step instead: each robot's identifier (DeLaN with its
+defaults, ``scale="auto"``, on the same data; batch 512) fits a generated excitation dataset (240 trajectories of
+5 s at 25 Hz, 30,000 samples, ``sysid.data.generate_excitation``) for ``EPOCHS`` epochs, and its time per step
+(the loop's own: batch gathering, loss bookkeeping, schedule) is printed against the bare step of the same model
+on a batch of the same data, measured in the same run (ratio loop / bare; 1 would be a loop that costs nothing).
+
 Usage::
 
     python benchmarks/bench_training_speed.py [steps] [runs] [--robots reacher,ur5,panda] [--threads 1,2]
-        [--clock wall|cpu] [--kernels]
+        [--clock wall|cpu] [--kernels] [--loop EPOCHS]
 """
 
 from __future__ import annotations
@@ -141,6 +147,31 @@ def measure(robot_name: str, threads: int, steps: int, runs: int, clock=time.per
             "scaled": scaled, "counts": counts}
 
 
+def loop_overhead(robot_name: str, epochs: int, repeats: int = 3) -> dict:
+    """Per step [ms]: DeLaN's training loop on generated data (best of ``repeats`` fits) and its bare step."""
+    from sysid.data import generate_excitation
+
+    robot = sysid.load_robot(robot_name)
+    data = generate_excitation(robot, count=240, seed=0, rate=25.0, duration=5.0, amplitude=0.25)
+    loop = []
+    for _ in range(repeats):
+        ident = DeLaN(robot, epochs=epochs, batch_size=BATCH, threads=1, seed=0)
+        model = ident.fit(data)
+        res = model.train_result
+        loop.append(res.seconds / (res.epochs_run * -(-len(data) // BATCH)) * 1e3)
+    idx = torch.randperm(len(data), generator=torch.Generator().manual_seed(0))[:BATCH]
+    fields = ident.loss_fields(model)
+    batch = {k: torch.tensor(getattr(data, k), dtype=model.dtype)[idx].contiguous() for k in fields}
+    previous = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        bare, _ = time_steps({"bare": make_step(model.module, ident.loss(model), batch)}, 50, 5)
+    finally:
+        torch.set_num_threads(previous)
+    return {"n": robot.nv, "loop": min(loop), "bare": bare["bare"], "samples": len(data),
+            "scaled": bool(model.config["scale"])}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("steps", type=int, nargs="?", default=50)
@@ -150,15 +181,25 @@ def main() -> None:
     ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
                     help="wall time, or the thread's CPU time (steadier on a loaded machine)")
     ap.add_argument("--kernels", action="store_true", help="also count the kernels and views of one step")
+    ap.add_argument("--loop", type=int, metavar="EPOCHS", default=None,
+                    help="time DeLaN's training loop per step (EPOCHS epochs on generated data) against its bare step")
     args = ap.parse_args()
     clock = time.perf_counter if args.clock == "wall" else time.thread_time
     robots, threads = args.robots.split(","), [int(t) for t in args.threads.split(",")]
     env = {k: os.environ.get(k, "unset") for k in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
-    print(f"batch {BATCH}, float32, identifiers' default options, {args.runs} interleaved runs x {args.steps} steps "
-          f"({args.clock} clock); "
+    what = (f"training loop: {args.loop} epochs, best of 3 fits; bare step: 5 runs x 50 steps (wall clock)"
+            if args.loop is not None else f"{args.runs} interleaved runs x {args.steps} steps ({args.clock} clock)")
+    print(f"batch {BATCH}, float32, identifiers' default options, {what}; "
           f"robots {robots}; torch threads {threads} (torch.set_num_threads; interop "
           f"{torch.get_num_interop_threads()}; " + ", ".join(f"{k}={v}" for k, v in env.items()) + f"); torch "
           f"{torch.__version__}; load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    if args.loop is not None:
+        for name in robots:
+            r = loop_overhead(name, args.loop)
+            print(f"{name} ({r['n']} joints, {r['samples']} samples, DeLaN scaled: {r['scaled']}), one thread: "
+                  f"training loop {r['loop']:.3f} ms/step (best of 3 fits of {args.loop} epochs), bare step "
+                  f"{r['bare']:.3f} ms/step; ratio loop / bare {r['loop'] / r['bare']:.2f}", flush=True)
+        return
     for th in threads:
         for name in robots:
             r = measure(name, th, args.steps, args.runs, clock, args.kernels)
