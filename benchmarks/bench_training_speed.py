@@ -22,11 +22,13 @@ the arms: the full Jacobian, the unscaled network of before the tangent path).
 ``--kernels`` also counts what one step dispatches (kernels, and views such as slices and transposes, through a
 ``TorchDispatchMode``), a figure that does not depend on the machine's load.
 
-``--loop EPOCHS`` times the training loop around the step instead: each robot's identifier (DeLaN with its
-defaults, ``scale="auto"``, on the same data; batch 512) fits a generated excitation dataset (240 trajectories of
-5 s at 25 Hz, 30,000 samples, ``sysid.data.generate_excitation``) for ``EPOCHS`` epochs, and its time per step
-(the loop's own: batch gathering, loss bookkeeping, schedule) is printed against the bare step of the same model
-on a batch of the same data, measured in the same run (ratio loop / bare; 1 would be a loop that costs nothing).
+``--loop EPOCHS`` times the training loop around the step instead (one thread; ``steps``, ``runs``, ``--threads``,
+``--clock`` and ``--kernels`` do not apply): each robot's DeLaN (its defaults, ``scale="auto"`` on these data;
+batch 512) fits a generated excitation dataset (240 trajectories of 5 s at 25 Hz, 30,000 samples,
+``sysid.data.generate_excitation``) for ``EPOCHS`` epochs, and the whole loop's time per step (the step plus the
+loop's own work: batch gathering, loss bookkeeping, the schedule) is printed beside the bare step of the same model
+on a batch of the same data, fits and bare runs alternated (:func:`loop_overhead`). Their ratio minus 1 is the
+loop's own cost.
 
 Usage::
 
@@ -148,27 +150,34 @@ def measure(robot_name: str, threads: int, steps: int, runs: int, clock=time.per
 
 
 def loop_overhead(robot_name: str, epochs: int, repeats: int = 3) -> dict:
-    """Per step [ms]: DeLaN's training loop on generated data (best of ``repeats`` fits) and its bare step."""
+    """Per step [ms]: DeLaN's whole training loop on generated data, and the bare step of the same model.
+
+    ``repeats`` rounds, each one fit of ``epochs`` epochs (no validation split: every sample trains) and then 5
+    runs of 50 bare steps of the fitted model on one batch of the same data, so that the two are measured close
+    together; the best of each over the rounds. A loop step is one iteration of the loop (the last batch of an
+    epoch is smaller: ``ceil(N / 512)`` steps per epoch).
+    """
     from sysid.data import generate_excitation
 
     robot = sysid.load_robot(robot_name)
     data = generate_excitation(robot, count=240, seed=0, rate=25.0, duration=5.0, amplitude=0.25)
-    loop = []
+    loop, bare = [], []
+    previous = torch.get_num_threads()
     for _ in range(repeats):
-        ident = DeLaN(robot, epochs=epochs, batch_size=BATCH, threads=1, seed=0)
+        ident = DeLaN(robot, epochs=epochs, batch_size=BATCH, threads=1, seed=0, validation=0.0)
         model = ident.fit(data)
         res = model.train_result
         loop.append(res.seconds / (res.epochs_run * -(-len(data) // BATCH)) * 1e3)
-    idx = torch.randperm(len(data), generator=torch.Generator().manual_seed(0))[:BATCH]
-    fields = ident.loss_fields(model)
-    batch = {k: torch.tensor(getattr(data, k), dtype=model.dtype)[idx].contiguous() for k in fields}
-    previous = torch.get_num_threads()
-    try:
-        torch.set_num_threads(1)
-        bare, _ = time_steps({"bare": make_step(model.module, ident.loss(model), batch)}, 50, 5)
-    finally:
-        torch.set_num_threads(previous)
-    return {"n": robot.nv, "loop": min(loop), "bare": bare["bare"], "samples": len(data),
+        idx = torch.randperm(len(data), generator=torch.Generator().manual_seed(0))[:BATCH]
+        batch = {k: torch.tensor(getattr(data, k), dtype=model.dtype)[idx].contiguous()
+                 for k in ident.loss_fields(model)}
+        try:
+            torch.set_num_threads(1)
+            t, _ = time_steps({"bare": make_step(model.module, ident.loss(model), batch)}, 50, 5)
+        finally:
+            torch.set_num_threads(previous)
+        bare.append(t["bare"])
+    return {"n": robot.nv, "loop": min(loop), "bare": min(bare), "samples": len(data),
             "scaled": bool(model.config["scale"])}
 
 
@@ -187,8 +196,11 @@ def main() -> None:
     clock = time.perf_counter if args.clock == "wall" else time.thread_time
     robots, threads = args.robots.split(","), [int(t) for t in args.threads.split(",")]
     env = {k: os.environ.get(k, "unset") for k in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
-    what = (f"training loop: {args.loop} epochs, best of 3 fits; bare step: 5 runs x 50 steps (wall clock)"
-            if args.loop is not None else f"{args.runs} interleaved runs x {args.steps} steps ({args.clock} clock)")
+    if args.loop is not None:
+        threads = [1]
+        what = f"training loop: {args.loop} epochs, best of 3 fits; bare step: 5 runs x 50 steps after each fit (wall)"
+    else:
+        what = f"{args.runs} interleaved runs x {args.steps} steps ({args.clock} clock)"
     print(f"batch {BATCH}, float32, identifiers' default options, {what}; "
           f"robots {robots}; torch threads {threads} (torch.set_num_threads; interop "
           f"{torch.get_num_interop_threads()}; " + ", ".join(f"{k}={v}" for k, v in env.items()) + f"); torch "

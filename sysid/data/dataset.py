@@ -230,8 +230,9 @@ class Dataset:
     def array(self, name: str) -> np.ndarray:
         """One field over all samples: ``(N, size)`` for ``q, qd, qdd, tau, u``, ``(N,)`` for ``t``.
 
-        Row-major (C-contiguous) like every other ``(N, size)`` array of sysid: a frame's block comes out of pandas
-        column-major, in which one sample's row is strided (a training batch gathered from it took 10-40x longer).
+        Row-major (C-contiguous) like every other ``(N, size)`` array of sysid: a frame's block comes out of
+        pandas column-major, in which one sample's row is strided (gathering a training batch of 512 rows from it
+        took about 7-10x longer).
         """
         if name == "t":
             return self.frame["t"].to_numpy(dtype=float)

@@ -82,7 +82,7 @@ class TorchModel(Model):
             raise ShapeError(f"{what} has {x.shape[0]} samples, q has {n}")
         if not np.all(np.isfinite(x)):
             raise ShapeError(f"{what} contains NaN or infinite values")
-        return torch.tensor(x, dtype=self.dtype, device=self.device)
+        return torch.tensor(np.ascontiguousarray(x), dtype=self.dtype, device=self.device)   # row-major
 
     def states(self, q: np.ndarray, qd: np.ndarray | None = None, qdd: np.ndarray | None = None,
                u: np.ndarray | None = None) -> list[torch.Tensor]:

@@ -251,7 +251,7 @@ def _train(module: nn.Module, loss_fn: LossFn, data: Mapping[str, torch.Tensor],
         raise ModelError(f"training data must be non-empty and of one length, got {lengths}")
     device = next(module.parameters()).device
     # row-major, so that a batch's rows are gathered from contiguous memory (a column-major (N, n) tensor, as
-    # torch.tensor makes of a column-major array, made every step's gather 10-40x slower)
+    # torch.tensor makes of a column-major array, made every step's gather about 7-10x slower)
     data = {k: v.contiguous() for k, v in data.items()}
     gen = torch.Generator(device="cpu").manual_seed(int(cfg.seed))
     opt = make_adam(module, cfg.lr, cfg.weight_decay)
