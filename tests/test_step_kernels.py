@@ -135,3 +135,20 @@ def test_tangent_rows_one_buffer_matches_autograd_build(revolute):
     x = net.inputs(q)
     xdot = net.feature_derivatives(q) * qd.index_select(1, net.feature_coord)
     assert torch.allclose(S0, torch.cat([x, xdot]), rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("n, invariant, gain, revolute", [
+    (7, (0,), [1, 1, 1, 1, 1, 1, 0.3], [True] * 7), (7, (), [1, 1, 1, 1, 1, 1, 0.3], [True] * 7),
+    (6, (0,), None, [True] * 6), (3, (), None, [True, False, True]), (2, (), None, [True, True])])
+def test_tangent_rows_equal_the_general_features(n, invariant, gain, revolute):
+    """The angles' one-buffer rows (gains and invariant joints included) equal ``[x; phi'(q) qd]`` in general."""
+    from sysid.identifiers.delan.net import LagrangianNet
+
+    net = LagrangianNet(n, revolute, invariant=invariant, feature_scale=gain).double()
+    g = torch.Generator().manual_seed(n)
+    q, qd = (torch.randn(5, n, generator=g, dtype=torch.float64) for _ in range(2))
+    dfeat = net.feature_derivatives(q)
+    want = torch.cat([net.inputs(q), dfeat * qd.index_select(1, net.feature_coord)])
+    for qq in (q, q.clone().requires_grad_(True)):                  # the buffer, and the differentiable form
+        S0, df = net.tangent_rows(qq, qd)
+        assert torch.allclose(S0, want, rtol=0, atol=1e-15) and torch.allclose(df, dfeat, rtol=0, atol=1e-15)

@@ -344,19 +344,28 @@ class LagrangianNet(nn.Module):
         """``S0 = [x; xdot]`` ``(2 N, d)`` and ``dfeat`` ``(N, d)``: the tangent path's input rows.
 
         ``x = phi(q)``, ``xdot = phi'(q) qd`` and ``dfeat[:, f] = dx_f / dq_c(f)`` (feature ``f`` depends on
-        coordinate ``c(f) = feature_coord[f]`` only). All angles (``x = (cos q, sin q)``): written into one buffer
-        when ``q`` needs no gradient (training: ``q`` is data).
+        coordinate ``c(f) = feature_coord[f]`` only). When every kept coordinate is an angle (``x = (cos q_K,
+        sin q_K)``, gains included), from one cosine and one sine, written into one buffer when ``q`` and ``qd``
+        need no gradient (training: they are data).
         """
-        N, n = q.shape
-        if self._all_angles and not self._gained:
+        N = q.shape[0]
+        if self._angles_only:        # every kept coordinate an angle: x = (cos q_K, sin q_K), paired by coordinate
+            if self._removed:
+                q, qd = q.index_select(1, self.keep_index), qd.index_select(1, self.keep_index)
+            m = q.shape[1]
             cq, sq = torch.cos(q), torch.sin(q)
             dfeat = torch.cat([-sq, cq], 1)
-            if torch.is_grad_enabled() and q.requires_grad:
-                return torch.cat([torch.cat([cq, sq], 1), (dfeat.view(N, 2, n) * qd.unsqueeze(1)).view(N, 2 * n)]), \
-                    dfeat
-            S0 = q.new_empty(2 * N, 2 * n)
+            if self._gained:         # a joint's (cos, sin) and their derivatives share its gain
+                dfeat.mul_(self.feature_gain)
+            if torch.is_grad_enabled() and (q.requires_grad or qd.requires_grad):
+                x = torch.cat([cq, sq], 1)
+                x = x * self.feature_gain if self._gained else x
+                return torch.cat([x, (dfeat.view(N, 2, m) * qd.unsqueeze(1)).view(N, 2 * m)]), dfeat
+            S0 = q.new_empty(2 * N, 2 * m)
             torch.cat([cq, sq], 1, out=S0[:N])
-            torch.mul(dfeat.view(N, 2, n), qd.unsqueeze(1), out=S0[N:].view(N, 2, n))
+            if self._gained:
+                S0[:N].mul_(self.feature_gain)
+            torch.mul(dfeat.view(N, 2, m), qd.unsqueeze(1), out=S0[N:].view(N, 2, m))
             return S0, dfeat
         dfeat = self.feature_derivatives(q)
         return torch.cat([self.inputs(q), dfeat * qd.index_select(1, self.feature_coord)]), dfeat
