@@ -141,6 +141,19 @@ def _locked_joints(robot: Robot) -> set[str]:
     return set(declared_locks(ET.fromstring(robot.urdf_text)))
 
 
+def _joint_of(column: Any) -> str:
+    """A convention column's joint key: ``"q_joint_3"`` -> ``"joint_3"``.
+
+    What follows the first ``_``, as :func:`~sysid.data.logs.columns.find_signals` reads it (``""`` without one).
+    """
+    return str(column).partition("_")[2]
+
+
+def _named_like(frame: pd.DataFrame, words: Sequence[str]) -> list[str]:
+    """The frame's columns whose names contain one of ``words`` (any case): candidates for a hint."""
+    return [str(c) for c in frame.columns if any(w in str(c).lower() for w in words)]
+
+
 def _gather(frame: pd.DataFrame, robot: Robot,
             source: str) -> tuple[dict[str, np.ndarray | None], dict[str, dict[int, str]], list[str]]:
     """The log's per-joint signals as ``(T, nv)`` arrays in the robot's joint order (``None`` if absent).
@@ -150,15 +163,15 @@ def _gather(frame: pd.DataFrame, robot: Robot,
     """
     joints = list(robot.joint_names)
     locked = _locked_joints(robot)
-    cols = [c for c in frame.columns if str(c).partition("_")[2] not in locked]
+    cols = [c for c in frame.columns if _joint_of(c) not in locked]
     ignored: list[str] = []
     if frame.attrs.get("from_joint_states"):   # a bag names its joints: the ones the URDF lacks (a gripper) are others'
-        named = {str(c).partition("_")[2] for c in cols if str(c) != "t"}
+        named = {_joint_of(c) for c in cols if str(c) != "t"}
         if not named & set(joints):
             raise DatasetError(f"{source}: its JointState messages name the joints {sorted(named)}, none of the "
                                f"robot's joints {joints}: another robot's log, or renamed joints?")
         ignored = sorted(named - set(joints))
-        cols = [c for c in cols if str(c).partition("_")[2] not in ignored]
+        cols = [c for c in cols if _joint_of(c) not in ignored]
     found = find_signals(cols, joints, source)
     if "tau" in found and "i" in found:
         raise DatasetError(f"{source} has both torque (tau_*) and current (i_*) columns; keep one")
@@ -184,7 +197,7 @@ def _gather(frame: pd.DataFrame, robot: Robot,
         if frame.attrs.get("from_joint_states"):
             raise DatasetError(f"{source}: its JointState messages carry no effort values: sysid needs the joints' "
                                "torques (effort), or motor currents in a separate file (--currents)")
-        hint = [str(c) for c in frame.columns if any(w in str(c).lower() for w in ("effort", "torque", "current"))]
+        hint = _named_like(frame, ("effort", "torque", "current"))
         raise DatasetError(f"{source} has no torque (tau_<joint>) or current (i_<joint>) columns"
                            + (f"; map yours with --columns, e.g. tau_0={hint[0]}" if hint else ""))
     out["t"] = frame["t"].to_numpy(dtype=float) if "t" in frame.columns else None
@@ -291,7 +304,7 @@ def build_trajectory(frame: pd.DataFrame, robot: Robot, *, drive: Drive | None =
     arrays, columns, ignored = _gather(frame, robot, source)
     if arrays["t"] is None:  # the stamps of a uniform log, before any row is dropped (a gap keeps its time)
         if options.rate is None:
-            times = [str(c) for c in frame.columns if any(w in str(c).lower() for w in ("time", "stamp"))]
+            times = _named_like(frame, ("time", "stamp"))
             hint = f", or map your time column: --columns t={times[0]} (in seconds)" if times else ""
             raise DatasetError(f"{source} has no time column 't'; give the sample rate (--rate HZ){hint}")
         if not (np.isfinite(options.rate) and options.rate > 0):
