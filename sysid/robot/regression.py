@@ -266,14 +266,20 @@ def base_parameter_names(basis: BaseParameters, names: list[str]) -> list[str]:
     return [BASE_PREFIX + str(names[b]) for b in basis.base]
 
 
+def _base_terms(basis: BaseParameters, tol: float) -> list[list[tuple[int, float]]]:
+    """Per base parameter its ``(column, coefficient)`` terms, the leading column first.
+
+    The leading column's coefficient is 1; the dependent columns follow where ``|beta| > tol`` (smaller ones are
+    the pivoted QR's rounding).
+    """
+    return [[(int(b), 1.0)] + [(int(j), float(c)) for j, c in zip(basis.dependent, basis.beta[i]) if abs(c) > tol]
+            for i, b in enumerate(basis.base)]
+
+
 def base_definitions(basis: BaseParameters, names: list[str], tol: float = 1e-12) -> list[str]:
     """Each base parameter written out: ``"<leading> +0.000977 <dependent> ..."`` (coefficients ``|beta| > tol``)."""
-    out = []
-    for i, b in enumerate(basis.base):
-        terms = [str(names[b])] + [f"{c:+.6g} {names[j]}" for j, c in zip(basis.dependent, basis.beta[i])
-                                   if abs(c) > tol]
-        out.append(" ".join(terms))
-    return out
+    return [" ".join([str(names[lead[0]])] + [f"{c:+.6g} {names[j]}" for j, c in rest])
+            for lead, *rest in _base_terms(basis, tol)]
 
 
 def base_known_values(basis: BaseParameters, values: np.ndarray, tol: float = 1e-12
@@ -293,9 +299,8 @@ def base_known_values(basis: BaseParameters, values: np.ndarray, tol: float = 1e
     full = np.where(known, values, 0.0)
     combo = full[basis.base] + beta @ full[basis.dependent]
     lacks: list[list[int]] = []
-    for i, b in enumerate(basis.base):
-        terms = [int(b)] + [int(j) for j, c in zip(basis.dependent, basis.beta[i]) if abs(c) > tol]
-        lacks.append([j for j in terms if not known[j]])
+    for i, terms in enumerate(_base_terms(basis, tol)):
+        lacks.append([j for j, _ in terms if not known[j]])
         if len(lacks[-1]) == len(terms):
             combo[i] = np.nan
     return combo, lacks
