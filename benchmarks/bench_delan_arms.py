@@ -30,11 +30,15 @@ state. Threads: torch 1 thread (``torch.set_num_threads(1)``, the identifiers' d
     python benchmarks/bench_delan_arms.py --robot both --budget 120 --set invariant=true --ffnn-set invariant=true
     python benchmarks/bench_delan_arms.py --robot ur5 --budget 120 --amplitude 0.25 --count 240 --duration 5 \
         --rate 25 --test-rate 200 --test-count 4 --seed 0 --set invariant=true --ffnn-set invariant=true
+    python benchmarks/bench_delan_arms.py --robot panda --budget 120 --amplitude 0.25 --count 960 --duration 5 \
+        --rate 6.25 --test-rate 200 --test-count 4 --seed 0 --set invariant=true --ffnn-set invariant=true
 
-(the last: both networks without the base joint's position, cyclic on both arms: a symmetry prior,
-``sysid.robot.invariant_coordinates``); the one after it is the dynamic working-range protocol of
+(the fourth: both networks without the base joint's position, cyclic on both arms: a symmetry prior,
+``sysid.robot.invariant_coordinates``); the fifth is the dynamic working-range protocol of
 ``benchmarks/results/delan_arms.md``: 240 trajectories of 5 s (the full-range protocol's joint speeds within a
-quarter of the range) at 25 Hz, held out 4 of seed 1 at 200 Hz).
+quarter of the range) at 25 Hz, held out 4 of seed 1 at 200 Hz; the last, the protocol of the targets, is the
+same with the same 30,000 samples spread over 960 trajectories at 6.25 Hz ("More trajectories, fewer samples
+each" in that page). ``--data-seed S`` draws other training trajectories (the held-out ones stay seed 1).
 """
 
 from __future__ import annotations
@@ -58,15 +62,25 @@ from sysid.identifiers import DeLaN, FeedForward  # noqa: E402
 TARGET = 0.03
 
 
-def make_data(robot, count: int, duration: float, rate: float, harmonics: int, amplitude: float | None = None,
-              center=None, test_rate: float | None = None, test_count: int = 1):
-    """``(train, test)``: ``count`` trajectories of seed 0, ``test_count`` of seed 1 (in the working range if given).
+#: seed of the held-out trajectories (the training ones take ``data_seed``, any other value)
+TEST_SEED = 1
 
-    The test trajectories are sampled at ``test_rate`` [Hz] (default ``rate``): the same curves, more samples.
+
+def make_data(robot, count: int, duration: float, rate: float, harmonics: int, amplitude: float | None = None,
+              center=None, test_rate: float | None = None, test_count: int = 1, data_seed: int = 0):
+    """``(train, test)``: ``count`` trajectories of ``data_seed``, ``test_count`` of :data:`TEST_SEED`.
+
+    Both in the working range if given. The test trajectories are sampled at ``test_rate`` [Hz] (default
+    ``rate``): the same curves, more samples.
+
+    Raises:
+        ValueError: ``data_seed`` equal to :data:`TEST_SEED` (the test curves would be training curves).
     """
+    if int(data_seed) == TEST_SEED:
+        raise ValueError(f"data_seed {data_seed} is the held-out trajectories' seed; choose another")
     opts = {"duration": duration, "harmonics": harmonics, "amplitude": amplitude, "center": center}
-    train = generate_excitation(robot, count=count, seed=0, rate=rate, **opts)
-    test = generate_excitation(robot, count=test_count, seed=1, rate=test_rate or rate, **opts)
+    train = generate_excitation(robot, count=count, seed=int(data_seed), rate=rate, **opts)
+    test = generate_excitation(robot, count=test_count, seed=TEST_SEED, rate=test_rate or rate, **opts)
     return train, test
 
 
@@ -176,6 +190,8 @@ def main() -> None:
     parser.add_argument("--test-count", type=int, default=1, help="test trajectories (seed 1)")
     parser.add_argument("--harmonics", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0, help="training seed of both networks")
+    parser.add_argument("--data-seed", type=int, default=0,
+                        help=f"seed of the training trajectories (not {TEST_SEED}, the held-out ones' seed)")
     parser.add_argument("--amplitude", type=float, default=None,
                         help="working range: fraction of each joint's half-range in (0, 1] (default: full range)")
     parser.add_argument("--center", default=None,
@@ -190,6 +206,8 @@ def main() -> None:
     parser.add_argument("--step-cost", action="store_true",
                         help="only measure the training step's cost: DeLaN unscaled, scaled, FFNN at 2, 6, 7 joints")
     args = parser.parse_args()
+    if args.data_seed == TEST_SEED:
+        parser.error(f"--data-seed {TEST_SEED} is the held-out trajectories' seed; choose another")
 
     torch.set_num_threads(1)
     if args.step_cost:
@@ -209,11 +227,11 @@ def main() -> None:
         t0 = time.perf_counter()
         center = None if args.center in (None, "mid") else parse_value(args.center)
         train, test = make_data(robot, args.count, args.duration, args.rate, args.harmonics, args.amplitude, center,
-                                args.test_rate, args.test_count)
+                                args.test_rate, args.test_count, args.data_seed)
         span = np.ptp(np.concatenate([train.q, test.q]), axis=0)
         print(f"\n{name}: {robot.nv} joints; train {len(train)} samples ({args.count} x {args.duration:g} s at "
-              f"{args.rate:g} Hz, {args.harmonics} harmonics, seed 0), test {len(test)} samples ({args.test_count} "
-              f"trajectories, seed 1); "
+              f"{args.rate:g} Hz, {args.harmonics} harmonics, seed {args.data_seed}), test {len(test)} samples "
+              f"({args.test_count} trajectories, seed {TEST_SEED}); "
               f"amplitude {args.amplitude}, centre {args.center or 'mid'}; position span per joint "
               f"{' '.join(f'{x:.2f}' for x in span)} rad; data {time.perf_counter() - t0:.1f} s", flush=True)
         d = run_one(DeLaN, robot, train, test, args.budget, args.epochs, delan_opts)
@@ -229,7 +247,7 @@ def main() -> None:
         line = {"robot": name, "tag": args.tag, "budget": args.budget, "delan_options": delan_opts,
                 "amplitude": args.amplitude, "center": args.center, "count": args.count, "rate": args.rate,
                 "test_rate": args.test_rate or args.rate,
-                "duration": args.duration, "test_count": args.test_count,
+                "duration": args.duration, "test_count": args.test_count, "data_seed": args.data_seed,
                 "delan": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in d.items()},
                 "load": os.getloadavg()[0]}
         verdict = f"target {TARGET}: {'met' if d['test_rel'].max() <= TARGET else 'missed'}"
