@@ -92,21 +92,19 @@ from sysid.identifiers.delan.net import _Lagrangian  # noqa: E402
 
 
 def _node_inputs(n, N, d, widths, potential, seed):
-    """Random float64 inputs of the fused node: stacked rows ``S0``, ``qd``, ``qdd``, masks, parameters."""
+    """Random float64 inputs of the fused node: stacked rows ``S0``, ``qd``, ``qdd``, the lower mask, parameters."""
     g = torch.Generator().manual_seed(seed)
     x = torch.randn(N, d, generator=g, dtype=torch.float64)
     dx = torch.randn(n, N, d, generator=g, dtype=torch.float64)
     S0 = stack_rows(x, dx).requires_grad_(True)
     v, w = (torch.randn(n, N, generator=g, dtype=torch.float64) for _ in range(2))
-    diag = torch.zeros(n * n, 1, dtype=torch.bool)
-    diag[torch.arange(n) * (n + 1)] = True
     lower = torch.ones(n, n, dtype=torch.float64).tril(-1).reshape(-1, 1)
     sizes = [d, *widths, n * n + (1 if potential else n)]
     params = []
     for a, b in zip(sizes[:-1], sizes[1:]):
         params += [torch.randn(b, a, generator=g, dtype=torch.float64, requires_grad=True),
                    0.3 * torch.randn(b, generator=g, dtype=torch.float64).requires_grad_(True)]
-    return S0, v, w, diag, lower, params
+    return S0, v, w, lower, params
 
 
 @pytest.mark.parametrize("activation", sorted(ACTIVATIONS))
@@ -117,10 +115,10 @@ def test_fused_node_gradcheck(activation, potential):
     The outputs (network, Jacobian, Euler-Lagrange terms) are checked against finite differences (float64).
     """
     n, N = 2, 4
-    S0, v, w, diag, lower, params = _node_inputs(n, N, 3, (4, 5), potential, seed=2)
+    S0, v, w, lower, params = _node_inputs(n, N, 3, (4, 5), potential, seed=2)
 
     def outputs(S, *p):
-        outs = _Lagrangian.apply(S, N, v, w, diag, lower, 1e-3, potential, True, activation, *p)
+        outs = _Lagrangian.apply(S, N, v, w, lower, 1e-3, potential, True, activation, *p)
         return tuple(o for o in outs if o is not None)
 
     assert torch.autograd.gradcheck(outputs, (S0, *params))
@@ -132,10 +130,10 @@ def test_fused_node_gradcheck(activation, potential):
 def test_fused_node_gradcheck_for_each_set_of_outputs(potential, need_cg, with_w, with_v):
     """The outputs that are computed (and only they), with 3 coordinates and one hidden layer."""
     n, N = 3, 4
-    S0, v, w, diag, lower, params = _node_inputs(n, N, 3, (5,), potential, seed=3)
+    S0, v, w, lower, params = _node_inputs(n, N, 3, (5,), potential, seed=3)
 
     def outputs(S, *p):
-        outs = _Lagrangian.apply(S, N, v if with_v else None, w if with_w else None, diag, lower, 1e-3,
+        outs = _Lagrangian.apply(S, N, v if with_v else None, w if with_w else None, lower, 1e-3,
                                  potential, need_cg, "tanh", *p)
         return tuple(o for o in outs if o is not None)
 
@@ -165,8 +163,8 @@ def test_gradients_of_the_data_are_refused():
         net(q, qd, torch.randn(3, 2, dtype=torch.float64))
     with torch.no_grad():
         net(q, qd, torch.randn(3, 2, dtype=torch.float64))                 # fine without autograd
-    S0, _, w, diag, lower, params = _node_inputs(2, 3, 3, (4,), False, seed=6)   # and by the bare node
-    out = _Lagrangian.apply(S0, 3, qd.t(), w, diag, lower, 1e-3, False, False, "tanh", *params)
+    S0, _, w, lower, params = _node_inputs(2, 3, 3, (4,), False, seed=6)   # and by the bare node
+    out = _Lagrangian.apply(S0, 3, qd.t(), w, lower, 1e-3, False, False, "tanh", *params)
     with pytest.raises(RuntimeError, match="qd / qdd"):
         out[5].sum().backward()
 

@@ -85,12 +85,13 @@ def _add(x: torch.Tensor | None, y: torch.Tensor | None) -> torch.Tensor | None:
     return y if x is None else x if y is None else x + y
 
 
-def el_forward(Y: torch.Tensor, v: torch.Tensor | None, w: torch.Tensor | None, diag: torch.Tensor,
-               lower: torch.Tensor, offset: float, potential: bool, need_cg: bool):
+def el_forward(Y: torch.Tensor, v: torch.Tensor | None, w: torch.Tensor | None, lower: torch.Tensor,
+               offset: float, potential: bool, need_cg: bool):
     """``(L, dL, g, a, cg, tau, V)`` from the head's outputs ``Y`` ``(m, n+1, N)``, and what the reverse pass needs.
 
-    ``v``, ``w`` are ``qd``, ``qdd`` ``(n, N)`` or ``None``; ``diag``, ``lower`` the ``(n^2, 1)`` masks of
-    :func:`cholesky_rows`. Returns ``L`` ``(n, n, N)``, ``dL`` ``(n, n, n, N)``, ``g`` ``(n, N)``; with ``v``:
+    ``v``, ``w`` are ``qd``, ``qdd`` ``(n, N)`` or ``None``; ``lower`` the ``(n^2, 1)`` mask of the strict lower
+    triangle (as in :func:`cholesky_rows`; the diagonal rows are ``i (n + 1)``, :func:`lower_factor`).
+    Returns ``L`` ``(n, n, N)``, ``dL`` ``(n, n, n, N)``, ``g`` ``(n, N)``; with ``v``:
     ``a = L^T v`` and (``need_cg``) ``cg = c + g``; with ``v`` and ``w``: ``tau`` (each ``(n, N)``); with
     ``potential``: ``V`` ``(N,)``; ``None`` where not computed.
     """

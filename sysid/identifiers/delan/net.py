@@ -255,7 +255,7 @@ class LagrangianNet(nn.Module):
         ``a``, ``cg``, ``tau`` ``(n, N)`` (``None`` if not asked).
         """
         L, dL, g, a, cg, tau, V = _Lagrangian.apply(
-            self.stacked_features(q), q.shape[0], v, w, self.diag_mask[:, None], self.lower_mask[:, None],
+            self.stacked_features(q), q.shape[0], v, w, self.lower_mask[:, None],
             self.diag_offset, self.potential, need_cg, self.activation, *mlp_parameters(self.layers, self.head))
         terms = {"L": L.permute(2, 0, 1), "dL": dL.permute(2, 3, 0, 1), "g": g.t()}
         if self.potential:
@@ -418,15 +418,15 @@ class _Lagrangian(torch.autograd.Function):
     :func:`~sysid.identifiers.delan.euler_lagrange.el_forward`; the node's backward runs their hand-written reverse
     passes.
 
-    ``apply(S0, N, v, w, diag, lower, offset, potential, need_cg, activation, *params)`` returns
+    ``apply(S0, N, v, w, lower, offset, potential, need_cg, activation, *params)`` returns
     ``(L, dL, g, a, cg, tau, V)`` as :func:`el_forward` does. Gradients flow to ``S0`` and the parameters
     (first order only); ``v`` and ``w`` are data.
     """
 
     @staticmethod
-    def forward(ctx, S0, N, v, w, diag, lower, offset, potential, need_cg, activation, *params):
+    def forward(ctx, S0, N, v, w, lower, offset, potential, need_cg, activation, *params):
         Y, mlp_saved = mlp_forward(S0, N, activation, params)
-        outs, el_saved = el_forward(Y, v, w, diag, lower, offset, potential, need_cg)
+        outs, el_saved = el_forward(Y, v, w, lower, offset, potential, need_cg)
         ctx.set_materialize_grads(False)
         ctx.N, ctx.potential, ctx.activation, ctx.n_mlp, ctx.n_el = N, potential, activation, len(mlp_saved), \
             len(el_saved)
@@ -442,7 +442,7 @@ class _Lagrangian(torch.autograd.Function):
         mlp_saved, el_saved, params = t[:ctx.n_mlp], t[ctx.n_mlp:ctx.n_mlp + ctx.n_el], t[ctx.n_mlp + ctx.n_el:]
         g_Y = el_backward(grads, el_saved, ctx.potential)
         g_S0, g_params = mlp_backward(g_Y, mlp_saved, params, ctx.N, ctx.activation, ctx.needs_input_grad[0])
-        return (g_S0, None, None, None, None, None, None, None, None, None, *g_params)
+        return (g_S0, None, None, None, None, None, None, None, None, *g_params)
 
 
 def cholesky_solve(L: torch.Tensor, rhs: torch.Tensor) -> torch.Tensor:
