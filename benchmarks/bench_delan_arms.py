@@ -37,7 +37,7 @@ state. Threads: torch 1 thread (``torch.set_num_threads(1)``, the identifiers' d
 ``sysid.robot.invariant_coordinates``); the fifth is the dynamic working-range protocol of
 ``benchmarks/results/delan_arms.md``: 240 trajectories of 5 s (the full-range protocol's joint speeds within a
 quarter of the range) at 25 Hz, held out 4 of seed 1 at 200 Hz; the last, the protocol of the targets, is the
-same with the same 30,000 samples spread over 960 trajectories at 6.25 Hz ("More trajectories, fewer samples
+same with about the same samples (29,760) spread over 960 trajectories at 6.25 Hz ("More trajectories, fewer samples
 each" in that page). ``--data-seed S`` draws other training trajectories (the held-out ones stay seed 1).
 """
 
