@@ -187,7 +187,7 @@ def main() -> None:
     parser.add_argument("--rate", type=float, default=200.0, help="sample rate [Hz]")
     parser.add_argument("--test-rate", type=float, default=None,
                         help="the test trajectories' sample rate [Hz] (default: --rate)")
-    parser.add_argument("--test-count", type=int, default=1, help="test trajectories (seed 1)")
+    parser.add_argument("--test-count", type=int, default=1, help=f"test trajectories (seed {TEST_SEED})")
     parser.add_argument("--harmonics", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0, help="training seed of both networks")
     parser.add_argument("--data-seed", type=int, default=0,
