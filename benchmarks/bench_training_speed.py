@@ -22,6 +22,13 @@ the arms: the full Jacobian, the unscaled network of before the tangent path).
 ``--kernels`` also counts what one step dispatches (kernels, and views such as slices and transposes, through a
 ``TorchDispatchMode``), a figure that does not depend on the machine's load.
 
+``--breakdown`` also splits each default step (DeLaN's and the FFNN's, one thread) into its forward pass and loss,
+its backward pass and its Adam update (interleaved runs of each prefix of the step), and times the step's matrix
+products on their own: every ``mm`` / ``addmm`` of one step recorded with its operands' shapes and strides and
+replayed alone (:func:`product_time`), with their multiply-adds, and times both steps on a batch of 8, where
+almost nothing is arithmetic. It prints what the rest of DeLaN's step (the elementwise kernels, views, Python and
+the autograd engine) would have to cost for the target to hold.
+
 ``--loop EPOCHS`` times the training loop around the step instead (one thread; ``steps``, ``runs``, ``--threads``,
 ``--clock`` and ``--kernels`` do not apply): each robot's DeLaN (its defaults, ``scale="auto"`` on these data;
 batch 512) fits a generated excitation dataset (240 trajectories of 5 s at 25 Hz, 30,000 samples,
@@ -33,12 +40,13 @@ loop's own cost.
 Usage::
 
     python benchmarks/bench_training_speed.py [steps] [runs] [--robots reacher,ur5,panda] [--threads 1,2]
-        [--clock wall|cpu] [--kernels] [--loop EPOCHS]
+        [--clock wall|cpu] [--kernels] [--breakdown] [--loop EPOCHS]
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import statistics
 import time
@@ -149,6 +157,114 @@ def measure(robot_name: str, threads: int, steps: int, runs: int, clock=time.per
             "scaled": scaled, "counts": counts}
 
 
+#: the batch of :func:`breakdown`'s per-step cost that does not grow with the batch
+SMALL_BATCH = 8
+#: aten matrix products (the rest of a step is elementwise kernels, reductions, views and Python)
+PRODUCT_OPS = frozenset({"mm", "addmm", "addmm_", "bmm", "baddbmm"})
+
+
+def record_products(step) -> list:
+    """The matrix products one call of ``step`` dispatches: ``[(func, args, kwargs), ...]``, operands copied.
+
+    Copies keep each operand's shape and strides (a broadcast operand, stride 0, is copied dense).
+    """
+    from torch.utils._python_dispatch import TorchDispatchMode
+
+    def copy(x):
+        if not isinstance(x, torch.Tensor):
+            return x
+        if 0 in x.stride() and x.numel() > 1:
+            return x.detach().clone()
+        y = torch.empty_strided(x.shape, x.stride(), dtype=x.dtype, device=x.device)
+        return y.copy_(x.detach())
+
+    calls = []
+
+    class _Record(TorchDispatchMode):
+        def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+            if func.__name__.split(".")[0] in PRODUCT_OPS:
+                calls.append((func, [copy(a) for a in args], dict(kwargs or {})))
+            return func(*args, **(kwargs or {}))
+
+    with _Record():
+        step()
+    return calls
+
+
+def product_time(step, repeats: int = 200, rounds: int = 5) -> dict:
+    """The matrix products of one ``step`` replayed alone: ``{"ms": ..., "count": ..., "macs": ...}``.
+
+    Each recorded product (:func:`record_products`) is run ``repeats`` times on its own operands (warm in cache,
+    as in the step, where the operands were just written), best of ``rounds``; ``ms`` is their sum for one step,
+    ``macs`` their multiply-adds.
+    """
+    calls = record_products(step)
+    total, macs = 0.0, 0
+    for func, args, kwargs in calls:
+        a, b = [x for x in args if isinstance(x, torch.Tensor)][-2:]
+        macs += a.shape[-2] * a.shape[-1] * b.shape[-1] * (a.shape[0] if a.dim() == 3 else 1)
+        best = math.inf
+        for _ in range(rounds):
+            t0 = time.perf_counter()
+            for _ in range(repeats):
+                func(*args, **kwargs)
+            best = min(best, (time.perf_counter() - t0) / repeats)
+        total += best
+    return {"ms": total * 1e3, "count": len(calls), "macs": macs}
+
+
+def breakdown(robot_name: str, steps: int, runs: int) -> dict:
+    """One thread: the default DeLaN's and FFNN's step split into phases, and their matrix products alone.
+
+    Per model (``"delan"``, ``"ffnn"``): ``forward`` (the loss: features, network, Euler-Lagrange terms),
+    ``backward`` and ``update`` (``zero_grad`` and Adam) [ms], each the difference of the best times of the step's
+    prefixes (forward; forward and backward; the whole step), all interleaved; ``products``
+    (:func:`product_time`); and ``small``, the whole step's best time [ms] on a batch of ``SMALL_BATCH`` samples
+    (timed in the same interleaved runs), where the arithmetic is nearly nil: what a step costs whatever its batch
+    (dispatching kernels and views, Python, the autograd engine).
+    """
+    robot = sysid.load_robot(robot_name)
+    g = torch.Generator().manual_seed(0)
+    n = robot.nv
+    batches = {size: {k: torch.randn(size, n, generator=g) for k in ("q", "qd", "qdd", "tau", "u")}
+               for size in (BATCH, SMALL_BATCH)}
+    identifiers = {"delan": DeLaN(robot, scale=n >= 6), "ffnn": FeedForward(robot)}
+    previous = torch.get_num_threads()
+    out = {}
+    try:
+        torch.set_num_threads(1)
+        prefixes = {}
+        for name, ident in identifiers.items():
+            model = ident.build_model()
+            module, loss_fn = model.module, ident.loss(model)
+            module.train()
+            opt = make_adam(module, 1e-4)
+            prefixes[(name, "small")] = make_step(module, loss_fn, batches[SMALL_BATCH])
+            batch = batches[BATCH]
+
+            def forward(module=module, loss_fn=loss_fn, batch=batch):
+                return loss_fn(module, batch)[0]
+
+            def backward(forward=forward, opt=opt):
+                loss = forward()
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+
+            def full(backward=backward, opt=opt):
+                backward()
+                opt.step()
+
+            prefixes.update({(name, "forward"): forward, (name, "backward"): backward, (name, "full"): full})
+        t, _ = time_steps(prefixes, steps, runs)
+        for name in identifiers:
+            fwd, fb, full = t[(name, "forward")], t[(name, "backward")], t[(name, "full")]
+            out[name] = {"forward": fwd, "backward": fb - fwd, "update": full - fb, "step": full,
+                         "products": product_time(prefixes[(name, "full")]), "small": t[(name, "small")]}
+    finally:
+        torch.set_num_threads(previous)
+    return {"n": n, **out}
+
+
 def loop_overhead(robot_name: str, epochs: int, repeats: int = 3) -> dict:
     """Per step [ms]: DeLaN's whole training loop on generated data, and the bare step of the same model.
 
@@ -181,6 +297,31 @@ def loop_overhead(robot_name: str, epochs: int, repeats: int = 3) -> dict:
             "scaled": bool(model.config["scale"])}
 
 
+def print_breakdown(name: str, b: dict) -> None:
+    """Print :func:`breakdown`'s phases, and what the rest of DeLaN's step would have to cost for the target."""
+    for model in ("delan", "ffnn"):
+        r, p = b[model], b[model]["products"]
+        print(f"  {name} {model}, one thread: step {r['step']:.3f} ms = forward and loss {r['forward']:.3f} + "
+              f"backward {r['backward']:.3f} + update {r['update']:.3f}; its {p['count']} matrix products alone "
+              f"{p['ms']:.3f} ms ({p['macs'] / 1e6:.1f} M multiply-adds), the rest {r['step'] - p['ms']:.3f} ms; "
+              f"the step on a batch of {SMALL_BATCH} {r['small']:.3f} ms", flush=True)
+    target = TARGETS.get(b["n"])
+    if target is not None:
+        d, f = b["delan"], b["ffnn"]
+        allowed = target * f["step"] - d["products"]["ms"]
+        rest = d["step"] - d["products"]["ms"]
+        gap = f"{1 - allowed / rest:.0%} less" if allowed < rest else "already within it"
+        print(f"  {name}: for DeLaN / FFNN <= {target} on these best times, the rest of DeLaN's step (all but its "
+              f"products) must fit in {target} x {f['step']:.3f} - {d['products']['ms']:.3f} = {allowed:.3f} ms; "
+              f"it takes {rest:.3f} ms ({gap})", flush=True)
+        grow_d, grow_f = d["step"] - d["small"], f["step"] - f["small"]
+        print(f"  {name}: the step on a batch of {SMALL_BATCH} (almost no arithmetic), DeLaN / FFNN "
+              f"{d['small']:.3f} / {f['small']:.3f} = {d['small'] / f['small']:.2f}; what the batch of {BATCH} adds "
+              f"to it {grow_d:.3f} / {grow_f:.3f} = {grow_d / grow_f:.2f}; matrix products alone "
+              f"{d['products']['ms'] / f['products']['ms']:.2f} (multiply-adds "
+              f"{d['products']['macs'] / f['products']['macs']:.2f})", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("steps", type=int, nargs="?", default=50)
@@ -190,6 +331,8 @@ def main() -> None:
     ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
                     help="wall time, or the thread's CPU time (steadier on a loaded machine)")
     ap.add_argument("--kernels", action="store_true", help="also count the kernels and views of one step")
+    ap.add_argument("--breakdown", action="store_true",
+                    help="also split each step into forward, backward and update, and time its matrix products alone")
     ap.add_argument("--loop", type=int, metavar="EPOCHS", default=None,
                     help="time DeLaN's training loop per step (EPOCHS epochs on generated data) against its bare step")
     args = ap.parse_args()
@@ -229,6 +372,8 @@ def main() -> None:
             if r["counts"]:
                 print("  per step: " + ", ".join(f"{k} {c['kernels']} kernels + {c['views']} views"
                                                  for k, c in r["counts"].items()), flush=True)
+            if args.breakdown and th == threads[0]:
+                print_breakdown(name, breakdown(name, args.steps, args.runs))
 
 
 if __name__ == "__main__":
