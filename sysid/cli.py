@@ -318,7 +318,7 @@ def identify(
     from sysid.robot import load_robot
     from sysid.robot.reduce import parse_lock
 
-    check_identify_options(data, epochs, time_budget)
+    check_identify_options(data, epochs, time_budget, seed)
     r = load_robot(robot, passive=passive, lock=parse_lock(lock))
     drive_options = {"friction": friction, "friction_eps": friction_eps, "offset": offset,
                      "rotor_inertia": rotor_inertia, "drive_joints": drive_joint,
@@ -421,6 +421,8 @@ def export(
     from sysid.identifiers import load_model
     from sysid.identifiers.export import export_model
 
+    if urdf.suffix.lower() != ".urdf":
+        _fail(f"--urdf {urdf}: the model is written as a URDF; give a name ending in .urdf")
     model = load_model(model_dir)
     train = RunDir(model_dir.parent.parent).data_path("train")  # the run directory's training data, if any
     train = train if model_dir.parent.name == MODELS_DIR and train.is_file() else None
@@ -459,9 +461,9 @@ def _interrupt_of(exc: BaseException | None) -> KeyboardInterrupt | None:
 def main() -> None:
     """Entry point: run the app, turning user errors into one line on stderr.
 
-    Exit status 1 for a :class:`SysidError` and an OS error (read-only or full disk, a too long path, a
-    missing folder: ``error: cannot write <path>: <reason>``); 130 for Ctrl-C, with one line: the
-    interrupt's own message if it carries one (``interrupted; nothing written to runs/x``), else
+    Exit status 1 for a :class:`SysidError`, an OS error (read-only or full disk, a too long path, a
+    missing folder: ``error: cannot write <path>: <reason>``) and running out of memory; 130 for Ctrl-C, with
+    one line: the interrupt's own message if it carries one (``interrupted; nothing written to runs/x``), else
     ``interrupted``.
     """
     try:
@@ -476,6 +478,10 @@ def main() -> None:
         sys.exit(1)
     except OSError as exc:
         _print_error(_os_error_line(exc))
+        sys.exit(1)
+    except MemoryError as exc:   # numpy's names the size: "Unable to allocate 745. GiB for an array ..."
+        detail = str(exc).strip().splitlines()[0] if str(exc).strip() else "an allocation failed"
+        _print_error(f"out of memory: {detail}; ask for less data (fewer or shorter trajectories, a lower rate)")
         sys.exit(1)
     except KeyboardInterrupt as exc:
         print(str(exc).strip().splitlines()[0] if str(exc).strip() else "interrupted", file=sys.stderr, flush=True)

@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from sysid.data._memory import check_fits
 from sysid.data.dataset import Dataset, Trajectory
 from sysid.errors import DatasetError, ModelError
 from sysid.robot.regression import build_base, condition_number, stacked_regressor
@@ -374,6 +375,10 @@ def optimize_coefficients(robot: Robot, c: FourierCoefficients, t_check: np.ndar
     return unpack(best), n_evals
 
 
+#: bytes per value of a generated sample while it is made (float64, and the copies generation and the table hold)
+_BYTES_PER_VALUE = 8 * 3
+
+
 def _check_args(robot: Robot, count: int, duration: float, rate: float, harmonics: int) -> None:
     if robot.nu < robot.nv or np.linalg.matrix_rank(np.asarray(robot.actuation)) < robot.nv:
         raise DatasetError(f"robot {robot.name!r} is underactuated (nu={robot.nu} < nv={robot.nv}); "
@@ -388,6 +393,11 @@ def _check_args(robot: Robot, count: int, duration: float, rate: float, harmonic
         raise DatasetError(f"harmonics must be a positive integer, got {harmonics!r}")
     if int(round(duration * rate)) < 2:
         raise DatasetError(f"duration {duration} s at {rate} Hz gives fewer than 2 samples")
+    samples = float(count) * round(duration * rate)
+    check_fits(samples * _BYTES_PER_VALUE * (5 * robot.nv + 1),
+               f"{count} {'trajectory' if count == 1 else 'trajectories'} of {duration:g} s at {rate:g} Hz "
+               f"({samples:.3g} samples)",
+               "lower the count, the duration or the rate")
 
 
 def generate_excitation_trajectory(robot: Robot, seed: int | list[int] = 0, duration: float = 10.0,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+import numbers
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -11,13 +13,16 @@ from sysid.errors import DatasetError
 if TYPE_CHECKING:
     from sysid.robot import Robot
 
-__all__ = ["default_dataset", "parse_noise", "find_characters"]
+__all__ = ["default_dataset", "default_kinds", "parse_noise", "find_characters", "check_seed"]
 
 
 def parse_noise(text: str | None) -> dict[str, float] | None:
     """Parse ``"q_std,tau_std"`` (e.g. ``"1e-3,0.05"``) into keyword arguments of ``add_noise``."""
-    if text is None or text == "":
+    if text is None:
         return None
+    if not text.strip():
+        raise DatasetError("--noise is empty; give 'q_std,tau_std' (two numbers, e.g. '1e-3,0.05'), or leave it out "
+                           "for clean data")
     try:
         parts = [float(x) for x in text.split(",")]
     except ValueError:
@@ -25,6 +30,16 @@ def parse_noise(text: str | None) -> dict[str, float] | None:
     if len(parts) != 2 or min(parts) < 0:
         raise DatasetError(f"--noise takes two non-negative numbers 'q_std,tau_std', got {text!r}")
     return {"q_std": parts[0], "tau_std": parts[1]}
+
+
+def check_seed(seed: Any) -> None:
+    """Refuse a seed numpy's generators cannot take: it must be a whole number >= 0.
+
+    Raises:
+        DatasetError: naming the seed.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+        raise DatasetError(f"seed must be a whole number >= 0, got {seed!r}")
 
 
 def find_characters(path: Path | None = None) -> Path:
@@ -87,6 +102,21 @@ def _is_joint_space(path: Path) -> bool:
         raise DatasetError(f"{path} is not a readable .npz file") from None
 
 
+def default_kinds(robot: Robot) -> list[str] | None:
+    """The kinds of ``robot``'s default data, known without generating them; ``None`` for the reacher's.
+
+    The cartpole's MPC tasks (``move_pos``, ``swingup``, ...), Fourier excitation's one kind ``fourier``; the
+    reacher's are the letters its character file holds.
+    """
+    if _is_reacher(robot):
+        return None
+    if _is_cartpole(robot):
+        from sysid.data.cartpole import TASK_TYPES
+
+        return list(TASK_TYPES.values())
+    return ["fourier"]
+
+
 def default_dataset(robot: Robot, kinds: list[str] | None = None, count: int = 5, rate: float | None = None,
                     seed: int = 0, noise: dict[str, float] | None = None, characters: Path | None = None,
                     progress: bool = False, amplitude: float | None = None, duration: float | None = None) -> Any:
@@ -111,6 +141,12 @@ def default_dataset(robot: Robot, kinds: list[str] | None = None, count: int = 5
     """
     if count < 1:
         raise DatasetError(f"count must be at least 1, got {count}")
+    check_seed(seed)
+    if rate is not None and not (isinstance(rate, numbers.Real) and math.isfinite(rate) and rate > 0):
+        raise DatasetError(f"rate must be a positive number of Hz, got {rate!r}")
+    if characters is not None and not _is_reacher(robot):
+        raise DatasetError(f"character data are the reacher's; robot {robot.name!r} gets "
+                           f"{'MPC task' if _is_cartpole(robot) else 'Fourier excitation'} data: drop --characters")
     for name, value in (("amplitude", amplitude), ("duration", duration)):
         if value is not None and (_is_reacher(robot) or _is_cartpole(robot)):
             raise DatasetError(f"{name} applies to Fourier excitation; robot {robot.name!r} gets "
@@ -128,18 +164,20 @@ def default_dataset(robot: Robot, kinds: list[str] | None = None, count: int = 5
             records = files.read_uci_mat(path) if path.suffix == ".mat" else files.read_uci_npz(path)
             if kinds:
                 records = [r for r in records if r[0] in kinds]
-            ds = ch.characters_to_dataset(records, robot, rate=rate or 25.0, per_character=count, seed=seed)
+            ds = ch.characters_to_dataset(records, robot, rate=25.0 if rate is None else rate, per_character=count,
+                                          seed=seed)
     elif _is_cartpole(robot):
         from sysid.data.cartpole import generate_cartpole
 
-        ds = generate_cartpole(robot, kinds=kinds, count=count, rate=rate or 20.0, seed=seed, progress=progress)
+        ds = generate_cartpole(robot, kinds=kinds, count=count, rate=20.0 if rate is None else rate, seed=seed,
+                               progress=progress)
     else:
         from sysid.data.excitation import generate_excitation
 
         if kinds:
             raise DatasetError(f"robot {robot.name!r} gets Fourier excitation data, which has no kinds; drop --kind")
         period = {} if duration is None else {"duration": duration}
-        ds = generate_excitation(robot, count=count, rate=rate or 100.0, seed=seed, progress=progress,
+        ds = generate_excitation(robot, count=count, rate=100.0 if rate is None else rate, seed=seed, progress=progress,
                                  amplitude=amplitude, **period)
     if noise:
         from sysid.data.noise import add_noise

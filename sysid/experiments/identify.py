@@ -82,18 +82,30 @@ def default_split(dataset: Any, test_kinds: list[str] | None = None, seed: int =
 BUDGET_EPOCHS = 1_000_000
 
 
-def check_identify_options(data: Path | None, epochs: int | None, time_budget: float | None = None) -> None:
-    """Refuse bad options before any work: ``epochs`` < 1, a time budget <= 0, a ``data`` file that does not exist.
+def check_identify_options(data: Path | None, epochs: int | None, time_budget: float | None = None,
+                           seed: int = 0) -> None:
+    """Refuse bad options before any work: ``epochs`` < 1, a time budget <= 0, a seed < 0, a missing ``data``.
+
+    A ``data`` path that is a directory is refused as well.
 
     Raises:
         SysidError: with the option named.
     """
+    from sysid.experiments.defaults import check_seed
+
+    try:
+        check_seed(seed)
+    except DatasetError:
+        raise SysidError(f"--seed must be a whole number >= 0, got {seed!r}") from None
     if epochs is not None and (isinstance(epochs, bool) or not isinstance(epochs, numbers.Real)
                                or not math.isfinite(epochs) or int(epochs) != epochs or epochs < 1):
         raise SysidError(f"--epochs must be a whole number >= 1, got {epochs}")
     if time_budget is not None and (isinstance(time_budget, bool) or not isinstance(time_budget, numbers.Real)
                                     or not math.isfinite(time_budget) or time_budget <= 0):
         raise SysidError(f"--time-budget must be a positive number of seconds, got {time_budget}")
+    if data is not None and Path(data).is_dir():
+        raise DatasetError(f"{data} is a directory, not a dataset file (a .parquet from `sysid generate` or "
+                           "`sysid import`)")
     if data is not None and not Path(data).is_file():
         raise DatasetError(f"dataset file not found: {data}")
 
@@ -180,7 +192,19 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
     from sysid.identifiers.registry import IDENTIFIERS, make_identifier
     from sysid.report import build_report
 
-    check_identify_options(data, epochs, time_budget)
+    check_identify_options(data, epochs, time_budget, seed)
+    if data is not None and characters is not None:
+        raise DatasetError("--characters is the reacher's default data; with --data it is not read: drop one")
+    if data is None:   # the default data's kinds are known before generating them (but the reacher's)
+        from sysid.experiments.defaults import default_kinds
+
+        kinds = default_kinds(robot)
+        missing = [k for k in test_kinds or [] if kinds is not None and k not in kinds]
+        if missing:
+            raise DatasetError(f"held-out kinds {missing} not in {robot.name}'s default data (kinds: {kinds})")
+        if characters is not None and kinds is not None:
+            raise DatasetError(f"character data are the reacher's; {robot.name}'s default data are "
+                               f"{'MPC tasks' if 'swingup' in kinds else 'Fourier excitation'}: drop --characters")
     if models is not None and not models:
         raise ModelError("no identifier named (an empty models list, e.g. --models ''); name at least one, "
                          f"e.g. {','.join(DEFAULT_MODELS)} (`sysid identify --help` lists the defaults)")

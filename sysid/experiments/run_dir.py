@@ -363,9 +363,11 @@ class RunDir:
         if not run.config_path.is_file() and not run.manifest_path.is_file():
             raise RunError(f"{run.root} is not a run directory (config.json missing)")
         m = run.manifest()
-        if m is None or not run.config_path.is_file():
+        if m is None:
             raise RunError(f"{run.root} is not a complete sysid run (no {MANIFEST_NAME}: interrupted, or not "
                            "written by sysid identify)")
+        if not run.config_path.is_file():
+            raise RunError(f"{run.root} is incomplete: {run.config_path.name} is missing")
         missing = [rel for rel in m.get("files", {}) if not (run.root / rel).is_file()]
         if missing:
             raise RunError(f"{run.root} is incomplete: {missing[0]} is missing (listed in {MANIFEST_NAME})")

@@ -77,6 +77,9 @@ def resolve_urdf(spec: str | Path) -> tuple[str, Path]:
         RobotError: unknown name, missing file, or a floating-base example-robot-data model.
     """
     text = str(spec)
+    if not text.strip():
+        raise RobotError(f"no robot given (an empty name); known robots: {', '.join(robot_names())} (or give a "
+                         ".urdf path)")
     if text in BUNDLED:
         return text, bundled_dir() / BUNDLED[text].path
     if text in EXAMPLE_ROBOT_DATA:

@@ -27,6 +27,10 @@ from sysid.errors import RobotError
 __all__ = ["reduce_robot", "declared_locks", "lock_joints", "with_lock_elements", "parse_lock"]
 
 
+#: how far [rad or m] a lock position may pass a joint's URDF limit (its limits' own rounding)
+_LIMIT_TOL = 1e-9
+
+
 def parse_lock(items: list[str] | None) -> dict[str, float]:
     """Parse CLI ``--lock name=value`` items into ``{joint: position}`` (position in rad or m).
 
@@ -74,7 +78,8 @@ def lock_joints(model: pin.Model, lock: Mapping[str, float]) -> pin.Model:
         The reduced model (``model`` itself when ``lock`` is empty).
 
     Raises:
-        RobotError: a joint not in the model, a non-finite position, or every moving joint locked.
+        RobotError: a joint not in the model, a non-finite position, a position outside the joint's URDF limits
+            (a bounded joint), or every moving joint locked.
     """
     if not lock:
         return model
@@ -92,6 +97,10 @@ def lock_joints(model: pin.Model, lock: Mapping[str, float]) -> pin.Model:
         jid = model.getJointId(joint)
         j = model.joints[jid]
         if j.nq == 1:
+            lo, hi = model.lowerPositionLimit[j.idx_q], model.upperPositionLimit[j.idx_q]
+            if lo < hi and not lo - _LIMIT_TOL <= value <= hi + _LIMIT_TOL:   # lo == hi == 0: no limits given
+                raise RobotError(f"lock position of {joint!r} is {value:g}, outside its URDF limits "
+                                 f"[{lo:g}, {hi:g}] (rad or m)")
             q_ref[j.idx_q] = value
         else:  # continuous joint: (cos, sin)
             q_ref[j.idx_q:j.idx_q + 2] = (np.cos(value), np.sin(value))

@@ -1,0 +1,82 @@
+"""Bad option values of the ``sysid`` commands: one line each, exit 1, no traceback, before any work."""
+
+from __future__ import annotations
+
+import pytest
+from test_cli import assert_clean_error, sysid_cli
+
+import sysid
+from sysid.data import generate_excitation
+
+CASES = {
+    "negative seed (generate)": (["generate", "ur5", "--count", "1", "--seed", "-1", "--out", "s.parquet"],
+                                 ["seed", "-1"]),
+    "negative seed (identify)": (["identify", "ur5", "--models", "lr", "--seed", "-1", "--out", "r"],
+                                 ["--seed", "-1"]),
+    "duration past memory": (["generate", "ur5", "--count", "1", "--duration", "1e9", "--out", "b.parquet"],
+                             ["GiB", "memory available"]),
+    "count past memory": (["generate", "ur5", "--count", "1000000000", "--out", "b.parquet"],
+                          ["GiB", "lower the count"]),
+    "zero rate": (["generate", "ur5", "--count", "1", "--rate", "0", "--out", "o.parquet"], ["rate", "0"]),
+    "empty noise": (["generate", "ur5", "--count", "1", "--noise", "", "--out", "n.parquet"], ["--noise is empty"]),
+    "characters for an arm (generate)": (["generate", "ur5", "--count", "1", "--characters", "bad.mat", "--out",
+                                          "c.parquet"], ["reacher", "--characters"]),
+    "characters for an arm (identify)": (["identify", "ur5", "--models", "lr", "--characters", "bad.mat", "--out",
+                                          "r"], ["reacher", "--characters"]),
+    "lock beyond limits": (["inspect", "panda", "--lock", "panda_finger_joint1=5"],
+                           ["panda_finger_joint1", "outside its URDF limits"]),
+    "lock beyond limits, revolute": (["inspect", "panda", "--lock", "panda_joint4=3"], ["panda_joint4", "-3.0718"]),
+    "empty robot name": (["inspect", ""], ["no robot given"]),
+    "unknown test kind": (["identify", "cartpole", "--models", "lr", "--test-kind", "nosuch", "--out", "r"],
+                          ["nosuch", "swingup"]),
+    "data is a folder": (["identify", "ur5", "--data", ".", "--models", "lr"], ["is a directory"]),
+    "export to a non-URDF name": (["export", "no-such-model", "--urdf", "model.parquet"], ["ending in .urdf"]),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_bad_option_is_one_line_before_any_work(case, tmp_path):
+    args, words = CASES[case]
+    r = sysid_cli(*args, cwd=tmp_path)
+    assert_clean_error(r, *words)
+    assert "generating" not in r.stdout            # refused before the data are made
+    assert list(tmp_path.iterdir()) == []          # nothing written
+
+
+def test_running_out_of_memory_is_one_line(monkeypatch, capsys):
+    from sysid import cli
+
+    def app():
+        raise MemoryError("Unable to allocate 745. GiB for an array with shape (100000000000,) and data type float64")
+
+    monkeypatch.setattr(cli, "app", app)
+    with pytest.raises(SystemExit) as exc:
+        cli.main()
+    assert exc.value.code == 1
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: out of memory: Unable to allocate 745. GiB")
+
+
+def test_library_refuses_what_cannot_fit_and_a_zero_rate():
+    robot = sysid.load_robot("ur5")
+    with pytest.raises(sysid.SysidError, match="GiB"):
+        generate_excitation(robot, count=1, duration=1e9)
+    from sysid.experiments.defaults import default_dataset
+
+    with pytest.raises(sysid.SysidError, match="rate must be a positive"):
+        default_dataset(robot, count=1, rate=0.0)
+    with pytest.raises(sysid.SysidError, match="seed must be"):
+        default_dataset(robot, count=1, seed=-3)
+
+
+def test_a_run_without_its_config_says_so(tmp_path):
+    """A run directory whose manifest is there but config.json is not: the message names config.json."""
+    from sysid.experiments.run_dir import RunDir
+
+    r = sysid_cli("identify", "ur5", "--models", "lr", "--out", str(tmp_path / "run"), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    (tmp_path / "run" / "config.json").unlink()
+    assert RunDir(tmp_path / "run").manifest() is not None
+    assert_clean_error(sysid_cli("report", str(tmp_path / "run"), cwd=tmp_path), "config.json is missing")
+
+
