@@ -55,6 +55,14 @@ def test_frame_columns_are_the_ones_perturbed(measured_case):
     assert test.measured and train.measured
 
 
+def test_run_all_refuses_measured_data(measured_case):
+    """The exact-model diagnostics on a measured log would score the URDF as the truth: refused, pointing onward."""
+    robot, train, test, models = measured_case
+    with pytest.raises(sysid.SysidError, match="measured: there is no exact model.*run_measured") as exc:
+        D.run_all(models, test, robot, train=train, n_limits=20)
+    assert "\n" not in str(exc.value)
+
+
 def test_run_measured_tables(measured_case):
     robot, train, test, models = measured_case
     t = run_measured(models, test, robot, train=train, n_limits=200)

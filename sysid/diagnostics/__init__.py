@@ -45,6 +45,7 @@ from sysid.diagnostics.rollout import (
 from sysid.diagnostics.split import SPLIT_TERMS, force_split_error, mass_matrix_error, split_terms
 from sysid.diagnostics.structure import skew_symmetry
 from sysid.diagnostics.torque import torque_error
+from sysid.errors import DatasetError
 
 if TYPE_CHECKING:
     from sysid.data import Dataset
@@ -119,9 +120,15 @@ def run_all(models: Sequence[Model], dataset: Dataset, robot: Robot, *, train: D
 
     Raises:
         ModelError: a model fitted for another robot (joint count, actuated joints or URDF).
-        DatasetError: ``dataset`` or ``train`` made for another robot.
+        DatasetError: ``dataset`` or ``train`` made for another robot, or measured ``dataset``: these diagnostics
+            compare with ``robot`` as the exact model, which measured data do not have (:func:`run_measured` scores
+            against the measured torques, with the URDF as a baseline).
     """
     models = list(models)
+    if getattr(dataset, "measured", False):
+        raise DatasetError("these data are measured: there is no exact model to compare with (the URDF is a "
+                           "baseline, not the truth); use diagnostics.run_measured(models, test, robot) and "
+                           "diagnostics.measured_summary_table(tables)")
     check_inputs(models, robot, dataset, train)
     ref = [reference_model(robot, REFERENCE_LABEL)] if reference else []
     out: dict[str, list[pd.DataFrame]] = {k: [] for k in TABLES}
