@@ -67,3 +67,31 @@ def test_tx40_networks_reference_rows(tx40_dir):
     d = bench.coverage(train, test)
     assert d.shape == (moving.sum(),) and np.all(d >= 0)
     np.testing.assert_array_equal(bench.coverage(train, train), 0.0)
+
+
+def test_tx40_base_definitions_carry_no_rounding_terms(tx40_dir):
+    """The measured log's base parameters are written without the pivoted QR's 1e-12 rounding as terms.
+
+    Each joint's torque offset is alone in its column, so its definition is the offset itself and the URDF (which has
+    no offsets) gives it no value: NaN.
+    """
+    import re
+
+    import sysid
+    from sysid.data import SignalOptions, import_logs
+    from sysid.diagnostics.measured import parameter_table
+    from sysid.identifiers import make_identifier
+
+    robot = sysid.load_robot(tx40_dir / "tx40_mdh_modified.urdf")
+    log = import_logs(robot, positions=[tx40_dir / "pos_read_data.csv"], currents=[tx40_dir / "curr_data.csv"],
+                      drive="tx40", options=SignalOptions(rate=5000))
+    train, _ = log.split_spec("auto")
+    model = make_identifier("lr", robot).fit(train)
+    table = parameter_table(model, robot).set_index("name")
+    offsets = [n for n in table.index if n.endswith(".off")]
+    assert len(offsets) == robot.nv
+    for n in offsets:
+        assert table.loc[n, "definition"] == n[len("base."):], table.loc[n, "definition"]
+    assert table.loc[offsets, "urdf_value"].isna().all()
+    coefficients = [abs(float(c)) for d in table["definition"] for c in re.findall(r" ([+-][0-9.e+-]+) ", d + " ")]
+    assert coefficients and min(coefficients) > 1e-9

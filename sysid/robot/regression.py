@@ -86,7 +86,8 @@ __all__ = ["RANK_TOL", "FRICTION", "FRICTION_EPS", "FRICTION_SIDES", "BODY_PARAM
            "friction_columns", "friction_names", "parameter_names", "build_regressor", "stack_rows",
            "stacked_regressor", "RegressionProblem", "build_problem", "BaseParameters", "build_base",
            "condition_number", "compress", "solve_least_squares", "random_states", "structural_rank",
-           "BASE_PREFIX", "parameter_units", "base_parameter_names", "base_definitions", "base_known_values"]
+           "BASE_PREFIX", "BETA_TOL", "parameter_units", "base_parameter_names", "base_definitions",
+           "base_known_values"]
 
 #: relative rank tolerance of the pivoted QR: pivot ``k`` is independent if ``|R_kk| > RANK_TOL |R_00|``.
 RANK_TOL = 1e-8
@@ -276,13 +277,19 @@ def _base_terms(basis: BaseParameters, tol: float) -> list[list[tuple[int, float
             for i, b in enumerate(basis.base)]
 
 
-def base_definitions(basis: BaseParameters, names: list[str], tol: float = 1e-12) -> list[str]:
+#: ``|beta|`` at or below this is the pivoted QR's rounding, not a term of a base parameter. On the TX40's measured
+#: regressor (condition number 5.6e5) the rounding reaches 1e-11 and the smallest structural coefficient is 1e-6
+#: (a squared length in m^2, a reduction's 1 / r^2): nothing falls between.
+BETA_TOL = 1e-9
+
+
+def base_definitions(basis: BaseParameters, names: list[str], tol: float = BETA_TOL) -> list[str]:
     """Each base parameter written out: ``"<leading> +0.000977 <dependent> ..."`` (coefficients ``|beta| > tol``)."""
     return [" ".join([str(names[lead[0]])] + [f"{c:+.6g} {names[j]}" for j, c in rest])
             for lead, *rest in _base_terms(basis, tol)]
 
 
-def base_known_values(basis: BaseParameters, values: np.ndarray, tol: float = 1e-12
+def base_known_values(basis: BaseParameters, values: np.ndarray, tol: float = BETA_TOL
                       ) -> tuple[np.ndarray, list[list[int]]]:
     """The base combinations of full parameters ``values (p,)`` some of which are unknown (NaN).
 
