@@ -70,6 +70,26 @@ def _denoise(x, scale: float | None = None):
     return np.where(np.abs(x) < _NOISE * s, 0.0, x)
 
 
+def _neutral_within_limits(r):
+    """The neutral configuration with each bounded 1-coordinate joint moved into its URDF limits, and those moved.
+
+    Returns:
+        ``(q (nq,), {joint: position [rad or m]})``.
+    """
+    import numpy as np
+
+    q = r.neutral()
+    lo, hi = r.position_limits
+    moved = {}
+    for name in r.joint_names:
+        j = r.model.joints[r.model.getJointId(name)]
+        i = j.idx_q
+        if j.nq == 1 and np.isfinite(lo[i]) and np.isfinite(hi[i]) and lo[i] < hi[i] and not lo[i] <= q[i] <= hi[i]:
+            q[i] = min(max(q[i], lo[i]), hi[i])
+            moved[name] = float(q[i])
+    return q, moved
+
+
 def _inertial_table(r) -> Table:
     """Each moving body as its URDF gives it: mass, centre of mass and the inertia about it, in the joint's frame.
 
@@ -121,10 +141,12 @@ def inspect(
     console.print("actuation B (tau = B u):")
     console.print(np.array2string(r.actuation, precision=3))
     console.print(_inertial_table(r))
-    q = r.neutral()
+    q, moved = _neutral_within_limits(r)
     H = r.mass_matrix(q)
     g = r.gravity(q)
-    console.print(escape(f"at q = neutral: H [kg m^2, kg m or kg] =\n{np.array2string(_denoise(H), precision=4)}\n"
+    where = "neutral" if not moved else "neutral with " + ", ".join(
+        f"{j} at {v:.4g}" for j, v in moved.items()) + " (moved into its URDF limits, which exclude 0)"
+    console.print(escape(f"at q = {where}: H [kg m^2, kg m or kg] =\n{np.array2string(_denoise(H), precision=4)}\n"
                          f"g [N m or N] = {np.array2string(_denoise(g), precision=4)}"), highlight=False)
     from sysid.diagnostics.measured import DEGENERATE
 
@@ -266,12 +288,25 @@ def _interrupted(what: str) -> None:
     raise KeyboardInterrupt(f"interrupted; {what}")
 
 
+def _identifier_names() -> str:
+    """``"one of: delan, ..."``: the registry's names, for ``identify --help`` (no torch import)."""
+    from sysid.identifiers.registry import IDENTIFIERS
+
+    return "one of: " + ", ".join(IDENTIFIERS)
+
+
+_IDENTIFIER_NAMES = _identifier_names()
+
+
 @app.command()
 def identify(
     robot: Annotated[str, typer.Argument(help="robot name or .urdf path")],
-    data: Annotated[Optional[Path], typer.Option(help="dataset (Parquet from `sysid generate`)")] = None,
+    data: Annotated[Optional[Path], typer.Option(
+        help="dataset (Parquet from `sysid generate` or `sysid import`; default: generate the robot's default "
+             "data)")] = None,
     models: Annotated[Optional[str], typer.Option(
-        help="comma-separated identifiers (default: delan,ffnn,lr; on measured data lr,lr-consistent)")] = None,
+        help="comma-separated identifiers, replacing the default list (default: delan,ffnn,lr; on measured data "
+             "lr,lr-consistent); " + _IDENTIFIER_NAMES)] = None,
     epochs: Annotated[Optional[int], typer.Option(help="training epochs of the networks (>= 1)")] = None,
     time_budget: Annotated[Optional[float], typer.Option(
         help="wall-clock seconds of training per network (> 0; stops after the epoch that exceeds it; without "

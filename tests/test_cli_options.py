@@ -80,3 +80,25 @@ def test_a_run_without_its_config_says_so(tmp_path):
     assert_clean_error(sysid_cli("report", str(tmp_path / "run"), cwd=tmp_path), "config.json is missing")
 
 
+
+
+def test_training_options_without_a_network_get_a_note(tmp_path):
+    r = sysid_cli("identify", "ur5", "--models", "lr", "--epochs", "5", "--out", "run", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "note: --epochs set the networks' training; none of lr is a network" in r.stdout
+
+
+def test_inspect_evaluates_h_within_the_limits():
+    """The Panda's neutral 0 is outside joint 4's limits: inspect moves it in and says so."""
+    r = sysid_cli("inspect", "panda")
+    assert r.returncode == 0, r.stderr
+    assert "neutral with panda_joint4 at -0.0698 (moved into its URDF limits" in r.stdout
+    assert "at q = neutral:" in sysid_cli("inspect", "ur5").stdout
+
+
+def test_identify_help_names_the_data_sources_and_every_identifier():
+    from sysid.identifiers.registry import IDENTIFIERS
+
+    squeezed = "".join(sysid_cli("identify", "--help").stdout.split()).replace("│", "")   # the box wraps words
+    assert "sysidimport" in squeezed and "replacingthedefaultlist" in squeezed
+    assert all(name in squeezed for name in IDENTIFIERS)

@@ -218,6 +218,10 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
     if "exact" in models and measured:
         raise ModelError("the exact model is the simulator's truth; measured data have none (the URDF's nominal "
                          "model is already the report's baseline row): leave 'exact' out of --models")
+    trained = [name for name in models if name in IDENTIFIERS and "epochs" in (IDENTIFIERS[name].load().options or ())]
+    unused = [flag for flag, value in (("--epochs", epochs), ("--time-budget", time_budget)) if value is not None]
+    unused_note = (f"{' and '.join(unused)} set the networks' training; none of {', '.join(models)} is a network, "
+                   "so it is not used") if unused and not trained else None
     if time_budget is not None and epochs is None:
         epochs = BUDGET_EPOCHS
     if prior not in PRIORS:
@@ -232,6 +236,8 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
                    for name in models]
     run = RunDir(out)
     say = console.print if console is not None else (lambda *a, **k: None)
+    if unused_note:
+        say(f"note: {unused_note}")
     with run.writer(overwrite=overwrite, protect=[data], models=models) as w:
         if data is not None:
             dataset = Dataset.load(data, robot)
