@@ -194,6 +194,10 @@ class Identifier(ABC):
     Args:
         robot: the :class:`sysid.Robot` whose data will be fitted (sizes, joint types, actuation ``B``).
         **config: options of the identifier (JSON-serializable; stored with the fitted model).
+
+    Raises:
+        TypeError: ``robot`` is not a :class:`sysid.Robot` (:func:`make_identifier` also takes a name or path).
+        ModelError: an unknown option.
     """
 
     name: ClassVar[str] = ""
@@ -201,12 +205,25 @@ class Identifier(ABC):
     options: ClassVar[frozenset[str] | None] = None
 
     def __init__(self, robot: Robot, **config: Any):
+        self.check_robot_argument(robot)
         if self.options is not None:
             unknown = sorted(set(config) - self.options)
             if unknown:
                 raise ModelError(f"unknown {self.name} option(s) {unknown}; options: {sorted(self.options)}")
         self.robot = robot
         self.config = config
+
+    @classmethod
+    def check_robot_argument(cls, robot: Any) -> None:
+        """Raise :class:`TypeError` (one line) unless ``robot`` is a :class:`sysid.Robot`.
+
+        A subclass that reads the robot before calling ``Identifier.__init__`` calls this first.
+        """
+        from sysid.robot import Robot as RobotClass
+
+        if not isinstance(robot, RobotClass):
+            raise TypeError(f"the {cls.name or cls.__name__} identifier takes a sysid Robot (make_identifier also "
+                            f"takes a robot name or URDF path), got {_describe(robot)}")
 
     @abstractmethod
     def fit(self, dataset: Dataset, progress: bool = False) -> Model:
@@ -237,6 +254,13 @@ def _model_class(model_type: Any, cfg_path: Path) -> type[Model]:
     if cls is None:
         raise ModelError(f"{cfg_path}: unknown or missing model type {model_type!r} (known: {model_types()})")
     return cls
+
+
+def _describe(value: Any) -> str:
+    """``value``'s type for an error message, with a short repr (``str 'ur5'``, ``NoneType``)."""
+    import reprlib
+
+    return type(value).__name__ if value is None else f"{type(value).__name__} {reprlib.repr(value)}"
 
 
 def _sha256(data: bytes) -> str:

@@ -163,6 +163,7 @@ class LinearRegression(Identifier):
     options = frozenset(LINEAR_DEFAULTS)
 
     def __init__(self, robot: Robot, **config: Any):
+        self.check_robot_argument(robot)
         cfg = {**LINEAR_DEFAULTS, **config}  # unknown options are refused by Identifier.__init__ at the end
         if cfg["method"] not in METHODS:
             raise ModelError(f"unknown method {cfg['method']!r}; choose one of {', '.join(METHODS)}")

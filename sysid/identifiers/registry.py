@@ -8,6 +8,7 @@ imports torch. A new identifier goes in its own module under ``sysid/identifiers
 from __future__ import annotations
 
 import importlib
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -106,8 +107,10 @@ def model_entry(model_type: str) -> IdentifierEntry | None:
     return next((e for e in IDENTIFIERS.values() if e.model_type == model_type), None)
 
 
-def make_identifier(name: str, robot: Robot, **options: Any) -> Identifier:
+def make_identifier(name: str, robot: Robot | str | os.PathLike, **options: Any) -> Identifier:
     """Build the identifier called ``name`` for ``robot`` with ``options`` over its preset.
+
+    ``robot`` is a :class:`sysid.Robot`, or a robot name or URDF path, loaded with :func:`sysid.load_robot`.
 
     The shared training options (:data:`SHARED_OPTIONS`: ``epochs``, ``seed``, ``device``, ...) are dropped for
     an identifier that does not take them (linear regression has no epochs); any other unknown option is an
@@ -115,7 +118,13 @@ def make_identifier(name: str, robot: Robot, **options: Any) -> Identifier:
 
     Raises:
         ModelError: unknown name, unknown option or a bad option value (e.g. ``epochs < 1``).
+        RobotError: ``robot`` is a name or path that does not load.
+        TypeError: ``robot`` is neither a :class:`sysid.Robot` nor a name or path.
     """
+    if isinstance(robot, (str, os.PathLike)):
+        from sysid.robot import load_robot
+
+        robot = load_robot(robot)
     if name not in IDENTIFIERS:
         raise ModelError(f"unknown identifier {name!r}; known: {', '.join(IDENTIFIERS)}")
     entry = IDENTIFIERS[name]
