@@ -41,3 +41,33 @@ def test_make_identifier_refuses_what_is_no_robot(name, robot):
     with pytest.raises(TypeError, match=f"takes a sysid Robot .*got {type(robot).__name__}") as exc:
         make_identifier(name, robot)
     _one_line(exc)
+
+
+# ---------------------------------------------------------------------- the dataset argument
+@pytest.mark.parametrize("name", NAMES)
+def test_fit_refuses_a_path_or_an_array_in_one_line(name, reacher, data, tmp_path):
+    path = data.save(tmp_path / "data.parquet")
+    identifier = make_identifier(name, reacher, epochs=1)
+    with pytest.raises(sysid.DatasetError, match=r"fit takes a sysid Dataset, got a path .*data\.parquet.*"
+                                                 r"sysid\.Dataset\.load") as exc:
+        identifier.fit(str(path))
+    _one_line(exc)
+    with pytest.raises(sysid.DatasetError, match=r"takes a sysid Dataset, got a path"):
+        identifier.fit(path)
+    with pytest.raises(sysid.DatasetError, match=r"takes a sysid Dataset, got a numpy array of shape \(10, 6\)") as exc:
+        identifier.fit(np.zeros((10, 6)))
+    _one_line(exc)
+    with pytest.raises(sysid.DatasetError, match="takes a sysid Dataset, got NoneType"):
+        identifier.fit(None)
+
+
+def test_the_diagnostics_refuse_a_path_for_a_dataset_or_a_model(reacher, data, tmp_path):
+    from sysid.diagnostics import run_all
+
+    model = make_identifier("lr", reacher).fit(data)
+    with pytest.raises(sysid.DatasetError, match="takes a sysid Dataset, got a path") as exc:
+        run_all([model], str(tmp_path / "test.parquet"), reacher)
+    _one_line(exc)
+    with pytest.raises(sysid.ModelError, match="takes fitted sysid models, got str .*sysid.load_model") as exc:
+        run_all([str(tmp_path / "models" / "lr")], data, reacher)
+    _one_line(exc)

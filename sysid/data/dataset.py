@@ -34,7 +34,7 @@ from sysid.errors import DatasetError
 if TYPE_CHECKING:
     from sysid.robot import Robot
 
-__all__ = ["Dataset", "Trajectory", "FIELDS", "MEASURED_SPLIT", "parse_split"]
+__all__ = ["Dataset", "Trajectory", "FIELDS", "MEASURED_SPLIT", "parse_split", "check_dataset"]
 
 #: the per-sample arrays and which size ("nq", "nv" or "nu") their last dimension has.
 FIELDS = {"q": "nq", "qd": "nv", "qdd": "nv", "tau": "nv", "u": "nu"}
@@ -96,6 +96,37 @@ class Trajectory:
 
 def _columns(prefix: str, n: int) -> list[str]:
     return [f"{prefix}_{i}" for i in range(n)]
+
+
+def check_dataset(value: Any, robot: Robot | None = None, what: str = "fit") -> Dataset:
+    """``value`` if it is a :class:`Dataset` (of ``robot``, when given); else one line saying what it got.
+
+    The check every library call taking a dataset makes first, so that a file path or a bare array gives a
+    :class:`DatasetError` naming the mistake rather than an ``AttributeError`` from inside.
+
+    Args:
+        value: what the caller passed.
+        robot: the :class:`sysid.Robot` the dataset must be of (:meth:`Dataset.check_robot`).
+        what: the call, for the message (``"fit"``, ``"run_all"``).
+
+    Raises:
+        DatasetError: ``value`` is no :class:`Dataset` (a path: load it with :meth:`Dataset.load`), or it is
+            of another robot.
+    """
+    if not isinstance(value, Dataset):
+        import reprlib
+
+        if isinstance(value, (str, Path)):
+            hint = f"a path ({str(value)!r}); load the file with sysid.Dataset.load(path, robot)"
+        elif isinstance(value, np.ndarray):
+            hint = (f"a numpy array of shape {value.shape}; build a dataset from arrays with "
+                    "sysid.data.Dataset.from_trajectories")
+        else:
+            hint = type(value).__name__ if value is None else f"{type(value).__name__} {reprlib.repr(value)}"
+        raise DatasetError(f"{what} takes a sysid Dataset, got {hint}")
+    if robot is not None:
+        value.check_robot(robot)
+    return value
 
 
 class Dataset:

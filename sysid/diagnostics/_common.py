@@ -5,17 +5,19 @@ Private to :mod:`sysid.diagnostics`. Nothing here plots or touches files.
 
 from __future__ import annotations
 
+import reprlib
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from sysid.errors import NotAvailable
+from sysid.errors import ModelError, NotAvailable
+from sysid.identifiers.base import Model
 from sysid.identifiers.exact import ExactModel
 
 if TYPE_CHECKING:
     from sysid.data import Dataset
-    from sysid.identifiers import Model
     from sysid.robot import Robot
 
 __all__ = ["varies", "OK", "NOT_AVAILABLE", "call", "failure", "subsample", "joint_names_u",
@@ -101,13 +103,20 @@ def check_inputs(models: Sequence[Model], robot: Robot, *datasets: Dataset | Non
     """Raise unless every model was fitted for ``robot`` and every dataset (``None``: skipped) was made for it.
 
     Raises:
-        ModelError: a model of another robot (joint count, actuated joints or URDF).
-        DatasetError: a dataset of another robot.
+        ModelError: no fitted model (a saved model's folder: load it with :func:`sysid.identifiers.load_model`), or
+            a model of another robot (joint count, actuated joints or URDF).
+        DatasetError: no :class:`sysid.data.Dataset` (a file path, an array), or a dataset of another robot.
     """
+    from sysid.data.dataset import check_dataset
+
     for ds in datasets:
         if ds is not None:
-            ds.check_robot(robot)
+            check_dataset(ds, robot, "a diagnostics run")
     for m in models:
+        if not isinstance(m, Model):
+            hint = "; load a saved model's folder with sysid.load_model(path)" if isinstance(m, (str, Path)) else ""
+            raise ModelError(f"a diagnostics run takes fitted sysid models, got {type(m).__name__} "
+                             f"{reprlib.repr(m)}{hint}")
         m.check_robot(robot)
 
 

@@ -225,6 +225,16 @@ class Identifier(ABC):
             raise TypeError(f"the {cls.name or cls.__name__} identifier takes a sysid Robot (make_identifier also "
                             f"takes a robot name or URDF path), got {_describe(robot)}")
 
+    def check_dataset(self, dataset: Any) -> Dataset:
+        """``dataset`` if it is a :class:`sysid.data.Dataset` of :attr:`robot` (what every ``fit`` checks first).
+
+        Raises:
+            DatasetError: no Dataset (a file path, an array: one line saying so), or one of another robot.
+        """
+        from sysid.data.dataset import check_dataset
+
+        return check_dataset(dataset, self.robot, f"the {self.name or type(self).__name__} identifier's fit")
+
     @abstractmethod
     def fit(self, dataset: Dataset, progress: bool = False) -> Model:
         """Fit on a :class:`sysid.data.Dataset` of ``self.robot`` and return the fitted model."""

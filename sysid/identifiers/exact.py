@@ -104,5 +104,5 @@ class Exact(Identifier):
 
     def fit(self, dataset: Dataset, progress: bool = False) -> ExactModel:
         """The exact model of :attr:`robot` (nothing is fitted; ``dataset`` is only checked against the robot)."""
-        dataset.check_robot(self.robot)
+        self.check_dataset(dataset)
         return ExactModel(self.robot, {"label": "exact", **self.config})

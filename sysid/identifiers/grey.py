@@ -270,11 +270,12 @@ class GreyBox(TorchIdentifier):
         """Fit the consistent model on ``dataset``, then the residual on its error, then the gate.
 
         Raises:
-            DatasetError: the dataset is of another robot, or too short to hold out the gate's part.
+            DatasetError: no Dataset (a file path, an array), one of another robot, or one too short to hold out
+                the gate's part.
             ModelError: the consistent solve failed, or training diverged.
         """
         robot = self.robot
-        dataset.check_robot(robot)
+        self.check_dataset(dataset)
         cfg0 = self.resolve_config()
         linear = self._linear.fit(dataset)
         linear.config["label"] = f"{cfg0['label']}.linear"

@@ -253,12 +253,12 @@ class LinearRegression(Identifier):
         """Fit on ``dataset`` (of :attr:`robot`); returns a :class:`LinearModel`.
 
         Raises:
-            DatasetError: the dataset is of another robot.
+            DatasetError: no Dataset (a file path, an array), or one of another robot.
             ModelError: nothing excited, or the consistent solve failed or was not verified.
         """
         t0 = time.perf_counter()
         robot, cfg = self.robot, self.config
-        dataset.check_robot(robot)
+        self.check_dataset(dataset)
         drive = self.drive_model(dataset)
         target = dataset.u @ robot.actuation.T if cfg["target"] == "u" else dataset.tau
         prob = build_problem(robot, dataset.q, dataset.qd, dataset.qdd, target, drive,

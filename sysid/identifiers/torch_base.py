@@ -217,10 +217,10 @@ class TorchIdentifier(Identifier):
         ``progress``: show a progress bar (a string: the bar's label, e.g. which of several fits this is).
 
         Raises:
-            DatasetError: the dataset is of another robot.
+            DatasetError: no Dataset (a file path, an array), or one of another robot.
             ModelError: bad options, a validation split of one trajectory, or a diverging loss.
         """
-        dataset.check_robot(self.robot)
+        self.check_dataset(dataset)
         model = self.build_model()
         cfg = model.config
         train_set, val_set = split_validation(dataset, cfg["validation"], cfg["seed"])

@@ -436,6 +436,7 @@ class DeLaN(TorchIdentifier):
 
         With ``prior="urdf"`` the network and the drive part train on :meth:`prior_residual`.
         """
+        self.check_dataset(dataset)
         cfg = self.option_values()
         if check_prior(cfg["prior"]) and isinstance(cfg["prior_weight"], str):          # "auto"
             w, scores = self.select_prior_weight(dataset, progress)
