@@ -71,3 +71,23 @@ def test_the_diagnostics_refuse_a_path_for_a_dataset_or_a_model(reacher, data, t
     with pytest.raises(sysid.ModelError, match="takes fitted sysid models, got str .*sysid.load_model") as exc:
         run_all([str(tmp_path / "models" / "lr")], data, reacher)
     _one_line(exc)
+
+
+# ---------------------------------------------------------------------- network widths
+WIDE_NAMES = ["ffnn", "ffnn-angles", "delan", "delan-free", "delan-zero", "delan-projected", "delan-principled",
+              "grey"]
+
+
+@pytest.mark.parametrize("name", WIDE_NAMES)
+@pytest.mark.parametrize("hidden", [[0, -3], [], [64, 2.5], "wide", 64, [True]],
+                         ids=["negative", "empty", "fraction", "string", "int", "bool"])
+def test_bad_hidden_widths_are_refused_when_the_identifier_is_made(name, hidden, reacher):
+    with pytest.raises(sysid.ModelError, match="hidden must be a non-empty list of layer widths, integers >= 1") as exc:
+        make_identifier(name, reacher, hidden=hidden, epochs=1)
+    _one_line(exc)
+
+
+@pytest.mark.parametrize("name", ["ffnn", "delan", "grey"])
+def test_good_hidden_widths_are_kept_as_ints(name, reacher, data):
+    model = make_identifier(name, reacher, hidden=(np.int64(8),), epochs=1).fit(data)
+    assert model.config["hidden"] == [8] and type(model.config["hidden"][0]) is int

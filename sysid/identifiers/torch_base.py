@@ -18,8 +18,10 @@ A subclass gives its defaults, its model class, and the hooks ``loss`` (and, whe
 
 from __future__ import annotations
 
+import numbers
+import reprlib
 from abc import abstractmethod
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -36,10 +38,24 @@ if TYPE_CHECKING:
     from sysid.data import Dataset
     from sysid.robot import Robot
 
-__all__ = ["TorchModel", "TorchIdentifier", "DTYPES", "split_validation"]
+__all__ = ["TorchModel", "TorchIdentifier", "DTYPES", "split_validation", "check_hidden"]
 
 #: the ``dtype`` option's values.
 DTYPES = {"float32": torch.float32, "float64": torch.float64}
+
+
+def check_hidden(value: Any, who: str) -> list[int]:
+    """The ``hidden`` option (the widths of a network's hidden layers) as a list of ints.
+
+    Raises:
+        ModelError: not a non-empty sequence of integers >= 1 (a string, an empty list, a width of 0, -3 or
+            2.5), in one line naming ``who`` (the identifier) and the value.
+    """
+    if (isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)) or len(value) == 0
+            or not all(isinstance(h, numbers.Integral) and not isinstance(h, bool) and h >= 1 for h in value)):
+        raise ModelError(f"{who} hidden must be a non-empty list of layer widths, integers >= 1 (e.g. [64, 64]), "
+                         f"got {reprlib.repr(value)}")
+    return [int(h) for h in value]
 
 
 class TorchModel(Model):
@@ -56,6 +72,8 @@ class TorchModel(Model):
 
     def __init__(self, robot: Robot, config: dict[str, Any], module: nn.Module | None = None):
         super().__init__(robot, config)
+        if "hidden" in self.config:
+            check_hidden(self.config["hidden"], self.type_name)
         dtype = self.config.get("dtype", TORCH_DEFAULTS["dtype"])
         if dtype not in DTYPES:
             raise ModelError(f"unknown dtype {dtype!r}; choose float32 or float64")
@@ -150,7 +168,7 @@ class TorchIdentifier(Identifier):
     made (``epochs >= 1``, ``lr > 0``, ...), before any work.
 
     Raises:
-        ModelError: an unknown option or a bad training option.
+        ModelError: an unknown option, a bad training option or bad ``hidden`` widths.
     """
 
     #: every option the identifier takes, with its default (a subclass's :attr:`options` are its keys).
@@ -166,6 +184,8 @@ class TorchIdentifier(Identifier):
     def __init__(self, robot: Robot, **config: Any):
         super().__init__(robot, **config)
         cfg = {**self.defaults, **config}
+        if "hidden" in cfg:
+            check_hidden(cfg["hidden"], self.name)
         TrainConfig.from_options(cfg)
         if cfg["dtype"] not in DTYPES:
             raise ModelError(f"unknown dtype {cfg['dtype']!r}; choose float32 or float64")
@@ -184,7 +204,7 @@ class TorchIdentifier(Identifier):
         """
         cfg = self.option_values()
         if "hidden" in cfg:
-            cfg["hidden"] = [int(h) for h in cfg["hidden"]]
+            cfg["hidden"] = check_hidden(cfg["hidden"], self.name)
         cfg["label"] = cfg["label"] or self.name
         return cfg
 
