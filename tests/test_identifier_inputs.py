@@ -91,3 +91,25 @@ def test_bad_hidden_widths_are_refused_when_the_identifier_is_made(name, hidden,
 def test_good_hidden_widths_are_kept_as_ints(name, reacher, data):
     model = make_identifier(name, reacher, hidden=(np.int64(8),), epochs=1).fit(data)
     assert model.config["hidden"] == [8] and type(model.config["hidden"][0]) is int
+
+
+# ---------------------------------------------------------------------- non-finite values in a fitted field
+@pytest.mark.parametrize("name", ["ffnn", "delan", "delan-free", "grey", "lr", "lr-consistent"])
+@pytest.mark.parametrize("column", ["u_1", "q_0", "qdd_1"])
+def test_a_nan_put_into_the_frame_is_named_before_training(name, column, reacher):
+    """A NaN the frame got after the dataset was made: one DatasetError naming its column, not a diverged loss."""
+    bad = reacher_data(reacher, 40, np.random.default_rng(0))
+    bad.frame.loc[5, column] = float("nan")
+    with pytest.raises(sysid.DatasetError, match=rf"NaN or infinite values in columns \['{column}'\] \(first at row 5\)"
+                                                 rf", which the .* identifier's fit reads") as exc:
+        make_identifier(name, reacher, epochs=1).fit(bad)
+    _one_line(exc)
+
+
+def test_a_field_the_fit_does_not_read_may_hold_a_nan(reacher):
+    """The feed-forward net trains on u: a NaN in tau is no reason to refuse its data."""
+    data = reacher_data(reacher, 40, np.random.default_rng(0))
+    data.frame.loc[5, "tau_0"] = float("inf")
+    assert make_identifier("ffnn", reacher, epochs=1).fit(data).train_result.epochs_run == 1
+    with pytest.raises(sysid.DatasetError, match=r"columns \['tau_0'\]"):
+        make_identifier("lr", reacher, target="tau").fit(data)

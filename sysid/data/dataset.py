@@ -239,6 +239,31 @@ class Dataset:
             raise DatasetError(f"trajectory {tr[k]}: time t is not strictly increasing at sample {k - start} "
                                f"(t = {t[k - 1]:.6g} then {t[k]:.6g} s)")
 
+    def check_finite(self, fields: Iterable[str] = tuple(FIELDS), what: str = "the call") -> None:
+        """Raise :class:`DatasetError` naming the columns of ``fields`` that hold NaN or infinite values.
+
+        A dataset is finite when it is made (:class:`Dataset` refuses one that is not), but its :attr:`frame` can be
+        edited afterwards; a fit checks the fields it reads before it trains on them.
+
+        Args:
+            fields: names of :data:`FIELDS` (``q``, ``qd``, ``qdd``, ``tau``, ``u``).
+            what: who reads them, for the message (``"the ffnn identifier's fit"``).
+        """
+        bad: list[str] = []
+        row = None
+        for name in fields:
+            if name not in FIELDS:
+                raise DatasetError(f"unknown dataset field {name!r}; fields: {', '.join(FIELDS)}")
+            for col in _columns(name, self.meta[FIELDS[name]]):
+                finite = np.isfinite(self._numbers(col))
+                if not finite.all():
+                    bad.append(col)
+                    if row is None:
+                        row = self.frame.index[int(np.argmin(finite))]
+        if bad:
+            raise DatasetError(f"dataset has NaN or infinite values in columns {bad[:6]}"
+                               f"{' ...' if len(bad) > 6 else ''} (first at row {row}), which {what} reads")
+
     def check_robot(self, robot: Robot) -> None:
         """Raise :class:`DatasetError` unless this dataset was made for ``robot`` (name, sizes, URDF hash)."""
         from sysid.robot import urdf_hash

@@ -225,15 +225,24 @@ class Identifier(ABC):
             raise TypeError(f"the {cls.name or cls.__name__} identifier takes a sysid Robot (make_identifier also "
                             f"takes a robot name or URDF path), got {_describe(robot)}")
 
-    def check_dataset(self, dataset: Any) -> Dataset:
+    def check_dataset(self, dataset: Any, fields: tuple[str, ...] = ()) -> Dataset:
         """``dataset`` if it is a :class:`sysid.data.Dataset` of :attr:`robot` (what every ``fit`` checks first).
 
+        Args:
+            dataset: what ``fit`` was given.
+            fields: the fields the fit reads (``q``, ``qd``, ``qdd``, ``tau``, ``u``): checked to be finite, since
+                a dataset's frame may have been edited after it was made.
+
         Raises:
-            DatasetError: no Dataset (a file path, an array: one line saying so), or one of another robot.
+            DatasetError: no Dataset (a file path, an array: one line saying so), one of another robot, or NaN or
+                infinite values in ``fields`` (naming the columns).
         """
         from sysid.data.dataset import check_dataset
 
-        return check_dataset(dataset, self.robot, f"the {self.name or type(self).__name__} identifier's fit")
+        what = f"the {self.name or type(self).__name__} identifier's fit"
+        dataset = check_dataset(dataset, self.robot, what)
+        dataset.check_finite(fields, what)
+        return dataset
 
     @abstractmethod
     def fit(self, dataset: Dataset, progress: bool = False) -> Model:

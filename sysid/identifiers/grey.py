@@ -262,6 +262,10 @@ class GreyBox(TorchIdentifier):
                              f"{cfg['validation']!r}")
         self._linear = LinearRegression(robot, method="consistent", **{k: cfg[k] for k in _LINEAR_KEYS})
 
+    def data_fields(self) -> tuple[str, ...]:
+        """The dataset fields the fit reads: ``q, qd, qdd`` and the linear part's target (``u`` or ``tau``)."""
+        return ("q", "qd", "qdd", "u" if self.option_values()["target"] == "u" else "tau")
+
     def loss(self, model: GreyModel):
         """The residual's loss ``mean(((r - e) / s)^2) + residual_weight * mean((r / s)^2)`` (ungated net)."""
         return _residual_loss(float(model.config["residual_weight"]))
@@ -275,7 +279,7 @@ class GreyBox(TorchIdentifier):
             ModelError: the consistent solve failed, or training diverged.
         """
         robot = self.robot
-        self.check_dataset(dataset)
+        self.check_dataset(dataset, self.data_fields())
         cfg0 = self.resolve_config()
         linear = self._linear.fit(dataset)
         linear.config["label"] = f"{cfg0['label']}.linear"

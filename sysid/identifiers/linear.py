@@ -258,7 +258,7 @@ class LinearRegression(Identifier):
         """
         t0 = time.perf_counter()
         robot, cfg = self.robot, self.config
-        self.check_dataset(dataset)
+        self.check_dataset(dataset, ("q", "qd", "qdd", "u" if cfg["target"] == "u" else "tau"))
         drive = self.drive_model(dataset)
         target = dataset.u @ robot.actuation.T if cfg["target"] == "u" else dataset.tau
         prob = build_problem(robot, dataset.q, dataset.qd, dataset.qdd, target, drive,

@@ -214,6 +214,13 @@ class TorchIdentifier(Identifier):
         seed_everything(cfg["seed"])
         return self.model_cls(self.robot, cfg)
 
+    def data_fields(self) -> tuple[str, ...]:
+        """The dataset fields :meth:`fit` reads, checked to be finite before anything is trained.
+
+        Default: those of the default :meth:`loss_fields`, ``q, qd, qdd, u``.
+        """
+        return ("q", "qd", "qdd", "u")
+
     def loss_fields(self, model: TorchModel) -> tuple[str, ...]:
         """The dataset fields :meth:`loss` reads (default ``q, qd, qdd, u``)."""
         return ("q", "qd", "qdd", "u")
@@ -237,10 +244,11 @@ class TorchIdentifier(Identifier):
         ``progress``: show a progress bar (a string: the bar's label, e.g. which of several fits this is).
 
         Raises:
-            DatasetError: no Dataset (a file path, an array), or one of another robot.
+            DatasetError: no Dataset (a file path, an array), one of another robot, or NaN or infinite values in
+                the fields it reads (:meth:`data_fields`).
             ModelError: bad options, a validation split of one trajectory, or a diverging loss.
         """
-        self.check_dataset(dataset)
+        self.check_dataset(dataset, self.data_fields())
         model = self.build_model()
         cfg = model.config
         train_set, val_set = split_validation(dataset, cfg["validation"], cfg["seed"])

@@ -252,12 +252,12 @@ def _loss_fn(w_inv: float, w_fwd: float, w_en: float, w_pas: float = 0.0, passiv
     return loss
 
 
-def _needed(module: DeLaNModule, w: tuple[float, ...]) -> tuple[str, ...]:
-    """The dataset fields the loss reads."""
+def _needed(mode: str, w: tuple[float, ...]) -> tuple[str, ...]:
+    """The dataset fields the loss of a module in ``mode`` with weights ``w`` reads."""
     keys = ["q", "qd", "qdd"]
-    if w[0] and module.mode in ("free", "passive_zero"):
+    if w[0] and mode in ("free", "passive_zero"):
         keys.append("tau")
-    if (w[0] and module.mode in ("projected", "principled")) or w[1] or w[2]:
+    if (w[0] and mode in ("projected", "principled")) or w[1] or w[2]:
         keys.append("u")
     return tuple(keys)
 
@@ -436,7 +436,7 @@ class DeLaN(TorchIdentifier):
 
         With ``prior="urdf"`` the network and the drive part train on :meth:`prior_residual`.
         """
-        self.check_dataset(dataset)
+        self.check_dataset(dataset, self.data_fields())
         cfg = self.option_values()
         if check_prior(cfg["prior"]) and isinstance(cfg["prior_weight"], str):          # "auto"
             w, scores = self.select_prior_weight(dataset, progress)
@@ -474,7 +474,23 @@ class DeLaN(TorchIdentifier):
 
     def loss_fields(self, model: DeLaNModel) -> tuple[str, ...]:
         """The dataset fields the loss reads: ``q, qd, qdd``, plus ``tau`` and/or ``u`` as its weights and mode need."""
-        return _needed(model.module, _weights(model.module.mode, model.config))
+        return _needed(model.module.mode, _weights(model.module.mode, model.config))
+
+    def data_fields(self) -> tuple[str, ...]:
+        """The dataset fields a fit reads: its loss's, ``tau`` and, with ``normalize``, ``u``.
+
+        ``tau`` always: ``scale="auto"``, the initial scales, the drive part and a prior read the torques; ``u`` for
+        the loss scales of ``normalize`` (default on) or a loss on the inputs.
+        """
+        cfg = self.option_values()
+        mode = "free" if fully_actuated(self.robot) else cfg["mode"]     # as the module is built
+        try:
+            fields = {*_needed(mode, _weights(mode, cfg)), "tau"}
+        except (KeyError, TypeError, ValueError):   # a bad mode or weight: the fit refuses it, after this check
+            return ("q", "qd", "qdd", "tau", "u")
+        if cfg["normalize"]:
+            fields.add("u")
+        return tuple(k for k in ("q", "qd", "qdd", "tau", "u") if k in fields)
 
     def prepare(self, model: DeLaNModel, train_set: Dataset, data: Mapping[str, torch.Tensor]) -> None:
         """Position normalization of the net's input, and (``normalize``) the loss scales.
