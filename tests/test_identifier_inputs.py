@@ -113,3 +113,70 @@ def test_a_field_the_fit_does_not_read_may_hold_a_nan(reacher):
     assert make_identifier("ffnn", reacher, epochs=1).fit(data).train_result.epochs_run == 1
     with pytest.raises(sysid.DatasetError, match=r"columns \['tau_0'\]"):
         make_identifier("lr", reacher, target="tau").fit(data)
+
+
+# ---------------------------------------------------------------------- a saved robot.urdf of another robot
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory, reacher, data):
+    """``{name: folder}`` of models fitted for the reacher (2 joints)."""
+    root = tmp_path_factory.mktemp("models")
+    return {name: make_identifier(name, reacher, epochs=1).fit(data).save(root / name)
+            for name in ("lr", "lr-consistent", "ffnn", "delan", "grey")}
+
+
+def _swap_urdf(saved, name, tmp_path, keep_sizes=True):
+    """A copy of ``saved[name]`` whose robot.urdf is the UR5's (6 joints), its hash dropped from config.json."""
+    import json
+    import shutil
+
+    folder = shutil.copytree(saved[name], tmp_path / name)
+    shutil.copyfile(sysid.load_robot("ur5").urdf_path, folder / "robot.urdf")
+    meta = json.loads((folder / "config.json").read_text())
+    del meta["urdf_sha256"]
+    if not keep_sizes:        # as saved before the sizes were recorded
+        del meta["sizes"]
+    (folder / "config.json").write_text(json.dumps(meta))
+    return folder
+
+
+@pytest.mark.parametrize("name", ["lr", "lr-consistent", "ffnn", "delan", "grey"])
+def test_a_model_whose_robot_urdf_is_another_robots_is_refused_on_load(name, saved, tmp_path):
+    from sysid.identifiers import load_model
+
+    folder = _swap_urdf(saved, name, tmp_path)
+    expected = (r"fitted for a robot of \(nq, nv, nu, bodies\) = \(2, 2, 2, 2\), but its robot.urdf \('reacher'\) "
+                r"has \(6, 6, 6, 6\)")
+    with pytest.raises(sysid.ModelError, match=expected) as exc:
+        load_model(folder)
+    assert str(folder) in _one_line(exc)
+
+
+@pytest.mark.parametrize("name, fragment", [("lr", r"parameters.npz does not fit .*: 20 parameters, but robot "
+                                                    r"'reacher' \(6 bodies, nv = 6\) with its drive model takes 60"),
+                                            ("lr-consistent", r"parameters.npz does not fit .*: 20 parameters"),
+                                            ("ffnn", r"weights.pt does not fit .*nv, nu = 6, 6, 6\): .* has shape"),
+                                            ("grey", r"weights.pt does not fit .*: .* has shape")])
+def test_without_recorded_sizes_the_parameters_sizes_are_checked(name, fragment, saved, tmp_path):
+    """A model saved before config.json recorded the robot's sizes: its parameters' own sizes are compared."""
+    from sysid.identifiers import load_model
+
+    folder = _swap_urdf(saved, name, tmp_path, keep_sizes=False)
+    with pytest.raises(sysid.ModelError, match=fragment) as exc:
+        load_model(folder)
+    assert str(folder) in _one_line(exc)
+
+
+def test_malformed_recorded_sizes_name_config_json(saved, tmp_path):
+    import json
+    import shutil
+
+    from sysid.identifiers import load_model
+
+    folder = shutil.copytree(saved["lr"], tmp_path / "lr")
+    meta = json.loads((folder / "config.json").read_text())
+    assert meta["sizes"] == {"nq": 2, "nv": 2, "nu": 2, "nbodies": 2}
+    meta["sizes"] = {"nv": "two"}
+    (folder / "config.json").write_text(json.dumps(meta))
+    with pytest.raises(sysid.ModelError, match="config.json: 'sizes' must give the robot's nq, nv, nu, nbodies") as exc:
+        load_model(folder)
+    _one_line(exc)

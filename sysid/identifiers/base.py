@@ -13,7 +13,8 @@ as "not available". Nothing is faked. ``mass_matrix_dot(q, qd)`` (``dH/dt``) com
 central finite differences unless the model overrides it with an analytic one.
 
 Every model saves to a directory (``config.json`` + weights + the robot's URDF) and :func:`load_model`
-reads it back; a loaded model predicts bit-identically.
+reads it back; a loaded model predicts bit-identically. ``config.json`` records the robot's sizes (``nq, nv, nu,
+nbodies``), which :func:`load_model` checks against the saved URDF.
 """
 
 from __future__ import annotations
@@ -172,7 +173,7 @@ class Model(ABC):
         directory.mkdir(parents=True, exist_ok=True)
         (directory / "robot.urdf").write_text(self.robot.urdf_text)
         meta = {"type": self.type_name, "robot": self.robot.name,
-                "passive": list(self.robot.passive_joints), "config": self.config,
+                "passive": list(self.robot.passive_joints), "sizes": _sizes(self.robot), "config": self.config,
                 "urdf_sha256": _sha256((directory / "robot.urdf").read_bytes())}
         (directory / "config.json").write_text(json.dumps(meta, indent=2, default=json_default))
         self._save(directory)
@@ -282,6 +283,33 @@ def _describe(value: Any) -> str:
     return type(value).__name__ if value is None else f"{type(value).__name__} {reprlib.repr(value)}"
 
 
+#: the robot's sizes a saved model records (``"sizes"`` in ``config.json``) and :func:`load_model` compares.
+_SIZE_KEYS = ("nq", "nv", "nu", "nbodies")
+
+
+def _sizes(robot: Robot) -> dict[str, int]:
+    return {k: int(getattr(robot, k)) for k in _SIZE_KEYS}
+
+
+def _check_sizes(directory: Path, cfg_path: Path, saved: Any, robot: Robot) -> None:
+    """Raise :class:`ModelError` unless ``saved`` (``config.json``'s ``"sizes"``) are ``robot``'s (absent: no check).
+
+    The parameters and networks of a model are sized for the robot it was fitted for: a ``robot.urdf`` swapped for
+    another robot's would otherwise load, and fail deep inside the first prediction.
+    """
+    if saved is None:                       # saved before the sizes were recorded
+        return
+    if not (isinstance(saved, dict) and all(isinstance(saved.get(k), int) and not isinstance(saved.get(k), bool)
+                                            for k in _SIZE_KEYS)):
+        raise ModelError(f"{cfg_path}: 'sizes' must give the robot's {', '.join(_SIZE_KEYS)} as integers, "
+                         f"got {saved!r}")
+    mine, theirs = tuple(saved[k] for k in _SIZE_KEYS), tuple(_sizes(robot).values())
+    if mine != theirs:
+        raise ModelError(f"the model in {directory} was fitted for a robot of (nq, nv, nu, bodies) = {mine}, but its "
+                         f"robot.urdf ({robot.name!r}) has {theirs}: the model's parameters belong to the robot it "
+                         "was fitted for (robot.urdf replaced by another robot's?)")
+
+
 def _sha256(data: bytes) -> str:
     import hashlib
 
@@ -298,7 +326,8 @@ def load_model(directory: str | Path) -> Model:
 
     Raises:
         ModelError: missing directory or files, unknown model type, a malformed or edited ``config.json``,
-            weights that are corrupt, truncated or of another model (one line naming the file).
+            weights that are corrupt, truncated or of another model, a ``robot.urdf`` of another robot than the
+            one the model was fitted for (its sizes, or its parameters', differ) (one line naming the file).
         RobotError: the saved ``robot.urdf`` cannot be loaded.
     """
     from sysid.robot import load_robot
@@ -321,6 +350,7 @@ def load_model(directory: str | Path) -> Model:
         raise ModelError(f"{urdf} was changed after the model was saved (its SHA-256 is not the one in {cfg_path}); "
                          "the model's parameters belong to the URDF it was fitted with")
     robot = load_robot(urdf, passive=passive, name=meta.get("robot"))
+    _check_sizes(directory, cfg_path, meta.get("sizes"), robot)
     try:
         return cls._load(robot, meta["config"], directory)
     except ModelError as exc:

@@ -82,6 +82,7 @@ class LinearModel(Model):
             self.drive = DriveModel(friction=str(self.config.get("friction") or "none"),
                                     friction_eps=float(self.config.get("friction_eps") or 0.0), friction_side="joint")
         self.friction, self.friction_eps = self.drive.friction, self.drive.friction_eps
+        self._check_sizes(robot)
         self._ni = 10 * robot.nbodies
         self.inertial = self.theta[: self._ni]
         self.drive_parameters = self.theta[self._ni:]
@@ -95,6 +96,31 @@ class LinearModel(Model):
         elif self.info.get("structural", False):
             provides |= {"mass_matrix", "coriolis", "gravity", "forward_dynamics", "energy"}
         self.provides = frozenset(provides)
+
+    def _check_sizes(self, robot: Robot) -> None:
+        """Raise :class:`_SizeMismatch` unless the parameters are those of ``robot``'s regressor with :attr:`drive`.
+
+        ``theta`` has ``10 nbodies + nd`` entries and the base indices split them; parameters of another robot (a
+        saved model whose ``robot.urdf`` was swapped) would otherwise index past ``robot``'s regressor.
+        """
+        nb, nv = robot.nbodies, robot.nv
+        try:
+            p = len(parameter_names(robot, self.drive))
+        except Exception as exc:  # a drive of another robot (its transmission, its joints) can fail anywhere
+            text = str(exc).strip().splitlines()
+            raise _SizeMismatch(f"its drive model does not fit robot {robot.name!r} (nv = {nv}): "
+                                f"{text[0] if text else type(exc).__name__}") from None
+        if self.theta.shape != (p,):
+            raise _SizeMismatch(f"{self.theta.size} parameters, but robot {robot.name!r} ({nb} bodies, nv = {nv}) "
+                                f"with its drive model takes {p} (10 per body + {p - 10 * nb} drive terms): "
+                                "the parameters are another robot's")
+        b = self.base
+        split = np.sort(np.concatenate([b.base, b.dependent]))
+        if (self.theta_base.shape != b.base.shape or b.beta.shape != (len(b.base), len(b.dependent))
+                or not np.array_equal(split, np.arange(p))):
+            raise _SizeMismatch(f"the base parameters (theta_base {self.theta_base.shape}, base {b.base.shape}, "
+                                f"dependent {b.dependent.shape}, beta {b.beta.shape}) do not split the {p} "
+                                "parameters")
 
     # ------------------------------------------------------------------ predictions
     def drive_torque(self, qd: np.ndarray, qdd: np.ndarray | None = None) -> np.ndarray:
@@ -325,5 +351,12 @@ class LinearModel(Model):
         except Exception as exc:  # truncated or foreign file: numpy and zipfile raise many types
             raise ModelError(f"{path}: not a readable parameters file, corrupt or truncated "
                              f"({type(exc).__name__})") from None
-        return cls(robot, config, arrays)
+        try:
+            return cls(robot, config, arrays)
+        except _SizeMismatch as exc:
+            raise ModelError(f"{path} does not fit the robot of {Path(directory) / 'robot.urdf'}: {exc}") from None
+
+
+class _SizeMismatch(ModelError):
+    """Parameters of another size than the robot's regressor (:meth:`LinearModel._check_sizes`)."""
 

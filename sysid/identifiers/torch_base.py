@@ -133,6 +133,13 @@ class TorchModel(Model):
                              f"({why})") from None
         if not isinstance(state, Mapping):
             raise ModelError(f"{path}: not a weights file of a {cls.type_name} model (a {type(state).__name__})")
+        own = model.module.state_dict()
+        for key, value in state.items():
+            if key in own and isinstance(value, torch.Tensor) and tuple(value.shape) != tuple(own[key].shape):
+                raise ModelError(f"{path} does not fit the {cls.type_name} model of {Path(directory) / 'config.json'} "
+                                 f"for robot {robot.name!r} (nq, nv, nu = {robot.nq}, {robot.nv}, {robot.nu}): "
+                                 f"{key} has shape {tuple(value.shape)} in the file, {tuple(own[key].shape)} in the "
+                                 "model (another model's weights or another robot's, or an edited config)")
         try:
             model.module.load_state_dict(state)
         except (RuntimeError, TypeError, ValueError, KeyError) as exc:
