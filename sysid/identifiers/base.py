@@ -13,7 +13,8 @@ as "not available". Nothing is faked. ``mass_matrix_dot(q, qd)`` (``dH/dt``) com
 central finite differences unless the model overrides it with an analytic one.
 
 Every model saves to a directory (``config.json`` + weights + the robot's URDF) and :func:`load_model`
-reads it back; a loaded model predicts bit-identically.
+reads it back; a loaded model predicts bit-identically. ``config.json`` records the robot's sizes (``nq, nv, nu,
+nbodies``), which :func:`load_model` checks against the saved URDF.
 """
 
 from __future__ import annotations
@@ -172,7 +173,7 @@ class Model(ABC):
         directory.mkdir(parents=True, exist_ok=True)
         (directory / "robot.urdf").write_text(self.robot.urdf_text)
         meta = {"type": self.type_name, "robot": self.robot.name,
-                "passive": list(self.robot.passive_joints), "config": self.config,
+                "passive": list(self.robot.passive_joints), "sizes": _sizes(self.robot), "config": self.config,
                 "urdf_sha256": _sha256((directory / "robot.urdf").read_bytes())}
         (directory / "config.json").write_text(json.dumps(meta, indent=2, default=json_default))
         self._save(directory)
@@ -194,6 +195,10 @@ class Identifier(ABC):
     Args:
         robot: the :class:`sysid.Robot` whose data will be fitted (sizes, joint types, actuation ``B``).
         **config: options of the identifier (JSON-serializable; stored with the fitted model).
+
+    Raises:
+        TypeError: ``robot`` is not a :class:`sysid.Robot` (:func:`make_identifier` also takes a name or path).
+        ModelError: an unknown option.
     """
 
     name: ClassVar[str] = ""
@@ -201,12 +206,44 @@ class Identifier(ABC):
     options: ClassVar[frozenset[str] | None] = None
 
     def __init__(self, robot: Robot, **config: Any):
+        self.check_robot_argument(robot)
         if self.options is not None:
             unknown = sorted(set(config) - self.options)
             if unknown:
                 raise ModelError(f"unknown {self.name} option(s) {unknown}; options: {sorted(self.options)}")
         self.robot = robot
         self.config = config
+
+    @classmethod
+    def check_robot_argument(cls, robot: Any) -> None:
+        """Raise :class:`TypeError` (one line) unless ``robot`` is a :class:`sysid.Robot`.
+
+        A subclass that reads the robot before calling ``Identifier.__init__`` calls this first.
+        """
+        from sysid.robot import Robot as RobotClass
+
+        if not isinstance(robot, RobotClass):
+            raise TypeError(f"the {cls.name or cls.__name__} identifier takes a sysid Robot (make_identifier also "
+                            f"takes a robot name or URDF path), got {_describe(robot)}")
+
+    def check_dataset(self, dataset: Any, fields: tuple[str, ...] = ()) -> Dataset:
+        """``dataset`` if it is a :class:`sysid.data.Dataset` of :attr:`robot` (what every ``fit`` checks first).
+
+        Args:
+            dataset: what ``fit`` was given.
+            fields: the fields the fit reads (``q``, ``qd``, ``qdd``, ``tau``, ``u``): checked to be finite, since
+                a dataset's frame may have been edited after it was made.
+
+        Raises:
+            DatasetError: no Dataset (a file path, an array: one line saying so), one of another robot, or NaN or
+                infinite values in ``fields`` (naming the columns).
+        """
+        from sysid.data.dataset import check_dataset
+
+        what = f"the {self.name or type(self).__name__} identifier's fit"
+        dataset = check_dataset(dataset, self.robot, what)
+        dataset.check_finite(fields, what)
+        return dataset
 
     @abstractmethod
     def fit(self, dataset: Dataset, progress: bool = False) -> Model:
@@ -239,6 +276,40 @@ def _model_class(model_type: Any, cfg_path: Path) -> type[Model]:
     return cls
 
 
+def _describe(value: Any) -> str:
+    """``value``'s type for an error message, with a short repr (``str 'ur5'``, ``NoneType``)."""
+    import reprlib
+
+    return type(value).__name__ if value is None else f"{type(value).__name__} {reprlib.repr(value)}"
+
+
+#: the robot's sizes a saved model records (``"sizes"`` in ``config.json``) and :func:`load_model` compares.
+_SIZE_KEYS = ("nq", "nv", "nu", "nbodies")
+
+
+def _sizes(robot: Robot) -> dict[str, int]:
+    return {k: int(getattr(robot, k)) for k in _SIZE_KEYS}
+
+
+def _check_sizes(directory: Path, cfg_path: Path, saved: Any, robot: Robot) -> None:
+    """Raise :class:`ModelError` unless ``saved`` (``config.json``'s ``"sizes"``) are ``robot``'s (absent: no check).
+
+    The parameters and networks of a model are sized for the robot it was fitted for: a ``robot.urdf`` swapped for
+    another robot's would otherwise load, and fail deep inside the first prediction.
+    """
+    if saved is None:                       # saved before the sizes were recorded
+        return
+    if not (isinstance(saved, dict) and all(isinstance(saved.get(k), int) and not isinstance(saved.get(k), bool)
+                                            for k in _SIZE_KEYS)):
+        raise ModelError(f"{cfg_path}: 'sizes' must give the robot's {', '.join(_SIZE_KEYS)} as integers, "
+                         f"got {saved!r}")
+    mine, theirs = tuple(saved[k] for k in _SIZE_KEYS), tuple(_sizes(robot).values())
+    if mine != theirs:
+        raise ModelError(f"the model in {directory} was fitted for a robot of (nq, nv, nu, bodies) = {mine}, but its "
+                         f"robot.urdf ({robot.name!r}) has {theirs}: the model's parameters belong to the robot it "
+                         "was fitted for (robot.urdf replaced by another robot's?)")
+
+
 def _sha256(data: bytes) -> str:
     import hashlib
 
@@ -255,7 +326,8 @@ def load_model(directory: str | Path) -> Model:
 
     Raises:
         ModelError: missing directory or files, unknown model type, a malformed or edited ``config.json``,
-            weights that are corrupt, truncated or of another model (one line naming the file).
+            weights that are corrupt, truncated or of another model, a ``robot.urdf`` of another robot than the
+            one the model was fitted for (its sizes, or its parameters', differ) (one line naming the file).
         RobotError: the saved ``robot.urdf`` cannot be loaded.
     """
     from sysid.robot import load_robot
@@ -278,6 +350,7 @@ def load_model(directory: str | Path) -> Model:
         raise ModelError(f"{urdf} was changed after the model was saved (its SHA-256 is not the one in {cfg_path}); "
                          "the model's parameters belong to the URDF it was fitted with")
     robot = load_robot(urdf, passive=passive, name=meta.get("robot"))
+    _check_sizes(directory, cfg_path, meta.get("sizes"), robot)
     try:
         return cls._load(robot, meta["config"], directory)
     except ModelError as exc:

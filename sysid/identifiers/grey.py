@@ -262,6 +262,10 @@ class GreyBox(TorchIdentifier):
                              f"{cfg['validation']!r}")
         self._linear = LinearRegression(robot, method="consistent", **{k: cfg[k] for k in _LINEAR_KEYS})
 
+    def data_fields(self) -> tuple[str, ...]:
+        """The dataset fields the fit reads: ``q, qd, qdd`` and the linear part's target (``u`` or ``tau``)."""
+        return ("q", "qd", "qdd", "u" if self.option_values()["target"] == "u" else "tau")
+
     def loss(self, model: GreyModel):
         """The residual's loss ``mean(((r - e) / s)^2) + residual_weight * mean((r / s)^2)`` (ungated net)."""
         return _residual_loss(float(model.config["residual_weight"]))
@@ -270,11 +274,12 @@ class GreyBox(TorchIdentifier):
         """Fit the consistent model on ``dataset``, then the residual on its error, then the gate.
 
         Raises:
-            DatasetError: the dataset is of another robot, or too short to hold out the gate's part.
+            DatasetError: no Dataset (a file path, an array), one of another robot, or one too short to hold out
+                the gate's part.
             ModelError: the consistent solve failed, or training diverged.
         """
         robot = self.robot
-        dataset.check_robot(robot)
+        self.check_dataset(dataset, self.data_fields())
         cfg0 = self.resolve_config()
         linear = self._linear.fit(dataset)
         linear.config["label"] = f"{cfg0['label']}.linear"
