@@ -204,7 +204,9 @@ def import_(
              "(tx40)")] = None,
     topic: Annotated[Optional[str], typer.Option(help="JointState topic of a bag")] = None,
     rate: Annotated[Optional[float], typer.Option(
-        help="sample rate [Hz] of logs without a t column; else the rate to resample to")] = None,
+        help="sample rate [Hz] of logs without a t column; else the rate to resample to, at most 1.05 x the log's "
+             "own (1 / its median stamp step: resampling up only invents samples; to lower the rate after "
+             "filtering, --decimate)")] = None,
     cutoff: Annotated[Optional[float], typer.Option(
         help="low-pass cutoff [Hz] (default: from the positions' spectrum)")] = None,
     tau_cutoff: Annotated[Optional[str], typer.Option(

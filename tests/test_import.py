@@ -539,3 +539,20 @@ def test_continuous_joints_come_out_as_cos_sin():
     q = _to_configuration(robot, z)
     np.testing.assert_allclose(q, np.column_stack([np.cos(z[:, 0]), np.sin(z[:, 0]), np.cos(z[:, 1]),
                                                    np.sin(z[:, 1])]), atol=1e-15)
+
+
+def test_a_resampling_rate_above_the_logs_own_is_refused_up_front(reacher, tmp_path):
+    """``--rate`` far above a timed log's own rate (a 9 s TX40 log at 1e7 Hz took 24 GB): one line, nothing written.
+
+    The library says it naming the log; the CLI's help says what the limit is.
+    """
+    log_frame(reacher).to_csv(tmp_path / "ok.csv", index=False)         # 200 Hz, with a t column
+    with pytest.raises(DatasetError, match=r"ok.csv: rate 10000 Hz is above the log's own rate, 200 Hz"):
+        import_logs(reacher, [tmp_path / "ok.csv"], options=SignalOptions(rate=1e4, cutoff=10.0))
+    out = tmp_path / "d.parquet"
+    assert_one_line(run_cli("import", "reacher", str(tmp_path / "ok.csv"), "--rate", "1e7", "--cutoff", "10",
+                            "--out", str(out)), "above the log's own rate, 200 Hz", "give at most 210 Hz")
+    assert not out.exists()
+    assert len(import_logs(reacher, [tmp_path / "ok.csv"], options=SignalOptions(rate=100.0, cutoff=10.0))) == 600
+    r = run_cli("import", "--help")
+    assert "at most 1.05 x the log's" in " ".join(r.stdout.replace("│", " ").split()), r.stdout

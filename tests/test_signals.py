@@ -68,6 +68,27 @@ def test_uniform_stamps_kept_and_given_rate_used():
     np.testing.assert_allclose(y2[:, 0], np.cos(t2), atol=1e-9)
 
 
+def test_a_rate_above_the_logs_own_is_refused_before_resampling():
+    """Resampling up invents samples (a 9 s log asked for 1e7 Hz took all the memory): refused, one line.
+
+    Up to 1.05 x the median step's rate is taken (a jittery log's nominal rate); down stays allowed.
+    """
+    from sysid.data.signals import MAX_UPSAMPLE
+
+    t = np.arange(1000) / 200.0
+    x = np.sin(t)
+    for rate in (400.0, 1e7):
+        with pytest.raises(DatasetError, match=r"rate .* Hz is above the log's own rate, 200 Hz .*give at most "
+                                               r"210 Hz \(1.05 x its own\)") as exc:
+            resample_uniform(t, x, rate=rate)
+        assert "\n" not in str(exc.value)
+    with pytest.raises(DatasetError, match="above the log's own rate"):
+        process_signals(t, np.c_[x, x], rate=1e7)
+    assert MAX_UPSAMPLE == 1.05
+    assert resample_uniform(t, x, rate=209.0)[2]["rate"] == 209.0
+    assert len(resample_uniform(t, x, rate=100.0)[0]) == 500
+
+
 @pytest.mark.parametrize(("stamps", "match"), [
     ([0.0, 0.1, 0.2, 0.2, 0.3], r"sample 4 \(t = 0.2 s\) duplicates sample 3 .*counted from 1; 1 such step"),
     ([0.0, 0.1, 0.2, 0.15, 0.3], "sample 4 .* goes back from sample 3"),

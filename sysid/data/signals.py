@@ -5,7 +5,9 @@
 1. **Uniform time** (:func:`resample_uniform`). The stamps must increase strictly (a duplicated or decreasing
    stamp is a :class:`~sysid.errors.DatasetError` naming its sample), in seconds (a median step slower than 1 s
    is refused: stamps in ms or ns), without a gap of more than 10 median steps (``max_gap``: a spline across a
-   pause in the logging invents the motion). Unless given, the new rate is
+   pause in the logging invents the motion). A given rate may be at most :data:`MAX_UPSAMPLE` (1.05) times the
+   log's own ``1 / median(diff(t))``: resampling up adds no information, only invented samples. Unless given,
+   the new rate is
    ``f_s = 1 / median(diff(t))`` (to 10 significant digits), robust to the odd late sample of a jittery
    log, and the grid is
    ``t_0 + k / f_s`` up to the last stamp. Stamps already uniform to ``1e-6`` relative are kept as they are.
@@ -113,6 +115,9 @@ def _as_2d(x: np.ndarray, T: int, name: str) -> np.ndarray:
 MAX_GAP_STEPS = 10
 #: the slowest sample rate taken for seconds [Hz]; a slower one is most likely stamps in ms, us or ns
 MIN_RATE = 1.0
+#: a given resampling rate may exceed the log's own (1 / median stamp step) by this factor at most: above it,
+#: resampling invents samples (and memory: a 9 s log asked for 1e7 Hz is 9e7 samples per signal)
+MAX_UPSAMPLE = 1.05
 
 
 def resample_uniform(t: np.ndarray, *signals: np.ndarray | None, rate: float | None = None,
@@ -123,7 +128,8 @@ def resample_uniform(t: np.ndarray, *signals: np.ndarray | None, rate: float | N
     Args:
         t: ``(T,)`` strictly increasing time stamps [s].
         *signals: ``(T,)`` or ``(T, n)`` arrays sampled at ``t``; ``None`` passes through as ``None``.
-        rate: new sample rate [Hz]; ``None``: ``1 / median(diff(t))`` to 10 significant digits.
+        rate: new sample rate [Hz]; ``None``: ``1 / median(diff(t))`` to 10 significant digits. At most
+            :data:`MAX_UPSAMPLE` times that rate (resampling up invents samples between the measured ones).
         method: ``"cubic"`` (cubic spline, not-a-knot) or ``"linear"``.
         max_gap: the longest stamp step [s] to interpolate across; ``None``: :data:`MAX_GAP_STEPS` median steps;
             ``math.inf``: any. A longer gap (dropped samples, a pause in the logging) is refused: a spline
@@ -138,7 +144,8 @@ def resample_uniform(t: np.ndarray, *signals: np.ndarray | None, rate: float | N
 
     Raises:
         DatasetError: bad stamps (not increasing, duplicated, non-finite), a median step slower than
-            :data:`MIN_RATE` (stamps not in seconds), a gap longer than ``max_gap``, a bad rate or method,
+            :data:`MIN_RATE` (stamps not in seconds), a gap longer than ``max_gap``, a bad rate or method, a
+            ``rate`` above :data:`MAX_UPSAMPLE` times the log's own,
             signals whose length differs from ``t``'s.
     """
     from scipy.interpolate import interp1d, make_interp_spline
@@ -159,6 +166,12 @@ def resample_uniform(t: np.ndarray, *signals: np.ndarray | None, rate: float | N
     if median > 1.0 / MIN_RATE:
         raise DatasetError(f"the time stamps' median step is {median:.6g} s ({1.0 / median:.3g} Hz): sysid reads t "
                            "in seconds; are these stamps in ms, us or ns? Convert them to seconds")
+    own = 1.0 / median
+    if rate_from == "given" and rate > MAX_UPSAMPLE * own:
+        raise DatasetError(f"rate {rate:g} Hz is above the log's own rate, {own:.6g} Hz (its median stamp step "
+                           f"{median:.6g} s): resampling up invents the samples in between and adds no information; "
+                           f"give at most {MAX_UPSAMPLE * own:.6g} Hz ({MAX_UPSAMPLE:g} x its own), or no rate to keep "
+                           "the log's own (--rate, SignalOptions.rate)")
     limit = MAX_GAP_STEPS * median if max_gap is None else float(max_gap)
     if not (limit > 0):
         raise DatasetError(f"max_gap must be a positive number of seconds (or inf), got {max_gap!r}")
