@@ -556,3 +556,24 @@ def test_a_resampling_rate_above_the_logs_own_is_refused_up_front(reacher, tmp_p
     assert len(import_logs(reacher, [tmp_path / "ok.csv"], options=SignalOptions(rate=100.0, cutoff=10.0))) == 600
     r = run_cli("import", "--help")
     assert "at most 1.05 x the log's" in " ".join(r.stdout.replace("│", " ").split()), r.stdout
+
+
+@pytest.mark.parametrize("text,message", [
+    ("torque_constants = [0.0, 1.0]\n", r"torque_constants entry 1 \(motor 1\) is 0: that motor's current would give "
+                                        "no torque"),
+    ("torque_constants = [1.0, -0.0]\n", r"torque_constants entry 2 \(motor 2\) is 0"),
+    ("torque_constants = [1.0, nan]\n", r"torque_constants has NaN or infinite entries: entry 2 \(motor 2\) is nan"),
+    ("ratios = [0.0, 2.0]\n", r"ratios entry 1 \(joint 'joint1'\) is 0: a reduction ratio is non-zero"),
+    ("ratios = [2.0, inf]\n", r"ratios has NaN or infinite entries: entry 2 \(joint 'joint2'\) is inf"),
+    ("offsets = [0.0, -inf]\n", r"offsets has NaN or infinite entries: entry 2 \(joint 'joint2'\) is -inf"),
+    ("position_matrix = [[1.0, 0.0], [nan, 1.0]]\n", r"position_matrix has NaN or infinite entries: row 2, column 1"),
+])
+def test_zero_or_nonfinite_torque_constants_and_ratios_name_the_entry(reacher, tmp_path, text, message):
+    """A zero torque constant made a joint's torque all zeros, silently; a zero ratio was only "singular"."""
+    f = tmp_path / "d.toml"
+    f.write_text(text)
+    with pytest.raises(DriveError, match=message) as err:
+        Drive.from_toml(f, reacher.joint_names)
+    assert str(err.value).startswith(f"{f}: ") and "\n" not in str(err.value)
+    f.write_text("torque_constants = [-0.5, 2.0]\nratios = [-3.0, 1.0]\n")     # negative: a direction, allowed
+    assert Drive.from_toml(f, reacher.joint_names).torque_constants.tolist() == [-0.5, 2.0]

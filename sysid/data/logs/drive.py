@@ -74,15 +74,28 @@ def _matrix(value: Any, n: int, what: str) -> np.ndarray:
     if m.shape != (n, n):
         raise DriveError(f"{what} is {'x'.join(map(str, m.shape)) or 'a scalar'}, expected {n}x{n} "
                          f"(one row per joint)")
-    if not np.all(np.isfinite(m)):
-        raise DriveError(f"{what} has NaN or infinite entries")
+    bad = np.argwhere(~np.isfinite(m))
+    if len(bad):
+        i, j = (int(x) for x in bad[0])
+        raise DriveError(f"{what} has NaN or infinite entries: row {i + 1}, column {j + 1} is {m[i, j]:g}")
     if np.linalg.cond(m) > _COND_MAX:
         raise DriveError(f"{what} is singular (condition number {np.linalg.cond(m):.3g}); "
                          "every joint needs its own motor")
     return m
 
 
-def _vector(value: Any, n: int, what: str, default: float) -> np.ndarray:
+def _entry(k: int, names: Any) -> str:
+    """``"entry 3 (joint 'joint_3')"``: entry ``k`` (from 0) of a per-joint list, counted from 1.
+
+    ``names``: the joints' names, or ``"motor"`` for a per-motor list (``"entry 3 (motor 3)"``), or ``None``.
+    """
+    if names == "motor":
+        return f"entry {k + 1} (motor {k + 1})"
+    return f"entry {k + 1}" + (f" (joint {names[k]!r})" if names is not None and k < len(names) else "")
+
+
+def _vector(value: Any, n: int, what: str, default: float, names: Any = None) -> np.ndarray:
+    """A per-joint list of ``n`` finite numbers (``default`` everywhere when absent); ``names`` name its entries."""
     if value is None:
         return np.full(n, float(default))
     try:
@@ -91,8 +104,17 @@ def _vector(value: Any, n: int, what: str, default: float) -> np.ndarray:
         raise DriveError(f"{what} is not a list of numbers") from None
     if v.shape != (n,):
         raise DriveError(f"{what} has {v.size} entries, expected {n} (one per joint)")
-    if not np.all(np.isfinite(v)):
-        raise DriveError(f"{what} has NaN or infinite entries")
+    bad = np.flatnonzero(~np.isfinite(v))
+    if len(bad):
+        raise DriveError(f"{what} has NaN or infinite entries: {_entry(int(bad[0]), names)} is {v[bad[0]]:g}")
+    return v
+
+
+def _nonzero(v: np.ndarray, what: str, names: Any, why: str) -> np.ndarray:
+    """``v`` unless an entry is 0: then one line naming it and ``why`` it must not be."""
+    zero = np.flatnonzero(v == 0)
+    if len(zero):
+        raise DriveError(f"{what} {_entry(int(zero[0]), names)} is 0: {why}")
     return v
 
 
@@ -155,8 +177,8 @@ class Drive:
             source: the file's name, for messages.
 
         Raises:
-            DriveError: an unknown key (also in ``[nominal]``), wrong sizes, a singular matrix, a sign other than
-                +-1, an unknown side.
+            DriveError: an unknown key (also in ``[nominal]``), wrong sizes, a singular matrix, a NaN or infinite
+                entry, a zero ratio or torque constant, a sign other than +-1, an unknown side.
         """
         unknown = sorted(set(spec) - _KEYS)
         if unknown:
@@ -179,20 +201,26 @@ class Drive:
         if "position_matrix" in spec:
             R = _matrix(spec["position_matrix"], n, f"{source}: position_matrix")
         elif "ratios" in spec:
-            R = np.diag(_vector(spec["ratios"], n, f"{source}: ratios", 1.0))
-            R = _matrix(R, n, f"{source}: ratios")
+            r = _nonzero(_vector(spec["ratios"], n, f"{source}: ratios", 1.0, names), f"{source}: ratios", names,
+                         "a reduction ratio is non-zero (negative when the motor turns the other way; 1 for a "
+                         "direct drive)")
+            R = _matrix(np.diag(r), n, f"{source}: ratios")
         else:
             R = np.eye(n)
         if side == "joint" and not np.array_equal(R, np.eye(n)):
             raise DriveError(f"{source}: a joint-side drive has no reduction (drop ratios/position_matrix)")
         R_tau = _matrix(spec["torque_matrix"], n, f"{source}: torque_matrix") if "torque_matrix" in spec else R.T.copy()
-        signs = _vector(spec.get("signs"), n, f"{source}: signs", 1.0)
+        signs = _vector(spec.get("signs"), n, f"{source}: signs", 1.0, names)
         if not np.all(np.abs(signs) == 1):
             raise DriveError(f"{source}: signs must be +1 or -1, got {signs.tolist()}")
         nominal = _nominal(spec.get("nominal", {}), n, source)
         arrays = dict(position_matrix=R, torque_matrix=R_tau, signs=signs,
-                      offsets=_vector(spec.get("offsets"), n, f"{source}: offsets", 0.0),
-                      torque_constants=_vector(spec.get("torque_constants"), n, f"{source}: torque_constants", 1.0))
+                      offsets=_vector(spec.get("offsets"), n, f"{source}: offsets", 0.0, names),
+                      torque_constants=_nonzero(
+                          _vector(spec.get("torque_constants"), n, f"{source}: torque_constants", 1.0, "motor"),
+                          f"{source}: torque_constants", "motor",
+                          "that motor's current would give no torque (a torque constant is non-zero; 1 when the "
+                          "log's currents are torques already)"))
         for a in arrays.values():
             a.setflags(write=False)
         return cls(joints=tuple(names), side=side, name=str(spec.get("name", "")), nominal=dict(nominal), **arrays)
