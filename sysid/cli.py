@@ -186,8 +186,9 @@ def import_(
         help="log files, one trajectory each: CSV, Parquet, .npz (columns t, q_<joint>, qd_*, qdd_*, tau_* or "
              "i_*), ROS bags or MCAP (sensor_msgs/JointState)")] = None,
     out: Annotated[Path, typer.Option("--out", help=(
-        "output dataset (Parquet); checked before any log is read: never one of the inputs, and its missing "
-        "parent directories are created (and reported) when the nearest existing one is writable"))] = Path(
+        "output dataset (Parquet, a name ending in .parquet); checked before any log is read: never one of the "
+        "inputs, and its missing parent directories are created (and reported) when the nearest existing one is "
+        "writable"))] = Path(
         "data.parquet"),
     positions: Annotated[Optional[list[Path]], typer.Option(
         "--positions",
@@ -228,7 +229,8 @@ def import_(
     from sysid.robot.reduce import parse_lock
 
     check_output(out, import_inputs(robot, files or [], positions=positions or [], torques=torques or [],
-                                    currents=currents or [], columns=columns, drive=drive), overwrite)
+                                    currents=currents or [], columns=columns, drive=drive), overwrite,
+                 suffix=".parquet")  # an input, a folder, not .parquet (as generate), existing without --overwrite
     r = load_robot(robot, passive=passive, lock=parse_lock(lock))
     if tau_cutoff not in (None, "same"):
         try:

@@ -577,3 +577,23 @@ def test_zero_or_nonfinite_torque_constants_and_ratios_name_the_entry(reacher, t
     assert str(err.value).startswith(f"{f}: ") and "\n" not in str(err.value)
     f.write_text("torque_constants = [-0.5, 2.0]\nratios = [-3.0, 1.0]\n")     # negative: a direction, allowed
     assert Drive.from_toml(f, reacher.joint_names).torque_constants.tolist() == [-0.5, 2.0]
+
+
+def test_out_must_be_a_parquet_file_name(reacher, tmp_path):
+    """``--out out.csv`` wrote Parquet bytes into a .csv: refused before any work, as ``sysid generate`` does.
+
+    A user's existing CSV of that name stays as it was, even with ``--overwrite``.
+    """
+    log_frame(reacher).to_csv(tmp_path / "ok.csv", index=False)
+    for name in ("out.csv", "noext"):
+        r = run_cli("import", "reacher", str(tmp_path / "ok.csv"), "--cutoff", "10", "--out", str(tmp_path / name))
+        assert_one_line(r, f"--out {tmp_path / name}: a dataset is a Parquet file; give a name ending in .parquet")
+        assert r.stdout == "" and not (tmp_path / name).exists()
+    (tmp_path / "mine.csv").write_text("a,b\n1,2\n")
+    assert_one_line(run_cli("import", "reacher", str(tmp_path / "ok.csv"), "--cutoff", "10", "--out",
+                            str(tmp_path / "mine.csv"), "--overwrite"), "give a name ending in .parquet")
+    assert (tmp_path / "mine.csv").read_text() == "a,b\n1,2\n"
+    from sysid.data.logs import check_output
+
+    assert check_output(tmp_path / "D.Parquet", suffix=".parquet") == []
+    assert check_output(tmp_path / "any.csv") == []                # the library's default: any name

@@ -2,7 +2,8 @@
 
 :func:`check_output` runs first (no log is read, nothing is created): ``--out`` must not be one of the
 import's inputs (compared as resolved paths, so a symlink or another relative spelling of an input is caught,
-whatever ``overwrite`` says), must not be a folder, may exist only with ``overwrite``, and its nearest existing
+whatever ``overwrite`` says), must not be a folder, must end in ``.parquet`` when asked (``sysid import``),
+may exist only with ``overwrite``, and its nearest existing
 ancestor must be a writable folder. Missing parent folders are created by :func:`write_dataset` (so
 ``--out runs/x/log.parquet`` works) and reported; on a failed write the folders it created are removed again.
 """
@@ -45,7 +46,7 @@ def import_inputs(robot: str | Path | None = None, files: Sequence[str | Path] =
 
 
 def check_output(out: str | Path, inputs: Iterable[tuple[str, str | Path | None]] = (),
-                 overwrite: bool = False) -> list[Path]:
+                 overwrite: bool = False, suffix: str | None = None) -> list[Path]:
     """Refuse, before any work, an ``--out`` the import cannot (or must not) write.
 
     Args:
@@ -53,13 +54,14 @@ def check_output(out: str | Path, inputs: Iterable[tuple[str, str | Path | None]
         inputs: ``(what, path)`` of every file the import reads (``("--positions file", "pos.csv")``, the drive
             file, the URDF, a column mapping ...); ``None`` paths are skipped.
         overwrite: whether an existing ``out`` (that is not an input) may be replaced.
+        suffix: the ending ``out`` must have (any case), e.g. ``".parquet"``; ``None``: any.
 
     Returns:
         The missing parent folders of ``out`` that :func:`write_dataset` will create, outermost first.
 
     Raises:
-        DatasetError: ``out`` is one of the inputs (even with ``overwrite``), a folder, an existing file without
-            ``overwrite``, or its nearest existing ancestor is not a writable folder.
+        DatasetError: ``out`` is one of the inputs (even with ``overwrite``), a folder, a name without ``suffix``,
+            an existing file without ``overwrite``, or its nearest existing ancestor is not a writable folder.
     """
     out = Path(out)
     for what, path in inputs:
@@ -73,6 +75,9 @@ def check_output(out: str | Path, inputs: Iterable[tuple[str, str | Path | None]
             raise DatasetError(f"--out {out} is inside the input {what} {path}; choose another --out")
     if out.is_dir():
         raise DatasetError(f"--out {out} is a directory; give a file name, e.g. {out / 'data.parquet'}")
+    if suffix is not None and out.suffix.lower() != suffix.lower():
+        raise DatasetError(f"--out {out}: a dataset is a {suffix.lstrip('.').capitalize()} file; give a name "
+                           f"ending in {suffix}")
     if out.exists() and not overwrite:
         raise DatasetError(f"{out} exists; pass --overwrite to replace it")
     check_writable_folder(out, DatasetError)
