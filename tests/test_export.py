@@ -445,6 +445,17 @@ def test_existing_files_are_not_overwritten(fits, tmp_path):
         export_model(model, tmp_path)
 
 
+def test_a_dangling_symlink_is_an_existing_output(fits, tmp_path):
+    """A symlink to nothing at any of the three outputs blocks the export without overwrite (it was replaced)."""
+    model, _ = fits["reacher"]
+    out = tmp_path / "r.urdf"
+    sidecar = export_paths(out)[1]
+    sidecar.symlink_to(tmp_path / "nowhere.toml")
+    with pytest.raises(ModelError, match=r"sysid\.toml already exists; pass overwrite=True"):
+        export_model(model, out)
+    assert sidecar.is_symlink() and sorted(p.name for p in tmp_path.iterdir()) == [sidecar.name]
+
+
 def test_an_input_is_never_an_output(fits, tmp_path):
     """The model's own URDF and the training data are never replaced, even with overwrite.
 

@@ -597,3 +597,27 @@ def test_out_must_be_a_parquet_file_name(reacher, tmp_path):
 
     assert check_output(tmp_path / "D.Parquet", suffix=".parquet") == []
     assert check_output(tmp_path / "any.csv") == []                # the library's default: any name
+
+
+def test_a_dangling_symlink_at_out_counts_as_existing(reacher, tmp_path):
+    """A (dangling) symlink at ``--out`` was replaced without ``--overwrite``: now it exists, for every writer.
+
+    ``check_output`` (import and generate), ``Dataset.save``; with ``--overwrite`` the link itself is replaced.
+    """
+    from sysid.data.logs import check_output
+
+    log_frame(reacher).to_csv(tmp_path / "ok.csv", index=False)
+    link = tmp_path / "d.parquet"
+    link.symlink_to(tmp_path / "gone" / "target.parquet")
+    with pytest.raises(DatasetError, match=r"d.parquet exists \(a symlink to nothing\); pass --overwrite"):
+        check_output(link)
+    r = run_cli("import", "reacher", str(tmp_path / "ok.csv"), "--cutoff", "10", "--out", str(link))
+    assert_one_line(r, "exists (a symlink to nothing); pass --overwrite to replace it")
+    assert link.is_symlink() and not link.exists() and r.stdout == ""
+    ds = import_logs(reacher, [tmp_path / "ok.csv"], options=OPTS)
+    with pytest.raises(DatasetError, match="exists; refusing to overwrite it"):
+        ds.save(link)
+    assert link.is_symlink() and not (tmp_path / "gone").exists()
+    r = run_cli("import", "reacher", str(tmp_path / "ok.csv"), "--cutoff", "10", "--out", str(link), "--overwrite")
+    assert r.returncode == 0, r.stderr
+    assert not link.is_symlink() and Dataset.load(link, reacher).measured

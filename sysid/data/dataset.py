@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import numbers
+import os
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -444,7 +445,7 @@ class Dataset:
         """Write the dataset as Parquet (atomically), metadata inside the file.
 
         Raises:
-            DatasetError: ``path`` exists and ``overwrite`` is false.
+            DatasetError: ``path`` exists (a symlink, even a dangling one) and ``overwrite`` is false.
         """
         import pyarrow as pa
         import pyarrow.parquet as pq
@@ -452,7 +453,7 @@ class Dataset:
         path = Path(path)
         if path.is_dir():
             raise DatasetError(f"{path} is a directory, not a dataset file")
-        if path.exists() and not overwrite:
+        if os.path.lexists(path) and not overwrite:   # a dangling symlink too
             raise DatasetError(f"{path} exists; refusing to overwrite it")
         table = pa.Table.from_pandas(self.frame, preserve_index=False)
         meta = dict(table.schema.metadata or {})

@@ -68,6 +68,7 @@ anything is built, and each file is written atomically.
 from __future__ import annotations
 
 import hashlib
+import os
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -416,7 +417,7 @@ def export_model(model: Model, out_urdf: str | Path, overwrite: bool = False, da
             if path.exists() and source.exists() and same_file(path, source):
                 raise ModelError(f"{path} is {what}; an input is never replaced, even with {overwrite_hint}: write "
                                  "the export elsewhere")
-    existing = [str(p) for p in paths if p.exists()]
+    existing = [str(p) for p in paths if os.path.lexists(p)]   # a dangling symlink is never replaced unasked
     if existing and not overwrite:
         raise ModelError(f"{', '.join(existing)} already exist{'s' if len(existing) == 1 else ''}; pass "
                          f"{overwrite_hint} to replace {'it' if len(existing) == 1 else 'them'}")

@@ -3,7 +3,7 @@
 :func:`check_output` runs first (no log is read, nothing is created): ``--out`` must not be one of the
 import's inputs (compared as resolved paths, so a symlink or another relative spelling of an input is caught,
 whatever ``overwrite`` says), must not be a folder, must end in ``.parquet`` when asked (``sysid import``),
-may exist only with ``overwrite``, and its nearest existing
+may exist only with ``overwrite`` (a symlink, even a dangling one, exists), and its nearest existing
 ancestor must be a writable folder. Missing parent folders are created by :func:`write_dataset` (so
 ``--out runs/x/log.parquet`` works) and reported; on a failed write the folders it created are removed again.
 """
@@ -11,6 +11,7 @@ ancestor must be a writable folder. Missing parent folders are created by :func:
 from __future__ import annotations
 
 import contextlib
+import os
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -61,7 +62,8 @@ def check_output(out: str | Path, inputs: Iterable[tuple[str, str | Path | None]
 
     Raises:
         DatasetError: ``out`` is one of the inputs (even with ``overwrite``), a folder, a name without ``suffix``,
-            an existing file without ``overwrite``, or its nearest existing ancestor is not a writable folder.
+            an existing file or symlink (even a dangling one) without ``overwrite``, or its nearest existing
+            ancestor is not a writable folder.
     """
     out = Path(out)
     for what, path in inputs:
@@ -78,8 +80,9 @@ def check_output(out: str | Path, inputs: Iterable[tuple[str, str | Path | None]
     if suffix is not None and out.suffix.lower() != suffix.lower():
         raise DatasetError(f"--out {out}: a dataset is a {suffix.lstrip('.').capitalize()} file; give a name "
                            f"ending in {suffix}")
-    if out.exists() and not overwrite:
-        raise DatasetError(f"{out} exists; pass --overwrite to replace it")
+    if os.path.lexists(out) and not overwrite:   # a symlink counts, dangling too: never replaced unasked
+        what = "exists" if out.exists() else "exists (a symlink to nothing)"
+        raise DatasetError(f"{out} {what}; pass --overwrite to replace it")
     check_writable_folder(out, DatasetError)
     return missing_parents(out)
 
