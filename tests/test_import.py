@@ -621,3 +621,25 @@ def test_a_dangling_symlink_at_out_counts_as_existing(reacher, tmp_path):
     r = run_cli("import", "reacher", str(tmp_path / "ok.csv"), "--cutoff", "10", "--out", str(link), "--overwrite")
     assert r.returncode == 0, r.stderr
     assert not link.is_symlink() and Dataset.load(link, reacher).measured
+
+
+def test_an_unknown_mapping_target_is_named_with_the_valid_ones(reacher, tmp_path):
+    """``--columns zz=t`` (or a TOML ``zz = "t"``) renamed t away and then blamed 'no time column 't''."""
+    from sysid.data.logs import parse_columns
+
+    log_frame(reacher).to_csv(tmp_path / "ok.csv", index=False)
+    toml = tmp_path / "cols.toml"
+    toml.write_text('[columns]\nzz = "t"\n')
+    valid = r"targets: t, q_<joint>, qd_<joint>, qdd_<joint>, tau_<joint>, i_<joint> \(<joint>: a URDF joint name"
+    for columns, where in [("zz=t", "--columns"), (toml, f"column mapping {toml}"), ({"zz": "t"}, "column mapping")]:
+        with pytest.raises(DatasetError, match=rf"^{where}: unknown target 'zz' \(in zz=t\); {valid}") as err:
+            import_logs(reacher, [tmp_path / "ok.csv"], columns=columns, options=OPTS)
+        assert "no time column" not in str(err.value)
+    for bad in ("q_=t", "tua_0=t", "Q_0=t"):
+        with pytest.raises(DatasetError, match=f"unknown target '{bad[:-2]}'"):
+            parse_columns(bad)
+    with pytest.raises(DatasetError, match="names target 't' twice"):
+        parse_columns("t=a,t=b")
+    assert parse_columns("t=s,q_joint1=a,qd_0=b,qdd_1=c,tau_x=d,i_3=e")["i_3"] == "e"
+    assert_one_line(run_cli("import", "reacher", str(tmp_path / "ok.csv"), "--columns", "zz=t", "--out",
+                            str(tmp_path / "d.parquet")), "unknown target 'zz'", "q_<joint>")

@@ -10,7 +10,8 @@ Convention (names are case-sensitive)::
     i_<joint>         motor current [A], turned into torque by the drive's torque constants
 
 Other columns are ignored. An explicit mapping renames log columns to the convention first, written
-``TARGET=SOURCE`` on the command line (``--columns t=stamp,q_0=pos1``) or as a TOML file::
+``TARGET=SOURCE`` on the command line (``--columns t=stamp,q_0=pos1``) or as a TOML file (a TARGET that is no
+name of the convention, ``zz=t``, is refused naming it)::
 
     [columns]
     t = "stamp"
@@ -19,7 +20,7 @@ Other columns are ignored. An explicit mapping renames log columns to the conven
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import pandas as pd
@@ -27,7 +28,8 @@ import pandas as pd
 from sysid.data.logs._toml import read_toml
 from sysid.errors import DatasetError
 
-__all__ = ["SIGNALS", "parse_columns", "rename_columns", "find_signals", "role_columns", "name_list"]
+__all__ = ["SIGNALS", "TARGETS", "parse_columns", "check_targets", "is_target", "rename_columns", "find_signals",
+           "role_columns", "name_list"]
 
 #: the per-joint signals of a log, by column prefix.
 SIGNALS = ("q", "qd", "qdd", "tau", "i")
@@ -43,11 +45,34 @@ def name_list(names: Sequence[object], limit: int = LISTED) -> str:
     return f"{str(names[:limit])[:-1]}, ... and {len(names) - limit} more]"
 
 
+#: what a mapping's target may be, for messages.
+TARGETS = "t, " + ", ".join(f"{s}_<joint>" for s in SIGNALS) + " (<joint>: a URDF joint name or its index)"
+
+
+def is_target(name: str) -> bool:
+    """Whether ``name`` is a name of the convention: ``t`` or ``<signal>_<joint>`` (the joint not checked here)."""
+    prefix, sep, key = str(name).partition("_")
+    return name == "t" or (bool(sep) and prefix in SIGNALS and key != "")
+
+
+def check_targets(mapping: Mapping[str, str], what: str = "column mapping") -> dict[str, str]:
+    """``mapping`` as a dict, unless a target is no name of the convention (``zz=t``; :func:`is_target`).
+
+    Raises:
+        DatasetError: naming the first unknown target, its entry and the valid targets.
+    """
+    for target, source in mapping.items():
+        if not is_target(target):
+            raise DatasetError(f"{what}: unknown target {target!r} (in {target}={source}); targets: {TARGETS}")
+    return dict(mapping)
+
+
 def parse_columns(spec: str | Path | None) -> dict[str, str]:
     """``{target: source}`` from ``"t=stamp,q_0=pos1"`` or from a TOML file's ``[columns]`` table.
 
     Raises:
-        DatasetError: malformed items, an unreadable TOML file, or non-string entries.
+        DatasetError: malformed items, an unreadable TOML file, non-string entries, a target named twice, or a
+            target that is no name of the convention (``zz``; see :func:`check_targets`).
     """
     if spec is None or str(spec).strip() == "":
         return {}
@@ -56,16 +81,18 @@ def parse_columns(spec: str | Path | None) -> dict[str, str]:
         path = Path(text)
         table = read_toml(path, DatasetError, "column mapping")
         table = table.get("columns", table)
-        if not all(isinstance(v, str) for v in table.values()):
+        if not isinstance(table, dict) or not all(isinstance(v, str) for v in table.values()):
             raise DatasetError(f"column mapping {path}: every entry must be TARGET = \"log column\"")
-        return dict(table)
+        return check_targets(table, f"column mapping {path}")
     out = {}
     for item in text.split(","):
         target, sep, source = item.partition("=")
         if not sep or not target.strip() or not source.strip():
             raise DatasetError(f"--columns item {item!r}: expected TARGET=SOURCE, e.g. q_0=pos1")
+        if target.strip() in out:
+            raise DatasetError(f"--columns names target {target.strip()!r} twice ({text})")
         out[target.strip()] = source.strip()
-    return out
+    return check_targets(out, "--columns")
 
 
 def rename_columns(frame: pd.DataFrame, mapping: dict[str, str], source: str) -> pd.DataFrame:
