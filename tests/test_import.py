@@ -643,3 +643,24 @@ def test_an_unknown_mapping_target_is_named_with_the_valid_ones(reacher, tmp_pat
     assert parse_columns("t=s,q_joint1=a,qd_0=b,qdd_1=c,tau_x=d,i_3=e")["i_3"] == "e"
     assert_one_line(run_cli("import", "reacher", str(tmp_path / "ok.csv"), "--columns", "zz=t", "--out",
                             str(tmp_path / "d.parquet")), "unknown target 'zz'", "q_<joint>")
+
+
+@pytest.mark.parametrize("text,message", [
+    ("[nominal]\nIam3 = 0.01\n", r"unknown key\(s\) \['Iam3'\] in \[nominal\]; .* for motor k \(from 1 to 2\)"),
+    ("[nominal]\nfsm12 = 0.01\n", r"unknown key\(s\) \['fsm12'\]"),
+    ("[nominal]\nIa = [-0.362, 0.1]\n", r"\[nominal\] Ia entry 1 \(joint 'joint1'\) is -0.362: a rotor inertia is "
+                                        "not negative"),
+    ("[nominal]\nfv = [1.0, -2.0]\n", r"\[nominal\] fv entry 2 \(joint 'joint2'\) is -2: a viscous friction"),
+    ("[nominal]\nfs = [1.0, nan]\n", r"\[nominal\] fs has NaN or infinite entries: entry 2"),
+    ("[nominal]\nfvm2 = -0.6\n", r"\[nominal\] fvm2 is -0.6: a viscous friction is not negative"),
+    ("[nominal]\nreduction_ratio = [32.0, 0.0]\n", r"\[nominal\] reduction_ratio entry 2 \(joint 'joint2'\) is 0"),
+])
+def test_nominal_motor_keys_beyond_the_motors_and_negative_terms_are_refused(reacher, tmp_path, text, message):
+    """``Iam7`` on a 6-motor drive and a negative ``Ia`` were kept as the data sheet's values; offsets may be < 0."""
+    f = tmp_path / "d.toml"
+    f.write_text('side = "joint"\n' + text)
+    with pytest.raises(DriveError, match=message) as err:
+        Drive.from_toml(f, reacher.joint_names)
+    assert str(err.value).startswith(f"{f}: ") and "\n" not in str(err.value)
+    f.write_text('side = "joint"\n[nominal]\noffset = [-0.1, 0.2]\nreduction_ratio = [-48.0, 1.0]\nIam2 = 0.0\n')
+    assert Drive.from_toml(f, reacher.joint_names).nominal["offset"] == [-0.1, 0.2]

@@ -32,7 +32,8 @@ The drive file is TOML::
     reduction_ratio = [...]         # the ratios, as the data sheet gives them
     Iam6 = 0.0096                   # Iam<k>, fvm<k>, fsm<k>: the same terms of motor k (from 1), e.g. a coupled one
 
-``[nominal]`` is checked (known keys, sizes) and kept as it is in ``dataset.meta["drive"]["nominal"]``, so a
+``[nominal]`` is checked (known keys, a motor key's ``k`` from 1 to ``n``, sizes, finite values, friction and
+inertia not negative, ratios not zero) and kept as it is in ``dataset.meta["drive"]["nominal"]``, so a
 dataset records the data sheet's values beside its samples. No sysid code reads it: the importer does not use
 it, and the drive model of the identifiers (friction, rotor inertia, offsets) estimates its own terms from
 the data, without these values as priors or starting points; compare them with the identified ones yourself.
@@ -60,6 +61,9 @@ _COND_MAX = 1e12
 #: the keys of ``[nominal]``: per-joint lists (``n`` numbers) and, for motor ``k`` (from 1), single numbers.
 _NOMINAL_JOINT_KEYS = ("fv", "fs", "Ia", "offset", "reduction_ratio")
 _NOMINAL_MOTOR_KEYS = ("Iam", "fvm", "fsm")
+#: the ``[nominal]`` terms that are never negative (per joint, and per motor ``<key><k>``), by what they are.
+_NOMINAL_NONNEGATIVE = {"fv": "a viscous friction", "fs": "a Coulomb friction", "Ia": "a rotor inertia",
+                        "Iam": "a rotor inertia", "fvm": "a viscous friction", "fsm": "a Coulomb friction"}
 
 
 class DriveError(DatasetError):
@@ -118,24 +122,38 @@ def _nonzero(v: np.ndarray, what: str, names: Any, why: str) -> np.ndarray:
     return v
 
 
-def _nominal(table: Any, n: int, source: str) -> dict[str, Any]:
-    """``[nominal]`` checked: known keys only, a per-joint key ``n`` numbers, a motor key one number."""
+def _nominal(table: Any, n: int, source: str, names: Any = None) -> dict[str, Any]:
+    """``[nominal]`` checked: known keys only, a per-joint key ``n`` numbers, a motor key one number.
+
+    Motor keys name one of the ``n`` motors (``Iam1`` .. ``Iam<n>``); friction and inertia terms are
+    non-negative (:data:`_NOMINAL_NONNEGATIVE`), a reduction ratio non-zero; ``names`` name the joints.
+    """
     if not isinstance(table, dict):
         raise DriveError(f"{source}: [nominal] must be a table")
 
     def motor_key(key: str) -> bool:
-        return any(key.startswith(p) and key[len(p):].isdigit() and int(key[len(p):]) >= 1
+        return any(key.startswith(p) and key[len(p):].isdigit() and 1 <= int(key[len(p):]) <= n
                    for p in _NOMINAL_MOTOR_KEYS)
 
     unknown = sorted(k for k in table if k not in _NOMINAL_JOINT_KEYS and not motor_key(k))
     if unknown:
         raise DriveError(f"{source}: unknown key(s) {unknown} in [nominal]; keys: {sorted(_NOMINAL_JOINT_KEYS)} "
-                         f"and {', '.join(p + '<k>' for p in _NOMINAL_MOTOR_KEYS)} for motor k (from 1)")
+                         f"and {', '.join(p + '<k>' for p in _NOMINAL_MOTOR_KEYS)} for motor k (from 1 to {n})")
     for key, value in table.items():
+        what = f"{source}: [nominal] {key}"
         if key in _NOMINAL_JOINT_KEYS:
-            _vector(value, n, f"{source}: [nominal] {key}", 0.0)
+            v = _vector(value, n, what, 0.0, names)
+            if key == "reduction_ratio":
+                _nonzero(v, what, names, "a reduction ratio is non-zero")
+            elif key in _NOMINAL_NONNEGATIVE and np.any(v < 0):
+                k = int(np.argmax(v < 0))
+                raise DriveError(f"{what} {_entry(k, names)} is {v[k]:g}: {_NOMINAL_NONNEGATIVE[key]} is not "
+                                 "negative")
         elif isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
-            raise DriveError(f"{source}: [nominal] {key} must be one finite number (a motor's term)")
+            raise DriveError(f"{what} must be one finite number (a motor's term)")
+        elif value < 0:
+            term = _NOMINAL_NONNEGATIVE[key.rstrip("0123456789")]
+            raise DriveError(f"{what} is {value:g}: {term} is not negative")
     return dict(table)
 
 
@@ -213,7 +231,7 @@ class Drive:
         signs = _vector(spec.get("signs"), n, f"{source}: signs", 1.0, names)
         if not np.all(np.abs(signs) == 1):
             raise DriveError(f"{source}: signs must be +1 or -1, got {signs.tolist()}")
-        nominal = _nominal(spec.get("nominal", {}), n, source)
+        nominal = _nominal(spec.get("nominal", {}), n, source, names)
         arrays = dict(position_matrix=R, torque_matrix=R_tau, signs=signs,
                       offsets=_vector(spec.get("offsets"), n, f"{source}: offsets", 0.0, names),
                       torque_constants=_nonzero(
