@@ -664,3 +664,18 @@ def test_nominal_motor_keys_beyond_the_motors_and_negative_terms_are_refused(rea
     assert str(err.value).startswith(f"{f}: ") and "\n" not in str(err.value)
     f.write_text('side = "joint"\n[nominal]\noffset = [-0.1, 0.2]\nreduction_ratio = [-48.0, 1.0]\nIam2 = 0.0\n')
     assert Drive.from_toml(f, reacher.joint_names).nominal["offset"] == [-0.1, 0.2]
+
+
+def test_a_joint_listed_twice_in_a_drive_is_named(reacher, tmp_path):
+    """``joints = ["joint_2", "joint_2", ...]`` was reported as lacking joint_1, not as joint_2 twice."""
+    f = tmp_path / "d.toml"
+    f.write_text('joints = ["joint2", "joint2"]\nratios = [10.0, 20.0]\n')
+    with pytest.raises(DriveError, match=r"'joints' lists 'joint2' more than once; each row of the drive is one "
+                                         r"joint: \['joint2', 'joint2'\]") as err:
+        Drive.from_toml(f, reacher.joint_names)
+    assert "lacks" not in str(err.value) and "\n" not in str(err.value)
+    with pytest.raises(DriveError, match="more than once"):
+        Drive.from_dict({"side": "joint", "joints": ["joint1", "joint1"]})   # without the robot's joints too
+    log_frame(reacher).to_csv(tmp_path / "ok.csv", index=False)
+    assert_one_line(run_cli("import", "reacher", str(tmp_path / "ok.csv"), "--drive", str(f), "--out",
+                            str(tmp_path / "o.parquet")), "'joints' lists 'joint2' more than once")

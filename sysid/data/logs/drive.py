@@ -195,8 +195,9 @@ class Drive:
             source: the file's name, for messages.
 
         Raises:
-            DriveError: an unknown key (also in ``[nominal]``), wrong sizes, a singular matrix, a NaN or infinite
-                entry, a zero ratio or torque constant, a sign other than +-1, an unknown side.
+            DriveError: an unknown key (also in ``[nominal]``), a joint listed twice, wrong sizes, a singular
+                matrix, a NaN or infinite entry, a zero ratio or torque constant, a sign other than +-1, an
+                unknown side.
         """
         unknown = sorted(set(spec) - _KEYS)
         if unknown:
@@ -204,6 +205,10 @@ class Drive:
         names = spec.get("joints", joints)
         if not names or not all(isinstance(j, str) for j in names):
             raise DriveError(f"{source}: 'joints' must list the URDF joint names")
+        repeated = sorted({j for j in names if list(names).count(j) > 1}, key=list(names).index)
+        if repeated:
+            raise DriveError(f"{source}: 'joints' lists {', '.join(map(repr, repeated))} more than once; each row of "
+                             f"the drive is one joint: {list(names)}")
         if joints is not None:
             missing = [j for j in names if j not in joints]
             if missing:
