@@ -435,7 +435,8 @@ def test_nominal_table_keys_are_checked(reacher, tmp_path, text, message):
     f.write_text(text)
     with pytest.raises(DriveError, match=message):
         Drive.from_toml(f, reacher.joint_names)
-    f.write_text("[nominal]\nfv = [1.0, 2.0]\nfs = [0.5, 0.5]\nIa = [0.1, 0.2]\nIam2 = 0.01\nfvm2 = 0.6\n")
+    f.write_text('side = "joint"\n'   # a drive file gives at least one transmission entry
+                 "[nominal]\nfv = [1.0, 2.0]\nfs = [0.5, 0.5]\nIa = [0.1, 0.2]\nIam2 = 0.01\nfvm2 = 0.6\n")
     assert Drive.from_toml(f, reacher.joint_names).nominal["Iam2"] == 0.01
 
 
@@ -679,3 +680,26 @@ def test_a_joint_listed_twice_in_a_drive_is_named(reacher, tmp_path):
     log_frame(reacher).to_csv(tmp_path / "ok.csv", index=False)
     assert_one_line(run_cli("import", "reacher", str(tmp_path / "ok.csv"), "--drive", str(f), "--out",
                             str(tmp_path / "o.parquet")), "'joints' lists 'joint2' more than once")
+
+
+@pytest.mark.parametrize("text,message", [
+    ("", r"drive file .*d.toml is empty \(or only comments\); a drive gives at least one of offsets, "
+         r"position_matrix, ratios, side, signs, torque_constants, torque_matrix"),
+    ("# a comment\n\n", "is empty"),
+    ('name = "arm"\njoints = ["joint1", "joint2"]\n', r"gives none of the drive's entries .* \(only \['joints', "
+                                                     r"'name'\]\), so it would change nothing"),
+    ("[nominal]\nfv = [1.0, 2.0]\n", r"\(only \['nominal'\]\)"),
+])
+def test_an_empty_drive_file_is_refused_naming_it(reacher, tmp_path, text, message):
+    """An empty drive was the identity, and the import then blamed the log's (motor-side) positions."""
+    f = tmp_path / "d.toml"
+    f.write_text(text)
+    with pytest.raises(DriveError, match=message) as err:
+        Drive.from_toml(f, reacher.joint_names)
+    assert str(f) in str(err.value) and "\n" not in str(err.value)
+    log_frame(reacher).to_csv(tmp_path / "ok.csv", index=False)
+    r = run_cli("import", "reacher", str(tmp_path / "ok.csv"), "--drive", str(f), "--out", str(tmp_path / "o.parquet"))
+    assert_one_line(r, f"drive file {f}")
+    assert "positions" not in r.stderr
+    f.write_text('side = "joint"\n')                      # one entry is enough: an explicit joint-side drive
+    assert Drive.from_toml(f, reacher.joint_names).side == "joint"

@@ -57,6 +57,8 @@ __all__ = ["Drive", "DriveError", "bundled_drives", "resolve_drive_file"]
 
 _KEYS = {"name", "side", "joints", "ratios", "position_matrix", "torque_matrix", "signs", "offsets",
          "torque_constants", "nominal"}
+#: the entries that make a drive file more than the identity (at least one is needed; ``side = "joint"`` will do).
+_TRANSMISSION_KEYS = {"side", "ratios", "position_matrix", "torque_matrix", "signs", "offsets", "torque_constants"}
 _COND_MAX = 1e12
 #: the keys of ``[nominal]``: per-joint lists (``n`` numbers) and, for motor ``k`` (from 1), single numbers.
 _NOMINAL_JOINT_KEYS = ("fv", "fs", "Ia", "offset", "reduction_ratio")
@@ -253,10 +255,22 @@ class Drive:
         """Read a drive file (see the module docstring): a path, or the name of a bundled one (``"tx40"``).
 
         Raises:
-            DriveError: missing or malformed file, or an inconsistent drive (see :meth:`from_dict`).
+            DriveError: missing, malformed or empty file, a file with none of the transmission's entries (only
+                ``name``, ``joints`` or ``[nominal]``: the identity, most likely not the file meant), or an
+                inconsistent drive (see :meth:`from_dict`).
         """
         path = resolve_drive_file(path)
-        return cls.from_dict(read_toml(path, DriveError, "drive"), joints, source=str(path))
+        spec = read_toml(path, DriveError, "drive")
+        entries = ", ".join(sorted(_TRANSMISSION_KEYS))
+        if not spec:
+            raise DriveError(f"drive file {path} is empty (or only comments); a drive gives at least one of {entries} "
+                             "(side = \"joint\" for a joint-side log)")
+        drive = cls.from_dict(spec, joints, source=str(path))
+        if not _TRANSMISSION_KEYS & set(spec):   # the identity: most likely not the file meant
+            raise DriveError(f"drive file {path} gives none of the drive's entries {entries} (only "
+                             f"{sorted(spec)}), so it would change nothing; a joint-side log's drive says "
+                             "side = \"joint\"")
+        return drive
 
     @classmethod
     def identity(cls, joints: list[str]) -> Drive:
