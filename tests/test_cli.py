@@ -372,3 +372,35 @@ def test_a_ctrl_c_chained_inside_another_error_still_exits_130(monkeypatch, caps
     monkeypatch.setattr(cli, "app", lambda: (_ for _ in ()).throw(SystemError("a real bug")))
     with pytest.raises(SystemError, match="a real bug"):                # anything else is not hidden
         cli.main()
+
+
+def test_identify_refuses_a_dataset_of_an_unknown_format_or_of_other_joints(cartpole_file, tmp_path):
+    """``format: 99``, joint_names against the columns or another robot's joints: one line, no run directory.
+
+    A dataset naming another robot whose joints (and URDF) are this one's is identified, with a note.
+    """
+    import json
+
+    import pyarrow.parquet as pq
+
+    def copy_with(name, **changes):
+        table = pq.read_table(cartpole_file)
+        meta = {**json.loads(table.schema.metadata[b"sysid"]), **changes}
+        out = tmp_path / f"{name}.parquet"
+        pq.write_table(table.replace_schema_metadata({b"sysid": json.dumps(meta).encode()}), out)
+        return out
+
+    for name, changes, words in [
+        ("f99", {"format": 99}, ("dataset format 99 is not one this sysid reads",)),
+        ("names", {"joint_names": ["slider"]}, ("'joint_names' ['slider'] do not match its columns",)),
+        ("other", {"robot": "rail", "joint_names": ["rail", "hinge"], "actuated_joints": ["rail"]},
+         ("dataset is for robot 'rail' with joints ['rail', 'hinge'], not for 'cartpole'",)),
+    ]:
+        r = sysid_cli("identify", "cartpole", "--data", str(copy_with(name, **changes)), "--models", "lr",
+                      "--out", str(tmp_path / f"run_{name}"))
+        assert_clean_error(r, *words)
+        assert not (tmp_path / f"run_{name}").exists()
+    r = sysid_cli("identify", "cartpole", "--data", str(copy_with("renamed", robot="cart")), "--models", "lr",
+                  "--out", str(tmp_path / "run_renamed"), "--test-kind", "revolution")
+    assert r.returncode == 0, r.stderr
+    assert "note: the dataset names its robot 'cart', not 'cartpole'" in r.stdout

@@ -171,3 +171,58 @@ def test_split_holdout_takes_whole_trajectories_or_the_tail_of_one(reacher):
         for d in (one, data):
             with pytest.raises(DatasetError, match="fraction"):
                 d.split_holdout(bad)
+
+
+def with_meta(path, out, **changes):
+    """A copy of the dataset file ``path`` at ``out`` with its sysid metadata changed (``None`` drops a key)."""
+    import json
+
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(path)
+    meta = json.loads(table.schema.metadata[b"sysid"])
+    meta.update(changes)
+    meta = {k: v for k, v in meta.items() if v is not None}
+    pq.write_table(table.replace_schema_metadata({**table.schema.metadata, b"sysid": json.dumps(meta).encode()}), out)
+    return out
+
+
+def test_an_unknown_format_and_inconsistent_joint_lists_are_refused(cartpole, tmp_path):
+    """``format: 99`` and joint_names that do not match the columns were read silently (read_meta and load)."""
+    path = make(cartpole).save(tmp_path / "d.parquet")
+    bad = {
+        "format99": ({"format": 99}, r"dataset format 99 is not one this sysid reads \(format 1\)"),
+        "format_str": ({"format": "1"}, r"dataset format '1' is not one"),
+        "one_name": ({"joint_names": ["slider"]}, r"'joint_names' \['slider'\] do not match its columns: 2 distinct "
+                                                  r"names expected, one per joint \(nv = 2: qd_0 .. qd_1\)"),
+        "twice": ({"joint_names": ["slider", "slider"]}, "2 distinct names expected"),
+        "not_names": ({"joint_names": "slider"}, "'joint_names' must be a list of joint names"),
+        "stray": ({"actuated_joints": ["elbow"]}, r"'actuated_joints' \['elbow'\] do not match its columns u_0 .. "
+                                                 r"u_0: \['elbow'\] are not among its joint_names"),
+        "two_inputs": ({"actuated_joints": ["slider", "pole_hinge"]}, r"1 expected \(nu\)"),
+    }
+    for name, (changes, message) in bad.items():
+        f = with_meta(path, tmp_path / f"{name}.parquet", **changes)
+        for read in (Dataset.read_meta, Dataset.load):
+            with pytest.raises(DatasetError, match=rf"^{f}: .*{message}") as err:
+                read(f)
+            assert "\n" not in str(err.value)
+    unversioned = with_meta(path, tmp_path / "unversioned.parquet", format=None)   # a hand-made file: read as 1
+    assert Dataset.load(unversioned, cartpole).n_trajectories == 9
+
+
+def test_another_robots_joints_are_refused_and_another_name_only_noted(cartpole, tmp_path):
+    """A dataset naming another robot: refused when its joints are not the robot's; with the same joints a note."""
+    path = make(cartpole).save(tmp_path / "d.parquet")
+    ds = Dataset.load(path, cartpole)
+    assert ds.robot_note(cartpole) is None
+    renamed = Dataset.load(with_meta(path, tmp_path / "renamed.parquet", robot="my_cartpole"), cartpole)
+    assert renamed.robot_note(cartpole) == ("the dataset names its robot 'my_cartpole', not 'cartpole'; its joints, "
+                                            "sizes and URDF (by hash) are those of 'cartpole', so it is used as its "
+                                            "data")
+    other = with_meta(path, tmp_path / "other.parquet", robot="linear_axis", urdf_hash=None,
+                      joint_names=["rail", "pole_hinge"], actuated_joints=["rail"])
+    with pytest.raises(DatasetError, match=r"dataset is for robot 'linear_axis' with joints \['rail', 'pole_hinge'\], "
+                                           r"not for 'cartpole', whose joints are \['slider', 'pole_hinge'\]"):
+        Dataset.load(other, cartpole)
+    assert Dataset.load(other).meta["robot"] == "linear_axis"     # without a robot: no joints to compare

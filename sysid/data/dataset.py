@@ -146,13 +146,39 @@ class Dataset:
         return cls(parts[0] if len(parts) == 1 else pd.concat(parts, ignore_index=True), full)
 
     # ------------------------------------------------------------------ validation
-    def _validate(self) -> None:
+    @staticmethod
+    def _validate_meta(meta: dict[str, Any]) -> None:
+        """The metadata on its own: ``robot`` and the sizes, and joint lists that agree with them.
+
+        ``joint_names`` (when present) are ``nv`` distinct names, one per ``qd``/``tau`` column; ``actuated_joints``
+        are ``nu`` of them, one per ``u`` column.
+        """
         for key in ("robot", "nq", "nv", "nu"):
-            if key not in self.meta:
+            if key not in meta:
                 raise DatasetError(f"dataset metadata lacks {key!r}")
         for key in ("nq", "nv", "nu"):
-            if isinstance(self.meta[key], bool) or not isinstance(self.meta[key], int) or self.meta[key] < 0:
-                raise DatasetError(f"dataset metadata {key!r} must be a non-negative integer, got {self.meta[key]!r}")
+            if isinstance(meta[key], bool) or not isinstance(meta[key], int) or meta[key] < 0:
+                raise DatasetError(f"dataset metadata {key!r} must be a non-negative integer, got {meta[key]!r}")
+        names = meta.get("joint_names")
+        if names is not None:
+            if not isinstance(names, list) or not all(isinstance(j, str) for j in names):
+                raise DatasetError("dataset metadata 'joint_names' must be a list of joint names (strings)")
+            if len(names) != meta["nv"] or len(set(names)) != len(names):
+                raise DatasetError(f"dataset metadata 'joint_names' {names} do not match its columns: "
+                                   f"{meta['nv']} distinct names expected, one per joint (nv = {meta['nv']}: "
+                                   f"qd_0 .. qd_{meta['nv'] - 1})")
+        actuated = meta.get("actuated_joints")
+        if actuated is not None:
+            if not isinstance(actuated, list) or not all(isinstance(j, str) for j in actuated):
+                raise DatasetError("dataset metadata 'actuated_joints' must be a list of joint names (strings)")
+            stray = [j for j in actuated if names is not None and j not in names]
+            if len(actuated) != meta["nu"] or stray:
+                why = f"{stray} are not among its joint_names" if stray else f"{meta['nu']} expected (nu)"
+                raise DatasetError(f"dataset metadata 'actuated_joints' {actuated} do not match its columns "
+                                   f"u_0 .. u_{meta['nu'] - 1}: {why}")
+
+    def _validate(self) -> None:
+        self._validate_meta(self.meta)
         needed = ["traj", "kind", "t"] + [c for n, s in FIELDS.items() for c in _columns(n, self.meta[s])]
         missing = [c for c in needed if c not in self.frame.columns]
         if missing:
@@ -210,7 +236,11 @@ class Dataset:
                                f"(t = {t[k - 1]:.6g} then {t[k]:.6g} s)")
 
     def check_robot(self, robot: Robot) -> None:
-        """Raise :class:`DatasetError` unless this dataset was made for ``robot`` (name, sizes, URDF hash)."""
+        """Raise :class:`DatasetError` unless this dataset was made for ``robot`` (sizes, joints, URDF hash).
+
+        The robot's *name* may differ (a copy of the URDF under another file name, a renamed ``<robot>``): the
+        joints, in order, and the URDF's hash decide; :meth:`robot_note` says so.
+        """
         from sysid.robot import urdf_hash
 
         mine = (self.meta["nq"], self.meta["nv"], self.meta["nu"])
@@ -218,6 +248,10 @@ class Dataset:
         if mine != theirs:
             raise DatasetError(f"dataset is for robot {self.meta['robot']!r} (nq, nv, nu = {mine}), "
                                f"not for {robot.name!r} {theirs}")
+        names = self.meta.get("joint_names")
+        if names is not None and list(names) != list(robot.joint_names):
+            raise DatasetError(f"dataset is for robot {self.meta['robot']!r} with joints {list(names)}, not for "
+                               f"{robot.name!r}, whose joints are {list(robot.joint_names)}")
         actuated = self.meta.get("actuated_joints")
         if actuated is not None and list(actuated) != list(robot.actuated_joints):
             raise DatasetError(f"dataset's inputs u drive joints {actuated}, robot {robot.name!r} actuates "
@@ -226,6 +260,14 @@ class Dataset:
         if h is not None and h != urdf_hash(robot.urdf_text):
             raise DatasetError(f"dataset was made with another URDF of {self.meta['robot']!r} "
                                f"(hash {h}) than {robot.urdf_path}")
+
+    def robot_note(self, robot: Robot) -> str | None:
+        """A note when the dataset names another robot than ``robot`` (whose joints it has: see :meth:`check_robot`)."""
+        if self.meta["robot"] == robot.name:
+            return None
+        same = "joints, sizes and URDF (by hash)" if self.meta.get("urdf_hash") else "joints and sizes"
+        return (f"the dataset names its robot {self.meta['robot']!r}, not {robot.name!r}; its {same} are those of "
+                f"{robot.name!r}, so it is used as its data")
 
     # ------------------------------------------------------------------ arrays
     def array(self, name: str) -> np.ndarray:
@@ -469,7 +511,8 @@ class Dataset:
         """The metadata of a dataset file written by :meth:`save` (its Parquet schema only: no samples are read).
 
         Raises:
-            DatasetError: missing file, not a sysid Parquet file, malformed metadata.
+            DatasetError: missing file, not a sysid Parquet file, malformed metadata: not JSON, a ``format`` other
+                than this sysid's, sizes or joint lists that disagree (see :meth:`_validate_meta`).
         """
         import pyarrow.parquet as pq
 
@@ -489,6 +532,14 @@ class Dataset:
             raise DatasetError(f"{path}: its sysid metadata is not valid JSON") from None
         if not isinstance(meta, dict):
             raise DatasetError(f"{path}: its sysid metadata is not a JSON object")
+        fmt = meta.get("format", _FORMAT)   # every file sysid wrote has it; a hand-made one may not
+        if isinstance(fmt, bool) or fmt != _FORMAT:
+            raise DatasetError(f"{path}: dataset format {fmt!r} is not one this sysid reads (format {_FORMAT}); "
+                               "written by another sysid version? re-create the dataset (sysid generate or import)")
+        try:
+            Dataset._validate_meta(meta)
+        except DatasetError as exc:
+            raise DatasetError(f"{path}: {exc}") from None
         return meta
 
     @classmethod

@@ -37,7 +37,8 @@ class IdentifyResult:
 
     ``notes``: sentences the summary table cannot carry (a CAD prior with degenerate inertias,
     :func:`sysid.diagnostics.measured.nominal_notes`; a consistent fit held at its bounds,
-    :func:`sysid.diagnostics.measured.fit_notes`), also in the report.
+    :func:`sysid.diagnostics.measured.fit_notes`), also in the report; first, a dataset that names another robot
+    whose joints are this one's (:meth:`sysid.data.Dataset.robot_note`, not in the report).
     """
 
     run_dir: Path
@@ -233,8 +234,10 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
     run = RunDir(out)
     say = console.print if console is not None else (lambda *a, **k: None)
     with run.writer(overwrite=overwrite, protect=[data], models=models) as w:
+        data_notes: list[str] = []
         if data is not None:
-            dataset = Dataset.load(data, robot)
+            dataset = Dataset.load(data, robot)   # another robot's joints are refused; another name only noted
+            data_notes = [n for n in [dataset.robot_note(robot)] if n]
         else:
             say(f"generating the default data of {robot.name} ...")
             dataset = default_dataset(robot, seed=seed, characters=characters, progress=progress)
@@ -265,7 +268,7 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
         build_report(w.root, fitted, test, robot, tables, config, train=train)
     from sysid.diagnostics.measured import fit_notes, nominal_notes
 
-    notes = nominal_notes(tables.get("nominal")) + fit_notes(tables.get("fit"))
+    notes = data_notes + nominal_notes(tables.get("nominal")) + fit_notes(tables.get("fit"))
     return IdentifyResult(run.root, tables["summary"], run.report_path, notes)
 
 
