@@ -95,7 +95,7 @@ def _entry(k: int, names: Any) -> str:
 
     ``names``: the joints' names, or ``"motor"`` for a per-motor list (``"entry 3 (motor 3)"``), or ``None``.
     """
-    if names == "motor":
+    if isinstance(names, str):   # "motor"
         return f"entry {k + 1} (motor {k + 1})"
     return f"entry {k + 1}" + (f" (joint {names[k]!r})" if names is not None and k < len(names) else "")
 
