@@ -208,8 +208,9 @@ def import_(
         help="log files, one trajectory each: CSV, Parquet, .npz (columns t, q_<joint>, qd_*, qdd_*, tau_* or "
              "i_*), ROS bags or MCAP (sensor_msgs/JointState)")] = None,
     out: Annotated[Path, typer.Option("--out", help=(
-        "output dataset (Parquet); checked before any log is read: never one of the inputs, and its missing "
-        "parent directories are created (and reported) when the nearest existing one is writable"))] = Path(
+        "output dataset (Parquet, a name ending in .parquet); checked before any log is read: never one of the "
+        "inputs, and its missing parent directories are created (and reported) when the nearest existing one is "
+        "writable"))] = Path(
         "data.parquet"),
     positions: Annotated[Optional[list[Path]], typer.Option(
         "--positions",
@@ -226,7 +227,9 @@ def import_(
              "(tx40)")] = None,
     topic: Annotated[Optional[str], typer.Option(help="JointState topic of a bag")] = None,
     rate: Annotated[Optional[float], typer.Option(
-        help="sample rate [Hz] of logs without a t column; else the rate to resample to")] = None,
+        help="sample rate [Hz] of logs without a t column; else the rate to resample to, at most 1.05 x the log's "
+             "own (1 / its median stamp step: resampling up only invents samples; to lower the rate after "
+             "filtering, --decimate)")] = None,
     cutoff: Annotated[Optional[float], typer.Option(
         help="low-pass cutoff [Hz] (default: from the positions' spectrum)")] = None,
     tau_cutoff: Annotated[Optional[str], typer.Option(
@@ -248,7 +251,8 @@ def import_(
     from sysid.robot.reduce import parse_lock
 
     check_output(out, import_inputs(robot, files or [], positions=positions or [], torques=torques or [],
-                                    currents=currents or [], columns=columns, drive=drive), overwrite)
+                                    currents=currents or [], columns=columns, drive=drive), overwrite,
+                 suffix=".parquet")  # an input, a folder, not .parquet (as generate), existing without --overwrite
     r = load_robot(robot, passive=passive, lock=parse_lock(lock))
     if tau_cutoff not in (None, "same"):
         try:

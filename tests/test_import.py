@@ -435,7 +435,8 @@ def test_nominal_table_keys_are_checked(reacher, tmp_path, text, message):
     f.write_text(text)
     with pytest.raises(DriveError, match=message):
         Drive.from_toml(f, reacher.joint_names)
-    f.write_text("[nominal]\nfv = [1.0, 2.0]\nfs = [0.5, 0.5]\nIa = [0.1, 0.2]\nIam2 = 0.01\nfvm2 = 0.6\n")
+    f.write_text('side = "joint"\n'   # a drive file gives at least one transmission entry
+                 "[nominal]\nfv = [1.0, 2.0]\nfs = [0.5, 0.5]\nIa = [0.1, 0.2]\nIam2 = 0.01\nfvm2 = 0.6\n")
     assert Drive.from_toml(f, reacher.joint_names).nominal["Iam2"] == 0.01
 
 
@@ -539,3 +540,166 @@ def test_continuous_joints_come_out_as_cos_sin():
     q = _to_configuration(robot, z)
     np.testing.assert_allclose(q, np.column_stack([np.cos(z[:, 0]), np.sin(z[:, 0]), np.cos(z[:, 1]),
                                                    np.sin(z[:, 1])]), atol=1e-15)
+
+
+def test_a_resampling_rate_above_the_logs_own_is_refused_up_front(reacher, tmp_path):
+    """``--rate`` far above a timed log's own rate (a 9 s TX40 log at 1e7 Hz took 24 GB): one line, nothing written.
+
+    The library says it naming the log; the CLI's help says what the limit is.
+    """
+    log_frame(reacher).to_csv(tmp_path / "ok.csv", index=False)         # 200 Hz, with a t column
+    with pytest.raises(DatasetError, match=r"ok.csv: rate 10000 Hz is above the log's own rate, 200 Hz"):
+        import_logs(reacher, [tmp_path / "ok.csv"], options=SignalOptions(rate=1e4, cutoff=10.0))
+    out = tmp_path / "d.parquet"
+    assert_one_line(run_cli("import", "reacher", str(tmp_path / "ok.csv"), "--rate", "1e7", "--cutoff", "10",
+                            "--out", str(out)), "above the log's own rate, 200 Hz", "give at most 210 Hz")
+    assert not out.exists()
+    assert len(import_logs(reacher, [tmp_path / "ok.csv"], options=SignalOptions(rate=100.0, cutoff=10.0))) == 600
+    r = run_cli("import", "--help")
+    assert "at most 1.05 x the log's" in " ".join(r.stdout.replace("│", " ").split()), r.stdout
+
+
+@pytest.mark.parametrize("text,message", [
+    ("torque_constants = [0.0, 1.0]\n", r"torque_constants entry 1 \(motor 1\) is 0: that motor's current would give "
+                                        "no torque"),
+    ("torque_constants = [1.0, -0.0]\n", r"torque_constants entry 2 \(motor 2\) is 0"),
+    ("torque_constants = [1.0, nan]\n", r"torque_constants has NaN or infinite entries: entry 2 \(motor 2\) is nan"),
+    ("ratios = [0.0, 2.0]\n", r"ratios entry 1 \(joint 'joint1'\) is 0: a reduction ratio is non-zero"),
+    ("ratios = [2.0, inf]\n", r"ratios has NaN or infinite entries: entry 2 \(joint 'joint2'\) is inf"),
+    ("offsets = [0.0, -inf]\n", r"offsets has NaN or infinite entries: entry 2 \(joint 'joint2'\) is -inf"),
+    ("position_matrix = [[1.0, 0.0], [nan, 1.0]]\n", r"position_matrix has NaN or infinite entries: row 2, column 1"),
+])
+def test_zero_or_nonfinite_torque_constants_and_ratios_name_the_entry(reacher, tmp_path, text, message):
+    """A zero torque constant made a joint's torque all zeros, silently; a zero ratio was only "singular"."""
+    f = tmp_path / "d.toml"
+    f.write_text(text)
+    with pytest.raises(DriveError, match=message) as err:
+        Drive.from_toml(f, reacher.joint_names)
+    assert str(err.value).startswith(f"{f}: ") and "\n" not in str(err.value)
+    f.write_text("torque_constants = [-0.5, 2.0]\nratios = [-3.0, 1.0]\n")     # negative: a direction, allowed
+    assert Drive.from_toml(f, reacher.joint_names).torque_constants.tolist() == [-0.5, 2.0]
+
+
+def test_out_must_be_a_parquet_file_name(reacher, tmp_path):
+    """``--out out.csv`` wrote Parquet bytes into a .csv: refused before any work, as ``sysid generate`` does.
+
+    A user's existing CSV of that name stays as it was, even with ``--overwrite``.
+    """
+    log_frame(reacher).to_csv(tmp_path / "ok.csv", index=False)
+    for name in ("out.csv", "noext"):
+        r = run_cli("import", "reacher", str(tmp_path / "ok.csv"), "--cutoff", "10", "--out", str(tmp_path / name))
+        assert_one_line(r, f"--out {tmp_path / name}: a dataset is a Parquet file; give a name ending in .parquet")
+        assert r.stdout == "" and not (tmp_path / name).exists()
+    (tmp_path / "mine.csv").write_text("a,b\n1,2\n")
+    assert_one_line(run_cli("import", "reacher", str(tmp_path / "ok.csv"), "--cutoff", "10", "--out",
+                            str(tmp_path / "mine.csv"), "--overwrite"), "give a name ending in .parquet")
+    assert (tmp_path / "mine.csv").read_text() == "a,b\n1,2\n"
+    from sysid.data.logs import check_output
+
+    assert check_output(tmp_path / "D.Parquet", suffix=".parquet") == []
+    assert check_output(tmp_path / "any.csv") == []                # the library's default: any name
+
+
+def test_a_dangling_symlink_at_out_counts_as_existing(reacher, tmp_path):
+    """A (dangling) symlink at ``--out`` was replaced without ``--overwrite``: now it exists, for every writer.
+
+    ``check_output`` (import and generate), ``Dataset.save``; with ``--overwrite`` the link itself is replaced.
+    """
+    from sysid.data.logs import check_output
+
+    log_frame(reacher).to_csv(tmp_path / "ok.csv", index=False)
+    link = tmp_path / "d.parquet"
+    link.symlink_to(tmp_path / "gone" / "target.parquet")
+    with pytest.raises(DatasetError, match=r"d.parquet exists \(a symlink to nothing\); pass --overwrite"):
+        check_output(link)
+    r = run_cli("import", "reacher", str(tmp_path / "ok.csv"), "--cutoff", "10", "--out", str(link))
+    assert_one_line(r, "exists (a symlink to nothing); pass --overwrite to replace it")
+    assert link.is_symlink() and not link.exists() and r.stdout == ""
+    ds = import_logs(reacher, [tmp_path / "ok.csv"], options=OPTS)
+    with pytest.raises(DatasetError, match="exists; refusing to overwrite it"):
+        ds.save(link)
+    assert link.is_symlink() and not (tmp_path / "gone").exists()
+    r = run_cli("import", "reacher", str(tmp_path / "ok.csv"), "--cutoff", "10", "--out", str(link), "--overwrite")
+    assert r.returncode == 0, r.stderr
+    assert not link.is_symlink() and Dataset.load(link, reacher).measured
+
+
+def test_an_unknown_mapping_target_is_named_with_the_valid_ones(reacher, tmp_path):
+    """``--columns zz=t`` (or a TOML ``zz = "t"``) renamed t away and then blamed 'no time column 't''."""
+    from sysid.data.logs import parse_columns
+
+    log_frame(reacher).to_csv(tmp_path / "ok.csv", index=False)
+    toml = tmp_path / "cols.toml"
+    toml.write_text('[columns]\nzz = "t"\n')
+    valid = r"targets: t, q_<joint>, qd_<joint>, qdd_<joint>, tau_<joint>, i_<joint> \(<joint>: a URDF joint name"
+    for columns, where in [("zz=t", "--columns"), (toml, f"column mapping {toml}"), ({"zz": "t"}, "column mapping")]:
+        with pytest.raises(DatasetError, match=rf"^{where}: unknown target 'zz' \(in zz=t\); {valid}") as err:
+            import_logs(reacher, [tmp_path / "ok.csv"], columns=columns, options=OPTS)
+        assert "no time column" not in str(err.value)
+    for bad in ("q_=t", "tua_0=t", "Q_0=t"):
+        with pytest.raises(DatasetError, match=f"unknown target '{bad[:-2]}'"):
+            parse_columns(bad)
+    with pytest.raises(DatasetError, match="names target 't' twice"):
+        parse_columns("t=a,t=b")
+    assert parse_columns("t=s,q_joint1=a,qd_0=b,qdd_1=c,tau_x=d,i_3=e")["i_3"] == "e"
+    assert_one_line(run_cli("import", "reacher", str(tmp_path / "ok.csv"), "--columns", "zz=t", "--out",
+                            str(tmp_path / "d.parquet")), "unknown target 'zz'", "q_<joint>")
+
+
+@pytest.mark.parametrize("text,message", [
+    ("[nominal]\nIam3 = 0.01\n", r"unknown key\(s\) \['Iam3'\] in \[nominal\]; .* for motor k \(from 1 to 2\)"),
+    ("[nominal]\nfsm12 = 0.01\n", r"unknown key\(s\) \['fsm12'\]"),
+    ("[nominal]\nIa = [-0.362, 0.1]\n", r"\[nominal\] Ia entry 1 \(joint 'joint1'\) is -0.362: a rotor inertia is "
+                                        "not negative"),
+    ("[nominal]\nfv = [1.0, -2.0]\n", r"\[nominal\] fv entry 2 \(joint 'joint2'\) is -2: a viscous friction"),
+    ("[nominal]\nfs = [1.0, nan]\n", r"\[nominal\] fs has NaN or infinite entries: entry 2"),
+    ("[nominal]\nfvm2 = -0.6\n", r"\[nominal\] fvm2 is -0.6: a viscous friction is not negative"),
+    ("[nominal]\nreduction_ratio = [32.0, 0.0]\n", r"\[nominal\] reduction_ratio entry 2 \(joint 'joint2'\) is 0"),
+])
+def test_nominal_motor_keys_beyond_the_motors_and_negative_terms_are_refused(reacher, tmp_path, text, message):
+    """``Iam7`` on a 6-motor drive and a negative ``Ia`` were kept as the data sheet's values; offsets may be < 0."""
+    f = tmp_path / "d.toml"
+    f.write_text('side = "joint"\n' + text)
+    with pytest.raises(DriveError, match=message) as err:
+        Drive.from_toml(f, reacher.joint_names)
+    assert str(err.value).startswith(f"{f}: ") and "\n" not in str(err.value)
+    f.write_text('side = "joint"\n[nominal]\noffset = [-0.1, 0.2]\nreduction_ratio = [-48.0, 1.0]\nIam2 = 0.0\n')
+    assert Drive.from_toml(f, reacher.joint_names).nominal["offset"] == [-0.1, 0.2]
+
+
+def test_a_joint_listed_twice_in_a_drive_is_named(reacher, tmp_path):
+    """``joints = ["joint_2", "joint_2", ...]`` was reported as lacking joint_1, not as joint_2 twice."""
+    f = tmp_path / "d.toml"
+    f.write_text('joints = ["joint2", "joint2"]\nratios = [10.0, 20.0]\n')
+    with pytest.raises(DriveError, match=r"'joints' lists 'joint2' more than once; each row of the drive is one "
+                                         r"joint: \['joint2', 'joint2'\]") as err:
+        Drive.from_toml(f, reacher.joint_names)
+    assert "lacks" not in str(err.value) and "\n" not in str(err.value)
+    with pytest.raises(DriveError, match="more than once"):
+        Drive.from_dict({"side": "joint", "joints": ["joint1", "joint1"]})   # without the robot's joints too
+    log_frame(reacher).to_csv(tmp_path / "ok.csv", index=False)
+    assert_one_line(run_cli("import", "reacher", str(tmp_path / "ok.csv"), "--drive", str(f), "--out",
+                            str(tmp_path / "o.parquet")), "'joints' lists 'joint2' more than once")
+
+
+@pytest.mark.parametrize("text,message", [
+    ("", r"drive file .*d.toml is empty \(or only comments\); a drive gives at least one of offsets, "
+         r"position_matrix, ratios, side, signs, torque_constants, torque_matrix"),
+    ("# a comment\n\n", "is empty"),
+    ('name = "arm"\njoints = ["joint1", "joint2"]\n', r"gives none of the drive's entries .* \(only \['joints', "
+                                                     r"'name'\]\), so it would change nothing"),
+    ("[nominal]\nfv = [1.0, 2.0]\n", r"\(only \['nominal'\]\)"),
+])
+def test_an_empty_drive_file_is_refused_naming_it(reacher, tmp_path, text, message):
+    """An empty drive was the identity, and the import then blamed the log's (motor-side) positions."""
+    f = tmp_path / "d.toml"
+    f.write_text(text)
+    with pytest.raises(DriveError, match=message) as err:
+        Drive.from_toml(f, reacher.joint_names)
+    assert str(f) in str(err.value) and "\n" not in str(err.value)
+    log_frame(reacher).to_csv(tmp_path / "ok.csv", index=False)
+    r = run_cli("import", "reacher", str(tmp_path / "ok.csv"), "--drive", str(f), "--out", str(tmp_path / "o.parquet"))
+    assert_one_line(r, f"drive file {f}")
+    assert "positions" not in r.stderr
+    f.write_text('side = "joint"\n')                      # one entry is enough: an explicit joint-side drive
+    assert Drive.from_toml(f, reacher.joint_names).side == "joint"

@@ -32,7 +32,8 @@ The drive file is TOML::
     reduction_ratio = [...]         # the ratios, as the data sheet gives them
     Iam6 = 0.0096                   # Iam<k>, fvm<k>, fsm<k>: the same terms of motor k (from 1), e.g. a coupled one
 
-``[nominal]`` is checked (known keys, sizes) and kept as it is in ``dataset.meta["drive"]["nominal"]``, so a
+``[nominal]`` is checked (known keys, a motor key's ``k`` from 1 to ``n``, sizes, finite values, friction and
+inertia not negative, ratios not zero) and kept as it is in ``dataset.meta["drive"]["nominal"]``, so a
 dataset records the data sheet's values beside its samples. No sysid code reads it: the importer does not use
 it, and the drive model of the identifiers (friction, rotor inertia, offsets) estimates its own terms from
 the data, without these values as priors or starting points; compare them with the identified ones yourself.
@@ -56,10 +57,15 @@ __all__ = ["Drive", "DriveError", "bundled_drives", "resolve_drive_file"]
 
 _KEYS = {"name", "side", "joints", "ratios", "position_matrix", "torque_matrix", "signs", "offsets",
          "torque_constants", "nominal"}
+#: the entries that make a drive file more than the identity (at least one is needed; ``side = "joint"`` will do).
+_TRANSMISSION_KEYS = {"side", "ratios", "position_matrix", "torque_matrix", "signs", "offsets", "torque_constants"}
 _COND_MAX = 1e12
 #: the keys of ``[nominal]``: per-joint lists (``n`` numbers) and, for motor ``k`` (from 1), single numbers.
 _NOMINAL_JOINT_KEYS = ("fv", "fs", "Ia", "offset", "reduction_ratio")
 _NOMINAL_MOTOR_KEYS = ("Iam", "fvm", "fsm")
+#: the ``[nominal]`` terms that are never negative (per joint, and per motor ``<key><k>``), by what they are.
+_NOMINAL_NONNEGATIVE = {"fv": "a viscous friction", "fs": "a Coulomb friction", "Ia": "a rotor inertia",
+                        "Iam": "a rotor inertia", "fvm": "a viscous friction", "fsm": "a Coulomb friction"}
 
 
 class DriveError(DatasetError):
@@ -74,15 +80,28 @@ def _matrix(value: Any, n: int, what: str) -> np.ndarray:
     if m.shape != (n, n):
         raise DriveError(f"{what} is {'x'.join(map(str, m.shape)) or 'a scalar'}, expected {n}x{n} "
                          f"(one row per joint)")
-    if not np.all(np.isfinite(m)):
-        raise DriveError(f"{what} has NaN or infinite entries")
+    bad = np.argwhere(~np.isfinite(m))
+    if len(bad):
+        i, j = (int(x) for x in bad[0])
+        raise DriveError(f"{what} has NaN or infinite entries: row {i + 1}, column {j + 1} is {m[i, j]:g}")
     if np.linalg.cond(m) > _COND_MAX:
         raise DriveError(f"{what} is singular (condition number {np.linalg.cond(m):.3g}); "
                          "every joint needs its own motor")
     return m
 
 
-def _vector(value: Any, n: int, what: str, default: float) -> np.ndarray:
+def _entry(k: int, names: Any) -> str:
+    """``"entry 3 (joint 'joint_3')"``: entry ``k`` (from 0) of a per-joint list, counted from 1.
+
+    ``names``: the joints' names, or ``"motor"`` for a per-motor list (``"entry 3 (motor 3)"``), or ``None``.
+    """
+    if isinstance(names, str):   # "motor"
+        return f"entry {k + 1} (motor {k + 1})"
+    return f"entry {k + 1}" + (f" (joint {names[k]!r})" if names is not None and k < len(names) else "")
+
+
+def _vector(value: Any, n: int, what: str, default: float, names: Any = None) -> np.ndarray:
+    """A per-joint list of ``n`` finite numbers (``default`` everywhere when absent); ``names`` name its entries."""
     if value is None:
         return np.full(n, float(default))
     try:
@@ -91,29 +110,52 @@ def _vector(value: Any, n: int, what: str, default: float) -> np.ndarray:
         raise DriveError(f"{what} is not a list of numbers") from None
     if v.shape != (n,):
         raise DriveError(f"{what} has {v.size} entries, expected {n} (one per joint)")
-    if not np.all(np.isfinite(v)):
-        raise DriveError(f"{what} has NaN or infinite entries")
+    bad = np.flatnonzero(~np.isfinite(v))
+    if len(bad):
+        raise DriveError(f"{what} has NaN or infinite entries: {_entry(int(bad[0]), names)} is {v[bad[0]]:g}")
     return v
 
 
-def _nominal(table: Any, n: int, source: str) -> dict[str, Any]:
-    """``[nominal]`` checked: known keys only, a per-joint key ``n`` numbers, a motor key one number."""
+def _nonzero(v: np.ndarray, what: str, names: Any, why: str) -> np.ndarray:
+    """``v`` unless an entry is 0: then one line naming it and ``why`` it must not be."""
+    zero = np.flatnonzero(v == 0)
+    if len(zero):
+        raise DriveError(f"{what} {_entry(int(zero[0]), names)} is 0: {why}")
+    return v
+
+
+def _nominal(table: Any, n: int, source: str, names: Any = None) -> dict[str, Any]:
+    """``[nominal]`` checked: known keys only, a per-joint key ``n`` numbers, a motor key one number.
+
+    Motor keys name one of the ``n`` motors (``Iam1`` .. ``Iam<n>``); friction and inertia terms are
+    non-negative (:data:`_NOMINAL_NONNEGATIVE`), a reduction ratio non-zero; ``names`` name the joints.
+    """
     if not isinstance(table, dict):
         raise DriveError(f"{source}: [nominal] must be a table")
 
     def motor_key(key: str) -> bool:
-        return any(key.startswith(p) and key[len(p):].isdigit() and int(key[len(p):]) >= 1
+        return any(key.startswith(p) and key[len(p):].isdigit() and 1 <= int(key[len(p):]) <= n
                    for p in _NOMINAL_MOTOR_KEYS)
 
     unknown = sorted(k for k in table if k not in _NOMINAL_JOINT_KEYS and not motor_key(k))
     if unknown:
         raise DriveError(f"{source}: unknown key(s) {unknown} in [nominal]; keys: {sorted(_NOMINAL_JOINT_KEYS)} "
-                         f"and {', '.join(p + '<k>' for p in _NOMINAL_MOTOR_KEYS)} for motor k (from 1)")
+                         f"and {', '.join(p + '<k>' for p in _NOMINAL_MOTOR_KEYS)} for motor k (from 1 to {n})")
     for key, value in table.items():
+        what = f"{source}: [nominal] {key}"
         if key in _NOMINAL_JOINT_KEYS:
-            _vector(value, n, f"{source}: [nominal] {key}", 0.0)
+            v = _vector(value, n, what, 0.0, names)
+            if key == "reduction_ratio":
+                _nonzero(v, what, names, "a reduction ratio is non-zero")
+            elif key in _NOMINAL_NONNEGATIVE and np.any(v < 0):
+                k = int(np.argmax(v < 0))
+                raise DriveError(f"{what} {_entry(k, names)} is {v[k]:g}: {_NOMINAL_NONNEGATIVE[key]} is not "
+                                 "negative")
         elif isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
-            raise DriveError(f"{source}: [nominal] {key} must be one finite number (a motor's term)")
+            raise DriveError(f"{what} must be one finite number (a motor's term)")
+        elif value < 0:
+            term = _NOMINAL_NONNEGATIVE[key.rstrip("0123456789")]
+            raise DriveError(f"{what} is {value:g}: {term} is not negative")
     return dict(table)
 
 
@@ -155,8 +197,9 @@ class Drive:
             source: the file's name, for messages.
 
         Raises:
-            DriveError: an unknown key (also in ``[nominal]``), wrong sizes, a singular matrix, a sign other than
-                +-1, an unknown side.
+            DriveError: an unknown key (also in ``[nominal]``), a joint listed twice, wrong sizes, a singular
+                matrix, a NaN or infinite entry, a zero ratio or torque constant, a sign other than +-1, an
+                unknown side.
         """
         unknown = sorted(set(spec) - _KEYS)
         if unknown:
@@ -164,6 +207,10 @@ class Drive:
         names = spec.get("joints", joints)
         if not names or not all(isinstance(j, str) for j in names):
             raise DriveError(f"{source}: 'joints' must list the URDF joint names")
+        repeated = sorted({j for j in names if list(names).count(j) > 1}, key=list(names).index)
+        if repeated:
+            raise DriveError(f"{source}: 'joints' lists {', '.join(map(repr, repeated))} more than once; each row of "
+                             f"the drive is one joint: {list(names)}")
         if joints is not None:
             missing = [j for j in names if j not in joints]
             if missing:
@@ -179,20 +226,26 @@ class Drive:
         if "position_matrix" in spec:
             R = _matrix(spec["position_matrix"], n, f"{source}: position_matrix")
         elif "ratios" in spec:
-            R = np.diag(_vector(spec["ratios"], n, f"{source}: ratios", 1.0))
-            R = _matrix(R, n, f"{source}: ratios")
+            r = _nonzero(_vector(spec["ratios"], n, f"{source}: ratios", 1.0, names), f"{source}: ratios", names,
+                         "a reduction ratio is non-zero (negative when the motor turns the other way; 1 for a "
+                         "direct drive)")
+            R = _matrix(np.diag(r), n, f"{source}: ratios")
         else:
             R = np.eye(n)
         if side == "joint" and not np.array_equal(R, np.eye(n)):
             raise DriveError(f"{source}: a joint-side drive has no reduction (drop ratios/position_matrix)")
         R_tau = _matrix(spec["torque_matrix"], n, f"{source}: torque_matrix") if "torque_matrix" in spec else R.T.copy()
-        signs = _vector(spec.get("signs"), n, f"{source}: signs", 1.0)
+        signs = _vector(spec.get("signs"), n, f"{source}: signs", 1.0, names)
         if not np.all(np.abs(signs) == 1):
             raise DriveError(f"{source}: signs must be +1 or -1, got {signs.tolist()}")
-        nominal = _nominal(spec.get("nominal", {}), n, source)
+        nominal = _nominal(spec.get("nominal", {}), n, source, names)
         arrays = dict(position_matrix=R, torque_matrix=R_tau, signs=signs,
-                      offsets=_vector(spec.get("offsets"), n, f"{source}: offsets", 0.0),
-                      torque_constants=_vector(spec.get("torque_constants"), n, f"{source}: torque_constants", 1.0))
+                      offsets=_vector(spec.get("offsets"), n, f"{source}: offsets", 0.0, names),
+                      torque_constants=_nonzero(
+                          _vector(spec.get("torque_constants"), n, f"{source}: torque_constants", 1.0, "motor"),
+                          f"{source}: torque_constants", "motor",
+                          "that motor's current would give no torque (a torque constant is non-zero; 1 when the "
+                          "log's currents are torques already)"))
         for a in arrays.values():
             a.setflags(write=False)
         return cls(joints=tuple(names), side=side, name=str(spec.get("name", "")), nominal=dict(nominal), **arrays)
@@ -202,10 +255,22 @@ class Drive:
         """Read a drive file (see the module docstring): a path, or the name of a bundled one (``"tx40"``).
 
         Raises:
-            DriveError: missing or malformed file, or an inconsistent drive (see :meth:`from_dict`).
+            DriveError: missing, malformed or empty file, a file with none of the transmission's entries (only
+                ``name``, ``joints`` or ``[nominal]``: the identity, most likely not the file meant), or an
+                inconsistent drive (see :meth:`from_dict`).
         """
         path = resolve_drive_file(path)
-        return cls.from_dict(read_toml(path, DriveError, "drive"), joints, source=str(path))
+        spec = read_toml(path, DriveError, "drive")
+        entries = ", ".join(sorted(_TRANSMISSION_KEYS))
+        if not spec:
+            raise DriveError(f"drive file {path} is empty (or only comments); a drive gives at least one of {entries} "
+                             "(side = \"joint\" for a joint-side log)")
+        drive = cls.from_dict(spec, joints, source=str(path))
+        if not _TRANSMISSION_KEYS & set(spec):   # the identity: most likely not the file meant
+            raise DriveError(f"drive file {path} gives none of the drive's entries {entries} (only "
+                             f"{sorted(spec)}), so it would change nothing; a joint-side log's drive says "
+                             "side = \"joint\"")
+        return drive
 
     @classmethod
     def identity(cls, joints: list[str]) -> Drive:
