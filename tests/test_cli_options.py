@@ -75,6 +75,8 @@ def test_a_run_without_its_config_says_so(tmp_path):
 
     r = sysid_cli("identify", "ur5", "--models", "lr", "--out", str(tmp_path / "run"), cwd=tmp_path)
     assert r.returncode == 0, r.stderr
+    assert_clean_error(sysid_cli("export", str(tmp_path / "run"), "--urdf", "m.urdf", cwd=tmp_path),
+                       "looks like a run directory", "models")
     (tmp_path / "run" / "config.json").unlink()
     assert RunDir(tmp_path / "run").manifest() is not None
     assert_clean_error(sysid_cli("report", str(tmp_path / "run"), cwd=tmp_path), "config.json is missing")
@@ -102,3 +104,10 @@ def test_identify_help_names_the_data_sources_and_every_identifier():
     squeezed = "".join(sysid_cli("identify", "--help").stdout.split()).replace("│", "")   # the box wraps words
     assert "sysidimport" in squeezed and "replacingthedefaultlist" in squeezed
     assert all(name in squeezed for name in IDENTIFIERS)
+
+
+def test_splitting_one_recording_points_to_its_tail():
+    robot = sysid.load_robot("reacher")
+    ds = generate_excitation(robot, count=1, duration=1.0, rate=50.0)
+    with pytest.raises(sysid.SysidError, match=r"split_tail\(0.3\)"):
+        ds.split()

@@ -525,8 +525,9 @@ def test_positions_far_outside_the_limits_are_refused_and_near_ones_noted(reache
 def test_a_time_column_by_another_name_is_pointed_at(reacher, tmp_path):
     frame = log_frame(reacher).rename(columns={"t": "timestamp"})
     frame.to_csv(tmp_path / "ts.csv", index=False)
-    with pytest.raises(DatasetError, match=r"has no time column 't'; give the sample rate \(--rate HZ\), or map your "
-                                           r"time column: --columns t=timestamp \(in seconds\)"):
+    with pytest.raises(DatasetError, match=r"has no time column 't'; give the sample rate \(--rate HZ; from Python "
+                                           r"SignalOptions\(rate=HZ\)\), or map your time column: --columns "
+                                           r"t=timestamp \(in seconds\)"):
         import_logs(reacher, [tmp_path / "ts.csv"], options=SignalOptions(cutoff=10.0))
     ds = import_logs(reacher, [tmp_path / "ts.csv"], columns="t=timestamp", options=SignalOptions(cutoff=10.0))
     assert len(ds) == len(frame)

@@ -453,7 +453,8 @@ class Dataset:
         """Random ``(train, test)`` split by whole trajectories, at least one in each part."""
         ids = np.array(self.trajectory_ids)
         if len(ids) < 2:
-            raise DatasetError("need at least two trajectories to split into train and test")
+            raise DatasetError("need at least two trajectories to split into train and test by whole trajectories; "
+                               "hold out the tail of one recording instead: split_tail(0.3) or split_spec('auto')")
         rng = np.random.default_rng(seed)
         n_test = min(len(ids) - 1, max(1, int(round(test_fraction * len(ids)))))
         test = rng.choice(ids, size=n_test, replace=False)

@@ -339,7 +339,9 @@ def load_model(directory: str | Path) -> Model:
     cfg_path = directory / "config.json"
     meta = read_json_object(cfg_path, ModelError, f"no saved model in {directory} (config.json missing)")
     if not isinstance(meta.get("config"), dict):
-        raise ModelError(f"{cfg_path} is not a saved sysid model (no 'config' object)")
+        hint = (f"; {directory} looks like a run directory: its models are in {directory / 'models'}/NAME"
+                if (directory / "models").is_dir() else "")
+        raise ModelError(f"{cfg_path} is not a saved sysid model (no 'config' object){hint}")
     cls = _model_class(meta.get("type"), cfg_path)
     passive = meta.get("passive", [])
     if not (isinstance(passive, list) and all(isinstance(p, str) for p in passive)):

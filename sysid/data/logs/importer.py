@@ -306,7 +306,8 @@ def build_trajectory(frame: pd.DataFrame, robot: Robot, *, drive: Drive | None =
         if options.rate is None:
             times = _named_like(frame, ("time", "stamp"))
             hint = f", or map your time column: --columns t={times[0]} (in seconds)" if times else ""
-            raise DatasetError(f"{source} has no time column 't'; give the sample rate (--rate HZ){hint}")
+            raise DatasetError(f"{source} has no time column 't'; give the sample rate (--rate HZ; from Python "
+                               f"SignalOptions(rate=HZ)){hint}")
         if not (np.isfinite(options.rate) and options.rate > 0):
             raise DatasetError(f"rate must be a positive number of Hz, got {options.rate!r}")
         arrays["t"] = np.arange(len(arrays["q"])) / float(options.rate)
