@@ -427,6 +427,7 @@ def _print_summary(summary, robot) -> None:
         title = (f"models ranked by test u MSE against the exact model ({_units(robot)}; n/a: the model has no "
                  "such quantity)")
     table = Table(*columns.values(), title=title)
+    table.columns[list(columns).index("model")].no_wrap = True
     for _, row in summary.iterrows():
         cells = []
         for key in columns:

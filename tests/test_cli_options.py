@@ -111,3 +111,18 @@ def test_splitting_one_recording_points_to_its_tail():
     ds = generate_excitation(robot, count=1, duration=1.0, rate=50.0)
     with pytest.raises(sysid.SysidError, match=r"split_tail\(0.3\)"):
         ds.split()
+
+
+def test_the_summary_keeps_model_names_whole_on_a_narrow_terminal(monkeypatch):
+    import pandas as pd
+    from rich.console import Console
+
+    from sysid import cli
+
+    narrow = Console(width=80, record=True, force_terminal=False)
+    monkeypatch.setattr(cli, "console", narrow)
+    summary = pd.DataFrame([{"rank": 1, "model": "delan-principled", "u_mse": 1.2e-3, "tau_mse": 1.1e-3,
+                             "H_frob_rel": 0.05, "lambda_min": 0.01, "pd_violations": 0, "power_residual": 0.02,
+                             "rollout_time_to_threshold": 1.5, "reference_rollout_time": 3.0}])
+    cli._print_summary(summary, sysid.load_robot("cartpole"))
+    assert "delan-principled" in narrow.export_text()
