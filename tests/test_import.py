@@ -704,3 +704,11 @@ def test_an_empty_drive_file_is_refused_naming_it(reacher, tmp_path, text, messa
     assert "positions" not in r.stderr
     f.write_text('side = "joint"\n')                      # one entry is enough: an explicit joint-side drive
     assert Drive.from_toml(f, reacher.joint_names).side == "joint"
+
+
+def test_one_log_column_mapped_to_two_targets_is_refused(reacher, tmp_path):
+    """``q_0=a,q_1=a`` would rename ``a`` once and leave one target silently missing."""
+    frame = log_frame(reacher, by="index").rename(columns={"q_0": "a"}).drop(columns=["q_1"])
+    frame.to_csv(tmp_path / "a.csv", index=False)
+    with pytest.raises(DatasetError, match=r"maps log column 'a' to 'q_0' and 'q_1'; each log column can take one"):
+        import_logs(reacher, [tmp_path / "a.csv"], columns="q_0=a,q_1=a", options=OPTS)

@@ -99,8 +99,17 @@ def rename_columns(frame: pd.DataFrame, mapping: dict[str, str], source: str) ->
     """``frame`` with its columns renamed by ``{target: source}``.
 
     Raises:
-        DatasetError: a mapped source column is absent from the log.
+        DatasetError: a mapped source column is absent from the log, or mapped to two targets (a renaming gives
+            one column one name; the other target would silently be missing).
     """
+    targets: dict[str, list[str]] = {}
+    for t, s in mapping.items():
+        targets.setdefault(s, []).append(t)
+    twice = {s: ts for s, ts in targets.items() if len(ts) > 1}
+    if twice:
+        s, ts = next(iter(twice.items()))
+        raise DatasetError(f"{source}: the column mapping maps log column {s!r} to {' and '.join(map(repr, ts))}; "
+                           "each log column can take one target")
     missing = [s for s in mapping.values() if s not in frame.columns]
     if missing:
         raise DatasetError(f"{source}: the column mapping names column(s) {missing} the log lacks "
