@@ -126,3 +126,15 @@ def test_the_summary_keeps_model_names_whole_on_a_narrow_terminal(monkeypatch):
                              "rollout_time_to_threshold": 1.5, "reference_rollout_time": 3.0}])
     cli._print_summary(summary, sysid.load_robot("cartpole"))
     assert "delan-principled" in narrow.export_text()
+
+
+def test_the_memory_estimate_counts_one_trajectorys_regressor(monkeypatch):
+    """1e7 samples of the UR5: 6.9 GiB of samples, but 87 GiB with the regressor of the condition number."""
+    from sysid.data import _memory
+
+    monkeypatch.setattr(_memory, "available_memory", lambda: 8 * 2**30)
+    robot = sysid.load_robot("ur5")
+    with pytest.raises(sysid.SysidError, match=r"1e\+07 samples\) would need about 8\d\.\d GiB, more than the 8 GiB"):
+        generate_excitation(robot, count=1, duration=10.0, rate=1e6)
+    monkeypatch.setattr(_memory, "available_memory", lambda: None)       # unknown: no check
+    assert len(generate_excitation(robot, count=1, duration=0.5, rate=20.0)) == 10

@@ -375,7 +375,8 @@ def optimize_coefficients(robot: Robot, c: FourierCoefficients, t_check: np.ndar
     return unpack(best), n_evals
 
 
-#: bytes per value of a generated sample while it is made (float64, and the copies generation and the table hold)
+#: bytes per value while a sample is made (float64, and the copies generation, the table, a regressor's slice and
+#: its SVD hold)
 _BYTES_PER_VALUE = 8 * 3
 
 
@@ -393,8 +394,11 @@ def _check_args(robot: Robot, count: int, duration: float, rate: float, harmonic
         raise DatasetError(f"harmonics must be a positive integer, got {harmonics!r}")
     if int(round(duration * rate)) < 2:
         raise DatasetError(f"duration {duration} s at {rate} Hz gives fewer than 2 samples")
-    samples = float(count) * round(duration * rate)
-    check_fits(samples * _BYTES_PER_VALUE * (5 * robot.nv + 1),
+    per_trajectory = round(duration * rate)
+    samples = float(count) * per_trajectory
+    # the samples (q, qd, qdd, tau, u, t) of all trajectories, and one trajectory's regressor (T, n, 10 bodies)
+    # for its condition number at a time
+    check_fits(_BYTES_PER_VALUE * (samples * (5 * robot.nv + 1) + per_trajectory * robot.nv * 10 * robot.nbodies),
                f"{count} {'trajectory' if count == 1 else 'trajectories'} of {duration:g} s at {rate:g} Hz "
                f"({samples:.3g} samples)",
                "lower the count, the duration or the rate")
