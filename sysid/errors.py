@@ -6,7 +6,7 @@ with a one-line message naming the problem; the CLI prints that line and exits n
 
 from __future__ import annotations
 
-__all__ = ["SysidError", "RobotError", "DatasetError", "ModelError", "NotAvailable", "ShapeError"]
+__all__ = ["SysidError", "RobotError", "DatasetError", "ModelError", "NotAvailable", "ShapeError", "NotARobotError"]
 
 
 class SysidError(Exception):
@@ -34,3 +34,7 @@ class NotAvailable(ModelError):
 
 class ShapeError(SysidError, ValueError):
     """An array has the wrong shape, or non-finite values, for the call it was given to."""
+
+
+class NotARobotError(RobotError, TypeError):
+    """A call that takes a :class:`sysid.Robot` was given something else (``None``, an array, ...)."""

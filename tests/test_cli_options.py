@@ -34,8 +34,16 @@ CASES = {
 }
 
 
+#: the cases that need the machine's free memory (``sysid.data._memory.available_memory``), unknown on some systems
+MEMORY_CASES = ("duration past memory", "count past memory")
+
+
 @pytest.mark.parametrize("case", list(CASES))
 def test_bad_option_is_one_line_before_any_work(case, tmp_path):
+    from sysid.data._memory import available_memory
+
+    if case in MEMORY_CASES and available_memory() is None:
+        pytest.skip("this system does not tell its free memory (/proc/meminfo, sysconf)")
     args, words = CASES[case]
     r = sysid_cli(*args, cwd=tmp_path)
     assert_clean_error(r, *words)
@@ -57,7 +65,10 @@ def test_running_out_of_memory_is_one_line(monkeypatch, capsys):
     assert len(lines) == 1 and lines[0].startswith("error: out of memory: Unable to allocate 745. GiB")
 
 
-def test_library_refuses_what_cannot_fit_and_a_zero_rate():
+def test_library_refuses_what_cannot_fit_and_a_zero_rate(monkeypatch):
+    from sysid.data import _memory
+
+    monkeypatch.setattr(_memory, "available_memory", lambda: 8 * 2**30)
     robot = sysid.load_robot("ur5")
     with pytest.raises(sysid.SysidError, match="GiB"):
         generate_excitation(robot, count=1, duration=1e9)
@@ -138,3 +149,17 @@ def test_the_memory_estimate_counts_one_trajectorys_regressor(monkeypatch):
         generate_excitation(robot, count=1, duration=10.0, rate=1e6)
     monkeypatch.setattr(_memory, "available_memory", lambda: None)       # unknown: no check
     assert len(generate_excitation(robot, count=1, duration=0.5, rate=20.0)) == 10
+
+
+def test_a_saved_urdfs_lock_is_not_checked_but_a_given_one_is_within_a_tolerance(tmp_path):
+    """A model saved by an older sysid keeps a lock outside the limits in its robot.urdf: it still loads."""
+    from sysid.robot.reduce import LIMIT_TOL, with_lock_elements
+
+    panda = sysid.load_robot("panda")
+    path = tmp_path / "locked.urdf"
+    path.write_text(with_lock_elements(panda.urdf_text, {"panda_joint4": 0.0}))
+    assert sysid.load_robot(path).nv == 6
+    with pytest.raises(sysid.SysidError, match="outside its URDF limits"):
+        sysid.load_robot("panda", lock={"panda_joint4": 0.0})
+    hi = -0.0698                                   # joint 4's upper limit, rounded as inspect prints it
+    assert sysid.load_robot("panda", lock={"panda_joint4": hi + 0.5 * LIMIT_TOL * 3.0}).nv == 6

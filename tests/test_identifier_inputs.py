@@ -41,6 +41,12 @@ def test_make_identifier_refuses_what_is_no_robot(name, robot):
     with pytest.raises(TypeError, match=f"takes a sysid Robot .*got {type(robot).__name__}") as exc:
         make_identifier(name, robot)
     _one_line(exc)
+    assert isinstance(exc.value, sysid.SysidError)           # the CLI's one line too
+
+
+def test_an_unknown_identifier_is_named_before_the_robot_is_loaded():
+    with pytest.raises(sysid.ModelError, match="unknown identifier 'nosuch'"):
+        make_identifier("nosuch", "no-such-robot")
 
 
 # ---------------------------------------------------------------------- the dataset argument

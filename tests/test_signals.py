@@ -317,3 +317,12 @@ def test_a_long_gap_or_stamps_not_in_seconds_are_refused():
     ns = (1_700_000_000 + np.arange(100) * 2e-3) * 1e9                 # nanoseconds since the epoch
     with pytest.raises(DatasetError, match=r"median step is [0-9.e+]+ s \([0-9.e-]+ Hz\).*in ms, us or ns"):
         resample_uniform(ns, np.zeros(100))
+
+
+def test_the_logs_own_rate_is_its_mean_where_the_median_step_understates_it():
+    """A 600 Hz stream on a 1 ms clock (steps 1, 2, 2 ms: median 500 Hz) may be resampled at its 600 Hz."""
+    t = np.concatenate([[0.0], np.cumsum(np.tile([0.001, 0.002, 0.002], 400))])
+    x = np.sin(t)
+    assert resample_uniform(t, x, rate=600.0)[2]["rate"] == 600.0
+    with pytest.raises(DatasetError, match=r"above the log's own rate, 600 Hz \(1201 stamps over 2 s"):
+        resample_uniform(t, x, rate=700.0)

@@ -277,7 +277,7 @@ class Dataset:
             what: who reads them, for the message (``"the ffnn identifier's fit"``).
         """
         bad: list[str] = []
-        row = None
+        first = None                                                 # the earliest bad sample's position
         for name in fields:
             if name not in FIELDS:
                 raise DatasetError(f"unknown dataset field {name!r}; fields: {', '.join(FIELDS)}")
@@ -285,8 +285,9 @@ class Dataset:
                 finite = np.isfinite(self._numbers(col))
                 if not finite.all():
                     bad.append(col)
-                    if row is None:
-                        row = self.frame.index[int(np.argmin(finite))]
+                    k = int(np.argmin(finite))
+                    first = k if first is None else min(first, k)
+        row = None if first is None else self.frame.index[first]
         if bad:
             raise DatasetError(f"dataset has NaN or infinite values in columns {bad[:6]}"
                                f"{' ...' if len(bad) > 6 else ''} (first at row {row}), which {what} reads")

@@ -166,11 +166,15 @@ def resample_uniform(t: np.ndarray, *signals: np.ndarray | None, rate: float | N
     if median > 1.0 / MIN_RATE:
         raise DatasetError(f"the time stamps' median step is {median:.6g} s ({1.0 / median:.3g} Hz): sysid reads t "
                            "in seconds; are these stamps in ms, us or ns? Convert them to seconds")
-    own = 1.0 / median
+    # the log's own rate: its median step's, or its mean's where that is faster (a 600 Hz stream on a 1 ms clock
+    # steps 1, 2, 2 ms: median 500 Hz; a timer loop's late steps and catch-up: mean 100 Hz, median 91)
+    span = float(t[-1] - t[0])
+    own = max(1.0 / median, (T - 1) / span if span > 0 else 0.0)
     if rate_from == "given" and rate > MAX_UPSAMPLE * own:
-        raise DatasetError(f"rate {rate:g} Hz is above the log's own rate, {own:.6g} Hz (its median stamp step "
-                           f"{median:.6g} s): resampling up invents the samples in between and adds no information; "
-                           f"give at most {MAX_UPSAMPLE * own:.6g} Hz ({MAX_UPSAMPLE:g} x its own), or no rate to keep "
+        raise DatasetError(f"rate {rate:g} Hz is above the log's own rate, {own:.6g} Hz ({T} stamps over "
+                           f"{span:.6g} s, median step {median:.6g} s): resampling up invents the samples in "
+                           f"between and adds no information; give at most {MAX_UPSAMPLE * own:.6g} Hz "
+                           f"({MAX_UPSAMPLE:g} x its own), or no rate to keep "
                            "the log's own (--rate, SignalOptions.rate)")
     limit = MAX_GAP_STEPS * median if max_gap is None else float(max_gap)
     if not (limit > 0):

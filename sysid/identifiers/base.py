@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from sysid._io import json_default, read_json_object
-from sysid.errors import ModelError, NotAvailable
+from sysid.errors import ModelError, NotARobotError, NotAvailable
 from sysid.identifiers.registry import IDENTIFIERS, model_entry
 
 if TYPE_CHECKING:
@@ -197,7 +197,8 @@ class Identifier(ABC):
         **config: options of the identifier (JSON-serializable; stored with the fitted model).
 
     Raises:
-        TypeError: ``robot`` is not a :class:`sysid.Robot` (:func:`make_identifier` also takes a name or path).
+        NotARobotError: ``robot`` is not a :class:`sysid.Robot` (a ``TypeError``; :func:`make_identifier` also
+            takes a name or path).
         ModelError: an unknown option.
     """
 
@@ -216,14 +217,14 @@ class Identifier(ABC):
 
     @classmethod
     def check_robot_argument(cls, robot: Any) -> None:
-        """Raise :class:`TypeError` (one line) unless ``robot`` is a :class:`sysid.Robot`.
+        """Raise :class:`~sysid.errors.NotARobotError` (a ``TypeError``, one line) unless ``robot`` is a Robot.
 
         A subclass that reads the robot before calling ``Identifier.__init__`` calls this first.
         """
         from sysid.robot import Robot as RobotClass
 
         if not isinstance(robot, RobotClass):
-            raise TypeError(f"the {cls.name or cls.__name__} identifier takes a sysid Robot (make_identifier also "
+            raise NotARobotError(f"the {cls.name or cls.__name__} identifier takes a sysid Robot (make_identifier also "
                             f"takes a robot name or URDF path), got {_describe(robot)}")
 
     def check_dataset(self, dataset: Any, fields: tuple[str, ...] = ()) -> Dataset:

@@ -119,14 +119,14 @@ def make_identifier(name: str, robot: Robot | str | os.PathLike, **options: Any)
     Raises:
         ModelError: unknown name, unknown option or a bad option value (e.g. ``epochs < 1``).
         RobotError: ``robot`` is a name or path that does not load.
-        TypeError: ``robot`` is neither a :class:`sysid.Robot` nor a name or path.
+        NotARobotError: ``robot`` is neither a :class:`sysid.Robot` nor a name or path (a ``TypeError`` too).
     """
+    if name not in IDENTIFIERS:
+        raise ModelError(f"unknown identifier {name!r}; known: {', '.join(IDENTIFIERS)}")
     if isinstance(robot, (str, os.PathLike)):
         from sysid.robot import load_robot
 
         robot = load_robot(robot)
-    if name not in IDENTIFIERS:
-        raise ModelError(f"unknown identifier {name!r}; known: {', '.join(IDENTIFIERS)}")
     entry = IDENTIFIERS[name]
     cls = entry.load()
     config = {**entry.preset, **{k: v for k, v in options.items() if v is not None}}

@@ -27,8 +27,9 @@ from sysid.errors import RobotError
 __all__ = ["reduce_robot", "declared_locks", "lock_joints", "with_lock_elements", "parse_lock"]
 
 
-#: how far [rad or m] a lock position may pass a joint's URDF limit (its limits' own rounding)
-_LIMIT_TOL = 1e-9
+#: how far a lock position may pass a joint's URDF limit, as a fraction of its range (limits rounded in the URDF: the
+#: TX40's joint 1 is limited to 3.14 rad and locks at pi)
+LIMIT_TOL = 0.01
 
 
 def parse_lock(items: list[str] | None) -> dict[str, float]:
@@ -67,19 +68,21 @@ def declared_locks(root: ET.Element) -> dict[str, float]:
     return out
 
 
-def lock_joints(model: pin.Model, lock: Mapping[str, float]) -> pin.Model:
+def lock_joints(model: pin.Model, lock: Mapping[str, float], checked: frozenset[str] | None = None) -> pin.Model:
     """The model with the joints of ``lock`` fixed at their positions.
 
     Args:
         model: the full Pinocchio model.
         lock: ``{joint name: position}`` [rad or m]; a continuous joint's position is its angle.
+        checked: the joints whose position must lie within their URDF limits (``None``: all of ``lock``); a URDF's
+            own ``<locked>`` elements, which a saved model's ``robot.urdf`` carries, are taken as they are.
 
     Returns:
         The reduced model (``model`` itself when ``lock`` is empty).
 
     Raises:
-        RobotError: a joint not in the model, a non-finite position, a position outside the joint's URDF limits
-            (a bounded joint), or every moving joint locked.
+        RobotError: a joint not in the model, a non-finite position, a position of ``checked`` outside the joint's
+            URDF limits by more than :data:`LIMIT_TOL` of its range (a bounded joint), or every moving joint locked.
     """
     if not lock:
         return model
@@ -98,7 +101,8 @@ def lock_joints(model: pin.Model, lock: Mapping[str, float]) -> pin.Model:
         j = model.joints[jid]
         if j.nq == 1:
             lo, hi = model.lowerPositionLimit[j.idx_q], model.upperPositionLimit[j.idx_q]
-            if lo < hi and not lo - _LIMIT_TOL <= value <= hi + _LIMIT_TOL:   # lo == hi == 0: no limits given
+            tol = LIMIT_TOL * (hi - lo)
+            if (checked is None or joint in checked) and lo < hi and not lo - tol <= value <= hi + tol:
                 raise RobotError(f"lock position of {joint!r} is {value:g}, outside its URDF limits "
                                  f"[{lo:g}, {hi:g}] (rad or m)")
             q_ref[j.idx_q] = value
@@ -138,4 +142,4 @@ def reduce_robot(model: pin.Model, text: str, lock: Mapping[str, float] | None) 
     if clash:
         raise RobotError(f"the URDF already locks {clash} at other positions ({[declared[j] for j in clash]})")
     every = {**declared, **lock}
-    return lock_joints(model, every), with_lock_elements(text, lock), list(every)
+    return lock_joints(model, every, frozenset(lock)), with_lock_elements(text, lock), list(every)

@@ -277,9 +277,10 @@ def _base_terms(basis: BaseParameters, tol: float) -> list[list[tuple[int, float
             for i, b in enumerate(basis.base)]
 
 
-#: ``|beta|`` at or below this is the pivoted QR's rounding, not a term of a base parameter. On the TX40's measured
-#: regressor (condition number 5.6e5) the rounding reaches 1e-11 and the smallest structural coefficient is 1e-6
-#: (a squared length in m^2, a reduction's 1 / r^2): nothing falls between.
+#: ``|beta|`` at or below this is left out of a base parameter's written terms (and its URDF value), as the pivoted
+#: QR's rounding. On the TX40's measured regressor (condition number 5.6e5) the rounding reaches 1e-11 and the
+#: smallest structural coefficient is 1e-6 (a squared length in m^2, a reduction's 1 / r^2): nothing falls between.
+#: A real coefficient this small (a 30 um CAD offset's d^2 m) is dropped too; its share of the value is below 1e-9.
 BETA_TOL = 1e-9
 
 
