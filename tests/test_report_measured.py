@@ -271,3 +271,16 @@ def test_a_degenerate_cad_prior_is_named(tmp_path, tx40_dir):
         [Trajectory("rest", np.arange(3) * 0.01, q, q, q, q, q)], tx40), n_limits=100)
     (note,) = nominal_notes(table)
     assert "the body joint_6 moves principal moments 0 / 0 / 0" in note and "lambda_min 0 " in note
+
+
+def test_a_model_worse_than_a_constant_on_a_joint_is_noted():
+    """A held-out rel RMSE > 1 on a joint: one sentence naming the model and the joint; the URDF's row is left out."""
+    from sysid.diagnostics.measured import constant_notes
+
+    rows = [("lr", "test", "j1", 0.2), ("lr", "test", "j5", 2.98), ("lr", "test", "mean", 1.5),
+            ("lr", "train", "j5", 3.0), (NOMINAL_LABEL, "test", "j5", 1.4), ("lr-consistent", "test", "j5", 0.9)]
+    table = pd.DataFrame([{"model": m, "split": s, "joint": j, "rel_rmse": r} for m, s, j, r in rows])
+    notes = constant_notes(table)
+    assert notes == ["lr does worse than a constant on j5 (2.98): held-out RMSE above the measured torque's std, so "
+                     "it does not explain these joints (their drive terms, a coupling or the signals' alignment?)"]
+    assert constant_notes(table[table["model"] != "lr"]) == [] and constant_notes(None) == []

@@ -44,6 +44,7 @@ if TYPE_CHECKING:
     from sysid.robot import Robot
 
 __all__ = ["run_measured", "joint_rmse", "parameter_table", "link_masses", "structured_part", "fit_facts", "fit_notes",
+           "constant_notes",
            "limits_eigenvalues", "measured_summary_table", "nominal_model", "nominal_inertia", "nominal_notes",
            "DEGENERATE", "NOMINAL_LABEL", "MEASURED_TABLES", "NOT_CHECKABLE", "JOINT_RMSE_COLUMNS", "PARAMETER_COLUMNS"]
 
@@ -333,6 +334,27 @@ def nominal_inertia(robot: Robot, dataset: Dataset, n_limits: int = 1000, seed: 
                  "lambda_min": lmin, "lambda_max": lmax, "positions": len(q),
                  "degenerate": bool(lmin <= DEGENERATE * lmax)})
     return pd.DataFrame(rows, columns=NOMINAL_COLUMNS)
+
+
+def constant_notes(joint_rmse_table: pd.DataFrame | None) -> list[str]:
+    """One sentence per identified model that does worse than a constant on some held-out joint (rel RMSE > 1).
+
+    A constant prediction equal to the held-out mean scores 1 (:func:`joint_rmse`); above it the model does not
+    explain that joint at all. The URDF's nominal row is a baseline and is left out.
+    """
+    if joint_rmse_table is None or joint_rmse_table.empty:
+        return []
+    test = joint_rmse_table[(joint_rmse_table["split"] == "test") & (joint_rmse_table["joint"] != "mean")
+                            & (joint_rmse_table["model"] != NOMINAL_LABEL)]
+    notes = []
+    for model, rows in test.groupby("model", sort=False):
+        bad = rows[rows["rel_rmse"] > 1.0]
+        if len(bad):
+            joints = ", ".join(f"{r.joint} ({r.rel_rmse:.3g})" for r in bad.itertuples())
+            notes.append(f"{model} does worse than a constant on {joints}: held-out RMSE above the measured torque's "
+                         "std, so it does not explain these joints (their drive terms, a coupling or the signals' "
+                         "alignment?)")
+    return notes
 
 
 def nominal_notes(nominal: pd.DataFrame | None) -> list[str]:

@@ -37,7 +37,8 @@ class IdentifyResult:
 
     ``notes``: sentences the summary table cannot carry (a CAD prior with degenerate inertias,
     :func:`sysid.diagnostics.measured.nominal_notes`; a consistent fit held at its bounds,
-    :func:`sysid.diagnostics.measured.fit_notes`), also in the report; first, a dataset that names another robot
+    :func:`sysid.diagnostics.measured.fit_notes`; a model worse than a constant on a held-out joint,
+    :func:`sysid.diagnostics.measured.constant_notes`), also in the report; first, a dataset that names another robot
     whose joints are this one's (:meth:`sysid.data.Dataset.robot_note`, not in the report).
     """
 
@@ -272,9 +273,10 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
         say("running the diagnostics and writing the report ...")
         tables = run_diagnostics(fitted, test, robot, train=train)
         build_report(w.root, fitted, test, robot, tables, config, train=train)
-    from sysid.diagnostics.measured import fit_notes, nominal_notes
+    from sysid.diagnostics.measured import constant_notes, fit_notes, nominal_notes
 
-    notes = data_notes + nominal_notes(tables.get("nominal")) + fit_notes(tables.get("fit"))
+    notes = (data_notes + nominal_notes(tables.get("nominal")) + fit_notes(tables.get("fit"))
+             + constant_notes(tables.get("joint_rmse")))
     return IdentifyResult(run.root, tables["summary"], run.report_path, notes)
 
 

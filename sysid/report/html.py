@@ -241,7 +241,7 @@ def _list_html(lines: Sequence[str]) -> str:
 def _measured_sections(tables: Mapping[str, pd.DataFrame], nominal: str, not_checkable: Sequence[str],
                        n_test: int) -> list[tuple[str, str]]:
     """The sections of a report on measured data (see :func:`build_report`)."""
-    from sysid.diagnostics.measured import fit_notes, nominal_notes
+    from sysid.diagnostics.measured import constant_notes, fit_notes, nominal_notes
 
     out = []
     nominal_table = tables.get("nominal")
@@ -261,7 +261,9 @@ def _measured_sections(tables: Mapping[str, pd.DataFrame], nominal: str, not_che
                     "<p>rel RMSE = RMSE / std of the measured input on the held-out part (a constant prediction "
                     "equal to the mean scores 1):</p>" + _table_html(wide) + "<p>RMSE [N m or N]:</p>"
                     + _table_html(rmse) + f"<p class='note'>all {n_test} held-out samples; the row "
-                    f"<b>{html.escape(nominal)}</b> is the URDF's own dynamics, a baseline, not a truth.</p>"))
+                    f"<b>{html.escape(nominal)}</b> is the URDF's own dynamics, a baseline, not a truth.</p>"
+                    + "".join(f"<p class='note'><b>Worse than a constant:</b> {html.escape(n)}</p>"
+                              for n in constant_notes(jr))))
     par = tables.get("parameters")
     notes_html = "".join(f"<p class='note'><b>Not explained by the model:</b> {html.escape(n)}</p>"
                          for n in fit_notes(tables.get("fit")))       # with the parameters, else with the fit facts
