@@ -163,3 +163,22 @@ def test_a_saved_urdfs_lock_is_not_checked_but_a_given_one_is_within_a_tolerance
         sysid.load_robot("panda", lock={"panda_joint4": 0.0})
     hi = -0.0698                                   # joint 4's upper limit, rounded as inspect prints it
     assert sysid.load_robot("panda", lock={"panda_joint4": hi + 0.5 * LIMIT_TOL * 3.0}).nv == 6
+
+
+def test_a_bad_rest_option_is_refused_before_the_logs_are_read(tmp_path):
+    from sysid.data import SignalOptions
+
+    with pytest.raises(sysid.SysidError, match="rest must be 'keep' or 'trim', got 'bogus'"):
+        SignalOptions(rest="bogus")
+    with pytest.raises(sysid.SysidError, match="decimate must be a positive integer, got 0"):
+        SignalOptions(decimate=0)
+    r = sysid_cli("import", "reacher", "missing-log.csv", "--rest", "bogus", "--out", "d.parquet", cwd=tmp_path)
+    assert_clean_error(r, "rest must be")                 # not "missing-log.csv not found": the option first
+
+
+def test_identify_refuses_a_dangling_symlink_as_its_run_directory(tmp_path):
+    (tmp_path / "run").symlink_to(tmp_path / "nowhere")
+    for extra in ([], ["--overwrite"]):
+        r = sysid_cli("identify", "ur5", "--models", "lr", "--out", "run", *extra, cwd=tmp_path)
+        assert_clean_error(r, "symlink to nothing")
+        assert (tmp_path / "run").is_symlink() and not (tmp_path / "nowhere").exists()

@@ -251,12 +251,15 @@ class RunDir:
             models: the names of the models the run will save (their folders are checked too).
 
         Raises:
-            RunError: ``root`` is a file; a non-empty folder without ``overwrite``; not writable; a file of
+            RunError: ``root`` is a file or a dangling symlink (the user's: never replaced, even with
+                ``overwrite``); a non-empty folder without ``overwrite``; not writable; a file of
                 ``protect`` is one the run would replace; or a file sysid did not write lies where the run
                 writes one.
         """
         root = self.root
         check_writable_folder(root)  # first: names too long, unwritable places
+        if root.is_symlink() and not root.exists():
+            raise RunError(f"--out {root} is a symlink to nothing; remove it or give another run directory")
         if root.exists() and not root.is_dir():
             raise RunError(f"--out {root} exists and is not a directory")
         check_writable_folder(root.absolute().parent)  # the lock and the temporary folder go beside it

@@ -72,6 +72,17 @@ class SignalOptions:
     drop_nonfinite: bool = False
     max_gap: float | None = None
 
+    def __post_init__(self) -> None:
+        """Refuse a bad ``rest`` or ``decimate`` when the options are made, before any log is read.
+
+        Raises:
+            DatasetError: ``rest`` not ``"keep"`` / ``"trim"``, ``decimate`` not a positive integer.
+        """
+        if self.rest not in ("keep", "trim"):
+            raise DatasetError(f"rest must be 'keep' or 'trim', got {self.rest!r}")
+        if isinstance(self.decimate, bool) or not isinstance(self.decimate, (int, np.integer)) or self.decimate < 1:
+            raise DatasetError(f"decimate must be a positive integer, got {self.decimate!r}")
+
 
 def read_log(path: str | Path | None, *, columns: Mapping[str, str] | None = None, topic: str | None = None,
              roles: Mapping[str, str | Path] | None = None, n: int = 0) -> tuple[pd.DataFrame, str]:
