@@ -392,9 +392,9 @@ def _check_args(robot: Robot, count: int, duration: float, rate: float, harmonic
         raise DatasetError(f"rate must be a positive number of Hz, got {rate!r}")
     if isinstance(harmonics, bool) or not isinstance(harmonics, (int, np.integer)) or harmonics < 1:
         raise DatasetError(f"harmonics must be a positive integer, got {harmonics!r}")
-    if int(round(duration * rate)) < 2:
+    per_trajectory = int(round(duration * rate))
+    if per_trajectory < 2:
         raise DatasetError(f"duration {duration} s at {rate} Hz gives fewer than 2 samples")
-    per_trajectory = round(duration * rate)
     samples = float(count) * per_trajectory
     # the samples (q, qd, qdd, tau, u, t) of all trajectories, and one trajectory's regressor (T, n, 10 bodies)
     # for its condition number at a time

@@ -324,6 +324,18 @@ def _tau_cutoff(tau: np.ndarray | None, rate: float, fc: float, choice: float | 
     return float(choice), {"rule": "given", "how": "given"}
 
 
+def check_rest_decimate(rest: str, decimate: int) -> None:
+    """Refuse a ``rest`` other than ``"keep"`` / ``"trim"`` and a ``decimate`` that is no positive integer.
+
+    Raises:
+        DatasetError: naming the option and its value.
+    """
+    if rest not in ("keep", "trim"):
+        raise DatasetError(f"rest must be 'keep' or 'trim', got {rest!r}")
+    if isinstance(decimate, bool) or not isinstance(decimate, (int, np.integer)) or decimate < 1:
+        raise DatasetError(f"decimate must be a positive integer, got {decimate!r}")
+
+
 def process_signals(t: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None, *,
                     qd: np.ndarray | None = None, qdd: np.ndarray | None = None, rate: float | None = None,
                     cutoff: float | None = None, tau_cutoff: float | str | None = None, band: float | None = None,
@@ -367,10 +379,7 @@ def process_signals(t: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None,
         DatasetError: bad stamps, shapes or non-finite samples, a cutoff at or above the Nyquist frequency of
             the (decimated) rate, a bad ``decimate``, ``rest`` or ``tau_cutoff``, or nothing left after trimming.
     """
-    if rest not in ("keep", "trim"):
-        raise DatasetError(f"rest must be 'keep' or 'trim', got {rest!r}")
-    if isinstance(decimate, bool) or not isinstance(decimate, (int, np.integer)) or decimate < 1:
-        raise DatasetError(f"decimate must be a positive integer, got {decimate!r}")
+    check_rest_decimate(rest, decimate)
     t_u, (q_u, tau_u, qd_u, qdd_u), rs = resample_uniform(t, q, tau, qd, qdd, rate=rate, method=method,
                                                           max_gap=max_gap)
     fs = rs["rate"]

@@ -13,7 +13,7 @@ from sysid.errors import DatasetError
 if TYPE_CHECKING:
     from sysid.robot import Robot
 
-__all__ = ["default_dataset", "default_kinds", "parse_noise", "find_characters", "check_seed"]
+__all__ = ["default_dataset", "default_kinds", "parse_noise", "find_characters", "check_seed", "check_characters"]
 
 
 def parse_noise(text: str | None) -> dict[str, float] | None:
@@ -102,6 +102,17 @@ def _is_joint_space(path: Path) -> bool:
         raise DatasetError(f"{path} is not a readable .npz file") from None
 
 
+def check_characters(robot: Robot, characters: Path | None) -> None:
+    """Refuse a character file for a robot whose default data are not the reacher's characters.
+
+    Raises:
+        DatasetError: ``characters`` given for a robot that gets MPC task or Fourier excitation data.
+    """
+    if characters is not None and not _is_reacher(robot):
+        raise DatasetError(f"character data are the reacher's; robot {robot.name!r} gets "
+                           f"{'MPC task' if _is_cartpole(robot) else 'Fourier excitation'} data: drop --characters")
+
+
 def default_kinds(robot: Robot) -> list[str] | None:
     """The kinds of ``robot``'s default data, known without generating them; ``None`` for the reacher's.
 
@@ -144,9 +155,7 @@ def default_dataset(robot: Robot, kinds: list[str] | None = None, count: int = 5
     check_seed(seed)
     if rate is not None and not (isinstance(rate, numbers.Real) and math.isfinite(rate) and rate > 0):
         raise DatasetError(f"rate must be a positive number of Hz, got {rate!r}")
-    if characters is not None and not _is_reacher(robot):
-        raise DatasetError(f"character data are the reacher's; robot {robot.name!r} gets "
-                           f"{'MPC task' if _is_cartpole(robot) else 'Fourier excitation'} data: drop --characters")
+    check_characters(robot, characters)
     for name, value in (("amplitude", amplitude), ("duration", duration)):
         if value is not None and (_is_reacher(robot) or _is_cartpole(robot)):
             raise DatasetError(f"{name} applies to Fourier excitation; robot {robot.name!r} gets "

@@ -198,15 +198,13 @@ def run_identify(robot: Any, data: Path | None = None, models: list[str] | None 
     if data is not None and characters is not None:
         raise DatasetError("--characters is the reacher's default data; with --data it is not read: drop one")
     if data is None:   # the default data's kinds are known before generating them (but the reacher's)
-        from sysid.experiments.defaults import default_kinds
+        from sysid.experiments.defaults import check_characters, default_kinds
 
         kinds = default_kinds(robot)
         missing = [k for k in test_kinds or [] if kinds is not None and k not in kinds]
         if missing:
             raise DatasetError(f"held-out kinds {missing} not in {robot.name}'s default data (kinds: {kinds})")
-        if characters is not None and kinds is not None:
-            raise DatasetError(f"character data are the reacher's; {robot.name}'s default data are "
-                               f"{'MPC tasks' if 'swingup' in kinds else 'Fourier excitation'}: drop --characters")
+        check_characters(robot, characters)
     if models is not None and not models:
         raise ModelError("no identifier named (an empty models list, e.g. --models ''); name at least one, "
                          f"e.g. {','.join(DEFAULT_MODELS)} (`sysid identify --help` lists the defaults)")

@@ -40,6 +40,9 @@ if TYPE_CHECKING:
 
 __all__ = ["TorchModel", "TorchIdentifier", "DTYPES", "split_validation", "check_hidden"]
 
+#: the dataset fields a torch identifier's loss reads unless it says otherwise.
+_LOSS_FIELDS = ("q", "qd", "qdd", "u")
+
 #: the ``dtype`` option's values.
 DTYPES = {"float32": torch.float32, "float64": torch.float64}
 
@@ -224,13 +227,13 @@ class TorchIdentifier(Identifier):
     def data_fields(self) -> tuple[str, ...]:
         """The dataset fields :meth:`fit` reads, checked to be finite before anything is trained.
 
-        Default: those of the default :meth:`loss_fields`, ``q, qd, qdd, u``.
+        Default: those of the default :meth:`loss_fields` (:data:`_LOSS_FIELDS`).
         """
-        return ("q", "qd", "qdd", "u")
+        return _LOSS_FIELDS
 
     def loss_fields(self, model: TorchModel) -> tuple[str, ...]:
-        """The dataset fields :meth:`loss` reads (default ``q, qd, qdd, u``)."""
-        return ("q", "qd", "qdd", "u")
+        """The dataset fields :meth:`loss` reads (default :data:`_LOSS_FIELDS`, ``q, qd, qdd, u``)."""
+        return _LOSS_FIELDS
 
     def prepare(self, model: TorchModel, train_set: Dataset, data: Mapping[str, torch.Tensor]) -> None:
         """Set the model's normalization statistics from the training data (default: none).

@@ -78,10 +78,9 @@ class SignalOptions:
         Raises:
             DatasetError: ``rest`` not ``"keep"`` / ``"trim"``, ``decimate`` not a positive integer.
         """
-        if self.rest not in ("keep", "trim"):
-            raise DatasetError(f"rest must be 'keep' or 'trim', got {self.rest!r}")
-        if isinstance(self.decimate, bool) or not isinstance(self.decimate, (int, np.integer)) or self.decimate < 1:
-            raise DatasetError(f"decimate must be a positive integer, got {self.decimate!r}")
+        from sysid.data.signals import check_rest_decimate
+
+        check_rest_decimate(self.rest, self.decimate)
 
 
 def read_log(path: str | Path | None, *, columns: Mapping[str, str] | None = None, topic: str | None = None,
