@@ -47,9 +47,9 @@ def test_breakdown_counts_the_ffnn_products_multiply_adds(bench):
     assert b["ffnn"]["products"]["macs"] == bench.BATCH * (3 * fwd - first)
     for name in ("delan", "ffnn"):
         r = b[name]
-        assert r["products"]["count"] > 0 and 0 < r["products"]["ms"]
-        # the phases are differences of best times: the forward pass and the backward one cost something, and
-        # neither the products alone nor the step on a batch of 8 cost as much as the whole step
-        assert r["forward"] > 0 and r["backward"] > 0
-        assert r["products"]["ms"] < r["step"] and r["small"] < r["step"]
+        # times only: how they compare is the benchmark's figure, not a test's (a shared machine makes any order)
+        assert r["products"]["count"] > 0
+        for value in (r["products"]["ms"], r["step"], r["small"], r["forward"], r["backward"], r["update"]):
+            assert math.isfinite(value)
+        assert r["products"]["ms"] > 0 and r["step"] > 0 and r["small"] > 0
     assert b["delan"]["products"]["macs"] > b["ffnn"]["products"]["macs"]

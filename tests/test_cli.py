@@ -207,13 +207,26 @@ def test_missing_data_is_reported_before_the_output_folder(tmp_path):
     assert_clean_error(sysid_cli("identify", "cartpole", "--data", "none.parquet", cwd=tmp_path), "not found")
 
 
+def test_bad_epochs_are_refused_before_the_default_data_are_generated(tmp_path, monkeypatch):
+    """Issue 14, case 6: ``--epochs 0`` fails at once, not after the cartpole's MPC data (minutes) are made."""
+    import sysid.experiments.defaults as defaults
+    from sysid.experiments.identify import run_identify
+
+    def generate(*args, **kwargs):
+        raise AssertionError("default data were generated before the options were checked")
+
+    monkeypatch.setattr(defaults, "default_dataset", generate)
+    for bad in (-1, 0):
+        with pytest.raises(sysid.SysidError, match="--epochs"):
+            run_identify(sysid.load_robot("cartpole"), epochs=bad, out=tmp_path / "r")
+    assert not (tmp_path / "r").exists()
+
+
 def test_options_are_checked_before_any_work(cartpole_file, tmp_path):
     """Issue 14, case 6: --epochs -1 / 0 and an unusable --out are refused before data are generated or written."""
     for bad in ("-1", "0"):
-        t0 = time.perf_counter()
         assert_clean_error(sysid_cli("identify", "cartpole", "--epochs", bad, "--out", str(tmp_path / "r")),
                            "--epochs")
-        assert time.perf_counter() - t0 < 60  # no MPC data were generated first
     for bad in ("0", "-5", "nan"):
         assert_clean_error(sysid_cli("identify", "cartpole", "--time-budget", bad, "--out", str(tmp_path / "r")),
                            "--time-budget")
