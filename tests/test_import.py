@@ -412,6 +412,25 @@ def test_mapping_error_lists_every_column_or_says_how_many_more(reacher, tmp_pat
         import_logs(reacher, [tmp_path / "wider.csv"], columns="q_joint1=nosuch", options=OPTS)
 
 
+def test_a_mapping_to_no_joint_is_refused_before_the_log_is_read(reacher, tmp_path, monkeypatch):
+    """``q_elbow=pos2`` on a robot without ``elbow`` fails at once, naming the entry (a long log is not read first)."""
+    import sysid.data.logs.importer as importer
+
+    def read(*args, **kwargs):
+        raise AssertionError("the log was read before the mapping was checked")
+
+    monkeypatch.setattr(importer, "read_log", read)
+    path = tmp_path / "log.csv"
+    log_frame(reacher).to_csv(path, index=False)
+    with pytest.raises(DatasetError, match=r"column mapping: \['q_elbow=pos2'\] name no joint.*'joint1'"):
+        import_logs(reacher, [path], columns="q_elbow=pos2", options=OPTS)
+    with pytest.raises(DatasetError, match=r"\['tau_2=eff'\].*indices 0\.\.1"):
+        import_logs(reacher, [path], columns={"t": "stamp", "q_1": "pos", "tau_2": "eff"}, options=OPTS)
+    monkeypatch.undo()   # joints by name and by index pass the check and reach the reader
+    with pytest.raises(DatasetError, match="lacks"):
+        import_logs(reacher, [path], columns="q_joint1=nosuch,q_1=nosuch2", options=OPTS)
+
+
 def test_a_sysid_dataset_given_as_a_log_is_recognised(reacher, tmp_path):
     log_frame(reacher).to_csv(tmp_path / "ok.csv", index=False)
     import_logs(reacher, [tmp_path / "ok.csv"], options=OPTS).save(tmp_path / "data.parquet")

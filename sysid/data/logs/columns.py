@@ -20,7 +20,7 @@ name of the convention, ``zz=t``, is refused naming it)::
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
 import pandas as pd
@@ -28,8 +28,8 @@ import pandas as pd
 from sysid.data.logs._toml import read_toml
 from sysid.errors import DatasetError
 
-__all__ = ["SIGNALS", "TARGETS", "parse_columns", "check_targets", "is_target", "rename_columns", "find_signals",
-           "role_columns", "name_list"]
+__all__ = ["SIGNALS", "TARGETS", "parse_columns", "check_targets", "check_target_joints", "is_target",
+           "rename_columns", "find_signals", "role_columns", "name_list"]
 
 #: the per-joint signals of a log, by column prefix.
 SIGNALS = ("q", "qd", "qdd", "tau", "i")
@@ -65,6 +65,28 @@ def check_targets(mapping: Mapping[str, str], what: str = "column mapping") -> d
         if not is_target(target):
             raise DatasetError(f"{what}: unknown target {target!r} (in {target}={source}); targets: {TARGETS}")
     return dict(mapping)
+
+
+def check_target_joints(mapping: Mapping[str, str], joints: Sequence[str], others: Iterable[str] = (),
+                        what: str = "column mapping") -> None:
+    """Refuse a mapping whose target names no joint (``q_elbow=pos2``; no ``elbow``), before any log is read.
+
+    Args:
+        mapping: ``{target: log column}``, targets already of the convention (:func:`check_targets`).
+        joints: the robot's joint names (index = position in this list).
+        others: further joint keys a log may name and the import drops (a URDF's locked joints).
+        what: the mapping's name, for messages.
+
+    Raises:
+        DatasetError: naming the entries whose joint is unknown, and the robot's joints.
+    """
+    known = set(joints) | set(others)
+    unknown = [f"{target}={source}" for target, source in mapping.items() if target != "t"
+               and (key := str(target).partition("_")[2]) not in known
+               and not (key.isdigit() and int(key) < len(joints))]
+    if unknown:
+        raise DatasetError(f"{what}: {name_list(unknown)} name no joint of the robot; its joints: {list(joints)} "
+                           f"(or indices 0..{len(joints) - 1})")
 
 
 def parse_columns(spec: str | Path | None) -> dict[str, str]:

@@ -31,7 +31,14 @@ import numpy as np
 import pandas as pd
 
 from sysid.data.dataset import Dataset, Trajectory
-from sysid.data.logs.columns import check_targets, find_signals, parse_columns, rename_columns, role_columns
+from sysid.data.logs.columns import (
+    check_target_joints,
+    check_targets,
+    find_signals,
+    parse_columns,
+    rename_columns,
+    role_columns,
+)
 from sysid.data.logs.drive import Drive
 from sysid.data.logs.tables import read_table
 from sysid.errors import DatasetError
@@ -419,6 +426,7 @@ def import_logs(robot: Robot, files: Sequence[str | Path] = (), *, positions: Se
     if isinstance(drive, (str, Path)):
         drive = Drive.from_toml(drive, list(robot.joint_names))
     mapping = check_targets(columns) if isinstance(columns, Mapping) else parse_columns(columns)
+    check_target_joints(mapping, list(robot.joint_names), _locked_joints(robot))
     sources = _sources(list(files), {"positions": list(positions), "torques": list(torques),
                                      "currents": list(currents)})
     if labels is not None and len(labels) != len(sources):
