@@ -241,6 +241,9 @@ def import_(
     drop_nonfinite: Annotated[bool, typer.Option("--drop-nonfinite", help="drop samples with NaN/inf values")] = False,
     max_gap: Annotated[Optional[float], typer.Option(
         help="the longest time-stamp gap [s] to interpolate across (default: 10 median steps; 'inf': any)")] = None,
+    recorded: Annotated[str, typer.Option(
+        help="the log's own velocities/accelerations: check (against the positions' derivatives, then use them) "
+             "or ignore (estimate them from the positions)")] = "check",
     lock: Annotated[Optional[list[str]], typer.Option(help="lock a joint, JOINT=POSITION (repeatable)")] = None,
     passive: Annotated[Optional[list[str]], typer.Option(help="declare a joint passive (repeatable)")] = None,
     overwrite: Annotated[bool, typer.Option(help="replace an existing --out file")] = False,
@@ -260,7 +263,7 @@ def import_(
         except ValueError:
             _fail(f"--tau-cutoff {tau_cutoff!r}: expected a number of Hz or 'same'")
     options = SignalOptions(rate=rate, cutoff=cutoff, tau_cutoff=tau_cutoff, band=band, decimate=decimate, rest=rest,
-                            drop_nonfinite=drop_nonfinite, max_gap=max_gap)
+                            drop_nonfinite=drop_nonfinite, max_gap=max_gap, recorded=recorded)
     ds = import_logs(r, files or [], positions=positions or [], torques=torques or [], currents=currents or [],
                      labels=label, columns=columns, drive=drive, topic=topic, options=options)
     for k, tr in enumerate(ds.trajectories()):
@@ -274,6 +277,15 @@ def import_(
                       f"decimated by {sig['decimate']}); cutoff {sig['cutoff_hz']:.4g} Hz ({sig['cutoff']['how']}), "
                       f"torque cutoff {sig['tau_cutoff_hz']:.4g} Hz; rest: {rests} ({sig['rest']['mode']})",
                       highlight=False, soft_wrap=True)
+        der = sig["derivatives"]
+        for name, e in der.get("mismatch", {}).items():
+            worst = max((v for v in e if v is not None), default=None)
+            agree = f"within {worst:.0%} (rms) of" if worst is not None else "not compared with (no joint moves)"
+            console.print(f"  recorded {name} used: {agree} the positions' derivatives", highlight=False,
+                          soft_wrap=True)
+        if der.get("ignored"):
+            console.print(f"  recorded {', '.join(der['ignored'])} ignored (--recorded ignore): estimated from the "
+                          "positions", highlight=False, soft_wrap=True)
         if tr.info.get("ignored_joints"):
             console.print(f"  note: joints the robot does not have, left out: {', '.join(tr.info['ignored_joints'])}",
                           highlight=False, soft_wrap=True)

@@ -49,7 +49,7 @@ def test_csv_by_joint_name_gives_the_motion_and_torques(reacher, tmp_path):
     assert ds.meta["rate"] == pytest.approx(RATE)
     np.testing.assert_allclose(ds.t, t, atol=1e-12)
     np.testing.assert_allclose(interior(ds.q), interior(q), atol=1e-5)
-    np.testing.assert_allclose(interior(ds.qd), interior(qd), atol=1e-3)
+    np.testing.assert_allclose(interior(ds.qd), interior(qd), atol=1e-2)   # estimated: not the zeros
     np.testing.assert_allclose(interior(ds.qdd), interior(qdd), atol=2e-2)
     np.testing.assert_allclose(interior(ds.tau), interior(tau), atol=1e-4)
     np.testing.assert_array_equal(ds.u, ds.tau)  # fully actuated: u = tau, no u column needed
@@ -178,7 +178,7 @@ def test_motor_side_currents_import_through_the_drive(reacher, tmp_path):
         import_logs(reacher, [tmp_path / "pos.csv"], currents=[tmp_path / "cur.csv"], options=OPTS)
     ds = import_logs(reacher, [tmp_path / "pos.csv"], currents=[tmp_path / "cur.csv"], drive=d, options=OPTS)
     np.testing.assert_allclose(interior(ds.q), interior(q), atol=1e-5)
-    np.testing.assert_allclose(interior(ds.qd), interior(qd), atol=1e-3)
+    np.testing.assert_allclose(interior(ds.qd), interior(qd), atol=1e-2)   # estimated: not the zeros
     np.testing.assert_allclose(interior(ds.tau), interior(tau), atol=1e-4)
     assert ds.meta["drive"]["position_matrix"] == R.tolist()
     # a NaN before the drive is named as the motor's signal: through a coupling it is not one joint's
@@ -410,6 +410,56 @@ def test_mapping_error_lists_every_column_or_says_how_many_more(reacher, tmp_pat
     frame.to_csv(tmp_path / "wider.csv", index=False)
     with pytest.raises(DatasetError, match=rf"\.\.\. and {len(frame.columns) - LISTED} more\]\)$"):
         import_logs(reacher, [tmp_path / "wider.csv"], columns="q_joint1=nosuch", options=OPTS)
+
+
+def test_another_devices_columns_are_left_out_when_the_robots_joints_are_all_there(reacher, tmp_path):
+    """``q_gripper`` / ``i_gripper`` beside all the reacher's own columns: noted and left out, the motion unchanged.
+
+    The same column standing in for a missing joint (``q_elbow`` for ``joint2``) is refused as misnamed.
+    """
+    frame = log_frame(reacher)
+    plain = tmp_path / "plain.csv"
+    frame.to_csv(plain, index=False)
+    extra = tmp_path / "gripper.csv"
+    frame.assign(q_gripper=0.01, i_gripper=0.2).to_csv(extra, index=False)
+    a, b = import_logs(reacher, [plain], options=OPTS), import_logs(reacher, [extra], options=OPTS)
+    np.testing.assert_array_equal(a.q, b.q)
+    np.testing.assert_array_equal(a.tau, b.tau)
+    assert b.meta["info"]["0"]["ignored_joints"] == ["gripper"] and not a.meta["info"]["0"]["ignored_joints"]
+    r = run_cli("import", "reacher", str(extra), "--out", str(tmp_path / "g.parquet"))
+    assert r.returncode == 0 and "left out: gripper" in r.stdout, r.stdout + r.stderr
+    frame.rename(columns={"q_joint2": "q_elbow"}).assign(q_gripper=0.0).to_csv(tmp_path / "bad.csv", index=False)
+    with pytest.raises(DatasetError, match=r"\['q_elbow', 'q_gripper'\] name no joint"):
+        import_logs(reacher, [tmp_path / "bad.csv"], options=OPTS)
+    frame.assign(q_2=0.0).to_csv(tmp_path / "index.csv", index=False)   # an index beyond the robot: another robot
+    with pytest.raises(DatasetError, match=r"\['q_2'\] name no joint"):
+        import_logs(reacher, [tmp_path / "index.csv"], options=OPTS)
+
+
+def test_cli_recorded_velocities_checked_used_or_ignored(reacher, tmp_path):
+    """``sysid import``: recorded ``qd_*`` that agree are used, and said so; zeros are one line naming the joint.
+
+    ``--recorded ignore`` imports them estimated; a bad ``--recorded`` is one line, nothing written.
+    """
+    t, q, qd, _, tau = motion(reacher)
+    frame = log_frame(reacher)
+    for j, name in enumerate(reacher.joint_names):
+        frame[f"qd_{name}"] = qd[:, j]
+    frame.to_csv(tmp_path / "good.csv", index=False)
+    frame.assign(qd_joint2=0.0).to_csv(tmp_path / "zeros.csv", index=False)
+    r = run_cli("import", "reacher", str(tmp_path / "good.csv"), "--out", str(tmp_path / "good.parquet"))
+    assert r.returncode == 0 and "recorded qd used: within" in r.stdout, r.stdout + r.stderr
+    out = tmp_path / "zeros.parquet"
+    assert_one_line(run_cli("import", "reacher", str(tmp_path / "zeros.csv"), "--out", str(out)),
+                    "zeros.csv", "velocities of joint 'joint2' disagree", "--recorded ignore")
+    assert not out.exists()
+    assert_one_line(run_cli("import", "reacher", str(tmp_path / "zeros.csv"), "--recorded", "trust", "--out",
+                            str(out)), "recorded must be 'check' or 'ignore'")
+    r = run_cli("import", "reacher", str(tmp_path / "zeros.csv"), "--recorded", "ignore", "--out", str(out))
+    assert r.returncode == 0 and "recorded qd ignored" in r.stdout, r.stdout + r.stderr
+    ds = Dataset.load(out, reacher)
+    np.testing.assert_allclose(interior(ds.qd), interior(qd), atol=1e-2)   # estimated: not the zeros
+    assert ds.meta["signal_options"]["recorded"] == "ignore"
 
 
 def test_a_mapping_to_no_joint_is_refused_before_the_log_is_read(reacher, tmp_path, monkeypatch):

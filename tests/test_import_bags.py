@@ -27,7 +27,7 @@ def states(robot, n: int = 400):
 
 
 def write_bag(path: Path, robot, kind: str = "ros2", storage: str = "sqlite3", msgtype: str = "joint_state",
-              t0: int = 1_700_000_000, extra: bool = False, effort: bool = True):
+              t0: int = 1_700_000_000, extra: bool = False, effort: bool = True, velocity_scale: float = 1.0):
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(Stores.ROS2_HUMBLE if kind == "ros2" else Stores.ROS1_NOETIC)
@@ -65,7 +65,7 @@ def write_bag(path: Path, robot, kind: str = "ros2", storage: str = "sqlite3", m
             else:
                 pad = [0.01] if extra else []
                 msg = JointState(header=header(k), name=names, position=np.r_[q[k, ::-1], pad],
-                                 velocity=np.r_[qd[k, ::-1], pad],
+                                 velocity=np.r_[velocity_scale * qd[k, ::-1], pad],
                                  effort=np.r_[tau[k, ::-1], pad] if effort else np.zeros(0))
             writer.write(conn, int((t0 + t[k]) * 1e9), serialize(msg, typ))
     return t, q, qd, tau
@@ -137,3 +137,21 @@ def test_a_topic_for_a_csv_is_refused(reacher, tmp_path):
         tmp_path / "a.csv", index=False)
     with pytest.raises(DatasetError, match=r"a.csv: a topic \('/joint_states'\) applies to ROS bags and MCAP files"):
         import_logs(reacher, [tmp_path / "a.csv"], topic="/joint_states")
+
+
+def test_a_bags_velocity_field_is_checked_against_its_positions(reacher, tmp_path):
+    """A driver that fills ``velocity`` with zeros (or degrees/s) is refused, not imported as a robot at rest.
+
+    ``recorded="ignore"`` imports it with velocities estimated from the positions.
+    """
+    t, q, qd, tau = write_bag(tmp_path / "good", reacher)
+    good = import_logs(reacher, [tmp_path / "good"], options=SignalOptions(cutoff=5.0))
+    assert max(good.meta["info"]["0"]["signals"]["derivatives"]["mismatch"]["qd"]) < 0.05
+    for scale in (0.0, 180 / np.pi):
+        path = tmp_path / f"scaled{scale:.0f}"
+        write_bag(path, reacher, velocity_scale=scale)
+        with pytest.raises(DatasetError, match=rf"{path.name}: the recorded velocities of joint 'joint\d' disagree"):
+            import_logs(reacher, [path], options=SignalOptions(cutoff=5.0))
+        ds = import_logs(reacher, [path], options=SignalOptions(cutoff=5.0, recorded="ignore"))
+        inner = slice(20, -20)
+        np.testing.assert_allclose(ds.qd[inner], qd[inner], atol=2e-3)

@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from sysid.data import SignalOptions
 from sysid.data.signals import (
     auto_cutoff,
     estimate_derivatives,
@@ -198,12 +199,44 @@ def test_recorded_derivatives_are_filtered_not_replaced():
     rate = 100.0
     t = np.arange(1000) / rate
     q = multisine(t)[:, None]
-    qd = np.gradient(q, 1 / rate, axis=0) + 5.0                    # offset: an estimate would not have it
+    qd = 1.1 * np.gradient(q, 1 / rate, axis=0)                    # 10 % off: an estimate would not be
     res = process_signals(t, q, qd=qd, cutoff=5.0)
     assert res.info["derivatives"]["estimated"] == ["qdd"] and res.tau is None
     np.testing.assert_allclose(res.qd, lowpass(qd, rate, 5.0), atol=0)
+    assert 0.05 < res.info["derivatives"]["mismatch"]["qd"][0] < 0.15
     bare = process_signals(t, q, cutoff=5.0, derivatives=False)
     assert bare.qd is None and bare.qdd is None and bare.info["rest"]["detected"] is False
+
+
+def test_recorded_derivatives_that_disagree_with_the_positions_are_refused():
+    """Recorded velocities of zeros, in degrees or of the opposite sign are refused, naming the joint.
+
+    A lag of a few ms, or noise, passes; ``recorded="ignore"`` estimates both from the positions instead.
+    """
+    rate = 200.0
+    t = np.arange(2000) / rate
+    q = np.column_stack([multisine(t), 0.5 * multisine(t + 1.0), np.full_like(t, 0.3)])   # joint 2 does not move
+    exact = process_signals(t, q, cutoff=8.0).qd
+    for bad, why in [(np.zeros_like(exact), "zeros"), (np.degrees(exact), "another unit"),
+                     (-exact, "opposite sign")]:
+        qd = exact.copy()
+        qd[:, 1] = bad[:, 1]
+        with pytest.raises(DatasetError, match=rf"velocities of joint 'b' disagree.*{why}.*--recorded ignore"):
+            process_signals(t, q, qd=qd, cutoff=8.0, names=["a", "b", "c"])
+        ignored = process_signals(t, q, qd=qd, cutoff=8.0, recorded="ignore")
+        np.testing.assert_array_equal(ignored.qd, exact)
+        assert ignored.info["derivatives"]["ignored"] == ["qd"]
+        assert ignored.info["derivatives"]["estimated"] == ["qd", "qdd"]
+    rng = np.random.default_rng(0)
+    lagged = np.vstack([exact[:1]] * 2 + [exact[:-2]]) + rng.normal(0, 1e-2, exact.shape)   # 10 ms late, noisy
+    ok = process_signals(t, q, qd=lagged, cutoff=8.0).info["derivatives"]["mismatch"]["qd"]
+    assert ok[0] < 0.2 and ok[1] < 0.2 and ok[2] is None    # the still joint is not compared
+    with pytest.raises(DatasetError, match=r"accelerations of joint index 0 disagree"):
+        process_signals(t, q, qdd=np.zeros_like(q), cutoff=8.0)
+    with pytest.raises(DatasetError, match="recorded must be 'check' or 'ignore'"):
+        process_signals(t, q, recorded="trust")
+    with pytest.raises(DatasetError, match="recorded must be"):
+        SignalOptions(recorded="no")
 
 
 def test_decimation_after_filtering():

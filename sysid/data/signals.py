@@ -25,11 +25,14 @@
    zero-phase Butterworth filter (``scipy.signal.butter`` in second-order sections + ``sosfiltfilt``,
    order ``2 * order`` in effect) and cut back; ``qd``, ``qdd`` are second-order central differences
    (``numpy.gradient``) of the filtered positions. Recorded ``qd``/``qdd`` go through the same filter as
-   ``q``. The torque goes through the same zero-phase Butterworth filter ("parallel filtering": no phase
-   shift between the regressor ``Y(q, qd, qdd)`` and the torque), at the larger of ``f_c`` and the cutoff
-   the same rule reads from the torque's own spectrum: the torque is nonlinear in ``q`` (``sin q`` in
-   gravity, products in Coriolis terms), so its band reaches higher than the positions'; the regressor
-   computed from the filtered ``q`` keeps those harmonics, so must the torque. (``tau_cutoff="same"`` uses
+   ``q``, and must agree with the filtered positions' own derivatives (:func:`recorded_mismatch`; a joint whose
+   recorded signal differs by more than :data:`RECORDED_TOL` is refused: zeros, degrees, another sign), unless
+   ``recorded="ignore"`` estimates them from ``q`` instead. The torque goes through the same zero-phase
+   Butterworth filter ("parallel filtering": no phase shift between the regressor ``Y(q, qd, qdd)`` and the
+   torque), at the larger of ``f_c`` and the cutoff the same rule reads from the torque's own spectrum: the
+   torque is nonlinear in ``q`` (``sin q`` in gravity, products in Coriolis terms), so its band reaches higher
+   than the positions'; the regressor computed from the filtered ``q`` keeps those harmonics, so must the
+   torque. (``tau_cutoff="same"`` uses
    ``f_c`` itself; on the UR5 noisy benchmark it is the less accurate choice.)
 4. **Decimation** (optional): every ``d``-th sample after filtering; ``f_c`` must stay below the new Nyquist
    frequency ``f_s / (2 d)``.
@@ -53,7 +56,8 @@ from sysid.data.cutoff import auto_cutoff
 from sysid.errors import DatasetError
 
 __all__ = ["SignalResult", "process_signals", "resample_uniform", "auto_cutoff", "lowpass",
-           "estimate_derivatives", "rest_segments", "check_time"]
+           "estimate_derivatives", "rest_segments", "check_time", "recorded_mismatch", "check_recorded",
+           "RECORDED_TOL", "RECORDED"]
 
 _UNIFORM_RTOL = 1e-6
 
@@ -336,12 +340,56 @@ def check_rest_decimate(rest: str, decimate: int) -> None:
         raise DatasetError(f"decimate must be a positive integer, got {decimate!r}")
 
 
+#: a recorded velocity (acceleration) is refused when ``rms(recorded - d/dt) / max(rms(recorded), rms(d/dt))``
+#: exceeds this on a moving joint (:func:`recorded_mismatch`): the measure is 1 for zeros and for degrees
+#: against radians (57x), 2 for another sign, a few per cent for a velocity filtered with a few ms of lag.
+RECORDED_TOL = 0.5
+
+#: what to do with recorded ``qd``/``qdd``: check them against the positions and use them, or ignore them
+RECORDED = ("check", "ignore")
+
+
+def check_recorded(recorded: str) -> None:
+    """Refuse a ``recorded`` other than those of :data:`RECORDED`.
+
+    Raises:
+        DatasetError: naming the value and the choices.
+    """
+    if recorded not in RECORDED:
+        raise DatasetError(f"recorded must be 'check' or 'ignore', got {recorded!r}")
+
+
+def recorded_mismatch(recorded: np.ndarray, derivative: np.ndarray, moving: float = 1e-2) -> list[float | None]:
+    """Per joint, how far a recorded derivative is from the one of the positions.
+
+    ``e_j = rms(r_j - d_j) / max(rms(r_j), rms(d_j))`` over the samples but the first and last 2 % (the
+    one-sided differences at the ends), in ``[0, 2]``: 0 when they agree, 1 for zeros or a factor far from 1,
+    2 for the opposite sign.
+
+    Args:
+        recorded: ``(T, n)`` the recorded signal (filtered like the positions).
+        derivative: ``(T, n)`` the same derivative computed from the filtered positions.
+        moving: the rms [rad/s or rad/s^2, m/...] below which both are too small to compare (``None`` there).
+
+    Returns:
+        ``n`` values ``e_j``, ``None`` for a joint below ``moving``.
+    """
+    r, d = np.asarray(recorded, dtype=float), np.asarray(derivative, dtype=float)
+    edge = max(2, len(r) // 50)
+    r, d = (r[edge:-edge], d[edge:-edge]) if len(r) > 4 * edge else (r, d)
+    rms = lambda x: np.sqrt(np.mean(x ** 2, axis=0))  # noqa: E731
+    scale = np.maximum(rms(r), rms(d))
+    diff = rms(r - d)
+    return [None if sc < moving else float(e / sc) for e, sc in zip(diff, scale)]
+
+
 def process_signals(t: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None, *,
                     qd: np.ndarray | None = None, qdd: np.ndarray | None = None, rate: float | None = None,
                     cutoff: float | None = None, tau_cutoff: float | str | None = None, band: float | None = None,
                     order: int = 4, decimate: int = 1, derivatives: bool = True, rest: str = "keep",
                     rest_speed: float = 1e-2, rest_duration: float = 0.2, method: str = "cubic",
-                    max_gap: float | None = None) -> SignalResult:
+                    max_gap: float | None = None, recorded: str = "check",
+                    names: list[str] | None = None) -> SignalResult:
     """One trajectory's measured signals to uniform, filtered positions, velocities, accelerations, torques.
 
     The chain of the module docstring: resample onto a uniform grid, choose the cutoff (or take
@@ -367,19 +415,29 @@ def process_signals(t: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None,
         rest_duration: minimum rest duration [s].
         method: resampling interpolation, ``"cubic"`` or ``"linear"``.
         max_gap: the longest stamp step to interpolate across [s] (see :func:`resample_uniform`).
+        recorded: ``"check"`` recorded ``qd``/``qdd`` against the positions' derivatives and use them, or
+            ``"ignore"`` them and estimate both from ``q``.
+        names: the ``n`` joints' names, for messages (default: their indices).
 
     Returns:
         A :class:`SignalResult`; ``info = {"resample": {...}, "cutoff_hz", "cutoff": {...}, "tau_cutoff_hz",
-        "tau_cutoff": {...}, "filter", "order", "decimate", "rate", "derivatives": {"estimated", "method"},
+        "tau_cutoff": {...}, "filter", "order", "decimate", "rate", "derivatives": {"estimated", "method",
+        "ignored", "mismatch"},
         "rest": {"mode", "speed", "min_duration", "segments_s", "samples", "detected"}, "samples"}``
         (``rate`` is the final one, ``segments_s`` the rests' ``[t_start, t_end]``, ``samples`` the count left;
-        JSON-serializable, for the dataset's metadata).
+        ``ignored`` the recorded signals not used, ``mismatch`` ``{"qd" | "qdd": per-joint}``
+        :func:`recorded_mismatch` of the recorded ones; JSON-serializable, for the dataset's metadata).
 
     Raises:
         DatasetError: bad stamps, shapes or non-finite samples, a cutoff at or above the Nyquist frequency of
-            the (decimated) rate, a bad ``decimate``, ``rest`` or ``tau_cutoff``, or nothing left after trimming.
+            the (decimated) rate, a bad ``decimate``, ``rest``, ``recorded`` or ``tau_cutoff``, a recorded
+            velocity or acceleration that disagrees with the positions, or nothing left after trimming.
     """
     check_rest_decimate(rest, decimate)
+    check_recorded(recorded)
+    ignored = [name for name, x in (("qd", qd), ("qdd", qdd)) if x is not None] if recorded == "ignore" else []
+    if ignored:
+        qd = qdd = None
     t_u, (q_u, tau_u, qd_u, qdd_u), rs = resample_uniform(t, q, tau, qd, qdd, rate=rate, method=method,
                                                           max_gap=max_gap)
     fs = rs["rate"]
@@ -405,6 +463,8 @@ def process_signals(t: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None,
         q_f = lowpass(q_u, fs, fc, order)
         qd_u = None if qd_u is None else lowpass(qd_u, fs, fc, order)
         qdd_u = None if qdd_u is None else lowpass(qdd_u, fs, fc, order)
+    mismatch = _check_recorded(q_f, qd_u if "qd" not in made else None, qdd_u if "qdd" not in made else None,
+                               fs, names)
     tau_f = None if tau_u is None else lowpass(tau_u, fs, ftau, order)
     arrays = {"t": t_u, "q": q_f, "qd": qd_u, "qdd": qdd_u, "tau": tau_f}
     arrays = {k: None if v is None else v[::decimate] for k, v in arrays.items()}
@@ -423,7 +483,39 @@ def process_signals(t: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None,
         arrays = {k: None if v is None else v[keep] for k, v in arrays.items()}
     info = {"resample": rs, "cutoff_hz": fc, "cutoff": cinfo, "tau_cutoff_hz": ftau, "tau_cutoff": tinfo,
             "filter": "butterworth sosfiltfilt (zero phase), cubic-extrapolation padding", "order": int(order),
-            "decimate": int(decimate), "rate": fs_out, "derivatives": {"estimated": made,
-                                                                        "method": "central differences"},
+            "decimate": int(decimate), "rate": fs_out,
+            "derivatives": {"estimated": made, "method": "central differences", "ignored": ignored,
+                            "mismatch": mismatch},
             "rest": rinfo, "samples": len(arrays["t"])}
     return SignalResult(info=info, **arrays)
+
+
+def _check_recorded(q: np.ndarray, qd: np.ndarray | None, qdd: np.ndarray | None, fs: float,
+                    names: list[str] | None) -> dict[str, list[float | None]]:
+    """:func:`recorded_mismatch` of the recorded (filtered) ``qd``, ``qdd`` against the filtered ``q``'s.
+
+    Raises:
+        DatasetError: a moving joint's mismatch above :data:`RECORDED_TOL`, naming the joint and the measure.
+    """
+    out: dict[str, list[float | None]] = {}
+    if qd is None and qdd is None:
+        return out
+    dq = np.gradient(q, 1.0 / fs, axis=0)
+    units = {"qd": "velocities", "qdd": "accelerations"}
+    for name, x, d in (("qd", qd, dq), ("qdd", qdd, None)):
+        if x is None:
+            continue
+        d = np.gradient(dq, 1.0 / fs, axis=0) if d is None else d
+        e = out[name] = recorded_mismatch(x, d)
+        bad = [(j, v) for j, v in enumerate(e) if v is not None and v > RECORDED_TOL]
+        if bad:
+            j, v = max(bad, key=lambda b: b[1])
+            joint = repr(names[j]) if names is not None else f"index {j}"
+            what = "zeros or a constant" if np.ptp(x[:, j]) < 1e-12 else \
+                "the opposite sign" if v > 1.5 else "another unit or scale (degrees? the motor side?)"
+            raise DatasetError(
+                f"the recorded {units[name]} of joint {joint} disagree with the positions' rate of change (rms "
+                f"difference {v:.0%} of their rms; {len(bad)} joint(s) in all): {what}? Fix the log, or ignore "
+                "them and estimate them from the positions (import --recorded ignore; SignalOptions(recorded="
+                "'ignore'))")
+    return out

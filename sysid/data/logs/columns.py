@@ -9,9 +9,10 @@ Convention (names are case-sensitive)::
     tau_<joint>       torque / force [N m or N] of a joint (motor side when the drive says so)
     i_<joint>         motor current [A], turned into torque by the drive's torque constants
 
-Other columns are ignored. An explicit mapping renames log columns to the convention first, written
-``TARGET=SOURCE`` on the command line (``--columns t=stamp,q_0=pos1``) or as a TOML file (a TARGET that is no
-name of the convention, ``zz=t``, is refused naming it)::
+Other columns are ignored; so are a named joint's (``q_gripper``) the robot lacks, when the robot's own joints
+have all their columns (the import notes them; else they are refused as misnamed). An explicit mapping renames
+log columns to the convention first, written ``TARGET=SOURCE`` on the command line (``--columns t=stamp,q_0=pos1``)
+or as a TOML file (a TARGET that is no name of the convention, ``zz=t``, is refused naming it)::
 
     [columns]
     t = "stamp"
@@ -189,6 +190,5 @@ def find_signals(columns: Sequence[str], joints: Sequence[str], source: str) -> 
         slot[j] = str(col)
     if unknown:
         raise DatasetError(f"{source}: column(s) {name_list(unknown)} name no joint of the robot; "
-                           f"its joints: {list(joints)} (or indices 0..{len(joints) - 1}); a column mapping can "
-                           "rename other columns out of the convention")
+                           f"its joints: {list(joints)} (or indices 0..{len(joints) - 1})")
     return found

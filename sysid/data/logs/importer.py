@@ -32,6 +32,7 @@ import pandas as pd
 
 from sysid.data.dataset import Dataset, Trajectory
 from sysid.data.logs.columns import (
+    SIGNALS,
     check_target_joints,
     check_targets,
     find_signals,
@@ -68,6 +69,9 @@ class SignalOptions:
         drop_nonfinite: drop samples with NaN/inf values instead of refusing the log (the gaps they leave are
             interpolated across, within ``max_gap``).
         max_gap: the longest stamp step [s] interpolated across (``None``: 10 median steps; ``math.inf``: any).
+        recorded: a log's own velocities / accelerations (``qd_*``, ``qdd_*``, a bag's ``velocity``):
+            ``"check"`` them against the positions' derivatives and use them, or ``"ignore"`` them (both are
+            then estimated from the positions).
     """
 
     rate: float | None = None
@@ -78,16 +82,19 @@ class SignalOptions:
     rest: str = "keep"
     drop_nonfinite: bool = False
     max_gap: float | None = None
+    recorded: str = "check"
 
     def __post_init__(self) -> None:
-        """Refuse a bad ``rest`` or ``decimate`` when the options are made, before any log is read.
+        """Refuse a bad ``rest``, ``decimate`` or ``recorded`` when the options are made, before any log is read.
 
         Raises:
-            DatasetError: ``rest`` not ``"keep"`` / ``"trim"``, ``decimate`` not a positive integer.
+            DatasetError: ``rest`` not ``"keep"`` / ``"trim"``, ``decimate`` not a positive integer, ``recorded``
+                not ``"check"`` / ``"ignore"``.
         """
-        from sysid.data.signals import check_rest_decimate
+        from sysid.data.signals import check_recorded, check_rest_decimate
 
         check_rest_decimate(self.rest, self.decimate)
+        check_recorded(self.recorded)
 
 
 def read_log(path: str | Path | None, *, columns: Mapping[str, str] | None = None, topic: str | None = None,
@@ -171,12 +178,21 @@ def _named_like(frame: pd.DataFrame, words: Sequence[str]) -> list[str]:
     return [str(c) for c in frame.columns if any(w in str(c).lower() for w in words)]
 
 
+def _complete(found: dict[str, dict[int, str]], robot: Robot) -> bool:
+    """Whether ``found`` (:func:`find_signals`) gives every joint's position and every actuated one's torque."""
+    joints = list(robot.joint_names)
+    actuated = {joints.index(j) for j in robot.actuated_joints}
+    return (set(found.get("q", {})) >= set(range(len(joints)))
+            and any(actuated <= set(found.get(sig, {})) for sig in ("tau", "i")))
+
+
 def _gather(frame: pd.DataFrame, robot: Robot,
             source: str) -> tuple[dict[str, np.ndarray | None], dict[str, dict[int, str]], list[str]]:
     """The log's per-joint signals as ``(T, nv)`` arrays in the robot's joint order (``None`` if absent).
 
     Returns ``(arrays, columns, ignored)``: ``columns`` is ``{signal: {joint index: frame column}}`` (and
-    ``{"t": {0: "t"}}``), for messages; ``ignored`` the joints of a bag the robot does not have.
+    ``{"t": {0: "t"}}``), for messages; ``ignored`` the joints the robot does not have: a bag's, or a table's
+    named joints (``q_gripper``) when the robot's own joints are all there without them.
     """
     joints = list(robot.joint_names)
     locked = _locked_joints(robot)
@@ -189,6 +205,13 @@ def _gather(frame: pd.DataFrame, robot: Robot,
                                f"robot's joints {joints}: another robot's log, or renamed joints?")
         ignored = sorted(named - set(joints))
         cols = [c for c in cols if _joint_of(c) not in ignored]
+    else:   # a table's columns of a joint by a name the robot lacks (q_gripper) are another device's, if nothing is
+        # missing without them; else they are the missing joints misnamed, and find_signals says so
+        extra = sorted({key for c in cols if str(c).partition("_")[0] in SIGNALS
+                        and (key := _joint_of(c)) and key not in joints and not key.isdigit()})
+        kept = [c for c in cols if _joint_of(c) not in extra]
+        if extra and _complete(find_signals(kept, joints, source), robot):
+            ignored, cols = extra, kept
     found = find_signals(cols, joints, source)
     if "tau" in found and "i" in found:
         raise DatasetError(f"{source} has both torque (tau_*) and current (i_*) columns; keep one")
@@ -348,7 +371,7 @@ def build_trajectory(frame: pd.DataFrame, robot: Robot, *, drive: Drive | None =
         res = process_signals(t, arrays["q"], arrays["tau"], qd=arrays["qd"], qdd=arrays["qdd"], rate=options.rate,
                               cutoff=options.cutoff, tau_cutoff=options.tau_cutoff,
                               band=options.band, decimate=options.decimate, rest=options.rest,
-                              max_gap=options.max_gap)
+                              max_gap=options.max_gap, recorded=options.recorded, names=joints)
     except DatasetError as exc:
         raise DatasetError(f"{source}: {exc}") from None
     beyond = _check_limits(robot, res.q, source)
