@@ -271,7 +271,8 @@ def import_(
         rests = ", ".join(f"{a:.2f}-{b:.2f} s" for a, b in sig["rest"]["segments_s"]) or "none"
         res = sig["resample"]
         stamps = (f"stamps: median step {res['step_median'] * 1e3:.4g} ms, largest {res['step_max'] * 1e3:.4g} ms, "
-                  f"{res.get('gaps', 0)} gap(s) over 1.5 steps interpolated across; ")
+                  f"{res.get('gaps', 0)} step(s) over 1.5 x the median (jitter or dropped samples, interpolated "
+                  "across); ")
         console.print(f"trajectory {k} ({tr.kind}): {tr.info['files']}\n"
                       f"  {stamps}{len(tr)} samples at {sig['rate']:.6g} Hz (resampling: {res['method']}, "
                       f"decimated by {sig['decimate']}); cutoff {sig['cutoff_hz']:.4g} Hz ({sig['cutoff']['how']}), "
@@ -286,6 +287,8 @@ def import_(
         if der.get("ignored"):
             console.print(f"  recorded {', '.join(der['ignored'])} ignored (--recorded ignore): estimated from the "
                           "positions", highlight=False, soft_wrap=True)
+        for note in tr.info.get("notes", []):
+            console.print(f"  note: {note}", highlight=False, soft_wrap=True)
         if tr.info.get("ignored_joints"):
             console.print(f"  note: joints the robot does not have, left out: {', '.join(tr.info['ignored_joints'])}",
                           highlight=False, soft_wrap=True)
@@ -400,7 +403,7 @@ def _drive_option(drive: str | None, robot) -> object:
         return drive
     from sysid.data import Drive
 
-    return Drive.from_toml(drive, list(robot.joint_names)).to_meta()
+    return Drive.from_toml(drive, list(robot.joint_names), locked=sorted(robot.locked_joints())).to_meta()
 
 
 _SUMMARY_COLUMNS = {"rank": "rank", "model": "model", "u_mse": "u MSE", "tau_mse": "tau MSE",

@@ -76,8 +76,18 @@ def test_library_refuses_what_cannot_fit_and_a_zero_rate(monkeypatch):
 
     with pytest.raises(sysid.SysidError, match="rate must be a positive"):
         default_dataset(robot, count=1, rate=0.0)
-    with pytest.raises(sysid.SysidError, match="seed must be"):
-        default_dataset(robot, count=1, seed=-3)
+    for seed in (-3, 2**64):   # numpy takes no negative seed, torch none of 2**64 or more
+        with pytest.raises(sysid.SysidError, match="seed must be"):
+            default_dataset(robot, count=1, seed=seed)
+    from sysid.experiments.identify import check_identify_options
+    from sysid.identifiers.training import TrainConfig
+
+    with pytest.raises(sysid.SysidError, match=r"--seed must be a whole number from 0 to 2\*\*64 - 1"):
+        check_identify_options(None, None, None, 2**64)
+    with pytest.raises(sysid.ModelError, match="seed must be an integer from"):
+        TrainConfig(seed=2**64)
+    check_identify_options(None, None, None, 2**64 - 1)
+    assert TrainConfig(seed=2**64 - 1).seed == 2**64 - 1
 
 
 def test_a_run_without_its_config_says_so(tmp_path):

@@ -64,8 +64,12 @@ def test_corrupted_and_mismatched_files_are_refused(cartpole, reacher, tmp_path)
         Dataset.load(path, other)
     junk = tmp_path / "junk.parquet"
     junk.write_bytes(path.read_bytes()[: len(path.read_bytes()) // 2])
-    with pytest.raises(DatasetError, match="not a readable Parquet"):
+    with pytest.raises(DatasetError, match=r"not a readable Parquet file: [^;]*$"):   # no pointer to import
         Dataset.load(junk)
+    log = tmp_path / "log.csv"
+    ds.frame.to_csv(log)
+    with pytest.raises(DatasetError, match=r"log.csv is not a readable Parquet file: .*`sysid import ROBOT LOG"):
+        Dataset.load(log)
     with pytest.raises(DatasetError, match="not found"):
         Dataset.load(tmp_path / "missing.parquet")
     plain = tmp_path / "plain.parquet"

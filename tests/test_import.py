@@ -49,7 +49,7 @@ def test_csv_by_joint_name_gives_the_motion_and_torques(reacher, tmp_path):
     assert ds.meta["rate"] == pytest.approx(RATE)
     np.testing.assert_allclose(ds.t, t, atol=1e-12)
     np.testing.assert_allclose(interior(ds.q), interior(q), atol=1e-5)
-    np.testing.assert_allclose(interior(ds.qd), interior(qd), atol=1e-2)   # estimated: not the zeros
+    np.testing.assert_allclose(interior(ds.qd), interior(qd), atol=1e-3)
     np.testing.assert_allclose(interior(ds.qdd), interior(qdd), atol=2e-2)
     np.testing.assert_allclose(interior(ds.tau), interior(tau), atol=1e-4)
     np.testing.assert_array_equal(ds.u, ds.tau)  # fully actuated: u = tau, no u column needed
@@ -166,6 +166,17 @@ def test_drive_maps_motor_side_to_joint_side(reacher):
     assert Drive.from_dict(d.to_meta(), reacher.joint_names).to_meta() == d.to_meta()
 
 
+def test_torque_constants_a_torque_log_does_not_use_are_noted(reacher, tmp_path):
+    """A drive's torque constants with a log of tau_* columns (currents mapped as torques?) are said unused."""
+    log_frame(reacher).to_csv(tmp_path / "log.csv", index=False)
+    drive = tmp_path / "drive.toml"
+    drive.write_text('side = "joint"\ntorque_constants = [0.12, 0.07]\n')
+    ds = import_logs(reacher, [tmp_path / "log.csv"], drive=drive, options=OPTS)
+    assert any("torque_constants are not used" in n for n in ds.meta["info"]["0"]["notes"])
+    drive.write_text('side = "joint"\nsigns = [1, -1]\n')
+    assert import_logs(reacher, [tmp_path / "log.csv"], drive=drive, options=OPTS).meta["info"]["0"]["notes"] == []
+
+
 def test_motor_side_currents_import_through_the_drive(reacher, tmp_path):
     d = tx40_like_drive(reacher.joint_names)
     t, q, qd, _, tau = motion(reacher)
@@ -178,7 +189,7 @@ def test_motor_side_currents_import_through_the_drive(reacher, tmp_path):
         import_logs(reacher, [tmp_path / "pos.csv"], currents=[tmp_path / "cur.csv"], options=OPTS)
     ds = import_logs(reacher, [tmp_path / "pos.csv"], currents=[tmp_path / "cur.csv"], drive=d, options=OPTS)
     np.testing.assert_allclose(interior(ds.q), interior(q), atol=1e-5)
-    np.testing.assert_allclose(interior(ds.qd), interior(qd), atol=1e-2)   # estimated: not the zeros
+    np.testing.assert_allclose(interior(ds.qd), interior(qd), atol=1e-3)
     np.testing.assert_allclose(interior(ds.tau), interior(tau), atol=1e-4)
     assert ds.meta["drive"]["position_matrix"] == R.tolist()
     # a NaN before the drive is named as the motor's signal: through a coupling it is not one joint's
@@ -293,6 +304,12 @@ def test_locked_panda_takes_a_seven_joint_log(tmp_path):
     assert sysid.load_robot(saved).nv == 7
     with pytest.raises(RobotError, match=r"cannot lock joint\(s\) \['finger'\]"):
         sysid.load_robot("panda", lock={"finger": 0.0})
+    assert panda7.locked_joints() == {"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0}
+    drive = tmp_path / "drive.toml"   # a drive written for the 8-joint robot: the locked finger is named as locked
+    drive.write_text(f'joints = {list(panda7.joint_names) + ["panda_finger_joint1"]}\nratios = {[2.0] * 8}\n'
+                     'side = "motor"\n')
+    with pytest.raises(DriveError, match=r"\['panda_finger_joint1'\] are locked \(--lock\), so no drive moves"):
+        import_logs(panda7, [tmp_path / "p.csv"], drive=drive, options=OPTS)
 
 
 # ---------------------------------------------------------------------------------------------- split

@@ -41,6 +41,8 @@ __all__ = ["Dataset", "Trajectory", "FIELDS", "MEASURED_SPLIT", "parse_split", "
 FIELDS = {"q": "nq", "qd": "nv", "qdd": "nv", "tau": "nv", "u": "nu"}
 _META_KEY = b"sysid"
 _FORMAT = 1
+#: suffixes of a robot's logs (:mod:`sysid.data.logs`), which a dataset file's error points to ``sysid import``
+_LOG_SUFFIXES = (".csv", ".tsv", ".txt", ".npz", ".bag", ".mcap", ".db3")
 #: the fewest samples a trajectory may have: one time step, which the input-driven rollouts integrate over
 #: and the finite-difference diagnostics differentiate across.
 MIN_SAMPLES = 2
@@ -580,7 +582,9 @@ class Dataset:
         try:
             schema = pq.read_schema(path)
         except Exception as exc:  # pyarrow raises several types for corrupt files
-            raise DatasetError(f"{path} is not a readable Parquet file: {str(exc).splitlines()[0]}") from None
+            log = path.suffix.lower() in _LOG_SUFFIXES
+            hint = "; a robot's log becomes a dataset with `sysid import ROBOT LOG --out data.parquet`" if log else ""
+            raise DatasetError(f"{path} is not a readable Parquet file: {str(exc).splitlines()[0]}{hint}") from None
         raw = (schema.metadata or {}).get(_META_KEY)
         if raw is None:
             raise DatasetError(f"{path} is a Parquet file but not a sysid dataset (no sysid metadata)")

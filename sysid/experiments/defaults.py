@@ -33,13 +33,13 @@ def parse_noise(text: str | None) -> dict[str, float] | None:
 
 
 def check_seed(seed: Any) -> None:
-    """Refuse a seed numpy's generators cannot take: it must be a whole number >= 0.
+    """Refuse a seed numpy's or torch's generators cannot take: it must be a whole number in ``[0, 2**64)``.
 
     Raises:
         DatasetError: naming the seed.
     """
-    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
-        raise DatasetError(f"seed must be a whole number >= 0, got {seed!r}")
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or not 0 <= seed < 2**64:
+        raise DatasetError(f"seed must be a whole number from 0 to 2**64 - 1, got {seed!r}")
 
 
 def find_characters(path: Path | None = None) -> Path:

@@ -98,7 +98,7 @@ def check_identify_options(data: Path | None, epochs: int | None, time_budget: f
     try:
         check_seed(seed)
     except DatasetError:
-        raise SysidError(f"--seed must be a whole number >= 0, got {seed!r}") from None
+        raise SysidError(f"--seed must be a whole number from 0 to 2**64 - 1, got {seed!r}") from None
     if epochs is not None and (isinstance(epochs, bool) or not isinstance(epochs, numbers.Real)
                                or not math.isfinite(epochs) or int(epochs) != epochs or epochs < 1):
         raise SysidError(f"--epochs must be a whole number >= 1, got {epochs}")

@@ -429,6 +429,14 @@ class Robot:
 
         return self._loop(fk, lead, flat, (3,))
 
+    def locked_joints(self) -> dict[str, float]:
+        """The URDF's joints locked out of the model (``load_robot(..., lock=)``): ``{joint: position [rad or m]}``."""
+        import xml.etree.ElementTree as ET
+
+        from sysid.robot.reduce import declared_locks
+
+        return declared_locks(ET.fromstring(self.urdf_text))
+
     def body_links(self) -> list[list[str]]:
         """Per moving joint (:attr:`joint_names` order) the URDF links of the body it moves.
 

@@ -44,6 +44,7 @@ The importer applies :meth:`Drive.joint_positions`, :meth:`Drive.joint_velocitie
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -188,13 +189,15 @@ class Drive:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_dict(cls, spec: dict[str, Any], joints: list[str] | None = None, source: str = "drive") -> Drive:
+    def from_dict(cls, spec: dict[str, Any], joints: list[str] | None = None, source: str = "drive",
+                  locked: Sequence[str] = ()) -> Drive:
         """Build and validate a drive from a parsed drive file.
 
         Args:
             spec: the TOML's content (keys of the module docstring).
             joints: the robot's joint names, used when ``spec`` has no ``joints`` and checked against it.
             source: the file's name, for messages.
+            locked: the URDF's joints locked out of ``joints`` (``load_robot(..., lock=)``), for messages.
 
         Raises:
             DriveError: an unknown key (also in ``[nominal]``), a joint listed twice, wrong sizes, a singular
@@ -213,6 +216,10 @@ class Drive:
                              f"the drive is one joint: {list(names)}")
         if joints is not None:
             missing = [j for j in names if j not in joints]
+            fixed = [j for j in missing if j in locked]
+            if fixed:
+                raise DriveError(f"{source}: joint(s) {fixed} are locked (--lock), so no drive moves them; give the "
+                                 f"drive of the moving joints {list(joints)} only")
             if missing:
                 raise DriveError(f"{source}: joint(s) {missing} not in the robot's joints {list(joints)}")
         n = len(names)
@@ -251,7 +258,7 @@ class Drive:
         return cls(joints=tuple(names), side=side, name=str(spec.get("name", "")), nominal=dict(nominal), **arrays)
 
     @classmethod
-    def from_toml(cls, path: str | Path, joints: list[str] | None = None) -> Drive:
+    def from_toml(cls, path: str | Path, joints: list[str] | None = None, locked: Sequence[str] = ()) -> Drive:
         """Read a drive file (see the module docstring): a path, or the name of a bundled one (``"tx40"``).
 
         Raises:
@@ -265,7 +272,7 @@ class Drive:
         if not spec:
             raise DriveError(f"drive file {path} is empty (or only comments); a drive gives at least one of {entries} "
                              "(side = \"joint\" for a joint-side log)")
-        drive = cls.from_dict(spec, joints, source=str(path))
+        drive = cls.from_dict(spec, joints, source=str(path), locked=locked)
         if not _TRANSMISSION_KEYS & set(spec):   # the identity: most likely not the file meant
             raise DriveError(f"drive file {path} gives none of the drive's entries {entries} (only "
                              f"{sorted(spec)}), so it would change nothing; a joint-side log's drive says "

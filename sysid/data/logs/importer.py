@@ -21,7 +21,6 @@ each trajectory's ``info`` holds its files, its absolute start time ``t0`` and e
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -159,12 +158,6 @@ def read_log(path: str | Path | None, *, columns: Mapping[str, str] | None = Non
     return frame, name
 
 
-def _locked_joints(robot: Robot) -> set[str]:
-    from sysid.robot.reduce import declared_locks
-
-    return set(declared_locks(ET.fromstring(robot.urdf_text)))
-
-
 def _joint_of(column: Any) -> str:
     """A convention column's joint key: ``"q_joint_3"`` -> ``"joint_3"``.
 
@@ -195,7 +188,7 @@ def _gather(frame: pd.DataFrame, robot: Robot,
     named joints (``q_gripper``) when the robot's own joints are all there without them.
     """
     joints = list(robot.joint_names)
-    locked = _locked_joints(robot)
+    locked = set(robot.locked_joints())
     cols = [c for c in frame.columns if _joint_of(c) not in locked]
     ignored: list[str] = []
     if frame.attrs.get("from_joint_states"):   # a bag names its joints: the ones the URDF lacks (a gripper) are others'
@@ -333,7 +326,8 @@ def build_trajectory(frame: pd.DataFrame, robot: Robot, *, drive: Drive | None =
 
     Returns:
         The trajectory, ``t`` relative to the log's first stamp (from 0 unless rest was trimmed at the start);
-        ``info = {"files", "t0", "signals"}`` (``t0``: the log's first stamp [s], so ``t0 + t`` is absolute).
+        ``info = {"files", "t0", "signals", "beyond_limits", "ignored_joints", "notes"}`` (``t0``: the log's
+        first stamp [s], so ``t0 + t`` is absolute; ``notes``: what the user should know, one sentence each).
 
     Raises:
         DatasetError: unmatched or missing columns, NaN/inf samples, no time column and no rate, currents
@@ -366,6 +360,10 @@ def build_trajectory(frame: pd.DataFrame, robot: Robot, *, drive: Drive | None =
 
     arrays = _finite_rows(arrays, source, options.drop_nonfinite, where)
     t = arrays.pop("t")
+    notes = []
+    if drive is not None and arrays["i"] is None and np.any(drive.torque_constants != 1.0):
+        notes.append("the log gives torques (tau_*), so the drive's torque_constants are not used; if these "
+                     "columns are motor currents, name them i_* (--columns i_0=...)")
     arrays = _through_drive(arrays, robot, drive, source)
     try:
         res = process_signals(t, arrays["q"], arrays["tau"], qd=arrays["qd"], qdd=arrays["qdd"], rate=options.rate,
@@ -377,7 +375,7 @@ def build_trajectory(frame: pd.DataFrame, robot: Robot, *, drive: Drive | None =
     beyond = _check_limits(robot, res.q, source)
     B = np.asarray(robot.actuation, dtype=float)
     info = {"files": source, "t0": float(frame.attrs.get("t0", 0.0)) + float(t[0]),
-            "signals": res.info, "beyond_limits": beyond, "ignored_joints": ignored}
+            "signals": res.info, "beyond_limits": beyond, "ignored_joints": ignored, "notes": notes}
     return Trajectory(kind=str(kind), t=res.t - t[0], q=_to_configuration(robot, res.q), qd=res.qd, qdd=res.qdd,
                       tau=res.tau, u=res.tau @ B, info=info)
 
@@ -447,9 +445,9 @@ def import_logs(robot: Robot, files: Sequence[str | Path] = (), *, positions: Se
         DatasetError: any bad input (see :func:`read_log` and :func:`build_trajectory`), wrong label count.
     """
     if isinstance(drive, (str, Path)):
-        drive = Drive.from_toml(drive, list(robot.joint_names))
+        drive = Drive.from_toml(drive, list(robot.joint_names), locked=sorted(robot.locked_joints()))
     mapping = check_targets(columns) if isinstance(columns, Mapping) else parse_columns(columns)
-    check_target_joints(mapping, list(robot.joint_names), _locked_joints(robot))
+    check_target_joints(mapping, list(robot.joint_names), set(robot.locked_joints()))
     sources = _sources(list(files), {"positions": list(positions), "torques": list(torques),
                                      "currents": list(currents)})
     if labels is not None and len(labels) != len(sources):
