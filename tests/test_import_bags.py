@@ -27,7 +27,9 @@ def states(robot, n: int = 400):
 
 
 def write_bag(path: Path, robot, kind: str = "ros2", storage: str = "sqlite3", msgtype: str = "joint_state",
-              t0: int = 1_700_000_000, extra: bool = False, effort: bool = True, velocity_scale: float = 1.0):
+              t0: int = 1_700_000_000, extra: bool = False, effort: bool = True, velocity_scale: float = 1.0,
+              swap: tuple[int, ...] = ()):
+    """Write ``states(robot)`` as a bag; the messages ``k`` in ``swap`` are received after message ``k + 1``."""
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(Stores.ROS2_HUMBLE if kind == "ros2" else Stores.ROS1_NOETIC)
@@ -59,7 +61,10 @@ def write_bag(path: Path, robot, kind: str = "ros2", storage: str = "sqlite3", m
     with writer:
         typ = "std_msgs/msg/String" if msgtype == "string" else "sensor_msgs/msg/JointState"
         conn = writer.add_connection("/joint_states" if msgtype != "string" else "/chatter", typ, typestore=store)
-        for k in range(len(t)):
+        order = list(range(len(t)))
+        for k in swap:
+            order[k], order[k + 1] = order[k + 1], order[k]
+        for slot, k in enumerate(order):   # received at the slot's time, stamped with its own
             if msgtype == "string":
                 msg = String(data="hello")
             else:
@@ -67,7 +72,7 @@ def write_bag(path: Path, robot, kind: str = "ros2", storage: str = "sqlite3", m
                 msg = JointState(header=header(k), name=names, position=np.r_[q[k, ::-1], pad],
                                  velocity=np.r_[velocity_scale * qd[k, ::-1], pad],
                                  effort=np.r_[tau[k, ::-1], pad] if effort else np.zeros(0))
-            writer.write(conn, int((t0 + t[k]) * 1e9), serialize(msg, typ))
+            writer.write(conn, int((t0 + t[slot]) * 1e9), serialize(msg, typ))
     return t, q, qd, tau
 
 
@@ -155,3 +160,17 @@ def test_a_bags_velocity_field_is_checked_against_its_positions(reacher, tmp_pat
         ds = import_logs(reacher, [path], options=SignalOptions(cutoff=5.0, recorded="ignore"))
         inner = slice(20, -20)
         np.testing.assert_allclose(ds.qd[inner], qd[inner], atol=2e-3)
+
+
+def test_messages_received_out_of_stamp_order_are_put_back_in_place(reacher, tmp_path):
+    """Transport can deliver a message after a later-stamped one: the rows follow the stamps, and the import says so."""
+    t, q, qd, tau = write_bag(tmp_path / "late", reacher, swap=(10, 50, 200))
+    write_bag(tmp_path / "inorder", reacher)
+    table = read_joint_states(tmp_path / "late")
+    assert table.attrs["reordered"] == 3 and read_joint_states(tmp_path / "inorder").attrs["reordered"] == 0
+    np.testing.assert_allclose(table["t"], t, atol=1e-6)
+    np.testing.assert_allclose(table[["q_joint1", "q_joint2"]], q)
+    ds = import_logs(reacher, [tmp_path / "late"], options=SignalOptions(cutoff=5.0))
+    np.testing.assert_array_equal(ds.q, import_logs(reacher, [tmp_path / "inorder"],
+                                                    options=SignalOptions(cutoff=5.0)).q)
+    assert any("3 message(s) were received after one stamped later" in n for n in ds.meta["info"]["0"]["notes"])

@@ -6,7 +6,8 @@ with SQLite3 or MCAP storage) and bare ``.mcap`` / ``.db3`` files. Each message 
     t  q_<name> ...  qd_<name> ...  tau_<name> ...
 
 named by the message's ``name`` field (joints are matched to the URDF by name, never by position), with
-``t`` [s] the header stamp (the bag's receive time when the stamp is zero) from the first message.
+``t`` [s] the header stamp (the bag's receive time when the stamp is zero) from the first message, the rows
+in stamp order (a message received after one stamped later, as transport reorders them, is put back in place).
 ``velocity`` and ``effort`` columns appear when messages fill them; a value some message lacks is NaN
 (the importer names it, or drops the row with ``drop_nonfinite``).
 """
@@ -40,7 +41,8 @@ def read_joint_states(path: str | Path, topic: str | None = None) -> pd.DataFram
     Returns:
         A DataFrame with ``t`` and ``q_``/``qd_``/``tau_`` columns named after the joints; ``attrs["t0"]`` is the
         absolute time of its first row [s], ``attrs["from_joint_states"]`` is ``True`` (the importer then leaves
-        out the joints the robot does not have, e.g. a gripper's, instead of refusing them).
+        out the joints the robot does not have, e.g. a gripper's, instead of refusing them),
+        ``attrs["reordered"]`` how many messages came after one stamped later (put in stamp order).
 
     Raises:
         DatasetError: unreadable bag, no JointState messages (or not on ``topic``), several candidate topics,
@@ -72,11 +74,16 @@ def read_joint_states(path: str | Path, topic: str | None = None) -> pd.DataFram
     if not rows:
         raise DatasetError(f"{path} has a JointState topic but no messages on it")
     frame = pd.DataFrame(rows)
+    t_read = frame["t"].to_numpy()
+    late = int(np.count_nonzero(np.diff(t_read) < 0))   # received after a message stamped later
+    if late:
+        frame = frame.iloc[np.argsort(t_read, kind="stable")].reset_index(drop=True)
     t_abs = frame["t"].to_numpy()
     frame["t"] = t_abs - t_abs[0]
     frame = frame.dropna(axis=1, how="all")
     frame.attrs["t0"] = float(t_abs[0])
     frame.attrs["from_joint_states"] = True   # columns named by the messages' joint names
+    frame.attrs["reordered"] = late
     return frame
 
 

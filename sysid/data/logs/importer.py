@@ -110,7 +110,8 @@ def read_log(path: str | Path | None, *, columns: Mapping[str, str] | None = Non
 
     Returns:
         ``(table, name)``, ``name`` the files for messages; ``table.attrs["t0"]`` is the absolute time [s] of
-        ``t = 0`` when the file knows it (a bag's stamps), else 0; ``table.attrs["origin"]`` is
+        ``t = 0`` when the file knows it (a bag's stamps), else 0; ``table.attrs["reordered"]`` the bag's messages
+        put back in stamp order (:func:`~sysid.data.logs.bags.read_joint_states`); ``table.attrs["origin"]`` is
         ``{column: (file, column in that file)}``, for messages naming what the user wrote.
 
     Raises:
@@ -120,10 +121,11 @@ def read_log(path: str | Path | None, *, columns: Mapping[str, str] | None = Non
     parts: list[pd.DataFrame] = []
     names: list[str] = []
     origin: dict[str, tuple[str, str]] = {}
-    t0 = 0.0
+    t0, reordered = 0.0, 0
     if path is not None:
         frame = read_table(path, topic)
         t0 = float(frame.attrs.get("t0", 0.0))
+        reordered = int(frame.attrs.get("reordered", 0))
         renamed = rename_columns(frame, dict(columns or {}), str(path))
         parts.append(renamed)
         names.append(str(path))
@@ -154,6 +156,7 @@ def read_log(path: str | Path | None, *, columns: Mapping[str, str] | None = Non
         extra = p.drop(columns=[c for c in p.columns if c in frame.columns])
         frame = pd.concat([frame.reset_index(drop=True), extra.reset_index(drop=True)], axis=1)
     frame.attrs["t0"] = t0
+    frame.attrs["reordered"] = reordered
     frame.attrs["origin"] = origin
     return frame, name
 
@@ -361,6 +364,9 @@ def build_trajectory(frame: pd.DataFrame, robot: Robot, *, drive: Drive | None =
     arrays = _finite_rows(arrays, source, options.drop_nonfinite, where)
     t = arrays.pop("t")
     notes = []
+    if frame.attrs.get("reordered"):
+        notes.append(f"{frame.attrs['reordered']} message(s) were received after one stamped later; put in the "
+                     "order of their stamps")
     if drive is not None and arrays["i"] is None and np.any(drive.torque_constants != 1.0):
         notes.append("the log gives torques (tau_*), so the drive's torque_constants are not used; if these "
                      "columns are motor currents, name them i_* (--columns i_0=...)")
