@@ -274,7 +274,7 @@ def test_a_degenerate_cad_prior_is_named(tmp_path, tx40_dir):
 
 
 def test_a_model_worse_than_a_constant_on_a_joint_is_noted():
-    """A held-out rel RMSE > 1 on a joint: one sentence naming the model and the joint; the URDF's row is left out."""
+    """A held-out rel RMSE > 1 on a joint: one sentence naming the model and the joint; the URDF's row only above 2."""
     from sysid.diagnostics.measured import constant_notes
 
     rows = [("lr", "test", "j1", 0.2), ("lr", "test", "j5", 2.98), ("lr", "test", "mean", 1.5),
@@ -282,5 +282,11 @@ def test_a_model_worse_than_a_constant_on_a_joint_is_noted():
     table = pd.DataFrame([{"model": m, "split": s, "joint": j, "rel_rmse": r} for m, s, j, r in rows])
     notes = constant_notes(table)
     assert notes == ["lr does worse than a constant on j5 (2.98): held-out RMSE above the measured torque's std, so "
-                     "it does not explain these joints (their drive terms, a coupling or the signals' alignment?)"]
+                     "it does not explain these joints (their drive terms, a coupling, the signals' alignment, or "
+                     "another robot's URDF?)"]
     assert constant_notes(table[table["model"] != "lr"]) == [] and constant_notes(None) == []
+    # the baseline only when its error is several constants' (a gear ratio 10x off gave 5.56): the drive or the URDF
+    scaled = table.assign(rel_rmse=np.where(table["model"] == NOMINAL_LABEL, 5.56, table["rel_rmse"]))
+    (nominal,) = constant_notes(scaled[scaled["model"] != "lr"])
+    assert nominal.startswith("the URDF's nominal model does more than 2 times worse than a constant on j5 (5.56)")
+    assert "drive's ratios and torque constants" in nominal

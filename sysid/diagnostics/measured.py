@@ -336,24 +336,37 @@ def nominal_inertia(robot: Robot, dataset: Dataset, n_limits: int = 1000, seed: 
     return pd.DataFrame(rows, columns=NOMINAL_COLUMNS)
 
 
+#: the URDF's nominal model above this held-out rel RMSE on a joint points to the drive or the robot: its missing
+#: friction and offsets make it about as good as a constant (the TX40's: 0.70-1.03), not several times worse
+NOMINAL_REL_TOL = 2.0
+
+
 def constant_notes(joint_rmse_table: pd.DataFrame | None) -> list[str]:
     """One sentence per identified model that does worse than a constant on some held-out joint (rel RMSE > 1).
 
     A constant prediction equal to the held-out mean scores 1 (:func:`joint_rmse`); above it the model does not
-    explain that joint at all. The URDF's nominal row is a baseline and is left out.
+    explain that joint at all. The URDF's nominal row is a baseline: it is named only above
+    :data:`NOMINAL_REL_TOL`, where the torque's scale, not its missing drive terms, is wrong (a gear ratio or a
+    torque constant, or another robot's URDF).
     """
     if joint_rmse_table is None or joint_rmse_table.empty:
         return []
-    test = joint_rmse_table[(joint_rmse_table["split"] == "test") & (joint_rmse_table["joint"] != "mean")
-                            & (joint_rmse_table["model"] != NOMINAL_LABEL)]
+    test = joint_rmse_table[(joint_rmse_table["split"] == "test") & (joint_rmse_table["joint"] != "mean")]
     notes = []
     for model, rows in test.groupby("model", sort=False):
-        bad = rows[rows["rel_rmse"] > 1.0]
-        if len(bad):
-            joints = ", ".join(f"{r.joint} ({r.rel_rmse:.3g})" for r in bad.itertuples())
+        nominal = model == NOMINAL_LABEL
+        bad = rows[rows["rel_rmse"] > (NOMINAL_REL_TOL if nominal else 1.0)]
+        if not len(bad):
+            continue
+        joints = ", ".join(f"{r.joint} ({r.rel_rmse:.3g})" for r in bad.itertuples())
+        if nominal:
+            notes.append(f"the URDF's nominal model does more than {NOMINAL_REL_TOL:g} times worse than a constant on "
+                         f"{joints}: more than its missing friction and offsets explain; are the drive's ratios and "
+                         "torque constants right, and is the URDF this robot's?")
+        else:
             notes.append(f"{model} does worse than a constant on {joints}: held-out RMSE above the measured torque's "
-                         "std, so it does not explain these joints (their drive terms, a coupling or the signals' "
-                         "alignment?)")
+                         "std, so it does not explain these joints (their drive terms, a coupling, the signals' "
+                         "alignment, or another robot's URDF?)")
     return notes
 
 
