@@ -530,3 +530,15 @@ def test_base_parameters_keep_their_urdf_value_beside_drive_terms(reacher):
     base = table[table["kind"] == "base"]
     rigid = base[~base["definition"].str.contains(r"\.(?:fv|fc|off|Ia)\b", regex=True)]
     assert len(rigid) and rigid["urdf"].notna().all()
+
+
+def test_the_sidecar_writes_no_negative_zero():
+    """A coupling matrix's ``-0.0`` entries (from an inverse) are written ``0.0``; other values keep their sign."""
+    import math
+
+    from sysid.identifiers.export import _toml_ready
+
+    out = _toml_ready({"matrix": np.array([[1.0, -0.0], [-2.5, np.float64(-0.0)]]), "none": None, "n": np.int64(3)})
+    assert out == {"matrix": [[1.0, 0.0], [-2.5, 0.0]], "n": 3}
+    assert all(math.copysign(1.0, v) == 1.0 for v in (out["matrix"][0][1], out["matrix"][1][1]))
+    assert type(out["n"]) is int

@@ -165,15 +165,17 @@ def _dataset_hash(dataset: Any) -> str | None:
 
 
 def _toml_ready(value: Any) -> Any:
-    """``value`` with numpy types as Python ones and ``None`` entries dropped (TOML has no null)."""
+    """``value`` with numpy types as Python ones, ``None`` entries dropped (TOML has no null), ``-0.0`` as ``0.0``."""
     if isinstance(value, dict):
         return {str(k): _toml_ready(v) for k, v in value.items() if v is not None}
     if isinstance(value, (list, tuple, np.ndarray)):
         return [_toml_ready(v) for v in (value.tolist() if isinstance(value, np.ndarray) else value)]
     if isinstance(value, np.generic):
-        return value.item()
+        value = value.item()
     if isinstance(value, Path):
         return str(value)
+    if isinstance(value, float) and value == 0.0:   # a coupling matrix's -0.0 (an inverse's) reads as a sign
+        return 0.0
     return value
 
 
