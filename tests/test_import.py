@@ -177,6 +177,16 @@ def test_torque_constants_a_torque_log_does_not_use_are_noted(reacher, tmp_path)
     assert import_logs(reacher, [tmp_path / "log.csv"], drive=drive, options=OPTS).meta["info"]["0"]["notes"] == []
 
 
+def test_a_log_mostly_at_rest_is_noted(reacher, tmp_path):
+    """A joint-side log read through a motor-side drive moves its joints by 1/ratio: noted with that hint."""
+    log_frame(reacher).to_csv(tmp_path / "log.csv", index=False)
+    assert import_logs(reacher, [tmp_path / "log.csv"], options=OPTS).meta["info"]["0"]["notes"] == []
+    drive = tmp_path / "drive.toml"
+    drive.write_text('side = "motor"\nratios = [1000.0, 1000.0]\n')
+    notes = import_logs(reacher, [tmp_path / "log.csv"], drive=drive, options=OPTS).meta["info"]["0"]["notes"]
+    assert len(notes) == 1 and "of it is at rest" in notes[0] and "joint-side log read through a motor-side" in notes[0]
+
+
 def test_motor_side_currents_import_through_the_drive(reacher, tmp_path):
     d = tx40_like_drive(reacher.joint_names)
     t, q, qd, _, tau = motion(reacher)

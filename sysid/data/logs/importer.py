@@ -96,6 +96,10 @@ class SignalOptions:
         check_recorded(self.recorded)
 
 
+#: the share of a trajectory at rest above which the import notes it (a log of a robot that barely moves)
+REST_NOTE = 0.9
+
+
 def read_log(path: str | Path | None, *, columns: Mapping[str, str] | None = None, topic: str | None = None,
              roles: Mapping[str, str | Path] | None = None, n: int = 0) -> tuple[pd.DataFrame, str]:
     """One trajectory's table: ``path`` read and renamed, joined with its single-signal files.
@@ -379,6 +383,11 @@ def build_trajectory(frame: pd.DataFrame, robot: Robot, *, drive: Drive | None =
     except DatasetError as exc:
         raise DatasetError(f"{source}: {exc}") from None
     beyond = _check_limits(robot, res.q, source)
+    rest = res.info["rest"]
+    if rest["detected"] and rest["mode"] == "keep" and rest["samples"] >= REST_NOTE * len(res.t):
+        why = "; a joint-side log read through a motor-side drive (its ratios divide the motion)?" if motor_side else ""
+        notes.append(f"{rest['samples'] / len(res.t):.0%} of it is at rest (every joint slower than "
+                     f"{rest['speed']:g} rad/s or m/s): little to identify from{why}")
     B = np.asarray(robot.actuation, dtype=float)
     info = {"files": source, "t0": float(frame.attrs.get("t0", 0.0)) + float(t[0]),
             "signals": res.info, "beyond_limits": beyond, "ignored_joints": ignored, "notes": notes}
