@@ -297,8 +297,9 @@ class Dataset:
     def check_robot(self, robot: Robot) -> None:
         """Raise :class:`DatasetError` unless this dataset was made for ``robot`` (sizes, joints, URDF hash).
 
-        The robot's *name* may differ (a copy of the URDF under another file name, a renamed ``<robot>``): the
-        joints, in order, and the URDF's hash decide; :meth:`robot_note` says so.
+        The robot's *name* may differ (a byte-identical copy of the URDF under another file name): the joints, in
+        order, and the hash of the URDF's whole text decide, so an edited URDF, even only its ``<robot name>``, is
+        another one; :meth:`robot_note` says when the names differ.
         """
         from sysid.robot import urdf_hash
 

@@ -110,7 +110,8 @@ def _vector(value: Any, n: int, what: str, default: float, names: Any = None) ->
     except (TypeError, ValueError):
         raise DriveError(f"{what} is not a list of numbers") from None
     if v.shape != (n,):
-        raise DriveError(f"{what} has {v.size} entries, expected {n} (one per joint)")
+        per = "motor" if names == "motor" else "joint"
+        raise DriveError(f"{what} has {v.size} entries, expected {n} (one per {per})")
     bad = np.flatnonzero(~np.isfinite(v))
     if len(bad):
         raise DriveError(f"{what} has NaN or infinite entries: {_entry(int(bad[0]), names)} is {v[bad[0]]:g}")
