@@ -273,7 +273,9 @@ def test_predict_only_model_gets_not_available_rows(cartpole_case):
         if name == "torque":
             assert set(_rows(frame, "ff", quantity="u")["status"]) == {"ok"}
             frame = frame[frame["quantity"] == "tau"]
-        assert set(frame["status"]) == {"not available"}, name
+        # with the model's own reason where it raised one ("... has no mass matrix")
+        assert all(st == "not available" or st.startswith("not available: model 'ff' (") for st in frame["status"]), \
+            (name, set(frame["status"]))
         values = frame.select_dtypes("number").drop(columns=[c for c in ("n", "traj", "start", "sample", "duration",
                                                                          "threshold", "horizon") if c in frame])
         assert values.isna().all().all(), name
@@ -400,3 +402,17 @@ def test_importing_the_diagnostics_does_not_import_torch():
 
     code = "import sysid.diagnostics, sys; assert 'torch' not in sys.modules, sorted(sys.modules)"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_not_available_says_the_models_reason():
+    """A model that raises NotAvailable gives its first line in the status; a missing quantity says only that."""
+    from sysid.diagnostics._common import call, unavailable
+    from sysid.errors import NotAvailable
+
+    def mass_matrix():
+        raise NotAvailable("model 'lr' (LinearModel) has no mass matrix (not the structural dependencies)\nmore")
+
+    status = call(mass_matrix)[1]
+    assert status == "not available: model 'lr' (LinearModel) has no mass matrix (not the structural dependencies)"
+    assert call(None) == (None, "not available") and unavailable("not available") and unavailable(status)
+    assert not unavailable("failed: ValueError: not available") and not unavailable("ok")

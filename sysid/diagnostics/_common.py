@@ -20,7 +20,7 @@ if TYPE_CHECKING:
     from sysid.data import Dataset
     from sysid.robot import Robot
 
-__all__ = ["varies", "OK", "NOT_AVAILABLE", "call", "failure", "subsample", "joint_names_u",
+__all__ = ["varies", "OK", "NOT_AVAILABLE", "call", "unavailable", "failure", "subsample", "joint_names_u",
            "trajectory_slices", "trajectory_heads", "reference_model", "check_inputs", "simulate"]
 
 OK = "ok"
@@ -30,20 +30,27 @@ NOT_AVAILABLE = "not available"
 def call(fn: Callable[..., np.ndarray] | None, *args: Any) -> tuple[np.ndarray | None, str]:
     """Call a model quantity; ``(value, status)``.
 
-    ``status`` is ``"ok"``, ``"not available"`` (the model raised :class:`NotAvailable`, or ``fn`` is None) or
-    ``"failed: <error>"`` (any other exception: the value is then ``None``, never a made-up number).
+    ``status`` is ``"ok"``, ``"not available"`` (``fn`` is None), ``"not available: <why>"`` (the model raised
+    :class:`NotAvailable`, whose first line says why) or ``"failed: <error>"`` (any other exception: the value is
+    then ``None``, never a made-up number). :func:`unavailable` tells the two first apart from the others.
     """
     if fn is None:
         return None, NOT_AVAILABLE
     try:
         out = fn(*args)
-    except NotAvailable:
-        return None, NOT_AVAILABLE
+    except NotAvailable as exc:
+        why = str(exc).splitlines()[0] if str(exc) else ""
+        return None, f"{NOT_AVAILABLE}: {why}" if why else NOT_AVAILABLE
     except Exception as exc:  # a model that breaks is reported, not propagated
         return None, failure(exc)
     if out is None:
         return None, NOT_AVAILABLE
     return np.asarray(out, dtype=float), OK
+
+
+def unavailable(status: str) -> bool:
+    """Whether a status says "not available" (with its reason or without)."""
+    return status == NOT_AVAILABLE or status.startswith(f"{NOT_AVAILABLE}:")
 
 
 def failure(exc: BaseException) -> str:

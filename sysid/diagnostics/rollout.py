@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from sysid.diagnostics._common import NOT_AVAILABLE, OK, simulate, trajectory_slices
+from sysid.diagnostics._common import NOT_AVAILABLE, OK, simulate, trajectory_slices, unavailable
 from sysid.errors import NotAvailable
 
 if TYPE_CHECKING:
@@ -107,7 +107,7 @@ def summarize_rollouts(series: pd.DataFrame, threshold: float = DEFAULT_THRESHOL
     rows = []
     for (name, tid), g in series.groupby(["model", "traj"], sort=False):
         status = g["status"].iloc[0]
-        if status == NOT_AVAILABLE or g["t"].isna().all():
+        if unavailable(status) or g["t"].isna().all():
             rows.append({"model": name, "traj": tid, "horizon": np.nan, "threshold": threshold,
                          "time_to_threshold": np.nan, "exceeded": np.nan, "final_error": np.nan,
                          "max_error": np.nan, "status": status})
