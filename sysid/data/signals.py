@@ -511,8 +511,11 @@ def _check_recorded(q: np.ndarray, qd: np.ndarray | None, qdd: np.ndarray | None
         if bad:
             j, v = max(bad, key=lambda b: b[1])
             joint = repr(names[j]) if names is not None else f"index {j}"
-            what = "zeros or a constant" if np.ptp(x[:, j]) < 1e-12 else \
-                "the opposite sign" if v > 1.5 else "another unit or scale (degrees? the motor side?)"
+            rms = lambda a: float(np.sqrt(np.mean(a ** 2)))  # noqa: E731
+            scale = rms(x[:, j]) / max(rms(d[:, j]), 1e-300)
+            what = "zeros or a constant" if np.ptp(x[:, j]) < 1e-12 else "the opposite sign" if v > 1.5 else \
+                f"their rms {scale:.3g} times the derivative's: another unit or scale (degrees: 57.3; the motor " \
+                "side: the ratio), or a delay (a filtered velocity)"
             raise DatasetError(
                 f"the recorded {units[name]} of joint {joint} disagree with the positions' rate of change (rms "
                 f"difference {v:.0%} of their rms; {len(bad)} joint(s) in all): {what}? Fix the log, or ignore "
