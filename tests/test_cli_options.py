@@ -84,8 +84,9 @@ def test_library_refuses_what_cannot_fit_and_a_zero_rate(monkeypatch):
 
     with pytest.raises(sysid.SysidError, match=r"--seed must be a whole number from 0 to 2\*\*64 - 1"):
         check_identify_options(None, None, None, 2**64)
-    with pytest.raises(sysid.ModelError, match="seed must be an integer from"):
-        TrainConfig(seed=2**64)
+    for seed in (-1, 2**64):
+        with pytest.raises(sysid.ModelError, match="seed must be an integer from 0 to"):
+            TrainConfig(seed=seed)
     check_identify_options(None, None, None, 2**64 - 1)
     assert TrainConfig(seed=2**64 - 1).seed == 2**64 - 1
 

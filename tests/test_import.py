@@ -488,6 +488,13 @@ def test_cli_recorded_velocities_checked_used_or_ignored(reacher, tmp_path):
     ds = Dataset.load(out, reacher)
     np.testing.assert_allclose(interior(ds.qd), interior(qd), atol=1e-2)   # estimated: not the zeros
     assert ds.meta["signal_options"]["recorded"] == "ignore"
+    # ignored means not read: a partial or NaN-holed set of recorded velocities does not stop the import
+    frame.drop(columns=["qd_joint2"]).assign(qd_joint1=np.nan).to_csv(tmp_path / "partial.csv", index=False)
+    with pytest.raises(DatasetError, match="lacks column"):
+        import_logs(reacher, [tmp_path / "partial.csv"], options=OPTS)
+    ds = import_logs(reacher, [tmp_path / "partial.csv"], options=SignalOptions(rest="keep", recorded="ignore"))
+    assert ds.meta["info"]["0"]["signals"]["derivatives"]["ignored"] == ["qd"]
+    np.testing.assert_allclose(interior(ds.qd), interior(qd), atol=1e-2)
 
 
 def test_a_mapping_to_no_joint_is_refused_before_the_log_is_read(reacher, tmp_path, monkeypatch):
@@ -502,6 +509,8 @@ def test_a_mapping_to_no_joint_is_refused_before_the_log_is_read(reacher, tmp_pa
     log_frame(reacher).to_csv(path, index=False)
     with pytest.raises(DatasetError, match=r"column mapping: \['q_elbow=pos2'\] name no joint.*'joint1'"):
         import_logs(reacher, [path], columns="q_elbow=pos2", options=OPTS)
+    with pytest.raises(DatasetError, match=r"\['q_\u00b2=pos'\] name no joint"):   # a superscript is no index
+        import_logs(reacher, [path], columns="q_\u00b2=pos", options=OPTS)
     with pytest.raises(DatasetError, match=r"\['tau_2=eff'\].*indices 0\.\.1"):
         import_logs(reacher, [path], columns={"t": "stamp", "q_1": "pos", "tau_2": "eff"}, options=OPTS)
     monkeypatch.undo()   # joints by name and by index pass the check and reach the reader

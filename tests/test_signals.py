@@ -231,8 +231,24 @@ def test_recorded_derivatives_that_disagree_with_the_positions_are_refused():
     lagged = np.vstack([exact[:1]] * 2 + [exact[:-2]]) + rng.normal(0, 1e-2, exact.shape)   # 10 ms late, noisy
     ok = process_signals(t, q, qd=lagged, cutoff=8.0).info["derivatives"]["mismatch"]["qd"]
     assert ok[0] < 0.2 and ok[1] < 0.2 and ok[2] is None    # the still joint is not compared
-    with pytest.raises(DatasetError, match=r"accelerations of joint index 0 disagree"):
+    with pytest.raises(DatasetError, match=r"accelerations of joint index 0 disagree.*: zeros\?"):
         process_signals(t, q, qdd=np.zeros_like(q), cutoff=8.0)
+    # a still joint's recorded velocity is its sensor's noise: not compared
+    noisy = exact.copy()
+    noisy[:, 2] = rng.normal(0, 0.05, len(t))
+    assert process_signals(t, q, qd=noisy, cutoff=8.0).info["derivatives"]["mismatch"]["qd"][2] is None
+    # exact recorded accelerations of a small motion with noisy positions, a cutoff far above the motion: the
+    # comparison stays below the motion's own band, where the positions' second derivative is accurate
+    fast = np.arange(10_000) / 1000.0
+    w = 2 * np.pi * 0.5
+    q_noisy = 0.05 * np.sin(w * fast)[:, None] + rng.normal(0, 1e-3, (len(fast), 1))
+    qdd_exact = -0.05 * w**2 * np.sin(w * fast)[:, None]
+    e = process_signals(fast, q_noisy, qdd=qdd_exact, cutoff=20.0).info["derivatives"]["mismatch"]["qdd"]
+    assert e[0] < 0.2
+    # a wheel at constant speed logged with the opposite sign is named as such (not "zeros")
+    wheel = np.column_stack([2.0 * t])
+    with pytest.raises(DatasetError, match="the opposite sign"):
+        process_signals(t, wheel, qd=np.full_like(wheel, -2.0), cutoff=8.0)
     with pytest.raises(DatasetError, match="recorded must be 'check' or 'ignore'"):
         process_signals(t, q, recorded="trust")
     with pytest.raises(DatasetError, match="recorded must be"):

@@ -345,6 +345,9 @@ def check_rest_decimate(rest: str, decimate: int) -> None:
 #: against radians (57x), 2 for another sign, a few per cent for a velocity filtered with a few ms of lag.
 RECORDED_TOL = 0.5
 
+#: the recorded derivatives are compared below this fraction of the positions' cutoff (:func:`process_signals`)
+CHECK_BAND = 0.5
+
 #: what to do with recorded ``qd``/``qdd``: check them against the positions and use them, or ignore them
 RECORDED = ("check", "ignore")
 
@@ -369,18 +372,20 @@ def recorded_mismatch(recorded: np.ndarray, derivative: np.ndarray, moving: floa
     Args:
         recorded: ``(T, n)`` the recorded signal (filtered like the positions).
         derivative: ``(T, n)`` the same derivative computed from the filtered positions.
-        moving: the rms [rad/s or rad/s^2, m/...] below which both are too small to compare (``None`` there).
+        moving: the rms of ``derivative`` [rad/s or rad/s^2, m/...] below which a joint counts as still and is not
+            compared (``None`` there): a still joint's recorded signal is its sensor's noise.
 
     Returns:
-        ``n`` values ``e_j``, ``None`` for a joint below ``moving``.
+        ``n`` values ``e_j``, ``None`` for a still joint.
     """
     r, d = np.asarray(recorded, dtype=float), np.asarray(derivative, dtype=float)
     edge = max(2, len(r) // 50)
     r, d = (r[edge:-edge], d[edge:-edge]) if len(r) > 4 * edge else (r, d)
     rms = lambda x: np.sqrt(np.mean(x ** 2, axis=0))  # noqa: E731
+    still = rms(d) < moving
     scale = np.maximum(rms(r), rms(d))
     diff = rms(r - d)
-    return [None if sc < moving else float(e / sc) for e, sc in zip(diff, scale)]
+    return [None if st else float(e / sc) for e, sc, st in zip(diff, scale, still)]
 
 
 def process_signals(t: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None, *,
@@ -463,8 +468,15 @@ def process_signals(t: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None,
         q_f = lowpass(q_u, fs, fc, order)
         qd_u = None if qd_u is None else lowpass(qd_u, fs, fc, order)
         qdd_u = None if qdd_u is None else lowpass(qdd_u, fs, fc, order)
+    given = [x for name, x in (("qd", qd_u), ("qdd", qdd_u)) if x is not None and name not in made]
+    check_fc = fc
+    if given and cutoff is not None:   # a cutoff above the motion's band lets noise into the comparison
+        try:
+            check_fc = min(fc, auto_cutoff(q_u, fs, band=band)[0])
+        except DatasetError:
+            pass
     mismatch = _check_recorded(q_f, qd_u if "qd" not in made else None, qdd_u if "qdd" not in made else None,
-                               fs, names)
+                               fs, check_fc, order, names)
     tau_f = None if tau_u is None else lowpass(tau_u, fs, ftau, order)
     arrays = {"t": t_u, "q": q_f, "qd": qd_u, "qdd": qdd_u, "tau": tau_f}
     arrays = {k: None if v is None else v[::decimate] for k, v in arrays.items()}
@@ -490,9 +502,14 @@ def process_signals(t: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None,
     return SignalResult(info=info, **arrays)
 
 
-def _check_recorded(q: np.ndarray, qd: np.ndarray | None, qdd: np.ndarray | None, fs: float,
-                    names: list[str] | None) -> dict[str, list[float | None]]:
+def _check_recorded(q: np.ndarray, qd: np.ndarray | None, qdd: np.ndarray | None, fs: float, fc: float,
+                    order: int, names: list[str] | None) -> dict[str, list[float | None]]:
     """:func:`recorded_mismatch` of the recorded (filtered) ``qd``, ``qdd`` against the filtered ``q``'s.
+
+    Both sides are compared below ``fc / 2`` (:data:`CHECK_BAND` of ``fc``: the cutoff, or the automatic one when a
+    given cutoff is higher): there the positions' derivatives are accurate (the noise of a difference quotient
+    grows with frequency, twice so for ``qdd``), while zeros, a unit, a sign or a scale are wrong at every
+    frequency.
 
     Raises:
         DatasetError: a moving joint's mismatch above :data:`RECORDED_TOL`, naming the joint and the measure.
@@ -500,12 +517,14 @@ def _check_recorded(q: np.ndarray, qd: np.ndarray | None, qdd: np.ndarray | None
     out: dict[str, list[float | None]] = {}
     if qd is None and qdd is None:
         return out
+    band = lambda x: lowpass(x, fs, CHECK_BAND * fc, order)  # noqa: E731
     dq = np.gradient(q, 1.0 / fs, axis=0)
     units = {"qd": "velocities", "qdd": "accelerations"}
-    for name, x, d in (("qd", qd, dq), ("qdd", qdd, None)):
+    for name, x in (("qd", qd), ("qdd", qdd)):
         if x is None:
             continue
-        d = np.gradient(dq, 1.0 / fs, axis=0) if d is None else d
+        d = band(dq if name == "qd" else np.gradient(dq, 1.0 / fs, axis=0))
+        x = band(x)
         e = out[name] = recorded_mismatch(x, d)
         bad = [(j, v) for j, v in enumerate(e) if v is not None and v > RECORDED_TOL]
         if bad:
@@ -513,9 +532,9 @@ def _check_recorded(q: np.ndarray, qd: np.ndarray | None, qdd: np.ndarray | None
             joint = repr(names[j]) if names is not None else f"index {j}"
             rms = lambda a: float(np.sqrt(np.mean(a ** 2)))  # noqa: E731
             scale = rms(x[:, j]) / max(rms(d[:, j]), 1e-300)
-            what = "zeros or a constant" if np.ptp(x[:, j]) < 1e-12 else "the opposite sign" if v > 1.5 else \
+            what = "the opposite sign" if v > 1.5 else "zeros" if np.all(np.abs(x[:, j]) < 1e-12) else \
                 f"their rms {scale:.3g} times the derivative's: another unit or scale (degrees: 57.3; the motor " \
-                "side: the ratio), or a delay (a filtered velocity)"
+                "side: the ratio), a delay (a filtered velocity), or wrapped positions (unwrap a continuous joint's)"
             raise DatasetError(
                 f"the recorded {units[name]} of joint {joint} disagree with the positions' rate of change (rms "
                 f"difference {v:.0%} of their rms; {len(bad)} joint(s) in all): {what}? Fix the log, or ignore "

@@ -186,7 +186,7 @@ def _transmission(model: LinearModel) -> np.ndarray | None:
 
 def _motor_row(name: str) -> int | None:
     owner = name.rsplit(".", 1)[0]
-    if owner.startswith("motor_") and owner[6:].isdigit():
+    if owner.startswith("motor_") and owner[6:].isdecimal():
         return int(owner[6:]) - 1
     return None
 

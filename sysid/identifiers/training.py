@@ -96,8 +96,8 @@ class TrainConfig:
             value = getattr(self, name)
             if value is not None and not _is_int(value):
                 raise ModelError(f"{name} must be an integer, got {value!r}")
-        if self.seed is not None and not -2**63 <= self.seed < 2**64:   # torch's generators take 64 bits
-            raise ModelError(f"seed must be an integer from -2**63 to 2**64 - 1, got {self.seed!r}")
+        if self.seed is not None and not 0 <= self.seed < 2**64:   # numpy's and torch's generators both take it
+            raise ModelError(f"seed must be an integer from 0 to 2**64 - 1, got {self.seed!r}")
         for name in ("lr", "lr_final", "weight_decay"):
             value = getattr(self, name)
             if not isinstance(value, numbers.Real) or isinstance(value, bool) or not math.isfinite(value) or (

@@ -84,7 +84,7 @@ def check_target_joints(mapping: Mapping[str, str], joints: Sequence[str], other
     known = set(joints) | set(others)
     unknown = [f"{target}={source}" for target, source in mapping.items() if target != "t"
                and (key := str(target).partition("_")[2]) not in known
-               and not (key.isdigit() and int(key) < len(joints))]
+               and not (key.isdecimal() and int(key) < len(joints))]
     if unknown:
         raise DatasetError(f"{what}: {name_list(unknown)} name no joint of the robot; its joints: {list(joints)} "
                            f"(or indices 0..{len(joints) - 1})")
@@ -179,7 +179,7 @@ def find_signals(columns: Sequence[str], joints: Sequence[str], source: str) -> 
             continue
         if key in joints:
             j = list(joints).index(key)
-        elif key.isdigit() and int(key) < len(joints):
+        elif key.isdecimal() and int(key) < len(joints):
             j = int(key)
         else:
             unknown.append(str(col))

@@ -136,7 +136,7 @@ def _nominal(table: Any, n: int, source: str, names: Any = None) -> dict[str, An
         raise DriveError(f"{source}: [nominal] must be a table")
 
     def motor_key(key: str) -> bool:
-        return any(key.startswith(p) and key[len(p):].isdigit() and 1 <= int(key[len(p):]) <= n
+        return any(key.startswith(p) and key[len(p):].isdecimal() and 1 <= int(key[len(p):]) <= n
                    for p in _NOMINAL_MOTOR_KEYS)
 
     unknown = sorted(k for k in table if k not in _NOMINAL_JOINT_KEYS and not motor_key(k))

@@ -208,7 +208,7 @@ def _gather(frame: pd.DataFrame, robot: Robot,
     else:   # a table's columns of a joint by a name the robot lacks (q_gripper) are another device's, if nothing is
         # missing without them; else they are the missing joints misnamed, and find_signals says so
         extra = sorted({key for c in cols if str(c).partition("_")[0] in SIGNALS
-                        and (key := _joint_of(c)) and key not in joints and not key.isdigit()})
+                        and (key := _joint_of(c)) and key not in joints and not key.isdecimal()})
         kept = [c for c in cols if _joint_of(c) not in extra]
         if extra and _complete(find_signals(kept, joints, source), robot):
             ignored, cols = extra, kept
@@ -342,6 +342,11 @@ def build_trajectory(frame: pd.DataFrame, robot: Robot, *, drive: Drive | None =
     """
     from sysid.data.signals import process_signals
 
+    dropped = []
+    if options.recorded == "ignore":   # before anything reads them: partial or non-finite ones do not matter then
+        recorded = [c for c in frame.columns if str(c).partition("_")[0] in ("qd", "qdd")]
+        dropped = [sig for sig in ("qd", "qdd") if any(str(c).partition("_")[0] == sig for c in recorded)]
+        frame = frame.drop(columns=recorded)
     arrays, columns, ignored = _gather(frame, robot, source)
     if arrays["t"] is None:  # the stamps of a uniform log, before any row is dropped (a gap keeps its time)
         if options.rate is None:
@@ -382,6 +387,7 @@ def build_trajectory(frame: pd.DataFrame, robot: Robot, *, drive: Drive | None =
                               max_gap=options.max_gap, recorded=options.recorded, names=joints)
     except DatasetError as exc:
         raise DatasetError(f"{source}: {exc}") from None
+    res.info["derivatives"]["ignored"] = dropped
     beyond = _check_limits(robot, res.q, source)
     rest = res.info["rest"]
     if rest["detected"] and rest["mode"] == "keep" and rest["samples"] >= REST_NOTE * len(res.t):
