@@ -290,3 +290,22 @@ def test_a_model_worse_than_a_constant_on_a_joint_is_noted():
     (nominal,) = constant_notes(scaled[scaled["model"] != "lr"])
     assert nominal.startswith("the URDF's nominal model does more than 2 times worse than a constant on j5 (5.56)")
     assert "drive's ratios and torque constants" in nominal
+
+
+def test_single_diagnostics_refuse_what_run_all_refuses(measured_case):
+    """The exact-model errors on measured data, NaN-edited data and another robot's data: one line each, as run_all."""
+    robot, train, test, models = measured_case
+    lr = models[0]
+    for fn in (D.mass_matrix_error, D.force_split_error):
+        with pytest.raises(sysid.SysidError, match=f"measured: there is no exact model for {fn.__name__}"):
+            fn(lr, test, robot)
+    holed = Dataset(test.frame.copy(), test.meta)
+    holed.frame.loc[holed.frame.index[100], "u_0"] = np.nan
+    with pytest.raises(sysid.SysidError, match=r"u_0.*the diagnostics"):
+        run_measured([lr], holed, robot)
+    with pytest.raises(sysid.SysidError, match="u_0"):
+        D.torque_error(lr, holed, robot)
+    ur5 = sysid.load_robot("ur5")
+    with pytest.raises(sysid.SysidError):
+        D.torque_error(lr, test, ur5)
+    assert len(D.torque_error(lr, test, robot)) and len(D.power_residual_series(lr, test, robot))

@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 
-from sysid.diagnostics._common import NOT_AVAILABLE, OK, check_inputs, reference_model
+from sysid.diagnostics._common import NOT_AVAILABLE, OK, check_inputs, check_simulated, reference_model
 from sysid.diagnostics.definiteness import (
     definiteness,
     mass_matrix_eigenvalues,
@@ -45,7 +45,6 @@ from sysid.diagnostics.rollout import (
 from sysid.diagnostics.split import SPLIT_TERMS, force_split_error, mass_matrix_error, split_terms
 from sysid.diagnostics.structure import skew_symmetry
 from sysid.diagnostics.torque import torque_error
-from sysid.errors import DatasetError
 
 if TYPE_CHECKING:
     from sysid.data import Dataset
@@ -125,10 +124,7 @@ def run_all(models: Sequence[Model], dataset: Dataset, robot: Robot, *, train: D
             against the measured torques, with the URDF as a baseline).
     """
     models = list(models)
-    if getattr(dataset, "measured", False):
-        raise DatasetError("these data are measured: there is no exact model to compare with (the URDF is a "
-                           "baseline, not the truth); use diagnostics.run_measured(models, test, robot) and "
-                           "diagnostics.measured_summary_table(tables)")
+    check_simulated(dataset, "run_all")
     check_inputs(models, robot, dataset, train)
     ref = [reference_model(robot, REFERENCE_LABEL)] if reference else []
     out: dict[str, list[pd.DataFrame]] = {k: [] for k in TABLES}

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from sysid.errors import ModelError, NotAvailable
+from sysid.errors import DatasetError, ModelError, NotAvailable
 from sysid.identifiers.base import Model
 from sysid.identifiers.exact import ExactModel
 
@@ -21,7 +21,8 @@ if TYPE_CHECKING:
     from sysid.robot import Robot
 
 __all__ = ["varies", "OK", "NOT_AVAILABLE", "call", "unavailable", "failure", "subsample", "joint_names_u",
-           "trajectory_slices", "trajectory_heads", "reference_model", "check_inputs", "simulate"]
+           "trajectory_slices", "trajectory_heads", "reference_model", "check_inputs", "check_simulated",
+           "simulate"]
 
 OK = "ok"
 NOT_AVAILABLE = "not available"
@@ -112,19 +113,32 @@ def check_inputs(models: Sequence[Model], robot: Robot, *datasets: Dataset | Non
     Raises:
         ModelError: no fitted model (a saved model's folder: load it with :func:`sysid.identifiers.load_model`), or
             a model of another robot (joint count, actuated joints or URDF).
-        DatasetError: no :class:`sysid.data.Dataset` (a file path, an array), or a dataset of another robot.
+        DatasetError: no :class:`sysid.data.Dataset` (a file path, an array), a dataset of another robot, or one
+            whose frame was edited to hold NaN or infinite values (a score over the rest would look valid).
     """
     from sysid.data.dataset import check_dataset
 
     for ds in datasets:
         if ds is not None:
-            check_dataset(ds, robot, "a diagnostics run")
+            check_dataset(ds, robot, "a diagnostics run").check_finite(what="the diagnostics")
     for m in models:
         if not isinstance(m, Model):
             hint = "; load a saved model's folder with sysid.load_model(path)" if isinstance(m, (str, Path)) else ""
             raise ModelError(f"a diagnostics run takes fitted sysid models, got {type(m).__name__} "
                              f"{reprlib.repr(m)}{hint}")
         m.check_robot(robot)
+
+
+def check_simulated(dataset: Dataset, what: str) -> None:
+    """Raise unless ``dataset`` was simulated: ``what`` compares with the robot as the exact model.
+
+    Raises:
+        DatasetError: measured data, pointing to :func:`~sysid.diagnostics.run_measured`.
+    """
+    if getattr(dataset, "measured", False):
+        raise DatasetError(f"these data are measured: there is no exact model for {what} to compare with (the URDF "
+                           "is a baseline, not the truth); use diagnostics.run_measured(models, test, robot) and "
+                           "diagnostics.measured_summary_table(tables)")
 
 
 def simulate(forward: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray], robot: Any, q0: np.ndarray,

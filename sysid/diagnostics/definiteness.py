@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from sysid.diagnostics._common import call, subsample
+from sysid.diagnostics._common import call, check_inputs, subsample
 
 if TYPE_CHECKING:
     from sysid.data import Dataset
@@ -64,6 +64,7 @@ def mass_matrix_eigenvalues(model: Model, dataset: Dataset, robot: Robot, n_limi
         Long table ``model, where, sample, lambda_min, lambda_max, cond, status`` — one row per position; a model
         without ``mass_matrix`` gets one row per set with status ``"not available"`` and NaN values.
     """
+    check_inputs([model], robot, dataset)
     q_data = dataset.q
     sets = {"data": q_data[subsample(len(dataset), max_samples, seed)],
             "limits": sample_positions(robot, n_limits, seed, q_data)}

@@ -40,7 +40,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from sysid.diagnostics._common import NOT_AVAILABLE, OK, call, simulate, subsample, trajectory_heads
+from sysid.diagnostics._common import NOT_AVAILABLE, OK, call, check_inputs, simulate, subsample, trajectory_heads
 from sysid.errors import NotAvailable
 
 if TYPE_CHECKING:
@@ -73,6 +73,7 @@ def power_residual_series(model: Model, dataset: Dataset, robot: Robot, max_samp
         that fails gives one row with its status; a model with neither gets one ``method = "none"`` row with
         status ``"not available"``.
     """
+    check_inputs([model], robot, dataset)
     keep = trajectory_heads(dataset, max_samples)
     q, qd, qdd, tau, t = dataset.q[keep], dataset.qd[keep], dataset.qdd[keep], dataset.tau[keep], dataset.t[keep]
     traj = dataset.traj[keep]
@@ -168,6 +169,7 @@ def free_energy_drift(model: Model, dataset: Dataset, robot: Robot, n_states: in
     Returns:
         One row per start: ``model, start, sample, duration, E0, ET, drift_rel, drift_max_rel, scale, status``.
     """
+    check_inputs([model], robot, dataset)
     cols = ["model", "start", "sample", "duration", "E0", "ET", "drift_rel", "drift_max_rel", "scale", "status"]
     na = {"model": model.name, "start": -1, "sample": -1, "duration": duration, "E0": np.nan, "ET": np.nan,
           "drift_rel": np.nan, "drift_max_rel": np.nan, "scale": np.nan}

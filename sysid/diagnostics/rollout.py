@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from sysid.diagnostics._common import NOT_AVAILABLE, OK, simulate, trajectory_slices, unavailable
+from sysid.diagnostics._common import NOT_AVAILABLE, OK, check_inputs, simulate, trajectory_slices, unavailable
 from sysid.errors import NotAvailable
 
 if TYPE_CHECKING:
@@ -54,6 +54,7 @@ def rollout_error(model: Model, dataset: Dataset, robot: Robot, substeps: int = 
         (NaN after a runaway), ``status`` per trajectory (``ok``, ``diverged``, ``failed: ...``,
         ``not available``).
     """
+    check_inputs([model], robot, dataset)
     slices = [(tid, idx) for tid, idx in trajectory_slices(dataset) if len(idx) >= 2]
     if max_trajectories is not None:
         slices = slices[:max_trajectories]

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from sysid.diagnostics._common import OK, call, subsample
+from sysid.diagnostics._common import OK, call, check_inputs, check_simulated, subsample
 
 if TYPE_CHECKING:
     from sysid.data import Dataset
@@ -59,6 +59,8 @@ def force_split_error(model: Model, dataset: Dataset, robot: Robot, max_samples:
     Returns:
         Columns ``model, term, joint, mse, nmse, n, status``; ``joint = "all"`` rows average over joints.
     """
+    check_simulated(dataset, 'force_split_error')
+    check_inputs([model], robot, dataset)
     idx = subsample(len(dataset), max_samples, seed)
     q, qd, qdd = dataset.q[idx], dataset.qd[idx], dataset.qdd[idx]
     exact = split_terms(robot, q, qd, qdd)
@@ -95,6 +97,8 @@ def mass_matrix_error(model: Model, dataset: Dataset, robot: Robot, max_samples:
     Returns:
         One row: ``model, frob_rel_mean, frob_rel_max, n, status``.
     """
+    check_simulated(dataset, 'mass_matrix_error')
+    check_inputs([model], robot, dataset)
     idx = subsample(len(dataset), max_samples, seed)
     q = dataset.q[idx]
     Hhat, status = call(model.mass_matrix, q)

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from sysid.diagnostics._common import NOT_AVAILABLE, OK, call, subsample
+from sysid.diagnostics._common import NOT_AVAILABLE, OK, call, check_inputs, subsample
 
 if TYPE_CHECKING:
     from sysid.data import Dataset
@@ -47,6 +47,7 @@ def skew_symmetry(model: Model, dataset: Dataset, robot: Robot, max_samples: int
     Returns:
         Two rows (``check = "skew"`` and ``"energy-identity"``), columns :data:`STRUCTURE_COLUMNS`.
     """
+    check_inputs([model], robot, dataset)
     idx = subsample(len(dataset), max_samples, seed)
     q, qd = dataset.q[idx], dataset.qd[idx]
     n = len(idx)

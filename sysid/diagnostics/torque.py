@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 
-from sysid.diagnostics._common import NOT_AVAILABLE, OK, failure, joint_names_u, varies
+from sysid.diagnostics._common import NOT_AVAILABLE, OK, check_inputs, failure, joint_names_u, varies
 from sysid.errors import NotAvailable
 
 if TYPE_CHECKING:
@@ -84,6 +84,7 @@ def torque_error(model: Model, dataset: Dataset, robot: Robot, split: str = "tes
     Returns:
         Columns :data:`TORQUE_COLUMNS`; one row per (quantity, joint) plus ``joint = "all"``.
     """
+    check_inputs([model], robot, dataset)
     u_hat = tau_hat = None
     try:
         p = model.predict(dataset.q, dataset.qd, dataset.qdd)
