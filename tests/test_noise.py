@@ -77,3 +77,19 @@ def test_filter_and_bad_settings(smooth, reacher, cartpole):
     noisy = add_noise(smooth, reacher, cutoff_hz=5.0)
     with pytest.raises(DatasetError, match="already noisy"):
         add_noise(noisy, reacher)
+
+
+def test_the_default_cutoff_is_read_from_the_noisy_positions(reacher):
+    """Without cutoff_hz the importer's automatic cutoff is used.
+
+    At 1 kHz a fifth of the rate (200 Hz) lets the noise's second difference bury qdd; the automatic one does not.
+    """
+    from sysid.data.cutoff import auto_cutoff
+
+    fast = generate_excitation(reacher, count=1, duration=4.0, rate=1000.0, harmonics=3, seed=0)
+    auto = add_noise(fast, reacher, q_std=1e-3, tau_std=0.05, seed=2)
+    fifth = add_noise(fast, reacher, q_std=1e-3, tau_std=0.05, seed=2, cutoff_hz=200.0)
+    fc = auto.meta["noise"]["cutoff_hz"]
+    assert auto.meta["noise"]["cutoff"].startswith("automatic") and fifth.meta["noise"]["cutoff"] == "given"
+    assert fc == auto_cutoff(auto.q, 1000.0)[0] and fc < 50.0
+    assert _rel_rms(auto.qdd, fast.qdd) < 0.1 < 1.0 < _rel_rms(fifth.qdd, fast.qdd)

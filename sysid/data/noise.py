@@ -9,8 +9,10 @@ Per trajectory of ``T`` samples at rate ``f_s`` (from the time stamps):
 3. ``qd^``, ``qdd^`` are re-estimated from ``q~`` alone: the positions (unwrapped to velocity coordinates)
    are padded at both ends by cubic extrapolation, low-pass filtered with a zero-phase Butterworth filter
    (:func:`sysid.data.signals.lowpass`: ``scipy.signal.butter`` in second-order sections + ``sosfiltfilt``,
-   cutoff ``cutoff_hz``) and differentiated twice by second-order
-   central differences (``numpy.gradient``).
+   cutoff ``cutoff_hz``, by default the importer's automatic one read from the noisy positions' spectrum,
+   :func:`sysid.data.cutoff.auto_cutoff`) and differentiated twice by second-order central differences
+   (``numpy.gradient``). A fixed fraction of the rate would not do: at 1 kHz a fifth of the rate keeps 200 Hz of
+   noise, whose second difference buries an excitation of a few Hz.
 
 The stored ``q`` is the noisy measurement ``q~``; the clean ``qd``/``qdd`` are never read.
 ``meta["noise"]`` records the settings.
@@ -22,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from sysid.data.cutoff import auto_cutoff
 from sysid.data.dataset import Dataset, Trajectory
 from sysid.data.signals import estimate_derivatives
 from sysid.errors import DatasetError
@@ -49,13 +52,14 @@ def add_noise(dataset: Dataset, robot: Robot, q_std: float | np.ndarray = 1e-3, 
         q_std: position noise standard deviation, scalar or ``(nv,)`` [rad or m].
         tau_std: actuator noise standard deviation, scalar or ``(nu,)`` [N m or N].
         seed: seed of the noise.
-        cutoff_hz: low-pass cutoff [Hz]; ``None``: a fifth of each trajectory's sample rate (the rate is
-            ``meta["rate"]`` when it matches the time stamps, else ``1 / median(diff(t))``).
+        cutoff_hz: low-pass cutoff [Hz]; ``None``: each trajectory's automatic cutoff
+            (:func:`~sysid.data.cutoff.auto_cutoff` of its noisy positions at its rate, ``meta["rate"]`` when it
+            matches the time stamps, else ``1 / median(diff(t))``), as the importer chooses it for a measured log.
         order: Butterworth order.
 
     Returns:
         A new :class:`Dataset` with the same time stamps, kinds and ``info``, and ``meta["noise"]`` =
-        ``{"q_std", "tau_std", "seed", "cutoff_hz", "filter", "order", "derivatives"}``.
+        ``{"q_std", "tau_std", "seed", "cutoff_hz", "cutoff", "filter", "order", "derivatives"}``.
 
     Raises:
         DatasetError: the dataset is for another robot, bad noise settings, or unfilterable trajectories.
@@ -81,8 +85,6 @@ def add_noise(dataset: Dataset, robot: Robot, q_std: float | np.ndarray = 1e-3, 
             rate = float(meta_rate)
         if not np.allclose(dts, 1.0 / rate, rtol=1e-6, atol=1e-9):
             raise DatasetError(f"trajectory of kind {tr.kind!r} is not uniformly sampled; cannot filter it")
-        fc = rate / 5.0 if cutoff_hz is None else float(cutoff_hz)
-        cutoffs.append(fc)
         eq = rng.standard_normal((len(tr), robot.nv)) * qs
         eu = rng.standard_normal((len(tr), robot.nu)) * ts
         q_noisy = robot.integrate(tr.q, eq)  # tangent-space noise
@@ -91,6 +93,8 @@ def add_noise(dataset: Dataset, robot: Robot, q_std: float | np.ndarray = 1e-3, 
         else:  # unwrap to velocity coordinates by accumulated differences
             steps = robot.difference(q_noisy[:-1], q_noisy[1:])
             z = np.cumsum(np.concatenate([np.zeros((1, robot.nv)), steps]), axis=0)
+        fc = auto_cutoff(z, rate)[0] if cutoff_hz is None else float(cutoff_hz)
+        cutoffs.append(fc)
         _, qd_hat, qdd_hat = estimate_derivatives(z, rate, fc, order)
         u_noisy = tr.u + eu
         tau_noisy = tr.tau + eu @ B.T
@@ -98,6 +102,7 @@ def add_noise(dataset: Dataset, robot: Robot, q_std: float | np.ndarray = 1e-3, 
                                 u=u_noisy, info=tr.info))
     noise = {"q_std": qs.tolist(), "tau_std": ts.tolist(), "seed": int(seed),
              "cutoff_hz": float(cutoffs[0]) if len(set(cutoffs)) == 1 else cutoffs,
+             "cutoff": "given" if cutoff_hz is not None else "automatic (sysid.data.cutoff.auto_cutoff)",
              "filter": "butterworth sosfiltfilt (zero phase), cubic-extrapolation padding", "order": int(order),
              "derivatives": "central-difference"}
     keep = {k: v for k, v in dataset.meta.items()

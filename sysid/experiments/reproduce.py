@@ -55,7 +55,8 @@ class Plan:
     hz200_models: tuple[str, ...] = ("delan-free", "ffnn", "ffnn-angles", "delan-principled")
     noise_seeds: int = 5
     noise_models: tuple[str, ...] = ("delan-free", "ffnn", "ffnn-angles", "delan-principled", "lr", "lr-consistent")
-    noise: dict[str, float] = field(default_factory=lambda: {"q_std": 1e-3, "tau_std": 0.2})
+    #: the noisy cartpole's noise and its fixed cutoff (a fifth of its 20 Hz, the setting its results were made with)
+    noise: dict[str, float] = field(default_factory=lambda: {"q_std": 1e-3, "tau_std": 0.2, "cutoff_hz": 4.0})
 
 
 FULL = Plan()
