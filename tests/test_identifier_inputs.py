@@ -107,7 +107,7 @@ def test_a_nan_put_into_the_frame_is_named_before_training(name, column, reacher
     bad = reacher_data(reacher, 40, np.random.default_rng(0))
     bad.frame.loc[5, column] = float("nan")
     with pytest.raises(sysid.DatasetError, match=rf"NaN or infinite values in columns \['{column}'\] \(first at row 5\)"
-                                                 rf", which the .* identifier's fit reads") as exc:
+                                                 rf", which the {name} identifier's fit reads") as exc:
         make_identifier(name, reacher, epochs=1).fit(bad)
     _one_line(exc)
 

@@ -371,7 +371,9 @@ def build_export(model: Model, urdf_name: str = "model.urdf", dataset_hash: str 
                    "dataset_hash": dataset_hash or model.info.get("dataset_hash")},
         "model": {"type": model.type_name, "label": model.name, "method": model.method, "friction": model.friction,
                   "coulomb": "none" if model.friction in ("none", "viscous") else
-                  ("sign(qd)" if model.friction_eps <= 0 else "tanh(qd / coulomb_eps)"),
+                  ("sign(qd)" if model.friction_eps <= 0 else "tanh(qd / coulomb_eps)"
+                   + ("; a motor's (motor_k.fc): tanh(theta_dot_k / (|R_kk| coulomb_eps)), theta_dot = R qd, R = "
+                      "[transmission].matrix" if model.drive.transmission is not None else "")),
                   "coulomb_eps": model.friction_eps, "options": options, "drive": model.drive.to_dict()},
         "fit": {k: model.info[k] for k in _FIT_KEYS if model.info.get(k) is not None},
         "urdf_dynamics": {"joints": list(robot.joint_names), "damping": damping, "friction": coulomb,

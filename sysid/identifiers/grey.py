@@ -238,7 +238,8 @@ class GreyBox(TorchIdentifier):
         joint_weights, prior, prior_weight, epsilon, solver, mass_range, total_mass, com_box: the linear
             part's (:class:`~sysid.identifiers.linear.LinearRegression`, ``method="consistent"``).
         epochs (default 200), batch_size, lr, lr_schedule, lr_final, lr_warmup, weight_decay, seed, threads, device,
-        dtype: the residual's training (:class:`~sysid.identifiers.training.TrainConfig`).
+        dtype, time_budget (seconds of training; it ends after the epoch that exceeds it), patience,
+        checkpoint_every: the residual's training (:class:`~sysid.identifiers.training.TrainConfig`).
 
     Raises:
         ModelError: an unknown option or a bad value (``residual_weight < 0``, ``validation`` not in (0, 1), a

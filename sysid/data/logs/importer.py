@@ -277,7 +277,8 @@ def _finite_rows(arrays: dict[str, np.ndarray | None], source: str, drop: bool,
         row, name, col = first
         place = where(name, col) if where is not None else f"{source}: {name}" + ("" if name == "t" else f"_{col}")
         raise DatasetError(f"{place}: NaN or infinite value at data row {row + 1} (counted from 1, the header "
-                           f"not counted; {int(bad_rows.sum())} row(s) in all); pass --drop-nonfinite to drop them")
+                           f"not counted; {int(bad_rows.sum())} row(s) in all); pass --drop-nonfinite "
+                           "(SignalOptions(drop_nonfinite=True)) to drop them")
     if bad_rows.all():
         raise DatasetError(f"{source}: every row has a NaN or infinite value")
     return {k: None if v is None else v[~bad_rows] for k, v in arrays.items()}
