@@ -480,9 +480,13 @@ def export(
         _fail(f"--urdf {urdf}: the model is written as a URDF; give a name ending in .urdf")
     model = load_model(model_dir)
     train = RunDir(model_dir.parent.parent).data_path("train")  # the run directory's training data, if any
-    train = train if model_dir.parent.name == MODELS_DIR and train.is_file() else None
+    in_run = model_dir.parent.name == MODELS_DIR
+    train = train if in_run and train.is_file() else None
+    run = RunDir(model_dir.parent.parent)
+    source = run.config().get("urdf") if in_run and run.config_path.is_file() else None
     created = missing_parents(urdf)
-    result = export_model(model, urdf, overwrite=overwrite, dataset=train, overwrite_hint="--overwrite")
+    result = export_model(model, urdf, overwrite=overwrite, dataset=train, overwrite_hint="--overwrite",
+                          inputs=[("the URDF the run was identified from", source)] if source else [])
     made = f" (created the directories {', '.join(map(str, created))})" if created else ""
     console.print(f"wrote {result.urdf}, {result.sidecar}, {result.parameters}{made}", highlight=False, markup=False)
     for note in result.notes:

@@ -480,6 +480,13 @@ def test_an_input_is_never_an_output(fits, tmp_path):
     assert_clean_error(r, "is the model's own URDF; an input is never replaced, even with --overwrite")
     assert (saved / "robot.urdf").read_bytes() == before
     assert sorted(p.name for p in saved.iterdir()) == sorted(["config.json", "robot.urdf", "parameters.npz"])
+    # the URDF the run was identified from (the run's config.json names it) is an input too
+    source = tmp_path / "my_reacher.urdf"
+    source.write_text(model.robot.urdf_text)
+    (tmp_path / "run" / "config.json").write_text(f'{{"urdf": "{source}"}}')
+    r = sysid_cli("export", "run/models/lr-consistent", "--urdf", "my_reacher.urdf", "--overwrite", cwd=tmp_path)
+    assert_clean_error(r, "is the URDF the run was identified from; an input is never replaced")
+    assert source.read_text() == model.robot.urdf_text
     (saved / "robot.urdf").write_bytes(before.replace(b"<robot", b"<!-- edited -->\n<robot", 1))
     with pytest.raises(ModelError, match=r"robot\.urdf was changed after the model was saved"):
         load_model(saved)

@@ -69,6 +69,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -390,7 +391,8 @@ def build_export(model: Model, urdf_name: str = "model.urdf", dataset_hash: str 
 
 # ====================================================================== files
 def export_model(model: Model, out_urdf: str | Path, overwrite: bool = False, dataset: Any = None,
-                 overwrite_hint: str = "overwrite=True") -> ExportResult:
+                 overwrite_hint: str = "overwrite=True", inputs: Sequence[tuple[str, str | Path]] = ()
+                 ) -> ExportResult:
     """Write a model's URDF, sidecar and parameter table (see the module docstring).
 
     Args:
@@ -400,6 +402,8 @@ def export_model(model: Model, out_urdf: str | Path, overwrite: bool = False, da
         dataset: the training data, to record its hash: a file path (its bytes are hashed) or a
             :class:`sysid.data.Dataset` (its samples are hashed); ``None``: the model's own record if any.
         overwrite_hint: how the messages name the overwrite switch (``sysid export``: ``"--overwrite"``).
+        inputs: further ``(what, path)`` files never to replace (``sysid export``: the URDF the run was identified
+            from).
 
     Returns:
         The :class:`ExportResult`.
@@ -412,12 +416,13 @@ def export_model(model: Model, out_urdf: str | Path, overwrite: bool = False, da
     for path in paths:
         if path.is_dir():
             raise ModelError(f"{path} is a directory; give the URDF file to write, e.g. {path / 'model.urdf'}")
-    inputs = ([("the model's own URDF", Path(model.robot.urdf_path))] if getattr(model.robot, "urdf_path", None)
-              else [])
+    protected = [(what, Path(path)) for what, path in inputs]
+    protected += ([("the model's own URDF", Path(model.robot.urdf_path))] if getattr(model.robot, "urdf_path", None)
+                  else [])
     if isinstance(dataset, (str, Path)):
-        inputs.append(("the training data", Path(dataset)))
+        protected.append(("the training data", Path(dataset)))
     for path in paths:
-        for what, source in inputs:
+        for what, source in protected:
             if path.exists() and source.exists() and same_file(path, source):
                 raise ModelError(f"{path} is {what}; an input is never replaced, even with {overwrite_hint}: write "
                                  "the export elsewhere")
