@@ -287,6 +287,19 @@ def test_overwrite_keeps_the_users_files(cartpole_file, tmp_path):
     assert train.read_bytes() == before
 
 
+def test_a_failed_first_run_leaves_no_folders_behind(cartpole_file, tmp_path):
+    """The folders made above a run that was never written are removed again; one that holds something stays."""
+    r = sysid_cli("identify", "ur5", "--data", str(cartpole_file), "--models", "lr", "--out", "deep/a/b/run",
+                  cwd=tmp_path)
+    assert_clean_error(r, "not for 'ur5'")
+    assert not (tmp_path / "deep").exists()
+    (tmp_path / "kept").mkdir()
+    (tmp_path / "kept" / "mine.txt").write_text("x")
+    assert_clean_error(sysid_cli("identify", "ur5", "--data", str(cartpole_file), "--models", "lr", "--out",
+                                 "kept/new/run", cwd=tmp_path), "not for 'ur5'")
+    assert sorted(p.name for p in (tmp_path / "kept").iterdir()) == ["mine.txt"]
+
+
 def test_a_second_concurrent_writer_is_refused(cartpole_file, tmp_path):
     """Issue 14, case 2: while one process writes --out, another is refused with one line."""
     from sysid.experiments.run_dir import RunDir

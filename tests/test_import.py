@@ -483,6 +483,10 @@ def test_cli_recorded_velocities_checked_used_or_ignored(reacher, tmp_path):
     assert not out.exists()
     assert_one_line(run_cli("import", "reacher", str(tmp_path / "zeros.csv"), "--recorded", "trust", "--out",
                             str(out)), "recorded must be 'check' or 'ignore'")
+    assert_one_line(run_cli("import", "reacher", str(tmp_path / "zeros.csv"), "--drive", "", "--out", str(out)),
+                    "--drive . is a folder; give a drive TOML file or a bundled drive's name (tx40)")
+    assert_one_line(run_cli("import", "reacher", str(tmp_path / "zeros.csv"), "--label", " ", "--out", str(out)),
+                    "a trajectory label is empty")
     r = run_cli("import", "reacher", str(tmp_path / "zeros.csv"), "--recorded", "ignore", "--out", str(out))
     assert r.returncode == 0 and "recorded qd ignored" in r.stdout, r.stdout + r.stderr
     ds = Dataset.load(out, reacher)

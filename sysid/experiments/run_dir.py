@@ -180,7 +180,15 @@ class RunDir:
     # ------------------------------------------------------------------------------------ lock, recovery
     @contextlib.contextmanager
     def lock(self) -> Iterator[None]:
-        """Hold the run's lock (refusing, with one line, when another process holds it), recovering first."""
+        """Hold the run's lock (refusing, with one line, when another process holds it), recovering first.
+
+        The folders made for it above the run are removed again, when empty, if no run was written (a failed or
+        interrupted first run leaves nothing behind).
+        """
+        made, parent = [], self.root.parent
+        while parent != parent.parent and not parent.exists():
+            made.append(parent)
+            parent = parent.parent
         self.root.parent.mkdir(parents=True, exist_ok=True)
         while True:
             fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
@@ -208,6 +216,10 @@ class RunDir:
             with contextlib.suppress(OSError):
                 os.unlink(self.lock_path)
             os.close(fd)
+            if not self.root.exists():
+                for folder in made:   # innermost first; one holding anything else stays
+                    with contextlib.suppress(OSError):
+                        folder.rmdir()
 
     def recover(self) -> None:
         """Finish or roll back what a killed writer left (call with the lock held); see the module docstring."""

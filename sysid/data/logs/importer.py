@@ -474,6 +474,9 @@ def import_logs(robot: Robot, files: Sequence[str | Path] = (), *, positions: Se
                                      "currents": list(currents)})
     if labels is not None and len(labels) != len(sources):
         raise DatasetError(f"{len(labels)} label(s) for {len(sources)} trajectories")
+    if labels is not None and not all(str(label).strip() for label in labels):
+        raise DatasetError(f"a trajectory label is empty ({list(labels)}); a label is the trajectory's kind, which "
+                           "the held-out split selects by name")
     trajectories = []
     for k, (path, roles) in enumerate(sources):
         frame, name = read_log(path, columns=mapping, topic=topic, roles=roles, n=robot.nv)

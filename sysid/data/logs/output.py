@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from sysid._io import check_writable_folder, same_file
+from sysid.data.logs.drive import DriveError, bundled_drives
 from sysid.errors import DatasetError
 
 if TYPE_CHECKING:
@@ -33,11 +34,17 @@ def import_inputs(robot: str | Path | None = None, files: Sequence[str | Path] =
 
     ``robot`` counts when it is a URDF file (not a robot name), ``columns`` when it is a ``.toml`` file and
     ``drive`` when it is a path (not a :class:`Drive`).
+
+    Raises:
+        DriveError: ``drive`` is a folder (``--drive ""`` reads as the working directory).
     """
     out: list[tuple[str, Path]] = [("log file", Path(f)) for f in files]
     for what, paths in (("--positions", positions), ("--torques", torques), ("--currents", currents)):
         out += [(f"{what} file", Path(f)) for f in paths]
     if isinstance(drive, (str, Path)):
+        if Path(drive).is_dir():   # an empty --drive "" is the working directory
+            raise DriveError(f"--drive {drive} is a folder; give a drive TOML file or a bundled drive's name "
+                             f"({', '.join(bundled_drives()) or 'none'})")
         out.append(("--drive file", Path(drive)))
     if isinstance(columns, (str, Path)) and str(columns).endswith(".toml"):
         out.append(("--columns file", Path(columns)))
