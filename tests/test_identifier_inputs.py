@@ -112,6 +112,16 @@ def test_a_nan_put_into_the_frame_is_named_before_training(name, column, reacher
     _one_line(exc)
 
 
+@pytest.mark.parametrize("name", ["lr", "ffnn", "delan"])
+def test_predict_refuses_what_holds_no_numbers_in_one_line(name, reacher, data):
+    """A string or a dict where an array goes: a ShapeError naming the argument, not numpy's ValueError."""
+    model = make_identifier(name, reacher, **({} if name == "lr" else {"epochs": 1})).fit(data)
+    for bad in ("q", {"q": 1}):
+        with pytest.raises(sysid.ShapeError, match=r"^q must be an array of numbers, got (str|dict)") as exc:
+            model.predict(bad, data.qd, data.qdd)
+        _one_line(exc)
+
+
 def test_a_field_the_fit_does_not_read_may_hold_a_nan(reacher):
     """The feed-forward net trains on u: a NaN in tau is no reason to refuse its data."""
     data = reacher_data(reacher, 40, np.random.default_rng(0))

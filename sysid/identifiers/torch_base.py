@@ -33,6 +33,7 @@ from sysid.errors import ModelError, ShapeError
 from sysid.identifiers.base import Identifier, Model
 from sysid.identifiers.registry import TORCH_DEFAULTS
 from sysid.identifiers.training import LossFn, TrainConfig, resolve_device, save_atomic, seed_everything, train
+from sysid.robot.robot import as_float_array
 
 if TYPE_CHECKING:
     from sysid.data import Dataset
@@ -96,7 +97,7 @@ class TorchModel(Model):
         Raises:
             ShapeError: another shape (or ``N != n``), or NaN/infinite values.
         """
-        x = np.asarray(x, dtype=np.float64)
+        x = as_float_array(x, what)
         if x.ndim != 2 or x.shape[1] != size:
             raise ShapeError(f"{what} must have shape (N, {size}), got {x.shape}")
         if n is not None and x.shape[0] != n:

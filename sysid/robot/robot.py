@@ -28,7 +28,7 @@ import pinocchio as pin
 
 from sysid.errors import ShapeError
 
-__all__ = ["Robot", "body_inertial"]
+__all__ = ["Robot", "body_inertial", "as_float_array"]
 
 _PARALLEL_MIN = 64  # below this batch size the thread pool costs more than it saves
 
@@ -51,6 +51,16 @@ def body_inertial(theta: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
         return m, np.zeros(3), ibar
     c = h / m
     return m, c, ibar - m * (float(c @ c) * np.eye(3) - np.outer(c, c))
+
+
+def as_float_array(x: object, what: str) -> np.ndarray:
+    """``x`` as a float array, or a :class:`ShapeError` naming ``what`` when it holds no numbers (a string, a dict)."""
+    try:
+        return np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        import reprlib
+
+        raise ShapeError(f"{what} must be an array of numbers, got {type(x).__name__} {reprlib.repr(x)}") from None
 
 
 class Robot:
@@ -166,7 +176,7 @@ class Robot:
         return lead, flat
 
     def _shape(self, x: np.ndarray, size: int, what: str) -> np.ndarray:
-        x = np.asarray(x, dtype=float)
+        x = as_float_array(x, what)
         if x.ndim == 0 or x.shape[-1] != size:
             raise ShapeError(f"{what} must have shape (..., {size}) for robot {self.name!r}, got {x.shape}")
         return x
