@@ -281,7 +281,8 @@ def import_(
         der = sig["derivatives"]
         for name, e in der.get("mismatch", {}).items():
             worst = max((v for v in e if v is not None), default=None)
-            agree = f"within {worst:.0%} (rms) of" if worst is not None else "not compared with (no joint moves)"
+            agree = f"within {100 * worst:.2g} % (rms) of" if worst is not None else \
+                "not compared with (no joint moves)"
             console.print(f"  recorded {name} used: {agree} the positions' derivatives", highlight=False,
                           soft_wrap=True)
         if der.get("ignored"):
