@@ -7,6 +7,7 @@ and exits with status 1, without a traceback.
 from __future__ import annotations
 
 import errno
+import importlib
 import os
 import sys
 from pathlib import Path
@@ -17,12 +18,34 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
+from typer.core import TyperGroup
 
 from sysid.errors import SysidError
 
-__all__ = ["app", "main"]
+__all__ = ["app", "main", "UsageLine"]
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+class UsageLine(SysidError):
+    """A command line typer could not parse (``--count abc``), as one line; :func:`main` exits 2 with it."""
+
+
+#: the click typer runs on: its own copy since typer 0.24 (``typer._click``), the click package before
+_CLICK_ERRORS = (getattr(typer.core, "_click", None) or importlib.import_module("click")).exceptions
+
+
+class _Group(TyperGroup):
+    """The command group: a subcommand's usage error becomes one :class:`UsageLine` instead of typer's box."""
+
+    def invoke(self, ctx: object) -> object:
+        try:
+            return super().invoke(ctx)
+        except getattr(_CLICK_ERRORS, "NoArgsIsHelpError", ()):   # a bare subcommand's help is no error
+            raise
+        except _CLICK_ERRORS.UsageError as exc:
+            where = exc.ctx.command_path if exc.ctx is not None else "sysid"
+            raise UsageLine(f"{exc.format_message()} (see `{where} --help`)") from None
+
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, cls=_Group,
                   help="Identify robot rigid-body dynamics from data and report how physical the result is.")
 
 
@@ -521,7 +544,8 @@ def _interrupt_of(exc: BaseException | None) -> KeyboardInterrupt | None:
 def main() -> None:
     """Entry point: run the app, turning user errors into one line on stderr.
 
-    Exit status 1 for a :class:`SysidError`, an OS error (read-only or full disk, a too long path, a
+    Exit status 2 for a command line that does not parse (:class:`UsageLine`: an unknown option, a value of the
+    wrong type), 1 for a :class:`SysidError`, an OS error (read-only or full disk, a too long path, a
     missing folder: ``error: cannot write <path>: <reason>``) and running out of memory; 130 for Ctrl-C, with
     one line: the interrupt's own message if it carries one (``interrupted; nothing written to runs/x``), else
     ``interrupted``.
@@ -535,7 +559,7 @@ def main() -> None:
             raise _interrupt_of(exc) or KeyboardInterrupt() from None
     except SysidError as exc:
         _print_error(str(exc))
-        sys.exit(1)
+        sys.exit(2 if isinstance(exc, UsageLine) else 1)
     except OSError as exc:
         _print_error(_os_error_line(exc))
         sys.exit(1)

@@ -51,6 +51,25 @@ def test_bad_option_is_one_line_before_any_work(case, tmp_path):
     assert list(tmp_path.iterdir()) == []          # nothing written
 
 
+@pytest.mark.parametrize("args,words", [
+    (["generate", "ur5", "--count", "abc", "--out", "g.parquet"], ["Invalid value for '--count'", "generate --help`)"]),
+    (["generate", "ur5", "--count", "1.5", "--out", "g.parquet"], ["'--count'"]),
+    (["identify", "ur5", "--bogus"], ["No such option: --bogus", "identify --help`)"]),
+    (["identify"], ["Missing argument", "robot"]),
+    (["idnetify", "ur5"], ["No such command 'idnetify'", "sysid.cli --help`)"]),
+])
+def test_a_command_line_that_does_not_parse_is_one_line_exit_2(args, words, tmp_path):
+    """Typer's usage errors of a subcommand: one ``error:`` line naming the option and the help to read, exit 2."""
+    r = sysid_cli(*args, cwd=tmp_path)
+    assert r.returncode == 2, r.stdout + r.stderr
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error:") and "Traceback" not in r.stderr, r.stderr
+    assert all(w in lines[0] for w in words), lines[0]
+    assert list(tmp_path.iterdir()) == []
+    helped = sysid_cli("generate", "--help", cwd=tmp_path)
+    assert helped.returncode == 0 and "Usage" in helped.stdout
+
+
 def test_running_out_of_memory_is_one_line(monkeypatch, capsys):
     from sysid import cli
 
