@@ -211,6 +211,15 @@ def test_motor_side_currents_import_through_the_drive(reacher, tmp_path):
         import_logs(reacher, [tmp_path / "pos_nan.csv"], currents=[tmp_path / "cur.csv"], drive=d, options=OPTS)
 
 
+def drive_file_error(reacher, path: Path, text: str, message: str) -> DriveError:
+    """Write ``text`` as the drive file ``path`` and read it: the one-line error matching ``message``."""
+    path.write_text(text)
+    with pytest.raises(DriveError, match=message) as err:
+        Drive.from_toml(path, reacher.joint_names)
+    assert "\n" not in str(err.value).strip()
+    return err.value
+
+
 @pytest.mark.parametrize("text,message", [
     ('joints = ["joint1", "joint2"]\nposition_matrix = [[1.0, 2.0], [2.0, 4.0]]\n', "singular"),
     ('joints = ["joint1", "joint2"]\nposition_matrix = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]\n', "is 2x3, expected 2x2"),
@@ -225,11 +234,8 @@ def test_motor_side_currents_import_through_the_drive(reacher, tmp_path):
     ("side = [\n", "not valid TOML"),
 ])
 def test_drive_file_errors_are_one_line(reacher, tmp_path, text, message):
-    f = tmp_path / "d.toml"
-    f.write_text(text)
-    with pytest.raises(DriveError, match=message) as err:
-        Drive.from_toml(f, reacher.joint_names)
-    assert isinstance(err.value, sysid.SysidError) and "\n" not in str(err.value).strip()
+    err = drive_file_error(reacher, tmp_path / "d.toml", text, message)
+    assert isinstance(err, sysid.SysidError)
 
 
 def test_a_bundled_drive_is_found_by_name(tmp_path, monkeypatch):
@@ -542,9 +548,7 @@ def test_a_sysid_dataset_given_as_a_log_is_recognised(reacher, tmp_path):
 ])
 def test_nominal_table_keys_are_checked(reacher, tmp_path, text, message):
     f = tmp_path / "d.toml"
-    f.write_text(text)
-    with pytest.raises(DriveError, match=message):
-        Drive.from_toml(f, reacher.joint_names)
+    drive_file_error(reacher, f, text, message)
     f.write_text('side = "joint"\n'   # a drive file gives at least one transmission entry
                  "[nominal]\nfv = [1.0, 2.0]\nfs = [0.5, 0.5]\nIa = [0.1, 0.2]\nIam2 = 0.01\nfvm2 = 0.6\n")
     assert Drive.from_toml(f, reacher.joint_names).nominal["Iam2"] == 0.01
@@ -683,10 +687,8 @@ def test_a_resampling_rate_above_the_logs_own_is_refused_up_front(reacher, tmp_p
 def test_zero_or_nonfinite_torque_constants_and_ratios_name_the_entry(reacher, tmp_path, text, message):
     """A zero torque constant made a joint's torque all zeros, silently; a zero ratio was only "singular"."""
     f = tmp_path / "d.toml"
-    f.write_text(text)
-    with pytest.raises(DriveError, match=message) as err:
-        Drive.from_toml(f, reacher.joint_names)
-    assert str(err.value).startswith(f"{f}: ") and "\n" not in str(err.value)
+    err = drive_file_error(reacher, f, text, message)
+    assert str(err).startswith(f"{f}: ") and "\n" not in str(err)
     f.write_text("torque_constants = [-0.5, 2.0]\nratios = [-3.0, 1.0]\n")     # negative: a direction, allowed
     assert Drive.from_toml(f, reacher.joint_names).torque_constants.tolist() == [-0.5, 2.0]
 
