@@ -503,10 +503,9 @@ def export(
     if urdf.suffix.lower() != ".urdf":
         _fail(f"--urdf {urdf}: the model is written as a URDF; give a name ending in .urdf")
     model = load_model(model_dir)
-    train = RunDir(model_dir.parent.parent).data_path("train")  # the run directory's training data, if any
-    in_run = model_dir.parent.name == MODELS_DIR
+    run, in_run = RunDir(model_dir.parent.parent), model_dir.parent.name == MODELS_DIR   # the run it was saved in
+    train = run.data_path("train")  # the run directory's training data, if any
     train = train if in_run and train.is_file() else None
-    run = RunDir(model_dir.parent.parent)
     source = run.config().get("urdf") if in_run and run.config_path.is_file() else None
     created = missing_parents(urdf)
     result = export_model(model, urdf, overwrite=overwrite, dataset=train, overwrite_hint="--overwrite",

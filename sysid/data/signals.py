@@ -362,6 +362,11 @@ def check_recorded(recorded: str) -> None:
         raise DatasetError(f"recorded must be 'check' or 'ignore', got {recorded!r}")
 
 
+def _rms(x: np.ndarray) -> np.ndarray:
+    """Root mean square over the samples (axis 0): ``(n,)`` for ``(T, n)``, a scalar for ``(T,)``."""
+    return np.sqrt(np.mean(np.square(x), axis=0))
+
+
 def recorded_mismatch(recorded: np.ndarray, derivative: np.ndarray, moving: float = 1e-2) -> list[float | None]:
     """Per joint, how far a recorded derivative is from the one of the positions.
 
@@ -381,10 +386,9 @@ def recorded_mismatch(recorded: np.ndarray, derivative: np.ndarray, moving: floa
     r, d = np.asarray(recorded, dtype=float), np.asarray(derivative, dtype=float)
     edge = max(2, len(r) // 50)
     r, d = (r[edge:-edge], d[edge:-edge]) if len(r) > 4 * edge else (r, d)
-    rms = lambda x: np.sqrt(np.mean(x ** 2, axis=0))  # noqa: E731
-    still = rms(d) < moving
-    scale = np.maximum(rms(r), rms(d))
-    diff = rms(r - d)
+    still = _rms(d) < moving
+    scale = np.maximum(_rms(r), _rms(d))
+    diff = _rms(r - d)
     return [None if st else float(e / sc) for e, sc, st in zip(diff, scale, still)]
 
 
@@ -468,15 +472,14 @@ def process_signals(t: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None,
         q_f = lowpass(q_u, fs, fc, order)
         qd_u = None if qd_u is None else lowpass(qd_u, fs, fc, order)
         qdd_u = None if qdd_u is None else lowpass(qdd_u, fs, fc, order)
-    given = [x for name, x in (("qd", qd_u), ("qdd", qdd_u)) if x is not None and name not in made]
+    qd_rec, qdd_rec = (None if "qd" in made else qd_u), (None if "qdd" in made else qdd_u)   # the recorded ones
     check_fc = fc
-    if given and cutoff is not None:   # a cutoff above the motion's band lets noise into the comparison
-        try:
+    if (qd_rec is not None or qdd_rec is not None) and cutoff is not None:   # a cutoff above the motion's band
+        try:                                                                 # lets noise into the comparison
             check_fc = min(fc, auto_cutoff(q_u, fs, band=band)[0])
         except DatasetError:
             pass
-    mismatch = _check_recorded(q_f, qd_u if "qd" not in made else None, qdd_u if "qdd" not in made else None,
-                               fs, check_fc, order, names)
+    mismatch = _check_recorded(q_f, qd_rec, qdd_rec, fs, check_fc, order, names)
     tau_f = None if tau_u is None else lowpass(tau_u, fs, ftau, order)
     arrays = {"t": t_u, "q": q_f, "qd": qd_u, "qdd": qdd_u, "tau": tau_f}
     arrays = {k: None if v is None else v[::decimate] for k, v in arrays.items()}
@@ -530,8 +533,7 @@ def _check_recorded(q: np.ndarray, qd: np.ndarray | None, qdd: np.ndarray | None
         if bad:
             j, v = max(bad, key=lambda b: b[1])
             joint = repr(names[j]) if names is not None else f"index {j}"
-            rms = lambda a: float(np.sqrt(np.mean(a ** 2)))  # noqa: E731
-            scale = rms(x[:, j]) / max(rms(d[:, j]), 1e-300)
+            scale = float(_rms(x[:, j])) / max(float(_rms(d[:, j])), 1e-300)
             what = "the opposite sign" if v > 1.5 else "zeros" if np.all(np.abs(x[:, j]) < 1e-12) else \
                 f"their rms {scale:.3g} times the derivative's: another unit or scale (degrees: 57.3; the motor " \
                 "side: the ratio), a delay (a filtered velocity), or wrapped positions (unwrap a continuous joint's)"

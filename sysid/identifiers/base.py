@@ -241,7 +241,7 @@ class Identifier(ABC):
         """
         from sysid.data.dataset import check_dataset
 
-        label = getattr(self, "config", {}).get("label")   # "lr-consistent" (its class's name is lr's)
+        label = self.config.get("label")   # "lr-consistent" (its class's name is lr's)
         what = f"the {label or self.name or type(self).__name__} identifier's fit"
         dataset = check_dataset(dataset, self.robot, what)
         dataset.check_finite(fields, what)

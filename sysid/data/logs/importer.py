@@ -165,6 +165,11 @@ def read_log(path: str | Path | None, *, columns: Mapping[str, str] | None = Non
     return frame, name
 
 
+def _signal_of(column: Any) -> str:
+    """A convention column's signal: ``"q_joint_3"`` -> ``"q"`` (what precedes the first ``_``)."""
+    return str(column).partition("_")[0]
+
+
 def _joint_of(column: Any) -> str:
     """A convention column's joint key: ``"q_joint_3"`` -> ``"joint_3"``.
 
@@ -207,7 +212,7 @@ def _gather(frame: pd.DataFrame, robot: Robot,
         cols = [c for c in cols if _joint_of(c) not in ignored]
     else:   # a table's columns of a joint by a name the robot lacks (q_gripper) are another device's, if nothing is
         # missing without them; else they are the missing joints misnamed, and find_signals says so
-        extra = sorted({key for c in cols if str(c).partition("_")[0] in SIGNALS
+        extra = sorted({key for c in cols if _signal_of(c) in SIGNALS
                         and (key := _joint_of(c)) and key not in joints and not key.isdecimal()})
         kept = [c for c in cols if _joint_of(c) not in extra]
         if extra and _complete(find_signals(kept, joints, source), robot):
@@ -345,8 +350,8 @@ def build_trajectory(frame: pd.DataFrame, robot: Robot, *, drive: Drive | None =
 
     dropped = []
     if options.recorded == "ignore":   # before anything reads them: partial or non-finite ones do not matter then
-        recorded = [c for c in frame.columns if str(c).partition("_")[0] in ("qd", "qdd")]
-        dropped = [sig for sig in ("qd", "qdd") if any(str(c).partition("_")[0] == sig for c in recorded)]
+        recorded = [c for c in frame.columns if _signal_of(c) in ("qd", "qdd")]
+        dropped = [sig for sig in ("qd", "qdd") if sig in {_signal_of(c) for c in recorded}]
         frame = frame.drop(columns=recorded)
     arrays, columns, ignored = _gather(frame, robot, source)
     if arrays["t"] is None:  # the stamps of a uniform log, before any row is dropped (a gap keeps its time)
@@ -466,10 +471,11 @@ def import_logs(robot: Robot, files: Sequence[str | Path] = (), *, positions: Se
     Raises:
         DatasetError: any bad input (see :func:`read_log` and :func:`build_trajectory`), wrong label count.
     """
+    locked = sorted(robot.locked_joints())
     if isinstance(drive, (str, Path)):
-        drive = Drive.from_toml(drive, list(robot.joint_names), locked=sorted(robot.locked_joints()))
+        drive = Drive.from_toml(drive, list(robot.joint_names), locked=locked)
     mapping = check_targets(columns) if isinstance(columns, Mapping) else parse_columns(columns)
-    check_target_joints(mapping, list(robot.joint_names), set(robot.locked_joints()))
+    check_target_joints(mapping, list(robot.joint_names), locked)
     sources = _sources(list(files), {"positions": list(positions), "torques": list(torques),
                                      "currents": list(currents)})
     if labels is not None and len(labels) != len(sources):
